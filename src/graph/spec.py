@@ -1,0 +1,164 @@
+"""Node specifications: one declaration per node type.
+
+A node type has a dotted name, a version, typed input and output ports, a frozen
+pydantic params model and a pure ``run(params, **inputs) -> {port: value}`` body::
+
+    class ScaleParams(Params):
+        factor: float = Field(1.0, gt=0, description="Scale factor.")
+
+    @node("transform.scale", version="1",
+          inputs={"points": Input(Points)}, outputs={"points": Output(Points)})
+    def scale(params: ScaleParams, points: Points) -> dict[str, Any]:
+        "Scale a cloud about the origin."
+        return {"points": points.with_xyz(points.xyz * params.factor)}
+
+The params model is taken from the annotation of ``run``'s first argument. File paths in
+params are declared with :data:`InputPath` (files the node reads: the engine
+fingerprints their content into the cache key) or :data:`OutputPath` (files it writes:
+the engine records them and re-runs the node when they are deleted or changed).
+Relative paths are resolved by the engine against the graph file's folder before
+``run`` sees them.
+"""
+
+from __future__ import annotations
+
+import inspect
+import typing
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Annotated, Any
+
+from pydantic import BaseModel, ConfigDict
+
+__all__ = ["Input", "InputPath", "NodeSpec", "Output", "OutputPath", "Params", "node"]
+
+
+class Params(BaseModel):
+    """Base of every params model: unknown fields rejected, immutable once validated."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+@dataclass(frozen=True)
+class PathRole:
+    """Annotation marker of a path param: ``"read"`` or ``"write"``."""
+
+    role: str
+
+
+InputPath = Annotated[str, PathRole("read")]
+OutputPath = Annotated[str, PathRole("write")]
+
+
+@dataclass(frozen=True)
+class Input:
+    """An input port accepting values of ``types``.
+
+    optional : the node runs without it (``run`` gets ``None``).
+    many : the port takes a whole list at once; otherwise a list arriving here makes the
+        engine map the node over the list's items.
+    """
+
+    types: type | tuple[type, ...]
+    doc: str = ""
+    optional: bool = False
+    many: bool = False
+
+    @property
+    def classes(self) -> tuple[type, ...]:
+        return self.types if isinstance(self.types, tuple) else (self.types,)
+
+
+@dataclass(frozen=True)
+class Output:
+    """An output port producing values of ``type`` (a list of them when ``many``)."""
+
+    type: type
+    doc: str = ""
+    many: bool = False
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """Everything the engine knows about a node type."""
+
+    type_name: str
+    version: str
+    inputs: Mapping[str, Input]
+    outputs: Mapping[str, Output]
+    params: type[Params]
+    run: Callable[..., Mapping[str, Any]]
+    doc: str
+    requires: Mapping[str, str] = field(default_factory=dict)
+
+    def path_params(self, role: str) -> list[str]:
+        """Names of params annotated as paths with ``role`` ("read" or "write")."""
+        names = []
+        for name, info in self.params.model_fields.items():
+            if any(isinstance(m, PathRole) and m.role == role for m in info.metadata):
+                names.append(name)
+        return names
+
+    def describe(self) -> dict[str, Any]:
+        """JSON-able description: ports, params (with defaults, bounds, docs), docstring."""
+        from curveflow.graph.ports import type_name
+
+        def port_types(classes: tuple[type, ...]) -> list[str]:
+            return [type_name(c) for c in classes]
+
+        return {
+            "type": self.type_name,
+            "version": self.version,
+            "doc": self.doc,
+            "inputs": {n: {"types": port_types(p.classes), "optional": p.optional,
+                           "many": p.many, "doc": p.doc} for n, p in self.inputs.items()},
+            "outputs": {n: {"type": type_name(p.type), "many": p.many, "doc": p.doc}
+                        for n, p in self.outputs.items()},
+            "params": self.params.model_json_schema(),
+            "requires": dict(self.requires),
+        }
+
+
+def _params_model(fn: Callable[..., Any]) -> type[Params]:
+    first = next(iter(inspect.signature(fn).parameters), None)
+    hints = typing.get_type_hints(fn, include_extras=True)
+    model = hints.get(first) if first else None
+    if not (isinstance(model, type) and issubclass(model, Params)):
+        raise TypeError(f"{fn.__qualname__}: first argument must be annotated with a Params model")
+    return model
+
+
+def node(
+    type_name: str,
+    *,
+    version: str,
+    inputs: Mapping[str, Input] | None = None,
+    outputs: Mapping[str, Output],
+    requires: Mapping[str, str] | None = None,
+    params: type[Params] | None = None,
+    registry: Any = None,
+) -> Callable[[Callable[..., Mapping[str, Any]]], NodeSpec]:
+    """Declare a node type and register it (in the default registry unless given one).
+
+    params : the params model; by default the annotation of ``run``'s first argument.
+    requires : importable module → pip extra, e.g. ``{"ezdxf": "cad"}``; a graph using the
+        node fails validation with an install hint when the module is missing.
+    """
+
+    def deco(fn: Callable[..., Mapping[str, Any]]) -> NodeSpec:
+        spec = NodeSpec(
+            type_name=type_name,
+            version=str(version),
+            inputs=dict(inputs or {}),
+            outputs=dict(outputs),
+            params=params or _params_model(fn),
+            run=fn,
+            doc=inspect.cleandoc(fn.__doc__ or ""),
+            requires=dict(requires or {}),
+        )
+        from curveflow.graph.registry import REGISTRY
+
+        (registry or REGISTRY).register(spec)
+        return spec
+
+    return deco

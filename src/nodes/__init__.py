@@ -1,0 +1,15 @@
+"""The built-in node library. Importing this package registers every built-in node
+type; each subpackage holds plain functions plus the node declarations over them."""
+
+from curveflow.nodes import (  # noqa: F401
+    analyze,
+    evaluate,
+    export,
+    fit,
+    io,
+    methods,
+    plot,
+    preprocess,
+    synth,
+    transform,
+)

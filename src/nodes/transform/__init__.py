@@ -1,0 +1,3 @@
+"""Small transforms of points and numbers."""
+
+from . import nodes  # noqa: F401

@@ -1,0 +1,431 @@
+"""Port types: the values that flow along the edges of a curveflow graph.
+
+Every type here is an immutable dataclass holding read-only numpy arrays (so a node can
+never corrupt a cached upstream value by editing it in place) and knows how to turn
+itself into plain JSON metadata plus named arrays and back (``encode``/``decode``) so
+the disk cache stays pickle-free.
+
+Coordinates are in the units of the input cloud (usually metres).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import networkx as nx
+import numpy as np
+from scipy.interpolate import BSpline
+
+from curveflow.graph.ports import port_type
+
+__all__ = ["Curve", "Frame", "Metrics", "Points", "Report", "Skeleton", "Table"]
+
+
+def _frozen(a: Any, dtype: Any = np.float64) -> np.ndarray:
+    """``a`` as a read-only C-contiguous array; copies unless it already is one."""
+    arr = np.asarray(a, dtype=dtype)
+    if arr.flags.writeable or not arr.flags.c_contiguous:
+        arr = np.array(arr, dtype=dtype, order="C", copy=True)
+        arr.flags.writeable = False
+    return arr
+
+
+def _check_coords(xyz: np.ndarray, what: str) -> None:
+    if xyz.ndim != 2 or xyz.shape[1] not in (2, 3):
+        raise ValueError(f"{what} must be an (n, 2) or (n, 3) array (got shape {xyz.shape})")
+    if xyz.size and not np.isfinite(xyz).all():
+        bad = int((~np.isfinite(xyz)).any(axis=1).sum())
+        raise ValueError(f"{what} contains {bad} point(s) with NaN or infinite coordinates")
+
+
+@dataclass(frozen=True, eq=False)
+class Frame:
+    """An orthonormal plane frame: 2D plane coordinates (x, y) ↦ origin + x·u + y·v.
+
+    ``origin``, ``u``, ``v`` are (3,) float64; ``u`` ⟂ ``v``, both unit length.
+    ``normal`` = u × v is the plane normal.
+    """
+
+    origin: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+
+    def __post_init__(self) -> None:
+        for name in ("origin", "u", "v"):
+            object.__setattr__(self, name, _frozen(getattr(self, name)).reshape(3))
+
+    @property
+    def normal(self) -> np.ndarray:
+        return np.cross(self.u, self.v)
+
+    def to_3d(self, xy: np.ndarray) -> np.ndarray:
+        """(n, 2) plane coordinates → (n, 3) world coordinates."""
+        xy = np.asarray(xy, dtype=np.float64)
+        return self.origin + xy[:, :1] * self.u + xy[:, 1:2] * self.v
+
+    def to_2d(self, xyz: np.ndarray) -> np.ndarray:
+        """(n, 3) world coordinates → (n, 2) plane coordinates (orthogonal projection)."""
+        d = np.asarray(xyz, dtype=np.float64) - self.origin
+        return np.column_stack([d @ self.u, d @ self.v])
+
+    def to_json(self) -> dict[str, list[float]]:
+        return {"origin": self.origin.tolist(), "u": self.u.tolist(), "v": self.v.tolist()}
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> Frame:
+        return cls(np.array(d["origin"]), np.array(d["u"]), np.array(d["v"]))
+
+
+@port_type("Points")
+@dataclass(frozen=True, eq=False)
+class Points:
+    """A point cloud or point sequence.
+
+    xyz : (n, d) float64, d ∈ {2, 3}, finite.
+    ordered : the row order follows the curve (a polyline through the points).
+    closed : for ordered points, the last point connects back to the first.
+    attributes : per-point arrays, each of length n (e.g. ``weights``, ``rgb`` (n, 3),
+        ``intensity``).
+    frame : for 2D points cut from a 3D scan, the plane frame that maps them back.
+    """
+
+    xyz: np.ndarray
+    ordered: bool = False
+    closed: bool = False
+    attributes: Mapping[str, np.ndarray] = field(default_factory=dict)
+    frame: Frame | None = None
+
+    def __post_init__(self) -> None:
+        xyz = _frozen(self.xyz)
+        if xyz.ndim == 2 and xyz.shape[0] == 0 and xyz.shape[1] == 0:
+            xyz = xyz.reshape(0, 3)
+        _check_coords(xyz, "points")
+        object.__setattr__(self, "xyz", xyz)
+        attrs = {}
+        for name, values in dict(self.attributes).items():
+            arr = np.asarray(values)
+            if arr.shape[:1] != (len(xyz),):
+                raise ValueError(
+                    f"point attribute {name!r} has {arr.shape[:1]} values for {len(xyz)} points"
+                )
+            attrs[str(name)] = _frozen(arr, arr.dtype)
+        object.__setattr__(self, "attributes", attrs)
+
+    def __len__(self) -> int:
+        return len(self.xyz)
+
+    def __repr__(self) -> str:
+        return f"<Points: {self.summary()}>"
+
+    @property
+    def dim(self) -> int:
+        return int(self.xyz.shape[1])
+
+    def with_xyz(self, xyz: np.ndarray, **changes: Any) -> Points:
+        """A new Points with new coordinates; keeps the frame, drops mismatched attributes."""
+        xyz = np.asarray(xyz, dtype=np.float64)
+        attrs = {k: v for k, v in self.attributes.items() if len(v) == len(xyz)}
+        kw: dict[str, Any] = {
+            "ordered": self.ordered,
+            "closed": self.closed,
+            "attributes": attrs,
+            "frame": self.frame,
+        }
+        kw.update(changes)
+        return Points(xyz, **kw)
+
+    def to_3d(self) -> Points:
+        """World coordinates: 2D points with a frame are mapped through it."""
+        if self.dim == 3 or self.frame is None:
+            return self
+        return Points(self.frame.to_3d(self.xyz), self.ordered, self.closed, self.attributes)
+
+    def encode(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        meta = {
+            "ordered": self.ordered,
+            "closed": self.closed,
+            "frame": self.frame.to_json() if self.frame else None,
+            "attributes": sorted(self.attributes),
+        }
+        arrays = {"xyz": self.xyz, **{f"attr.{k}": v for k, v in self.attributes.items()}}
+        return meta, arrays
+
+    @classmethod
+    def decode(cls, meta: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) -> Points:
+        frame = Frame.from_json(meta["frame"]) if meta.get("frame") else None
+        attrs = {k: arrays[f"attr.{k}"] for k in meta.get("attributes", [])}
+        return cls(arrays["xyz"], bool(meta["ordered"]), bool(meta["closed"]), attrs, frame)
+
+    def summary(self) -> str:
+        kind = "closed" if self.closed else "ordered" if self.ordered else "unordered"
+        return f"{len(self):,} {kind} {self.dim}D points"
+
+
+@port_type("Curve")
+@dataclass(frozen=True, eq=False)
+class Curve:
+    """A non-rational B-spline curve C(u) = Σ_j N_{j,p}(u) P_j, evaluated exactly.
+
+    knots : (m,) float64 non-decreasing knot vector t (scipy ``BSpline`` convention,
+        m = len(control) + degree + 1).
+    control : (len(t) - degree - 1, d) float64 control points P_j.
+    degree : p ≥ 1.
+    closed : periodic curve: the first ``degree`` control points are repeated at the end
+        and the knot spacing wraps, so C and its first p−1 derivatives match at the seam.
+    frame : plane frame of a 2D curve cut from a 3D scan.
+
+    The parameter domain is [t[p], t[m−p−1]].
+    """
+
+    knots: np.ndarray
+    control: np.ndarray
+    degree: int = 3
+    closed: bool = False
+    frame: Frame | None = None
+
+    def __post_init__(self) -> None:
+        t = _frozen(self.knots).reshape(-1)
+        c = _frozen(self.control)
+        _check_coords(c, "curve control points")
+        p = int(self.degree)
+        if p < 1 or len(t) != len(c) + p + 1:
+            raise ValueError(
+                f"curve needs len(knots) == len(control) + degree + 1 "
+                f"(got {len(t)} knots, {len(c)} control points, degree {p})"
+            )
+        if np.any(np.diff(t) < 0):
+            raise ValueError("curve knots must be non-decreasing")
+        object.__setattr__(self, "knots", t)
+        object.__setattr__(self, "control", c)
+        object.__setattr__(self, "degree", p)
+
+    @property
+    def dim(self) -> int:
+        return int(self.control.shape[1])
+
+    def __repr__(self) -> str:
+        return f"<Curve: {self.summary()}>"
+
+    @property
+    def domain(self) -> tuple[float, float]:
+        p = self.degree
+        return float(self.knots[p]), float(self.knots[len(self.knots) - p - 1])
+
+    def _spline(self) -> BSpline:
+        return BSpline(self.knots, self.control, self.degree, extrapolate=False)
+
+    def evaluate(self, u: np.ndarray, nu: int = 0) -> np.ndarray:
+        """Points (or the ``nu``-th derivative) at parameters u (clipped to the domain)."""
+        a, b = self.domain
+        u = np.clip(np.asarray(u, dtype=np.float64), a, b)
+        return self._spline()(u, nu)
+
+    def sample(self, n: int) -> np.ndarray:
+        """(n, d) points at n parameters evenly spaced over the domain (seam not doubled)."""
+        a, b = self.domain
+        u = np.linspace(a, b, n, endpoint=not self.closed)
+        return self.evaluate(u)
+
+    def length(self, n: int = 2000) -> float:
+        pts = self.sample(n)
+        if self.closed:
+            pts = np.vstack([pts, pts[:1]])
+        return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+
+    def to_3d(self) -> Curve:
+        if self.dim == 3 or self.frame is None:
+            return self
+        return Curve(self.knots, self.frame.to_3d(self.control), self.degree, self.closed)
+
+    def encode(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        meta = {
+            "degree": self.degree,
+            "closed": self.closed,
+            "frame": self.frame.to_json() if self.frame else None,
+        }
+        return meta, {"knots": self.knots, "control": self.control}
+
+    @classmethod
+    def decode(cls, meta: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) -> Curve:
+        frame = Frame.from_json(meta["frame"]) if meta.get("frame") else None
+        return cls(arrays["knots"], arrays["control"], int(meta["degree"]),
+                   bool(meta["closed"]), frame)
+
+    def summary(self) -> str:
+        kind = "closed" if self.closed else "open"
+        return f"{kind} {self.dim}D B-spline, degree {self.degree}, {len(self.control)} control pts"
+
+
+@port_type("Skeleton")
+@dataclass(frozen=True, eq=False)
+class Skeleton:
+    """A curve skeleton: branch polylines meeting at nodes.
+
+    nodes : (k, d) float64 positions of branch end points and junctions.
+    branches : list of (m_i, d) float64 ordered polylines; branch i runs from
+        ``nodes[edges[i, 0]]`` to ``nodes[edges[i, 1]]`` (its first and last rows).
+    edges : (len(branches), 2) int64 node indices.
+    A node of degree 1 is an end, of degree ≥ 3 a junction. A closed loop is a branch
+    whose two edge ends are the same node.
+    """
+
+    nodes: np.ndarray
+    branches: tuple[np.ndarray, ...]
+    edges: np.ndarray
+
+    def __post_init__(self) -> None:
+        nodes = _frozen(self.nodes)
+        if nodes.size == 0:
+            nodes = nodes.reshape(0, 3 if not self.branches else np.shape(self.branches[0])[1])
+        _check_coords(nodes, "skeleton nodes")
+        branches = tuple(_frozen(b) for b in self.branches)
+        for b in branches:
+            _check_coords(b, "skeleton branch")
+        edges = _frozen(np.asarray(self.edges, dtype=np.int64).reshape(-1, 2), np.int64)
+        if len(edges) != len(branches):
+            raise ValueError(f"skeleton has {len(branches)} branches but {len(edges)} edges")
+        if edges.size and (edges.min() < 0 or edges.max() >= len(nodes)):
+            raise ValueError("skeleton edge refers to a missing node")
+        object.__setattr__(self, "nodes", nodes)
+        object.__setattr__(self, "branches", branches)
+        object.__setattr__(self, "edges", edges)
+
+    @property
+    def dim(self) -> int:
+        return int(self.nodes.shape[1])
+
+    def __repr__(self) -> str:
+        return f"<Skeleton: {self.summary()}>"
+
+    def graph(self) -> nx.MultiGraph:
+        """Nodes with ``pos``; one edge per branch with its ``index``."""
+        g = nx.MultiGraph()
+        for i, p in enumerate(self.nodes):
+            g.add_node(i, pos=p)
+        for i, (a, b) in enumerate(self.edges):
+            g.add_edge(int(a), int(b), index=i)
+        return g
+
+    def degrees(self) -> np.ndarray:
+        """(k,) int64 degree of every node (a loop counts 2)."""
+        return np.bincount(self.edges.reshape(-1), minlength=len(self.nodes))
+
+    @property
+    def junctions(self) -> np.ndarray:
+        """(j, d) positions of nodes where three or more branches meet."""
+        return self.nodes[self.degrees() >= 3]
+
+    @property
+    def ends(self) -> np.ndarray:
+        """(e, d) positions of free branch ends."""
+        return self.nodes[self.degrees() == 1]
+
+    def points(self) -> np.ndarray:
+        """(n, d) all branch vertices stacked."""
+        if not self.branches:
+            return np.empty((0, self.dim))
+        return np.vstack(self.branches)
+
+    def encode(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        arrays = {"nodes": self.nodes, "edges": self.edges}
+        arrays.update({f"branch.{i}": b for i, b in enumerate(self.branches)})
+        return {"branches": len(self.branches)}, arrays
+
+    @classmethod
+    def decode(cls, meta: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) -> Skeleton:
+        branches = tuple(arrays[f"branch.{i}"] for i in range(int(meta["branches"])))
+        return cls(arrays["nodes"], branches, arrays["edges"])
+
+    def summary(self) -> str:
+        return (f"skeleton: {len(self.branches)} branches, {len(self.junctions)} junctions, "
+                f"{len(self.ends)} ends")
+
+
+class _JsonRecord:
+    """Mixin for port types that are plain JSON data."""
+
+    def encode(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        return {"data": self.to_json()}, {}  # type: ignore[attr-defined]
+
+    @classmethod
+    def decode(cls, meta: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) -> Any:
+        return cls.from_json(meta["data"])  # type: ignore[attr-defined]
+
+
+@port_type("Metrics")
+@dataclass(frozen=True)
+class Metrics(_JsonRecord):
+    """Named quality figures, e.g. ``d_percent``, ``coverage_percent``, ``hausdorff``.
+
+    ``values`` maps names to floats; ``label`` says what was measured.
+    """
+
+    values: Mapping[str, float]
+    label: str = ""
+
+    def __getitem__(self, name: str) -> float:
+        return self.values[name]
+
+    def to_json(self) -> dict[str, Any]:
+        return {"values": {k: float(v) for k, v in self.values.items()}, "label": self.label}
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> Metrics:
+        return cls(dict(d["values"]), d.get("label", ""))
+
+    def summary(self) -> str:
+        shown = ", ".join(f"{k}={v:.3g}" for k, v in list(self.values.items())[:4])
+        return f"{self.label + ': ' if self.label else ''}{shown}"
+
+
+@port_type("Table")
+@dataclass(frozen=True)
+class Table(_JsonRecord):
+    """Rows of named columns (JSON scalars); the comparative study's output."""
+
+    columns: tuple[str, ...]
+    rows: tuple[tuple[Any, ...], ...]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "columns", tuple(self.columns))
+        object.__setattr__(self, "rows", tuple(tuple(r) for r in self.rows))
+        for r in self.rows:
+            if len(r) != len(self.columns):
+                raise ValueError(f"table row has {len(r)} cells for {len(self.columns)} columns")
+
+    def to_json(self) -> dict[str, Any]:
+        return {"columns": list(self.columns), "rows": [list(r) for r in self.rows]}
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> Table:
+        return cls(tuple(d["columns"]), tuple(tuple(r) for r in d["rows"]))
+
+    def records(self) -> list[dict[str, Any]]:
+        return [dict(zip(self.columns, r)) for r in self.rows]
+
+    def summary(self) -> str:
+        return f"table: {len(self.rows)} rows × {len(self.columns)} columns"
+
+
+@port_type("Report")
+@dataclass(frozen=True)
+class Report(_JsonRecord):
+    """A structured analysis (JSON ``data``) with a plain-language ``text``."""
+
+    data: Mapping[str, Any]
+    text: str = ""
+
+    def __getitem__(self, name: str) -> Any:
+        return self.data[name]
+
+    def to_json(self) -> dict[str, Any]:
+        return {"data": dict(self.data), "text": self.text}
+
+    @classmethod
+    def from_json(cls, d: Mapping[str, Any]) -> Report:
+        return cls(dict(d["data"]), d.get("text", ""))
+
+    def summary(self) -> str:
+        return self.text.splitlines()[0] if self.text else f"report: {len(self.data)} fields"
