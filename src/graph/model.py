@@ -36,9 +36,14 @@ from curveflow.graph.errors import GraphError, Problem, RunError
 from curveflow.graph.executors import make_executor
 from curveflow.graph.registry import REGISTRY, Registry
 from curveflow.graph.scheduler import Handle, NodeRecord, ProgressEvent, Scheduler
-from curveflow.graph.store import Cache, DiskStore, MemoryStore, atomic_write_bytes, \
-    default_cache_dir
-from curveflow.graph.validate import FORMAT_VERSION, Plan, compile_graph
+from curveflow.graph.store import (
+    Cache,
+    DiskStore,
+    MemoryStore,
+    atomic_write_bytes,
+    default_cache_dir,
+)
+from curveflow.graph.validate import FORMAT_VERSION, NODE_ID, Plan, compile_graph
 
 __all__ = ["Graph", "NodeHandle", "OutputRef", "RunResult", "load_graph_document"]
 
@@ -134,6 +139,8 @@ class Graph:
 
     def _fresh_id(self, type_name: str) -> str:
         base = type_name.rsplit(".", 1)[-1]
+        if not NODE_ID.match(base):
+            base = type_name.replace(".", "_")
         node_id, n = base, 2
         while node_id in self.nodes:
             node_id, n = f"{base}_{n}", n + 1

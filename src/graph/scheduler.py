@@ -381,7 +381,7 @@ class Scheduler:
 
     def _emit(self, node_id: str) -> None:
         if self.progress is not None:
-            done = sum(r.status not in ("pending",) and r.id in self.outputs or
+            done = sum((r.status not in ("pending",) and r.id in self.outputs) or
                        r.status in ("failed", "skipped") for r in self.records.values())
             self.progress(ProgressEvent(node_id, done, len(self.records), self._tasks_done,
                                         max(self._tasks_total, self._tasks_done)))

@@ -117,7 +117,8 @@ def _parse_wires(where: str, ref: Any) -> tuple[list[Wire], list[Problem]]:
     wires, problems = [], []
     for r in refs:
         if not isinstance(r, str) or r.count(".") < 1 or not all(r.split(".", 1)):
-            problems.append(Problem(where, f'must name a source as "node_id.port" (got {_show(r)})'))
+            problems.append(Problem(
+                where, f'must name a source as "node_id.port" (got {_show(r)})'))
         else:
             node, port = r.split(".", 1)
             wires.append(Wire(node, port))

@@ -1,0 +1,138 @@
+"""The command line: exit codes, messages, reports, overrides, drawings."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from curveflow.cli import main
+
+
+def write_graph(tmp_path: Path, nodes: dict) -> Path:
+    path = tmp_path / "g.json"
+    path.write_text(json.dumps({"curveflow": 1, "name": "cli", "nodes": nodes}))
+    return path
+
+
+@pytest.fixture
+def simple(tmp_path) -> Path:
+    np.savetxt(tmp_path / "cloud.xyz", np.random.default_rng(0).random((50, 3)))
+    return write_graph(tmp_path, {
+        "load": {"type": "io.read_points", "params": {"path": "cloud.xyz"}},
+        "scale": {"type": "transform.scale", "params": {"factor": 2},
+                  "inputs": {"points": "load.points"}},
+        "save": {"type": "io.write_points", "params": {"path": "out/scaled.xyz"},
+                 "inputs": {"points": "scale.points"}}})
+
+
+def run_cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "curveflow.cli", *args], capture_output=True,
+                          text=True, timeout=120)
+
+
+def test_run_writes_report_and_second_run_is_cached(simple, tmp_path, capsys) -> None:
+    cache = str(tmp_path / "c")
+    assert main(["run", str(simple), "--cache-dir", cache, "--report",
+                 str(tmp_path / "r1.json")]) == 0
+    out = capsys.readouterr().out
+    assert "executed" in out and "scale" in out
+    r1 = json.loads((tmp_path / "r1.json").read_text())
+    assert {n["status"] for n in r1["nodes"].values()} == {"executed"}
+    assert r1["nodes"]["scale"]["type"] == "transform.scale"
+    assert (tmp_path / "out" / "scaled.xyz").exists()
+    assert main(["run", str(simple), "--cache-dir", cache, "--report",
+                 str(tmp_path / "r2.json"), "--quiet"]) == 0
+    assert capsys.readouterr().out == ""
+    r2 = json.loads((tmp_path / "r2.json").read_text())
+    assert {n["status"] for n in r2["nodes"].values()} == {"cached"}
+
+
+def test_set_overrides_param_and_reexecutes_descendants(simple, tmp_path) -> None:
+    cache = str(tmp_path / "c")
+    assert main(["run", str(simple), "--cache-dir", cache, "--quiet"]) == 0
+    assert main(["run", str(simple), "--cache-dir", cache, "--quiet", "--set",
+                 "scale.factor=3", "--report", str(tmp_path / "r.json")]) == 0
+    nodes = json.loads((tmp_path / "r.json").read_text())["nodes"]
+    assert {n: v["status"] for n, v in nodes.items()} == {
+        "load": "cached", "scale": "executed", "save": "executed"}
+    data = np.loadtxt(tmp_path / "out" / "scaled.xyz")
+    np.testing.assert_allclose(data, 3 * np.loadtxt(tmp_path / "cloud.xyz"), rtol=1e-9)
+
+
+def test_invalid_graph_exits_2_with_all_problems_and_no_traceback(tmp_path) -> None:
+    path = write_graph(tmp_path, {
+        "a": {"type": "value.series", "params": {"count": -3}},
+        "b": {"type": "nope.node"},
+        "c": {"type": "value.total", "inputs": {"values": "ghost.values"}}})
+    p = run_cli("run", str(path), "--no-cache")
+    assert p.returncode == 2
+    assert "Traceback" not in p.stderr
+    assert "nodes.a.params.count: must be ≥ 0 (got -3)" in p.stderr
+    assert "nodes.b.type: unknown node type" in p.stderr
+    assert "nodes.c.inputs.values: refers to a missing node 'ghost'" in p.stderr
+
+
+def test_failing_node_exits_2_naming_node_type_and_reason(tmp_path) -> None:
+    (tmp_path / "bad.csv").write_text("1,2\n3\n")
+    path = write_graph(tmp_path, {"load": {"type": "io.read_points",
+                                           "params": {"path": "bad.csv"}}})
+    p = run_cli("run", str(path), "--no-cache", "--quiet")
+    assert p.returncode == 2
+    assert "nodes.load (io.read_points) failed:" in p.stderr
+    assert "Traceback" not in p.stderr
+
+
+def test_missing_input_file_is_a_user_error(tmp_path) -> None:
+    path = write_graph(tmp_path, {"load": {"type": "io.read_points",
+                                           "params": {"path": "missing.xyz"}}})
+    p = run_cli("run", str(path), "--no-cache", "--quiet")
+    assert p.returncode == 2 and "file not found" in p.stderr and "missing.xyz" in p.stderr
+    assert "Traceback" not in p.stderr
+
+
+def test_malformed_json_and_bad_set(tmp_path, capsys) -> None:
+    bad = tmp_path / "bad.json"
+    bad.write_text("{nope")
+    assert main(["validate", str(bad)]) == 2
+    assert "invalid JSON" in capsys.readouterr().err
+    good = write_graph(tmp_path, {"n": {"type": "value.number"}})
+    assert main(["validate", str(good), "--set", "zz.value=1"]) == 2
+    assert "there is no node 'zz'" in capsys.readouterr().err
+    assert main(["validate", str(good), "--set", "n.value=\"x\""]) == 2
+    assert "nodes.n.params.value" in capsys.readouterr().err
+    assert main(["validate", str(good)]) == 0
+
+
+def test_nodes_schema_graph_cache_commands(simple, tmp_path, capsys) -> None:
+    assert main(["nodes"]) == 0
+    assert "io.read_points" in capsys.readouterr().out
+    assert main(["nodes", "--json"]) == 0
+    described = {d["type"]: d for d in json.loads(capsys.readouterr().out)}
+    assert described["transform.scale"]["params"]["properties"]["factor"]["default"] == 1.0
+    assert main(["schema"]) == 0
+    schema = json.loads(capsys.readouterr().out)
+    assert schema["properties"]["curveflow"] == {"const": 1}
+    cache = str(tmp_path / "c")
+    assert main(["run", str(simple), "--cache-dir", cache, "--quiet"]) == 0
+    assert main(["graph", str(simple), "--format", "mermaid", "--cache-dir", cache]) == 0
+    mermaid = capsys.readouterr().out
+    assert "flowchart LR" in mermaid and "load -->" in mermaid and "class scale executed" in mermaid
+    assert main(["graph", str(simple), "--format", "dot"]) == 0
+    assert "digraph" in capsys.readouterr().out
+    png = tmp_path / "g.png"
+    assert main(["graph", str(simple), "--format", "png", "--out", str(png),
+                 "--cache-dir", cache]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(["cache", "info", "--cache-dir", cache]) == 0
+    assert "3 task entries" in capsys.readouterr().out
+    assert main(["cache", "clear", "--cache-dir", cache]) == 0
+    capsys.readouterr()
+    assert main(["cache", "info", "--cache-dir", cache]) == 0
+    assert "0 task entries" in capsys.readouterr().out
+
+
