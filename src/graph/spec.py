@@ -93,11 +93,8 @@ class NodeSpec:
 
     def path_params(self, role: str) -> list[str]:
         """Names of params annotated as paths with ``role`` ("read" or "write")."""
-        names = []
-        for name, info in self.params.model_fields.items():
-            if any(isinstance(m, PathRole) and m.role == role for m in info.metadata):
-                names.append(name)
-        return names
+        return [name for name, info in self.params.model_fields.items()
+                if role in _path_roles(info.annotation, info.metadata)]
 
     def describe(self) -> dict[str, Any]:
         """JSON-able description: ports, params (with defaults, bounds, docs), docstring."""
@@ -117,6 +114,17 @@ class NodeSpec:
             "params": self.params.model_json_schema(),
             "requires": dict(self.requires),
         }
+
+
+def _path_roles(annotation: Any, metadata: list[Any]) -> set[str]:
+    """Path roles declared on a field, also inside ``OutputPath | None`` or lists."""
+    roles = {m.role for m in metadata if isinstance(m, PathRole)}
+    if typing.get_origin(annotation) is Annotated:
+        roles |= {m.role for m in annotation.__metadata__ if isinstance(m, PathRole)}
+    for arg in typing.get_args(annotation):
+        if arg is not annotation:
+            roles |= _path_roles(arg, [])
+    return roles
 
 
 def _params_model(fn: Callable[..., Any]) -> type[Params]:

@@ -359,21 +359,24 @@ class _JsonRecord:
 class Metrics(_JsonRecord):
     """Named quality figures, e.g. ``d_percent``, ``coverage_percent``, ``hausdorff``.
 
-    ``values`` maps names to floats; ``label`` says what was measured.
+    ``values`` maps names to floats; ``label`` says what was measured; ``tags`` are
+    free-form text facts (e.g. ``{"case": "open/2D", "method": "gravity"}``).
     """
 
     values: Mapping[str, float]
     label: str = ""
+    tags: Mapping[str, str] = field(default_factory=dict)
 
     def __getitem__(self, name: str) -> float:
         return self.values[name]
 
     def to_json(self) -> dict[str, Any]:
-        return {"values": {k: float(v) for k, v in self.values.items()}, "label": self.label}
+        return {"values": {k: float(v) for k, v in self.values.items()}, "label": self.label,
+                "tags": dict(self.tags)}
 
     @classmethod
     def from_json(cls, d: Mapping[str, Any]) -> Metrics:
-        return cls(dict(d["values"]), d.get("label", ""))
+        return cls(dict(d["values"]), d.get("label", ""), dict(d.get("tags", {})))
 
     def summary(self) -> str:
         shown = ", ".join(f"{k}={v:.3g}" for k, v in list(self.values.items())[:4])

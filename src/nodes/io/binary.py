@@ -1,0 +1,414 @@
+"""Binary point formats: PLY/PCD (Open3D), LAS/LAZ (laspy + lazrs), E57 (pye57/libE57).
+
+Readers return ``(xyz (n, 3) float64, attributes dict)``; writers take
+``(points, tmp_path, **options)`` and write the complete file at ``tmp_path`` (the
+caller renames it into place). See :mod:`curveflow.nodes.io.points_io` for the
+conventions (``rgb`` in [0, 1], ``normals`` (n, 3), scalars (n,)).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import re
+from typing import Any
+
+import numpy as np
+
+from curveflow.nodes.io.common import colour_keys, require, scale_colours
+from curveflow.nodes.types import Points
+
+__all__ = ["read_e57", "read_las", "read_pcd", "read_ply", "write_e57", "write_las",
+           "write_open3d"]
+
+Attrs = dict[str, np.ndarray]
+
+# ---------------------------------------------------------------------------------------
+# PLY / PCD through Open3D's tensor API (keeps every per-point property)
+# ---------------------------------------------------------------------------------------
+
+_PLY_SIZES = {"char": 1, "uchar": 1, "int8": 1, "uint8": 1, "short": 2, "ushort": 2,
+              "int16": 2, "uint16": 2, "int": 4, "uint": 4, "int32": 4, "uint32": 4,
+              "float": 4, "float32": 4, "double": 8, "float64": 8}
+
+
+def _ply_header(path: str) -> tuple[int, str, int | None]:
+    """(vertex count, format, bytes per vertex or None) from the PLY header; ValueError if
+    the header is broken. Open3D only prints a warning and returns an empty cloud then."""
+    with open(path, "rb") as f:
+        raw = f.read(1 << 16)
+    end = raw.find(b"end_header")
+    if not raw.startswith(b"ply") or end < 0:
+        raise ValueError(f"{path}: not a PLY file or its header is broken (no 'ply' magic "
+                         f"or no 'end_header' line); re-export it from the scanning tool")
+    lines = raw[:end].decode("ascii", "replace").splitlines()
+    fmt, count, size, element = "", None, 0, None
+    for ln in lines[1:]:
+        tok = ln.split()
+        if not tok or tok[0] in ("comment", "obj_info"):
+            continue
+        if tok[0] == "format" and len(tok) >= 2:
+            fmt = tok[1]
+        elif tok[0] == "element" and len(tok) == 3:
+            element = tok[1]
+            if element == "vertex":
+                if not tok[2].isdigit():
+                    raise ValueError(f"{path}: broken PLY header line {ln!r}")
+                count = int(tok[2])
+        elif tok[0] == "property" and element == "vertex":
+            if len(tok) == 3 and tok[1] in _PLY_SIZES:
+                size = size + _PLY_SIZES[tok[1]] if size is not None else None
+            elif len(tok) == 5 and tok[1] == "list":
+                size = None
+            else:
+                raise ValueError(f"{path}: broken PLY header: bad vertex property {ln!r}")
+        elif tok[0] not in ("property", "element"):
+            raise ValueError(f"{path}: broken PLY header: unexpected line {ln!r}")
+    if fmt not in ("ascii", "binary_little_endian", "binary_big_endian"):
+        raise ValueError(f"{path}: broken PLY header: unknown format {fmt!r}")
+    if count is None:
+        raise ValueError(f"{path}: the PLY header declares no 'element vertex'; it holds no "
+                         f"point cloud")
+    return count, fmt, size
+
+
+def _pcd_header(path: str) -> int:
+    """Point count from a PCD header; ValueError if it is broken."""
+    with open(path, "rb") as f:
+        raw = f.read(1 << 14)
+    text = raw.decode("ascii", "replace")
+    m = re.search(r"^POINTS\s+(\d+)", text, re.M)
+    if not m or not re.search(r"^DATA\s+(ascii|binary|binary_compressed)", text, re.M):
+        raise ValueError(f"{path}: not a PCD file or its header is broken (no POINTS/DATA "
+                         f"line); re-export it")
+    return int(m.group(1))
+
+
+def _o3d_read(path: str, expected: int, kind: str) -> tuple[np.ndarray, Attrs]:
+    o3d = require("open3d", f"reading .{kind}")
+    pc = o3d.t.io.read_point_cloud(path)
+    if "positions" not in pc.point:
+        n = 0
+    else:
+        n = len(pc.point.positions)
+    if n != expected:
+        raise ValueError(f"{path}: the header declares {expected} points but {n} could be "
+                         f"read: the file is truncated or damaged; re-export it")
+    if n == 0:
+        return np.empty((0, 3)), {}
+    xyz = pc.point.positions.numpy().astype(np.float64)
+    attrs: Attrs = {}
+    for key in pc.point:
+        if key == "positions":
+            continue
+        v = pc.point[key].numpy()
+        v = v[:, 0] if v.ndim == 2 and v.shape[1] == 1 else v
+        if key == "colors":
+            attrs["rgb"] = scale_colours(v)
+        elif key == "normals":
+            attrs["normals"] = v.astype(np.float64)
+        else:
+            attrs[key.lower()] = v
+    return xyz, attrs
+
+
+def read_ply(path: str) -> tuple[np.ndarray, Attrs]:
+    count, fmt, size = _ply_header(path)
+    if fmt == "ascii" and count:
+        # Open3D returns a cloud of the declared size, partly uninitialised, for a
+        # truncated ASCII file: count the data lines ourselves.
+        with open(path, "rb") as f:
+            body = f.read()
+        body = body[body.find(b"end_header") + len(b"end_header"):]
+        lines = sum(1 for ln in body.splitlines() if ln.strip())
+        if lines < count:
+            raise ValueError(f"{path}: truncated PLY: the header declares {count} points "
+                             f"but only {lines} data lines follow it")
+    elif fmt != "ascii" and size is not None:
+        need = count * size
+        with open(path, "rb") as f:
+            head = f.read(1 << 16)
+        body = os.path.getsize(path) - (head.find(b"end_header") + len("end_header\n"))
+        if body < need:
+            raise ValueError(f"{path}: truncated PLY: the header declares {count} points "
+                             f"({need} bytes) but only {body} bytes follow it")
+    return _o3d_read(path, count, "ply")
+
+
+def read_pcd(path: str) -> tuple[np.ndarray, Attrs]:
+    return _o3d_read(path, _pcd_header(path), "pcd")
+
+
+def _as_3d(points: Points) -> np.ndarray:
+    p = points.to_3d()
+    if p.dim == 2:
+        return np.column_stack([p.xyz, np.zeros(len(p))])
+    return p.xyz
+
+
+_EMPTY_PLY = ("ply\nformat ascii 1.0\ncomment curveflow\nelement vertex 0\n"
+              "property double x\nproperty double y\nproperty double z\nend_header\n")
+_EMPTY_PCD = ("# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS x y z\n"
+              "SIZE 8 8 8\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 0\nHEIGHT 1\n"
+              "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 0\nDATA ascii\n")
+
+
+def write_open3d(points: Points, tmp: str) -> None:
+    """PLY (binary, double coordinates) or PCD (binary) with colours, normals, scalars."""
+    o3d = require("open3d", "writing .ply/.pcd")
+    if len(points) == 0:  # Open3D refuses to write an empty cloud
+        with open(tmp, "w", encoding="ascii") as f:
+            f.write(_EMPTY_PCD if tmp.lower().endswith(".pcd") else _EMPTY_PLY)
+        return
+    pc = o3d.t.geometry.PointCloud()
+    pc.point.positions = o3d.core.Tensor(np.ascontiguousarray(_as_3d(points)))
+    for key, v in points.attributes.items():
+        v = np.asarray(v)
+        if key == "rgb":
+            pc.point.colors = o3d.core.Tensor(
+                np.round(np.clip(v, 0, 1) * 255).astype(np.uint8))
+        elif key == "normals":
+            pc.point.normals = o3d.core.Tensor(np.ascontiguousarray(v, dtype=np.float64))
+        elif v.ndim == 1 and (np.issubdtype(v.dtype, np.number) or v.dtype == bool):
+            dt = v.dtype if v.dtype.kind in "fiu" and v.dtype.itemsize <= 8 else np.float64
+            pc.point[key] = o3d.core.Tensor(np.ascontiguousarray(v.reshape(-1, 1), dtype=dt))
+    if not o3d.t.io.write_point_cloud(tmp, pc):
+        raise ValueError(f"{tmp}: Open3D could not write the file")
+
+
+# ---------------------------------------------------------------------------------------
+# LAS / LAZ through laspy (lazrs backend for LAZ)
+# ---------------------------------------------------------------------------------------
+
+_LAS_SKIP = {"X", "Y", "Z", "red", "green", "blue"}
+
+
+def _laspy() -> Any:
+    laspy = require("laspy", "reading/writing .las/.laz")
+    return laspy
+
+
+def read_las(path: str) -> tuple[np.ndarray, Attrs]:
+    laspy = _laspy()
+    is_laz = path.lower().endswith(".laz") or _is_laz(path)
+    if is_laz:
+        require("lazrs", "reading .laz")
+    try:
+        las = laspy.read(path)
+    except laspy.errors.LaspyException as exc:
+        raise ValueError(f"{path}: not a readable LAS/LAZ file ({exc}); check that it is not "
+                         f"truncated") from exc
+    except (OSError, ValueError, EOFError) as exc:
+        raise ValueError(f"{path}: not a readable LAS/LAZ file ({exc}); check that it is not "
+                         f"truncated") from exc
+    n = len(las.points)
+    if n != las.header.point_count:
+        raise ValueError(f"{path}: the header declares {las.header.point_count} points but "
+                         f"{n} could be read: the file is truncated")
+    xyz = np.column_stack([np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)])
+    attrs: Attrs = {}
+    names = list(las.point_format.dimension_names)
+    if {"red", "green", "blue"} <= set(names):
+        attrs["rgb"] = scale_colours(np.column_stack([las.red, las.green, las.blue]))
+    extra = list(las.point_format.extra_dimension_names)
+    for name in names:
+        if name in _LAS_SKIP:
+            continue
+        attrs[name.lower()] = np.asarray(las[name])
+    for key, idx in colour_keys(extra).items():  # normals stored as extra bytes
+        attrs[key] = np.column_stack([attrs.pop(extra[i].lower()) for i in idx]).astype(float)
+    return xyz, attrs
+
+
+def _is_laz(path: str) -> bool:
+    with open(path, "rb") as f:
+        head = f.read(227)
+    return len(head) > 104 and head[:4] == b"LASF" and bool(head[104] & 0x80)
+
+
+#: our attribute name → standard LAS 1.4 (point format 6/7) dimension and its dtype.
+_LAS_STANDARD = {"intensity": np.uint16, "classification": np.uint8,
+                 "return_number": np.uint8, "number_of_returns": np.uint8,
+                 "user_data": np.uint8, "point_source_id": np.uint16, "gps_time": np.float64}
+
+
+def write_las(points: Points, tmp: str, scale: float = 1e-4,
+              offset: tuple[float, float, float] | None = None) -> None:
+    """LAS 1.4 (point format 6, or 7 with colours); LAZ when ``tmp`` ends in .laz.
+
+    Coordinates are stored as int32 · scale + offset: ``scale`` (default 1e-4, i.e.
+    0.1 mm) and ``offset`` (default the cloud's minimum corner, floored to whole
+    units) keep sub-mm precision at survey-grid coordinates (e.g. UTM 5,000,000 m). If
+    the extent does not fit int32 at that scale, a ValueError says which scale would.
+    """
+    laspy = _laspy()
+    if tmp.lower().endswith(".laz"):
+        require("lazrs", "writing .laz")
+    xyz = _as_3d(points)
+    rgb = "rgb" in points.attributes
+    header = laspy.LasHeader(point_format=7 if rgb else 6, version="1.4")
+    off = (np.floor(xyz.min(axis=0)) if len(xyz) else np.zeros(3)) if offset is None \
+        else np.asarray(offset, float)
+    span = np.max(np.abs(xyz - off)) if len(xyz) else 0.0
+    if not scale > 0 or span / scale >= 2**31 - 1:
+        raise ValueError(f"LAS scale {scale} cannot store coordinates {span:.6g} units from "
+                         f"the offset in int32; use scale ≥ {span / (2**31 - 2):.3g}")
+    header.scales = np.full(3, float(scale))
+    header.offsets = off
+    extra = {}
+    for key, v in points.attributes.items():
+        v = np.asarray(v)
+        if key in _LAS_STANDARD or key == "rgb" or not np.issubdtype(v.dtype, np.number):
+            continue
+        if key == "normals" and v.shape == (len(xyz), 3):
+            for j, c in enumerate(("nx", "ny", "nz")):
+                extra[c] = v[:, j]
+        elif v.ndim == 1:
+            extra[key] = v
+    if extra:
+        header.add_extra_dims([laspy.ExtraBytesParams(name=k, type=np.float64)
+                               for k in extra])
+    las = laspy.LasData(header)
+    las.x, las.y, las.z = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+    for key, dt in _LAS_STANDARD.items():
+        if key in points.attributes:
+            v = np.asarray(points.attributes[key], dtype=np.float64)
+            info = np.finfo(dt) if np.issubdtype(dt, np.floating) else np.iinfo(dt)
+            las[key] = np.clip(np.round(v) if dt is not np.float64 else v,
+                               info.min, info.max).astype(dt)
+    if rgb:
+        c = np.round(np.clip(np.asarray(points.attributes["rgb"]), 0, 1) * 65535)
+        las.red, las.green, las.blue = (c[:, j].astype(np.uint16) for j in range(3))
+    for k, v in extra.items():
+        las[k] = v.astype(np.float64)
+    las.write(tmp)
+
+
+# ---------------------------------------------------------------------------------------
+# E57 through pye57's libE57 bindings
+# ---------------------------------------------------------------------------------------
+
+def _quat_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a unit quaternion (w, x, y, z)."""
+    w, x, y, z = np.asarray(q, float) / (np.linalg.norm(q) or 1.0)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def _read_scan(e57: Any, libe57: Any, index: int) -> tuple[np.ndarray, Attrs]:
+    """One scan in world coordinates: every stored field read as float64, pose applied."""
+    h = e57.get_header(index)
+    n = int(h.point_count)
+    fields = list(h.point_fields)
+    data: dict[str, np.ndarray] = {}
+    bufs = libe57.VectorSourceDestBuffer()
+    for f in fields:
+        a = np.empty(n, np.float64)
+        data[f] = a
+        bufs.append(libe57.SourceDestBuffer(e57.image_file, f, a, n, True, True))
+    if n:
+        reader = h.points.reader(bufs)
+        got = reader.read()
+        reader.close()
+        if got != n:
+            raise ValueError(f"{e57.path}: scan {index} declares {n} points but {got} "
+                             f"could be read")
+    if {"cartesianX", "cartesianY", "cartesianZ"} <= set(fields):
+        local = np.column_stack([data.pop(f"cartesian{c}") for c in "XYZ"])
+        invalid = data.pop("cartesianInvalidState", None)
+    elif {"sphericalRange", "sphericalAzimuth", "sphericalElevation"} <= set(fields):
+        r, az, el = (data.pop(f"spherical{c}") for c in ("Range", "Azimuth", "Elevation"))
+        local = np.column_stack([r * np.cos(el) * np.cos(az), r * np.cos(el) * np.sin(az),
+                                 r * np.sin(el)])
+        invalid = data.pop("sphericalInvalidState", None)
+    else:
+        raise ValueError(f"{e57.path}: scan {index} has no cartesian or spherical "
+                         f"coordinates (fields {fields})")
+    keep = np.ones(n, bool) if invalid is None else invalid == 0
+    # pose: world = R · local + t, in float64 (the points themselves may be float32)
+    xyz = local[keep] @ _quat_matrix(h.rotation).T + np.asarray(h.translation, float) \
+        if h.has_pose() else local[keep]
+    attrs: Attrs = {}
+    if {"colorRed", "colorGreen", "colorBlue"} <= set(data):
+        lim = _colour_max(h)
+        attrs["rgb"] = np.column_stack([data.pop(f"color{c}")[keep]
+                                        for c in ("Red", "Green", "Blue")]) / lim
+    normals = [f"nor:normal{c}" for c in "XYZ"]
+    if set(normals) <= set(data):
+        nrm = np.column_stack([data.pop(f)[keep] for f in normals])
+        attrs["normals"] = nrm @ _quat_matrix(h.rotation).T if h.has_pose() else nrm
+    for f, v in data.items():
+        name = re.sub(r"(?<!^)(?=[A-Z])", "_", f.split(":")[-1]).lower()
+        attrs[name] = v[keep]
+    return xyz, attrs
+
+
+def _colour_max(h: Any) -> float:
+    with contextlib.suppress(Exception):
+        top = float(h["colorLimits"]["colorRedMaximum"].value())
+        if top > 0:
+            return top
+    return 255.0
+
+
+def read_e57(path: str, scan: int | None = None) -> tuple[np.ndarray, Attrs]:
+    """All scans merged (or only ``scan``), each with its pose applied."""
+    pye57 = require("pye57", "reading .e57")
+    from pye57 import libe57
+
+    try:
+        e57 = pye57.E57(path)
+    except Exception as exc:  # libE57 raises its own exception types
+        raise ValueError(f"{path}: not a readable E57 file ({exc}); check that it is not "
+                         f"truncated") from exc
+    try:
+        count = e57.scan_count
+        if scan is not None and not 0 <= scan < count:
+            raise ValueError(f"{path}: scan={scan} does not exist; the file has {count} "
+                             f"scan(s), numbered 0..{count - 1}")
+        parts = [_read_scan(e57, libe57, i)
+                 for i in (range(count) if scan is None else [scan])]
+    except ValueError:
+        raise
+    except Exception as exc:
+        raise ValueError(f"{path}: cannot read the E57 point data ({exc})") from exc
+    finally:
+        e57.close()
+    if not parts:
+        return np.empty((0, 3)), {}
+    xyz = np.vstack([p[0] for p in parts])
+    common = set.intersection(*(set(p[1]) for p in parts))
+    attrs = {k: np.concatenate([p[1][k] for p in parts]) for k in sorted(common)}
+    return xyz, attrs
+
+
+def write_e57(points: Points, tmp: str, offset: tuple[float, float, float] | None = None
+              ) -> None:
+    """One scan; coordinates stored float32 *relative to* ``offset`` (default the cloud's
+    bounding-box centre, rounded to whole units), the offset kept in float64 as the scan
+    pose's translation, so survey-grid coordinates keep sub-mm precision."""
+    pye57 = require("pye57", "writing .e57")
+    xyz = _as_3d(points)
+    with contextlib.suppress(FileNotFoundError):
+        os.unlink(tmp)  # libE57 creates the file itself
+    e57 = pye57.E57(tmp, mode="w")
+    try:
+        if len(xyz):
+            off = np.round((xyz.min(axis=0) + xyz.max(axis=0)) / 2) if offset is None \
+                else np.asarray(offset, float)
+            local = xyz - off
+            data = {"cartesianX": local[:, 0], "cartesianY": local[:, 1],
+                    "cartesianZ": local[:, 2]}
+            if "intensity" in points.attributes:
+                data["intensity"] = np.asarray(points.attributes["intensity"], np.float64)
+            if "rgb" in points.attributes:
+                c = np.round(np.clip(np.asarray(points.attributes["rgb"]), 0, 1) * 255)
+                for j, name in enumerate(("colorRed", "colorGreen", "colorBlue")):
+                    data[name] = c[:, j].astype(np.uint8)
+            with contextlib.redirect_stdout(io.StringIO()):
+                e57.write_scan_raw(data, rotation=np.array([1.0, 0, 0, 0]), translation=off)
+    finally:
+        e57.close()

@@ -1,0 +1,65 @@
+"""Node declarations of the io job: ``io.read_points`` and ``io.write_points``."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import Field
+
+from curveflow.graph.ports import Files
+from curveflow.graph.spec import Input, InputPath, Output, OutputPath, Params, node
+from curveflow.nodes.io.points_io import read_points as _read
+from curveflow.nodes.io.points_io import write_points as _write
+from curveflow.nodes.types import Points
+
+Format = Literal["xyz", "xyzn", "xyzrgb", "pts", "txt", "csv", "npy", "ply", "pcd", "las",
+                 "laz", "e57"]
+
+
+class ReadPointsParams(Params):
+    path: InputPath = Field(description="Point file to read (.ply .pcd .xyz .xyzn .xyzrgb "
+                                        ".pts .las .laz .e57 .csv .txt .npy).")
+    format: Format | None = Field(None, description="Format; default from the extension.")
+    columns: dict[str, int | str | list[int | str]] | None = Field(
+        None, description="Text/npy column mapping, e.g. {'x': 0, 'y': 1, 'z': 2} or header "
+                          "names; 'r','g','b' → rgb, 'nx','ny','nz' → normals, other keys "
+                          "become attributes. Default: header names, else first columns.")
+    delimiter: str | None = Field(None, description="Text column separator; default ',' for "
+                                                    "csv, else sniffed (',', ';', tab, space).")
+    skip_rows: int = Field(0, ge=0, description="Text lines to skip before header/data.")
+    dim: Literal["auto", 2, 3] = Field("auto", description="2 drops z; 3 requires it.")
+    ordered: bool = Field(False, description="The rows are an ordered point sequence.")
+    scan: int | None = Field(None, ge=0, description="E57: read only this scan (0-based); "
+                                                     "default all scans merged, poses applied.")
+
+
+@node("io.read_points", version="1", outputs={"points": Output(Points, "The cloud read.")})
+def read_points(params: ReadPointsParams) -> dict[str, Any]:
+    """Read a point cloud file (format by extension or ``format``).
+
+    Colours (``rgb`` in [0, 1]), normals, intensity and other per-point fields come
+    along as point attributes. An empty file gives an empty cloud; a broken file is a
+    ValueError naming the file. Optional libraries (laspy for LAS/LAZ, pye57 for E57) are
+    imported only for their format; when missing the error gives the pip line.
+    """
+    pts = _read(params.path, params.format, columns=params.columns,
+                delimiter=params.delimiter, skip_rows=params.skip_rows, dim=params.dim,
+                ordered=params.ordered, scan=params.scan)
+    return {"points": pts}
+
+
+class WritePointsParams(Params):
+    path: OutputPath = Field(description="Target file; the extension picks the format.")
+    format: Format | None = Field(None, description="Format; default from the extension.")
+
+
+@node("io.write_points", version="1",
+      inputs={"points": Input(Points, "The cloud to write.")},
+      outputs={"files": Output(Files, "The absolute path written.")})
+def write_points(params: WritePointsParams, points: Points) -> dict[str, Any]:
+    """Write a point cloud atomically (temp file + rename; never half-written).
+
+    Text formats keep full float64 precision; csv/txt carry the attributes as named
+    columns. LAS/LAZ use a 0.1 mm scale and an offset at the cloud's minimum corner.
+    """
+    return {"files": Files((_write(points, params.path, params.format),))}

@@ -1,0 +1,2 @@
+from . import nodes  # noqa: F401
+from . import scan_nodes  # noqa: F401

@@ -1,0 +1,69 @@
+"""Resolution, ordering and resampling of curve-like clouds."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import Field
+
+from curveflow.graph.spec import Input, Output, Params, node
+from curveflow.nodes.preprocess.order import order_points
+from curveflow.nodes.preprocess.resample import resample_polyline
+from curveflow.nodes.preprocess.resolution import resolution as _resolution
+from curveflow.nodes.types import Curve, Points
+
+
+@node("preprocess.resolution", version="1", inputs={"points": Input(Points, "a cloud")},
+      outputs={"value": Output(float, "mean nearest-neighbour distance (cloud units)")})
+def resolution(params: Params, points: Points) -> dict[str, Any]:
+    """Point-cloud resolution: the mean nearest-neighbour distance over distinct points,
+    the paper's guide for every neighbourhood size."""
+    return {"value": _resolution(points.xyz)}
+
+
+class OrderParams(Params):
+    closed: Literal["auto", "open", "closed"] = Field(
+        "auto", description="Detect whether the curve closes, or force it.")
+    k: int = Field(8, ge=3, le=64, description="Neighbours per point in the kNN graph.")
+
+
+@node("preprocess.order", version="1",
+      inputs={"points": Input(Points, "unordered curve-like cloud")},
+      outputs={"points": Output(Points, "the same points in curve order")})
+def order(params: OrderParams, points: Points) -> dict[str, Any]:
+    """Sequence an unordered open or closed curve-like cloud (kNN graph → minimum
+    spanning tree → its longest path, smoothed; every point projected onto it and sorted),
+    so ordered-only methods such as method.normal_vector can run on it."""
+    forced = {"auto": None, "open": False, "closed": True}[params.closed]
+    idx, closed = order_points(points.xyz, forced, params.k)
+    attrs = {k: v[idx] for k, v in points.attributes.items()}
+    return {"points": Points(points.xyz[idx], True, closed, attrs, points.frame)}
+
+
+class ResampleParams(Params):
+    count: int | None = Field(None, ge=2, description="Number of output points.")
+    spacing: float | None = Field(None, gt=0, description="Target arc-length step "
+                                  "(cloud units); used when count is not given.")
+
+
+@node("preprocess.resample", version="1",
+      inputs={"points": Input((Points, Curve), "ordered points or a curve")},
+      outputs={"points": Output(Points, "uniformly spaced ordered points")})
+def resample(params: ResampleParams, points: Points | Curve) -> dict[str, Any]:
+    """Uniform arc-length spacing along an ordered polyline or a curve (a curve is
+    sampled densely first). Give ``count`` or ``spacing``; with neither, the input's
+    point count is kept."""
+    if isinstance(points, Curve):
+        dense = points.sample(max(2000, 20 * len(points.control)))
+        closed, frame = points.closed, points.frame
+    else:
+        if not points.ordered:
+            raise ValueError("preprocess.resample needs ordered points: run "
+                             "preprocess.order first")
+        dense, closed, frame = points.xyz, points.closed, points.frame
+    count, spacing = params.count, None if params.count else params.spacing
+    if count is None and spacing is None:
+        count = len(dense)
+    xyz = resample_polyline(dense, count=count, spacing=spacing, closed=closed)
+    return {"points": Points(np.asarray(xyz), True, closed, {}, frame)}

@@ -1,0 +1,67 @@
+"""Resolution, ordering and resampling against known geometry."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from curveflow.nodes.preprocess.order import order_points
+from curveflow.nodes.preprocess.resample import resample_polyline
+from curveflow.nodes.preprocess.resolution import resolution
+from curveflow.nodes.synth.clouds import synth_cloud
+
+
+def test_resolution_of_a_grid_with_duplicates() -> None:
+    g = np.stack(np.meshgrid(np.arange(20) * 0.1, np.arange(20) * 0.1), -1).reshape(-1, 2)
+    assert resolution(np.vstack([g, g[:50]])) == pytest.approx(0.1)
+    with pytest.raises(ValueError, match="distinct"):
+        resolution(np.zeros((5, 3)))
+
+
+def kendall_like(t: np.ndarray) -> float:
+    """Fraction of consecutive steps that go forward (direction-free)."""
+    step = np.sign(np.diff(t))
+    return max((step > 0).mean(), (step < 0).mean())
+
+
+@pytest.mark.parametrize("kind", ["open", "smooth_joints", "angular"])
+@pytest.mark.parametrize("dim", [2, 3])
+def test_order_recovers_open_curves(kind, dim) -> None:
+    pts, _ = synth_cloud(kind, dim=dim, n=2000, noise=0.01, seed=2)
+    idx, closed = order_points(pts.xyz)
+    assert not closed
+    assert sorted(idx) == list(range(len(pts)))  # no point dropped
+    t = pts.attributes["t"][idx]
+    # the true parameter along the found order is monotone up to noise-scale swaps
+    assert abs(np.corrcoef(t, np.arange(len(t)))[0, 1]) > 0.999
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_order_detects_and_orders_closed_curves(dim) -> None:
+    pts, _ = synth_cloud("closed", dim=dim, n=2000, noise=0.01, seed=4)
+    idx, closed = order_points(pts.xyz)
+    assert closed
+    t = pts.attributes["t"][idx]
+    length = pts.attributes["t"].max()
+    step = (np.diff(t) + length / 2) % length - length / 2  # cyclic parameter steps
+    assert abs(abs(step.sum()) - length) < 0.02 * length  # exactly one winding
+    assert np.percentile(np.abs(step), 99) < 0.01 * length  # no long jumps
+
+
+def test_order_node_flags_result() -> None:
+    from curveflow.graph import REGISTRY
+
+    pts, _ = synth_cloud("closed", n=500, noise=0.01)
+    spec = REGISTRY.get("preprocess.order")
+    out = spec.run(spec.params(), points=pts)["points"]
+    assert out.ordered and out.closed and len(out) == 500
+
+
+def test_resample_uniform_spacing() -> None:
+    line = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 2.0]])
+    out = resample_polyline(line, count=31)
+    steps = np.linalg.norm(np.diff(out, axis=0), axis=1)
+    np.testing.assert_allclose(steps[steps > 0.099], 0.1, atol=1e-9)
+    np.testing.assert_allclose(out[[0, -1]], line[[0, -1]])
+    square = np.array([[0.0, 0], [1, 0], [1, 1], [0, 1]])
+    assert len(resample_polyline(square, spacing=0.5, closed=True)) == 8

@@ -1,0 +1,51 @@
+"""Synthetic clouds: the noise they claim, the structure they claim, reproducibly."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from curveflow.nodes.preprocess.polyline import polyline_distance
+from curveflow.nodes.synth.clouds import KINDS, synth_cloud
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("dim", [2, 3])
+def test_noise_level_matches_sigma(kind, dim) -> None:
+    pts, ref = synth_cloud(kind, dim=dim, n=4000, noise=0.02, seed=1)
+    assert pts.xyz.shape == (4000, dim)
+    d = polyline_distance(pts.xyz, ref.branches).mean()
+    # mean distance of Gaussian offsets: σ·sqrt(2/π) in 2D, σ·sqrt(π/2) in 3D
+    expected = 0.02 * (np.sqrt(2 / np.pi) if dim == 2 else np.sqrt(np.pi / 2))
+    if kind == "variable_density":  # most points sit in the narrow dense part
+        assert 0.4 * expected < d < expected
+    else:
+        assert d == pytest.approx(expected, rel=0.08)
+
+
+def test_structure_of_reference() -> None:
+    _, y = synth_cloud("branching", dim=3)
+    assert len(y.branches) == 3 and len(y.junctions) == 1 and len(y.ends) == 3
+    _, loop = synth_cloud("closed")
+    assert len(loop.ends) == 0 and loop.edges[0, 0] == loop.edges[0, 1]
+    _, arc = synth_cloud("open")
+    assert len(arc.ends) == 2
+
+
+def test_reproducible_and_outliers() -> None:
+    a, _ = synth_cloud("angular", n=500, seed=7, outliers=0.1)
+    b, _ = synth_cloud("angular", n=500, seed=7, outliers=0.1)
+    np.testing.assert_array_equal(a.xyz, b.xyz)
+    assert a.attributes["outlier"].sum() == pytest.approx(50, abs=5)
+
+
+def test_ordered_follows_the_curve() -> None:
+    pts, _ = synth_cloud("open", n=1000, ordered=True)
+    assert pts.ordered and np.all(np.diff(pts.attributes["t"]) >= 0)
+
+
+def test_bad_params() -> None:
+    with pytest.raises(ValueError, match="kind must be one of"):
+        synth_cloud("spiral")
+    with pytest.raises(ValueError, match="at least 10"):
+        synth_cloud("open", n=3)
