@@ -1,2 +1,4 @@
-from . import nodes  # noqa: F401
-from . import scan_nodes  # noqa: F401
+from . import (
+    nodes,  # noqa: F401
+    scan_nodes,  # noqa: F401
+)
