@@ -8,7 +8,15 @@ import numpy as np
 import pytest
 
 from curveflow.nodes.preprocess import scan
-from curveflow.nodes.preprocess.scan_nodes import crop, denoise, downsample, section, split, to_3d
+from curveflow.nodes.preprocess.scan_nodes import (
+    crop,
+    curve_to_3d,
+    denoise,
+    downsample,
+    points_to_3d,
+    section,
+    split,
+)
 from curveflow.nodes.types import Curve, Frame, Points
 
 
@@ -160,12 +168,12 @@ def test_crop_box_2d_and_3d():
 def test_to_3d_points_and_curve():
     frame = Frame([5, 0, 0], [0, 1, 0], [0, 0, 1])
     xy = np.array([[0.0, 1.0], [1.0, 2.0], [2.0, 0.5], [3.0, 1.5]])
-    out = to_3d.run(to_3d.params(), points=Points(xy, ordered=True, frame=frame))
+    out = points_to_3d.run(points_to_3d.params(), points=Points(xy, ordered=True, frame=frame))
     np.testing.assert_allclose(out["points"].xyz, np.column_stack([np.full(4, 5.0), xy]))
-    assert set(out) == {"points"} and out["points"].ordered
+    assert out["points"].ordered
     c = Curve(np.array([0, 0, 0, 0, 1, 1, 1, 1.0]), xy, 3, frame=frame)
-    c3 = to_3d.run(to_3d.params(), curve=c)["curve"]
+    c3 = curve_to_3d.run(curve_to_3d.params(), curve=c)["curve"]
     np.testing.assert_allclose(c3.evaluate(np.linspace(0, 1, 7)),
                                frame.to_3d(c.evaluate(np.linspace(0, 1, 7))), atol=1e-12)
     with pytest.raises(ValueError, match="no frame"):
-        to_3d.run(to_3d.params(), points=Points(xy))
+        points_to_3d.run(points_to_3d.params(), points=Points(xy))

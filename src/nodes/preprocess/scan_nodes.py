@@ -140,30 +140,27 @@ def split(params: SplitParams, points: Points) -> dict[str, Any]:
     return {"parts": [_subset(points, r, ordered=False, closed=False) for r in rows]}
 
 
-class To3dParams(Params):
-    pass
+def _world(value: Curve | Points, node_name: str) -> Curve | Points:
+    if value.dim == 2 and value.frame is None:
+        raise ValueError(f"{node_name}: the 2D input has no frame, so its plane in 3D is "
+                         "unknown; cut it with preprocess.section (which attaches one)")
+    return value.to_3d()
 
 
-@node("curve.to_3d", version="1",
-      inputs={"curve": Input(Curve, "a 2D curve with a frame (or already 3D)", optional=True),
-              "points": Input(Points, "2D points with a frame (or already 3D)", optional=True)},
-      outputs={"curve": Output(Curve, "the curve in world coordinates"),
-               "points": Output(Points, "the points in world coordinates")})
-def to_3d(params: To3dParams, curve: Curve | None = None,
-          points: Points | None = None) -> dict[str, Any]:
-    """Map 2D results back to the 3D scan through their plane frame.
+@node("curve.to_3d", version="2",
+      inputs={"curve": Input(Curve, "a 2D curve with a section frame (or already 3D)")},
+      outputs={"curve": Output(Curve, "the curve in world coordinates")})
+def curve_to_3d(params: Params, curve: Curve) -> dict[str, Any]:
+    """Map a 2D section curve back into the 3D scan through its plane frame:
+    P_j ↦ origin + x_j·u + y_j·v for every control point (exact: the map is affine, so
+    the B-spline's shape is preserved). 3D curves pass unchanged."""
+    return {"curve": _world(curve, "curve.to_3d")}
 
-    Give a Curve, Points, or both; each comes out on the output port of the same name
-    (only the ports whose input is connected are produced). 3D values pass unchanged.
-    """
-    if curve is None and points is None:
-        raise ValueError("curve.to_3d needs a 'curve' or a 'points' input")
-    out: dict[str, Any] = {}
-    for name, value in (("curve", curve), ("points", points)):
-        if value is None:
-            continue
-        if value.dim == 2 and value.frame is None:
-            raise ValueError(f"curve.to_3d: the 2D {name} has no frame, so its plane in 3D "
-                             "is unknown; cut it with preprocess.section (which attaches one)")
-        out[name] = value.to_3d()
-    return out
+
+@node("points.to_3d", version="1",
+      inputs={"points": Input(Points, "2D points with a section frame (or already 3D)")},
+      outputs={"points": Output(Points, "the points in world coordinates")})
+def points_to_3d(params: Params, points: Points) -> dict[str, Any]:
+    """Map 2D section points back into the 3D scan through their plane frame
+    (x, y) ↦ origin + x·u + y·v. 3D points pass unchanged."""
+    return {"points": _world(points, "points.to_3d")}
