@@ -1,0 +1,892 @@
+"""The Trend method (paper §3.1.3): trace the skeleton of an unordered cloud along local
+trend directions found by central projection of neighbourhoods onto a sphere.
+
+For a trace position the neighbours within a radius ``r`` (set from the cloud's
+resolution, the mean nearest-neighbour distance) are projected centrally onto a unit
+sphere around their arithmetic mean. Clusters of at least ``N`` projected points are
+*trends*: two opposite clusters on an interior curve point, one at a free end, three or
+more at a junction. Stepping along the trend directions traces every branch; the traced
+branches meet at junctions and close into loops for closed distributions.
+
+Everything is plain numpy / scipy; the node declaration lives in ``trend_nodes.py``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+
+__all__ = [
+    "TrendResult",
+    "mean_nn_distance",
+    "sphere_clusters",
+    "trend_directions",
+    "trend_skeleton",
+]
+
+# Tolerances of the tracer, all relative to the radius r or the step s (one place).
+_INNER = 0.35  # projected points closer than _INNER·r to the projection centre are skipped
+_BACK_COS = 0.5  # a cluster within 60° of −heading is the "came from" trend
+_EXTRA_SEP_COS = math.cos(math.radians(45.0))  # a junction trend differs ≥ 45° from fwd/bwd
+_MERGE = 0.75  # merge into an existing vertex closer than _MERGE·s
+_PROBE_TOL = 0.6  # a spawn direction is already traced if a vertex lies within _PROBE_TOL·r
+_EXTRA_SIZE = 0.3  # a junction trend has ≥ 0.3 × the forward trend's projected points
+_CORNER_COS = math.cos(math.radians(30.0))  # fwd vs −bwd bend marking a corner
+_SEED_COUNT = 0.05  # seeds need ≥ _SEED_COUNT × the median neighbour count
+_LOCAL_COUNT = 0.5  # groups below _LOCAL_COUNT × the median count grow their radius
+_MAX_CLUSTER = 400  # at most this many projected points are clustered per group
+_MIN_POINTS = 10
+_PROGRESS = 0.5  # a step whose group mean advances < _PROGRESS·s has hit a cloud end
+
+
+@dataclass(frozen=True)
+class TrendResult:
+    """Output of :func:`trend_skeleton` (plain arrays; the node wraps it in a Skeleton).
+
+    nodes : (k, d) float64 branch ends and junctions.
+    branches : tuple of (m_i, d) float64 ordered polylines; branch i runs from
+        ``nodes[edges[i, 0]]`` to ``nodes[edges[i, 1]]`` (its first and last rows). A
+        closed loop has ``edges[i, 0] == edges[i, 1]`` and repeats its node at both ends.
+    edges : (len(branches), 2) int64.
+    resolution : mean nearest-neighbour distance of the traced (working) cloud, in
+        input units.
+    radius : neighbourhood radius r actually used, input units.
+    step : trace step s, input units.
+    n_used : number of points of the working subsample that was traced.
+    """
+
+    nodes: np.ndarray
+    branches: tuple[np.ndarray, ...]
+    edges: np.ndarray
+    resolution: float
+    radius: float
+    step: float
+    n_used: int
+    info: dict = field(default_factory=dict)
+
+    @property
+    def degrees(self) -> np.ndarray:
+        return np.bincount(self.edges.reshape(-1), minlength=len(self.nodes))
+
+    @property
+    def junctions(self) -> np.ndarray:
+        return self.nodes[self.degrees >= 3]
+
+    @property
+    def is_single_loop(self) -> bool:
+        return len(self.branches) == 1 and int(self.edges[0, 0]) == int(self.edges[0, 1])
+
+    def vertices(self) -> np.ndarray:
+        """(n, d) skeleton vertices: one branch in order (a loop without its repeated
+        last row), otherwise all branches stacked with shared nodes listed once."""
+        d = self.nodes.shape[1]
+        if not self.branches:
+            return np.empty((0, d))
+        if len(self.branches) == 1:
+            b = self.branches[0]
+            return b[:-1] if self.is_single_loop else b
+        parts = [self.nodes] + [b[1:-1] for b in self.branches]
+        return np.vstack(parts)
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _check_xyz(xyz: np.ndarray, min_points: int = _MIN_POINTS) -> np.ndarray:
+    xyz = np.asarray(xyz, dtype=np.float64)
+    if xyz.ndim != 2 or xyz.shape[1] not in (2, 3):
+        raise ValueError(f"trend: points must be an (n, 2) or (n, 3) array (got shape {xyz.shape})")
+    if len(xyz) < min_points:
+        raise ValueError(
+            f"trend: needs at least {min_points} points to find trends (got {len(xyz)}); "
+            "pass a larger cloud"
+        )
+    if not np.isfinite(xyz).all():
+        raise ValueError("trend: points contain NaN or infinite coordinates; drop them first")
+    extent = float(np.ptp(xyz, axis=0).max())
+    if extent <= 0.0:
+        raise ValueError("trend: the cloud has zero extent (all points coincide); "
+                         "there is no curve to trace")
+    return xyz
+
+
+def mean_nn_distance(xyz: np.ndarray, tree: cKDTree | None = None,
+                     sample: int = 20000, seed: int = 0) -> float:
+    """Resolution of a cloud: the mean distance of a point to its nearest neighbour.
+
+    Parameters
+    ----------
+    xyz : (n, d) float64 points, d ∈ {2, 3}.
+    tree : optional KD-tree over ``xyz`` (re-used when given).
+    sample : at most this many query points (random, fixed ``seed``) are averaged.
+
+    Returns
+    -------
+    float, in the units of ``xyz``. Exact duplicates (distance 0) are ignored; if every
+    point is duplicated the result is 0.
+    """
+    xyz = np.asarray(xyz, dtype=np.float64)
+    tree = tree if tree is not None else cKDTree(xyz)
+    q = xyz
+    if len(xyz) > sample:
+        q = xyz[np.random.default_rng(seed).choice(len(xyz), sample, replace=False)]
+    dist, _ = tree.query(q, k=min(len(xyz), 8), workers=-1)
+    dist = np.asarray(dist).reshape(len(q), -1)[:, 1:]
+    # first positive neighbour distance (skips duplicates)
+    pos = np.where(dist > 0, dist, np.inf).min(axis=1)
+    pos = pos[np.isfinite(pos)]
+    return float(pos.mean()) if len(pos) else 0.0
+
+
+def sphere_clusters(
+    u: np.ndarray, link_angle: float, min_size: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Cluster unit vectors on the sphere by single linkage on angular distance.
+
+    Two projected points are linked when their angle is at most ``link_angle``; the
+    connected components of that graph are the clusters (nearest-neighbour chaining, as
+    in the paper's Figure 4 right). Clusters with fewer than ``min_size`` members are
+    discarded (outliers, stray points).
+
+    Parameters
+    ----------
+    u : (m, d) float64 unit vectors (the centrally projected group), d ∈ {2, 3}.
+    link_angle : linking threshold in radians, (0, π).
+    min_size : the paper's N, the least number of projected points of a trend.
+
+    Returns
+    -------
+    dirs : (c, d) float64 unit trend directions (normalised mean of each cluster's
+        vectors), largest cluster first.
+    sizes : (c,) int64 cluster sizes.
+    """
+    d = u.shape[1] if u.ndim == 2 else 3
+    if len(u) < max(min_size, 1):
+        return np.empty((0, d)), np.empty(0, dtype=np.int64)
+    chord2 = (2.0 * math.sin(0.5 * link_angle)) ** 2
+    d2 = np.maximum(2.0 - 2.0 * (u @ u.T), 0.0)
+    n_comp, labels = connected_components(csr_matrix(d2 <= chord2), directed=False)
+    sizes = np.bincount(labels, minlength=n_comp)
+    sums = np.zeros((n_comp, d))
+    np.add.at(sums, labels, u)
+    keep = np.flatnonzero(sizes >= min_size)
+    norms = np.linalg.norm(sums[keep], axis=1)
+    keep, norms = keep[norms > 0], norms[norms > 0]
+    order = np.argsort(-sizes[keep], kind="stable")
+    keep, norms = keep[order], norms[order]
+    return sums[keep] / norms[:, None], sizes[keep].astype(np.int64)
+
+
+def trend_directions(
+    group: np.ndarray, radius: float, link_angle: float, min_cluster: int,
+    min_cluster_fraction: float = 0.05,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Trend directions of one local group (paper §3.1.3, Figure 4).
+
+    The group is projected centrally onto the unit sphere around its arithmetic mean
+    ``c``: uᵢ = (xᵢ − c)/‖xᵢ − c‖. Points closer than 0.35·r to ``c`` are skipped (their
+    direction is dominated by the noise across the curve, a choice the paper leaves
+    open). The projected points are clustered by :func:`sphere_clusters`.
+
+    Parameters
+    ----------
+    group : (m, d) float64 neighbours of a trace position (within ``radius``).
+    radius : neighbourhood radius r, input units.
+    link_angle : clustering threshold, radians.
+    min_cluster : N, the least cluster size.
+    min_cluster_fraction : also require at least this fraction of the projected points
+        (so N scales with the group size on dense clouds).
+
+    Returns
+    -------
+    dirs : (c, d) unit trend directions, largest cluster first (c = 0 when none).
+    sizes : (c,) cluster sizes.
+    centre : (d,) the projection centre (group mean).
+    """
+    centre = group.mean(axis=0)
+    vec = group - centre
+    dist = np.linalg.norm(vec, axis=1)
+    shell = dist > _INNER * radius
+    u = vec[shell] / dist[shell, None]
+    if len(u) > _MAX_CLUSTER:  # deterministic thinning keeps the clustering O(1) per step
+        u = u[np.linspace(0, len(u) - 1, _MAX_CLUSTER).astype(np.int64)]
+    n_min = max(int(min_cluster), math.ceil(min_cluster_fraction * len(u)))
+    dirs, sizes = sphere_clusters(u, link_angle, n_min)
+    return (*_merge_close(dirs, sizes), centre)
+
+
+def _merge_close(dirs: np.ndarray, sizes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Merge trend clusters less than 45° apart (one noisy trend split by a gap on the
+    sphere); the merged direction is the size-weighted mean. Largest first."""
+    if len(dirs) < 2:
+        return dirs, sizes
+    close = (dirs @ dirs.T) > _EXTRA_SEP_COS
+    _, lab = connected_components(csr_matrix(close), directed=False)
+    k = lab.max() + 1
+    sums = np.zeros((k, dirs.shape[1]))
+    np.add.at(sums, lab, dirs * sizes[:, None])
+    tot = np.bincount(lab, weights=sizes, minlength=k).astype(np.int64)
+    sums /= np.linalg.norm(sums, axis=1, keepdims=True)
+    order = np.argsort(-tot, kind="stable")
+    return sums[order], tot[order]
+
+
+def _lateral_fit(x: np.ndarray, q: np.ndarray, h: np.ndarray, radius: float) -> np.ndarray:
+    """Centre ``q`` across the trend: q + a, with a the intercept of the least-squares fit
+    lat(t) ≈ a + b·t, t = (x − q)·h, lat = x − q − t·h (the group mean for a straight,
+    evenly sampled trend; b removes the offset of a tilted or one-sided group). When the
+    group spans both sides of q (t/r below −0.4 and above 0.4) a quadratic term c·t² is
+    added: no curvature shrinkage (plain averaging is offset by ≈ r²κ/6), at 1.5× the
+    noise of the linear intercept."""
+    rel = x - q
+    t = rel @ h
+    lat = rel - t[:, None] * h
+    if len(x) < 4:
+        return q + lat.mean(axis=0)
+    ts = t / radius
+    A = np.column_stack([np.ones_like(ts), ts])
+    a = np.linalg.lstsq(A, lat, rcond=None)[0][0]
+    if ts.min() < -0.4 and ts.max() > 0.4 and len(x) >= 8:
+        A2 = np.column_stack([A, ts * ts])
+        coef, _, rank, _ = np.linalg.lstsq(A2, lat, rcond=None)
+        if rank == 3:
+            a = coef[0]
+    if not np.all(np.isfinite(a)) or np.linalg.norm(a) > radius:
+        a = lat.mean(axis=0)
+    return q + a
+
+
+def _auto_radius(pts: np.ndarray, tree: cKDTree, r0: float, thickness_factor: float,
+                 rng: np.random.Generator, n_probe: int = 256, iters: int = 10) -> float:
+    """Grow r from r0 until it spans ``thickness_factor`` × the cloud's thickness.
+
+    The thickness at r is the median over ``n_probe`` random points of
+    sqrt(mean of the d − 1 smallest eigenvalues of the neighbourhood covariance): the
+    noise σ across the curve once r exceeds the band, ≈ r/2 while r is inside it (so r
+    grows ≈ 3× per round until the neighbourhood is elongated). Fixed point
+    r = max(r0, thickness_factor·σ̂).
+    """
+    d = pts.shape[1]
+    probe = pts[rng.choice(len(pts), min(n_probe, len(pts)), replace=False)]
+    r = r0
+    for _ in range(iters):
+        lists = tree.query_ball_point(probe, r, workers=-1)
+        lens = np.fromiter((len(li) for li in lists), dtype=np.int64, count=len(lists))
+        ok = lens >= d + 2
+        if ok.sum() < 3:
+            return r
+        idx = np.concatenate([np.asarray(li, dtype=np.int64) for li, o in zip(lists, ok) if o])
+        starts = np.concatenate([[0], np.cumsum(lens[ok])[:-1]])
+        x = pts[idx]
+        n = lens[ok][:, None]
+        mean = np.add.reduceat(x, starts, axis=0) / n
+        s2 = np.add.reduceat(x[:, :, None] * x[:, None, :], starts, axis=0) / n[:, :, None]
+        cov = s2 - mean[:, :, None] * mean[:, None, :]
+        ev = np.linalg.eigvalsh(cov)[:, : d - 1]
+        sig = float(np.median(np.sqrt(np.maximum(ev.mean(axis=1), 0.0))))
+        r_new = max(r0, thickness_factor * sig)
+        done = abs(r_new - r) < 0.05 * r
+        r = r_new
+        if done:
+            break
+    return r
+
+
+# --------------------------------------------------------------------------- tracer
+
+
+class _Tracer:
+    """Sequential tracer over a working cloud: vertices, edges and a spawn queue."""
+
+    def __init__(self, pts: np.ndarray, tree: cKDTree, radius: float, step: float,
+                 link: float, min_cluster: int, frac: float, max_turn: float,
+                 resolution: float, max_steps: int, median_count: float) -> None:
+        self.pts, self.tree = pts, tree
+        self.r, self.s, self.link = radius, step, link
+        self.n_min, self.frac = min_cluster, frac
+        self.turn_cos = math.cos(math.radians(max_turn))
+        self.res = resolution
+        self.med = median_count
+        self.max_steps = max_steps
+        self.visited = np.zeros(len(pts), dtype=bool)
+        self.V = np.empty((256, pts.shape[1]))
+        self.nv = 0
+        self.edges: list[tuple[int, int]] = []
+        self.queue: list[tuple[int, np.ndarray]] = []
+        self.corners: set[int] = set()
+        self.steps = 0
+        self.trail_len = math.ceil(2.0 * radius / step) + 1
+
+    # -- small primitives
+    def ball(self, c: np.ndarray, r: float | None = None) -> np.ndarray:
+        return np.asarray(self.tree.query_ball_point(c, self.r if r is None else r),
+                          dtype=np.int64)
+
+    def add_vertex(self, p: np.ndarray) -> int:
+        if self.nv == len(self.V):
+            self.V = np.vstack([self.V, np.empty_like(self.V)])
+        self.V[self.nv] = p
+        self.nv += 1
+        return self.nv - 1
+
+    def nearest_vertex(self, x: np.ndarray, exclude: list[int]) -> tuple[int, float]:
+        if self.nv == 0:
+            return -1, math.inf
+        d = np.linalg.norm(self.V[: self.nv] - x, axis=1)
+        d[exclude] = math.inf
+        i = int(np.argmin(d))
+        return i, float(d[i])
+
+    def directions(self, c: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        idx, r = self._local_ball(c)
+        if len(idx) < self.n_min:
+            return np.empty((0, self.pts.shape[1])), np.empty(0, np.int64), idx
+        dirs, sizes, _ = trend_directions(self.pts[idx], r, self.link, self.n_min, self.frac)
+        return dirs, sizes, idx
+
+    # -- seeds
+    def seed(self, i: int) -> None:
+        """Start tracing from working point ``i`` (its group mean is the first vertex)."""
+        idx = self.ball(self.pts[i])
+        self.visited[idx] = True
+        if len(idx) < self.n_min:
+            return
+        p0 = self.pts[idx].mean(axis=0)
+        if self.nearest_vertex(p0, [])[1] < self.r:
+            return
+        dirs, sizes, idx = self.directions(p0)
+        self.visited[idx] = True
+        dirs = dirs[sizes >= _EXTRA_SIZE * sizes.max()] if len(dirs) else dirs
+        if len(dirs) == 0:
+            return
+        p0 = _lateral_fit(self.pts[idx], p0, dirs[0], self.r)
+        v0 = self.add_vertex(p0)
+        if len(dirs) == 1:
+            self.extend_end(v0, -dirs[0])
+        self.queue.extend((v0, d) for d in dirs)
+        self.run_queue()
+
+    def run_queue(self) -> None:
+        while self.queue and self.steps < self.max_steps:
+            v, h = self.queue.pop(0)
+            probe = self.V[v] + self.r * h
+            _, dw = self.nearest_vertex(probe, [v])
+            if dw < _PROBE_TOL * self.r:
+                continue  # this direction was traced already
+            self.trace(v, h)
+
+    # -- one branch
+    def _local_ball(self, q: np.ndarray) -> tuple[np.ndarray, float]:
+        """Group at q and its radius: r, grown (≤ 3·r) where the cloud is sparser than
+        0.35 × the median group size, so sparse, wide stretches keep enough points."""
+        idx = self.ball(q)
+        target = _LOCAL_COUNT * self.med
+        if 0 < len(idx) < target:
+            r = min(3.0 * self.r, self.r * target / len(idx))
+            return self.ball(q, r), r
+        return idx, self.r
+
+    def _step(self, p: np.ndarray, h: np.ndarray, turns: int = 2):
+        """One trend step from p along h: (m, heading, extra trends, group, corner flag)
+        or None at a cloud end. When the forward trend turns by > 30° the step is retried
+        along the bisector of heading and trend (≤ ``turns`` times), so corners are
+        rounded instead of overshot."""
+        q = p + self.s * h
+        idx, r = self._local_ball(q)
+        if len(idx) < self.n_min:
+            return None
+        x = self.pts[idx]
+        dirs, sizes, c = trend_directions(x, r, self.link, self.n_min, self.frac)
+        if len(dirs) == 0:
+            return None
+        dots = dirs @ h
+        back = int(np.argmin(dots)) if dots.min() < -_BACK_COS else -1
+        cand = [j for j in range(len(dirs)) if j != back]
+        if not cand:
+            return None
+        f = max(cand, key=lambda j: dots[j])
+        if dots[f] < self.turn_cos:
+            return None
+        fwd = dirs[f]
+        if dots[f] < _CORNER_COS and turns > 0:
+            hb = h + fwd
+            return self._step(p, hb / np.linalg.norm(hb), turns - 1)
+        if (c - p) @ h < _PROGRESS * self.s:
+            return None  # the group mean lags behind: the cloud ends ahead
+        bwd = dirs[back] if back >= 0 else -h
+        extras = [dirs[j] for j in cand if j != f and dirs[j] @ fwd < _EXTRA_SEP_COS
+                  and dirs[j] @ bwd < _EXTRA_SEP_COS and sizes[j] >= _EXTRA_SIZE * sizes[f]]
+        # centre across the trend on the points of the through trends (side branches and
+        # outliers outside both cones are left out)
+        rel = x - c
+        dist = np.linalg.norm(rel, axis=1)
+        cone = math.cos(math.radians(50.0))
+        u = rel / np.maximum(dist, 1e-300)[:, None]
+        keep = (dist <= _INNER * r) | (u @ fwd > cone) | (u @ bwd > cone)
+        hf = h + fwd
+        nh = np.linalg.norm(hf)
+        hf = hf / nh if nh > 1e-9 else fwd
+        m = _lateral_fit(x[keep], q, hf, r)
+        corner = back >= 0 and float(fwd @ -bwd) < _CORNER_COS
+        return m, fwd, extras, idx, corner
+
+    def trace(self, v0: int, h: np.ndarray) -> None:
+        cur, p = v0, self.V[v0].copy()
+        trail = [v0]
+        run: list[tuple[int, list[np.ndarray]]] = []
+        near_start = np.flatnonzero(
+            np.linalg.norm(self.V[: self.nv] - p, axis=1) < 1.5 * self.r).tolist()
+        n = 0
+        ended = True
+        while self.steps < self.max_steps:
+            self.steps += 1
+            n += 1
+            out = self._step(p, h)
+            if out is None:
+                break
+            m, fwd, extras, idx, corner = out
+            exclude = trail[-self.trail_len:] + (near_start if n <= self.trail_len else [])
+            w, dw = self.nearest_vertex(m, exclude)
+            self.visited[idx] = True
+            if dw < _MERGE * self.s:
+                if w != cur:
+                    self.edges.append((cur, w))
+                ended = False
+                break
+            new = self.add_vertex(m)
+            self.edges.append((cur, new))
+            if corner and not extras:
+                self.corners.add(new)
+            if extras:
+                run.append((new, extras))
+            else:
+                self._flush(run)
+            cur, p, h = new, m, fwd
+            trail.append(new)
+        self._flush(run)
+        if ended:
+            self.extend_end(cur, h)
+
+    def _flush(self, run: list[tuple[int, list[np.ndarray]]]) -> None:
+        """A run of vertices seeing extra trends ends: spawn from its middle vertex."""
+        if run:
+            v, extras = run[len(run) // 2]
+            self.queue.extend((v, e) for e in extras)
+            run.clear()
+
+    def extend_end(self, v: int, h: np.ndarray) -> None:
+        """Extend a free end along h to the end of the cloud.
+
+        Among the points within 1.5·r of the last vertex p and 0.5·r of the axis, with
+        along-axis coordinates t = (x − p)·h, the cloud of a curve ending at T is a
+        uniform density λ convolved with the noise σ, so ≈ 0.4·σ·λ points lie beyond T
+        (E[max(0, ε)]·λ = σ/√(2π)·λ). T is the t with that many points beyond it; λ is
+        counted on t ∈ (−r, 0], σ from the lateral offsets, and runs of t separated by
+        gaps > 0.25·r (isolated outliers) are cut off first.
+        """
+        p = self.V[v]
+        idx = self.ball(p, 1.5 * self.r)
+        rel = self.pts[idx] - p
+        t = rel @ h
+        lat = np.linalg.norm(rel - t[:, None] * h, axis=1)
+        near = lat < 0.5 * self.r
+        t, lat = t[near], lat[near]
+        ahead = np.sort(t[t > 0])
+        if len(ahead) == 0:
+            return
+        gaps = np.flatnonzero(np.diff(np.concatenate([[0.0], ahead])) > 0.25 * self.r)
+        if len(gaps):
+            ahead = ahead[: gaps[0]]
+        behind = (t > -self.r) & (t <= 0)
+        lam = behind.sum() / self.r
+        dof = max(self.pts.shape[1] - 1, 1)
+        sig = math.sqrt(float(np.mean(lat[behind] ** 2)) / dof) if behind.any() else 0.0
+        k = round(0.4 * sig * lam)
+        if len(ahead) <= k:
+            return
+        tmax = float(ahead[len(ahead) - 1 - k])
+        if tmax < 0.25 * self.s:
+            return
+        e = p + tmax * h
+        new = self.add_vertex(e)
+        self.edges.append((v, new))
+        self.visited[self.ball(e)] = True
+
+
+# --------------------------------------------------------------------------- graph
+
+
+def _paths(nv: int, edges: list[tuple[int, int]]) -> list[list[int]]:
+    """Split the vertex graph into branches: vertex paths between nodes of degree ≠ 2;
+    components where every vertex has degree 2 come out as loops [v, …, v]."""
+    adj: list[list[tuple[int, int]]] = [[] for _ in range(nv)]
+    for k, (a, b) in enumerate(edges):
+        adj[a].append((b, k))
+        adj[b].append((a, k))
+    deg = [len(a) for a in adj]
+    used = [False] * len(edges)
+    paths = []
+
+    def walk(start: int, first: tuple[int, int]) -> list[int]:
+        path, (cur, k) = [start], first
+        used[k] = True
+        while deg[cur] == 2 and cur != start:
+            path.append(cur)
+            nxt = [(x, e) for x, e in adj[cur] if not used[e]]
+            if not nxt:
+                break
+            cur, k = nxt[0]
+            used[k] = True
+        path.append(cur)
+        return path
+
+    for v in range(nv):
+        if deg[v] not in (0, 2):
+            for nb in adj[v]:
+                if not used[nb[1]]:
+                    paths.append(walk(v, nb))
+    for k, (a, _) in enumerate(edges):
+        if not used[k]:
+            nb = next(x for x in adj[a] if x[1] == k)
+            paths.append(walk(a, nb))
+    return paths
+
+
+def _length(V: np.ndarray, path: list[int]) -> float:
+    return float(np.linalg.norm(np.diff(V[path], axis=0), axis=1).sum())
+
+
+def _defects(V: np.ndarray, paths: list[list[int]], deg: np.ndarray, r: float,
+             prune: float) -> list[tuple[float, str, list[int]]]:
+    """Branches that are tracing artefacts, as (length, action, path)."""
+    bad = []
+    pair_len: dict[tuple[int, int], tuple[float, list[int]]] = {}
+    for path in paths:
+        a, b = path[0], path[-1]
+        ln = _length(V, path)
+        key = (min(a, b), max(a, b))
+        if a == b:
+            if deg[a] > 2 and ln < 4 * r:  # small loop hanging on a junction
+                bad.append((ln, "dup", path))
+        elif key in pair_len:  # parallel branches between the same nodes
+            ln0, path0 = pair_len[key]
+            if max(ln, ln0) < 4 * r:
+                bad.append((max(ln, ln0), "dup", path if ln >= ln0 else path0))
+            if ln < ln0:
+                pair_len[key] = (ln, path)
+        else:
+            pair_len[key] = (ln, path)
+            if deg[a] >= 3 and deg[b] >= 3 and ln < r:  # one junction seen twice
+                bad.append((ln, "contract", path))
+            elif min(deg[a], deg[b]) == 1 and max(deg[a], deg[b]) >= 3 and ln < prune:
+                bad.append((ln, "drop", path))  # noise spur
+    return bad
+
+
+def _clean(V: np.ndarray, edges: list[tuple[int, int]], r: float,
+           prune: float) -> list[tuple[int, int]]:
+    """Contract junction–junction branches shorter than r, prune end spurs shorter than
+    ``prune``, drop junction loops and parallel duplicate branches shorter than 4·r; one
+    change at a time, shortest first, until nothing changes. Edits ``V`` (a private
+    copy) in place when contracting."""
+    edges = sorted({(min(a, b), max(a, b)) for a, b in edges if a != b})
+    for _ in range(len(edges) + 1):
+        if not edges:
+            break
+        paths = _paths(len(V), edges)
+        deg = np.bincount(np.asarray(edges, dtype=np.int64).reshape(-1), minlength=len(V))
+        bad = _defects(V, paths, deg, r, prune)
+        if not bad:
+            break
+        # loops and duplicates first (they make spurs look like ends), then the shortest
+        _, what, path = min(bad, key=lambda x: (x[1] != "dup", x[0]))
+        pe = {(min(a, b), max(a, b)) for a, b in itertools.pairwise(path)}
+        edges = [e for e in edges if e not in pe]
+        if what == "contract":
+            keep = path[0]
+            V[keep] = 0.5 * (V[path[0]] + V[path[-1]])
+            remap = dict.fromkeys(path[1:], keep)
+            ed = {tuple(sorted((remap.get(a, a), remap.get(b, b)))) for a, b in edges}
+            edges = sorted(e for e in ed if e[0] != e[1])
+    return edges
+
+
+def _refine_junctions(V: np.ndarray, paths: list[list[int]], r: float) -> list[list[int]]:
+    """Move each junction to the least-squares intersection of its branches' tangent
+    lines (fitted to the branch vertices 0.75·r–3·r from the junction), then drop the
+    branch vertices within 0.75·r of it (they are averaged across branches)."""
+    ends: dict[int, list[tuple[int, int]]] = {}
+    for i, path in enumerate(paths):
+        ends.setdefault(path[0], []).append((i, 0))
+        ends.setdefault(path[-1], []).append((i, 1))
+    paths = [list(p) for p in paths]
+    d = V.shape[1]
+    for j, inc in ends.items():
+        if len(inc) < 3:
+            continue
+        M, b = np.zeros((d, d)), np.zeros(d)
+        for i, side in inc:
+            pts = V[paths[i] if side == 0 else paths[i][::-1]]
+            arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+            sel = pts[(arc >= 0.75 * r) & (arc <= 3.0 * r)]
+            if len(sel) < 2:
+                sel = pts[1:4]
+            if len(sel) < 2:
+                continue
+            c = sel.mean(axis=0)
+            dvec = np.linalg.svd(sel - c, full_matrices=False)[2][0]
+            P = np.eye(d) - np.outer(dvec, dvec)
+            M += P
+            b += P @ c
+        if np.linalg.cond(M) > 1e6:
+            continue
+        x = np.linalg.solve(M, b)
+        if np.linalg.norm(x - V[j]) < r:
+            V[j] = x
+        for i, side in inc:
+            p = paths[i] if side == 0 else paths[i][::-1]
+            far = [k for k in p[1:-1] if np.linalg.norm(V[k] - V[j]) >= 0.75 * r]
+            first = next((n for n, k in enumerate(p[1:-1], 1) if k in far), len(p) - 1)
+            p = [p[0], *p[first:]]
+            paths[i] = p if side == 0 else p[::-1]
+    return paths
+
+
+def _line(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    c = pts.mean(axis=0)
+    return c, np.linalg.svd(pts - c, full_matrices=False)[2][0]
+
+
+def _refine_corners(V: np.ndarray, paths: list[list[int]], corners: set[int],
+                    r: float) -> tuple[np.ndarray, list[list[int]]]:
+    """Replace each run of corner vertices (where the forward and backward trends bend by
+    > 30°) by the least-squares intersection of the lines fitted to the branch vertices
+    0.25·r–3·r before and after the run; averaging cuts corners, the apex does not. The
+    apex is kept only if the lines differ by ≥ 20° and it lies within 1.5·r of the run."""
+    extra: list[np.ndarray] = []
+    out = []
+    d = V.shape[1]
+    for path in paths:
+        flags = [k in corners for k in path]
+        if not any(flags[1:-1]):
+            out.append(path)
+            continue
+        pts = V[path]
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        new, i = [path[0]], 1
+        while i < len(path) - 1:
+            if not flags[i]:
+                new.append(path[i])
+                i += 1
+                continue
+            j = i
+            while j + 1 < len(path) - 1 and flags[j + 1]:
+                j += 1
+            if arc[j] - arc[i] > 2.5 * r:  # a long bend is a curve, not a corner
+                new.extend(path[i:j + 1])
+                i = j + 1
+                continue
+            before = pts[(arc >= arc[i] - 3 * r) & (arc <= arc[i] - 0.25 * r)]
+            after = pts[(arc >= arc[j] + 0.25 * r) & (arc <= arc[j] + 3 * r)]
+            apex = None
+            if len(before) >= 2 and len(after) >= 2:
+                (c1, d1), (c2, d2) = _line(before), _line(after)
+                if abs(float(d1 @ d2)) < math.cos(math.radians(20.0)):
+                    P1, P2 = np.eye(d) - np.outer(d1, d1), np.eye(d) - np.outer(d2, d2)
+                    x = np.linalg.solve(P1 + P2, P1 @ c1 + P2 @ c2)
+                    if np.linalg.norm(x - pts[(i + j) // 2]) < 1.5 * r:
+                        apex = x
+            if apex is None:
+                new.extend(path[i:j + 1])
+            else:
+                extra.append(apex)
+                new.append(len(V) + len(extra) - 1)
+            i = j + 1
+        new.append(path[-1])
+        out.append(new)
+    if extra:
+        V = np.vstack([V, np.asarray(extra)])
+    return V, out
+
+
+# --------------------------------------------------------------------------- public
+
+
+def trend_skeleton(
+    xyz: np.ndarray,
+    *,
+    radius: float | None = None,
+    radius_factor: float = 10.0,
+    thickness_factor: float = 5.0,
+    step_factor: float = 0.4,
+    min_cluster: int = 5,
+    min_cluster_fraction: float = 0.05,
+    link_factor: float = 3.0,
+    max_turn: float = 120.0,
+    prune_factor: float = 1.5,
+    max_points: int = 5000,
+    max_steps: int = 100_000,
+    seed: int = 0,
+) -> TrendResult:
+    """Trace the curve skeleton of an unordered 2D/3D cloud with the Trend method.
+
+    Paper §3.1.3. For a trace position p the local group G = {x : ‖x − p‖ ≤ r} is
+    projected centrally onto the unit sphere around its mean c (uᵢ = (xᵢ − c)/‖xᵢ − c‖);
+    clusters of ≥ N projected points (single linkage on angle, threshold
+    ``link_factor``·resolution/r) are the trend directions. The tracer steps
+    s = ``step_factor``·r along the trend most aligned with its heading and re-centres on
+    the group (one averaging iteration per group, Figure 7), records where ≥ 3 trends
+    are seen (junctions) and spawns tracers along the extra trends, merges into an
+    existing trace when it reaches one (junction, or loop closure for closed
+    distributions) and stops where no forward trend is left (a cloud end), extending to
+    the extreme point of the cloud.
+
+    Parameters
+    ----------
+    xyz : (n, d) float64, d ∈ {2, 3}: the unordered cloud, input units (usually m).
+    radius : neighbourhood radius r in input units; default ``radius_factor`` ×
+        resolution. Practical range: 3–10 × the noise σ and well below the curve's
+        radius of curvature and branch lengths.
+    radius_factor : r / resolution when ``radius`` is None (default 10; 6–15 works); with
+        ``thickness_factor`` > 0 this is the starting (and least) auto radius.
+    thickness_factor : auto radius: grow r from ``radius_factor``·resolution until it is
+        at least thickness_factor × the cloud's thickness across the curve (the noise σ),
+        so the local group is elongated along the curve; 0 disables (r is then
+        radius_factor·resolution exactly).
+    step_factor : trace step s / r, (0, 1]; 0.4 keeps the chord error ≈ (0.4·r)²κ/8 small.
+    min_cluster : N, the least projected points of a trend (paper's N).
+    min_cluster_fraction : a trend also needs this fraction of the group's projected
+        points, so N grows with density (outlier clumps stay below it).
+    link_factor : angular linking threshold = link_factor × resolution / r radians,
+        clipped to [0.2, 0.6] rad (the spacing of projected points at distance ≈ r).
+    max_turn : largest heading change per step in degrees; sharper turns end a branch.
+    prune_factor : end spurs shorter than prune_factor·r hanging on a junction are noise
+        and removed.
+    max_points : the trace runs on a random subsample of at most this many points
+        (fixed ``seed``); the resolution and r are measured on that subsample, so r does
+        not shrink as scans get denser.
+    max_steps : safety bound on trace steps.
+    seed : random seed of the subsample.
+
+    Returns
+    -------
+    TrendResult : nodes (k, d), branches (tuple of (m_i, d)), edges (b, 2) int64, plus
+        resolution, radius and step used (input units).
+
+    Raises
+    ------
+    ValueError
+        Fewer than 10 points, non-finite coordinates, a zero-extent cloud, or a radius
+        that finds (almost) no neighbours.
+
+    Notes
+    -----
+    Choices the paper leaves open, made here:
+
+    * Resolution = mean nearest-neighbour distance of the working subsample. The
+      resolution measures sampling, not noise: a radius of a few resolutions can be
+      smaller than the noise band, where no trend is visible. The auto radius therefore
+      starts at radius_factor·resolution and grows to thickness_factor × the measured
+      thickness (see ``thickness_factor``).
+    * Points within 0.35·r of the projection centre are not projected (their direction
+      is noise across the curve).
+    * Trace position: the step target q = p + s·h is centred across the trend by the
+      intercept of a least-squares fit of the lateral offsets against the along-trend
+      coordinate (linear, plus quadratic when the group spans both sides). For a
+      straight trend this is the group mean; it avoids the shrinkage of plain averaging
+      on curved trends. Only points in the forward/backward cones (50°) and the inner
+      core are used, which keeps side branches and outliers out of the average.
+    * Ends: a group centred at a free end is symmetric about its own mean, so its
+      projection shows two clusters like an interior group; the end is recognised by
+      the group mean lagging behind the step target (progress < 0.5·s along the
+      heading), then the branch is extended to the end of the cloud (see
+      ``_Tracer.extend_end``).
+    * Variable density: a group with fewer than 0.5 × the median neighbour count grows
+      its radius (≤ 3·r) so sparse, wider stretches keep enough points; seeds need only
+      0.05 × the median count.
+    * Backward trend: the cluster within 60° of −heading. Forward: the remaining
+      cluster best aligned with the heading (within ``max_turn``). Extra trends (≥ 45°
+      from both, ≥ 0.3 × the forward trend's size) mark a junction; the middle vertex
+      of a run of such vertices becomes the junction and spawns the new branches.
+      Clusters less than 45° apart are merged first (a trend split by a gap).
+    * The link angle is clipped to [0.2, 0.6] rad.
+    * Merging: a tracer whose next vertex is within 0.75·s of an existing vertex (other
+      than its last ≈ 2·r of trail) connects to it and stops; this closes loops and
+      creates junctions where branches meet.
+    * Seeds: unvisited points with at least max(N, 0.2 × median) neighbours, farthest
+      from the centroid first (so open curves start at an end).
+    * Clean-up: junction–junction branches shorter than r are contracted, spurs shorter
+      than prune_factor·r and junction loops shorter than 4·r dropped; junctions are
+      moved to the least-squares intersection of their branches' tangent lines.
+    * Corners: where the forward and backward trends bend by > 30° the run of such
+      vertices is replaced by the intersection of the straight pieces on either side
+      (see ``_refine_corners``), so angular junctions keep their apex.
+    * Branches meeting at < 45° or corners sharper than ``max_turn`` are not resolved.
+    """
+    pts = _check_xyz(xyz)
+    if radius is not None and not radius > 0:
+        raise ValueError(f"trend: radius must be > 0 (got {radius})")
+    if not 0 < step_factor <= 1:
+        raise ValueError(f"trend: step_factor must be in (0, 1] (got {step_factor})")
+    rng = np.random.default_rng(seed)
+    if len(pts) > max_points:
+        pts = pts[np.sort(rng.choice(len(pts), max_points, replace=False))]
+    tree = cKDTree(pts)
+    res = mean_nn_distance(pts, tree, seed=seed)
+    if res <= 0:
+        raise ValueError("trend: all points are duplicates; the cloud has no resolution")
+    if radius is not None:
+        r = float(radius)
+    elif thickness_factor > 0:
+        r = _auto_radius(pts, tree, radius_factor * res, thickness_factor, rng)
+    else:
+        r = radius_factor * res
+    counts = np.asarray(tree.query_ball_point(pts, r, return_length=True, workers=-1))
+    med = float(np.median(counts))
+    need = max(min_cluster, 3)
+    if med < 2 * need:
+        raise ValueError(
+            f"trend: radius {r:.4g} finds a median of {med:.0f} neighbours per point "
+            f"(resolution {res:.4g}); at least {2 * need} are needed: increase radius "
+            "or radius_factor"
+        )
+    extent = float(np.ptp(pts, axis=0).max())
+    if r >= extent:
+        raise ValueError(
+            f"trend: radius {r:.4g} is not smaller than the cloud extent {extent:.4g}; "
+            "decrease radius or radius_factor"
+        )
+    link = float(np.clip(link_factor * res / r, 0.2, 0.6))
+    s = step_factor * r
+    tr = _Tracer(pts, tree, r, s, link, min_cluster, min_cluster_fraction, max_turn, res,
+                 max_steps, med)
+    eligible = counts >= max(min_cluster, _SEED_COUNT * med)
+    far = np.linalg.norm(pts - pts.mean(axis=0), axis=1)
+    while tr.steps < max_steps:
+        cand = np.flatnonzero(eligible & ~tr.visited)
+        if len(cand) == 0:
+            break
+        tr.seed(int(cand[np.argmax(far[cand])]))
+    V = tr.V[: tr.nv].copy()
+    edges = _clean(V, tr.edges, r, prune_factor * r)
+    paths = _refine_junctions(V, _paths(len(V), edges), r)
+    V, paths = _refine_corners(V, paths, tr.corners, r)
+    return _result(V, paths, res, r, s, len(pts), tr.steps)
+
+
+def _result(V: np.ndarray, paths: list[list[int]], res: float, r: float, s: float,
+            n_used: int, steps: int) -> TrendResult:
+    d = V.shape[1]
+    paths = [p for p in paths if len(p) >= 2]
+    node_ids = sorted({p[0] for p in paths} | {p[-1] for p in paths})
+    index = {v: i for i, v in enumerate(node_ids)}
+    nodes = V[node_ids] if node_ids else np.empty((0, d))
+    edges = np.array([[index[p[0]], index[p[-1]]] for p in paths], dtype=np.int64).reshape(-1, 2)
+    branches = tuple(V[p] for p in paths)
+    return TrendResult(nodes, branches, edges, res, r, s, n_used, {"steps": steps})

@@ -1,0 +1,59 @@
+"""Node declaration of the Trend method (paper §3.1.3); numerics in ``trend.py``."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from pydantic import Field
+
+from curveflow.graph.spec import Input, Output, Params, node
+from curveflow.nodes.methods.trend import trend_skeleton
+from curveflow.nodes.types import Points, Skeleton
+
+__all__ = ["TrendParams"]
+
+
+class TrendParams(Params):
+    radius: float | None = Field(None, gt=0, description="Neighbourhood radius r in cloud "
+                                 "units; empty = automatic from the resolution and the "
+                                 "cloud's thickness.")
+    radius_factor: float = Field(10.0, gt=0, description="Automatic r starts at (and is "
+                                 "at least) radius_factor × resolution (mean "
+                                 "nearest-neighbour distance).")
+    thickness_factor: float = Field(5.0, ge=0, description="Automatic r grows to "
+                                    "thickness_factor × the cloud's thickness across the "
+                                    "curve (noise σ); 0 = r is radius_factor × resolution.")
+    step_factor: float = Field(0.4, gt=0, le=1, description="Trace step as a fraction "
+                               "of r.")
+    min_cluster: int = Field(5, ge=1, description="N: least projected points of a trend "
+                             "cluster on the sphere (smaller clusters are outliers).")
+    min_cluster_fraction: float = Field(0.05, ge=0, lt=1, description="A trend cluster "
+                                        "also needs this fraction of the group's "
+                                        "projected points.")
+    link_factor: float = Field(3.0, gt=0, description="Sphere clustering link angle = "
+                               "link_factor × resolution / r radians (clipped to "
+                               "0.2–0.6).")
+    max_turn: float = Field(120.0, gt=0, lt=180, description="Largest heading change per "
+                            "step in degrees; sharper turns end a branch.")
+    prune_factor: float = Field(1.5, ge=0, description="End spurs shorter than "
+                                "prune_factor × r hanging on a junction are removed.")
+    max_points: int = Field(5000, ge=100, description="The trace runs on a random "
+                            "subsample of at most this many points.")
+    seed: int = Field(0, description="Random seed of the subsample.")
+
+
+@node("method.trend", version="1",
+      inputs={"points": Input(Points, "unordered 2D/3D cloud")},
+      outputs={"skeleton": Output(Skeleton, "branches, junctions and ends"),
+               "points": Output(Points, "skeleton vertices; ordered (and closed) when the "
+                                "skeleton is a single branch (or loop)")})
+def trend_node(params: TrendParams, points: Points) -> dict[str, Any]:
+    """Trend method (paper §3.1.3): trace the skeleton of an unordered, possibly
+    branching or closed cloud along local trend directions, found as clusters of the
+    neighbourhood projected onto a sphere around its mean."""
+    res = trend_skeleton(points.xyz, **params.model_dump())
+    skel = Skeleton(res.nodes, res.branches, res.edges)
+    single = len(res.branches) == 1
+    out = Points(res.vertices(), ordered=single, closed=res.is_single_loop,
+                 frame=points.frame)
+    return {"skeleton": skel, "points": out}
