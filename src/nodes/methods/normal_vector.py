@@ -1,0 +1,306 @@
+"""The Normal Vector method (paper §3.1.1): iterative smoothing of an ordered point
+sequence by moving every point along the normal of its local three-point circle.
+
+Paper behaviour (``window=1``, ``adaptive="paper"``, ``unshrink=False``)
+---------------------------------------------------------------------------
+1. Open sequences are padded with two extrapolated points at each end (closed ones wrap).
+2. For point p_i with predecessor p_{i-1} and successor p_{i+1}, take the circle through
+   the three points (in 3D: in their plane). Its centre gives the normal direction
+   n_i = (c_i - p_i) / |c_i - p_i| and the curvature k_i = 1 / |c_i - p_i|.
+3. Move p_i ← p_i + w_i · X_i · n_i.
+4. After each iteration, every *original* point is classified as lying left or right of
+   the current curve; runs of ≥ 3 consecutive original points on the same side get
+   w_i = 1 / (1 + a·k_i) for the next iteration, the others w_i = w0 (= 0.5).
+
+Choices the paper leaves open (documented here, tested):
+
+- **distance X** is the normal component of the offset from p_i to the midpoint of the
+  chord m_i = (p_{i-1} + p_{i+1}) / 2: X_i = (m_i - p_i)·n_i ≥ 0. For evenly spaced
+  points it equals |m_i - p_i|, the circle's sagitta, so w = 1 moves the point onto the
+  chord; unlike |m_i - p_i| it ignores the tangential part of the noise. The move is
+  always along n_i, never tangential, so points keep their place along the curve.
+- **collinear triples** (|a × b|² ≤ 1e-12·|a|²|b|²) have no circle: zero displacement,
+  curvature 0.
+- **extrapolation**: the padding points continue the least-squares line through the
+  first (last) ``max(3, 2·window + 1)`` points, at their mean spacing, beyond the
+  projection of the end point; re-extrapolated every iteration. (A point reflection
+  through the end would make the end's neighbours collinear and freeze it.)
+- **side test**: 2D uses the sign of the cross product tangent × (x_j - y_j) (left or
+  right); 3D uses the sign of (x_j - y_j) · n_j, n_j the principal normal towards the
+  circle centre (inside / outside of the bend in the local osculating plane). Points with
+  zero curvature have no side and never start a run.
+- **weights** are re-evaluated after every iteration (points leaving a run go back to
+  w0).
+
+Cost: one pass is ~30 vectorised O(n) array operations (slices of a padded array, no
+per-point loop, no ``np.roll`` copies, in-place arithmetic); 10⁶ points × 5 passes take
+≈ 0.45–0.6 s on the shared 2-core test machine (``benchmarks/bench_methods.py``).
+
+Improvements (selectable; all off in the paper preset)
+------------------------------------------------------
+- ``window=s > 1`` (or ``0`` = automatic): the predecessor/successor become the means of
+  the s points before/after p_i (computed with cumulative sums, O(n)). One step then
+  averages over 2s points instead of 2, which is what noisy, dense scans need.
+  ``0`` picks s from the data: s ≈ 10 × (noise / spacing), with the noise measured
+  as the roughness of the sequence (see :func:`auto_window`).
+- ``adaptive="scaled"``: w_i = w0 / (1 + a·k_i) (never *more* smoothing in the
+  over-contracted zones, which the literal formula gives when a·k < 1).
+- ``unshrink=True``: a final residual pass ("twicing") adds back the window mean of the
+  normal components of (x - y), which removes the O(s²·k) shrinkage of the smoothing
+  at bends and corners.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+__all__ = ["auto_window", "normal_vector"]
+
+_COLLINEAR = 1e-12
+
+
+def _check(xyz: np.ndarray, closed: bool) -> np.ndarray:
+    x = np.asarray(xyz, dtype=np.float64)
+    if x.ndim != 2 or x.shape[1] not in (2, 3):
+        raise ValueError(f"normal_vector needs an (n, 2) or (n, 3) array (got shape {x.shape})")
+    need = 3 if closed else 4
+    if len(x) < need:
+        raise ValueError(
+            f"normal_vector needs at least {need} ordered points for a "
+            f"{'closed' if closed else 'open'} sequence (got {len(x)})"
+        )
+    if not np.isfinite(x).all():
+        raise ValueError("normal_vector got NaN or infinite coordinates; clean the cloud first")
+    step = np.linalg.norm(np.diff(x, axis=0), axis=1)
+    if not (step > 0).any():
+        raise ValueError("normal_vector got a zero-extent sequence (all points identical)")
+    return x
+
+
+def _box_neighbours(p: np.ndarray, s: int, pad: int) -> tuple[np.ndarray, np.ndarray]:
+    """Means of the s points before / after each interior point of a padded (d, n+2·pad)
+    array; returns two (d, n) arrays."""
+    n = p.shape[1] - 2 * pad
+    if s == 1:
+        return p[:, pad - 1:pad - 1 + n], p[:, pad + 1:pad + 1 + n]
+    cs = np.zeros((p.shape[0], p.shape[1] + 1))
+    np.cumsum(p, axis=1, out=cs[:, 1:])
+    left = (cs[:, pad:pad + n] - cs[:, pad - s:pad - s + n]) / s
+    right = (cs[:, pad + s + 1:pad + s + 1 + n] - cs[:, pad + 1:pad + 1 + n]) / s
+    return left, right
+
+
+def _pad(y: np.ndarray, closed: bool, pad: int, fit: int) -> np.ndarray:
+    """(d, n) → (d, n + 2·pad): wrapped (closed) or line-extrapolated (open) ends."""
+    n = y.shape[1]
+    if closed:
+        if pad <= n:
+            return np.concatenate([y[:, n - pad:], y, y[:, :pad]], axis=1)
+        idx = np.arange(-pad, n + pad) % n
+        return y[:, idx]
+    fit = min(fit, n)
+    ends = []
+    for seg, first in ((y[:, :fit], True), (y[:, -fit:][:, ::-1], False)):
+        g = seg.mean(axis=1, keepdims=True)
+        d = seg - g
+        _, _, vt = np.linalg.svd(d.T, full_matrices=False)
+        t = vt[0]
+        tau = t @ d
+        if tau[-1] > tau[0]:  # orient t outward (from the interior towards the end)
+            t, tau = -t, -tau
+        h = max((tau[0] - tau[-1]) / max(len(tau) - 1, 1), 1e-12)
+        k = np.arange(pad, 0, -1) if first else np.arange(1, pad + 1)
+        ends.append(g + t[:, None] * (tau[0] + k * h))
+    return np.concatenate([ends[0], y, ends[1]], axis=1)
+
+
+def _circle_step(left: np.ndarray, p: np.ndarray, right: np.ndarray, want_k: bool = True):
+    """Displacement X·n towards the centre of the circle through (left, p, right) and
+    its curvature k (if ``want_k``); all (d, n).
+
+    With a = left − p, b = right − p the centre offset c satisfies a·c = |a|²/2 and
+    b·c = |b|²/2, so for the chord midpoint m = (a + b)/2, m·c = (|a|² + |b|²)/4, and
+    the step X·n = c (m·c)/|c|² with c = αa + βb (α = |b|²(|a|²−a·b)/(2|a×b|²),
+    β = |a|²(|b|²−a·b)/(2|a×b|²)) reduces to
+
+        step = [a (|a|²−a·b)/|a|² + b (|b|²−a·b)/|b|²] · (|a|²+|b|²) / (2|a−b|²),
+
+    which needs no division by |a×b|² and is exactly 0 for collinear triples (the
+    limit of a circle of infinite radius). k = 2 √(|a×b|² / (|a|²|b|²|a−b|²)).
+    Coincident neighbours (|a|, |b| or |a−b| = 0) get zero displacement.
+    """
+    a = left - p
+    b = right - p
+    aa = np.einsum("ij,ij->j", a, a)
+    bb = np.einsum("ij,ij->j", b, b)
+    ab = np.einsum("ij,ij->j", a, b)
+    # in-place arithmetic: fresh 8 MB temporaries cost page faults at n = 10⁶
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s_ = aa + bb
+        q = np.subtract(s_, ab, out=np.empty_like(s_))
+        q -= ab  # |a − b|²
+        k = None
+        if want_k:
+            den = aa * bb
+            k = np.multiply(den, q, out=np.empty_like(den))
+            den -= ab * ab
+            np.maximum(den, 0.0, out=den)
+            np.divide(den, k, out=k)
+            np.sqrt(k, out=k)
+            k *= 2.0
+        q *= 2.0
+        np.divide(s_, q, out=q)  # (|a|²+|b|²) / (2|a−b|²)
+        u = np.subtract(aa, ab, out=s_)
+        u /= aa
+        u *= q
+        v = np.subtract(bb, ab, out=aa)
+        v /= bb
+        v *= q
+    a *= u
+    b *= v
+    a += b
+    if not np.isfinite(q).all() or not np.isfinite(u).all() or not np.isfinite(v).all():
+        bad = ~(np.isfinite(q) & np.isfinite(u) & np.isfinite(v))
+        a[:, bad] = 0.0
+        if k is not None:
+            k[bad] = 0.0
+    return a, k
+
+
+def _run_mask(side: np.ndarray, min_run: int, closed: bool) -> np.ndarray:
+    """True where ``side`` (−1/0/+1) belongs to a run of ≥ min_run equal non-zero values."""
+    n = len(side)
+    shift = 0
+    if closed:
+        change = np.flatnonzero(side != np.roll(side, 1))
+        if len(change) == 0:
+            return np.full(n, side[0] != 0 and n >= min_run)
+        shift = int(change[0])
+        side = np.roll(side, -shift)
+    starts = np.flatnonzero(np.r_[True, side[1:] != side[:-1]])
+    lengths = np.diff(np.r_[starts, n])
+    mask = (np.repeat(lengths, lengths) >= min_run) & (side != 0)
+    return np.roll(mask, shift) if shift else mask
+
+
+def auto_window(xyz: np.ndarray, closed: bool = False, factor: float = 10.0) -> int:
+    """Half-width s of the neighbour means for ``window=0``.
+
+    The roughness of the sequence, ρ = median |p_i − (p_{i−1} + p_{i+1})/2| ≈ 1.44·σ (2D)
+    or 1.88·σ (3D) for Gaussian noise σ ≫ spacing, and the spacing h = median distance
+    between points ``g`` apart on a 15-point running mean give s = round(factor·σ̂ / h) clipped to
+    [1, n/12]. For clean, sparse sequences this returns 1 (the paper's neighbours).
+    ``factor=10`` suits the Normal Vector method with ``unshrink`` (measured on noisy
+    arcs and circles: 8–12 is the plateau); the gravity window uses 3.
+    """
+    x = np.asarray(xyz, dtype=np.float64)
+    n = len(x)
+    mid = 0.5 * (x[:-2] + x[2:])
+    # p_i - mid_i has per-axis std sqrt(1.5)·σ; median of its norm = sqrt(1.5)·σ·c_d
+    c_d = 1.1774 if x.shape[1] == 2 else 1.5382
+    sigma = np.median(np.linalg.norm(x[1:-1] - mid, axis=1)) / (1.2247 * c_d)
+    k = min(15, max(n // 8, 1))
+    cs = np.cumsum(np.vstack([np.zeros((1, x.shape[1])), x]), axis=0)
+    sm = (cs[k:] - cs[:-k]) / k
+    g = max(k, 1)
+    h = np.median(np.linalg.norm(sm[g:] - sm[:-g], axis=1)) / g if len(sm) > g else 0.0
+    if h <= 0:
+        return 1
+    return int(np.clip(round(factor * sigma / h), 1, max(1, n // 12)))
+
+
+def normal_vector(
+    xyz: np.ndarray,
+    *,
+    closed: bool = False,
+    iterations: int = 5,
+    w0: float = 0.5,
+    a: float = 1.0,
+    adaptive: Literal["paper", "scaled", "off"] = "paper",
+    min_run: int = 3,
+    window: int = 1,
+    unshrink: bool = False,
+) -> np.ndarray:
+    """Smooth an ordered sequence with the Normal Vector method.
+
+    Parameters
+    ----------
+    xyz : (n, d) float64, d ∈ {2, 3}
+        Ordered points (the row order follows the curve), coordinates in cloud units.
+    closed : the last point connects back to the first (neighbours wrap around).
+    iterations : number of smoothing passes (paper: 5).
+    w0 : initial uniform weight (paper: 0.5); 1 moves a point onto its chord.
+    a : curvature sensitivity of the adaptive weight w = 1/(1 + a·k), in cloud length
+        units (a·k is dimensionless). Useful range: 0.1–10 × the feature radius.
+    adaptive : ``"paper"`` w = 1/(1 + a·k), ``"scaled"`` w = w0/(1 + a·k), ``"off"``.
+    min_run : minimum run of same-side original points that triggers the adaptive
+        weight (paper: 3).
+    window : half-width s of the neighbour means (paper: 1 = immediate neighbours;
+        0 = automatic, see :func:`auto_window`).
+    unshrink : add back the window-averaged normal residual after the last pass.
+
+    Returns
+    -------
+    (n, d) float64 smoothed points, same order and count as the input.
+
+    Notes
+    -----
+    Each pass costs O(n·d) vectorised operations (no loop over points).
+    """
+    x = _check(xyz, closed)
+    n, d = x.shape
+    if iterations < 0:
+        raise ValueError(f"iterations must be ≥ 0 (got {iterations})")
+    s = auto_window(x, closed) if window == 0 else int(window)
+    if s < 1:
+        raise ValueError(f"window must be ≥ 1, or 0 for automatic (got {window})")
+    if closed and 2 * s + 1 > n:
+        raise ValueError(f"window {s} needs at least {2 * s + 1} points on a closed curve "
+                         f"(got {n}); use a smaller window")
+    pad = max(2, s)
+    fit = max(3, 2 * s + 1)
+    xt = np.ascontiguousarray(x.T)
+    y = xt.copy()
+    w = np.full(n, float(w0))
+    r_buf, t_buf = np.empty_like(y), np.empty_like(y)
+    for _ in range(iterations):
+        p = _pad(y, closed, pad, fit)
+        left, right = _box_neighbours(p, s, pad)
+        step, k = _circle_step(left, y, right, adaptive != "off")
+        step *= w  # still ∝ the centre offset (w > 0): the 3D side direction
+        y += step  # y is a private copy
+        if adaptive == "off":
+            continue
+        # side of every original point relative to the moved curve
+        r = np.subtract(xt, y, out=r_buf)
+        if d == 2:
+            t = t_buf
+            np.subtract(y[:, 2:], y[:, :-2], out=t[:, 1:-1])
+            t[:, 0] = y[:, 1] - (y[:, -1] if closed else y[:, 0])
+            t[:, -1] = (y[:, 0] if closed else y[:, -1]) - y[:, -2]
+            t[0] *= r[1]
+            t[1] *= r[0]
+            side = t[0] > t[1]
+            side = side.view(np.int8) - (t[0] < t[1]).view(np.int8)
+        else:  # inside/outside of the bend: along the centre offset c
+            side = np.sign(np.einsum("ij,ij->j", r, step)).astype(np.int8)
+        mask = _run_mask(side, min_run, closed)
+        k *= a
+        k += 1.0
+        wk = np.divide(w0 if adaptive == "scaled" else 1.0, k, out=k)
+        w = np.where(mask, wk, w0)
+    if unshrink and iterations > 0:
+        # twicing: window mean of the residual vectors x - y, minus its tangential part
+        # (vector form: per-point normals flip sign on flat stretches)
+        q = 2 * s + 1
+        rp = _pad(xt - y, True, s, 1) if closed else np.pad(xt - y, ((0, 0), (s, s)), "edge")
+        cs = np.zeros((d, rp.shape[1] + 1))
+        np.cumsum(rp, axis=1, out=cs[:, 1:])
+        mean = (cs[:, q:] - cs[:, :-q]) / q
+        p = _pad(y, closed, pad, fit)
+        t = p[:, pad + s:pad + s + n] - p[:, pad - s:pad - s + n]
+        t = t / np.maximum(np.sqrt(np.einsum("ij,ij->j", t, t)), 1e-300)
+        y = y + mean - t * np.einsum("ij,ij->j", mean, t)
+    return np.ascontiguousarray(y.T)
