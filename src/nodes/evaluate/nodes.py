@@ -83,3 +83,15 @@ def table(params: TableParams, metrics: list[Metrics]) -> dict[str, Any]:
         nums = [None if v is None else float(f"{v:.{params.digits}g}") for v in nums]
         rows.append((m.tags.get("case", m.label), m.tags.get("method", ""), *nums))
     return {"table": Table(COLUMNS, tuple(rows))}
+
+
+@node("eval.stats_sum", version="1",
+      inputs={"a": Input(Metrics, "stats of the first step"),
+              "b": Input(Metrics, "stats of the next step")},
+      outputs={"stats": Output(Metrics, "stats of both steps: seconds added")})
+def stats_sum(params: Params, a: Metrics, b: Metrics) -> dict[str, Any]:
+    """Run statistics of a two-step chain (e.g. Trend → Gravity): seconds add up; chain
+    longer chains by feeding the output in again."""
+    from curveflow.nodes.evaluate.stats import sum_stats
+
+    return {"stats": sum_stats(a, b)}

@@ -6,12 +6,14 @@ wrap the arrays back into port types.
 
 from __future__ import annotations
 
+import time
 from typing import Any, Literal
 
 import numpy as np
 from pydantic import Field
 
 from curveflow.graph.spec import Input, Output, Params, node
+from curveflow.nodes.evaluate.stats import run_stats
 from curveflow.nodes.methods.crawling import crawling
 from curveflow.nodes.methods.gravity import (
     gravity_guided,
@@ -19,9 +21,11 @@ from curveflow.nodes.methods.gravity import (
     gravity_stochastic,
 )
 from curveflow.nodes.methods.normal_vector import normal_vector
-from curveflow.nodes.types import Points, Skeleton
+from curveflow.nodes.types import Metrics, Points, Skeleton
 
 __all__ = ["CrawlingParams", "GravityParams", "NormalVectorParams"]
+
+STATS = Output(Metrics, "run statistics: seconds, n_in, n_out")
 
 
 # --- Normal Vector ------------------------------------------------------------------
@@ -50,12 +54,14 @@ class NormalVectorParams(Params):
     unshrink: bool | None = Field(None, description="Final residual (twicing) pass.")
 
 
-@node("method.normal_vector", version="1",
+@node("method.normal_vector", version="2",
       inputs={"points": Input(Points, "ordered points (run preprocess.order first)")},
-      outputs={"points": Output(Points, "smoothed points, same order and count")})
+      outputs={"points": Output(Points, "smoothed points, same order and count"),
+               "stats": STATS})
 def normal_vector_node(params: NormalVectorParams, points: Points) -> dict[str, Any]:
     """Normal Vector method (paper §3.1.1): move each point of an ordered sequence along
     the normal of its three-point circle, with curvature-adaptive weights."""
+    t0 = time.perf_counter()
     if not points.ordered:
         raise ValueError("method.normal_vector needs ordered points (a sequence along the "
                          "curve); run preprocess.order first")
@@ -65,7 +71,7 @@ def normal_vector_node(params: NormalVectorParams, points: Points) -> dict[str, 
             cfg[name] = getattr(params, name)
     y = normal_vector(points.xyz, closed=points.closed, iterations=params.iterations,
                       w0=params.w0, min_run=params.min_run, **cfg)
-    return {"points": points.with_xyz(y)}
+    return {"points": points.with_xyz(y), "stats": run_stats(t0, len(points), len(y))}
 
 
 # --- Crawling -----------------------------------------------------------------------
@@ -87,17 +93,19 @@ class CrawlingParams(Params):
     seed: int = Field(0, description="Random seed of the stochastic traversal.")
 
 
-@node("method.crawling", version="1",
+@node("method.crawling", version="2",
       inputs={"points": Input(Points, "cloud (order ignored)")},
-      outputs={"points": Output(Points, "ordered FitLine midpoints")})
+      outputs={"points": Output(Points, "ordered FitLine midpoints"), "stats": STATS})
 def crawling_node(params: CrawlingParams, points: Points) -> dict[str, Any]:
     """Crawling method (paper §3.1.2): midpoints of least-squares lines fitted to random
     groups of N neighbours, two passes, then put in curve order."""
+    t0 = time.perf_counter()
     y, closed = crawling(points.xyz, iterations=params.iterations,
                          neighbours=params.neighbours, step=params.step,
                          midpoint=params.midpoint, elongation=params.elongation,
                          max_points=params.max_points, seed=params.seed)
-    return {"points": Points(y, ordered=True, closed=closed, frame=points.frame)}
+    return {"points": Points(y, ordered=True, closed=closed, frame=points.frame),
+            "stats": run_stats(t0, len(points), len(y))}
 
 
 # --- Gravity ------------------------------------------------------------------------
@@ -145,16 +153,23 @@ def _line_skeleton(y: np.ndarray, closed: bool) -> Skeleton:
     return Skeleton(np.vstack([y[0], y[-1]]), (y,), np.array([[0, 1]]))
 
 
-@node("method.gravity", version="1",
+@node("method.gravity", version="2",
       inputs={"points": Input(Points, "cloud or ordered sequence"),
               "guide": Input(Skeleton, "trend skeleton to refine", optional=True)},
       outputs={"points": Output(Points, "gravity points"),
                "skeleton": Output(Skeleton, "refined branches (guided), one branch "
-                                  "(ordered) or empty (unordered output)")})
+                                  "(ordered) or empty (unordered output)"),
+               "stats": STATS})
 def gravity_node(params: GravityParams, points: Points,
                  guide: Skeleton | None = None) -> dict[str, Any]:
     """Gravity method (paper §3.2.1): weighted centroids c₀ = Σcᵢkᵢ/Σkᵢ of local
     neighbourhoods, ordered, guided by a Trend skeleton, or stochastic."""
+    t0 = time.perf_counter()
+    out = _gravity(params, points, guide)
+    return {**out, "stats": run_stats(t0, len(points), len(out["points"]))}
+
+
+def _gravity(params: GravityParams, points: Points, guide: Skeleton | None) -> dict[str, Any]:
     mode = params.mode
     if mode == "auto":
         mode = "guided" if guide is not None else "ordered" if points.ordered else "stochastic"
