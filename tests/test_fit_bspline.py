@@ -1,0 +1,279 @@
+"""B-spline fitting (src/nodes/fit): exactness on noise-free curves, periodic seams,
+accuracy against the synthetic ground truth, ends, scale, robustness and the nodes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from curveflow.nodes.fit import nodes as fit_nodes
+from curveflow.nodes.fit.bspline import estimate_noise, fit_bspline, sample_curve
+from curveflow.nodes.preprocess.polyline import polyline_distance
+from curveflow.nodes.synth.clouds import synth_cloud
+from curveflow.nodes.types import Curve, Frame, Points, Skeleton
+
+SIGMA = 0.02
+
+
+def _cubic(s: np.ndarray) -> np.ndarray:
+    """A non-planar polynomial cubic space curve, s ∈ [0, 1]."""
+    return np.column_stack([s, 0.5 * s**2 - s**3 + 0.2, 0.3 * s**3 - 0.1 * s])
+
+
+def _dense(curve: Curve, n: int = 20_000) -> np.ndarray:
+    """Densely sampled curve as a polyline (closed: first point repeated)."""
+    pts = sample_curve(curve, count=n)
+    return np.vstack([pts, pts[:1]]) if curve.closed else pts
+
+
+# --- exactness and seams ------------------------------------------------------------
+
+
+def test_exact_cubic_is_reproduced_by_least_squares() -> None:
+    rng = np.random.default_rng(0)
+    x = _cubic(np.sort(rng.random(1000)))
+    truth = _cubic(np.linspace(0.0, 1.0, 400_001))  # chord error < 1e-11
+    curve = fit_bspline(x, smoothing="lsq")
+    assert curve.degree == 3 and not curve.closed
+    a, b = curve.domain
+    on_curve = curve.evaluate(np.linspace(a, b, 20_001))
+    assert polyline_distance(on_curve, [truth]).max() < 1e-9
+    np.testing.assert_allclose(on_curve[[0, -1]], x[[0, -1]], atol=1e-9)  # same ends
+
+
+def test_noise_free_circle_is_fit_periodic() -> None:
+    rng = np.random.default_rng(1)
+    th = np.sort(rng.random(300)) * 2 * np.pi
+    x = 0.7 * np.column_stack([np.cos(th), np.sin(th)]) + [0.1, -0.2]
+    for smoothing in ("auto", "lsq"):
+        curve = fit_bspline(x, closed=True, smoothing=smoothing)
+        assert curve.closed
+        p = curve.degree
+        np.testing.assert_array_equal(curve.control[:p], curve.control[-p:])  # wrapped
+        r = np.linalg.norm(curve.sample(20_000) - [0.1, -0.2], axis=1)
+        assert np.abs(r - 0.7).max() < 1e-4
+
+
+@pytest.mark.parametrize("degree", [2, 3, 5])
+def test_closed_seam_is_continuous(degree: int) -> None:
+    pts, _ = synth_cloud("closed", dim=3, n=2000, noise=SIGMA, ordered=True, seed=3)
+    curve = fit_bspline(pts.xyz, closed=True, degree=degree)
+    a, b = curve.domain
+    ends = np.array([a, b])
+    scale = np.abs(curve.control).max()
+    for nu in range(degree):  # C(a) = C(b), C'(a) = C'(b), … up to degree − 1
+        va, vb = curve.evaluate(ends, nu)
+        assert np.abs(va - vb).max() <= 1e-9 * scale * (1 + np.abs(va).max())
+    # and the seam is not a kink in the geometry either: the tangent turns smoothly
+    u = np.array([b - 1e-6 * (b - a), a + 1e-6 * (b - a)])
+    t0, t1 = curve.evaluate(u, 1)
+    cos = t0 @ t1 / (np.linalg.norm(t0) * np.linalg.norm(t1))
+    assert cos > 1 - 1e-8
+
+
+# --- accuracy against the synthetic ground truth -------------------------------------
+
+
+def _scores(kind: str, dim: int, seed: int = 0, **kw):
+    pts, ref = synth_cloud(kind, dim=dim, n=2000, noise=SIGMA, ordered=True, seed=seed)
+    curve = fit_bspline(pts.xyz, closed=pts.closed, **kw)
+    dense = _dense(curve)
+    g = polyline_distance(dense, ref.branches).mean()  # curve → truth
+    b = polyline_distance(pts.xyz, ref.branches).mean()  # input → truth
+    cover = polyline_distance(np.vstack(ref.branches), [dense]).mean()  # truth → curve
+    return curve, ref, (1.0 - g / b) * 100.0, g, b, cover
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("kind", ["open", "closed", "smooth_joints"])
+def test_noisy_synthetic_curves_beat_the_input(kind: str, dim: int) -> None:
+    curve, ref, d_percent, g, _, cover = _scores(kind, dim)
+    assert curve.closed == (kind == "closed")
+    # measured 90.4–94.3 over seeds 0–2 (helper report); the input itself scores 0
+    assert d_percent >= 85.0, (kind, dim, d_percent)
+    assert cover <= 1.5 * g + 1e-4  # the curve covers the whole truth, not a part
+    if not curve.closed:  # no end shrinkage: fitted ends within 2σ of the true ends
+        a, b_ = curve.domain
+        fitted_ends = curve.evaluate(np.array([a, b_]))
+        for end in fitted_ends:
+            assert np.linalg.norm(ref.ends - end, axis=1).min() < 2 * SIGMA
+
+
+def test_known_noise_and_lsq_also_beat_the_input() -> None:
+    for kw in ({"noise": SIGMA}, {"smoothing": "lsq"}):
+        *_, d_percent, _, _, _ = _scores("smooth_joints", 2, seed=1, **kw)
+        assert d_percent >= 80.0, (kw, d_percent)
+
+
+def test_noise_estimate_matches_synthetic_sigma() -> None:
+    pts, _ = synth_cloud("open", dim=3, n=2000, noise=SIGMA, ordered=True, seed=2)
+    assert 0.7 * SIGMA < estimate_noise(pts.xyz) < 1.3 * SIGMA
+
+
+def test_tolerance_bounds_the_deviation_with_few_control_points() -> None:
+    pts, _ = synth_cloud("open", dim=2, n=2000, noise=0.0, ordered=True, seed=0)
+    default = fit_bspline(pts.xyz, smoothing="lsq")
+    for tol in (1e-3, 1e-4):
+        curve = fit_bspline(pts.xyz, smoothing="lsq", tolerance=tol)
+        assert polyline_distance(pts.xyz, [_dense(curve, 50_000)]).max() <= tol
+        assert len(curve.control) < len(default.control)
+    coarse = fit_bspline(pts.xyz, smoothing="lsq", tolerance=1e-3)
+    fine = fit_bspline(pts.xyz, smoothing="lsq", tolerance=1e-4)
+    assert len(coarse.control) < len(fine.control)
+
+
+def test_unreachable_tolerance_is_a_clear_error() -> None:
+    pts, _ = synth_cloud("open", dim=2, n=2000, noise=SIGMA, ordered=True, seed=0)
+    with pytest.raises(ValueError, match=r"tolerance 0\.01.*raise tolerance"):
+        fit_bspline(pts.xyz, tolerance=0.01)
+
+
+# --- scale and robustness ------------------------------------------------------------
+
+
+def test_100k_points() -> None:
+    pts, ref = synth_cloud("closed", dim=3, n=100_000, noise=SIGMA, ordered=True, seed=4)
+    curve = fit_bspline(pts.xyz, closed=True)
+    g = polyline_distance(_dense(curve), ref.branches).mean()
+    assert g < 0.05 * polyline_distance(pts.xyz[::10], ref.branches).mean()
+
+
+def test_duplicates_do_not_break_the_fit() -> None:
+    pts, _ = synth_cloud("open", dim=2, n=1000, noise=SIGMA, ordered=True, seed=5)
+    x = np.repeat(pts.xyz, 3, axis=0)  # every point three times
+    base = fit_bspline(pts.xyz)
+    dup = fit_bspline(x)
+    np.testing.assert_allclose(dup.control, base.control)
+    loop, _ = synth_cloud("closed", dim=2, n=1000, noise=SIGMA, ordered=True, seed=5)
+    closed = fit_bspline(np.vstack([loop.xyz, loop.xyz[:1]]), closed=True)  # start repeated
+    np.testing.assert_allclose(closed.control, fit_bspline(loop.xyz, closed=True).control)
+    # distinct points that coincide later in the sequence are fine too
+    x = np.vstack([pts.xyz, pts.xyz[::-1][1:]])  # there and back
+    assert fit_bspline(x).dim == 2
+
+
+@pytest.mark.parametrize("degree", [1, 2, 4, 5])
+def test_other_degrees(degree: int) -> None:
+    curve, _, d_percent, *_ = _scores("open", 3, degree=degree)
+    assert curve.degree == degree and d_percent >= 80.0
+
+
+def test_few_points() -> None:
+    x = np.array([[0.0, 0.0], [1.0, 0.5], [2.0, 0.2], [3.0, 1.0]])
+    curve = fit_bspline(x, smoothing="lsq")  # 4 points: one Bézier segment interpolates
+    np.testing.assert_allclose(polyline_distance(x, [_dense(curve)]), 0.0, atol=1e-6)
+    assert fit_bspline(x[:2], degree=1).degree == 1
+
+
+def test_input_is_not_mutated() -> None:
+    pts, _ = synth_cloud("open", dim=2, n=500, noise=SIGMA, ordered=True, seed=6)
+    x = np.array(pts.xyz)
+    before = x.copy()
+    fit_bspline(x)
+    np.testing.assert_array_equal(x, before)
+
+
+@pytest.mark.parametrize(("kwargs", "message"), [
+    ({"degree": 0}, "degree must be between 1 and 5"),
+    ({"degree": 6}, "degree must be between 1 and 5"),
+    ({"smoothing": "spline"}, "smoothing must be 'auto' or 'lsq'"),
+    ({"tolerance": 0.0}, "tolerance must be > 0"),
+    ({"noise": -1.0}, "noise must be ≥ 0"),
+    ({"n_control": 3}, "n_control must be between 4"),
+    ({"n_control": 400, "smoothing": "lsq"},
+     r"n_control must be between 4 \(degree \+ 1\) and 300"),
+])
+def test_bad_arguments(kwargs: dict, message: str) -> None:
+    pts, _ = synth_cloud("open", dim=2, n=300, noise=SIGMA, ordered=True, seed=0)
+    with pytest.raises(ValueError, match=message):
+        fit_bspline(pts.xyz, **kwargs)
+
+
+def test_bad_points() -> None:
+    with pytest.raises(ValueError, match="at least 4 distinct points"):
+        fit_bspline(np.array([[0.0, 0.0], [1.0, 1.0], [1.0, 1.0], [2.0, 0.0]]))
+    with pytest.raises(ValueError, match=r"\(n, 2\) or \(n, 3\)"):
+        fit_bspline(np.zeros((10, 4)))
+    with pytest.raises(ValueError, match="NaN"):
+        fit_bspline(np.array([[0.0, 0.0], [1.0, np.nan], [2.0, 0.0], [3.0, 1.0]]))
+
+
+# --- sampling ------------------------------------------------------------------------
+
+
+def test_sample_curve_by_count_and_spacing() -> None:
+    pts, _ = synth_cloud("smooth_joints", dim=3, n=2000, noise=SIGMA, ordered=True, seed=0)
+    curve = fit_bspline(pts.xyz)
+    length = curve.length(50_000)
+    s = sample_curve(curve, count=101)
+    steps = np.linalg.norm(np.diff(s, axis=0), axis=1)
+    np.testing.assert_allclose(steps, length / 100, rtol=1e-3)
+    a, b = curve.domain
+    np.testing.assert_allclose(s[[0, -1]], curve.evaluate(np.array([a, b])))
+    s = sample_curve(curve, spacing=0.01)
+    assert len(s) == round(length / 0.01) + 1
+    with pytest.raises(ValueError, match="exactly one of count"):
+        sample_curve(curve)
+
+
+# --- nodes ---------------------------------------------------------------------------
+
+
+def _run(spec, inputs: dict, **params):
+    return spec.run(spec.params(**params), **inputs)
+
+
+def test_fit_node_on_points_keeps_frame_and_closed_flag() -> None:
+    pts, ref = synth_cloud("closed", dim=2, n=2000, noise=SIGMA, ordered=True, seed=0)
+    frame = Frame(np.array([1.0, 2.0, 3.0]), np.array([1.0, 0.0, 0.0]),
+                  np.array([0.0, 0.0, 1.0]))
+    pts = pts.with_xyz(pts.xyz, frame=frame)
+    out = _run(fit_nodes.fit_bspline_node, {"points": pts})["curves"]
+    assert isinstance(out, list) and len(out) == 1
+    curve = out[0]
+    assert curve.closed and curve.frame is frame
+    assert polyline_distance(_dense(curve), ref.branches).mean() < 0.005
+    opened = _run(fit_nodes.fit_bspline_node, {"points": pts}, closed=False)["curves"][0]
+    assert not opened.closed
+    sampled = _run(fit_nodes.curve_sample, {"curve": curve}, count=50)["points"]
+    assert isinstance(sampled, Points) and len(sampled) == 50
+    assert sampled.ordered and sampled.closed and sampled.frame is frame
+    spaced = _run(fit_nodes.curve_sample, {"curve": curve}, spacing=0.05)["points"]
+    assert len(spaced) == round(curve.length() / 0.05)
+
+
+def test_fit_node_on_skeleton_fits_each_branch() -> None:
+    _, ref = synth_cloud("branching", dim=3, n=2000, noise=SIGMA, seed=0)
+    # a coarse copy of the true skeleton, plus a 2-vertex branch and a closed loop
+    branches = [b[::200] for b in ref.branches]
+    loop = 0.2 * np.column_stack([np.cos(np.linspace(0, 2 * np.pi, 41)),
+                                  np.sin(np.linspace(0, 2 * np.pi, 41)), np.zeros(41)])
+    loop[-1] = loop[0]
+    short = np.vstack([branches[0][0], branches[0][0] + [0.1, 0.0, 0.0]])
+    nodes = np.vstack([ref.nodes, short[1], loop[0]])
+    skel = Skeleton(nodes, (*branches, short, loop),
+                    np.vstack([ref.edges, [[0, len(ref.nodes)], [len(ref.nodes) + 1] * 2]]))
+    curves = _run(fit_nodes.fit_bspline_node, {"points": skel})["curves"]
+    assert len(curves) == len(skel.branches)
+    assert [c.closed for c in curves] == [False] * 4 + [True]
+    assert curves[3].degree == 1  # two vertices: a line
+    for curve, branch in zip(curves[:3], ref.branches):
+        assert polyline_distance(_dense(curve), [branch]).max() < 0.01
+    r = np.linalg.norm(curves[4].sample(2000), axis=1)
+    assert np.abs(r - 0.2).max() < 0.01
+
+
+def test_fit_node_errors() -> None:
+    pts, _ = synth_cloud("open", dim=2, n=500, noise=SIGMA, ordered=False, seed=0)
+    with pytest.raises(ValueError, match=r"ordered points.*preprocess\.order"):
+        _run(fit_nodes.fit_bspline_node, {"points": pts})
+    few = Points(np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 1.0]]), ordered=True)
+    with pytest.raises(ValueError, match=r"fit\.bspline: .*at least 4 distinct points"):
+        _run(fit_nodes.fit_bspline_node, {"points": few})
+    with pytest.raises(ValidationError, match="n_control must be ≥ degree"):
+        fit_nodes.fit_bspline_node.params(degree=3, n_control=3)
+    with pytest.raises(ValidationError):
+        fit_nodes.fit_bspline_node.params(degree=6)
+    with pytest.raises(ValidationError):
+        fit_nodes.fit_bspline_node.params(tolerance=0.0)
