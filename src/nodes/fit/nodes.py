@@ -3,14 +3,17 @@ skeleton branches, and sampling a curve back into points."""
 
 from __future__ import annotations
 
+import time
 from typing import Any, Literal
 
+import numpy as np
 from pydantic import Field, model_validator
 
 from curveflow.graph.spec import Input, Output, Params, node
+from curveflow.nodes.evaluate.stats import run_stats
 from curveflow.nodes.fit.bspline import fit_bspline, sample_curve
 from curveflow.nodes.preprocess.polyline import remove_consecutive_duplicates
-from curveflow.nodes.types import Curve, Points, Skeleton
+from curveflow.nodes.types import Curve, Metrics, Points, Skeleton
 
 
 class FitBSplineParams(Params):
@@ -46,10 +49,28 @@ def _fit(xyz: Any, closed: bool, degree: int, params: FitBSplineParams) -> Curve
                        smoothing=params.smoothing)
 
 
-@node("fit.bspline", version="1",
+def _as_skeleton(curves: list[Curve], source: Points | Skeleton) -> Skeleton:
+    """The fitted curves sampled densely, as one Skeleton item (keeps the source
+    skeleton's nodes and connectivity), so one case stays one item downstream."""
+    lines = []
+    for c in curves:
+        pts = sample_curve(c, count=max(400, 10 * len(c.control)))
+        lines.append(np.vstack([pts, pts[:1]]) if c.closed else pts)
+    if isinstance(source, Skeleton):
+        return Skeleton(source.nodes, tuple(lines), source.edges)
+    (line,) = lines
+    if curves[0].closed:
+        return Skeleton(line[:1], (line,), np.array([[0, 0]]))
+    return Skeleton(np.vstack([line[0], line[-1]]), (line,), np.array([[0, 1]]))
+
+
+@node("fit.bspline", version="2",
       inputs={"points": Input((Points, Skeleton), "ordered points (one curve) or a "
                               "skeleton (one curve per branch)")},
-      outputs={"curves": Output(Curve, "fitted B-spline curves (one for Points)", many=True)})
+      outputs={"curves": Output(Curve, "fitted B-spline curves (one for Points)", many=True),
+               "skeleton": Output(Skeleton, "the same curves densely sampled, as one "
+                                  "skeleton (one item per input, for evaluation)"),
+               "stats": Output(Metrics, "run statistics: seconds, n_in, n_out")})
 def fit_bspline_node(params: FitBSplineParams, points: Points | Skeleton) -> dict[str, Any]:
     """Fit smoothing B-spline curves (paper §3.1: the continuous curve after the
     point-set methods): P-spline with GCV-chosen smoothing, open or periodic.
@@ -58,6 +79,14 @@ def fit_bspline_node(params: FitBSplineParams, points: Points | Skeleton) -> dic
     frame. A Skeleton gives one curve per branch; a branch with fewer than degree + 1
     distinct vertices gets the highest degree it supports (a 2-vertex branch: a line).
     """
+    t0 = time.perf_counter()
+    curves = _fit_curves(params, points)
+    n_in = len(points) if isinstance(points, Points) else len(points.points())
+    return {"curves": curves, "skeleton": _as_skeleton(curves, points),
+            "stats": run_stats(t0, n_in, sum(len(c.control) for c in curves))}
+
+
+def _fit_curves(params: FitBSplineParams, points: Points | Skeleton) -> list[Curve]:
     if isinstance(points, Skeleton):
         curves = []
         for i, (branch, (a, b)) in enumerate(zip(points.branches, points.edges)):
@@ -70,7 +99,7 @@ def fit_bspline_node(params: FitBSplineParams, points: Points | Skeleton) -> dic
                 curves.append(_fit(branch, closed, min(params.degree, distinct - 1), params))
             except ValueError as err:
                 raise ValueError(f"fit.bspline: skeleton branch {i}: {err}") from None
-        return {"curves": curves}
+        return curves
     if not points.ordered:
         raise ValueError("fit.bspline needs ordered points (a sequence along the curve, "
                          f"got {points.summary()}); run preprocess.order first")
@@ -79,8 +108,7 @@ def fit_bspline_node(params: FitBSplineParams, points: Points | Skeleton) -> dic
         curve = _fit(points.xyz, closed, params.degree, params)
     except ValueError as err:
         raise ValueError(f"fit.bspline: {err}") from None
-    return {"curves": [Curve(curve.knots, curve.control, curve.degree, curve.closed,
-                             points.frame)]}
+    return [Curve(curve.knots, curve.control, curve.degree, curve.closed, points.frame)]
 
 
 class CurveSampleParams(Params):

@@ -52,11 +52,14 @@ class ResampleParams(Params):
       outputs={"points": Output(Points, "uniformly spaced ordered points")})
 def resample(params: ResampleParams, points: Points | Curve) -> dict[str, Any]:
     """Uniform arc-length spacing along an ordered polyline or a curve (a curve is
-    sampled densely first). Give ``count`` or ``spacing``; with neither, the input's
-    point count is kept."""
+    sampled exactly at equal arc-length steps, as curve.sample does). Give ``count`` or
+    ``spacing``; with neither, the input's point count is kept (200 for a curve)."""
     if isinstance(points, Curve):
-        dense = points.sample(max(2000, 20 * len(points.control)))
-        closed, frame = points.closed, points.frame
+        from curveflow.nodes.fit.bspline import sample_curve
+
+        count, spacing = params.count, None if params.count else params.spacing
+        xyz = sample_curve(points, count=count or (None if spacing else 200), spacing=spacing)
+        return {"points": Points(xyz, True, points.closed, {}, points.frame)}
     else:
         if not points.ordered:
             raise ValueError("preprocess.resample needs ordered points: run "
