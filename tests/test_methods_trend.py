@@ -75,29 +75,39 @@ def test_branching_y_three_branches_one_junction(dim):
 
 # --- quality floors over the Table 2 kinds -------------------------------------------------
 
-_SHORT = {  # measured on seed 0 with default params (d%, coverage%)
-    (2, "smooth_joints"): "d% 77.3, coverage% 74.9",
-    (2, "angular"): "coverage% 73.9 (corner split into 2 branches)",
-    (2, "variable_density"): "d% 70.4, coverage% 69.3 (sparse, 3× wider end)",
-    (3, "angular"): "coverage% 74.5",
-    (3, "variable_density"): "d% 78.5, coverage% 77.2",
-}
-_CASES = [
-    pytest.param(dim, kind, marks=pytest.mark.xfail(reason=f"measured {_SHORT[dim, kind]}",
-                                                    strict=False))
-    if (dim, kind) in _SHORT else pytest.param(dim, kind)
-    for dim in (2, 3)
-    for kind in ("open", "closed", "smooth_joints", "angular", "variable_density")
-]
+_KINDS = ("open", "closed", "smooth_joints", "branching", "angular", "variable_density")
 
 
-@pytest.mark.parametrize(("dim", "kind"), _CASES)
+@pytest.mark.parametrize("kind", _KINDS)
+@pytest.mark.parametrize("dim", [2, 3])
 def test_quality_floors(dim, kind):
     pts, ref = synth_cloud(kind, dim=dim, n=2000, noise=SIGMA, seed=0)
     res = trend_skeleton(pts.xyz)
     q = _quality(res, ref, pts.xyz)
     assert q["d_percent"] >= 80, q
     assert q["coverage_percent"] >= 75, q
+
+
+@pytest.mark.xfail(reason="seed 1 measured d% 77.4, coverage% 77.4 (sparse, 3× wider end "
+                   "of the wave: too few points for a low-noise local fit)", strict=False)
+def test_variable_density_2d_seed1_floor():
+    pts, ref = synth_cloud("variable_density", dim=2, n=2000, noise=SIGMA, seed=1)
+    q = _quality(trend_skeleton(pts.xyz), ref, pts.xyz)
+    assert q["d_percent"] >= 80 and q["coverage_percent"] >= 75, q
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("seed", [0, 1])
+def test_angular_corners_stay_one_sharp_branch(dim, seed):
+    # the tracer stops at a sharp corner; the facing ends are joined at the
+    # intersection of their end lines, so the zig-zag is one branch through 2 corners
+    pts, _ = synth_cloud("angular", dim=dim, n=2000, noise=SIGMA, seed=seed)
+    res = trend_skeleton(pts.xyz)
+    assert len(res.branches) == 1 and int((res.degrees == 1).sum()) == 2
+    truth = np.array([[-0.1, 0.25], [0.2, -0.25]])
+    b = res.branches[0][:, :2]
+    for c in truth:  # a vertex sits on each corner in plan (no rounding); 3D lifts z only
+        assert np.linalg.norm(b - c, axis=1).min() <= 2 * SIGMA
 
 
 @pytest.mark.parametrize("dim", [2, 3])
@@ -123,6 +133,22 @@ def test_outliers_are_ignored(kind):
     pts, ref = synth_cloud(kind, dim=3, outliers=0.05, seed=0)
     res = trend_skeleton(pts.xyz)
     assert len(res.branches) == 1
+    clean = pts.xyz[~pts.attributes["outlier"]]
+    q = deviation(res.vertices(), list(ref.branches), clean, list(res.branches))
+    assert q["d_percent"] >= 80 and q["coverage_percent"] >= 75, q
+
+
+@pytest.mark.parametrize("dim", [
+    pytest.param(2, marks=pytest.mark.xfail(
+        reason="seed 0, 5% outliers: the tracer finds 2 branches and no junction "
+               "(d% 72.2, coverage% 82.5)", strict=False)),
+    3,
+])
+def test_outliers_keep_the_y_junction(dim):
+    pts, ref = synth_cloud("branching", dim=dim, outliers=0.05, seed=0)
+    res = trend_skeleton(pts.xyz)
+    assert len(res.branches) == 3 and len(res.junctions) == 1
+    assert np.linalg.norm(res.junctions[0] - ref.junctions[0]) <= 2 * SIGMA
     clean = pts.xyz[~pts.attributes["outlier"]]
     q = deviation(res.vertices(), list(ref.branches), clean, list(res.branches))
     assert q["d_percent"] >= 80 and q["coverage_percent"] >= 75, q

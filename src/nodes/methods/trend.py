@@ -8,7 +8,11 @@ sphere around their arithmetic mean. Clusters of at least ``N`` projected points
 more at a junction. Stepping along the trend directions traces every branch; the traced
 branches meet at junctions and close into loops for closed distributions.
 
-Everything is plain numpy / scipy; the node declaration lives in ``trend_nodes.py``.
+The traced skeleton is then refined on the full cloud (local regression of the points
+on their foot arc, ends to the cloud ends, junctions and corners at the intersection of
+the branches' end lines, facing free ends at a corner joined); see
+:func:`trend_skeleton` Notes. Everything is plain numpy / scipy; the node declaration
+lives in ``trend_nodes.py``.
 """
 
 from __future__ import annotations
@@ -43,6 +47,13 @@ _LOCAL_COUNT = 0.5  # groups below _LOCAL_COUNT × the median count grow their r
 _MAX_CLUSTER = 400  # at most this many projected points are clustered per group
 _MIN_POINTS = 10
 _PROGRESS = 0.5  # a step whose group mean advances < _PROGRESS·s has hit a cloud end
+_FIT_MIN = 8  # least points of a local fit (refinement)
+_SPACING = 0.25  # refined vertices every _SPACING·r along the branches
+_FIT_COUNT = 300  # a refinement window widens (≤ _FIT_WIDTH·r) to hold this many points
+_FIT_WIDTH = 3.0
+_FIT_ANGLE = 0.7  # …and narrows so the curve turns ≤ _FIT_ANGLE rad over a half window
+_END_SPAN = 1.5  # junction and corner end lines use ≤ _END_SPAN·r of their branch
+_QCOV = 0.4  # quadratic term only when the feet cover u < −_QCOV and u > _QCOV
 
 
 @dataclass(frozen=True)
@@ -664,7 +675,7 @@ def _line(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _refine_corners(V: np.ndarray, paths: list[list[int]], corners: set[int],
-                    r: float) -> tuple[np.ndarray, list[list[int]]]:
+                    r: float) -> tuple[np.ndarray, list[list[int]], set[int]]:
     """Replace each run of corner vertices (where the forward and backward trends bend by
     > 30°) by the least-squares intersection of the lines fitted to the branch vertices
     0.25·r–3·r before and after the run; averaging cuts corners, the apex does not. The
@@ -710,9 +721,479 @@ def _refine_corners(V: np.ndarray, paths: list[list[int]], corners: set[int],
             i = j + 1
         new.append(path[-1])
         out.append(new)
+    apex = set(range(len(V), len(V) + len(extra)))
     if extra:
         V = np.vstack([V, np.asarray(extra)])
-    return V, out
+    return V, out, apex
+
+
+# --------------------------------------------------------------------------- refinement
+
+
+@dataclass
+class _Net:
+    """The skeleton as pieces between nodes, for the refinement on the cloud.
+
+    nodes : (k, d) float64 positions of free ends, junctions and corners.
+    pieces : (m_i, d) float64 polylines whose first/last rows sit at their nodes; a
+        cyclic piece (a loop without any node) repeats its first row at the end.
+    ends : (a, b) node ids of each piece, (-1, -1) for a cyclic piece.
+    corners : ids of corner nodes (degree 2, kept sharp; the pieces end there).
+    """
+
+    nodes: np.ndarray
+    pieces: list[np.ndarray]
+    ends: list[tuple[int, int]]
+    corners: set[int]
+
+    def degrees(self) -> np.ndarray:
+        e = np.asarray([ab for ab in self.ends if ab[0] >= 0], dtype=np.int64).reshape(-1)
+        return np.bincount(e, minlength=len(self.nodes))
+
+    @classmethod
+    def from_paths(cls, V: np.ndarray, paths: list[list[int]], apex: set[int]) -> _Net:
+        """Split vertex paths at corner apexes (``apex``: vertex ids) into pieces."""
+        deg: dict[int, int] = {}
+        for p in paths:
+            for v in (p[0], p[-1]):
+                deg[v] = deg.get(v, 0) + 1
+        ids: dict[int, int] = {}
+        pieces, ends = [], []
+        for path in paths:
+            if len(path) < 2:
+                continue
+            cuts = [i for i in range(1, len(path) - 1) if path[i] in apex]
+            if path[0] == path[-1] and deg[path[0]] == 2:  # a loop with no node on it
+                if not cuts:
+                    pieces.append(V[path])
+                    ends.append((-1, -1))
+                    continue
+                ring = path[:-1]
+                ring = ring[cuts[0]:] + ring[:cuts[0]]
+                path = [*ring, ring[0]]
+                cuts = [i for i in range(1, len(path) - 1) if path[i] in apex]
+            bounds = [0, *cuts, len(path) - 1]
+            for i0, i1 in itertools.pairwise(bounds):
+                a = ids.setdefault(path[i0], len(ids))
+                b = ids.setdefault(path[i1], len(ids))
+                pieces.append(V[path[i0:i1 + 1]])
+                ends.append((a, b))
+        nodes = np.empty((len(ids), V.shape[1]))
+        for v, k in ids.items():
+            nodes[k] = V[v]
+        return cls(nodes, pieces, ends, {ids[v] for v in apex if v in ids})
+
+    def to_paths(self) -> tuple[np.ndarray, list[list[int]]]:
+        """(V, branch vertex paths between nodes of degree ≠ 2); corners stay inside."""
+        verts = [self.nodes]
+        n = len(self.nodes)
+        edges: list[tuple[int, int]] = []
+        for P, (a, b) in zip(self.pieces, self.ends):
+            inner = P[:-1] if a < 0 else P[1:-1]
+            ids = list(range(n, n + len(inner)))
+            verts.append(inner)
+            n += len(inner)
+            chain = [*ids, ids[0]] if a < 0 else [a, *ids, b]
+            edges.extend(itertools.pairwise(chain))
+        V = np.vstack(verts)
+        # the corner nodes have degree 2: _paths walks through them
+        return V, _paths(len(V), edges)
+
+
+def _arc(P: np.ndarray) -> np.ndarray:
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
+
+
+def _at(P: np.ndarray, arc: np.ndarray, u: np.ndarray | float, cyclic: bool) -> np.ndarray:
+    """Points of polyline P at arc lengths u (clipped, or wrapped for a cyclic P)."""
+    u = np.atleast_1d(np.asarray(u, dtype=np.float64))
+    u = np.mod(u, arc[-1]) if cyclic else np.clip(u, 0.0, arc[-1])
+    return np.column_stack([np.interp(u, arc, P[:, i]) for i in range(P.shape[1])])
+
+
+def _resample(P: np.ndarray, spacing: float) -> np.ndarray:
+    """Uniform arc-length resampling at ≤ spacing, first and last rows kept."""
+    arc = _arc(P)
+    if arc[-1] <= 0:
+        return P[[0, -1]]
+    n = max(2, math.ceil(arc[-1] / spacing) + 1)
+    return _at(P, arc, np.linspace(0.0, arc[-1], n), False)
+
+
+def _local_fit(x: np.ndarray, q: np.ndarray, h: np.ndarray, u: np.ndarray, quad: bool):
+    """Robust local polynomial regression of cloud points on their foot parameter.
+
+    Parameters
+    ----------
+    x : (m, d) float64 cloud points assigned to a piece near q.
+    q : (d,) current vertex; h : (d,) unit tangent there (orients the result).
+    u : (m,) foot parameter of each point (its arc on the skeleton) relative to q, in
+        window half widths (the fit uses |u| < 1).
+    quad : allow the quadratic term (used only when the points cover both sides of q,
+        u below −0.4 and above 0.4).
+
+    Fits x − q ≈ A + B·u (+ C·u²) by weighted least squares with tricube weights
+    (1 − |u|³)³, once more without the points whose residual exceeds 3 × the median
+    residual (outliers, a neighbouring part of the cloud). The conditional mean of the
+    points with a given foot is the curve point, so regressing on the foot (not on the
+    along-tangent coordinate, where the inner side of a bend is compressed) has no
+    shrinkage of order κσ² at bends; the quadratic term removes the chord bias of order
+    κw²/6.
+
+    Returns
+    -------
+    (q + A, unit tangent B/‖B‖ oriented along h), or None with fewer than ``_FIT_MIN``
+    weighted points or a rank-deficient design.
+    """
+    wt = np.clip(1.0 - np.abs(u) ** 3, 0.0, None) ** 3
+    m = wt > 0
+    if m.sum() < _FIT_MIN:
+        return None
+    quad = quad and m.sum() >= 2 * _FIT_MIN and u[m].min() < -_QCOV and u[m].max() > _QCOV
+    rel = x - q
+    A = np.column_stack([np.ones_like(u), u, u * u] if quad else [np.ones_like(u), u])
+    coef = None
+    for it in range(2):
+        sw = np.sqrt(wt * m)
+        coef, _, rank, _ = np.linalg.lstsq(A * sw[:, None], rel * sw[:, None], rcond=None)
+        if rank < A.shape[1]:
+            return None
+        if it == 0:
+            e = np.linalg.norm(rel - A @ coef, axis=1)
+            med = float(np.median(e[m]))
+            if med > 0:
+                m = m & (e <= 3.0 * med)
+            if m.sum() < _FIT_MIN:
+                return None
+    tan = coef[1]
+    nt = np.linalg.norm(tan)
+    tan = h if nt == 0 else tan / nt
+    return q + coef[0], (tan if tan @ h >= 0 else -tan)
+
+
+class _Refiner:
+    """Moving least squares of the skeleton pieces on the (full) cloud, see
+    :func:`trend_skeleton` Notes."""
+
+    def __init__(self, cloud: np.ndarray, r: float, spacing: float, min_count: int,
+                 max_width: float, max_angle: float) -> None:
+        self.x, self.r, self.h = cloud, r, spacing
+        self.k, self.wmax, self.amax = min_count, max_width, max_angle
+        self.tree = cKDTree(cloud)
+
+    # -- assignment of cloud points to pieces
+    def assign(self, net: _Net) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per piece: (arc of the nearest skeleton sample, point ids), sorted by arc."""
+        samples, pid, sarc = [], [], []
+        for i, P in enumerate(net.pieces):
+            arc = _arc(P)
+            u = np.linspace(0.0, arc[-1], max(2, math.ceil(arc[-1] / (0.25 * self.h)) + 1))
+            samples.append(_at(P, arc, u, False))
+            pid.append(np.full(len(u), i))
+            sarc.append(u)
+        S, pid, sarc = np.vstack(samples), np.concatenate(pid), np.concatenate(sarc)
+        dist, j = cKDTree(S).query(self.x, distance_upper_bound=1.5 * self.r, workers=-1)
+        ok = np.isfinite(dist)
+        ids, j = np.flatnonzero(ok), j[ok]
+        out = []
+        for i in range(len(net.pieces)):
+            sel = pid[j] == i
+            s, idx = sarc[j[sel]], ids[sel]
+            order = np.argsort(s, kind="stable")
+            out.append((s[order], idx[order]))
+        return out
+
+    def window(self, P: np.ndarray, arc: np.ndarray, s: np.ndarray, s0: float,
+               cyclic: bool) -> float:
+        """Half width w of the fit window at arc s0: r, widened (≤ max_width) until it
+        holds ``min_count`` points, then narrowed while the polyline turns by more than
+        max_angle between the chords [s0 − w, s0] and [s0, s0 + w] (≈ κ·w)."""
+        L = arc[-1]
+        w = self.r
+        n = np.searchsorted(s, s0 + w) - np.searchsorted(s, s0 - w)
+        if cyclic:
+            n += np.searchsorted(s, s0 + w - L) + len(s) - np.searchsorted(s, s0 - w + L)
+        if n < self.k:
+            w = min(self.wmax, w * self.k / max(n, 1))
+        for _ in range(3):
+            a, o, b = _at(P, arc, [s0 - w, s0, s0 + w], cyclic)
+            h1, h2 = o - a, b - o
+            n1, n2 = np.linalg.norm(h1), np.linalg.norm(h2)
+            if min(n1, n2) < 0.25 * w:
+                break
+            turn = math.acos(float(np.clip(h1 @ h2 / (n1 * n2), -1.0, 1.0)))
+            if turn <= self.amax or w <= 0.5 * self.r:
+                break
+            w = max(0.5 * self.r, w * self.amax / turn)
+        return w
+
+    def points(self, s: np.ndarray, idx: np.ndarray, lo: float, hi: float, length: float,
+               cyclic: bool, cap: int = 3000) -> tuple[np.ndarray, np.ndarray]:
+        """Cloud points of a piece whose arc lies in [lo, hi] (wrapped when cyclic) and
+        their arcs (shifted by ∓length where wrapped, so they lie in [lo, hi])."""
+        i0, i1 = np.searchsorted(s, lo), np.searchsorted(s, hi, side="right")
+        parts, arcs = [idx[i0:i1]], [s[i0:i1]]
+        if cyclic:
+            if lo < 0:
+                k = np.searchsorted(s, lo + length)
+                parts.append(idx[k:])
+                arcs.append(s[k:] - length)
+            if hi > length:
+                k = np.searchsorted(s, hi - length, side="right")
+                parts.append(idx[:k])
+                arcs.append(s[:k] + length)
+        sel, arc = np.concatenate(parts), np.concatenate(arcs)
+        if len(sel) > cap:  # deterministic thinning keeps dense scans fast
+            keep = np.linspace(0, len(sel) - 1, cap).astype(np.int64)
+            sel, arc = sel[keep], arc[keep]
+        return self.x[sel], arc
+
+    # -- one pass
+    def fit_piece(self, P: np.ndarray, s: np.ndarray, idx: np.ndarray,
+                  cyclic: bool) -> tuple[np.ndarray, np.ndarray]:
+        """Moved vertices of one piece and their window half widths (a vertex without
+        enough points, or whose fit would move it by more than r, stays)."""
+        arc = _arc(P)
+        L = arc[-1]
+        out, ws = P.copy(), np.zeros(len(P))
+        for j, s0 in enumerate(arc):
+            w = ws[j] = self.window(P, arc, s, s0, cyclic)
+            a, b = _at(P, arc, [s0 - 0.5 * w, s0 + 0.5 * w], cyclic)
+            h = b - a
+            if np.linalg.norm(h) == 0:
+                continue
+            h /= np.linalg.norm(h)
+            x, xa = self.points(s, idx, s0 - w, s0 + w, L, cyclic)
+            fit = _local_fit(x, P[j], h, (xa - s0) / w, True)
+            if fit is not None and np.linalg.norm(fit[0] - P[j]) <= self.r:
+                out[j] = fit[0]  # a jump > r is a fit on stray points: keep the vertex
+        return out, ws
+
+    def end_line(self, P: np.ndarray, s: np.ndarray, idx: np.ndarray, side: int, w: float,
+                 skip: float):
+        """Line (point, outward unit direction) fitted to a piece's points with arc
+        distance in [skip, skip + 1.5·w] from its end ``side`` (0 first, 1 last row)."""
+        arc = _arc(P)
+        L = arc[-1]
+        span = min(skip + (min(1.5 * w, _END_SPAN * self.r) if skip > 0 else 1.5 * w), L)
+        if side == 0:
+            x, xa = self.points(s, idx, skip, span, L, False)
+            q, far = P[0], _at(P, arc, span, False)[0]
+        else:
+            x, xa = self.points(s, idx, L - span, L - skip, L, False)
+            xa = L - xa
+            q, far = P[-1], _at(P, arc, L - span, False)[0]
+        h = q - far
+        if np.linalg.norm(h) == 0 or len(x) < _FIT_MIN:
+            return None
+        h /= np.linalg.norm(h)
+        wspan = max(span, 1e-12) * 1.5
+        fit = _local_fit(x, q, h, xa / wspan, False)
+        if fit is None:
+            return None
+        c, u = fit
+        return c, (u if u @ h > 0 else -u)
+
+    def extend(self, c: np.ndarray, u: np.ndarray, x: np.ndarray, w: float) -> np.ndarray:
+        """Free end on the line (c, u): the robust last point of the cloud along u.
+
+        With t = (x − c)·u of the piece's points near the end within 0.5·r of the line,
+        runs separated by a gap > clip(6/λ, 0.25·r, 0.5·r) (λ: points per unit length on
+        t ∈ (−w, 0]) are cut off (isolated outliers); the end is the second largest t
+        plus 1/λ (the expected spacing of the last points of a uniform sampling), moved
+        by at most r per pass (later passes continue along the refitted end line)."""
+        rel = x - c
+        t = rel @ u
+        lat = np.linalg.norm(rel - t[:, None] * u, axis=1)
+        t = np.sort(t[(lat < 0.5 * self.r) & (t > -w)])
+        if len(t) < _FIT_MIN:
+            return c
+        lam = max(int(np.sum(t <= 0)), 1) / w  # density behind the end, not the tail
+        tol = min(max(0.25 * self.r, 6.0 / lam), 0.5 * self.r)
+        gaps = np.flatnonzero((np.diff(t) > tol) & (t[1:] > -0.5 * w))
+        if len(gaps):
+            t = t[: gaps[0] + 1]
+        if len(t) < 2:
+            return c
+        return c + float(np.clip(t[-2] + 1.0 / lam, -self.r, self.r)) * u
+
+    def run(self, net: _Net) -> tuple[_Net, dict]:
+        """One pass: resample, assign, fit every piece, then move the nodes (free ends
+        to the cloud end, junctions and corners to the intersection of the incident end
+        lines). Returns the new net and its free ends {node: (position, outward unit
+        direction, piece, side)}."""
+        pieces = [_resample(P, self.h) for P in net.pieces]
+        net = _Net(net.nodes.copy(), pieces, list(net.ends), set(net.corners))
+        asg = self.assign(net)
+        new, widths = [], []
+        for P, (s, idx), (a, _) in zip(pieces, asg, net.ends):
+            Q, ws = self.fit_piece(P, s, idx, a < 0)
+            new.append(Q)
+            widths.append(ws)
+        deg = net.degrees()
+        lines: dict[int, list[tuple[np.ndarray, np.ndarray, int, int]]] = {}
+        for i, (a, b) in enumerate(net.ends):
+            if a < 0:
+                continue
+            for side, nd in ((0, a), (1, b)):
+                w = widths[i][0 if side == 0 else -1]
+                skip = 0.0 if deg[nd] == 1 else 0.5 * self.r
+                ln = self.end_line(new[i], *asg[i], side, w, skip)
+                if ln is not None:
+                    lines.setdefault(nd, []).append((*ln, i, side))
+        nodes = net.nodes.copy()
+        free: dict[int, tuple[np.ndarray, np.ndarray, int, int]] = {}
+        for nd, inc in lines.items():
+            if deg[nd] == 1:
+                c, u, i, side = inc[0]
+                s, idx = asg[i]
+                L = _arc(new[i])[-1]
+                w = widths[i][0 if side == 0 else -1]
+                x = (self.points(s, idx, 0.0, 2 * w, L, False) if side == 0 else
+                     self.points(s, idx, L - 2 * w, L, L, False))[0]
+                nodes[nd] = self.extend(c, u, x, w)
+                free[nd] = (nodes[nd], u, i, side)
+            else:
+                nodes[nd] = _meet([ln[0] for ln in inc], [ln[1] for ln in inc], nodes[nd],
+                                  self.r)
+        for i, (a, b) in enumerate(net.ends):
+            if a < 0:
+                new[i][-1] = new[i][0]
+                continue
+            Q = new[i]
+            Q[0], Q[-1] = nodes[a], nodes[b]
+            new[i] = _trim_ends(Q, 2.0 * self.r)
+        return _Net(nodes, new, list(net.ends), set(net.corners)), free
+
+
+def _refine(cloud: np.ndarray, V: np.ndarray, paths: list[list[int]], apex: set[int],
+            r: float, iterations: int) -> tuple[np.ndarray, list[list[int]]]:
+    """Refine the traced skeleton on the cloud: ``iterations`` passes of
+    :class:`_Refiner`, joining facing free ends after the first."""
+    net = _Net.from_paths(V, paths, apex)
+    ref = _Refiner(cloud, r, _SPACING * r, _FIT_COUNT, _FIT_WIDTH * r, _FIT_ANGLE)
+    for it in range(iterations):
+        net, free = ref.run(net)
+        if it == 0 and len(free) >= 2:
+            verts = np.vstack(net.pieces)
+            med = float(np.median(ref.tree.query_ball_point(verts, 0.5 * r, return_length=True)))
+            net = _join_ends(net, free, ref.tree, r, max(3.0, 0.05 * med))
+    return net.to_paths()
+
+
+def _meet(points: list[np.ndarray], dirs: list[np.ndarray], fallback: np.ndarray,
+          r: float) -> np.ndarray:
+    """Least-squares intersection of lines (p_i, u_i): argmin Σ‖(I − u_i u_iᵀ)(x − p_i)‖².
+    Nearly parallel lines (< 20° apart) or an intersection farther than r from
+    ``fallback`` give the mean of the p_i instead."""
+    d = len(fallback)
+    M, b = np.zeros((d, d)), np.zeros(d)
+    for p, u in zip(points, dirs):
+        Pm = np.eye(d) - np.outer(u, u)
+        M += Pm
+        b += Pm @ p
+    mean = np.mean(points, axis=0)
+    if len(points) < 2 or np.linalg.eigvalsh(M)[0] < 1.0 - math.cos(math.radians(20.0)):
+        return mean
+    x = np.linalg.solve(M, b)
+    return x if np.linalg.norm(x - fallback) <= r else mean
+
+
+def _trim_ends(Q: np.ndarray, reach: float) -> np.ndarray:
+    """Drop inner vertices within ``reach`` (arc) of an end that lie beyond the end
+    along the end direction (a moved end node would fold the polyline back)."""
+    if len(Q) < 4:
+        return Q
+    keep = np.ones(len(Q), dtype=bool)
+    for side in (0, 1):
+        Qs = Q if side == 0 else Q[::-1]
+        arc = _arc(Qs)
+        u = Qs[0] - _at(Qs, arc, min(reach, arc[-1]), False)[0]
+        if np.linalg.norm(u) == 0:
+            continue
+        bad = (arc <= reach) & ((Qs - Qs[0]) @ u > 0)
+        bad[0] = False
+        keep &= ~(bad if side == 0 else bad[::-1])
+    return Q[keep]
+
+
+def _join_ends(net: _Net, free: dict, tree: cKDTree, r: float, need: float) -> _Net:
+    """Join facing free ends: a corner the tracer stopped at leaves two ends that face.
+
+    Two free ends with end lines (c_i, u_i) (u pointing out of the piece) within 2·r
+    are joined when the lines meet near both ends (t_i = (X − c_i)·u_i in [−r, 2·r]:
+    an end that reached the corner overshoots it by about the noise width; X within
+    0.5·r of both lines): X becomes a corner node. Ends facing each other along one
+    line (u_i·u_j < −cos 20°, gap ahead) merge the pieces into one (a cyclic piece when
+    both ends belong to it). The joining segments must be backed by the cloud: ≥
+    ``need`` points within 0.5·r every 0.25·r. Closest pairs first.
+    """
+    cand = []
+    keys = sorted(free)
+    for i, j in itertools.combinations(keys, 2):
+        (ci, ui, pi, _), (cj, uj, pj, _) = free[i], free[j]
+        gap = float(np.linalg.norm(cj - ci))
+        if gap > 2 * r:
+            continue
+        if ui @ uj < -math.cos(math.radians(20.0)):
+            if (cj - ci) @ ui < -0.25 * r:
+                continue
+            X = None
+            via = [ci, cj]
+        else:
+            M = 2 * np.eye(len(ci)) - np.outer(ui, ui) - np.outer(uj, uj)
+            X = np.linalg.solve(M, (np.eye(len(ci)) - np.outer(ui, ui)) @ ci
+                                + (np.eye(len(ci)) - np.outer(uj, uj)) @ cj)
+            ok = True
+            for c, u in ((ci, ui), (cj, uj)):
+                t = float((X - c) @ u)
+                ok &= -r <= t <= 2 * r
+                ok &= float(np.linalg.norm(X - c - t * u)) <= 0.5 * r
+            if not ok:
+                continue
+            via = [ci, X, cj]
+        probes = []
+        for a, b in itertools.pairwise(via):
+            k = max(2, math.ceil(np.linalg.norm(b - a) / (0.25 * r)) + 1)
+            probes.append(a + np.linspace(0.0, 1.0, k)[:, None] * (b - a))
+        cnt = tree.query_ball_point(np.vstack(probes), 0.5 * r, return_length=True)
+        if np.min(cnt) >= need:
+            cand.append((gap, i, j, X))
+    done: set[int] = set()
+    nodes = [*net.nodes]
+    pieces, ends, corners = list(net.pieces), list(net.ends), set(net.corners)
+    drop: set[int] = set()
+    for _, i, j, X in sorted(cand, key=lambda c: c[0]):
+        if i in done or j in done:
+            continue
+        done |= {i, j}
+        pi, si, pj, sj = free[i][2], free[i][3], free[j][2], free[j][3]
+        if X is not None:  # corner node at the intersection of the end lines
+            k = len(nodes)
+            nodes.append(X)
+            corners.add(k)
+            for p, sd in ((pi, si), (pj, sj)):
+                P, (a, b) = pieces[p], ends[p]
+                pieces[p] = np.vstack([X, P]) if sd == 0 else np.vstack([P, X])
+                ends[p] = (k, b) if sd == 0 else (a, k)
+            continue
+        if pi == pj:  # both ends of one piece: it closes into a loop
+            P = pieces[pi]
+            pieces[pi] = np.vstack([P, P[:1]])
+            ends[pi] = (-1, -1)
+            continue
+        A = pieces[pi] if si == 1 else pieces[pi][::-1]
+        B = pieces[pj] if sj == 0 else pieces[pj][::-1]
+        ea = ends[pi][0] if si == 1 else ends[pi][1]
+        eb = ends[pj][1] if sj == 0 else ends[pj][0]
+        pieces[pi], ends[pi] = np.vstack([A, B]), (ea, eb)
+        drop.add(pj)
+        for f, (c, u, p, _sd) in list(free.items()):  # the merged piece's other free end
+            if p == pj:
+                free[f] = (c, u, pi, 0 if f == ea else 1)
+    keep = [k for k in range(len(pieces)) if k not in drop]
+    return _Net(np.asarray(nodes), [pieces[k] for k in keep], [ends[k] for k in keep],
+                corners)
 
 
 # --------------------------------------------------------------------------- public
@@ -732,6 +1213,8 @@ def trend_skeleton(
     prune_factor: float = 1.5,
     max_points: int = 5000,
     max_steps: int = 100_000,
+    refine_iterations: int = 3,
+    refine_points: int = 200_000,
     seed: int = 0,
 ) -> TrendResult:
     """Trace the curve skeleton of an unordered 2D/3D cloud with the Trend method.
@@ -772,7 +1255,11 @@ def trend_skeleton(
         (fixed ``seed``); the resolution and r are measured on that subsample, so r does
         not shrink as scans get denser.
     max_steps : safety bound on trace steps.
-    seed : random seed of the subsample.
+    refine_iterations : passes of the refinement on the cloud (see Notes); 0 returns
+        the raw trace (vertices every s, the pre-refinement behaviour).
+    refine_points : the refinement runs on at most this many points of the *input*
+        cloud (all of them up to this size; a random subsample, fixed ``seed``, beyond).
+    seed : random seed of the subsamples.
 
     Returns
     -------
@@ -827,9 +1314,24 @@ def trend_skeleton(
     * Corners: where the forward and backward trends bend by > 30° the run of such
       vertices is replaced by the intersection of the straight pieces on either side
       (see ``_refine_corners``), so angular junctions keep their apex.
+    * Refinement (the paper says the trend line "is not a final approximating curve"
+      and is refined by another method; it is done here so the skeleton itself is
+      accurate). The skeleton is cut into pieces at ends, junctions and corners. Each
+      pass resamples every piece at 0.25·r, assigns each cloud point within 1.5·r to
+      its nearest piece and foot arc, and moves every vertex to the intercept of a
+      robust tricube-weighted quadratic regression of the points on their foot arc
+      (``_local_fit``; on the foot, not on the along-tangent coordinate, which would
+      shrink bends by ≈ κσ²). The window half width starts at r, widens to hold 300
+      points (≤ 3·r: sparse, wide stretches) and narrows until the polyline turns
+      ≤ 0.7 rad per half window (bends). Free ends move to the robust last cloud point
+      along the end line (≤ r per pass, gaps of outliers cut); junctions and corners
+      to the least-squares intersection of the incident end lines (fitted on 0.5·r–2·r
+      of each piece, the first 0.5·r being shared by the branches). After the first
+      pass, free ends whose end lines meet within 2·r are joined at a new corner (a
+      corner the tracer stopped at), collinear facing ends are merged. 3 passes.
     * Branches meeting at < 45° or corners sharper than ``max_turn`` are not resolved.
     """
-    pts = _check_xyz(xyz)
+    pts = full = _check_xyz(xyz)
     if radius is not None and not radius > 0:
         raise ValueError(f"trend: radius must be > 0 (got {radius})")
     if not 0 < step_factor <= 1:
@@ -876,7 +1378,11 @@ def trend_skeleton(
     V = tr.V[: tr.nv].copy()
     edges = _clean(V, tr.edges, r, prune_factor * r)
     paths = _refine_junctions(V, _paths(len(V), edges), r)
-    V, paths = _refine_corners(V, paths, tr.corners, r)
+    V, paths, apex = _refine_corners(V, paths, tr.corners, r)
+    if refine_iterations > 0 and paths:
+        cloud = full if len(full) <= refine_points else \
+            full[np.sort(rng.choice(len(full), refine_points, replace=False))]
+        V, paths = _refine(cloud, V, paths, apex, r, refine_iterations)
     return _result(V, paths, res, r, s, len(pts), tr.steps)
 
 

@@ -39,10 +39,15 @@ class TrendParams(Params):
                                 "prune_factor × r hanging on a junction are removed.")
     max_points: int = Field(5000, ge=100, description="The trace runs on a random "
                             "subsample of at most this many points.")
-    seed: int = Field(0, description="Random seed of the subsample.")
+    refine_iterations: int = Field(3, ge=0, description="Passes of the refinement of "
+                                   "the trace on the cloud (local regression, ends, "
+                                   "junctions, corners); 0 = raw trace.")
+    refine_points: int = Field(200_000, ge=100, description="The refinement uses at "
+                               "most this many input points (random subsample beyond).")
+    seed: int = Field(0, description="Random seed of the subsamples.")
 
 
-@node("method.trend", version="1",
+@node("method.trend", version="2",
       inputs={"points": Input(Points, "unordered 2D/3D cloud")},
       outputs={"skeleton": Output(Skeleton, "branches, junctions and ends"),
                "points": Output(Points, "skeleton vertices; ordered (and closed) when the "
