@@ -12,7 +12,7 @@ from pydantic import Field, model_validator
 from curveflow.graph.spec import Input, Output, Params, node
 from curveflow.nodes.evaluate.stats import run_stats
 from curveflow.nodes.fit.bspline import fit_bspline, sample_curve
-from curveflow.nodes.preprocess.polyline import remove_consecutive_duplicates
+from curveflow.nodes.preprocess.polyline import corner_indices, remove_consecutive_duplicates
 from curveflow.nodes.types import Curve, Metrics, Points, Skeleton
 
 
@@ -34,6 +34,9 @@ class FitBSplineParams(Params):
     closed: bool | None = Field(None, description=(
         "Fit a closed (periodic) curve; unset: Points.closed. Skeleton inputs: ignored "
         "(a branch whose two ends are the same node is closed)."))
+    corner_angle: float | None = Field(30.0, gt=0, lt=180, description=(
+        "Skeleton inputs: split branches at vertices turning more than this many degrees "
+        "(angular joints) and fit each piece, so corners stay sharp; empty = never split."))
 
     @model_validator(mode="after")
     def _enough_control(self) -> FitBSplineParams:
@@ -49,22 +52,57 @@ def _fit(xyz: Any, closed: bool, degree: int, params: FitBSplineParams) -> Curve
                        smoothing=params.smoothing)
 
 
-def _as_skeleton(curves: list[Curve], source: Points | Skeleton) -> Skeleton:
-    """The fitted curves sampled densely, as one Skeleton item (keeps the source
-    skeleton's nodes and connectivity), so one case stays one item downstream."""
-    lines = []
+def _as_skeleton(curves: list[Curve]) -> Skeleton:
+    """The fitted curves sampled densely, as one Skeleton item (curve ends that coincide
+    share a node), so one case stays one item downstream."""
+    lines, nodes, edges = [], [], []
+
+    def node_of(p: np.ndarray) -> int:
+        for j, q in enumerate(nodes):
+            if np.array_equal(p, q):
+                return j
+        nodes.append(p)
+        return len(nodes) - 1
+
     for c in curves:
         pts = sample_curve(c, count=max(400, 10 * len(c.control)))
-        lines.append(np.vstack([pts, pts[:1]]) if c.closed else pts)
-    if isinstance(source, Skeleton):
-        return Skeleton(source.nodes, tuple(lines), source.edges)
-    (line,) = lines
-    if curves[0].closed:
-        return Skeleton(line[:1], (line,), np.array([[0, 0]]))
-    return Skeleton(np.vstack([line[0], line[-1]]), (line,), np.array([[0, 1]]))
+        if c.closed:
+            lines.append(np.vstack([pts, pts[:1]]))
+            a = node_of(pts[0])
+            edges.append((a, a))
+        else:
+            lines.append(pts)
+            edges.append((node_of(pts[0]), node_of(pts[-1])))
+    return Skeleton(np.array(nodes), tuple(lines), np.array(edges, dtype=np.int64))
 
 
-@node("fit.bspline", version="2",
+def _pieces(branch: np.ndarray, closed: bool, angle: float | None
+            ) -> tuple[list[np.ndarray], bool]:
+    """A branch cut at its corners: open pieces sharing the corner vertices (or the
+    whole branch and its closed flag when it has no corner)."""
+    line = branch[:-1] if closed and np.array_equal(branch[0], branch[-1]) else branch
+    corners = corner_indices(line, closed, angle) if angle is not None else []
+    if len(corners) == 0:
+        return [branch], closed
+    if closed:
+        start = corners[0]
+        line = np.roll(line, -start, axis=0)
+        line = np.vstack([line, line[:1]])
+        cuts = [0, *(c - start for c in corners[1:]), len(line) - 1]
+    else:
+        cuts = [0, *corners, len(line) - 1]
+    return [line[a:b + 1] for a, b in zip(cuts[:-1], cuts[1:])], False
+
+
+def _snap_ends(curve: Curve, start: np.ndarray, end: np.ndarray) -> Curve:
+    """Make a clamped open curve start and end exactly at two corner points (only the
+    end control points move, so the change is local)."""
+    ctrl = np.array(curve.control)
+    ctrl[0], ctrl[-1] = start, end
+    return Curve(curve.knots, ctrl, curve.degree, False, curve.frame)
+
+
+@node("fit.bspline", version="3",
       inputs={"points": Input((Points, Skeleton), "ordered points (one curve) or a "
                               "skeleton (one curve per branch)")},
       outputs={"curves": Output(Curve, "fitted B-spline curves (one for Points)", many=True),
@@ -82,23 +120,27 @@ def fit_bspline_node(params: FitBSplineParams, points: Points | Skeleton) -> dic
     t0 = time.perf_counter()
     curves = _fit_curves(params, points)
     n_in = len(points) if isinstance(points, Points) else len(points.points())
-    return {"curves": curves, "skeleton": _as_skeleton(curves, points),
+    return {"curves": curves, "skeleton": _as_skeleton(curves),
             "stats": run_stats(t0, n_in, sum(len(c.control) for c in curves))}
 
 
 def _fit_curves(params: FitBSplineParams, points: Points | Skeleton) -> list[Curve]:
     if isinstance(points, Skeleton):
         curves = []
-        for i, (branch, (a, b)) in enumerate(zip(points.branches, points.edges)):
-            closed = bool(a == b)
-            distinct = len(remove_consecutive_duplicates(branch, closed))
-            if distinct < 2:
-                raise ValueError(f"fit.bspline: skeleton branch {i} has fewer than 2 "
-                                 f"distinct vertices; clean the skeleton first")
-            try:
-                curves.append(_fit(branch, closed, min(params.degree, distinct - 1), params))
-            except ValueError as err:
-                raise ValueError(f"fit.bspline: skeleton branch {i}: {err}") from None
+        for i, (whole, (a, b)) in enumerate(zip(points.branches, points.edges)):
+            pieces, closed = _pieces(whole, bool(a == b), params.corner_angle)
+            for branch in pieces:
+                distinct = len(remove_consecutive_duplicates(branch, closed))
+                if distinct < 2:
+                    raise ValueError(f"fit.bspline: skeleton branch {i} has fewer than 2 "
+                                     f"distinct vertices; clean the skeleton first")
+                try:
+                    c = _fit(branch, closed, min(params.degree, distinct - 1), params)
+                except ValueError as err:
+                    raise ValueError(f"fit.bspline: skeleton branch {i}: {err}") from None
+                if len(pieces) > 1:
+                    c = _snap_ends(c, branch[0], branch[-1])
+                curves.append(c)
         return curves
     if not points.ordered:
         raise ValueError("fit.bspline needs ordered points (a sequence along the curve, "

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 from pydantic import Field
 
 from curveflow.graph.spec import Input, Output, Params, node
+from curveflow.nodes.evaluate.stats import run_stats
 from curveflow.nodes.methods.trend import trend_skeleton
-from curveflow.nodes.types import Points, Skeleton
+from curveflow.nodes.types import Metrics, Points, Skeleton
 
 __all__ = ["TrendParams"]
 
@@ -47,18 +49,20 @@ class TrendParams(Params):
     seed: int = Field(0, description="Random seed of the subsamples.")
 
 
-@node("method.trend", version="2",
+@node("method.trend", version="3",
       inputs={"points": Input(Points, "unordered 2D/3D cloud")},
       outputs={"skeleton": Output(Skeleton, "branches, junctions and ends"),
                "points": Output(Points, "skeleton vertices; ordered (and closed) when the "
-                                "skeleton is a single branch (or loop)")})
+                                "skeleton is a single branch (or loop)"),
+               "stats": Output(Metrics, "run statistics: seconds, n_in, n_out")})
 def trend_node(params: TrendParams, points: Points) -> dict[str, Any]:
     """Trend method (paper §3.1.3): trace the skeleton of an unordered, possibly
     branching or closed cloud along local trend directions, found as clusters of the
     neighbourhood projected onto a sphere around its mean."""
+    t0 = time.perf_counter()
     res = trend_skeleton(points.xyz, **params.model_dump())
     skel = Skeleton(res.nodes, res.branches, res.edges)
     single = len(res.branches) == 1
     out = Points(res.vertices(), ordered=single, closed=res.is_single_loop,
                  frame=points.frame)
-    return {"skeleton": skel, "points": out}
+    return {"skeleton": skel, "points": out, "stats": run_stats(t0, len(points), len(out))}

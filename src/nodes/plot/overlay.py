@@ -115,11 +115,20 @@ def _subsample(xyz: np.ndarray, limit: int) -> np.ndarray:
     return xyz[np.sort(np.random.default_rng(0).choice(len(xyz), limit, replace=False))]
 
 
-def _metrics_text(metrics: Metrics | None) -> str:
+_HEADLINE = {"d_percent": "d% {:.1f}", "coverage_percent": "coverage {:.1f}%",
+             "hausdorff": "Hausdorff {:.3g}", "seconds": "{:.2f} s"}
+
+
+def _metrics_text(metrics: Metrics | None, label: bool = True) -> str:
+    """The headline figures (d%, coverage, Hausdorff, seconds) when present, else all."""
     if metrics is None:
         return ""
-    shown = ", ".join(f"{k} = {v:.4g}" for k, v in metrics.values.items())
-    return f"{metrics.label + ': ' if metrics.label else ''}{shown}"
+    vals = metrics.values
+    shown = [fmt.format(vals[k]) for k, fmt in _HEADLINE.items() if k in vals]
+    if not shown:
+        shown = [f"{k} = {v:.4g}" for k, v in vals.items()]
+    prefix = f"{metrics.label}: " if label and metrics.label else ""
+    return prefix + ", ".join(shown)
 
 
 def _draw_panel(ax, cloud: np.ndarray, res: Drawable, dev: list[np.ndarray],
@@ -280,8 +289,10 @@ def save_grid(path: str, inputs: Sequence[Points], results: Sequence[Geometry],
             ax = fig.add_subplot(rows, cols, k + 1)
             mappable = _draw_panel(ax, cloud, res, dev, ref, (0, 1), norm, cmap) or mappable
             ax.tick_params(labelsize=6)
-        text = _metrics_text(mets[k])
-        head = labs[k] if labs[k] is not None else f"#{k + 1}"
+        met = mets[k]
+        text = _metrics_text(met, label=False)
+        head = labs[k] if labs[k] is not None else (met.label if met and met.label
+                                                    else f"#{k + 1}")
         ax.set_title(f"{head}\n{text}" if text else head, fontsize=7)
     if mappable is not None:
         fig.colorbar(mappable, ax=fig.axes, label="deviation", fraction=0.02, pad=0.02)
