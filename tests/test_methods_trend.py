@@ -35,6 +35,22 @@ def test_sphere_clusters_two_opposite_trends_ignore_outliers():
     assert dirs[0] @ [1, 0, 0] > 0.98 and dirs[1] @ [-1, 0, 0] > 0.98
 
 
+@pytest.mark.parametrize("seed", range(5))
+def test_sphere_clusters_y_junction_with_noise_tails(seed):
+    # three trends 120° apart (a Y seen from its junction) plus sparse noise between
+    # them: single linkage (core_fraction=0) chains them on some seeds; linking only
+    # the dense core points keeps the three apart
+    rng = np.random.default_rng(seed)
+    true = np.radians([90.0, 210.0, 330.0])
+    ang = np.concatenate([rng.normal(a, 0.25, 100) for a in true]
+                         + [rng.uniform(0, 2 * np.pi, 80)])
+    u = np.column_stack([np.cos(ang), np.sin(ang)])
+    dirs, sizes = sphere_clusters(u, link_angle=0.2, min_size=5)
+    assert len(dirs) == 3 and sizes.min() >= 100
+    t = np.column_stack([np.cos(true), np.sin(true)])
+    assert (dirs @ t.T).max(axis=0).min() > np.cos(np.radians(8.0))
+
+
 def test_trend_directions_interior_two_opposite_end_one_dominant():
     rng = np.random.default_rng(1)
     t = rng.uniform(0, 1, 2000)
@@ -59,9 +75,12 @@ def test_trend_directions_interior_two_opposite_end_one_dominant():
 # --- branching ---------------------------------------------------------------------------
 
 
+@pytest.mark.parametrize("seed", range(10))
 @pytest.mark.parametrize("dim", [2, 3])
-def test_branching_y_three_branches_one_junction(dim):
-    pts, ref = synth_cloud("branching", dim=dim, n=2000, noise=SIGMA, seed=0)
+def test_branching_y_three_branches_one_junction(dim, seed):
+    # exact topology on every seed: before the core-point clustering and the end-test
+    # veto, seeds 6 and 8 (2D) and 6, 7 and 8 (3D) lost a branch at the junction
+    pts, ref = synth_cloud("branching", dim=dim, n=2000, noise=SIGMA, seed=seed)
     res = trend_skeleton(pts.xyz)
     assert len(res.branches) == 3
     assert len(res.junctions) == 1
@@ -71,6 +90,9 @@ def test_branching_y_three_branches_one_junction(dim):
     for e in ref.ends:  # every branch reaches its end
         assert np.linalg.norm(res.nodes[res.degrees == 1] - e, axis=1).min() <= \
             2 * SIGMA + res.radius
+    q = _quality(res, ref, pts.xyz)
+    assert q["d_percent"] >= 80, q
+    assert q["coverage_percent"] >= 75, q
 
 
 # --- quality floors over the Table 2 kinds -------------------------------------------------
@@ -88,7 +110,7 @@ def test_quality_floors(dim, kind):
     assert q["coverage_percent"] >= 75, q
 
 
-@pytest.mark.xfail(reason="seed 1 measured d% 77.4, coverage% 77.4 (sparse, 3× wider end "
+@pytest.mark.xfail(reason="seed 1 measured d% 78.3, coverage% 78.2 (sparse, 3× wider end "
                    "of the wave: too few points for a low-noise local fit)", strict=False)
 def test_variable_density_2d_seed1_floor():
     pts, ref = synth_cloud("variable_density", dim=2, n=2000, noise=SIGMA, seed=1)
@@ -138,12 +160,7 @@ def test_outliers_are_ignored(kind):
     assert q["d_percent"] >= 80 and q["coverage_percent"] >= 75, q
 
 
-@pytest.mark.parametrize("dim", [
-    pytest.param(2, marks=pytest.mark.xfail(
-        reason="seed 0, 5% outliers: the tracer finds 2 branches and no junction "
-               "(d% 72.2, coverage% 82.5)", strict=False)),
-    3,
-])
+@pytest.mark.parametrize("dim", [2, 3])
 def test_outliers_keep_the_y_junction(dim):
     pts, ref = synth_cloud("branching", dim=dim, outliers=0.05, seed=0)
     res = trend_skeleton(pts.xyz)

@@ -36,6 +36,7 @@ __all__ = [
 
 # Tolerances of the tracer, all relative to the radius r or the step s (one place).
 _INNER = 0.35  # projected points closer than _INNER·r to the projection centre are skipped
+_CORE = 0.25  # a projected point is core with ≥ _CORE × the densest point's neighbours
 _BACK_COS = 0.5  # a cluster within 60° of −heading is the "came from" trend
 _EXTRA_SEP_COS = math.cos(math.radians(45.0))  # a junction trend differs ≥ 45° from fwd/bwd
 _MERGE = 0.75  # merge into an existing vertex closer than _MERGE·s
@@ -47,6 +48,8 @@ _LOCAL_COUNT = 0.5  # groups below _LOCAL_COUNT × the median count grow their r
 _MAX_CLUSTER = 400  # at most this many projected points are clustered per group
 _MIN_POINTS = 10
 _PROGRESS = 0.5  # a step whose group mean advances < _PROGRESS·s has hit a cloud end
+_AHEAD = 0.35  # …unless the points ahead along the forward trend reach a median ≥ _AHEAD·r
+_AHEAD_COUNT = 0.3  # …and number ≥ _AHEAD_COUNT × the points behind (see _Tracer._continues)
 _FIT_MIN = 8  # least points of a local fit (refinement)
 _SPACING = 0.25  # refined vertices every _SPACING·r along the branches
 _FIT_COUNT = 300  # a refinement window widens (≤ _FIT_WIDTH·r) to hold this many points
@@ -156,20 +159,27 @@ def mean_nn_distance(xyz: np.ndarray, tree: cKDTree | None = None,
 
 
 def sphere_clusters(
-    u: np.ndarray, link_angle: float, min_size: int
+    u: np.ndarray, link_angle: float, min_size: int, core_fraction: float = _CORE,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Cluster unit vectors on the sphere by single linkage on angular distance.
 
     Two projected points are linked when their angle is at most ``link_angle``; the
     connected components of that graph are the clusters (nearest-neighbour chaining, as
-    in the paper's Figure 4 right). Clusters with fewer than ``min_size`` members are
-    discarded (outliers, stray points).
+    in the paper's Figure 4 right). Only *core* points chain (DBSCAN-like): a point is
+    core when it has at least ``core_fraction`` × the largest number of linked
+    neighbours of any point; the other points join the cluster of their closest core
+    neighbour (or are dropped). Without this the sparse noise tails between the trends
+    of a junction (a Y seen from its centre) or of a dense cloud chain all trends into
+    one cluster. Clusters with fewer than ``min_size`` members are discarded (outliers,
+    stray points).
 
     Parameters
     ----------
     u : (m, d) float64 unit vectors (the centrally projected group), d ∈ {2, 3}.
     link_angle : linking threshold in radians, (0, π).
     min_size : the paper's N, the least number of projected points of a trend.
+    core_fraction : density threshold of the core points, relative to the densest
+        point; 0 gives plain single linkage of all points.
 
     Returns
     -------
@@ -180,9 +190,14 @@ def sphere_clusters(
     d = u.shape[1] if u.ndim == 2 else 3
     if len(u) < max(min_size, 1):
         return np.empty((0, d)), np.empty(0, dtype=np.int64)
-    chord2 = (2.0 * math.sin(0.5 * link_angle)) ** 2
-    d2 = np.maximum(2.0 - 2.0 * (u @ u.T), 0.0)
-    n_comp, labels = connected_components(csr_matrix(d2 <= chord2), directed=False)
+    cos_link = math.cos(link_angle)
+    S = u @ u.T
+    A = cos_link <= S
+    labels = _core_labels(S, A, core_fraction) if core_fraction > 0 else \
+        connected_components(csr_matrix(A), directed=False)[1]
+    ok = labels >= 0
+    u, labels = u[ok], labels[ok]
+    n_comp = int(labels.max()) + 1 if len(labels) else 0
     sizes = np.bincount(labels, minlength=n_comp)
     sums = np.zeros((n_comp, d))
     np.add.at(sums, labels, u)
@@ -192,6 +207,31 @@ def sphere_clusters(
     order = np.argsort(-sizes[keep], kind="stable")
     keep, norms = keep[order], norms[order]
     return sums[keep] / norms[:, None], sizes[keep].astype(np.int64)
+
+
+def _core_labels(S: np.ndarray, A: np.ndarray, frac: float) -> np.ndarray:
+    """Cluster labels of the projected points (−1: noise), linking dense points only.
+
+    A point is *core* when its angular neighbourhood (``A``: within the link angle)
+    holds at least ``frac`` × the largest neighbourhood count. Core points are linked by
+    single linkage; every other point joins the cluster of its closest core neighbour
+    (by the cosines ``S``), or is noise when it has none. The sparse tails of the noise
+    between two trends (points of the band seen almost sideways, near a junction or on
+    a dense cloud) then no longer chain the trends into one cluster.
+    """
+    deg = A.sum(axis=1)
+    core = deg >= frac * deg.max()
+    ci = np.flatnonzero(core)
+    labels = np.full(len(S), -1, dtype=np.int64)
+    _, lab = connected_components(csr_matrix(A[np.ix_(ci, ci)]), directed=False)
+    labels[ci] = lab
+    border = np.flatnonzero(~core)
+    if len(border):
+        Sb = np.where(A[np.ix_(border, ci)], S[np.ix_(border, ci)], -np.inf)
+        j = np.argmax(Sb, axis=1)
+        has = np.isfinite(Sb[np.arange(len(border)), j])
+        labels[border[has]] = lab[j[has]]
+    return labels
 
 
 def trend_directions(
@@ -428,7 +468,7 @@ class _Tracer:
         if dots[f] < _CORNER_COS and turns > 0:
             hb = h + fwd
             return self._step(p, hb / np.linalg.norm(hb), turns - 1)
-        if (c - p) @ h < _PROGRESS * self.s:
+        if (c - p) @ h < _PROGRESS * self.s and not self._continues(x, q, fwd, r):
             return None  # the group mean lags behind: the cloud ends ahead
         bwd = dirs[back] if back >= 0 else -h
         extras = [dirs[j] for j in cand if j != f and dirs[j] @ fwd < _EXTRA_SEP_COS
@@ -446,6 +486,26 @@ class _Tracer:
         m = _lateral_fit(x[keep], q, hf, r)
         corner = back >= 0 and float(fwd @ -bwd) < _CORNER_COS
         return m, fwd, extras, idx, corner
+
+    def _continues(self, x: np.ndarray, q: np.ndarray, fwd: np.ndarray, r: float) -> bool:
+        """Veto of the end test: does the forward trend continue well beyond q?
+
+        The group mean also lags behind q just past a junction, where the other branches
+        add points behind (≈ 0.45·s instead of ≈ s at 1·r from a Y junction). A cloud end
+        within the lag test's reach (less than r − s ahead of q) leaves the points of the
+        band along ``fwd`` (lateral offset < 0.5·r) ahead of q with a median
+        along-trend coordinate below (r − s)/2; a continuing trend has ≈ r/2. The end is
+        vetoed when that median is ≥ _AHEAD·r and the band holds at least _AHEAD_COUNT ×
+        as many points ahead of q as behind it (a few outliers ahead do not count).
+        """
+        rel = x - q
+        t = rel @ fwd
+        band = np.linalg.norm(rel - t[:, None] * fwd, axis=1) < 0.5 * r
+        ahead = t[band & (t > 0)]
+        behind = int(np.count_nonzero(band & (t <= 0)))
+        if len(ahead) < max(self.n_min, _AHEAD_COUNT * behind):
+            return False
+        return float(np.median(ahead)) >= _AHEAD * r
 
     def trace(self, v0: int, h: np.ndarray) -> None:
         cur, p = v0, self.V[v0].copy()
@@ -1221,8 +1281,9 @@ def trend_skeleton(
 
     Paper §3.1.3. For a trace position p the local group G = {x : ‖x − p‖ ≤ r} is
     projected centrally onto the unit sphere around its mean c (uᵢ = (xᵢ − c)/‖xᵢ − c‖);
-    clusters of ≥ N projected points (single linkage on angle, threshold
-    ``link_factor``·resolution/r) are the trend directions. The tracer steps
+    clusters of ≥ N projected points (single linkage on angle of the dense core points,
+    threshold ``link_factor``·resolution/r, see :func:`sphere_clusters`) are the trend
+    directions. The tracer steps
     s = ``step_factor``·r along the trend most aligned with its heading and re-centres on
     the group (one averaging iteration per group, Figure 7), records where ≥ 3 trends
     are seen (junctions) and spawns tracers along the extra trends, merges into an
@@ -1293,7 +1354,11 @@ def trend_skeleton(
       projection shows two clusters like an interior group; the end is recognised by
       the group mean lagging behind the step target (progress < 0.5·s along the
       heading), then the branch is extended to the end of the cloud (see
-      ``_Tracer.extend_end``).
+      ``_Tracer.extend_end``). Just past a junction the other branches pull the mean
+      back as well; the end is therefore vetoed when the points in the band along the
+      forward trend ahead of the step target reach a median ≥ 0.35·r and number ≥ 0.3 ×
+      those behind (``_Tracer._continues``), else a branch leaving the junction stopped
+      after one step and was re-traced from its far end as a parallel spur.
     * Variable density: a group with fewer than 0.5 × the median neighbour count grows
       its radius (≤ 3·r) so sparse, wider stretches keep enough points; seeds need only
       0.05 × the median count.
@@ -1302,7 +1367,13 @@ def trend_skeleton(
       from both, ≥ 0.3 × the forward trend's size) mark a junction; the middle vertex
       of a run of such vertices becomes the junction and spawns the new branches.
       Clusters less than 45° apart are merged first (a trend split by a gap).
-    * The link angle is clipped to [0.2, 0.6] rad.
+    * The link angle is clipped to [0.2, 0.6] rad. Only core points chain: points with
+      ≥ 0.25 × the largest number of projected neighbours within the link angle (the
+      rest join their nearest core point's cluster). Plain single linkage (the paper's
+      nearest-neighbour grouping taken literally) chains the three trends of a Y
+      through the sparse noise seen sideways near the junction (σ ≈ r/5), which lost a
+      branch on about one seed in four, and merges even the two trends of a curve
+      point on dense clouds.
     * Merging: a tracer whose next vertex is within 0.75·s of an existing vertex (other
       than its last ≈ 2·r of trail) connects to it and stops; this closes loops and
       creates junctions where branches meet.
