@@ -16,8 +16,10 @@ banded normal matrix and ≈ 30 banded Cholesky factorisations of it (one per tr
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from itertools import pairwise
+from typing import Any
 
 import numpy as np
 from scipy.interpolate import BSpline, CubicHermiteSpline
@@ -27,12 +29,13 @@ from scipy.sparse import csr_matrix, diags
 from curveflow.nodes.preprocess.polyline import (
     arc_length,
     as_coords,
+    corner_indices,
     project_to_polyline,
     remove_consecutive_duplicates,
 )
 from curveflow.nodes.types import Curve
 
-__all__ = ["estimate_noise", "fit_bspline", "sample_curve"]
+__all__ = ["estimate_noise", "fit_bspline", "fit_skeleton", "sample_curve"]
 
 MAX_DEFAULT_CONTROL = 300  # default cap on control points (the penalty sets smoothness)
 MAX_CONTROL = 2000  # cap for 'auto' (each GCV trial costs O(m² p))
@@ -625,3 +628,71 @@ def sample_curve(curve: Curve, count: int | None = None,
         raise ValueError(f"count must be ≥ 2 (got {count})")
     target = np.linspace(0.0, s[-1], count, endpoint=not curve.closed)
     return curve.evaluate(np.interp(target, s, grid))
+
+
+def _pieces(branch: np.ndarray, closed: bool, angle: float | None
+            ) -> tuple[list[np.ndarray], bool]:
+    """A branch cut at its corners: open pieces sharing the corner vertices (or the
+    whole branch and its closed flag when it has no corner)."""
+    line = branch[:-1] if closed and np.array_equal(branch[0], branch[-1]) else branch
+    corners = corner_indices(line, closed, angle) if angle is not None else []
+    if len(corners) == 0:
+        return [branch], closed
+    if closed:
+        start = corners[0]
+        line = np.roll(line, -start, axis=0)
+        line = np.vstack([line, line[:1]])
+        cuts = [0, *(c - start for c in corners[1:]), len(line) - 1]
+    else:
+        cuts = [0, *corners, len(line) - 1]
+    return [line[a:b + 1] for a, b in pairwise(cuts)], False
+
+
+def _snap_ends(curve: Curve, start: np.ndarray, end: np.ndarray) -> Curve:
+    """Make a clamped open curve start and end exactly at two corner points (only the
+    end control points move, so the change is local)."""
+    ctrl = np.array(curve.control)
+    ctrl[0], ctrl[-1] = start, end
+    return Curve(curve.knots, ctrl, curve.degree, False, curve.frame)
+
+
+def fit_skeleton(branches: Sequence[np.ndarray], edges: np.ndarray, *, degree: int = 3,
+                 corner_angle: float | None = 30.0, **fit: Any) -> list[Curve]:
+    """One smoothing B-spline per skeleton branch, split at corners.
+
+    Parameters
+    ----------
+    branches : (m_i, d) float64 ordered branch polylines (e.g. a Trend skeleton's).
+    edges : (len(branches), 2) int64 node indices; a branch whose two ends are the same
+        node is a closed loop (fitted periodic unless it has corners).
+    degree : spline degree; a branch with fewer than degree + 1 distinct vertices gets the
+        highest degree it supports (2 vertices: a line); a single-vertex branch is skipped.
+    corner_angle : split branches at vertices turning more than this many degrees
+        (:func:`curveflow.nodes.preprocess.polyline.corner_indices`) and fit each piece,
+        its ends snapped exactly onto the corner vertex, so angular joints stay sharp
+        (C0 there); None = never split.
+    fit : keyword arguments of :func:`fit_bspline` (n_control, tolerance, noise,
+        smoothing).
+
+    Returns
+    -------
+    list of Curve, in branch order.
+    """
+    curves = []
+    for i, (whole, (a, b)) in enumerate(zip(branches, edges)):
+        pieces, closed = _pieces(np.asarray(whole), bool(a == b), corner_angle)
+        for branch in pieces:
+            distinct = len(remove_consecutive_duplicates(branch, closed))
+            if distinct < 2:
+                continue  # a single-vertex branch (a dot) carries no curve
+            try:
+                c = fit_bspline(branch, closed=closed, degree=min(degree, distinct - 1), **fit)
+            except ValueError as err:
+                raise ValueError(f"skeleton branch {i}: {err}") from None
+            if len(pieces) > 1:
+                c = _snap_ends(c, branch[0], branch[-1])
+            curves.append(c)
+    if not curves:
+        raise ValueError("the skeleton has no branch with two distinct vertices (nothing "
+                         "to fit); check the method before it")
+    return curves

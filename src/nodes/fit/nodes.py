@@ -11,8 +11,7 @@ from pydantic import Field, model_validator
 
 from curveflow.graph.spec import Input, Output, Params, node
 from curveflow.nodes.evaluate.stats import run_stats
-from curveflow.nodes.fit.bspline import fit_bspline, sample_curve
-from curveflow.nodes.preprocess.polyline import corner_indices, remove_consecutive_duplicates
+from curveflow.nodes.fit.bspline import fit_bspline, fit_skeleton, sample_curve
 from curveflow.nodes.types import Curve, Metrics, Points, Skeleton
 
 
@@ -76,72 +75,43 @@ def _as_skeleton(curves: list[Curve]) -> Skeleton:
     return Skeleton(np.array(nodes), tuple(lines), np.array(edges, dtype=np.int64))
 
 
-def _pieces(branch: np.ndarray, closed: bool, angle: float | None
-            ) -> tuple[list[np.ndarray], bool]:
-    """A branch cut at its corners: open pieces sharing the corner vertices (or the
-    whole branch and its closed flag when it has no corner)."""
-    line = branch[:-1] if closed and np.array_equal(branch[0], branch[-1]) else branch
-    corners = corner_indices(line, closed, angle) if angle is not None else []
-    if len(corners) == 0:
-        return [branch], closed
-    if closed:
-        start = corners[0]
-        line = np.roll(line, -start, axis=0)
-        line = np.vstack([line, line[:1]])
-        cuts = [0, *(c - start for c in corners[1:]), len(line) - 1]
-    else:
-        cuts = [0, *corners, len(line) - 1]
-    return [line[a:b + 1] for a, b in zip(cuts[:-1], cuts[1:])], False
-
-
-def _snap_ends(curve: Curve, start: np.ndarray, end: np.ndarray) -> Curve:
-    """Make a clamped open curve start and end exactly at two corner points (only the
-    end control points move, so the change is local)."""
-    ctrl = np.array(curve.control)
-    ctrl[0], ctrl[-1] = start, end
-    return Curve(curve.knots, ctrl, curve.degree, False, curve.frame)
-
-
-@node("fit.bspline", version="3",
+@node("fit.bspline", version="4",
       inputs={"points": Input((Points, Skeleton), "ordered points (one curve) or a "
-                              "skeleton (one curve per branch)")},
+                              "skeleton (one curve per branch)"),
+              "label": Input(str, "a name for these curves (e.g. the section label)",
+                             optional=True)},
       outputs={"curves": Output(Curve, "fitted B-spline curves (one for Points)", many=True),
                "skeleton": Output(Skeleton, "the same curves densely sampled, as one "
                                   "skeleton (one item per input, for evaluation)"),
+               "layers": Output(str, "a layer name per curve: the label (or 'curve'), "
+                                "with _<i> when there are several", many=True),
                "stats": Output(Metrics, "run statistics: seconds, n_in, n_out")})
-def fit_bspline_node(params: FitBSplineParams, points: Points | Skeleton) -> dict[str, Any]:
+def fit_bspline_node(params: FitBSplineParams, points: Points | Skeleton,
+                     label: str | None = None) -> dict[str, Any]:
     """Fit smoothing B-spline curves (paper §3.1: the continuous curve after the
     point-set methods): P-spline with GCV-chosen smoothing, open or periodic.
 
     Points must be ordered (a sequence along the curve); the curve keeps their plane
-    frame. A Skeleton gives one curve per branch; a branch with fewer than degree + 1
-    distinct vertices gets the highest degree it supports (a 2-vertex branch: a line).
+    frame. A Skeleton gives one curve per branch (split at corners, see
+    ``corner_angle``); a branch with fewer than degree + 1 distinct vertices gets the
+    highest degree it supports (a 2-vertex branch: a line), and a branch that is a single
+    point is skipped.
     """
     t0 = time.perf_counter()
     curves = _fit_curves(params, points)
     n_in = len(points) if isinstance(points, Points) else len(points.points())
-    return {"curves": curves, "skeleton": _as_skeleton(curves),
+    name = label or "curve"
+    layers = [name] if len(curves) == 1 else [f"{name}_{i}" for i in range(len(curves))]
+    return {"curves": curves, "skeleton": _as_skeleton(curves), "layers": layers,
             "stats": run_stats(t0, n_in, sum(len(c.control) for c in curves))}
 
 
 def _fit_curves(params: FitBSplineParams, points: Points | Skeleton) -> list[Curve]:
     if isinstance(points, Skeleton):
-        curves = []
-        for i, (whole, (a, b)) in enumerate(zip(points.branches, points.edges)):
-            pieces, closed = _pieces(whole, bool(a == b), params.corner_angle)
-            for branch in pieces:
-                distinct = len(remove_consecutive_duplicates(branch, closed))
-                if distinct < 2:
-                    raise ValueError(f"fit.bspline: skeleton branch {i} has fewer than 2 "
-                                     f"distinct vertices; clean the skeleton first")
-                try:
-                    c = _fit(branch, closed, min(params.degree, distinct - 1), params)
-                except ValueError as err:
-                    raise ValueError(f"fit.bspline: skeleton branch {i}: {err}") from None
-                if len(pieces) > 1:
-                    c = _snap_ends(c, branch[0], branch[-1])
-                curves.append(c)
-        return curves
+        return fit_skeleton(points.branches, points.edges, degree=params.degree,
+                            corner_angle=params.corner_angle, n_control=params.n_control,
+                            tolerance=params.tolerance, noise=params.noise,
+                            smoothing=params.smoothing)
     if not points.ordered:
         raise ValueError("fit.bspline needs ordered points (a sequence along the curve, "
                          f"got {points.summary()}); run preprocess.order first")

@@ -1437,6 +1437,10 @@ def trend_skeleton(
         )
     link = float(np.clip(link_factor * res / r, 0.2, 0.6))
     s = step_factor * r
+    # each working point accounts for at most ~ one resolution of curve length, so a
+    # trace longer than 4·n·res/s steps is circling (e.g. a second lap around a loop
+    # that misses the merge tolerance); bound it instead of running to max_steps
+    max_steps = min(max_steps, int(4 * len(pts) * res / s) + 100)
     tr = _Tracer(pts, tree, r, s, link, min_cluster, min_cluster_fraction, max_turn, res,
                  max_steps, med)
     eligible = counts >= max(min_cluster, _SEED_COUNT * med)

@@ -36,12 +36,14 @@ class SectionParams(Params):
         "error", description="An empty slab raises ('error') or is left out ('skip').")
 
 
-@node("preprocess.section", version="1",
+@node("preprocess.section", version="2",
       inputs={"points": Input(Points, "3D scan")},
       outputs={"sections": Output(Points, "2D points of each slab, with their plane frame",
                                   many=True),
                "offsets": Output(float, "signed offset of each plane from origin along the "
-                                        "normal", many=True)})
+                                        "normal", many=True),
+               "labels": Output(str, "a name per section, e.g. 'section_003_at_1.50m' "
+                                "(layer names for the exports)", many=True)})
 def section(params: SectionParams, points: Points) -> dict[str, Any]:
     """Cut a 3D scan with one plane or a family of parallel planes.
 
@@ -60,7 +62,9 @@ def section(params: SectionParams, points: Points) -> dict[str, Any]:
                frame=s.frame)
         for s in slabs
     ]
-    return {"sections": sections, "offsets": [s.offset for s in slabs]}
+    return {"sections": sections, "offsets": [s.offset for s in slabs],
+            "labels": [f"section_{round(s.offset / params.spacing):03d}_at_{s.offset:.2f}m"
+                       for s in slabs]}
 
 
 class DownsampleParams(Params):

@@ -1,0 +1,1 @@
+from curveflow.nodes.analyze import nodes  # noqa: F401

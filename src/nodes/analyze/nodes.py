@@ -1,0 +1,69 @@
+"""Node declarations of the analyze job: ``analyze.cloud`` and ``auto.fit``."""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+from pydantic import Field
+
+from curveflow.graph.spec import Input, Output, Params, node
+from curveflow.nodes.analyze.cloud import analyze_cloud
+from curveflow.nodes.analyze.select import CHAINS, auto_fit, choose_chain, run_chain
+from curveflow.nodes.types import Curve, Points, Report
+
+Chain = Literal["auto", "normal_vector", "crawling", "gravity", "trend", "trend_gravity"]
+assert set(CHAINS) < set(Chain.__args__)  # type: ignore[attr-defined]
+
+
+class AnalyzeParams(Params):
+    seed: int = Field(0, description="Seed of the random subsamples (equal seeds give "
+                                     "equal reports).")
+    max_points: int = Field(20_000, ge=100, description="The neighbourhood analysis runs "
+                            "on a random subsample of at most this many points.")
+
+
+@node("analyze.cloud", version="1",
+      inputs={"points": Input(Points, "the cloud to classify")},
+      outputs={"report": Output(Report, "Table 3 attributes with the numbers behind them")})
+def analyze_cloud_node(params: AnalyzeParams, points: Points) -> dict[str, Any]:
+    """Classify a cloud as the paper's Table 3 does: organised or not, 2D/3D (with its
+    plane), distribution type (open, closed, smooth_joints, branching, angular,
+    variable_density), resolution, noise σ̂ and outlier fraction. A cloud that is no
+    curve gets ``is_curve: false`` and the reason."""
+    a = analyze_cloud(points.xyz, stored_ordered=points.ordered, seed=params.seed,
+                      max_points=params.max_points)
+    return {"report": Report(a.data, a.text)}
+
+
+class AutoFitParams(Params):
+    goal: Literal["sketch", "accurate", "topology"] = Field(
+        "accurate", description="'sketch': fastest interactive result; 'accurate': best "
+        "fidelity; 'topology': skeleton and branches first.")
+    chain: Chain = Field("auto", description="'auto' chooses from the analysis; a chain "
+                         "name fixes it (what `curveflow fit --graph` writes).")
+    seed: int = Field(0, description="Seed of the analysis and the stochastic methods.")
+
+
+@node("auto.fit", version="1",
+      inputs={"points": Input(Points, "the cloud to fit")},
+      outputs={"curves": Output(Curve, "fitted B-splines, one per branch", many=True),
+               "points": Output(Points, "the refined point result of the chosen method"),
+               "report": Output(Report, "analysis, chain chosen and why")})
+def auto_fit_node(params: AutoFitParams, points: Points) -> dict[str, Any]:
+    """Targeted method selection (paper §4, Conclusions): analyse the cloud, choose the
+    method chain for the goal (Normal Vector, Crawling, Trend, Trend → Gravity), run it
+    and finish with a smoothing B-spline. Refuses (ValueError) a cloud that is no curve."""
+    if params.chain == "auto":
+        r = auto_fit(points, params.goal, seed=params.seed)
+        chain, why, analysis = r.chain, r.reasons, r.analysis
+        curves, refined = r.curves, r.points
+    else:
+        analysis = analyze_cloud(points.xyz, stored_ordered=points.ordered, seed=params.seed)
+        choose_chain(analysis.data, params.goal)  # refuses non-curves
+        chain, why = params.chain, [f"chain {params.chain!r} fixed by the graph"]
+        curves, refined = run_chain(points, chain, analysis, seed=params.seed)
+    data = {**analysis.data, "goal": params.goal, "chain": chain, "reasons": why,
+            "n_curves": len(curves)}
+    text = (f"Chain: {chain} (goal {params.goal}).\n" + "\n".join(f"- {w}" for w in why)
+            + "\n" + analysis.text)
+    return {"curves": list(curves), "points": refined, "report": Report(data, text)}

@@ -1,0 +1,117 @@
+"""Every shipped graph validates, and the paper's graphs run (at reduced size) and
+produce their tables and figures."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from curveflow.graph import REGISTRY, Graph
+from curveflow.graph.model import load_graph_document
+
+ROOT = Path(__file__).resolve().parent.parent / "graphs"
+ALL = sorted(ROOT.rglob("*.json"))
+
+
+@pytest.mark.parametrize("path", ALL, ids=[str(p.relative_to(ROOT)) for p in ALL])
+def test_graph_validates_and_round_trips(path) -> None:
+    g = Graph.load(path)
+    assert g.description, "a shipped graph explains itself"
+    assert g.to_json() == load_graph_document(path)
+
+
+def redirect(doc: dict, tmp_path: Path, **params: dict) -> dict:
+    """Point every written file into tmp_path and apply param overrides."""
+    for node_id, decl in doc["nodes"].items():
+        spec = REGISTRY.get(decl["type"])
+        for name in spec.path_params("write"):
+            if name in decl.get("params", {}) and decl["params"][name]:
+                decl["params"][name] = str(tmp_path / Path(decl["params"][name]).name)
+        decl.setdefault("params", {}).update(params.get(node_id, {}))
+    return doc
+
+
+@pytest.mark.parametrize("name", ["normals", "crawling", "gravity", "trends"])
+def test_figure7_condition_graphs_run(name, tmp_path) -> None:
+    doc = redirect(load_graph_document(ROOT / "paper" / f"{name}.json"), tmp_path,
+                   suite={"n": 600})
+    r = Graph.from_json(doc, base_dir=ROOT / "paper").run(use_cache=False)
+    rows = r["table.table"].records()
+    assert len(rows) == 6 and {row["method"] for row in rows} == {name}
+    assert all(row["seconds"] is not None for row in rows)
+    assert (tmp_path / f"{name}.md").exists() and (tmp_path / f"{name}.csv").exists()
+    assert (tmp_path / f"{name}.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_study_graph_runs_every_method_on_every_type(tmp_path) -> None:
+    doc = redirect(load_graph_document(ROOT / "paper" / "study.json"), tmp_path,
+                   suite={"n": 400, "kinds": ["open", "branching"]},
+                   figure={"columns": 4, "panel": 120})
+    r = Graph.from_json(doc, base_dir=ROOT / "paper").run(use_cache=False)
+    with open(tmp_path / "study.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    methods = {row["method"] for row in rows}
+    assert len(rows) == 4 * len(methods) and len(methods) == 8
+    assert {row["case"] for row in rows} == {"open/2D", "open/3D", "branching/2D",
+                                             "branching/3D"}
+    for row in rows:
+        float(row["d_percent"]), float(row["coverage_percent"]), float(row["hausdorff"])
+        assert float(row["seconds"]) >= 0
+    assert r.records["figure"].status == "executed"
+    assert "| case | method |" in (tmp_path / "study.md").read_text()
+
+
+def test_recommended_chain_graph_runs(tmp_path) -> None:
+    doc = redirect(load_graph_document(ROOT / "paper" / "trend_gravity_bspline.json"),
+                   tmp_path, cloud={"n": 1500})
+    r = Graph.from_json(doc, base_dir=ROOT / "paper").run(use_cache=False)
+    assert len(r["spline.curves"]) >= 3
+    saved = json.loads((tmp_path / "chain.json").read_text())
+    assert saved
+
+
+def test_hbim_vault_graph_exports_cad_bim_and_picture(tmp_path) -> None:
+    import ezdxf
+    import ifcopenshell
+    import rhino3dm
+
+    doc = redirect(load_graph_document(ROOT / "hbim" / "vault_synthetic.json"), tmp_path,
+                   scan={"n": 300_000}, sections={"origin": [2.0, 0, 0], "spacing": 4.0,
+                                                  "count": 3, "thickness": 0.2})
+    r = Graph.from_json(doc, base_dir=ROOT / "hbim").run(use_cache=False)
+    layers = r["curves.layers"]
+    assert len(layers) == len(r["curves.curves"]) >= 3
+    assert {lay.split("_at_")[0] for lay in layers} == {"section_000", "section_001",
+                                                        "section_002"}
+    dxf = ezdxf.readfile(tmp_path / "vault_sections.dxf")
+    splines = dxf.modelspace().query("SPLINE")
+    assert len(splines) == len(layers)
+    assert {e.dxf.layer for e in splines} == set(layers)
+    # the section at x = 2 m maps back into the scan's 3D frame
+    xs = [p[0] for e in splines if e.dxf.layer.startswith("section_000")
+          for p in e.control_points]
+    assert abs(np.mean(xs) - 2.0) < 0.1
+    ifc = ifcopenshell.open(str(tmp_path / "vault_sections.ifc"))
+    assert len(ifc.by_type("IfcBSplineCurveWithKnots")) + \
+        len(ifc.by_type("IfcIndexedPolyCurve")) == len(layers)
+    model = rhino3dm.File3dm.Read(str(tmp_path / "vault_sections.3dm"))
+    assert len(model.Objects) == len(layers)
+    assert (tmp_path / "vault_sections.png").read_bytes()[:4] == b"\x89PNG"
+    assert (tmp_path / "vault_scan.ply").exists()
+
+
+def test_hbim_from_file_graph_runs_on_a_user_file(tmp_path) -> None:
+    from curveflow.nodes.io.points_io import write_points
+    from curveflow.nodes.synth.scan import vault_scan
+    from curveflow.nodes.types import Points
+
+    write_points(Points(vault_scan(n=200_000).xyz), str(tmp_path / "scan.laz"))
+    doc = redirect(load_graph_document(ROOT / "hbim" / "vault_from_file.json"), tmp_path,
+                   load={"path": str(tmp_path / "scan.laz")},
+                   sections={"origin": [6.0, 0, 0], "count": 1, "thickness": 0.2})
+    r = Graph.from_json(doc, base_dir=ROOT / "hbim").run(use_cache=False)
+    assert len(r["curves.curves"]) >= 1 and (tmp_path / "vault_sections.dxf").exists()
