@@ -25,34 +25,35 @@ EXPORTERS = {".dxf": "export.dxf", ".ifc": "export.ifc", ".3dm": "export.3dm",
 SAMPLE = {"kind": "smooth_joints", "dim": 2, "n": 1500, "noise": 0.01, "seed": 0}
 
 
-def _chain_nodes(chain: str, src: str) -> tuple[dict[str, Any], str, str] | None:
-    """Explicit method nodes for a chain whose nodes all exist: (nodes, refined-points
-    ref, curves ref), or None (then the graph uses one ``auto.fit`` node)."""
-    from curveflow.graph import REGISTRY
-
-    need = {"normal_vector": ["preprocess.order", "method.normal_vector", "fit.bspline"],
-            "crawling": ["method.crawling", "fit.bspline"],
-            "gravity": ["method.gravity", "preprocess.order", "fit.bspline"]}.get(chain)
-    if need is None or any(REGISTRY.get(t) is None for t in need):
-        return None
-    fit = REGISTRY.get("fit.bspline")
-    if "points" not in fit.inputs or not fit.outputs:
-        return None
-    out_port = "curve" if "curve" in fit.outputs else next(iter(fit.outputs))
+def _chain_nodes(chain: str, src: str) -> tuple[dict[str, Any], str, str]:
+    """Explicit method nodes of a chain: (nodes, refined-result ref, curves ref); the
+    same steps, in the same order and with the same settings, as ``run_chain``."""
     nodes: dict[str, Any] = {}
+    fit_input = "smooth.points"
     if chain == "normal_vector":
         nodes["order"] = {"type": "preprocess.order", "inputs": {"points": src}}
         nodes["smooth"] = {"type": "method.normal_vector", "params": {"preset": "improved"},
                            "inputs": {"points": "order.points"}}
     elif chain == "crawling":
         nodes["smooth"] = {"type": "method.crawling", "inputs": {"points": src}}
-    else:
+    elif chain == "gravity":
         nodes["gravity"] = {"type": "method.gravity",
                             "params": {"mode": "stochastic", "preset": "auto"},
                             "inputs": {"points": src}}
         nodes["smooth"] = {"type": "preprocess.order", "inputs": {"points": "gravity.points"}}
-    nodes["fit"] = {"type": "fit.bspline", "inputs": {"points": "smooth.points"}}
-    return nodes, "smooth.points", f"fit.{out_port}"
+    elif chain == "trend":
+        nodes["smooth"] = {"type": "method.trend", "inputs": {"points": src}}
+        fit_input = "smooth.skeleton"
+    elif chain == "trend_gravity":
+        nodes["trend"] = {"type": "method.trend", "inputs": {"points": src}}
+        nodes["smooth"] = {"type": "method.gravity", "params": {"mode": "guided",
+                                                                "preset": "auto"},
+                           "inputs": {"points": src, "guide": "trend.skeleton"}}
+        fit_input = "smooth.skeleton"
+    else:
+        raise ValueError(f"unknown chain {chain!r}")
+    nodes["fit"] = {"type": "fit.bspline", "inputs": {"points": fit_input}}
+    return nodes, "fit.skeleton", "fit.curves"
 
 
 def explicit_graph(report: Any, goal: str, input_path: str | None, out_path: str | None = None,
@@ -71,11 +72,9 @@ def explicit_graph(report: Any, goal: str, input_path: str | None, out_path: str
 
     Returns
     -------
-    dict: a curveflow graph document (``Graph.from_json`` accepts it). The method chain
-    is written as explicit nodes (``load`` → method nodes → ``fit``: fit.bspline) when
-    every node type of the chain is registered; otherwise (e.g. the Trend chains while
-    no ``method.trend`` node exists) as one ``auto.fit`` node with its ``chain`` fixed,
-    so the graph always reproduces the choice made.
+    dict: a curveflow graph document (``Graph.from_json`` accepts it): ``load`` → the
+    chain's method nodes → ``fit`` (fit.bspline) → export / plot, so a user can open,
+    tweak and re-run exactly what was chosen.
     """
     data = getattr(report, "data", report)
     chain = data.get("chain") or choose_chain(data, goal)[0]
@@ -84,14 +83,8 @@ def explicit_graph(report: Any, goal: str, input_path: str | None, out_path: str
         nodes["load"] = {"type": "synth.cloud", "params": dict(SAMPLE)}
     else:
         nodes["load"] = {"type": "io.read_points", "params": {"path": str(input_path)}}
-    explicit = _chain_nodes(chain, "load.points")
-    if explicit is None:
-        nodes["fit"] = {"type": "auto.fit", "params": {"goal": goal, "chain": chain},
-                        "inputs": {"points": "load.points"}}
-        refined, curves = "fit.points", "fit.curves"
-    else:
-        extra, refined, curves = explicit
-        nodes.update(extra)
+    extra, refined, curves = _chain_nodes(chain, "load.points")
+    nodes.update(extra)
     if out_path:
         ext = Path(out_path).suffix.lower()
         if ext not in EXPORTERS:
@@ -145,8 +138,7 @@ def fit_command(args: argparse.Namespace) -> int:
     cache = getattr(args, "cache_dir", None)
     with tempfile.TemporaryDirectory() as tmp:
         result = Graph.from_json(doc, base_dir=base).run(cache_dir=cache or tmp)
-        n_curves = len(result.value("fit", "curves")) if doc["nodes"]["fit"]["type"] == \
-            "auto.fit" else 1
+        n_curves = len(result.value("fit", "curves"))
     say(analysis.text)
     say(f"Chain: {chain} (goal {goal})")
     for w in why:
