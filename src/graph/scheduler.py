@@ -115,6 +115,7 @@ class Scheduler:
         self.outputs: dict[str, dict[str, list[Handle]]] = {}
         self.records = {n: NodeRecord(n, p.spec.type_name) for n, p in plan.nodes.items()}
         self._producers: dict[str, Task] = {}
+        self._finished: set[str] = set()
         self._tasks_done = 0
         self._tasks_total = 0
 
@@ -341,6 +342,8 @@ class Scheduler:
         self.records[node_id].executed += 1
         if outcome.error:
             reason = outcome.error + (f"\n{outcome.traceback}" if outcome.traceback else "")
+            if self.plan.nodes[node_id].mapped:
+                reason = f"list item {i} of {len(pending.tasks)}: {reason}"
             return self._fail(node_id, reason, outcome.user_error)
         try:
             stored = self._store(pending.tasks[i], outcome)

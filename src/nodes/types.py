@@ -269,11 +269,13 @@ class Skeleton:
     edges : (len(branches), 2) int64 node indices.
     A node of degree 1 is an end, of degree ≥ 3 a junction. A closed loop is a branch
     whose two edge ends are the same node.
+    frame : for a 2D skeleton of a section cut from a 3D scan, the plane frame.
     """
 
     nodes: np.ndarray
     branches: tuple[np.ndarray, ...]
     edges: np.ndarray
+    frame: Frame | None = None
 
     def __post_init__(self) -> None:
         nodes = _frozen(self.nodes)
@@ -328,15 +330,26 @@ class Skeleton:
             return np.empty((0, self.dim))
         return np.vstack(self.branches)
 
+    def to_3d(self) -> Skeleton:
+        """World coordinates: a 2D skeleton with a frame is mapped through it."""
+        if self.dim == 3 or self.frame is None:
+            return self
+        f = self.frame
+        return Skeleton(f.to_3d(self.nodes), tuple(f.to_3d(b) for b in self.branches),
+                        self.edges)
+
     def encode(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         arrays = {"nodes": self.nodes, "edges": self.edges}
         arrays.update({f"branch.{i}": b for i, b in enumerate(self.branches)})
-        return {"branches": len(self.branches)}, arrays
+        meta = {"branches": len(self.branches),
+                "frame": self.frame.to_json() if self.frame else None}
+        return meta, arrays
 
     @classmethod
     def decode(cls, meta: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) -> Skeleton:
         branches = tuple(arrays[f"branch.{i}"] for i in range(int(meta["branches"])))
-        return cls(arrays["nodes"], branches, arrays["edges"])
+        frame = Frame.from_json(meta["frame"]) if meta.get("frame") else None
+        return cls(arrays["nodes"], branches, arrays["edges"], frame)
 
     def summary(self) -> str:
         return (f"skeleton: {len(self.branches)} branches, {len(self.junctions)} junctions, "

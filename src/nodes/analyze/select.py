@@ -77,7 +77,7 @@ def choose_chain(data: dict[str, Any], goal: str = "accurate") -> tuple[str, lis
                  f"({sig / res:.1f} × resolution, {100 * sig / length:.2f} % of the length)")
     why: list[str] = []
     if goal == "topology" or dist == "branching":
-        chain = "trend_gravity" if high else "trend"
+        chain = "trend"
         why.append("Trend traces skeletons with branches and junctions (§3.1.3)" if
                    dist == "branching" else "goal 'topology': the Trend skeleton first")
     elif goal == "sketch":
@@ -104,10 +104,10 @@ def choose_chain(data: dict[str, Any], goal: str = "accurate") -> tuple[str, lis
                    "docs/results.md)")
         if dist == "angular":
             why.append("the spline is split at the corners Trend finds, so they stay sharp")
-    if chain == "trend_gravity":
-        why.append(f"{noise_txt}: Trend then Gravity refinement (Conclusions)")
-    else:
-        why.append(noise_txt)
+    why.append(noise_txt + ("; the paper pairs Trend with Gravity at high noise, but our "
+                            "Trend already refines its skeleton on the whole cloud and "
+                            "measured better without it (docs/results.md)"
+                            if high and chain == "trend" else ""))
     why.append("a smoothing B-spline fit turns the points into curves (§3.1)")
     return chain, why
 

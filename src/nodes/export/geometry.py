@@ -74,6 +74,7 @@ def export_items(curves: Sequence[Curve | Points | Skeleton], layers: Sequence[s
             p = c.to_3d() if world else c
             items.append(Item(layer, points=p.xyz, closed=c.closed, frame=p.frame))
         elif isinstance(c, Skeleton):
+            c = c.to_3d() if world else c
             for j, b in enumerate(c.branches):
                 if len(b) >= 2:
                     items.append(Item(_layer_name(f"{layer}_branch_{j}"), points=b))

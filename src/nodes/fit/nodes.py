@@ -51,7 +51,7 @@ def _fit(xyz: Any, closed: bool, degree: int, params: FitBSplineParams) -> Curve
                        smoothing=params.smoothing)
 
 
-def _as_skeleton(curves: list[Curve]) -> Skeleton:
+def _as_skeleton(curves: list[Curve]) -> Skeleton:  # frame: that of the curves
     """The fitted curves sampled densely, as one Skeleton item (curve ends that coincide
     share a node), so one case stays one item downstream."""
     lines, nodes, edges = [], [], []
@@ -72,10 +72,11 @@ def _as_skeleton(curves: list[Curve]) -> Skeleton:
         else:
             lines.append(pts)
             edges.append((node_of(pts[0]), node_of(pts[-1])))
-    return Skeleton(np.array(nodes), tuple(lines), np.array(edges, dtype=np.int64))
+    return Skeleton(np.array(nodes), tuple(lines), np.array(edges, dtype=np.int64),
+                    curves[0].frame)
 
 
-@node("fit.bspline", version="4",
+@node("fit.bspline", version="5",
       inputs={"points": Input((Points, Skeleton), "ordered points (one curve) or a "
                               "skeleton (one curve per branch)"),
               "label": Input(str, "a name for these curves (e.g. the section label)",
@@ -108,10 +109,11 @@ def fit_bspline_node(params: FitBSplineParams, points: Points | Skeleton,
 
 def _fit_curves(params: FitBSplineParams, points: Points | Skeleton) -> list[Curve]:
     if isinstance(points, Skeleton):
-        return fit_skeleton(points.branches, points.edges, degree=params.degree,
-                            corner_angle=params.corner_angle, n_control=params.n_control,
-                            tolerance=params.tolerance, noise=params.noise,
-                            smoothing=params.smoothing)
+        curves = fit_skeleton(points.branches, points.edges, degree=params.degree,
+                              corner_angle=params.corner_angle, n_control=params.n_control,
+                              tolerance=params.tolerance, noise=params.noise,
+                              smoothing=params.smoothing)
+        return [Curve(c.knots, c.control, c.degree, c.closed, points.frame) for c in curves]
     if not points.ordered:
         raise ValueError("fit.bspline needs ordered points (a sequence along the curve, "
                          f"got {points.summary()}); run preprocess.order first")

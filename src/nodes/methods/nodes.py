@@ -147,13 +147,13 @@ def _weights(params: GravityParams, points: Points, mode: str) -> str | np.ndarr
     return np.asarray(points.attributes[w], dtype=np.float64)
 
 
-def _line_skeleton(y: np.ndarray, closed: bool) -> Skeleton:
+def _line_skeleton(y: np.ndarray, closed: bool, frame: Any = None) -> Skeleton:
     if closed:
-        return Skeleton(y[:1], (np.vstack([y, y[:1]]),), np.array([[0, 0]]))
-    return Skeleton(np.vstack([y[0], y[-1]]), (y,), np.array([[0, 1]]))
+        return Skeleton(y[:1], (np.vstack([y, y[:1]]),), np.array([[0, 0]]), frame)
+    return Skeleton(np.vstack([y[0], y[-1]]), (y,), np.array([[0, 1]]), frame)
 
 
-@node("method.gravity", version="2",
+@node("method.gravity", version="3",
       inputs={"points": Input(Points, "cloud or ordered sequence"),
               "guide": Input(Skeleton, "trend skeleton to refine", optional=True)},
       outputs={"points": Output(Points, "gravity points"),
@@ -182,7 +182,8 @@ def _gravity(params: GravityParams, points: Points, guide: Skeleton | None) -> d
         y = gravity_ordered(points.xyz, closed=points.closed, iterations=params.iterations,
                             half_window=params.half_window, weights=w,
                             reinsert_ends=params.reinsert_ends, preset=params.preset)
-        return {"points": points.with_xyz(y), "skeleton": _line_skeleton(y, points.closed)}
+        return {"points": points.with_xyz(y),
+                "skeleton": _line_skeleton(y, points.closed, points.frame)}
     if mode == "guided":
         if guide is None:
             raise ValueError("method.gravity mode 'guided' needs a guide skeleton "
@@ -200,7 +201,7 @@ def _gravity(params: GravityParams, points: Points, guide: Skeleton | None) -> d
                 nodes[a] = ln[0]
             if deg[b] < 3:
                 nodes[b] = ln[-1]
-        skel = Skeleton(nodes, tuple(lines), guide.edges)
+        skel = Skeleton(nodes, tuple(lines), guide.edges, guide.frame or points.frame)
         single = len(lines) == 1
         out = np.vstack(lines)
         closed = single and loops[0]

@@ -49,7 +49,7 @@ class TrendParams(Params):
     seed: int = Field(0, description="Random seed of the subsamples.")
 
 
-@node("method.trend", version="3",
+@node("method.trend", version="4",
       inputs={"points": Input(Points, "unordered 2D/3D cloud")},
       outputs={"skeleton": Output(Skeleton, "branches, junctions and ends"),
                "points": Output(Points, "skeleton vertices; ordered (and closed) when the "
@@ -61,7 +61,7 @@ def trend_node(params: TrendParams, points: Points) -> dict[str, Any]:
     neighbourhood projected onto a sphere around its mean."""
     t0 = time.perf_counter()
     res = trend_skeleton(points.xyz, **params.model_dump())
-    skel = Skeleton(res.nodes, res.branches, res.edges)
+    skel = Skeleton(res.nodes, res.branches, res.edges, points.frame)
     single = len(res.branches) == 1
     out = Points(res.vertices(), ordered=single, closed=res.is_single_loop,
                  frame=points.frame)
