@@ -53,26 +53,15 @@ from scipy.spatial import cKDTree
 
 from curveflow.nodes.methods.crawling import _check, group_scale, spaced_subset
 from curveflow.nodes.methods.normal_vector import auto_window
+from curveflow.nodes.preprocess.resolution import resolution
 
-__all__ = ["gravity_guided", "gravity_ordered", "gravity_stochastic", "resolution_estimate"]
+__all__ = ["gravity_guided", "gravity_ordered", "gravity_stochastic"]
 
 Weights = str | np.ndarray
 _K_CAP = 256
 _CHUNK = 20_000
 _BIG = 200_000  # clouds above this many points are thinned harder (speed)
 _POOL_BALL_BIG = 48  # target pool points per neighbourhood ball on big clouds
-
-
-def resolution_estimate(xyz: np.ndarray, rng: np.random.Generator, sample: int = 20_000) -> float:
-    """Mean nearest-distinct-neighbour distance, from ≤ ``sample`` random query points."""
-    tree = cKDTree(xyz)
-    q = xyz if len(xyz) <= sample else xyz[rng.choice(len(xyz), sample, replace=False)]
-    d, _ = tree.query(q, k=min(8, len(xyz)), workers=-1)
-    d = np.where(d > 0, d, np.inf).min(axis=1)
-    d = d[np.isfinite(d)]
-    if len(d) == 0:
-        raise ValueError("gravity needs at least two distinct points (all points coincide)")
-    return float(d.mean())
 
 
 def _point_weights(weights: Weights, n: int) -> np.ndarray | None:
@@ -180,7 +169,7 @@ def _radius(x: np.ndarray, radius: float, preset: str, rng: np.random.Generator)
     if radius > 0:
         return float(radius)
     if preset == "paper":
-        return 5.0 * resolution_estimate(x, rng)
+        return 5.0 * resolution(x, sample=20_000, seed=int(rng.integers(2**31)))
     return 0.7 * group_scale(x, 2.5, rng)
 
 

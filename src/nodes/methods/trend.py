@@ -26,9 +26,10 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from curveflow.nodes.preprocess.resolution import resolution
+
 __all__ = [
     "TrendResult",
-    "mean_nn_distance",
     "sphere_clusters",
     "trend_directions",
     "trend_skeleton",
@@ -128,34 +129,6 @@ def _check_xyz(xyz: np.ndarray, min_points: int = _MIN_POINTS) -> np.ndarray:
         raise ValueError("trend: the cloud has zero extent (all points coincide); "
                          "there is no curve to trace")
     return xyz
-
-
-def mean_nn_distance(xyz: np.ndarray, tree: cKDTree | None = None,
-                     sample: int = 20000, seed: int = 0) -> float:
-    """Resolution of a cloud: the mean distance of a point to its nearest neighbour.
-
-    Parameters
-    ----------
-    xyz : (n, d) float64 points, d ∈ {2, 3}.
-    tree : optional KD-tree over ``xyz`` (re-used when given).
-    sample : at most this many query points (random, fixed ``seed``) are averaged.
-
-    Returns
-    -------
-    float, in the units of ``xyz``. Exact duplicates (distance 0) are ignored; if every
-    point is duplicated the result is 0.
-    """
-    xyz = np.asarray(xyz, dtype=np.float64)
-    tree = tree if tree is not None else cKDTree(xyz)
-    q = xyz
-    if len(xyz) > sample:
-        q = xyz[np.random.default_rng(seed).choice(len(xyz), sample, replace=False)]
-    dist, _ = tree.query(q, k=min(len(xyz), 8), workers=-1)
-    dist = np.asarray(dist).reshape(len(q), -1)[:, 1:]
-    # first positive neighbour distance (skips duplicates)
-    pos = np.where(dist > 0, dist, np.inf).min(axis=1)
-    pos = pos[np.isfinite(pos)]
-    return float(pos.mean()) if len(pos) else 0.0
 
 
 def sphere_clusters(
@@ -1411,7 +1384,7 @@ def trend_skeleton(
     if len(pts) > max_points:
         pts = pts[np.sort(rng.choice(len(pts), max_points, replace=False))]
     tree = cKDTree(pts)
-    res = mean_nn_distance(pts, tree, seed=seed)
+    res = resolution(pts, sample=20_000, seed=seed, tree=tree)
     if res <= 0:
         raise ValueError("trend: all points are duplicates; the cloud has no resolution")
     if radius is not None:

@@ -22,12 +22,12 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from curveflow.nodes.preprocess.resolution import resolution
 from curveflow.nodes.types import Frame
 
 __all__ = [
     "Slab",
     "crop_indices",
-    "mean_spacing",
     "plane_frame",
     "radius_outlier_indices",
     "section_slabs",
@@ -194,15 +194,6 @@ def section_slabs(
     return slabs
 
 
-def mean_spacing(xyz: np.ndarray) -> float:
-    """Mean nearest-neighbour distance of an (n, d) cloud (n ≥ 2), in its units."""
-    xyz = _coords(xyz)
-    if len(xyz) < 2:
-        raise ValueError(f"need at least 2 points to estimate the spacing (got {len(xyz)})")
-    dist, _ = cKDTree(xyz).query(xyz, k=2, workers=-1)
-    return float(dist[:, 1].mean())
-
-
 def split_components(
     xyz: np.ndarray,
     radius: float | None = None,
@@ -218,7 +209,8 @@ def split_components(
     ----------
     xyz : (n, d) float64, d ∈ {2, 3}
     radius : float, optional
-        Link distance; default ``factor`` × :func:`mean_spacing` (the resolution).
+        Link distance; default ``factor`` × the resolution
+        (:func:`curveflow.nodes.preprocess.resolution.resolution`).
         Must stay below the smallest gap between separate parts.
     factor : float
         Multiplier of the mean spacing for the automatic radius. Scans sampled at random
@@ -240,7 +232,7 @@ def split_components(
     if radius is None:
         if not factor > 0:
             raise ValueError(f"factor must be > 0 (got {factor!r})")
-        radius = factor * mean_spacing(xyz) if n > 1 else 1.0
+        radius = factor * resolution(xyz) if n > 1 else 1.0
     if not radius > 0:
         raise ValueError(f"radius must be > 0 (got {radius!r})")
     pairs = cKDTree(xyz).query_pairs(float(radius), output_type="ndarray")
