@@ -41,19 +41,16 @@ from typing import Literal
 import numpy as np
 from scipy.spatial import cKDTree
 
+from curveflow.nodes.preprocess.polyline import as_coords
+
 __all__ = ["crawling", "group_scale", "spaced_subset"]
 
 _K_CANDIDATES = (6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)
 
 
 def _check(xyz: np.ndarray, what: str, min_points: int) -> np.ndarray:
-    x = np.asarray(xyz, dtype=np.float64)
-    if x.ndim != 2 or x.shape[1] not in (2, 3):
-        raise ValueError(f"{what} needs an (n, 2) or (n, 3) array (got shape {x.shape})")
-    if len(x) < min_points:
-        raise ValueError(f"{what} needs at least {min_points} points (got {len(x)})")
-    if not np.isfinite(x).all():
-        raise ValueError(f"{what} got NaN or infinite coordinates; clean the cloud first")
+    """:func:`as_coords` plus a zero-extent check (every method needs a spread)."""
+    x = as_coords(xyz, what, min_points)
     if not (np.ptp(x, axis=0) > 0).any():
         raise ValueError(f"{what} got a zero-extent cloud (all points identical)")
     return x
