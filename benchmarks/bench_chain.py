@@ -42,6 +42,7 @@ def main() -> None:
     t3 = time.perf_counter()
     fit2 = node("fit.bspline", points=sk)["skeleton"]
     t4 = time.perf_counter()
+    ours = t3 - t0
     m = score(fit, ref, pts)
     m2 = score(fit2, ref, pts)
     print(f"Trend → Gravity → B-spline, 50,000 points: {t3 - t0:.2f} s (trend {t1 - t0:.2f}, "
@@ -64,7 +65,7 @@ def main() -> None:
     skel = np.asarray(lbc.contracted_point_cloud.points)
     theirs = deviation(skel, ref.branches, pts.xyz)
     print(f"pc-skeletor LBC: {t1 - t0:.2f} s  d% {theirs['d_percent']:.1f}, "
-          f"coverage {theirs['coverage_percent']:.1f}%  (time ratio {(t1 - t0) / (t3 - t0):.1f}×)")
+          f"coverage {theirs['coverage_percent']:.1f}%  (time ratio {(t1 - t0) / ours:.1f}× ours)")
 
 
 if __name__ == "__main__":
