@@ -137,3 +137,22 @@ def test_auto_beats_every_fixed_chain_on_average(comparison):
     for ch in s["chains"]:
         if ch != "auto":
             assert s["overall"]["auto"] > s["overall"][ch], (ch, s["overall"])
+
+
+def test_sections_of_the_hbim_scan_are_read_as_angular_profiles():
+    """A section of the synthetic vault (walls, floor, semicircular vault) is a planar
+    curve of the corridor's perimeter with sharp floor/wall corners."""
+    scan, sec = REGISTRY.get("synth.scan"), REGISTRY.get("preprocess.section")
+    cloud = scan.run(scan.params(n=300_000, seed=0))["points"]
+    sections = sec.run(sec.params(origin=(1.0, 0, 0), normal=(1, 0, 0), thickness=0.2,
+                                  spacing=4.0, count=5), points=cloud)["sections"]
+    perimeter = 4.0 + 2 * 3.0 + np.pi * 2.0  # floor, two walls, vault of radius 2 m
+    for s in sections:
+        d = analyze_cloud(s.xyz).data
+        assert d["is_curve"] and d["dimension"] == 2
+        assert d["distribution"] == "angular", d["distribution"]
+        # occlusion holes can cut a piece out of a section, never add length
+        assert 0.75 * perimeter < d["length"] < 1.06 * perimeter, d["length"]
+        for c in d["corners"]:  # corners sit where the floor meets a wall
+            y, z = c["position"]
+            assert abs(abs(y) - 2.0) < 0.1 and abs(z) < 0.1, c
