@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
+import numpy as np
 from pydantic import Field
 
 from curveflow.graph.spec import Input, Output, Params, node
@@ -36,14 +37,15 @@ class SectionParams(Params):
         "error", description="An empty slab raises ('error') or is left out ('skip').")
 
 
-@node("preprocess.section", version="2",
+@node("preprocess.section", version="3",
       inputs={"points": Input(Points, "3D scan")},
       outputs={"sections": Output(Points, "2D points of each slab, with their plane frame",
                                   many=True),
                "offsets": Output(float, "signed offset of each plane from origin along the "
                                         "normal", many=True),
-               "labels": Output(str, "a name per section, e.g. 'section_003_at_1.50m' "
-                                "(layer names for the exports)", many=True)})
+               "labels": Output(str, "a name per section, e.g. 'section_003_at_1.50m' (the "
+                                "plane's signed distance from the world origin along the "
+                                "normal); layer names for the exports", many=True)})
 def section(params: SectionParams, points: Points) -> dict[str, Any]:
     """Cut a 3D scan with one plane or a family of parallel planes.
 
@@ -55,6 +57,8 @@ def section(params: SectionParams, points: Points) -> dict[str, Any]:
     """
     if points.dim != 3:
         raise ValueError(f"preprocess.section needs a 3D cloud (got {points.summary()})")
+    normal = np.asarray(params.normal, dtype=np.float64)
+    base = float(np.dot(params.origin, normal) / np.linalg.norm(normal))  # plane 0 position
     slabs = scan.section_slabs(points.xyz, params.origin, params.normal, params.thickness,
                                params.spacing, params.count, params.empty)
     sections = [
@@ -63,8 +67,8 @@ def section(params: SectionParams, points: Points) -> dict[str, Any]:
         for s in slabs
     ]
     return {"sections": sections, "offsets": [s.offset for s in slabs],
-            "labels": [f"section_{round(s.offset / params.spacing):03d}_at_{s.offset:.2f}m"
-                       for s in slabs]}
+            "labels": [f"section_{round(s.offset / params.spacing):03d}_at_"
+                       f"{base + s.offset:.2f}m" for s in slabs]}
 
 
 class DownsampleParams(Params):
