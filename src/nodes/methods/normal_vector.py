@@ -161,8 +161,9 @@ def _circle_step(left: np.ndarray, p: np.ndarray, right: np.ndarray, want_k: boo
     a *= u
     b *= v
     a += b
-    if not np.isfinite(q).all() or not np.isfinite(u).all() or not np.isfinite(v).all():
-        bad = ~(np.isfinite(q) & np.isfinite(u) & np.isfinite(v))
+    # u and v carry q as a factor, so their finiteness covers q's
+    if not (np.isfinite(u).all() and np.isfinite(v).all()):
+        bad = ~(np.isfinite(u) & np.isfinite(v))
         a[:, bad] = 0.0
         if k is not None:
             k[bad] = 0.0
