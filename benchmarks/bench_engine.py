@@ -47,26 +47,18 @@ def main() -> None:
 
         rng = np.random.default_rng(0)
         np.save(tmp_path / "cloud.npy", rng.random((1_000_000, 3)))
-        g = Graph("big", base_dir=tmp_path)
-        load = g.add("io.read_points", path="cloud.npy")
-        mv = g.add("transform.translate", points=load.points, offset=[1, 2, 3])
-        g.add("transform.scale", points=mv.points, factor=2.0)
-        unc = timed(lambda: g.run(cache_dir=tmp_path / "c2"))
-        _MEMORY.clear()
-        cac = timed(lambda: g.run(cache_dir=tmp_path / "c2"))
-        print(f"3 nodes, 1M points   uncached {unc:.3f} s   cached {cac:.3f} s   "
-              f"ratio {100 * cac / unc:.1f} % (target < 10 %)")
-
         np.savetxt(tmp_path / "cloud.xyz", rng.random((1_000_000, 3)), fmt="%.6f")
-        g = Graph("big-text", base_dir=tmp_path)
-        load = g.add("io.read_points", path="cloud.xyz")
-        mv = g.add("transform.translate", points=load.points, offset=[1, 2, 3])
-        g.add("transform.scale", points=mv.points, factor=2.0)
-        unc = timed(lambda: g.run(cache_dir=tmp_path / "c3"))
-        _MEMORY.clear()
-        cac = timed(lambda: g.run(cache_dir=tmp_path / "c3"))
-        print(f"3 nodes, 1M points (.xyz text)   uncached {unc:.3f} s   cached {cac:.3f} s   "
-              f"ratio {100 * cac / unc:.1f} % (target < 10 %)")
+        for name in ("cloud.npy", "cloud.xyz"):
+            g = Graph("big", base_dir=tmp_path)
+            load = g.add("io.read_points", path=name)
+            mv = g.add("transform.translate", points=load.points, offset=[1, 2, 3])
+            g.add("transform.scale", points=mv.points, factor=2.0)
+            cache = tmp_path / f"cache-{name}"
+            unc = timed(lambda g=g, cache=cache: g.run(cache_dir=cache))
+            _MEMORY.clear()
+            cac = timed(lambda g=g, cache=cache: g.run(cache_dir=cache))
+            print(f"3 nodes, 1M points ({name})   uncached {unc:.3f} s   cached {cac:.3f} s"
+                  f"   ratio {100 * cac / unc:.1f} % (target < 10 %)")
 
 
 if __name__ == "__main__":

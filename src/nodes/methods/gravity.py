@@ -259,6 +259,17 @@ def _require(counts: np.ndarray, radius: float, what: str) -> None:
                          "automatic)")
 
 
+def _neighbourhoods(x: np.ndarray, weights: Weights, radius: float, preset: str,
+                    rng: np.random.Generator
+                    ) -> tuple[float, np.ndarray, np.ndarray | None, cKDTree, int]:
+    """Radius, neighbour pool (with its weights), its KD-tree and the query size k of the
+    unordered modes."""
+    pw = _point_weights(weights, len(x))
+    r = _radius(x, radius, preset, rng)
+    pool, ppw, expect = _neighbour_pool(x, pw, r, rng)
+    return r, pool, ppw, cKDTree(pool), int(np.clip(2.5 * expect, 16, _K_CAP))
+
+
 def gravity_stochastic(
     xyz: np.ndarray, *, iterations: int = 3, radius: float = 0.0, step: float = 0.33,
     weights: Weights = "uniform", anti_shrink: bool = True, quadratic: bool = False,
@@ -287,11 +298,7 @@ def gravity_stochastic(
     """
     x = _check(xyz, "gravity (stochastic)", 5)
     rng = np.random.default_rng(seed)
-    pw = _point_weights(weights, len(x))
-    r = _radius(x, radius, preset, rng)
-    pool, ppw, expect = _neighbour_pool(x, pw, r, rng)
-    k_max = int(np.clip(2.5 * expect, 16, _K_CAP))
-    tree = cKDTree(pool)
+    r, pool, ppw, tree, k_max = _neighbourhoods(x, weights, radius, preset, rng)
     cand = pool if len(pool) <= 8 * max_seeds else \
         pool[rng.choice(len(pool), 8 * max_seeds, replace=False)]
     y = cand[spaced_subset(cand, step * r, rng)]
@@ -339,11 +346,7 @@ def gravity_guided(
         raise ValueError("gravity (guided): the guide skeleton has no branches; run "
                          "method.trend first or use mode='stochastic'")
     rng = np.random.default_rng(seed)
-    pw = _point_weights(weights, len(x))
-    r = _radius(x, radius, preset, rng)
-    pool, ppw, expect = _neighbour_pool(x, pw, r, rng)
-    k_max = int(np.clip(2.5 * expect, 16, _K_CAP))
-    tree = cKDTree(pool)
+    r, pool, ppw, tree, k_max = _neighbourhoods(x, weights, radius, preset, rng)
     closed_branches = closed_branches or [False] * len(branches)
     fixed_ends = fixed_ends or [(False, False)] * len(branches)
     out = []
