@@ -129,9 +129,6 @@ def test_auto_within_3_points_of_best_fixed_chain_per_type(comparison):
         assert cov_auto >= cov_best - 3.0, (k, best, cov_best, cov_auto)
 
 
-@pytest.mark.xfail(reason="measured: auto 81.09 vs trend 81.17 mean d% (n=800 suite); "
-                   "Trend is the best fixed chain on every type here, so the automatic "
-                   "choice can tie it but not beat it", strict=False)
 def test_auto_beats_every_fixed_chain_on_average(comparison):
     s = comparison
     for ch in s["chains"]:

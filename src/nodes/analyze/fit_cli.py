@@ -34,6 +34,8 @@ def _chain_nodes(chain: str, src: str) -> tuple[dict[str, Any], str, str]:
         nodes["order"] = {"type": "preprocess.order", "inputs": {"points": src}}
         nodes["smooth"] = {"type": "method.normal_vector", "params": {"preset": "improved"},
                            "inputs": {"points": "order.points"}}
+    elif chain == "spline":
+        nodes["smooth"] = {"type": "preprocess.order", "inputs": {"points": src}}
     elif chain == "crawling":
         nodes["smooth"] = {"type": "method.crawling", "inputs": {"points": src}}
     elif chain == "gravity":

@@ -11,7 +11,8 @@ from curveflow.nodes.analyze.cloud import analyze_cloud
 from curveflow.nodes.analyze.select import CHAINS, auto_fit, choose_chain, run_chain
 from curveflow.nodes.types import Curve, Points, Report
 
-Chain = Literal["auto", "normal_vector", "crawling", "gravity", "trend", "trend_gravity"]
+Chain = Literal["auto", "normal_vector", "crawling", "gravity", "trend", "trend_gravity",
+                "spline"]
 assert set(CHAINS) < set(Chain.__args__)  # type: ignore[attr-defined]
 
 
@@ -44,7 +45,7 @@ class AutoFitParams(Params):
     seed: int = Field(0, description="Seed of the analysis and the stochastic methods.")
 
 
-@node("auto.fit", version="1",
+@node("auto.fit", version="2",
       inputs={"points": Input(Points, "the cloud to fit")},
       outputs={"curves": Output(Curve, "fitted B-splines, one per branch", many=True),
                "points": Output(Points, "the refined point result of the chosen method"),

@@ -11,7 +11,9 @@ The paper's recommendations, as rules over the measured attributes of
 - Trend → Gravity when the noise is high (Conclusions: "a combination of two smoothing
   methods …, first … trend …, second … gravity");
 - a smoothing B-spline to finish (§3.1: "additional data processing algorithms are
-  required to produce a continuous curve").
+  required to produce a continuous curve") — and, for a single open or closed curve
+  without corners or density changes, the spline alone after ordering the points
+  (measured best there; docs/results.md).
 
 Choices the paper leaves open: "little noise" is σ̂ ≤ 2 × resolution (the band is no
 wider than a few point spacings); "high noise" is σ̂ > 0.01 × the skeleton length.
@@ -31,7 +33,7 @@ from curveflow.nodes.types import Curve, Points
 __all__ = ["CHAINS", "GOALS", "AutoResult", "auto_fit", "choose_chain", "run_chain"]
 
 GOALS = ("sketch", "accurate", "topology")
-CHAINS = ("normal_vector", "crawling", "gravity", "trend", "trend_gravity")
+CHAINS = ("normal_vector", "crawling", "gravity", "trend", "trend_gravity", "spline")
 _LOW_NOISE = 2.0  # σ̂ / resolution
 _HIGH_NOISE = 0.01  # σ̂ / skeleton length
 
@@ -41,6 +43,7 @@ _STEPS = {
     "gravity": ["gravity", "order", "bspline"],
     "trend": ["trend", "bspline"],
     "trend_gravity": ["trend", "gravity", "bspline"],
+    "spline": ["order", "bspline"],
 }
 
 
@@ -92,6 +95,12 @@ def choose_chain(data: dict[str, Any], goal: str = "accurate") -> tuple[str, lis
     elif organised_planar and low and dist not in ("variable_density", "angular"):
         chain = "normal_vector"
         why.append("ordered planar section with little noise: Normal Vector (§3.1.1)")
+    elif dist in ("open", "closed"):
+        chain = "spline"
+        why.append(f"one {dist} curve without corners or density changes: the points are "
+                   "put in curve order and fitted directly with the smoothing B-spline "
+                   "(GCV-chosen smoothing), which measured best on this type "
+                   "(docs/results.md); the point methods add nothing here")
     elif dist == "variable_density":
         chain = "trend"
         why.append("variable density: Trend handles uneven density (§3.1.3); Gravity needs "
@@ -149,6 +158,9 @@ def run_chain(points: Points, chain: str, analysis: CloudAnalysis | None = None,
         y = normal_vector(seq, closed=closed, iterations=5, window=0, adaptive="off",
                           unshrink=True)
         lines = [(y, closed)]
+    elif chain == "spline":
+        seq, closed = _order(xyz, closed_hint)
+        y, lines = seq, [(seq, closed)]
     elif chain == "crawling":
         from curveflow.nodes.methods.crawling import crawling
 
