@@ -175,8 +175,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if failures:
         for rec in failures:
             print(f"error: nodes.{rec.id} ({rec.type}) failed: {rec.error}", file=sys.stderr)
-        internal = any("Traceback" in r.error for r in failures)
-        return 1 if internal else 2
+        return 1 if any(r.internal for r in failures) else 2
     return 0
 
 

@@ -70,6 +70,7 @@ class NodeRecord:
     executed: int = 0
     summary: str = ""
     error: str = ""
+    internal: bool = False  # failed through a bug, not through its input or params
 
     def to_json(self) -> dict[str, Any]:
         d = {"type": self.type, "status": self.status, "seconds": round(self.seconds, 6),
@@ -149,7 +150,7 @@ class Scheduler:
         per_port: dict[str, list[Handle]] = {
             port: [h for w in wires for h in self.outputs[w.node][w.port]]
             for port, wires in node.inputs.items()}
-        mapped = [p for p in per_port if not node.spec.inputs[p].many and self._is_list(node, p)]
+        mapped = [p for p in per_port if not node.spec.inputs[p].many and node.list_inputs[p]]
         lengths = [len(per_port[p]) for p in mapped]
         count = 0 if 0 in lengths else max(lengths, default=1)  # longest list
         tasks = []
@@ -168,10 +169,6 @@ class Scheduler:
             key = task_key(node.spec.type_name, node.spec.version, params, key_inputs, files)
             tasks.append(Task(node, key, params, inputs, writes))
         return tasks
-
-    def _is_list(self, node: PlannedNode, port: str) -> bool:
-        wires = node.inputs[port]
-        return len(wires) > 1 or any(self.plan.nodes[w.node].list_outputs[w.port] for w in wires)
 
     # -- cache ------------------------------------------------------------------------
 
@@ -376,7 +373,7 @@ class Scheduler:
 
     def _fail(self, node_id: str, reason: str, user: bool) -> NodeFailure:
         rec = self.records[node_id]
-        rec.status, rec.error = "failed", reason
+        rec.status, rec.error, rec.internal = "failed", reason, not user
         return NodeFailure(node_id, rec.type, reason, user)
 
     def _report(self, node_id: str) -> None:

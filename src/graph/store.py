@@ -20,6 +20,7 @@ warning and treated as a miss, so the value is recomputed.
 
 from __future__ import annotations
 
+import contextlib
 import io
 import json
 import logging
@@ -65,17 +66,9 @@ def atomic_write_bytes(path: Path | str, data: bytes) -> None:
             fh.write(data)
         os.replace(tmp, path)
     except BaseException:
-        with _suppress_oserror():
+        with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
-
-
-class _suppress_oserror:
-    def __enter__(self) -> None:
-        return None
-
-    def __exit__(self, et: Any, ev: Any, tb: Any) -> bool:
-        return et is not None and issubclass(et, OSError)
 
 
 class CorruptEntry(Exception):
@@ -231,7 +224,7 @@ class DiskStore:
             raise CorruptEntry(f"blob {path} cannot be read: {exc}") from exc
 
     def drop(self, task: str) -> None:
-        with _suppress_oserror():
+        with contextlib.suppress(OSError):
             self._task_path(task).unlink()
 
     def info(self) -> dict[str, Any]:

@@ -43,13 +43,15 @@ class Wire:
 
 @dataclass(frozen=True)
 class PlannedNode:
-    """A validated node. ``mapped``: the engine runs it once per list item.
-    ``list_outputs[port]``: the port carries a list at run time."""
+    """A validated node. ``list_inputs[port]``: a list arrives there at run time;
+    ``mapped``: the engine runs the node once per list item (a list arrives at a
+    single-item port); ``list_outputs[port]``: the port carries a list at run time."""
 
     id: str
     spec: NodeSpec
     params: Params
     inputs: Mapping[str, tuple[Wire, ...]]
+    list_inputs: Mapping[str, bool]
     mapped: bool
     list_outputs: Mapping[str, bool]
 
@@ -250,12 +252,13 @@ def _plan(dag: nx.DiGraph, specs: Mapping[str, NodeSpec], params: Mapping[str, A
         spec = specs[node_id]
         wires = wiring[node_id]
 
-        def is_list(ws: list[Wire]) -> bool:
-            return len(ws) > 1 or any(planned[w.node].list_outputs[w.port] for w in ws)
-
-        mapped = any(is_list(ws) for port, ws in wires.items() if not spec.inputs[port].many)
+        list_inputs = {port: len(ws) > 1 or any(planned[w.node].list_outputs[w.port]
+                                                for w in ws)
+                       for port, ws in wires.items()}
+        mapped = any(is_list for port, is_list in list_inputs.items()
+                     if not spec.inputs[port].many)
         list_outputs = {port: out.many or mapped for port, out in spec.outputs.items()}
         planned[node_id] = PlannedNode(node_id, spec, params[node_id],
-                                       {p: tuple(ws) for p, ws in wires.items()}, mapped,
-                                       list_outputs)
+                                       {p: tuple(ws) for p, ws in wires.items()}, list_inputs,
+                                       mapped, list_outputs)
     return Plan(planned, order, dag)
