@@ -126,8 +126,11 @@ def _progress() -> tuple[Any, Any]:
     tid = bar.add_task("running", total=None, tasks="0/0")
 
     def update(ev: ProgressEvent) -> None:
+        inside = "" if ev.task_fraction is None else \
+            f" {ev.message} {ev.task_fraction:.0%}".replace("  ", " ")
         bar.update(tid, completed=ev.nodes_done, total=ev.nodes_total,
-                   description=f"node {ev.node_id}", tasks=f"{ev.tasks_done}/{ev.tasks_total}")
+                   description=f"node {ev.node_id}{inside}",
+                   tasks=f"{ev.tasks_done}/{ev.tasks_total}")
 
     return bar, update
 

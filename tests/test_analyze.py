@@ -68,9 +68,6 @@ def test_noise_estimate_within_factor_1_5(kind, sigma, dim):
     assert sigma / 1.5 <= est <= 1.5 * sigma
 
 
-@pytest.mark.xfail(reason="outlier recall too low: measured 13 of 59 outliers farther than "
-                   "0.1 from the curve flagged (precision is fine); the 8-NN isolation rule "
-                   "misses outliers that have outlier neighbours", strict=False)
 def test_resolution_and_outliers():
     from curveflow.nodes.preprocess.polyline import polyline_distance
 
@@ -83,6 +80,22 @@ def test_resolution_and_outliers():
     assert (flagged & far).sum() >= 0.6 * far.sum()  # isolated outliers are found
     assert 0 < a.data["outlier_fraction"] <= 0.05
     assert a.data["resolution"] > 0
+
+
+@pytest.mark.parametrize("kind", ["open", "closed", "branching", "angular",
+                                  "variable_density"])
+@pytest.mark.parametrize("dim", [2, 3])
+def test_scattered_outliers_are_found_and_inliers_kept(kind, dim):
+    # 5 % uniform outliers form a scatter whose points neighbour each other: the
+    # isolation test alone found ~11 % of them; the skeleton-distance pass finds most
+    from curveflow.nodes.preprocess.polyline import polyline_distance
+
+    pts, ref = synth_cloud(kind, dim=dim, n=2000, noise=0.01, outliers=0.05, seed=3)
+    truth = pts.attributes["outlier"]
+    far = truth & (polyline_distance(pts.xyz, list(ref.branches)) > 0.1)
+    flagged = ~analyze_cloud(pts.xyz).inliers
+    assert (flagged & far).sum() >= 0.7 * far.sum()
+    assert (flagged & ~truth).sum() <= 0.005 * (~truth).sum()
 
 
 _rng = np.random.default_rng(1)

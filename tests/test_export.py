@@ -187,10 +187,11 @@ def test_svg_2d_flipped(tmp_path):
     path = _run(ex.export_svg, tmp_path / "c.svg", [_open2d(), _periodic2d(), seq])
     root = ET.parse(path).getroot()
     ns = {"s": "http://www.w3.org/2000/svg"}
-    assert len(root.findall(".//s:polyline", ns)) == 1
+    assert len(root.findall(".//s:path", ns)) == 2  # B-splines: exact Bézier paths
+    assert not root.findall(".//s:polyline", ns)
     poly = root.findall(".//s:polygon", ns)
-    assert len(poly) == 2
-    pts = np.array([[float(v) for v in p.split(",")] for p in poly[1].get("points").split()])
+    assert len(poly) == 1
+    pts = np.array([[float(v) for v in p.split(",")] for p in poly[0].get("points").split()])
     np.testing.assert_array_equal(pts, seq.xyz)
     assert "scale(1,-1)" in ET.tostring(root, encoding="unicode")
     with pytest.raises(ValueError, match="2D"):

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from curveflow.graph.errors import UserError
+from curveflow.graph.progress import Reporter, reporting
 from curveflow.graph.spec import NodeSpec
 
 __all__ = ["EXECUTORS", "Executor", "TaskOutcome", "execute_task", "make_executor"]
@@ -38,9 +39,10 @@ class TaskOutcome:
 
 
 def execute_task(node_type: NodeSpec | str, params: dict[str, Any],
-                 inputs: dict[str, Any]) -> TaskOutcome:
-    """Run one node body. In-process executors pass the spec itself; process and Dask
-    workers get the type name and look it up in their own registry."""
+                 inputs: dict[str, Any], reporter: Reporter | None = None) -> TaskOutcome:
+    """Run one node body. In-process executors pass the spec itself and may pass a
+    ``reporter`` for the body's :func:`~curveflow.graph.progress.report_progress` calls;
+    process and Dask workers get the type name and look it up in their own registry."""
     from curveflow.graph.registry import REGISTRY
 
     t0 = time.perf_counter()
@@ -49,7 +51,8 @@ def execute_task(node_type: NodeSpec | str, params: dict[str, Any],
         if spec is None:
             raise UserError(f"node type {node_type!r} is not registered in this worker")
         model = spec.params.model_validate(params)
-        outputs = dict(spec.run(model, **inputs))
+        with reporting(reporter):
+            outputs = dict(spec.run(model, **inputs))
         return TaskOutcome(outputs, time.perf_counter() - t0)
     except Exception as exc:
         user = isinstance(exc, USER_ERRORS)

@@ -82,11 +82,20 @@ class NodeRecord:
 
 @dataclass(frozen=True)
 class ProgressEvent:
+    """A node finished a task, or a running task reported how far it is.
+
+    ``task_fraction`` (in [0, 1]) and ``message`` come from the node body's
+    :func:`~curveflow.graph.progress.report_progress`; they are ``None`` and ``""`` for
+    task-completion events and for tasks run in other processes.
+    """
+
     node_id: str
     nodes_done: int
     nodes_total: int
     tasks_done: int
     tasks_total: int
+    task_fraction: float | None = None
+    message: str = ""
 
 
 @dataclass
@@ -259,7 +268,7 @@ class Scheduler:
                 waiting[succ].discard(node_id)
                 if not waiting[succ] and self.records[succ].status == "pending":
                     ready.append(succ)
-            self._report(node_id)
+            self._emit(node_id)
 
         while ready or futures:
             while ready:
@@ -318,9 +327,12 @@ class Scheduler:
                     for h in hs:
                         self._producers.setdefault(h.key, task)
                 continue
-            target = node.spec if self.executor.in_process else node.spec.type_name
-            fut = self.executor.submit(execute_task, target, task.params,
-                                       self._load_inputs(task))
+            if self.executor.in_process:
+                fut = self.executor.submit(execute_task, node.spec, task.params,
+                                           self._load_inputs(task), self._reporter(node_id))
+            else:
+                fut = self.executor.submit(execute_task, node.spec.type_name, task.params,
+                                           self._load_inputs(task))
             pending.futures[fut] = i
         if pending.futures:
             rec.status = "executed"
@@ -376,15 +388,18 @@ class Scheduler:
         rec.status, rec.error, rec.internal = "failed", reason, not user
         return NodeFailure(node_id, rec.type, reason, user)
 
-    def _report(self, node_id: str) -> None:
-        self._emit(node_id)
+    def _reporter(self, node_id: str) -> Callable[[float, str], None] | None:
+        if self.progress is None:
+            return None
+        return lambda fraction, message: self._emit(node_id, fraction, message)
 
-    def _emit(self, node_id: str) -> None:
+    def _emit(self, node_id: str, fraction: float | None = None, message: str = "") -> None:
         if self.progress is not None:
             done = sum((r.status not in ("pending",) and r.id in self.outputs) or
                        r.status in ("failed", "skipped") for r in self.records.values())
             self.progress(ProgressEvent(node_id, done, len(self.records), self._tasks_done,
-                                        max(self._tasks_total, self._tasks_done)))
+                                        max(self._tasks_total, self._tasks_done),
+                                        fraction, message))
 
 
 class _BadOutput(Exception):

@@ -8,10 +8,18 @@ attribute is measured and comes with the number behind it.
 
 Pipeline (choices the paper leaves open, all made here):
 
-1. **outliers** — a point whose distance to its 8th neighbour exceeds 3 × the median of
-   that distance over the cloud *and* 3 × the median over its own neighbours (isolated
-   in absolute and relative terms, so the sparse end of a variable-density cloud is
-   not flagged).
+1. **outliers**, in two passes. (a) Before anything else, isolated points: the distance
+   to the 8th neighbour exceeds 3 × its median over the cloud *and* 3 × the median over
+   the point's own neighbours (absolute and relative, so the sparse end of a
+   variable-density cloud is not flagged). That misses outliers whose neighbours are
+   outliers too (a scatter of them). (b) Once the skeleton is known (step 4: every
+   edge of its spanning forest before pruning, all components), every point farther
+   from it than T = max(6 σ̂, 2 R) is an outlier as well: 6 σ̂ is beyond the noise band
+   (a Gaussian band leaves ~10⁻⁸ of its points out), 2 R beyond the skeleton's own
+   error at ends and junctions. Measured over 216 synthetic clouds
+   (``python benchmarks/sweep_outliers.py``): 82 % of the outliers farther than
+   max(0.1, 6σ) from the true curve are found, against 11 % by (a) alone; 0.014 % of
+   the inliers are flagged.
 2. **local scale** — kNN neighbourhoods of k = 8, 12, 16, … points around 400 sample
    points; the smallest k whose median elongation √(λ₁/λ₂) ≥ 3 is the *curve scale*
    k*. A cloud that never reaches it at any k ≤ n/2 is no curve (it fills an area,
@@ -56,7 +64,12 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra, minimum_spanning_tree
 from scipy.spatial import cKDTree
 
-from curveflow.nodes.preprocess.polyline import arc_length, as_coords, project_to_polyline
+from curveflow.nodes.preprocess.polyline import (
+    arc_length,
+    as_coords,
+    polyline_distance,
+    project_to_polyline,
+)
 
 __all__ = ["CloudAnalysis", "analyze_cloud"]
 
@@ -66,6 +79,8 @@ _K_CANDIDATES = (8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)
 _ELONGATION = 2.5  # median √(λ1/λ2) of a curve-scale neighbourhood
 _OUT_K = 8
 _OUT_FACTOR = 3.0
+_FAR_SIGMAS = 6.0  # a point farther than max(6 σ̂, 2 R) from the skeleton is an outlier
+_FAR_RADII = 2.0
 _PLANAR_SIGMAS = 2.0
 _PLANAR_EXTENT = 0.005
 _CORNER_DEG = 65.0
@@ -332,7 +347,9 @@ def _skeleton(x: np.ndarray, tree: cKDTree, scale: dict[str, Any]) -> dict[str, 
             dl, pl = dijkstra(g, directed=False, indices=int(leaf), return_predecessors=True)
             tgt = min(on_main, key=lambda v: dl[v])
             paths.append(c[_path(pl, int(leaf), tgt)])
-    return {"paths": paths, "closed": closed, "n_junctions": int(n_junctions),
+    edges = np.array([(c[i], c[j]) for i, a in enumerate(adj) for j in a if j > i]
+                     ).reshape(-1, 2, x.shape[1])
+    return {"paths": paths, "edges": edges, "closed": closed, "n_junctions": int(n_junctions),
             "junctions": junctions, "n_leaves": len(leaves), "n_loops": len(loops),
             "n_components": int(np.sum(sizes * h >= 3 * r)), "length": tree_len,
             "cell": h, "gap": gap}
@@ -643,6 +660,9 @@ def analyze_cloud(xyz: np.ndarray, *, stored_ordered: bool | None = None, seed: 
     dist = feats[0] if feats else "open"
     data.update(is_curve=True, reason="", distribution=dist, features=feats or ["open"])
     paths = tuple(np.asarray(q) for q in sk["paths"])
+    far = max(_FAR_SIGMAS * sigma, _FAR_RADII * r)
+    mask &= polyline_distance(x, list(sk["edges"])) <= far
+    data.update(outlier_fraction=float(1.0 - mask.mean()), outlier_distance=far)
     return CloudAnalysis(data, _explain(data), mask, paths, closed)
 
 
@@ -668,7 +688,8 @@ def _explain(dd: dict[str, Any]) -> str:
     lines.append(
         f"{dd['n_points']:,} points; resolution (mean nearest-neighbour distance) "
         f"{dd['resolution']:.4g}; noise σ ≈ {dd['noise']:.3g} (local quadratic fits); "
-        f"{100 * dd['outlier_fraction']:.1f} % outliers (isolated points).")
+        f"{100 * dd['outlier_fraction']:.1f} % outliers (isolated points, or farther "
+        f"than {dd['outlier_distance']:.3g} from the skeleton).")
     org = "organised: the stored order follows the curve" if dd["organised"] else \
         "unorganised: the stored order does not follow the curve"
     lines.append(f"It is {org} (median step between consecutive points = "

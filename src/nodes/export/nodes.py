@@ -28,7 +28,9 @@ class CadExportParams(Params):
 
 class SvgParams(Params):
     path: OutputPath = Field(description="Target .svg file.")
-    per_span: int = Field(32, ge=1, le=10000, description="Samples per knot span.")
+    per_span: int = Field(32, ge=1, le=10000, description="Samples per knot span for "
+                          "curves of degree > 3 (degree ≤ 3 is drawn exactly) and for "
+                          "the drawing's bounding box.")
     stroke: float = Field(0.0, ge=0, description="Line width in drawing units; 0 = 0.2 % "
                                                  "of the drawing size.")
 
@@ -75,10 +77,13 @@ def export_3dm(params: CadExportParams, curves: list, layers: list | None = None
     return _files(write_3dm(export_items(curves, layers, params.world), params.path))
 
 
-@node("export.svg", version="1", inputs=_INPUTS, outputs=_OUTPUTS)
+@node("export.svg", version="2", inputs=_INPUTS, outputs=_OUTPUTS)
 def export_svg(params: SvgParams, curves: list, layers: list | None = None
                ) -> dict[str, Any]:
-    """2D SVG drawing (y up, as in the data): polylines/polygons grouped per layer."""
+    """2D SVG drawing (y up, as in the data), grouped per layer: B-splines of degree ≤ 3
+    exactly as <path> Bézier segments (C/Q/L, Z when closed; periodic curves clamped by
+    knot insertion), point sequences as polylines/polygons, higher degrees sampled
+    per_span times per knot span. 3D curves are refused: export.dxf keeps them."""
     from curveflow.nodes.export.plain import write_svg
 
     items = export_items(curves, layers, world=False)

@@ -1,4 +1,5 @@
-"""Exports written by us: SVG (2D drawing) and curveflow curve JSON (lossless)."""
+"""Exports written by us: SVG (2D drawing, B-splines as exact Bézier paths) and curveflow
+curve JSON (lossless)."""
 
 from __future__ import annotations
 
@@ -8,14 +9,71 @@ from collections.abc import Sequence
 from xml.sax.saxutils import quoteattr
 
 import numpy as np
+from scipy.interpolate import BSpline
 
-from curveflow.nodes.export.geometry import Item
+from curveflow.nodes.export.geometry import Item, clamp
 from curveflow.nodes.io.atomic import atomic_output
 from curveflow.nodes.types import Curve, Points, Skeleton
 
-__all__ = ["curve_json", "write_json", "write_svg"]
+__all__ = ["bezier_segments", "curve_json", "svg_path_data", "write_json", "write_svg"]
 
 JSON_FORMAT = "curveflow.curves"
+
+
+#: SVG path command of a Bézier segment of degree p (line, quadratic, cubic).
+_SVG_COMMAND = {1: "L", 2: "Q", 3: "C"}
+
+
+def bezier_segments(curve: Curve) -> list[np.ndarray]:
+    """The Bézier pieces of a B-spline of degree p ≤ 3, in parameter order.
+
+    Returns one ``(p + 1, d) float64`` control polygon Q_0..Q_p per non-empty knot
+    span [u_k, u_{k+1}]; on that span C(u) = Σ_i B_{i,p}(s) Q_i with the Bernstein
+    polynomials B_{i,p}(s) = C(p, i) s^i (1 − s)^(p−i), s = (u − u_k)/(u_{k+1} − u_k).
+
+    Method: the knot vector is first clamped (:func:`geometry.clamp`; periodic curves
+    get end knots of multiplicity p + 1, same geometry), then every interior knot is
+    raised to multiplicity p by Boehm knot insertion (``BSpline.insert_knot``), which
+    changes the basis but not the curve. With knots t_{i−p+1} = … = t_i = u_k and
+    t_{i+1} = … = t_{i+p} = u_{k+1}, the p + 1 B-splines N_{i−p..i,p} that are non-zero
+    on [u_k, u_{k+1}) are exactly B_{0..p,p}(s), so the segment's Bézier points are the
+    control points P_{i−p}..P_i. Consecutive segments share their end point except at a
+    knot of multiplicity p + 1 (a break in the curve).
+    """
+    p = curve.degree
+    if p > 3:
+        raise ValueError(f"bezier_segments handles degree ≤ 3 (got {p})")
+    t, c, _ = clamp(curve)
+    spl = BSpline(t, c, p)
+    for x in np.unique(t[p + 1: len(t) - p - 1]):
+        m = int(np.sum(spl.t == x))
+        if m < p:
+            spl = spl.insert_knot(x, p - m)
+    t, c = spl.t, spl.c
+    return [np.array(c[i - p: i + 1]) for i in range(p, len(t) - p - 1) if t[i] < t[i + 1]]
+
+
+def _fmt(xy: np.ndarray) -> str:
+    """``x,y`` pairs with 17 significant digits (exact float64 round trip)."""
+    return " ".join(f"{x:.17g},{y:.17g}" for x, y in np.asarray(xy).reshape(-1, 2))
+
+
+def svg_path_data(curve: Curve) -> str:
+    """SVG path data drawing ``curve`` (2D, degree ≤ 3) exactly: ``M`` to C(a), then one
+    ``L``/``Q``/``C`` command per Bézier segment (:func:`bezier_segments`), a new ``M``
+    where the curve breaks, ``Z`` at the end of a closed curve. Coordinates are the
+    curve's own (the caller's SVG transform flips y)."""
+    cmd = _SVG_COMMAND[curve.degree]
+    parts: list[str] = []
+    prev: np.ndarray | None = None
+    for q in bezier_segments(curve):
+        if prev is None or not np.array_equal(prev, q[0]):
+            parts.append(f"M {_fmt(q[0])}")
+        parts.append(f"{cmd} {_fmt(q[1:])}")
+        prev = q[-1]
+    if curve.closed:
+        parts.append("Z")
+    return " ".join(parts)
 
 
 def _sample(it: Item, per_span: int) -> np.ndarray:
@@ -25,10 +83,28 @@ def _sample(it: Item, per_span: int) -> np.ndarray:
     return it.curve.sample(per_span * spans + (0 if it.curve.closed else 1))
 
 
+def _element(it: Item, sampled: np.ndarray) -> str:
+    """``<path>`` for a B-spline of degree ≤ 3 (exact), else ``<polyline>``/``<polygon>``
+    (point sequences as given; higher-degree curves sampled)."""
+    if it.curve is not None and it.curve.degree <= 3:
+        return f'<path d="{svg_path_data(it.curve)}"/>'
+    tag = "polygon" if it.closed else "polyline"
+    return f'<{tag} points="{_fmt(sampled)}"/>'
+
+
 def write_svg(items: list[Item], path: str, per_span: int = 32, stroke: float = 0.0) -> str:
-    """2D SVG: one ``<polyline>``/``<polygon>`` per item (curves sampled ``per_span``
-    times per knot span), grouped per layer, in a viewBox around the drawing with y
-    flipped (SVG's y axis points down). ``stroke`` 0 → 0.2 % of the drawing size."""
+    """2D SVG drawing, one element per item, grouped per layer (``<g id=layer>``).
+
+    B-splines of degree ≤ 3 are written exactly as ``<path>`` Bézier segments (``C``
+    cubic, ``Q`` quadratic, ``L`` linear; ``Z`` closes a closed curve), see
+    :func:`svg_path_data`; point sequences as ``<polyline>``/``<polygon>``; curves of
+    degree > 3 (no SVG primitive) as polylines sampled ``per_span`` times per knot
+    span. Coordinates are the data's own, 17 significant digits, inside
+    ``<g transform="scale(1,-1)">`` (SVG's y axis points down, so user (x, y) is drawn
+    at (x, −y)); the viewBox is the bounding box of the (sampled) drawing in those
+    flipped coordinates, padded by 2 % of its size. ``stroke`` 0 → 0.2 % of the size.
+    3D items are refused (ValueError).
+    """
     if per_span < 1:
         raise ValueError(f"per_span must be ≥ 1 (got {per_span})")
     polys = []
@@ -49,9 +125,7 @@ def write_svg(items: list[Item], path: str, per_span: int = 32, stroke: float = 
            f'<g transform="scale(1,-1)" fill="none" stroke="black" stroke-width="{sw:.6g}">']
     layers: dict[str, list[str]] = {}
     for it, p in polys:
-        coords = " ".join(f"{x:.17g},{y:.17g}" for x, y in p)
-        tag = "polygon" if it.closed else "polyline"
-        layers.setdefault(it.layer, []).append(f'<{tag} points="{coords}"/>')
+        layers.setdefault(it.layer, []).append(_element(it, p))
     for name, els in layers.items():
         out.append(f"<g id={quoteattr(name)}>")
         out.extend(els)

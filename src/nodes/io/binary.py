@@ -9,14 +9,14 @@ conventions (``rgb`` in [0, 1], ``normals`` (n, 3), scalars (n,)).
 from __future__ import annotations
 
 import contextlib
-import io
 import os
 import re
+import uuid
 from typing import Any
 
 import numpy as np
 
-from curveflow.nodes.io.common import colour_keys, require, scale_colours
+from curveflow.nodes.io.common import Progress, colour_keys, require, scale_colours
 from curveflow.nodes.types import Points
 
 __all__ = ["read_e57", "read_las", "read_pcd", "read_ply", "write_e57", "write_las",
@@ -182,6 +182,7 @@ def write_open3d(points: Points, tmp: str) -> None:
 # ---------------------------------------------------------------------------------------
 
 _LAS_SKIP = {"X", "Y", "Z", "red", "green", "blue"}
+_LAS_CHUNK = 2_000_000
 
 
 def _laspy() -> Any:
@@ -189,23 +190,32 @@ def _laspy() -> Any:
     return laspy
 
 
-def read_las(path: str) -> tuple[np.ndarray, Attrs]:
+def read_las(path: str, progress: Progress | None = None) -> tuple[np.ndarray, Attrs]:
+    """Every point record of a LAS/LAZ file, read in chunks of 2,000,000 points (so
+    ``progress(fraction)`` can follow a long read) into one preallocated record array."""
     laspy = _laspy()
     is_laz = path.lower().endswith(".laz") or _is_laz(path)
     if is_laz:
         require("lazrs", "reading .laz")
     try:
-        las = laspy.read(path)
-    except laspy.errors.LaspyException as exc:
+        with laspy.open(path) as reader:
+            header = reader.header
+            n = header.point_count
+            buf = np.empty(n, dtype=header.point_format.dtype())
+            got = 0
+            for chunk in reader.chunk_iterator(_LAS_CHUNK):
+                buf[got:got + len(chunk)] = chunk.array
+                got += len(chunk)
+                if progress is not None:
+                    progress(got / max(n, 1))
+    except (laspy.errors.LaspyException, OSError, ValueError, EOFError) as exc:
         raise ValueError(f"{path}: not a readable LAS/LAZ file ({exc}); check that it is not "
                          f"truncated") from exc
-    except (OSError, ValueError, EOFError) as exc:
-        raise ValueError(f"{path}: not a readable LAS/LAZ file ({exc}); check that it is not "
-                         f"truncated") from exc
-    n = len(las.points)
-    if n != las.header.point_count:
-        raise ValueError(f"{path}: the header declares {las.header.point_count} points but "
-                         f"{n} could be read: the file is truncated")
+    if got != n:
+        raise ValueError(f"{path}: the header declares {n} points but {got} could be read: "
+                         f"the file is truncated")
+    las = laspy.LasData(header, laspy.ScaleAwarePointRecord(
+        buf, header.point_format, header.scales, header.offsets))
     xyz = np.column_stack([np.asarray(las.x), np.asarray(las.y), np.asarray(las.z)])
     attrs: Attrs = {}
     names = list(las.point_format.dimension_names)
@@ -354,8 +364,10 @@ def _colour_max(h: Any) -> float:
     return 255.0
 
 
-def read_e57(path: str, scan: int | None = None) -> tuple[np.ndarray, Attrs]:
-    """All scans merged (or only ``scan``), each with its pose applied."""
+def read_e57(path: str, scan: int | None = None, progress: Progress | None = None
+             ) -> tuple[np.ndarray, Attrs]:
+    """All scans merged (or only ``scan``), each with its pose applied; ``progress``
+    gets the share of the points read after each scan."""
     pye57 = require("pye57", "reading .e57")
     from pye57 import libe57
 
@@ -369,8 +381,13 @@ def read_e57(path: str, scan: int | None = None) -> tuple[np.ndarray, Attrs]:
         if scan is not None and not 0 <= scan < count:
             raise ValueError(f"{path}: scan={scan} does not exist; the file has {count} "
                              f"scan(s), numbered 0..{count - 1}")
-        parts = [_read_scan(e57, libe57, i)
-                 for i in (range(count) if scan is None else [scan])]
+        chosen = list(range(count)) if scan is None else [scan]
+        sizes = np.cumsum([int(e57.get_header(i).point_count) for i in chosen])
+        parts = []
+        for i, done in zip(chosen, sizes):
+            parts.append(_read_scan(e57, libe57, i))
+            if progress is not None:
+                progress(float(done) / max(int(sizes[-1]), 1))
     except ValueError:
         raise
     except Exception as exc:
@@ -385,30 +402,151 @@ def read_e57(path: str, scan: int | None = None) -> tuple[np.ndarray, Attrs]:
     return xyz, attrs
 
 
+#: E57_EXT_surface_normals (libE57.org): the extension CloudCompare and libE57 use.
+E57_NORMALS_URI = "http://www.libe57.org/E57_NOR_surface_normals.txt"
+_E57_CHUNK = 2_000_000
+
+
+def _normals_3d(points: Points) -> np.ndarray | None:
+    """World-space normals (n, 3) float64 of ``points``, or None when it has none.
+
+    2D normals (n_x, n_y) of a 2D cloud with a frame map to n_x·u + n_y·v (a direction:
+    no origin); without a frame they get n_z = 0, like the coordinates. ValueError for
+    another shape or non-finite values (E57 would store them as garbage)."""
+    if "normals" not in points.attributes:
+        return None
+    v = np.asarray(points.attributes["normals"], dtype=np.float64)
+    if v.ndim != 2 or v.shape[1] not in (2, 3) or (v.shape[1] == 2 and points.dim != 2):
+        raise ValueError(f"the 'normals' attribute must be (n, 3), or (n, 2) for 2D points "
+                         f"(got shape {v.shape} for {points.dim}D points)")
+    if not np.isfinite(v).all():
+        bad = int((~np.isfinite(v)).any(axis=1).sum())
+        raise ValueError(f"the 'normals' attribute has {bad} non-finite row(s); E57 cannot "
+                         f"store them: drop those points or the attribute first")
+    if v.shape[1] == 2:
+        f = points.frame
+        v = v[:, :1] * f.u + v[:, 1:] * f.v if f is not None else \
+            np.column_stack([v, np.zeros(len(v))])
+    return v
+
+
+def _e57_fields(points: Points, local: np.ndarray) -> dict[str, np.ndarray]:
+    """The E57 point fields to write, each (n,) float64: cartesian{X,Y,Z} (scan-local),
+    intensity, color{Red,Green,Blue} (0..255), nor:normal{X,Y,Z}."""
+    data = {f"cartesian{c}": local[:, j] for j, c in enumerate("XYZ")}
+    if "intensity" in points.attributes:
+        data["intensity"] = np.asarray(points.attributes["intensity"], np.float64)
+    if "rgb" in points.attributes:
+        c = np.round(np.clip(np.asarray(points.attributes["rgb"], np.float64), 0, 1) * 255)
+        data.update({f"color{name}": c[:, j] for j, name in
+                     enumerate(("Red", "Green", "Blue"))})
+    normals = _normals_3d(points)
+    if normals is not None:
+        data.update({f"nor:normal{c}": normals[:, j] for j, c in enumerate("XYZ")})
+    return data
+
+
+def _e57_write_scan(e57: Any, libe57: Any, data: dict[str, np.ndarray], off: np.ndarray
+                    ) -> None:
+    """Append one Data3D scan (identity rotation, translation ``off``) holding ``data``.
+
+    Written through pye57's libE57 bindings rather than ``E57.write_scan_raw``: that
+    method accepts only the fields in ``pye57.e57.SUPPORTED_POINT_FIELDS`` (cartesian,
+    spherical, intensity, colours, row/column index, invalid states) and raises
+    "Unsupported point field" for ``nor:normalX/Y/Z``. Coordinates, intensity and
+    normals are float32 (``E57_SINGLE``) FloatNodes with the data's bounds, colours
+    IntegerNodes in [0, 255]; normals use the E57_EXT_surface_normals extension
+    (prefix ``nor``) with the bounds [−1, 1] it specifies, widened if the data exceeds
+    them (non-unit normals are stored as given, not rescaled).
+    """
+    imf = e57.image_file
+    n = len(data["cartesianX"])
+    if any(k.startswith("nor:") for k in data):
+        imf.extensionsAdd("nor", E57_NORMALS_URI)  # the prefix must exist before use
+    proto = libe57.StructureNode(imf)
+    for name, v in data.items():
+        lo, hi = float(v.min()), float(v.max())
+        if name.startswith("color"):
+            proto.set(name, libe57.IntegerNode(imf, 0, 0, 255))
+            continue
+        if name.startswith("nor:"):
+            lo, hi = min(lo, -1.0), max(hi, 1.0)
+        proto.set(name, libe57.FloatNode(imf, lo, libe57.E57_SINGLE, lo, hi))
+    scan = libe57.StructureNode(imf)
+    scan.set("guid", libe57.StringNode(imf, f"{{{uuid.uuid4()}}}"))
+    scan.set("name", libe57.StringNode(imf, f"Scan {len(e57.data3d)}"))
+    scan.set("description", libe57.StringNode(imf, "curveflow"))
+    world = np.column_stack([data[f"cartesian{c}"] for c in "XYZ"]) + off
+    box = libe57.StructureNode(imf)
+    for j, c in enumerate("xyz"):
+        box.set(f"{c}Minimum", libe57.FloatNode(imf, float(world[:, j].min())))
+        box.set(f"{c}Maximum", libe57.FloatNode(imf, float(world[:, j].max())))
+    scan.set("cartesianBounds", box)
+    if "intensity" in data:
+        lim = libe57.StructureNode(imf)
+        lim.set("intensityMinimum", libe57.FloatNode(imf, float(data["intensity"].min())))
+        lim.set("intensityMaximum", libe57.FloatNode(imf, float(data["intensity"].max())))
+        scan.set("intensityLimits", lim)
+    if "colorRed" in data:
+        lim = libe57.StructureNode(imf)
+        for c in ("Red", "Green", "Blue"):
+            lim.set(f"color{c}Minimum", libe57.IntegerNode(imf, 0))
+            lim.set(f"color{c}Maximum", libe57.IntegerNode(imf, 255))
+        scan.set("colorLimits", lim)
+    pose, rot, tr = (libe57.StructureNode(imf) for _ in range(3))
+    for k, q in zip("wxyz", (1.0, 0.0, 0.0, 0.0)):
+        rot.set(k, libe57.FloatNode(imf, q))
+    for k, t in zip("xyz", off):
+        tr.set(k, libe57.FloatNode(imf, float(t)))
+    pose.set("rotation", rot)
+    pose.set("translation", tr)
+    scan.set("pose", pose)
+    points = libe57.CompressedVectorNode(imf, proto, libe57.VectorNode(imf, True))
+    scan.set("points", points)
+    e57.data3d.append(scan)
+    size = min(n, _E57_CHUNK)
+    arrays = {k: np.empty(size, np.float64) for k in data}
+    bufs = libe57.VectorSourceDestBuffer()
+    for k, a in arrays.items():
+        bufs.append(libe57.SourceDestBuffer(imf, k, a, size, True, True))
+    writer = points.writer(bufs)
+    try:
+        for start in range(0, n, size):
+            stop = min(start + size, n)
+            for k, a in arrays.items():
+                a[: stop - start] = data[k][start:stop]
+            writer.write(stop - start)
+    finally:
+        writer.close()
+
+
 def write_e57(points: Points, tmp: str, offset: tuple[float, float, float] | None = None
               ) -> None:
     """One scan; coordinates stored float32 *relative to* ``offset`` (default the cloud's
     bounding-box centre, rounded to whole units), the offset kept in float64 as the scan
-    pose's translation, so survey-grid coordinates keep sub-mm precision."""
+    pose's translation, so survey-grid coordinates keep sub-mm precision.
+
+    Stored per point: x, y, z; ``intensity``; ``rgb`` (8-bit); ``normals`` (world
+    directions, float32, E57_EXT_surface_normals fields ``nor:normalX/Y/Z``, as
+    CloudCompare writes them; :func:`read_e57` returns them as ``normals``). Plain
+    ``pye57.E57.read_scan_raw`` refuses such files unless given
+    ``ignore_unsupported_fields=True`` (it knows no extension fields). Other
+    attributes are not written.
+    """
     pye57 = require("pye57", "writing .e57")
+    from pye57 import libe57
+
     xyz = _as_3d(points)
+    data = None
+    if len(xyz):
+        off = np.round((xyz.min(axis=0) + xyz.max(axis=0)) / 2) if offset is None \
+            else np.asarray(offset, float)
+        data = _e57_fields(points, xyz - off)  # checks the attributes before any I/O
     with contextlib.suppress(FileNotFoundError):
         os.unlink(tmp)  # libE57 creates the file itself
     e57 = pye57.E57(tmp, mode="w")
     try:
-        if len(xyz):
-            off = np.round((xyz.min(axis=0) + xyz.max(axis=0)) / 2) if offset is None \
-                else np.asarray(offset, float)
-            local = xyz - off
-            data = {"cartesianX": local[:, 0], "cartesianY": local[:, 1],
-                    "cartesianZ": local[:, 2]}
-            if "intensity" in points.attributes:
-                data["intensity"] = np.asarray(points.attributes["intensity"], np.float64)
-            if "rgb" in points.attributes:
-                c = np.round(np.clip(np.asarray(points.attributes["rgb"]), 0, 1) * 255)
-                for j, name in enumerate(("colorRed", "colorGreen", "colorBlue")):
-                    data[name] = c[:, j].astype(np.uint8)
-            with contextlib.redirect_stdout(io.StringIO()):
-                e57.write_scan_raw(data, rotation=np.array([1.0, 0, 0, 0]), translation=off)
+        if data is not None:
+            _e57_write_scan(e57, libe57, data, off)
     finally:
         e57.close()

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import importlib
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 
-__all__ = ["colour_keys", "require", "scale_colours"]
+__all__ = ["Progress", "colour_keys", "require", "scale_colours"]
+
+#: a reader's progress callback: receives the fraction of the file read so far, in [0, 1].
+Progress = Callable[[float], None]
 
 #: module → pip extra of curveflow that installs it.
 _EXTRAS = {"laspy": "las", "lazrs": "las", "pye57": "e57", "open3d": "open3d",

@@ -7,6 +7,7 @@ from typing import Any, Literal
 from pydantic import Field
 
 from curveflow.graph.ports import Files
+from curveflow.graph.progress import report_progress
 from curveflow.graph.spec import Input, InputPath, Output, OutputPath, Params, node
 from curveflow.nodes.io.points_io import read_points as _read
 from curveflow.nodes.io.points_io import write_points as _write
@@ -40,11 +41,13 @@ def read_points(params: ReadPointsParams) -> dict[str, Any]:
     Colours (``rgb`` in [0, 1]), normals, intensity and other per-point fields come
     along as point attributes. An empty file gives an empty cloud; a broken file is a
     ValueError naming the file. Optional libraries (laspy for LAS/LAZ, pye57 for E57) are
-    imported only for their format; when missing the error gives the pip line.
+    imported only for their format; when missing the error gives the pip line. Long
+    reads report their progress (text and LAS/LAZ in blocks, E57 per scan).
     """
     pts = _read(params.path, params.format, columns=params.columns,
                 delimiter=params.delimiter, skip_rows=params.skip_rows, dim=params.dim,
-                ordered=params.ordered, scan=params.scan)
+                ordered=params.ordered, scan=params.scan,
+                progress=lambda f: report_progress(f, "reading"))
     return {"points": pts}
 
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import os
 import re
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -28,8 +29,8 @@ import numpy as np
 
 from curveflow.nodes.io import binary
 from curveflow.nodes.io.atomic import atomic_output
+from curveflow.nodes.io.common import Progress, require
 from curveflow.nodes.io.common import colour_keys as _colour_keys
-from curveflow.nodes.io.common import require
 from curveflow.nodes.io.common import scale_colours as _scale_colours
 from curveflow.nodes.types import Points
 
@@ -43,6 +44,7 @@ __all__ = [
 ]
 
 ColumnSpec = int | str | Sequence[int | str]
+_TEXT_BLOCK = 1_000_000  # rows per np.loadtxt call
 
 #: file extension → format name (``format`` param values are these names).
 _EXTENSIONS = {
@@ -237,8 +239,31 @@ def _column_map(path: str, fmt: str, columns: Mapping[str, ColumnSpec] | None,
     return out
 
 
+def _loadtxt(path: str, first: int, progress: Progress | None, **kw: Any) -> np.ndarray:
+    """``np.loadtxt`` of the data lines from line ``first`` on, in blocks of 1,000,000
+    rows from one open file (each block continues where the last one stopped), so
+    ``progress`` sees the share of the file's bytes read."""
+    size = max(os.path.getsize(path), 1)
+    blocks: list[np.ndarray] = []
+    with open(path, encoding="utf-8") as f, warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "loadtxt: input contained no data")
+        for _ in range(first):
+            f.readline()
+        while True:
+            block = np.loadtxt(f, max_rows=_TEXT_BLOCK, ndmin=2, dtype=np.float64, **kw)
+            if len(block):
+                blocks.append(block)
+            if progress is not None:
+                progress(min(f.buffer.tell() / size, 1.0))
+            if len(block) < _TEXT_BLOCK:
+                break
+    return np.vstack(blocks) if len(blocks) > 1 else blocks[0] if blocks else \
+        np.empty((0, len(kw["usecols"])))
+
+
 def _read_text(path: str, fmt: str, columns: Mapping[str, ColumnSpec] | None,
-               delimiter: str | None, skip_rows: int, dim: str | int, ordered: bool) -> Points:
+               delimiter: str | None, skip_rows: int, dim: str | int, ordered: bool,
+               progress: Progress | None = None) -> Points:
     first, header, delim, ncols = _scan_text(path, fmt, delimiter, skip_rows)
     cmap = _column_map(path, fmt, columns, header, ncols) if first >= 0 or columns else {}
     if first < 0:  # no data lines: an empty cloud
@@ -246,9 +271,8 @@ def _read_text(path: str, fmt: str, columns: Mapping[str, ColumnSpec] | None,
                             dim, ordered)
     used = sorted({i for idx in cmap.values() for i in idx})
     try:
-        data = np.loadtxt(path, delimiter=delim, skiprows=first, usecols=used,
-                          comments=list(_COMMENTS), ndmin=2, dtype=np.float64,
-                          encoding="utf-8")
+        data = _loadtxt(path, first, progress, delimiter=delim, usecols=used,
+                        comments=list(_COMMENTS))
     except ValueError as exc:
         raise ValueError(f"{path}: cannot parse the numbers ({exc}); check delimiter= "
                          f"(now {delim!r}), skip_rows= and columns=") from exc
@@ -366,6 +390,7 @@ def read_points(
     dim: str | int = "auto",
     ordered: bool = False,
     scan: int | None = None,
+    progress: Progress | None = None,
 ) -> Points:
     """Read a point cloud file into :class:`Points`.
 
@@ -387,6 +412,9 @@ def read_points(
     ordered : mark the points as an ordered sequence (a polyline) rather than a cloud.
     scan : e57 only: index of the one scan to read; default all scans merged. Each scan's
         pose (rotation + translation) is applied in float64.
+    progress : called with the fraction read so far while a long read runs: text files
+        every 1,000,000 rows, LAS/LAZ every 2,000,000 points, E57 after each scan; PLY,
+        PCD and npy are read in one library call and report only their end.
 
     Returns
     -------
@@ -406,15 +434,25 @@ def read_points(
     if str(dim) not in ("auto", "2", "3"):
         raise ValueError(f"dim must be 'auto', 2 or 3 (got {dim!r})")
     if fmt in ("xyz", "xyzn", "xyzrgb", "pts", "txt", "csv"):
-        return _read_text(path, fmt, columns, delimiter, skip_rows, dim, ordered)
+        return _read_text(path, fmt, columns, delimiter, skip_rows, dim, ordered, progress)
     if fmt == "npy":
-        return _read_npy(path, columns, dim, ordered)
+        points = _read_npy(path, columns, dim, ordered)
+        if progress is not None:
+            progress(1.0)
+        return points
     if columns is not None:
         raise ValueError(f"{path}: columns= applies to text and .npy files only, not .{fmt}")
     reader = _BINARY_READERS.get(fmt)
     if reader is None:
         raise ValueError(f"{path}: reading .{fmt} is not supported yet")
-    xyz, attrs = reader(path, scan) if fmt == "e57" else reader(path)
+    if fmt == "e57":
+        xyz, attrs = reader(path, scan, progress)
+    elif fmt in ("las", "laz"):
+        xyz, attrs = reader(path, progress)
+    else:
+        xyz, attrs = reader(path)
+        if progress is not None:
+            progress(1.0)
     return _make_points(path, xyz, attrs, dim, ordered)
 
 
