@@ -45,3 +45,28 @@ def test_fit_refuses_a_blob(tmp_path, capsys):
     np.savetxt(f, np.random.default_rng(0).uniform(0, 1, (2000, 3)))
     assert main(["fit", str(f), "--cache-dir", str(tmp_path / "cache")]) == 2
     assert "not a curve" in capsys.readouterr().err
+
+
+def test_explicit_graph_of_a_dirty_cloud_equals_auto_fit(tmp_path, capsys):
+    # auto.fit drops the outliers it detects; the graph `fit --graph` writes must do the
+    # same (an analyze.inliers node), so re-running it gives the very same curves
+    from curveflow.graph import REGISTRY
+
+    pts, _ = synth_cloud("branching", dim=3, n=2500, noise=0.01, outliers=0.05, seed=4)
+    f = tmp_path / "dirty.xyz"
+    np.savetxt(f, pts.xyz, fmt="%.17g")
+    g = tmp_path / "used.json"
+    assert main(["fit", str(f), "--graph", str(g), "--cache-dir", str(tmp_path / "c")]) == 0
+    doc = json.loads(g.read_text())
+    assert doc["nodes"]["clean"]["type"] == "analyze.inliers"
+    explicit = Graph.from_json(doc, base_dir=tmp_path).run(cache_dir=tmp_path / "c2")
+    spec = REGISTRY.get("auto.fit")
+    auto = spec.run(spec.params(), points=pts)["curves"]
+    got = explicit.value("fit", "curves")
+    assert len(got) == len(auto)
+    for a, b in zip(sorted(auto, key=lambda c: tuple(c.control[0])),
+                    sorted(got, key=lambda c: tuple(c.control[0]))):
+        np.testing.assert_allclose(b.evaluate(np.linspace(*b.domain, 50)),
+                                   a.evaluate(np.linspace(*a.domain, 50)), atol=1e-9)
+    cleaned = explicit.value("clean", "points")
+    assert len(pts) - len(cleaned) >= 0.7 * pts.attributes["outlier"].sum()

@@ -136,6 +136,15 @@ class Points:
         kw.update(changes)
         return Points(xyz, **kw)
 
+    def take(self, rows: Any, **changes: Any) -> Points:
+        """The points at ``rows`` (an index array or a boolean mask), in that order; the
+        attributes follow, the frame and flags are kept unless ``changes`` set them."""
+        kw: dict[str, Any] = {"ordered": self.ordered, "closed": self.closed,
+                              "attributes": {k: v[rows] for k, v in self.attributes.items()},
+                              "frame": self.frame}
+        kw.update(changes)
+        return Points(self.xyz[rows], **kw)
+
     def to_3d(self) -> Points:
         """World coordinates: 2D points with a frame are mapped through it."""
         if self.dim == 3 or self.frame is None:

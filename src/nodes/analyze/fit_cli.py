@@ -17,6 +17,7 @@ from typing import Any
 
 from curveflow.nodes.analyze.cloud import analyze_cloud
 from curveflow.nodes.analyze.select import choose_chain
+from curveflow.nodes.io.atomic import atomic_output
 
 __all__ = ["EXPORTERS", "explicit_graph", "fit_command"]
 
@@ -74,9 +75,10 @@ def explicit_graph(report: Any, goal: str, input_path: str | None, out_path: str
 
     Returns
     -------
-    dict: a curveflow graph document (``Graph.from_json`` accepts it): ``load`` → the
-    chain's method nodes → ``fit`` (fit.bspline) → export / plot, so a user can open,
-    tweak and re-run exactly what was chosen.
+    dict: a curveflow graph document (``Graph.from_json`` accepts it): ``load`` →
+    ``clean`` (analyze.inliers, when the analysis found outliers) → the chain's method
+    nodes → ``fit`` (fit.bspline) → export / plot, so a user can open, tweak and re-run
+    exactly what was chosen.
     """
     data = getattr(report, "data", report)
     chain = data.get("chain") or choose_chain(data, goal)[0]
@@ -85,7 +87,11 @@ def explicit_graph(report: Any, goal: str, input_path: str | None, out_path: str
         nodes["load"] = {"type": "synth.cloud", "params": dict(SAMPLE)}
     else:
         nodes["load"] = {"type": "io.read_points", "params": {"path": str(input_path)}}
-    extra, refined, curves = _chain_nodes(chain, "load.points")
+    src = "load.points"
+    if data.get("outlier_fraction", 0.0) > 0.0:  # auto.fit drops them too
+        nodes["clean"] = {"type": "analyze.inliers", "inputs": {"points": src}}
+        src = "clean.points"
+    extra, refined, curves = _chain_nodes(chain, src)
     nodes.update(extra)
     if out_path:
         ext = Path(out_path).suffix.lower()
@@ -136,7 +142,8 @@ def fit_command(args: argparse.Namespace) -> int:
                          _abs(getattr(args, "out", None)), _abs(getattr(args, "plot", None)))
     graph_out = getattr(args, "graph_out", None)
     if graph_out:
-        Path(graph_out).write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+        with atomic_output(graph_out) as tmp:
+            Path(tmp).write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
     cache = getattr(args, "cache_dir", None)
     with tempfile.TemporaryDirectory() as tmp:
         result = Graph.from_json(doc, base_dir=base).run(cache_dir=cache or tmp)

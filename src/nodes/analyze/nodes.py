@@ -36,6 +36,19 @@ def analyze_cloud_node(params: AnalyzeParams, points: Points) -> dict[str, Any]:
     return {"report": Report(a.data, a.text)}
 
 
+@node("analyze.inliers", version="1",
+      inputs={"points": Input(Points, "the cloud to clean")},
+      outputs={"points": Output(Points, "the cloud without the outliers analyze.cloud "
+                                        "detects (order, attributes and frame kept)")})
+def inliers_node(params: AnalyzeParams, points: Points) -> dict[str, Any]:
+    """Drop the outliers that :func:`~curveflow.nodes.analyze.cloud.analyze_cloud` finds
+    (isolated points, and points farther than max(6 σ̂, 2 R) from the cloud's skeleton):
+    the same cleaning auto.fit applies before its chain, as an explicit step."""
+    a = analyze_cloud(points.xyz, stored_ordered=points.ordered, seed=params.seed,
+                      max_points=params.max_points)
+    return {"points": points if a.inliers.all() else points.take(a.inliers)}
+
+
 class AutoFitParams(Params):
     goal: Literal["sketch", "accurate", "topology"] = Field(
         "accurate", description="'sketch': fastest interactive result; 'accurate': best "

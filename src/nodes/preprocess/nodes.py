@@ -37,8 +37,7 @@ def order(params: OrderParams, points: Points) -> dict[str, Any]:
     so ordered-only methods such as method.normal_vector can run on it."""
     forced = {"auto": None, "open": False, "closed": True}[params.closed]
     idx, closed = order_points(points.xyz, forced, params.k)
-    attrs = {k: v[idx] for k, v in points.attributes.items()}
-    return {"points": Points(points.xyz[idx], True, closed, attrs, points.frame)}
+    return {"points": points.take(idx, ordered=True, closed=closed)}
 
 
 class ResampleParams(Params):

@@ -15,15 +15,6 @@ from curveflow.nodes.types import Curve, Points
 Vec3 = tuple[float, float, float]
 
 
-def _subset(points: Points, rows: Any, **changes: Any) -> Points:
-    """``points`` restricted to ``rows`` (attributes follow, frame kept)."""
-    attrs = {k: v[rows] for k, v in points.attributes.items()}
-    kw: dict[str, Any] = {"ordered": points.ordered, "closed": points.closed,
-                          "attributes": attrs, "frame": points.frame}
-    kw.update(changes)
-    return Points(points.xyz[rows], **kw)
-
-
 class SectionParams(Params):
     origin: Vec3 = Field((0.0, 0.0, 0.0), description="A point of the first plane [x, y, z].")
     normal: Vec3 = Field((1.0, 0.0, 0.0),
@@ -109,7 +100,7 @@ def denoise(params: DenoiseParams, points: Points) -> dict[str, Any]:
                                                 params.std_ratio)
     else:
         rows = scan.radius_outlier_indices(points.xyz, params.nb_points, params.radius)
-    return {"points": _subset(points, rows)}
+    return {"points": points.take(rows)}
 
 
 class CropParams(Params):
@@ -122,7 +113,7 @@ class CropParams(Params):
 def crop(params: CropParams, points: Points) -> dict[str, Any]:
     """Keep the points inside an axis-aligned box (bounds inclusive, Open3D)."""
     rows = scan.crop_indices(points.xyz, params.min, params.max)
-    return {"points": _subset(points, rows)}
+    return {"points": points.take(rows)}
 
 
 class SplitParams(Params):
@@ -145,7 +136,7 @@ def split(params: SplitParams, points: Points) -> dict[str, Any]:
     unordered (a part of an ordered sequence need not be one polyline).
     """
     rows = scan.split_components(points.xyz, params.radius, params.factor, params.min_points)
-    return {"parts": [_subset(points, r, ordered=False, closed=False) for r in rows]}
+    return {"parts": [points.take(r, ordered=False, closed=False) for r in rows]}
 
 
 def _world(value: Curve | Points, node_name: str) -> Curve | Points:
