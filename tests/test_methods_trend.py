@@ -9,6 +9,7 @@ import pytest
 from curveflow.nodes.evaluate.deviation import deviation
 from curveflow.nodes.methods.trend import sphere_clusters, trend_directions, trend_skeleton
 from curveflow.nodes.methods.trend_nodes import trend_node
+from curveflow.nodes.preprocess.polyline import polyline_distance
 from curveflow.nodes.synth.clouds import synth_cloud
 from curveflow.nodes.types import Points, Skeleton
 
@@ -138,6 +139,18 @@ def test_closed_cloud_is_one_loop(dim):
     res = trend_skeleton(pts.xyz)
     assert res.is_single_loop
     assert len(res.nodes) == 1 and res.edges.tolist() == [[0, 0]]
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_sparse_thin_loop_closes_without_a_chord(seed):
+    # 800 points, σ = 0.005: the tracer leaves several pieces whose facing ends are
+    # joined; a merged piece that was reversed used to keep its other end's old side, so
+    # the next join ran a chord across the loop (d% −1097 on seed 0)
+    pts, ref = synth_cloud("closed", dim=2, n=800, noise=0.005, seed=seed)
+    res = trend_skeleton(pts.xyz)
+    assert res.is_single_loop
+    far = polyline_distance(np.vstack(res.branches), list(ref.branches))
+    assert far.max() <= 3 * 0.005
 
 
 @pytest.mark.parametrize("dim", [2, 3])

@@ -46,6 +46,7 @@ _EXTRA_SIZE = 0.3  # a junction trend has ≥ 0.3 × the forward trend's project
 _CORNER_COS = math.cos(math.radians(30.0))  # fwd vs −bwd bend marking a corner
 _SEED_COUNT = 0.05  # seeds need ≥ _SEED_COUNT × the median neighbour count
 _LOCAL_COUNT = 0.5  # groups below _LOCAL_COUNT × the median count grow their radius
+_GROW_MAX = 3.0  # …up to _GROW_MAX·r
 _MAX_CLUSTER = 400  # at most this many projected points are clustered per group
 _MIN_POINTS = 10
 _PROGRESS = 0.5  # a step whose group mean advances < _PROGRESS·s has hit a cloud end
@@ -412,7 +413,7 @@ class _Tracer:
         idx = self.ball(q)
         target = _LOCAL_COUNT * self.med
         if 0 < len(idx) < target:
-            r = min(3.0 * self.r, self.r * target / len(idx))
+            r = min(_GROW_MAX * self.r, self.r * target / len(idx))
             return self.ball(q, r), r
         return idx, self.r
 
@@ -1221,8 +1222,8 @@ def _join_ends(net: _Net, free: dict, tree: cKDTree, r: float, need: float) -> _
         eb = ends[pj][1] if sj == 0 else ends[pj][0]
         pieces[pi], ends[pi] = np.vstack([A, B]), (ea, eb)
         drop.add(pj)
-        for f, (c, u, p, _sd) in list(free.items()):  # the merged piece's other free end
-            if p == pj:
+        for f, (c, u, p, _sd) in list(free.items()):  # the merged piece's other free ends
+            if p in (pi, pj):  # A may be reversed: its free end is now the first vertex
                 free[f] = (c, u, pi, 0 if f == ea else 1)
     keep = [k for k in range(len(pieces)) if k not in drop]
     return _Net(np.asarray(nodes), [pieces[k] for k in keep], [ends[k] for k in keep],
