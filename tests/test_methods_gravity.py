@@ -125,10 +125,62 @@ def test_guided_branching_keeps_topology_and_improves_guide():
     out = _run(pts, guide, preset="auto")
     skel = out["skeleton"]
     assert len(skel.branches) == 3 and len(skel.junctions) == 1
-    np.testing.assert_allclose(skel.junctions[0], ref.nodes[0])
+    # the junction moves ("meet") but stays within 2σ of the truth, shared by all branches
+    assert np.linalg.norm(skel.junctions[0] - ref.nodes[0]) <= 2 * 0.02
+    for b in skel.branches:
+        np.testing.assert_allclose(b[0], skel.junctions[0])
     d_guide = _d(np.vstack(rough), ref, pts.xyz)
     d_out = _d(out["points"].xyz, ref, pts.xyz)
     assert d_out > d_guide + 10
+
+
+def _trend(pts):
+    from curveflow.nodes.methods.trend_nodes import trend_node
+
+    return trend_node.run(trend_node.params(), points=pts)["skeleton"]
+
+
+def test_guided_junction_meets_the_branches_paper_keeps_it():
+    # the Trend guide with its junction moved 2σ off the truth: "meet" (auto) moves it
+    # to the intersection of the refined branches' end lines (measured 0.003 from the
+    # truth), "fixed" (paper) leaves it where the guide had it
+    pts, ref = synth_cloud("branching", dim=3, n=5000, noise=0.02, seed=1)
+    sk = _trend(pts)
+    j = int(np.flatnonzero(sk.degrees() >= 3)[0])
+    moved = sk.nodes[j] + np.array([0.04, 0.0, 0.0])
+    branches = tuple(np.vstack([moved, b[1:]]) if a == j else
+                     np.vstack([b[:-1], moved]) if e == j else b
+                     for b, (a, e) in zip(sk.branches, sk.edges))
+    nodes = sk.nodes.copy()
+    nodes[j] = moved
+    guide = Skeleton(nodes, branches, sk.edges)
+    auto = _run(pts, guide, preset="auto")["skeleton"]
+    assert np.linalg.norm(auto.junctions[0] - ref.nodes[0]) < 0.01
+    paper = _run(pts, guide, preset="auto", joints="fixed")["skeleton"]
+    np.testing.assert_allclose(paper.junctions[0], moved)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_trend_gravity_bspline_chain_covers_the_branching_cloud(seed):
+    # the paper's chain (graphs/paper/trend_gravity_bspline.json's cloud is seed 0).
+    # Measured coverage % (seed 0 / 1): Trend 89.4 / 88.7, Trend → B-spline 92.4 / 92.3,
+    # Trend → Gravity → B-spline 92.6 / 92.6 (the slab-centroid version: 86.9 / 88.4).
+    from curveflow.nodes.evaluate.nodes import as_polylines
+    from curveflow.nodes.fit.nodes import fit_bspline_node
+
+    pts, ref = synth_cloud("branching", dim=3, n=5000, noise=0.02, seed=seed)
+    sk = _trend(pts)
+    g = _run(pts, sk, mode="guided", preset="auto")["skeleton"]
+    fit = fit_bspline_node.run(fit_bspline_node.params(), points=g)["skeleton"]
+
+    def cov(s):
+        res, lines = as_polylines(s)
+        return deviation(res, list(ref.branches), pts.xyz, lines)["coverage_percent"]
+
+    c_trend, c_grav, c_chain = cov(sk), cov(g), cov(fit)
+    assert c_chain >= 91.0, f"chain coverage {c_chain:.1f}"
+    assert c_grav >= c_trend - 1.5, f"gravity {c_grav:.1f} vs its Trend guide {c_trend:.1f}"
+    assert len(g.junctions) == 1
 
 
 def test_end_points_within_2_sigma_with_reinsertion():

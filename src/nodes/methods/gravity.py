@@ -7,10 +7,14 @@ direction from Trend, fully unordered sets by stochastic sampling):
 - :func:`gravity_ordered` — the input is a sequence; the neighbours of point i are the
   window i−h … i+h along it (uniform weights: O(n) with cumulative sums; ``distance``
   weights: a Gaussian of the offset along the sequence, σ = h/2).
-- :func:`gravity_guided` — a guide polyline (e.g. the Trend skeleton) is refined: for
-  every guide vertex v with tangent t the neighbours are the cloud points within
-  ``radius`` of v *and* inside the slab |(x − v)·t| ≤ radius/2, and v moves by the
-  normal part (I − t tᵀ)(c₀ − v) only, so the curve cannot shrink along itself.
+- :func:`gravity_guided` — a guide polyline (e.g. the Trend skeleton) is refined: the
+  guide orders the cloud (each point by its foot on the nearest guide piece); the
+  neighbours of a guide vertex v are the points whose foot lies within ±radius/2 of v
+  along the guide (widened to ≥ 30 points) and within ``radius`` of the guide, and v
+  moves by the normal part (I − t tᵀ)(c₀ − v) only, so the curve cannot shrink along
+  itself. Free ends are re-inserted on their end lines after each pass; junctions (and,
+  with ``joints="meet"``, corners) stay (paper preset) or move to the least-squares
+  intersection of the incident branches' end lines (auto).
 - :func:`gravity_stochastic` — fully unordered: the seeds are a random, well-spaced subset
   of the cloud (one random point per cell of side ``step × radius``) and move to the
   weighted centroid of the cloud points within ``radius`` (mean shift); with
@@ -45,6 +49,8 @@ smoothed points, at the index-regression intercept (τⱼ = α + βj, end = g + 
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from itertools import pairwise
 from typing import Literal
 
 import numpy as np
@@ -53,6 +59,7 @@ from scipy.spatial import cKDTree
 
 from curveflow.nodes.methods.crawling import _check, group_scale, spaced_subset
 from curveflow.nodes.methods.normal_vector import auto_window
+from curveflow.nodes.preprocess.polyline import corner_indices
 from curveflow.nodes.preprocess.resolution import resolution
 
 __all__ = ["gravity_guided", "gravity_ordered", "gravity_stochastic"]
@@ -62,6 +69,8 @@ _K_CAP = 256
 _CHUNK = 20_000
 _BIG = 200_000  # clouds above this many points are thinned harder (speed)
 _POOL_BALL_BIG = 48  # target pool points per neighbourhood ball on big clouds
+_GUIDED_MIN_COUNT = 30  # guided: a window widens (≤ 1.5 r) to hold this many points
+_CORNER_ANGLE = 30.0  # guided "meet": corners cut like fit.bspline's default corner_angle
 
 
 def _point_weights(weights: Weights, n: int) -> np.ndarray | None:
@@ -321,54 +330,305 @@ def _tangents(line: np.ndarray, closed: bool) -> np.ndarray:
     return t / np.where(nrm > 0, nrm, 1.0)
 
 
+# --- guided ------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Piece:
+    """A stretch of one guide branch between joints: vertex indices into the branch."""
+
+    branch: int
+    idx: np.ndarray  # (k,) int64
+    closed: bool  # a whole loop without corners
+
+
+def _pieces(lines: list[np.ndarray], closed: list[bool], split: bool) -> list[_Piece]:
+    """Guide branches cut at their corners (turn > ``_CORNER_ANGLE``, as fit.bspline
+    cuts them) when ``split``; pieces share the corner vertex."""
+    out = []
+    for b, (y, cl) in enumerate(zip(lines, closed)):
+        m = len(y)
+        c = corner_indices(y, cl, _CORNER_ANGLE) if split and m >= 7 else np.empty(0, int)
+        if len(c) == 0:
+            out.append(_Piece(b, np.arange(m), cl))
+            continue
+        if cl:  # a loop with corners: open pieces from corner to corner, round the seam
+            order = np.concatenate([np.roll(np.arange(m), -c[0]), [c[0]]])
+            cuts = [0, *(c[1:] - c[0]), m]
+        else:
+            order = np.arange(m)
+            cuts = [0, *c, m - 1]
+        out += [_Piece(b, order[a:e + 1], False) for a, e in pairwise(cuts)]
+    return out
+
+
+def _joints(pieces: list[_Piece], lines: list[np.ndarray], closed: list[bool],
+            fixed_ends: list[tuple[bool, bool]]) -> list[list[tuple[int, int]]]:
+    """Groups of (piece, side) that meet in one vertex: corners (two pieces of a branch)
+    and junctions (the fixed ends of branches with identical coordinates there)."""
+    first = {(p.branch, int(p.idx[0])): i for i, p in enumerate(pieces) if not p.closed}
+    groups = [[(i, -1), (first[p.branch, int(p.idx[-1])], 0)] for i, p in enumerate(pieces)
+              if not p.closed and (p.branch, int(p.idx[-1])) in first]
+    ends: list[tuple[int, int]] = []
+    for i, p in enumerate(pieces):
+        if p.closed or closed[p.branch]:
+            continue
+        m = len(lines[p.branch])
+        if p.idx[0] == 0 and fixed_ends[p.branch][0]:
+            ends.append((i, 0))
+        if p.idx[-1] == m - 1 and fixed_ends[p.branch][1]:
+            ends.append((i, -1))
+    if ends:
+        at = np.array([lines[pieces[i].branch][pieces[i].idx[s]] for i, s in ends])
+        _, grp = np.unique(at, axis=0, return_inverse=True)
+        grp = np.asarray(grp).reshape(-1)
+        groups += [[ends[k] for k in np.flatnonzero(grp == g)] for g in range(grp.max() + 1)]
+    return groups
+
+
+def _arcs(y: np.ndarray, closed: bool) -> np.ndarray:
+    yy = np.vstack([y, y[:1]]) if closed else y
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(yy, axis=0), axis=1))])
+
+
+def _feet(x: np.ndarray, pieces: list[np.ndarray], closed: list[bool], step: float
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Piece id, foot arc length and distance of every point on the nearest piece
+    (nearest of samples every ``step`` along the pieces: arc error ≤ step/2)."""
+    samples, pid, arc = [], [], []
+    for i, (y, cl) in enumerate(zip(pieces, closed)):
+        yy = np.vstack([y, y[:1]]) if cl else y
+        s = _arcs(y, cl)
+        a = np.linspace(0.0, s[-1], max(int(np.ceil(s[-1] / step)), 1) + 1)
+        samples.append(np.column_stack([np.interp(a, s, c) for c in yy.T]))
+        pid.append(np.full(len(a), i))
+        arc.append(a)
+    dist, j = cKDTree(np.vstack(samples)).query(x, workers=-1)
+    return np.concatenate(pid)[j], np.concatenate(arc)[j], dist
+
+
+def _guide_radius(x: np.ndarray, pieces: list[np.ndarray], closed: list[bool],
+                  rng: np.random.Generator) -> float:
+    """3.5 σ̂, σ̂ the noise width measured as the median distance of (≤ 5000 random)
+    points to the guide: median |N(0, σ²)| = 0.674σ across a 2D band, median of the
+    Rayleigh distance 1.177σ across a 3D tube. The same 3.5σ as the unordered auto
+    radius (0.7 ρ, ρ ≈ 5σ), measured around the guide instead of by group elongation."""
+    sub = x if len(x) <= 5000 else x[rng.choice(len(x), 5000, replace=False)]
+    extent = float(np.ptp(np.vstack(pieces), axis=0).max())
+    med = float(np.median(_feet(sub, pieces, closed, 0.005 * extent)[2]))
+    return 3.5 * med / (0.6745 if x.shape[1] == 2 else 1.1774)
+
+
+def _foot_centroids(x: np.ndarray, pw: np.ndarray | None, pieces: list[np.ndarray],
+                    closed: list[bool], r: float, gaussian: bool, min_count: int
+                    ) -> np.ndarray:
+    """(Σk, d) normal moves of all piece vertices (stacked) to their window centroids.
+
+    The neighbours of vertex v (arc s_v on its piece) are the points whose foot lies on
+    the same piece with |s − s_v| ≤ w and whose distance to the guide is ≤ r; w = r/2
+    (the slab half width), widened to hold ``min_count`` points (≤ 1.5 r).
+    """
+    d = x.shape[1]
+    pid, foot, dist = _feet(x, pieces, closed, 0.05 * r)
+    near = dist <= r
+    pid, foot, src = pid[near], foot[near], np.flatnonzero(near)
+    arcs = [_arcs(y, cl) for y, cl in zip(pieces, closed)]
+    span = max(a[-1] for a in arcs) + 4.0 * r + 1.0  # one sort key: piece·span + arc
+    keys, ids = [pid * span + foot], [src]
+    for i, cl in enumerate(closed):  # loops: the points near the seam once more, shifted
+        if cl:
+            length = arcs[i][-1]
+            lo, hi = (pid == i) & (foot < 1.5 * r), (pid == i) & (foot > length - 1.5 * r)
+            keys += [pid[lo] * span + foot[lo] + length, pid[hi] * span + foot[hi] - length]
+            ids += [src[lo], src[hi]]
+    key, ids = np.concatenate(keys), np.concatenate(ids)
+    order = np.argsort(key, kind="stable")
+    key, ids = key[order], ids[order]
+    vkey = np.concatenate([i * span + a[:len(y)] for i, (a, y) in enumerate(zip(arcs, pieces))])
+    w = np.full(len(vkey), 0.5 * r)
+    if min_count > 0:
+        cnt = np.searchsorted(key, vkey + w, "right") - np.searchsorted(key, vkey - w)
+        w = np.where(cnt < min_count, np.minimum(1.5 * r, w * min_count / np.maximum(cnt, 1)), w)
+    lo, hi = np.searchsorted(key, vkey - w), np.searchsorted(key, vkey + w, "right")
+    n = hi - lo
+    cid = np.repeat(np.arange(len(vkey)), n)  # window of every gathered point
+    pos = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n) + np.repeat(lo, n)
+    pts = ids[pos]
+    V = np.vstack(pieces)
+    T = np.vstack([_tangents(y, cl) for y, cl in zip(pieces, closed)])
+    rel = x[pts] - V[cid]
+    k = np.ones(len(pts)) if pw is None else pw[pts]
+    if gaussian:  # Gaussian of the foot offset, s = w/2
+        k = k * np.exp(-0.5 * ((key[pos] - vkey[cid]) / (0.5 * w[cid])) ** 2)
+    ksum = np.bincount(cid, k, len(V))
+    mean = np.column_stack([np.bincount(cid, k * rel[:, j], len(V)) for j in range(d)])
+    mean /= np.where(ksum > 0, ksum, 1.0)[:, None]
+    mean -= T * np.einsum("md,md->m", mean, T)[:, None]  # normal part only
+    mean[ksum <= 0] = 0.0
+    return mean
+
+
+def _end_line(y: np.ndarray, side: int, lo: float, hi: float
+              ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Line (centroid, unit direction) through the vertices of open polyline ``y``
+    whose arc distance from end ``side`` (0 first, −1 last) is in [lo, hi] (> 0)."""
+    yy = y if side == 0 else y[::-1]
+    a = _arcs(yy, False)
+    sel = (a >= lo) & (a <= hi) & (a > 0)
+    if sel.sum() < 2:
+        sel = (a > 0) & (a <= hi)
+        if sel.sum() < 2:
+            sel[1:3] = True
+    seg = yy[sel]
+    if len(seg) < 2:
+        return None
+    g = seg.mean(axis=0)
+    t = np.linalg.svd(seg - g, full_matrices=False)[2][0]
+    return g, t
+
+
+def _meet(lines: list[tuple[np.ndarray, np.ndarray]], old: np.ndarray, r: float
+          ) -> np.ndarray:
+    """argmin_J Σ‖(I − tᵢtᵢᵀ)(J − gᵢ)‖² + ε‖J − old‖², ε = 0.05: the least-squares
+    intersection of the incident end lines, staying at ``old`` along directions the
+    lines do not fix (parallel lines); ``old`` if it would move by more than r."""
+    d = len(old)
+    M, b = 0.05 * np.eye(d), 0.05 * old
+    for g, t in lines:
+        P = np.eye(d) - np.outer(t, t)
+        M += P
+        b += P @ g
+    J = np.linalg.solve(M, b)
+    return J if np.linalg.norm(J - old) <= r else old
+
+
 def gravity_guided(
     xyz: np.ndarray, branches: list[np.ndarray], *, closed_branches: list[bool] | None = None,
     fixed_ends: list[tuple[bool, bool]] | None = None, iterations: int = 3,
-    radius: float = 0.0, weights: Weights = "uniform", quadratic: bool = False,
-    preset: str = "paper", seed: int = 0,
+    radius: float = 0.0, weights: Weights = "uniform", preset: str = "paper",
+    joints: Literal["fixed", "meet"] | None = None, seed: int = 0,
 ) -> list[np.ndarray]:
-    """Refine guide polylines: each vertex moves (normally) to the slab centroid.
+    """Refine guide polylines: each vertex moves, across the guide, to the centroid of
+    the cloud points whose foot on the guide lies in its window.
+
+    With a known direction (the guide, e.g. a Trend skeleton) the unordered cloud is
+    ordered by the foot of every point on the guide (paper §3.2.1, "unordered sets with
+    known movement direction"): the neighbours of a vertex at arc s_v are the points of
+    its piece with |s − s_v| ≤ w and distance ≤ r to the guide, and the vertex moves by
+    the normal part (I − t tᵀ)(c₀ − v) of c₀ = Σ cᵢkᵢ / Σ kᵢ, so the curve cannot
+    shrink along itself.
 
     Parameters
     ----------
-    xyz : (n, d) float64 cloud.
-    branches : guide polylines, each (m_i, d), e.g. the branches of a Trend skeleton.
-    closed_branches : per branch, it is a loop (first vertex == last vertex allowed).
-    fixed_ends : per branch, (start, end) vertices that stay put (junctions).
-    iterations, radius, weights, preset, seed : as in :func:`gravity_stochastic`.
+    xyz : (n, d) float64 cloud (> 200 000 points: a random 200 000 are used).
+    branches : guide polylines, each (m_i, d) float64, e.g. the branches of a Trend
+        skeleton (a loop may repeat its first vertex at the end).
+    closed_branches : per branch, it is a loop.
+    fixed_ends : per branch, (start, end) is a junction (ends of several branches at
+        identical coordinates form one junction).
+    iterations : passes (paper: 3); every pass re-projects the cloud on the moved guide.
+    radius : r in cloud units; 0 = automatic: ``"paper"`` 5 × resolution (density),
+        ``"auto"`` 3.5 σ̂ with σ̂ the noise width measured around the guide (width).
+    weights : ``"uniform"``, ``"distance"`` (Gaussian of the foot offset, s = w/2) or an
+        (n,) array.
+    preset : the automatic ``radius`` and ``joints``. Either way the window half width
+        is w = r/2 (the slab of the earlier rule), widened to hold ≥ 30 points (≤ 1.5 r):
+        with fewer, the centroids of a sparse stretch are so noisy that the next pass's
+        feet on the jagged guide get fewer points still (measured: 2D variable density,
+        paper radius, 3 passes: d% 1.8 without the floor, 51 with it).
+    joints : ``"fixed"`` (paper default): junction vertices stay; ``"meet"`` (auto
+        default): branches are also cut at their corners (turn > 30°, as fit.bspline
+        cuts them) and every junction or corner vertex moves to the least-squares
+        intersection of the incident pieces' end lines.
+    seed : random seed of the subsampling.
 
     Returns
     -------
-    list of refined (m_i, d) polylines (same vertex counts).
+    list of refined (m_i, d) float64 polylines (same vertex counts, same orientation).
+
+    Notes
+    -----
+    Why not the slab |(x − v)·t| ≤ r/2 of a ball around v (our first version): near a
+    junction it holds the other branches' points, which pulled the first vertices off
+    their branch; on a bend the inner side of the band is compressed along t, so a slab
+    holds more inner points and its centroid shrinks by ≈ κσ² (plus the chord bias
+    κw²/6 that any window has); and it was computed on a neighbour pool thinned to ~128
+    points per ball (a speed shortcut of the unordered modes), a centroid error of
+    ≈ σ/8 per vertex — more than the error of the Trend guide it should refine. Foot
+    windows fix all three: a point belongs to the piece it is nearest to, its window
+    position is its foot (uniform along the curve whatever its side), and every point
+    of the cloud is used (each falls in ~3 windows, so a pass costs O(n)).
+
+    Free ends (paper: "endpoints … mitigated by extrapolating and reinserting them after
+    each step"): after every pass an open end is re-inserted on the line fitted to its
+    piece's vertices within 1.5 r, at its previous position along that line (its own
+    window is one-sided). Junctions and corners (``"meet"``) take the intersection of
+    end lines fitted to the vertices 0.5 r–2 r from them, so no centroid of a mixed
+    neighbourhood sets them; fixed junctions keep whatever error the guide had there.
     """
     x = _check(xyz, "gravity (guided)", 5)
     if not branches:
         raise ValueError("gravity (guided): the guide skeleton has no branches; run "
                          "method.trend first or use mode='stochastic'")
+    if joints not in (None, "fixed", "meet"):
+        raise ValueError(f"joints must be 'fixed', 'meet' or None (got {joints!r})")
+    joints = joints or ("fixed" if preset == "paper" else "meet")
     rng = np.random.default_rng(seed)
-    r, pool, ppw, tree, k_max = _neighbourhoods(x, weights, radius, preset, rng)
-    closed_branches = closed_branches or [False] * len(branches)
-    fixed_ends = fixed_ends or [(False, False)] * len(branches)
-    out = []
-    for line, cl, (f0, f1) in zip(branches, closed_branches, fixed_ends):
-        y = np.asarray(line, dtype=np.float64)
-        if y.shape[1] != x.shape[1]:
-            raise ValueError(f"guide is {y.shape[1]}D but the cloud is {x.shape[1]}D")
+    pw = _point_weights(weights, len(x))
+    if len(x) > _BIG:
+        keep = np.sort(rng.choice(len(x), _BIG, replace=False))
+        x, pw = x[keep], None if pw is None else pw[keep]
+    closed = list(closed_branches or [False] * len(branches))
+    fixed = list(fixed_ends or [(False, False)] * len(branches))
+    lines, dups = [], []
+    for line, cl in zip(branches, closed):
+        y = np.array(line, dtype=np.float64)
+        if y.ndim != 2 or y.shape[1] != x.shape[1]:
+            raise ValueError(f"guide is {y.shape[-1]}D but the cloud is {x.shape[1]}D")
         dup = cl and len(y) > 1 and np.allclose(y[0], y[-1])
-        if dup:
-            y = y[:-1]
-        for _ in range(iterations):
-            t = _tangents(y, cl)
-            c, counts = _local_fit(tree, pool, ppw, y, r, _is_gaussian(weights), t,
-                                   slab=True, quadratic=quadratic, k_max=k_max)
-            if f0:
-                c[0] = y[0]
-            if f1:
-                c[-1] = y[-1]
-            y = c
-        _require(counts, r, "guided")
-        out.append(np.vstack([y, y[:1]]) if dup else y)
-    return out
+        lines.append(y[:-1] if dup else y)
+        dups.append(dup)
+    pieces = _pieces(lines, closed, joints == "meet")
+    groups = _joints(pieces, lines, closed, fixed) if joints == "meet" else []
+    pclosed = [p.closed for p in pieces]
+
+    def coords() -> list[np.ndarray]:
+        return [lines[p.branch][p.idx] for p in pieces]
+
+    if radius > 0:
+        r = float(radius)
+    elif preset == "paper":
+        r = _radius(x, 0.0, "paper", rng)
+    else:
+        r = _guide_radius(x, coords(), pclosed, rng)
+    free = [(i, s) for i, p in enumerate(pieces) if not closed[p.branch] and len(p.idx) >= 4
+            for s, at in ((0, 0), (-1, len(lines[p.branch]) - 1))
+            if p.idx[s] == at and not fixed[p.branch][s]]
+    pinned = [] if joints == "meet" else \
+        [(i, s) for i, p in enumerate(pieces) if not closed[p.branch]
+         for s, at in ((0, 0), (-1, len(lines[p.branch]) - 1))
+         if p.idx[s] == at and fixed[p.branch][s]]
+    for _ in range(iterations):
+        old = coords()
+        move = _foot_centroids(x, pw, old, pclosed, r, _is_gaussian(weights),
+                               _GUIDED_MIN_COUNT)
+        new = np.split(np.vstack(old) + move, np.cumsum([len(y) for y in old])[:-1])
+        for i, s in free:  # re-insert the free ends on their end lines
+            ln = _end_line(new[i], s, 0.0, 1.5 * r)
+            if ln is not None:
+                g, t = ln
+                new[i][s] = g + ((old[i][s] - g) @ t) * t
+        for i, s in pinned:
+            new[i][s] = old[i][s]
+        for grp in groups:
+            ends = [_end_line(new[i], s, 0.5 * r, 2.0 * r) for i, s in grp]
+            J = _meet([e for e in ends if e is not None], old[grp[0][0]][grp[0][1]], r)
+            for i, s in grp:
+                new[i][s] = J
+        lines = [y.copy() for y in lines]
+        for p, y in zip(pieces, new):
+            lines[p.branch][p.idx] = y
+    return [np.vstack([y, y[:1]]) if dup else y for y, dup in zip(lines, dups)]
 
 
 Mode = Literal["ordered", "guided", "stochastic"]

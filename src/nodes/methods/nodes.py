@@ -128,8 +128,12 @@ class GravityParams(Params):
                                 "per-point attribute; None = the preset's.")
     reinsert_ends: bool = Field(True, description="Anti-shrinkage: re-extrapolate open "
                                 "ends (ordered), move only across the curve (unordered).")
-    quadratic: bool | None = Field(None, description="Local quadratic fit instead of the "
-                                   "centroid (unordered/guided); None = the preset's.")
+    quadratic: bool | None = Field(None, description="Stochastic: local quadratic fit "
+                                   "instead of the centroid; None = the preset's.")
+    joints: Literal["fixed", "meet"] | None = Field(
+        None, description="Guided: junction vertices stay ('fixed', the paper preset's) "
+        "or branches are also cut at corners and junction and corner vertices move to "
+        "the least-squares intersection of the incident end lines ('meet', auto's).")
     step: float = Field(0.33, gt=0, le=4, description="Stochastic: seed spacing as a "
                         "fraction of the radius.")
     seed: int = Field(0, description="Random seed (stochastic mode).")
@@ -153,7 +157,7 @@ def _line_skeleton(y: np.ndarray, closed: bool, frame: Any = None) -> Skeleton:
     return Skeleton(np.vstack([y[0], y[-1]]), (y,), np.array([[0, 1]]), frame)
 
 
-@node("method.gravity", version="3",
+@node("method.gravity", version="4",
       inputs={"points": Input(Points, "cloud or ordered sequence"),
               "guide": Input(Skeleton, "trend skeleton to refine", optional=True)},
       outputs={"points": Output(Points, "gravity points"),
@@ -193,14 +197,11 @@ def _gravity(params: GravityParams, points: Points, guide: Skeleton | None) -> d
         fixed = [(bool(deg[a] >= 3), bool(deg[b] >= 3)) for a, b in guide.edges]
         lines = gravity_guided(points.xyz, list(guide.branches), closed_branches=loops,
                                fixed_ends=fixed, iterations=params.iterations,
-                               radius=params.radius, weights=w, quadratic=False,
-                               preset=params.preset, seed=params.seed)
+                               radius=params.radius, weights=w, preset=params.preset,
+                               joints=params.joints, seed=params.seed)
         nodes = np.array(guide.nodes, dtype=np.float64)
-        for (a, b), ln in zip(guide.edges, lines):
-            if deg[a] < 3:
-                nodes[a] = ln[0]
-            if deg[b] < 3:
-                nodes[b] = ln[-1]
+        for (a, b), ln in zip(guide.edges, lines):  # junctions move too with "meet"
+            nodes[a], nodes[b] = ln[0], ln[-1]
         skel = Skeleton(nodes, tuple(lines), guide.edges, guide.frame or points.frame)
         single = len(lines) == 1
         out = np.vstack(lines)
