@@ -33,8 +33,10 @@ Choices the paper leaves open (documented here, tested):
   w0).
 
 Cost: one pass is ~30 vectorised O(n) array operations (slices of a padded array, no
-per-point loop, no ``np.roll`` copies, in-place arithmetic); 10⁶ points × 5 passes take
-≈ 0.45–0.6 s on the shared 2-core test machine (``benchmarks/bench_methods.py``).
+per-point loop, no ``np.roll`` copies), run over blocks of 8,192 points so that the
+temporaries stay in the CPU cache (at 10⁶ points memory traffic, not arithmetic, is the
+cost); 10⁶ points × 5 passes take ≈ 0.41–0.45 s in 2D and 3D on the shared 2-core test
+machine (``benchmarks/bench_methods.py``).
 
 Improvements (selectable; all off in the paper preset)
 ------------------------------------------------------
@@ -59,6 +61,7 @@ import numpy as np
 __all__ = ["auto_window", "normal_vector"]
 
 _COLLINEAR = 1e-12
+_BLOCK = 8192  # columns per cache-sized block of _circle_step
 
 
 def _check(xyz: np.ndarray, closed: bool) -> np.ndarray:
@@ -116,9 +119,10 @@ def _pad(y: np.ndarray, closed: bool, pad: int, fit: int) -> np.ndarray:
     return np.concatenate([ends[0], y, ends[1]], axis=1)
 
 
-def _circle_step(left: np.ndarray, p: np.ndarray, right: np.ndarray, want_k: bool = True):
+def _circle_step(left: np.ndarray, p: np.ndarray, right: np.ndarray, out: np.ndarray,
+                 k: np.ndarray | None) -> None:
     """Displacement X·n towards the centre of the circle through (left, p, right) and
-    its curvature k (if ``want_k``); all (d, n).
+    its curvature k; (d, m) blocks.
 
     With a = left − p, b = right − p the centre offset c satisfies a·c = |a|²/2 and
     b·c = |b|²/2, so for the chord midpoint m = (a + b)/2, m·c = (|a|² + |b|²)/4, and
@@ -130,21 +134,23 @@ def _circle_step(left: np.ndarray, p: np.ndarray, right: np.ndarray, want_k: boo
     which needs no division by |a×b|² and is exactly 0 for collinear triples (the
     limit of a circle of infinite radius). k = 2 √(|a×b|² / (|a|²|b|²|a−b|²)).
     Coincident neighbours (|a|, |b| or |a−b| = 0) get zero displacement.
+
+    Called on blocks of ``_BLOCK`` columns (see :func:`normal_vector`) so that its
+    ~20 temporaries stay in the CPU cache; writes the step into ``out`` and the
+    curvature into ``k`` (skipped when None).
     """
-    a = left - p
+    a = np.subtract(left, p, out=out)
     b = right - p
     aa = np.einsum("ij,ij->j", a, a)
     bb = np.einsum("ij,ij->j", b, b)
     ab = np.einsum("ij,ij->j", a, b)
-    # in-place arithmetic: fresh 8 MB temporaries cost page faults at n = 10⁶
     with np.errstate(divide="ignore", invalid="ignore"):
         s_ = aa + bb
-        q = np.subtract(s_, ab, out=np.empty_like(s_))
+        q = s_ - ab
         q -= ab  # |a − b|²
-        k = None
-        if want_k:
+        if k is not None:
             den = aa * bb
-            k = np.multiply(den, q, out=np.empty_like(den))
+            np.multiply(den, q, out=k)
             den -= ab * ab
             np.maximum(den, 0.0, out=den)
             np.divide(den, k, out=k)
@@ -162,12 +168,11 @@ def _circle_step(left: np.ndarray, p: np.ndarray, right: np.ndarray, want_k: boo
     b *= v
     a += b
     # u and v carry q as a factor, so their finiteness covers q's
-    if not (np.isfinite(u).all() and np.isfinite(v).all()):
-        bad = ~(np.isfinite(u) & np.isfinite(v))
+    bad = ~np.isfinite(u + v)
+    if bad.any():
         a[:, bad] = 0.0
         if k is not None:
             k[bad] = 0.0
-    return a, k
 
 
 def _run_mask(side: np.ndarray, min_run: int, closed: bool) -> np.ndarray:
@@ -182,7 +187,7 @@ def _run_mask(side: np.ndarray, min_run: int, closed: bool) -> np.ndarray:
         side = np.roll(side, -shift)
     starts = np.flatnonzero(np.r_[True, side[1:] != side[:-1]])
     lengths = np.diff(np.r_[starts, n])
-    mask = (np.repeat(lengths, lengths) >= min_run) & (side != 0)
+    mask = np.repeat((lengths >= min_run) & (side[starts] != 0), lengths)
     return np.roll(mask, shift) if shift else mask
 
 
@@ -265,33 +270,44 @@ def normal_vector(
     xt = np.ascontiguousarray(x.T)
     y = xt.copy()
     w = np.full(n, float(w0))
-    r_buf, t_buf = np.empty_like(y), np.empty_like(y)
+    want_k = adaptive != "off"
+    step = np.empty((d, min(n, _BLOCK)))
+    k = np.empty(n)
+    side = np.empty(n, np.int8)
+    t_buf = np.empty_like(y) if d == 2 else None
     for _ in range(iterations):
-        p = _pad(y, closed, pad, fit)
+        p = _pad(y, closed, pad, fit)  # a copy: every point moves from the old positions
         left, right = _box_neighbours(p, s, pad)
-        step, k = _circle_step(left, y, right, adaptive != "off")
-        step *= w  # still ∝ the centre offset (w > 0): the 3D side direction
-        y += step  # y is a private copy
-        if adaptive == "off":
+        for i0 in range(0, n, _BLOCK):  # cache-sized blocks: memory traffic is the cost
+            sl = slice(i0, min(i0 + _BLOCK, n))
+            st = step[:, : sl.stop - i0]
+            _circle_step(left[:, sl], y[:, sl], right[:, sl], st, k[sl] if want_k else None)
+            st *= w[sl]  # still ∝ the centre offset (w > 0): the 3D side direction
+            y[:, sl] += st  # y is a private copy
+            if want_k and d == 3:  # inside/outside of the bend: along the centre offset
+                np.sign(np.einsum("ij,ij->j", xt[:, sl] - y[:, sl], st), out=side[sl],
+                        casting="unsafe")
+        if not want_k:
             continue
-        # side of every original point relative to the moved curve
-        r = np.subtract(xt, y, out=r_buf)
-        if d == 2:
+        if d == 2:  # left/right of the moved curve: sign of its tangent × (x − y)
             t = t_buf
             np.subtract(y[:, 2:], y[:, :-2], out=t[:, 1:-1])
             t[:, 0] = y[:, 1] - (y[:, -1] if closed else y[:, 0])
             t[:, -1] = (y[:, 0] if closed else y[:, -1]) - y[:, -2]
-            t[0] *= r[1]
-            t[1] *= r[0]
-            side = t[0] > t[1]
-            side = side.view(np.int8) - (t[0] < t[1]).view(np.int8)
-        else:  # inside/outside of the bend: along the centre offset c
-            side = np.sign(np.einsum("ij,ij->j", r, step)).astype(np.int8)
+            for i0 in range(0, n, _BLOCK):
+                sl = slice(i0, min(i0 + _BLOCK, n))
+                r = xt[:, sl] - y[:, sl]
+                c0, c1 = t[0, sl] * r[1], t[1, sl] * r[0]
+                np.subtract((c0 > c1).view(np.int8), (c0 < c1).view(np.int8), out=side[sl])
         mask = _run_mask(side, min_run, closed)
-        k *= a
-        k += 1.0
-        wk = np.divide(w0 if adaptive == "scaled" else 1.0, k, out=k)
-        w = np.where(mask, wk, w0)
+        num = w0 if adaptive == "scaled" else 1.0
+        for i0 in range(0, n, _BLOCK):
+            sl = slice(i0, min(i0 + _BLOCK, n))
+            kk = k[sl]
+            kk *= a
+            kk += 1.0
+            np.divide(num, kk, out=kk)
+            w[sl] = np.where(mask[sl], kk, w0)
     if unshrink and iterations > 0:
         # twicing: window mean of the residual vectors x - y, minus its tangential part
         # (vector form: per-point normals flip sign on flat stretches)
