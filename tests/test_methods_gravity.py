@@ -77,25 +77,42 @@ def test_auto_ordered_reaches_85(kind, dim):
     assert len(out["skeleton"].branches) == 1
 
 
-_STOCH_MEASURED = {(2, "open"): 84.7, (2, "closed"): 84.3, (2, "smooth_joints"): 79.7}
-
-
-def _stoch_cases():
-    for dim in (2, 3):
-        for kind in SMOOTH:
-            marks = []
-            if (dim, kind) in _STOCH_MEASURED:
-                marks = [pytest.mark.xfail(
-                    reason=f"measured d%={_STOCH_MEASURED[dim, kind]} (seed 1)", strict=False)]
-            yield pytest.param(kind, dim, marks=marks, id=f"{kind}-{dim}d")
-
-
-@pytest.mark.parametrize(("kind", "dim"), list(_stoch_cases()))
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("kind", SMOOTH)
 def test_auto_unordered_reaches_85(kind, dim):
-    # measured (seed 1): 3D open 86.6, closed 85.1, smooth_joints 85.3
+    # measured (seed 1; before the 160-point windows and the κσ² density correction):
+    # 2D open 89.7 (84.7), closed 89.1 (84.3), smooth_joints 88.4 (79.7);
+    # 3D open 88.2 (86.6), closed 87.8 (85.1), smooth_joints 87.0 (85.3)
     pts, ref = synth_cloud(kind, dim=dim, n=2000, noise=0.02, seed=1)
     d = _d(_run(pts, preset="auto")["points"].xyz, ref, pts.xyz)
     assert d >= 85, f"d%={d:.1f}"
+
+
+@pytest.mark.parametrize("kind", SMOOTH)
+def test_auto_unordered_density_correction_removes_the_inward_offset(kind, monkeypatch):
+    # the inner side of a bent band is denser, so window fits sit ≈ κσ² inside the
+    # curve (measured, seed 1: 0.05–0.07σ); the correction leaves 0.01–0.03σ
+    from scipy.spatial import cKDTree
+
+    from curveflow.nodes.methods import gravity as g
+
+    pts, ref = synth_cloud(kind, dim=2, n=2000, noise=0.02, seed=1)
+    line = ref.branches[0]
+
+    def inward(y):  # mean offset from the reference along its inward normal
+        j = np.clip(cKDTree(line).query(y)[1], 2, len(line) - 3)
+        t = line[j + 2] - line[j - 2]
+        t /= np.linalg.norm(t, axis=1, keepdims=True)
+        c = line[j + 2] - 2 * line[j] + line[j - 2]
+        c -= t * np.einsum("md,md->m", c, t)[:, None]
+        n = c / np.maximum(np.linalg.norm(c, axis=1, keepdims=True), 1e-30)
+        return float(np.einsum("md,md->m", y - line[j], n).mean())
+
+    y = gravity_stochastic(pts.xyz, preset="auto", quadratic=True)
+    monkeypatch.setattr(g, "_density_shift", lambda y, cov, r: np.zeros_like(y))
+    y0 = gravity_stochastic(pts.xyz, preset="auto", quadratic=True)
+    assert inward(y0) > 0.03 * 0.02, f"uncorrected offset {inward(y0) / 0.02:.3f}σ"
+    assert abs(inward(y)) < 0.5 * inward(y0), f"{inward(y) / 0.02:.3f}σ vs {inward(y0) / 0.02:.3f}σ"
 
 
 def test_variable_density_paper_default_is_poor_and_a_guide_helps():

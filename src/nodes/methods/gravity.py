@@ -32,14 +32,16 @@ for ordered input the window h = 2), i.e. a density-based neighbourhood, uniform
 ordered input, h = 3·σ̂/spacing (σ̂ the roughness noise estimate of
 :func:`curveflow.nodes.methods.normal_vector.auto_window`). The node's auto preset also
 switches ordered input to ``distance`` weights and unordered input to the local quadratic
-fit (uniform weights: measured better than Gaussian ones together with the fit).
+fit (uniform weights: measured better than Gaussian ones together with the fit); with the
+fit, the auto radius grows (≤ 1.5×) until a window holds 160 points and the result is
+corrected for the inward density bias κσ² of a bent band (see :func:`gravity_stochastic`).
 
 Speed (unordered modes): neighbours come from one batched kNN query per pass
 (``distance_upper_bound`` = radius, ≤ 256 neighbours), processed in chunks of 20 000
 centres. When a ball would hold more than ~128 points (~48 above 200 000 points) the
 neighbours are drawn from a random subsample of the cloud instead, and at most
 ``max_seeds`` (10 000) seeds are kept: 10⁶ points, 3 passes take ~2 s (paper preset) and
-~0.3 s (auto) on one core (``benchmarks/bench_methods.py``).
+~0.5 s (auto) on one core (``benchmarks/bench_methods.py``).
 
 End points (paper: "endpoints tend to vanish … mitigated by extrapolating and
 reinserting them after each step"): for open ordered input the first/last point is
@@ -69,6 +71,8 @@ _K_CAP = 256
 _CHUNK = 20_000
 _BIG = 200_000  # clouds above this many points are thinned harder (speed)
 _POOL_BALL_BIG = 48  # target pool points per neighbourhood ball on big clouds
+_QUAD_COUNT = 160  # quadratic fit: points per window, sd(a₀) = 1.5σ/√N ≤ 0.12σ
+_QUAD_GROW = 1.5  # … reached by growing the auto radius at most this much
 _GUIDED_MIN_COUNT = 30  # guided: a window widens (≤ 1.5 r) to hold this many points
 _CORNER_ANGLE = 30.0  # guided "meet": corners cut like fit.bspline's default corner_angle
 
@@ -182,27 +186,66 @@ def _radius(x: np.ndarray, radius: float, preset: str, rng: np.random.Generator)
     return 0.7 * group_scale(x, 2.5, rng)
 
 
-def _neighbour_pool(x: np.ndarray, w: np.ndarray | None, radius: float,
-                    rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray | None, float]:
-    """The cloud, or a random subsample of it when a ball of ``radius`` would hold more
-    than ~128 points (~48 for clouds over 200 000 points: the centroid of 48 random ball
-    points is nearly as good and 3× cheaper), and the expected pool points per ball."""
+def _ball_count(x: np.ndarray, radius: float, rng: np.random.Generator) -> float:
+    """Median number of cloud points in a ball of ``radius`` around 64 random points
+    (counted on ≤ 50 000 of them and scaled)."""
     probe = x[rng.choice(len(x), min(64, len(x)), replace=False)]
     tree = cKDTree(x if len(x) <= 50_000 else x[rng.choice(len(x), 50_000, replace=False)])
-    scale = len(x) / tree.n
     count = np.median(tree.query_ball_point(probe, radius, workers=-1, return_length=True))
-    count *= scale
-    target = 128 if len(x) <= _BIG else _POOL_BALL_BIG
+    return float(count) * len(x) / tree.n
+
+
+def _neighbour_pool(x: np.ndarray, w: np.ndarray | None, radius: float,
+                    rng: np.random.Generator, target: int = 128
+                    ) -> tuple[np.ndarray, np.ndarray | None, float]:
+    """The cloud, or a random subsample of it when a ball of ``radius`` would hold more
+    than ``target`` points (~48 for clouds over 200 000 points: the centroid of 48 random
+    ball points is nearly as good and 3× cheaper), and the expected pool points per ball."""
+    count = _ball_count(x, radius, rng)
+    target = target if len(x) <= _BIG else _POOL_BALL_BIG
     if count <= target:
         return x, w, count
     keep = rng.choice(len(x), max(int(len(x) * target / count), 64), replace=False)
     return x[keep], None if w is None else w[keep], target
 
 
+@dataclass(frozen=True)
+class _Fit:
+    """One pass of :func:`_local_fit`: moved centres (m, d), neighbour counts (m,) and,
+    for the quadratic fit, the weighted residual covariance (m, d, d) across the
+    fitted parabola (None otherwise)."""
+
+    centres: np.ndarray
+    counts: np.ndarray
+    rescov: np.ndarray | None = None
+
+
+def _quad_fit(rel: np.ndarray, w: np.ndarray, t: np.ndarray, scale: float
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """Weighted least squares v(u) = a₀ + a₁u + a₂u² (u along t in units of ``scale``,
+    v the (m, k, d) offsets across t). Returns coefficients (m, 3, d) and residuals
+    (m, k, d)."""
+    u = np.einsum("mkd,md->mk", rel, t)
+    vn = rel - u[:, :, None] * t[:, None, :]
+    un = u / scale
+    a = np.stack([np.ones_like(un), un, un * un], axis=2)  # (m, k, 3)
+    aw = a * w[:, :, None]
+    m_ = np.einsum("mki,mkj->mij", aw, a) + 1e-9 * np.eye(3)
+    coef = np.linalg.solve(m_, np.einsum("mki,mkd->mid", aw, vn))
+    return coef, vn - np.einsum("mki,mid->mkd", a, coef)
+
+
+def _principal(rel: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """(m, d) weighted principal directions of the (m, k, d) neighbourhoods."""
+    mu = np.einsum("mk,mkd->md", w, rel) / np.maximum(w.sum(axis=1), 1e-300)[:, None]
+    dm = rel - mu[:, None, :]
+    return np.linalg.eigh(np.einsum("mki,mkj->mij", dm * w[:, :, None], dm))[1][:, :, -1]
+
+
 def _local_fit(tree: cKDTree, pool: np.ndarray, pw: np.ndarray | None, centres: np.ndarray,
                radius: float, gaussian: bool, tangents: np.ndarray | None = None,
                slab: bool = False, normal_only: bool = True, quadratic: bool = False,
-               k_max: int = 256):
+               k_max: int = 256) -> _Fit:
     """Move every centre to the weighted centroid of the pool points within ``radius``.
 
     tangents : (m, d) unit directions; None = the weighted principal direction of the
@@ -213,14 +256,16 @@ def _local_fit(tree: cKDTree, pool: np.ndarray, pw: np.ndarray | None, centres: 
         fit v(u) = a₀ + a₁u + a₂u² of the across-offsets v against the along-offset u
         (removes the inward bias O(r²κ) of a centroid on a bend; falls back to the
         centroid where a group has < 6 points).
-    Returns (new centres (m, d), neighbour counts (m,)).
     """
     if len(centres) > _CHUNK:  # bound the (m, k, d) temporaries
         parts = [_local_fit(tree, pool, pw, centres[i:i + _CHUNK], radius, gaussian,
                             None if tangents is None else tangents[i:i + _CHUNK],
                             slab, normal_only, quadratic, k_max)
                  for i in range(0, len(centres), _CHUNK)]
-        return np.vstack([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+        cov = [p.rescov for p in parts]
+        return _Fit(np.vstack([p.centres for p in parts]),
+                    np.concatenate([p.counts for p in parts]),
+                    None if cov[0] is None else np.concatenate(cov))
     k = min(k_max, tree.n)
     dist, idx = tree.query(centres, k=k, distance_upper_bound=radius, workers=-1)
     dist, idx = dist.reshape(len(centres), k), idx.reshape(len(centres), k)
@@ -232,32 +277,54 @@ def _local_fit(tree: cKDTree, pool: np.ndarray, pw: np.ndarray | None, centres: 
     if pw is not None:
         w *= pw[np.where(valid, idx, 0)]
     if tangents is None and (normal_only or slab or quadratic):
-        mu = np.einsum("mk,mkd->md", w, rel) / np.maximum(w.sum(axis=1), 1e-300)[:, None]
-        dm = rel - mu[:, None, :]
-        cov = np.einsum("mki,mkj->mij", dm * w[:, :, None], dm)
-        tangents = np.linalg.eigh(cov)[1][:, :, -1]
+        tangents = _principal(rel, w)
     if slab:
         w *= np.abs(np.einsum("mkd,md->mk", rel, tangents)) <= radius / 2
     wsum = w.sum(axis=1)
     counts = (w > 0).sum(axis=1)
     dv = np.einsum("mk,mkd->md", w, rel) / np.where(wsum > 0, wsum, 1.0)[:, None]
+    rescov = None
     if quadratic:
-        u = np.einsum("mkd,md->mk", rel, tangents)
-        vn = rel - u[:, :, None] * tangents[:, None, :]
-        scale = radius
-        un = u / scale
-        a = np.stack([np.ones_like(un), un, un * un], axis=2)  # (m, k, 3)
-        aw = a * w[:, :, None]
-        m_ = np.einsum("mki,mkj->mij", aw, a) + 1e-9 * np.eye(3)
-        rhs = np.einsum("mki,mkd->mid", aw, vn)
-        coef = np.linalg.solve(m_, rhs)
+        coef, res = _quad_fit(rel, w, tangents, radius)
         ok = counts >= 6
         along = np.einsum("md,md->m", dv, tangents)
         dv[ok] = coef[ok, 0, :] + along[ok, None] * tangents[ok]
+        rescov = np.einsum("mki,mkj->mij", res * w[:, :, None], res)
+        rescov /= np.maximum(wsum - 3.0, 1.0)[:, None, None]  # 3 fitted coefficients
     if normal_only and tangents is not None:
         dv = dv - tangents * np.einsum("md,md->m", dv, tangents)[:, None]
     dv[wsum <= 0] = 0.0
-    return centres + dv, counts
+    return _Fit(centres + dv, counts, rescov)
+
+
+def _density_shift(y: np.ndarray, rescov: np.ndarray, radius: float) -> np.ndarray:
+    """(m, d) outward shift κσₙ² n of fitted curve points ``y`` (m, d).
+
+    The cloud is a band of offsets δ ~ N(0, σ²) drawn per unit *arc length*; per unit
+    along-offset u at a point of curvature κ (unit normal n towards the centre) the
+    inner side is denser by 1/(1 − κ n·δ), so any window fit — centroid or parabola —
+    converges to E[n·δ] = κσₙ² inside the curve (σₙ² the variance along n). κn is
+    measured on the fitted points themselves (a parabola through the points within
+    2·radius: their noise is ~0.1σ and the window twice as long, so κ is an order of
+    magnitude less noisy than the a₂ of one cloud window, whose error cost more than
+    the bias it removed), σₙ² = nᵀ C n from the
+    residual covariance C of the last cloud fit; κ is clipped to 1/radius (tighter
+    bends are not resolved by the window).
+    """
+    tree = cKDTree(y)
+    k = min(96, len(y))
+    dist, idx = tree.query(y, k=k, distance_upper_bound=2.0 * radius, workers=-1)
+    dist, idx = dist.reshape(len(y), k), idx.reshape(len(y), k)
+    w = np.isfinite(dist).astype(np.float64)
+    rel = y[np.where(w > 0, idx, 0)] - y[:, None, :]
+    coef = _quad_fit(rel, w, _principal(rel, w), 2.0 * radius)[0]
+    kv = 2.0 * coef[:, 2, :] / (2.0 * radius) ** 2  # curvature vector κ n
+    kap = np.linalg.norm(kv, axis=1)
+    n = kv / np.maximum(kap, 1e-300)[:, None]
+    s2 = np.einsum("mi,mij,mj->m", n, rescov, n)
+    shift = -(np.minimum(kap, 1.0 / radius) * s2)[:, None] * n
+    shift[w.sum(axis=1) < 8] = 0.0  # too few fitted neighbours to measure κ
+    return shift
 
 
 def _require(counts: np.ndarray, radius: float, what: str) -> None:
@@ -269,13 +336,22 @@ def _require(counts: np.ndarray, radius: float, what: str) -> None:
 
 
 def _neighbourhoods(x: np.ndarray, weights: Weights, radius: float, preset: str,
-                    rng: np.random.Generator
+                    rng: np.random.Generator, quadratic: bool = False
                     ) -> tuple[float, np.ndarray, np.ndarray | None, cKDTree, int]:
     """Radius, neighbour pool (with its weights), its KD-tree and the query size k of the
-    unordered modes."""
+    unordered modes.
+
+    With ``quadratic`` the pool keeps ``_QUAD_COUNT`` points per ball, and the automatic
+    radius of ``preset="auto"`` grows (≤ ``_QUAD_GROW`` ×) until a ball holds that many.
+    """
     pw = _point_weights(weights, len(x))
     r = _radius(x, radius, preset, rng)
-    pool, ppw, expect = _neighbour_pool(x, pw, r, rng)
+    target = _QUAD_COUNT if quadratic else 128
+    if quadratic and radius <= 0 and preset == "auto" and len(x) <= _BIG:
+        count = _ball_count(x, r, rng)
+        if count < _QUAD_COUNT:
+            r *= min(_QUAD_COUNT / max(count, 1.0), _QUAD_GROW)
+    pool, ppw, expect = _neighbour_pool(x, pw, r, rng, target)
     return r, pool, ppw, cKDTree(pool), int(np.clip(2.5 * expect, 16, _K_CAP))
 
 
@@ -296,7 +372,9 @@ def gravity_stochastic(
     anti_shrink : move seeds only across the local principal direction (no drift or
         shrinkage along the curve, ends stay).
     quadratic : local quadratic fit instead of the plain centroid (see
-        :func:`_local_fit`); removes the shrinkage on bends.
+        :func:`_local_fit`); removes the shrinkage on bends. It also keeps 160 points
+        per window, grows the automatic ``preset="auto"`` radius to reach them, and
+        ends with the density correction (Notes).
     max_seeds : cap on the number of seeds (output points): when the spaced subset is
         larger, a random ``max_seeds`` of it are kept.
     seed : random seed of the seed selection and subsampling.
@@ -304,20 +382,53 @@ def gravity_stochastic(
     Returns
     -------
     (m, d) float64 unordered curve points, m ≈ curve length / (step × radius).
+
+    Notes
+    -----
+    With ``quadratic`` the error of a point has two parts, each worth about 0.1σ at
+    σ = 0.02 on the n = 2000 test clouds (measured with the reference curve; d% ≥ 85
+    needs a mean distance ≤ 0.12σ in 2D):
+
+    - *Variance.* The intercept of a parabola fitted to N points uniform along the
+      window has sd 1.5σ/√N (the centroid's σ/√N × √(9/4)), so 0.12σ needs N ≈ 160.
+      The width-based radius 0.7ρ ≈ 3.5σ holds fewer on a long sparse band (the 2D
+      ellipse: ~100), and the pool was thinned to 128 per ball. So the pool keeps 160
+      per ball (clouds ≤ 200 000 points; bigger ones keep the 48-point speed
+      shortcut), and when the median ball holds fewer the auto radius grows to hold
+      160, by at most 1.5× (≈ 5σ): beyond that the terms the parabola does not model
+      cost more on tight bends (measured: 2D ogee d% falls from 86.6 at 0.7ρ to 82.7
+      at 1.2ρ).
+    - *Bias.* Offsets δ ~ N(0, σ²) drawn per unit arc length crowd on the inner side of
+      a bend: per unit along-offset the density is ∝ 1/(1 − κ n·δ), so every window
+      fit converges to E[n·δ] = κσₙ² inside the curve (measured 0.05–0.15σ inward,
+      growing with κ). :func:`_density_shift` moves each point out by κσₙ², with κn
+      from a parabola through the fitted points within 2·radius (the a₂ of a single
+      cloud window was measured too noisy: σ²·δκ cost more than the bias it removed)
+      and σₙ² from the residuals of the last cloud fit.
+
+    Measured d% (``preset="auto"`` node, n = 2000, σ = 0.02, seeds 0–5, min / mean):
+    2D open 84.7 / 87.2 → 88.2 / 89.5, closed 80.3 / 83.5 → 86.1 / 87.8, smooth joints
+    79.7 / 83.3 → 85.7 / 88.2; 3D open 86.0 / 87.1 → 86.9 / 88.4, closed 82.1 / 84.3 →
+    86.2 / 87.8, smooth joints 82.0 / 84.7 → 86.5 / 88.1. Each part is needed: without
+    the correction the 2D minimum is 82.7 (closed, ogee), without the radius growth
+    82.6 (closed).
     """
     x = _check(xyz, "gravity (stochastic)", 5)
     rng = np.random.default_rng(seed)
-    r, pool, ppw, tree, k_max = _neighbourhoods(x, weights, radius, preset, rng)
+    r, pool, ppw, tree, k_max = _neighbourhoods(x, weights, radius, preset, rng, quadratic)
     cand = pool if len(pool) <= 8 * max_seeds else \
         pool[rng.choice(len(pool), 8 * max_seeds, replace=False)]
     y = cand[spaced_subset(cand, step * r, rng)]
     if len(y) > max_seeds:  # very dense output: a random part of the spaced seeds
         y = y[np.sort(rng.choice(len(y), max_seeds, replace=False))]
     for it in range(iterations):
-        y, counts = _local_fit(tree, pool, ppw, y, r, _is_gaussian(weights),
-                               normal_only=anti_shrink, quadratic=quadratic, k_max=k_max)
+        fit = _local_fit(tree, pool, ppw, y, r, _is_gaussian(weights),
+                         normal_only=anti_shrink, quadratic=quadratic, k_max=k_max)
         if it == 0:
-            _require(counts, r, "stochastic")
+            _require(fit.counts, r, "stochastic")
+        y = fit.centres
+    if quadratic and fit.rescov is not None and len(y) >= 8:
+        y = y + _density_shift(y, fit.rescov, r)
     return y
 
 

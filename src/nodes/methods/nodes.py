@@ -115,7 +115,8 @@ class GravityParams(Params):
     preset: Literal["paper", "auto"] = Field(
         "paper", description="'paper': density-based neighbourhood (5 × resolution; "
         "ordered: window 2), uniform weights; 'auto': width-based neighbourhood, "
-        "distance weights (ordered) or local quadratic fit (unordered).")
+        "distance weights (ordered) or local quadratic fit with the κσ² density "
+        "correction (unordered).")
     mode: Literal["auto", "ordered", "guided", "stochastic"] = Field(
         "auto", description="'auto': guided when a guide is connected, ordered when the "
         "points are ordered, else stochastic.")
@@ -157,7 +158,7 @@ def _line_skeleton(y: np.ndarray, closed: bool, frame: Any = None) -> Skeleton:
     return Skeleton(np.vstack([y[0], y[-1]]), (y,), np.array([[0, 1]]), frame)
 
 
-@node("method.gravity", version="4",
+@node("method.gravity", version="5",
       inputs={"points": Input(Points, "cloud or ordered sequence"),
               "guide": Input(Skeleton, "trend skeleton to refine", optional=True)},
       outputs={"points": Output(Points, "gravity points"),
