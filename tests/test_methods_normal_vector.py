@@ -9,7 +9,7 @@ import pytest
 from curveflow.nodes.evaluate.baselines import savgol_baseline, splprep_baseline
 from curveflow.nodes.evaluate.deviation import deviation
 from curveflow.nodes.methods.nodes import normal_vector_node
-from curveflow.nodes.methods.normal_vector import _run_mask, normal_vector
+from curveflow.nodes.methods.normal_vector import _run_mask, arc_windows, normal_vector
 from curveflow.nodes.synth.clouds import synth_cloud
 
 
@@ -124,6 +124,36 @@ def test_improved_end_points_within_2_sigma():
     e0 = min(np.linalg.norm(y[0] - ends, axis=1))
     e1 = min(np.linalg.norm(y[-1] - ends, axis=1))
     assert max(e0, e1) <= 2 * noise, f"end errors {e0:.4f}, {e1:.4f}"
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_improved_on_variable_density(dim, seed):
+    # 10× density variation along the curve: a window of s points spans 10× more curve
+    # in the sparse part. Measured (seeds 0–5): d% 90.0–93.5, coverage 86.0–93.2, worst
+    # point 0.3–0.7 σ; with point-count windows d% 62–78, coverage 11–55, worst 2.4–3.3 σ.
+    from curveflow.nodes.preprocess.polyline import polyline_distance
+
+    noise = 0.02
+    pts, ref = synth_cloud("variable_density", dim=dim, n=2000, noise=noise, seed=seed,
+                           ordered=True)
+    y = _run(pts, preset="improved").xyz
+    d, cov = _score(y, ref, pts.xyz)
+    worst = polyline_distance(y, list(ref.branches)).max()
+    assert d >= 85, f"d%={d:.1f}"
+    assert cov >= 80, f"coverage%={cov:.1f}"
+    assert worst <= 1.5 * noise, f"worst point {worst / noise:.2f} σ from the curve"
+
+
+def test_arc_windows_shrink_where_sparse_and_keep_s_where_uniform():
+    rng = np.random.default_rng(0)
+    u = np.r_[np.linspace(0, 1, 1000), np.linspace(1.01, 2, 100)]  # spacing ×10 at u > 1
+    x = np.column_stack([u, 0.01 * rng.standard_normal(len(u))])
+    wl, wr = arc_windows(x, 40)
+    assert wl.max() <= 40 and wr.max() <= 40 and wl.min() >= 1
+    assert np.all(wl[200:900] >= 36) and np.all(wr[100:850] >= 36)  # uniform: ≈ s
+    # sparse part: ℓ = s·h·10^(1/3) holds s·10^(1/3)/10 ≈ 9 points, not s
+    assert np.all(wl[1050:] <= 12) and np.all(wr[1020:1090] <= 12)
 
 
 # --- node contract and bad input ---------------------------------------------------------------

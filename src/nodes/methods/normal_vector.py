@@ -44,7 +44,13 @@ Improvements (selectable; all off in the paper preset)
   the s points before/after p_i (computed with cumulative sums, O(n)). One step then
   averages over 2s points instead of 2, which is what noisy, dense scans need.
   ``0`` picks s from the data: s ≈ 10 × (noise / spacing), with the noise measured
-  as the roughness of the sequence (see :func:`auto_window`).
+  as the roughness of the sequence (see :func:`auto_window`), and then bounds every
+  point's window in arc length (:func:`arc_windows`): wl_i, wr_i ≤ s points *and* no
+  further than ℓ_i ≈ s·h̃·(h_i/h̃)^{1/3} along the curve, so that where the spacing h_i
+  is 10× the median h̃ (variable density) the means do not reach 10× as far and
+  flatten the bends. Open ends are then extrapolated from a regression of the
+  projections on the index (robust end point and spacing, :func:`_end_lines`), and
+  the twicing mean is cut at the ends instead of repeating the end residual.
 - ``adaptive="scaled"``: w_i = w0 / (1 + a·k_i) (never *more* smoothing in the
   over-contracted zones, which the literal formula gives when a·k < 1).
 - ``unshrink=True``: a final residual pass ("twicing") adds back the window mean of the
@@ -58,9 +64,10 @@ from typing import Literal
 
 import numpy as np
 
-__all__ = ["auto_window", "normal_vector"]
+__all__ = ["arc_windows", "auto_window", "normal_vector"]
 
 _COLLINEAR = 1e-12
+_ARC_ALPHA = 1.0 / 3.0  # spacing exponent of the arc-length bound (see arc_windows)
 _BLOCK = 8192  # columns per cache-sized block of _circle_step
 
 
@@ -95,27 +102,57 @@ def _box_neighbours(p: np.ndarray, s: int, pad: int) -> tuple[np.ndarray, np.nda
     return left, right
 
 
-def _pad(y: np.ndarray, closed: bool, pad: int, fit: int) -> np.ndarray:
-    """(d, n) → (d, n + 2·pad): wrapped (closed) or line-extrapolated (open) ends."""
+def _end_lines(y: np.ndarray, f0: int, f1: int, regress: bool
+               ) -> list[tuple[np.ndarray, np.ndarray, float, float]]:
+    """Least-squares lines through the first f0 / last f1 points of a (d, n) open
+    sequence: (centroid g (d, 1), outward unit direction t (d,), position c of the end
+    along t, spacing h > 0), so the padding points are g + t·(c + k·h), k = 1, 2, ….
+
+    ``regress=False`` (paper preset): c is the end point's projection and h its distance
+    to the innermost fit point's over f − 1. ``regress=True`` (arc-length windows): c
+    and h are the intercept and slope of the least-squares fit τ_j ≈ c − h·j of the
+    projections τ_j against the index j (j = 0 at the end), so a noisy end point or one
+    that the ordering left inside the band neither shortens nor crowds the padding.
+    """
+    out = []
+    for seg in (y[:, :f0], y[:, -f1:][:, ::-1]):
+        g = seg.mean(axis=1, keepdims=True)
+        d = seg - g
+        _, _, vt = np.linalg.svd(d.T, full_matrices=False)
+        t = vt[0]
+        tau = t @ d
+        if regress:
+            j = np.arange(len(tau)) - 0.5 * (len(tau) - 1)
+            slope = float(j @ tau) / max(float(j @ j), 1e-300)  # τ is centred
+            if slope > 0:  # orient t outward (τ grows towards the end, j = 0)
+                t, tau, slope = -t, -tau, -slope
+            h = max(-slope, 1e-12)
+            out.append((g, t, 0.5 * (len(tau) - 1) * h, h))
+            continue
+        if tau[-1] > tau[0]:  # orient t outward (from the interior towards the end)
+            t, tau = -t, -tau
+        h = max((tau[0] - tau[-1]) / max(len(tau) - 1, 1), 1e-12)
+        out.append((g, t, tau[0], h))
+    return out
+
+
+def _pad(y: np.ndarray, closed: bool, pad: int, fit: int | tuple[int, int],
+         regress: bool = False) -> np.ndarray:
+    """(d, n) → (d, n + 2·pad): wrapped (closed) or line-extrapolated (open) ends; the
+    lines are fitted to the first / last ``fit`` points (one count, or one per end), see
+    :func:`_end_lines`."""
     n = y.shape[1]
     if closed:
         if pad <= n:
             return np.concatenate([y[:, n - pad:], y, y[:, :pad]], axis=1)
         idx = np.arange(-pad, n + pad) % n
         return y[:, idx]
-    fit = min(fit, n)
+    f0, f1 = (fit, fit) if isinstance(fit, int) else fit
     ends = []
-    for seg, first in ((y[:, :fit], True), (y[:, -fit:][:, ::-1], False)):
-        g = seg.mean(axis=1, keepdims=True)
-        d = seg - g
-        _, _, vt = np.linalg.svd(d.T, full_matrices=False)
-        t = vt[0]
-        tau = t @ d
-        if tau[-1] > tau[0]:  # orient t outward (from the interior towards the end)
-            t, tau = -t, -tau
-        h = max((tau[0] - tau[-1]) / max(len(tau) - 1, 1), 1e-12)
+    for (g, t, c, h), first in zip(_end_lines(y, min(f0, n), min(f1, n), regress),
+                                   (True, False)):
         k = np.arange(pad, 0, -1) if first else np.arange(1, pad + 1)
-        ends.append(g + t[:, None] * (tau[0] + k * h))
+        ends.append(g + t[:, None] * (c + k * h))
     return np.concatenate([ends[0], y, ends[1]], axis=1)
 
 
@@ -217,6 +254,101 @@ def auto_window(xyz: np.ndarray, closed: bool = False, factor: float = 10.0) -> 
     return int(np.clip(round(factor * sigma / h), 1, max(1, n // 12)))
 
 
+def _window_sums(p: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """Sums of the columns lo_i … hi_i − 1 of a (d, N) array: one cumulative sum and
+    two gathers, O(N) whatever the window widths."""
+    cs = np.zeros((p.shape[0], p.shape[1] + 1))
+    np.cumsum(p, axis=1, out=cs[:, 1:])
+    return np.take(cs, hi, axis=1) - np.take(cs, lo, axis=1)
+
+
+def _end_fit(wl: np.ndarray, wr: np.ndarray) -> tuple[int, int]:
+    """Points in the end-line fits of :func:`_pad`: the first (last) point's window."""
+    return max(3, 2 * int(wr[0]) + 1), max(3, 2 * int(wl[-1]) + 1)
+
+
+def arc_windows(xyz: np.ndarray, s: int, closed: bool = False, *, passes: int = 2,
+                alpha: float = _ARC_ALPHA) -> tuple[np.ndarray, np.ndarray]:
+    """Per-point neighbour counts for ``window=0``: at most s points, and no more than
+    an arc length ℓ_i on either side of point i.
+
+    Parameters
+    ----------
+    xyz : (n, d) float64 ordered points.
+    s : global half-width in points (from :func:`auto_window`), 1 ≤ s.
+    closed : the sequence wraps around.
+    passes : arc-length estimates (the first from means of 2s + 1 points, each
+        further one from means over the previous pass's windows); 2 is enough.
+    alpha : exponent of the spacing in ℓ_i (0 = one arc length everywhere).
+
+    Returns
+    -------
+    wl, wr : (n,) int64 in [1, s]: point i's neighbour means are taken over
+        p_{i−wl_i} … p_{i−1} and p_{i+1} … p_{i+wr_i}.
+
+    Notes
+    -----
+    :func:`auto_window` gives s ≈ 10 σ̂/h̃ from *global* medians; a window of s points
+    spans s·h_i of curve, so where the spacing h_i is 10× the median (the sparse part
+    of a variable-density scan) the means reach 10× as far, cut the bends and the step
+    and twicing pass flatten the curve there. The window is therefore also bounded in
+    arc length:
+
+    - t_i, the arc length along the sequence, is the length of the polyline through
+      the running means m_i = mean(p_{i−wl_i} … p_{i+wr_i}). Its steps carry the noise
+      only as (p_{i+wr+1} − p_{i−wl})/(wl + wr + 1), ≈ √2·σ/(2s + 1) ≈ 0.07·h̃ per
+      axis for the automatic s, so t is the arc length to a few per cent even where
+      the raw steps are pure noise. Open ends continue t at the spacing of the padding
+      points (the end-line fits of :func:`_end_lines`), closed ones periodically.
+    - ℓ_i = s·h̃·(h_i/h̃)^α with h̃ the median step (so uniform sampling keeps
+      wl = wr = s) and h_i the mean step over point i's window. The bias–variance
+      balance of a local mean, bias ∝ κ ℓ² against variance ∝ σ² h/ℓ, puts the best ℓ
+      at ∝ (σ² h / κ²)^{1/5}: a longer arc where the points are sparse, though far less
+      than proportionally. α = 1/3 measured best on the variable-density clouds
+      (0.2–0.5 is a plateau; α = 1, a pure point count, is the failure above).
+    - wl_i = min(s, #{j < i : t_i − t_j ≤ ℓ_i}), wr_i likewise (``searchsorted`` on
+      the sorted t, O(n log n) once, not per iteration). The cap s keeps the dense
+      parts and corners as they were: there the running-mean polyline cuts the corner,
+      so t under-measures the arc and an uncapped window would grow and round it.
+
+    A second pass repeats the estimate with means over the new, shorter windows,
+    which no longer cut the bends of the sparse stretches.
+    """
+    y = np.ascontiguousarray(np.asarray(xyz, dtype=np.float64).T)
+    n = y.shape[1]
+    s = int(np.clip(s, 1, max(1, (n - 1) // 2 if closed else n // 4)))
+    wl = np.full(n, s, np.int64)
+    wr = wl.copy()
+    ip = np.arange(n)
+    ell = 0.0
+    k = np.arange(s, 0, -1)
+    for it in range(passes):
+        pad = int(max(wl.max(), wr.max()))
+        fit = _end_fit(wl, wr)
+        p = _pad(y, closed, pad, fit, regress=True)
+        m = _window_sums(p, ip + pad - wl, ip + pad + wr + 1) / (wl + wr + 1)
+        dm = np.diff(m, axis=1, append=m[:, :1]) if closed else np.diff(m, axis=1)
+        step = np.sqrt(np.einsum("ij,ij->j", dm, dm))
+        if it == 0:
+            ell = s * float(np.median(step))
+        if not ell > 0:  # a degenerate sequence: keep the point-count window
+            break
+        t = np.concatenate([[0.0], np.cumsum(step)])
+        if closed:  # t[n] is the loop length
+            ext = np.concatenate([t[n - s:n] - t[n], t[:n], t[:s] + t[n]])
+            t = t[:n]
+        else:  # continue t at the padding points' spacing
+            (*_, h0), (*_, h1) = _end_lines(y, min(fit[0], n), min(fit[1], n), True)
+            ext = np.concatenate([t[0] - h0 * k, t, t[-1] + h1 * k[::-1]])
+        li: float | np.ndarray = ell
+        if alpha and it > 0:  # spacing over the previous windows
+            hi = (ext[s + ip + wr] - ext[s + ip - wl]) / (wl + wr)
+            li = ell * (hi / np.median(hi)) ** alpha
+        wl = np.clip(s + ip - np.searchsorted(ext, t - li, "left"), 1, s)
+        wr = np.clip(np.searchsorted(ext, t + li, "right") - 1 - s - ip, 1, s)
+    return wl, wr
+
+
 def normal_vector(
     xyz: np.ndarray,
     *,
@@ -265,9 +397,16 @@ def normal_vector(
     if closed and 2 * s + 1 > n:
         raise ValueError(f"window {s} needs at least {2 * s + 1} points on a closed curve "
                          f"(got {n}); use a smaller window")
-    pad = max(2, s)
-    fit = max(3, 2 * s + 1)
     xt = np.ascontiguousarray(x.T)
+    arc = arc_windows(x, s, closed) if window == 0 else None  # (wl, wr) per point
+    if arc is None:
+        pad, fit = max(2, s), max(3, 2 * s + 1)
+    else:
+        pad, fit = max(2, int(arc[0].max()), int(arc[1].max())), _end_fit(*arc)
+        ip = np.arange(pad, pad + n)
+        lo_l, hi_r = ip - arc[0], ip + 1 + arc[1]
+        inv_l, inv_r = 1.0 / arc[0], 1.0 / arc[1]
+        cs = np.zeros((d, n + 2 * pad + 1))  # cumulative sums of the padded sequence
     y = xt.copy()
     w = np.full(n, float(w0))
     want_k = adaptive != "off"
@@ -276,8 +415,16 @@ def normal_vector(
     side = np.empty(n, np.int8)
     t_buf = np.empty_like(y) if d == 2 else None
     for _ in range(iterations):
-        p = _pad(y, closed, pad, fit)  # a copy: every point moves from the old positions
-        left, right = _box_neighbours(p, s, pad)
+        p = _pad(y, closed, pad, fit, arc is not None)  # a copy: points move from the old places
+        if arc is None:
+            left, right = _box_neighbours(p, s, pad)
+        else:  # means of the wl_i points before and the wr_i points after p_i
+            np.cumsum(p, axis=1, out=cs[:, 1:])
+            left = cs[:, pad:pad + n] - np.take(cs, lo_l, axis=1)
+            left *= inv_l
+            right = np.take(cs, hi_r, axis=1)
+            right -= cs[:, pad + 1:pad + 1 + n]
+            right *= inv_r
         for i0 in range(0, n, _BLOCK):  # cache-sized blocks: memory traffic is the cost
             sl = slice(i0, min(i0 + _BLOCK, n))
             st = step[:, : sl.stop - i0]
@@ -311,13 +458,23 @@ def normal_vector(
     if unshrink and iterations > 0:
         # twicing: window mean of the residual vectors x - y, minus its tangential part
         # (vector form: per-point normals flip sign on flat stretches)
-        q = 2 * s + 1
-        rp = _pad(xt - y, True, s, 1) if closed else np.pad(xt - y, ((0, 0), (s, s)), "edge")
-        cs = np.zeros((d, rp.shape[1] + 1))
-        np.cumsum(rp, axis=1, out=cs[:, 1:])
-        mean = (cs[:, q:] - cs[:, :-q]) / q
-        p = _pad(y, closed, pad, fit)
-        t = p[:, pad + s:pad + s + n] - p[:, pad - s:pad - s + n]
+        if arc is None:
+            q = 2 * s + 1
+            rp = _pad(xt - y, True, s, 1) if closed else np.pad(xt - y, ((0, 0), (s, s)), "edge")
+            cs = np.zeros((d, rp.shape[1] + 1))
+            np.cumsum(rp, axis=1, out=cs[:, 1:])
+            mean = (cs[:, q:] - cs[:, :-q]) / q
+            p = _pad(y, closed, pad, fit)
+            t = p[:, pad + s:pad + s + n] - p[:, pad - s:pad - s + n]
+        elif closed:  # the same over the arc-length windows i − wl_i … i + wr_i
+            rp = _pad(xt - y, True, pad, 1)
+            mean = _window_sums(rp, lo_l, hi_r) / (arc[0] + arc[1] + 1)
+        else:  # open: cut at the ends (a padding point has no residual of its own)
+            lo, hi = np.maximum(lo_l - pad, 0), np.minimum(hi_r - pad, n)
+            mean = _window_sums(xt - y, lo, hi) / (hi - lo)
+        if arc is not None:
+            p = _pad(y, closed, pad, fit, True)
+            t = np.take(p, hi_r - 1, axis=1) - np.take(p, lo_l, axis=1)
         t = t / np.maximum(np.sqrt(np.einsum("ij,ij->j", t, t)), 1e-300)
         y = y + mean - t * np.einsum("ij,ij->j", mean, t)
     return np.ascontiguousarray(y.T)
