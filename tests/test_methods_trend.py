@@ -119,6 +119,27 @@ def test_variable_density_2d_seed1_floor():
     assert q["d_percent"] >= 80 and q["coverage_percent"] >= 75, q
 
 
+@pytest.mark.parametrize(("n", "dim", "seed", "floor"),
+                         [(800, 3, 0, 65.0), (800, 3, 2, 65.0), (2000, 2, 2, 70.0)])
+def test_sparse_end_of_variable_density_is_traced(n, dim, seed, floor):
+    # σ = 0.005, the sparse end 10× sparser and wider: the grown groups there still hold
+    # too few points for N = 5 and the dense link angle, and the end tests read the
+    # noisy mean of a 3× ball as a cloud end; coverage measured before the sparse
+    # relaxation −44.4, 12.3, 45.5 (now 71.4, 68.8, 76.6)
+    pts, ref = synth_cloud("variable_density", dim=dim, n=n, noise=0.005, seed=seed)
+    q = _quality(trend_skeleton(pts.xyz), ref, pts.xyz)
+    assert q["coverage_percent"] >= floor, q
+
+
+def test_a_stub_does_not_close_into_a_loop():
+    # a 2-vertex stub's two free ends face each other along one line; without the
+    # minimum loop length the sparse tracer's stub on this open cloud became a
+    # degenerate loop
+    pts, _ = synth_cloud("variable_density", dim=2, n=800, noise=0.02, seed=3)
+    res = trend_skeleton(pts.xyz)
+    assert all(a != b for a, b in res.edges.tolist())
+
+
 @pytest.mark.parametrize("dim", [2, 3])
 @pytest.mark.parametrize("seed", [0, 1])
 def test_angular_corners_stay_one_sharp_branch(dim, seed):

@@ -47,9 +47,14 @@ _CORNER_COS = math.cos(math.radians(30.0))  # fwd vs −bwd bend marking a corne
 _SEED_COUNT = 0.05  # seeds need ≥ _SEED_COUNT × the median neighbour count
 _LOCAL_COUNT = 0.5  # groups below _LOCAL_COUNT × the median count grow their radius
 _GROW_MAX = 3.0  # …up to _GROW_MAX·r
+_SPARSE_LINK = 0.6  # sparse groups: link angle ≤ 0.6 rad, N ≥ 3 (see _Tracer._sparse_n)
+_SPARSE_N = 3
+_END_GAP = 4.0  # a free end's extension stops at a gap > max(0.25·r, 4 × its spacing)
+_MIN_LOOP = 4.0  # a piece closes into a loop only when it is ≥ _MIN_LOOP·r long
 _MAX_CLUSTER = 400  # at most this many projected points are clustered per group
 _MIN_POINTS = 10
-_PROGRESS = 0.5  # a step whose group mean advances < _PROGRESS·s has hit a cloud end
+_PROGRESS = 0.5  # a group mean lagging > (1 − _PROGRESS)·s·(its radius / r) behind the
+#                   step target means the cloud ends ahead (the lag scales with the ball)
 _AHEAD = 0.35  # …unless the points ahead along the forward trend reach a median ≥ _AHEAD·r
 _AHEAD_COUNT = 0.3  # …and number ≥ _AHEAD_COUNT × the points behind (see _Tracer._continues)
 _FIT_MIN = 8  # least points of a local fit (refinement)
@@ -409,13 +414,21 @@ class _Tracer:
     # -- one branch
     def _local_ball(self, q: np.ndarray) -> tuple[np.ndarray, float]:
         """Group at q and its radius: r, grown (≤ 3·r) where the cloud is sparser than
-        0.35 × the median group size, so sparse, wide stretches keep enough points."""
+        0.5 × the median group size, so sparse, wide stretches keep enough points."""
         idx = self.ball(q)
         target = _LOCAL_COUNT * self.med
         if 0 < len(idx) < target:
             r = min(_GROW_MAX * self.r, self.r * target / len(idx))
             return self.ball(q, r), r
         return idx, self.r
+
+    def _sparse_n(self, count: int) -> tuple[int, float]:
+        """(N, link angle) for a group of ``count`` points: relaxed where even the grown
+        group holds fewer than the target count (sparse stretches), by the shortfall f:
+        N/f (≥ 3) and link·f (≤ 0.6 rad), as the projected points lie f× farther apart on
+        the sphere there."""
+        f = max(1.0, _LOCAL_COUNT * self.med / max(count, 1))
+        return max(_SPARSE_N, round(self.n_min / f)), min(_SPARSE_LINK, self.link * f)
 
     def _step(self, p: np.ndarray, h: np.ndarray, turns: int = 2):
         """One trend step from p along h: (m, heading, extra trends, group, corner flag)
@@ -427,7 +440,8 @@ class _Tracer:
         if len(idx) < self.n_min:
             return None
         x = self.pts[idx]
-        dirs, sizes, c = trend_directions(x, r, self.link, self.n_min, self.frac)
+        n_min, link = self._sparse_n(len(x))
+        dirs, sizes, c = trend_directions(x, r, link, n_min, self.frac)
         if len(dirs) == 0:
             return None
         dots = dirs @ h
@@ -442,7 +456,9 @@ class _Tracer:
         if dots[f] < _CORNER_COS and turns > 0:
             hb = h + fwd
             return self._step(p, hb / np.linalg.norm(hb), turns - 1)
-        if (c - p) @ h < _PROGRESS * self.s and not self._continues(x, q, fwd, r):
+        lag = (q - c) @ h  # ≈ 0 inside the cloud, ≈ r/2 past its end
+        if lag > (1.0 - _PROGRESS) * self.s * (r / self.r) and \
+                not self._continues(x, q, fwd, r, n_min):
             return None  # the group mean lags behind: the cloud ends ahead
         bwd = dirs[back] if back >= 0 else -h
         extras = [dirs[j] for j in cand if j != f and dirs[j] @ fwd < _EXTRA_SEP_COS
@@ -461,7 +477,8 @@ class _Tracer:
         corner = back >= 0 and float(fwd @ -bwd) < _CORNER_COS
         return m, fwd, extras, idx, corner
 
-    def _continues(self, x: np.ndarray, q: np.ndarray, fwd: np.ndarray, r: float) -> bool:
+    def _continues(self, x: np.ndarray, q: np.ndarray, fwd: np.ndarray, r: float,
+                   n_min: int) -> bool:
         """Veto of the end test: does the forward trend continue well beyond q?
 
         The group mean also lags behind q just past a junction, where the other branches
@@ -477,7 +494,7 @@ class _Tracer:
         band = np.linalg.norm(rel - t[:, None] * fwd, axis=1) < 0.5 * r
         ahead = t[band & (t > 0)]
         behind = int(np.count_nonzero(band & (t <= 0)))
-        if len(ahead) < max(self.n_min, _AHEAD_COUNT * behind):
+        if len(ahead) < max(n_min, _AHEAD_COUNT * behind):
             return False
         return float(np.median(ahead)) >= _AHEAD * r
 
@@ -545,11 +562,12 @@ class _Tracer:
         ahead = np.sort(t[t > 0])
         if len(ahead) == 0:
             return
-        gaps = np.flatnonzero(np.diff(np.concatenate([[0.0], ahead])) > 0.25 * self.r)
-        if len(gaps):
-            ahead = ahead[: gaps[0]]
         behind = (t > -self.r) & (t <= 0)
         lam = behind.sum() / self.r
+        gap = max(0.25 * self.r, _END_GAP / lam) if lam > 0 else 0.25 * self.r
+        gaps = np.flatnonzero(np.diff(np.concatenate([[0.0], ahead])) > gap)
+        if len(gaps):
+            ahead = ahead[: gaps[0]]
         dof = max(self.pts.shape[1] - 1, 1)
         sig = math.sqrt(float(np.mean(lat[behind] ** 2)) / dof) if behind.any() else 0.0
         k = round(0.4 * sig * lam)
@@ -1172,6 +1190,8 @@ def _join_ends(net: _Net, free: dict, tree: cKDTree, r: float, need: float) -> _
         if ui @ uj < -math.cos(math.radians(20.0)):
             if (cj - ci) @ ui < -0.25 * r:
                 continue
+            if pi == pj and _arc(net.pieces[pi])[-1] < _MIN_LOOP * r:
+                continue  # a stub's two ends face each other too: no loop
             X = None
             via = [ci, cj]
         else:
