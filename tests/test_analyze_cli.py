@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from curveflow.cli import main
 from curveflow.graph import Graph
@@ -70,3 +71,27 @@ def test_explicit_graph_of_a_dirty_cloud_equals_auto_fit(tmp_path, capsys):
                                    a.evaluate(np.linspace(*a.domain, 50)), atol=1e-9)
     cleaned = explicit.value("clean", "points")
     assert len(pts) - len(cleaned) >= 0.7 * pts.attributes["outlier"].sum()
+
+
+@pytest.mark.parametrize("chain", ["normal_vector", "crawling", "gravity", "trend",
+                                   "trend_gravity", "spline"])
+def test_every_chain_as_an_explicit_graph_equals_run_chain(tmp_path, chain):
+    # what `fit --graph` writes must compute what auto.fit computed, chain by chain
+    # (the gravity chain used to skip the auto preset's local quadratic fit)
+    from curveflow.nodes.analyze.cloud import analyze_cloud
+    from curveflow.nodes.analyze.fit_cli import explicit_graph
+    from curveflow.nodes.analyze.select import run_chain
+    from curveflow.nodes.io.points_io import read_points
+
+    pts, _ = synth_cloud("closed", dim=2, n=1200, noise=0.01, outliers=0.03, seed=5)
+    f = tmp_path / "c.xyz"
+    np.savetxt(f, pts.xyz, fmt="%.17g")
+    pts = read_points(f)
+    a = analyze_cloud(pts.xyz)
+    want, _ = run_chain(pts, chain, a)
+    doc = explicit_graph({**a.data, "chain": chain}, "accurate", str(f))
+    got = Graph.from_json(doc, base_dir=tmp_path).run(use_cache=False).value("fit", "curves")
+    assert len(got) == len(want)
+    for x, y in zip(want, got):
+        u = np.linspace(*x.domain, 30)
+        np.testing.assert_allclose(y.evaluate(u), x.evaluate(u), atol=1e-9)

@@ -169,7 +169,7 @@ def run_chain(points: Points, chain: str, analysis: CloudAnalysis | None = None,
     elif chain == "gravity":
         from curveflow.nodes.methods.gravity import gravity_stochastic
 
-        g = gravity_stochastic(xyz, preset="auto", seed=seed)
+        g = gravity_stochastic(xyz, preset="auto", quadratic=True, seed=seed)
         y, closed = _order(g, closed_hint)
         lines = [(y, closed)]
     else:
