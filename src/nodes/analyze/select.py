@@ -7,9 +7,13 @@ The paper's recommendations, as rules over the measured attributes of
   "computationally simple and highly interactive");
 - Crawling for quick 3D sketches (§3.1.2);
 - Trend for branching, closed and variable-density clouds (§3.1.3, §4: "consistently
-  high-quality smoothing for both simple and topologically complex point sets");
+  high-quality smoothing for both simple and topologically complex point sets"), alone
+  for variable density (Gravity "needs a stable density") and for the goal
+  ``topology``;
 - Trend → Gravity when the noise is high (Conclusions: "a combination of two smoothing
-  methods …, first … trend …, second … gravity");
+  methods …, first … trend …, second … gravity") on branching, angular and smoothly
+  joined clouds; measured (docs/results.md): it wins there from σ ≈ 0.02 (≈ 1 % of the
+  length) up, Trend alone wins below;
 - a smoothing B-spline to finish (§3.1: "additional data processing algorithms are
   required to produce a continuous curve") — and, for a single open or closed curve
   without corners or density changes, the spline alone after ordering the points
@@ -79,10 +83,10 @@ def choose_chain(data: dict[str, Any], goal: str = "accurate") -> tuple[str, lis
     noise_txt = (f"noise σ ≈ {sig:.3g} is {'high' if high else 'low' if low else 'moderate'} "
                  f"({sig / res:.1f} × resolution, {100 * sig / length:.2f} % of the length)")
     why: list[str] = []
-    if goal == "topology" or dist == "branching":
+    if goal == "topology":
         chain = "trend"
-        why.append("Trend traces skeletons with branches and junctions (§3.1.3)" if
-                   dist == "branching" else "goal 'topology': the Trend skeleton first")
+        why.append("goal 'topology': the Trend skeleton first, with its branches and "
+                   "junctions (§3.1.3)")
     elif goal == "sketch":
         if organised_planar and low:
             chain = "normal_vector"
@@ -92,7 +96,7 @@ def choose_chain(data: dict[str, Any], goal: str = "accurate") -> tuple[str, lis
             chain = "crawling"
             why.append("goal 'sketch': Crawling gives a quick sketch of unordered or 3D "
                        "clouds (§3.1.2)")
-    elif organised_planar and low and dist not in ("variable_density", "angular"):
+    elif organised_planar and low and dist in ("open", "closed", "smooth_joints"):
         chain = "normal_vector"
         why.append("ordered planar section with little noise: Normal Vector (§3.1.1)")
     elif dist in ("open", "closed"):
@@ -104,19 +108,24 @@ def choose_chain(data: dict[str, Any], goal: str = "accurate") -> tuple[str, lis
     elif dist == "variable_density":
         chain = "trend"
         why.append("variable density: Trend handles uneven density (§3.1.3); Gravity needs "
-                   "a stable density (Conclusions), so it is not added")
+                   "a stable density (Conclusions) and measured worse here, so it is not "
+                   "added")
+    elif high:
+        chain = "trend_gravity"
+        why.append(f"{dist.replace('_', ' ')} distribution with high noise: Trend traces "
+                   "the skeleton" + (" with its branches and junctions" if dist ==
+                                     "branching" else "")
+                   + " (§3.1.3) and Gravity then refines it across the curve — the "
+                   "paper's pair for noisy clouds (Conclusions), measured better than "
+                   "Trend alone at high noise (docs/results.md)")
     else:
         chain = "trend"
         why.append(f"{dist.replace('_', ' ')} distribution: Trend delivers consistently "
-                   "high-quality smoothing (§4); its skeleton is already refined on the "
-                   "whole cloud, so a Gravity pass is not added (it measured worse, "
-                   "docs/results.md)")
-        if dist == "angular":
-            why.append("the spline is split at the corners Trend finds, so they stay sharp")
-    why.append(noise_txt + ("; the paper pairs Trend with Gravity at high noise, but our "
-                            "Trend already refines its skeleton on the whole cloud and "
-                            "measured better without it (docs/results.md)"
-                            if high and chain == "trend" else ""))
+                   "high-quality smoothing (§4); at this noise level a Gravity pass "
+                   "measured slightly worse (docs/results.md), so it is not added")
+    if dist == "angular" and chain.startswith("trend"):
+        why.append("the spline is split at the corners, so they stay sharp")
+    why.append(noise_txt)
     why.append("a smoothing B-spline fit turns the points into curves (§3.1)")
     return chain, why
 
