@@ -264,3 +264,18 @@ def test_non_finite():
     x[3, 0] = np.nan
     with pytest.raises(ValueError, match="NaN"):
         trend_skeleton(x)
+
+
+def test_every_piece_of_an_occluded_vault_section_is_traced():
+    # section 20 of graphs/hbim/vault_synthetic.json: occlusion gaps cut the profile into
+    # pieces. The floor/wall corner used to spawn short traces that spawned each other
+    # again until the step budget ran out, so the upper-left arc was never seeded
+    from curveflow.graph import REGISTRY
+
+    scan, sec = REGISTRY.get("synth.scan"), REGISTRY.get("preprocess.section")
+    cloud = scan.run(scan.params(n=1_000_000, seed=0))["points"]
+    x = sec.run(sec.params(origin=(10.5, 0, 0), normal=(1, 0, 0), thickness=0.1),
+                points=cloud)["sections"][0].xyz
+    res = trend_skeleton(x, radius=0.25)
+    far = polyline_distance(x, list(res.branches)) > 0.05
+    assert far.mean() < 0.01, f"{far.sum()} of {len(x)} section points are off the skeleton"

@@ -350,6 +350,7 @@ class _Tracer:
         self.edges: list[tuple[int, int]] = []
         self.queue: list[tuple[int, np.ndarray]] = []
         self.corners: set[int] = set()
+        self.spawns: list[tuple[np.ndarray, np.ndarray]] = []
         self.steps = 0
         self.trail_len = math.ceil(2.0 * radius / step) + 1
 
@@ -407,9 +408,20 @@ class _Tracer:
             v, h = self.queue.pop(0)
             probe = self.V[v] + self.r * h
             _, dw = self.nearest_vertex(probe, [v])
-            if dw < _PROBE_TOL * self.r:
+            if dw < _PROBE_TOL * self.r or self._spawned_before(self.V[v], h):
                 continue  # this direction was traced already
             self.trace(v, h)
+
+    def _spawned_before(self, p: np.ndarray, h: np.ndarray) -> bool:
+        """Was a trace already started within r of p in a direction within 30° of h?
+        (Records this one otherwise.) Near a corner the short traces from spawned trends
+        can end just outside each other's probe and spawn each other again forever."""
+        if self.spawns:
+            P, H = np.asarray([a for a, _ in self.spawns]), np.asarray([b for _, b in self.spawns])
+            if np.any((np.linalg.norm(P - p, axis=1) < self.r) & (H @ h > _CORNER_COS)):
+                return True
+        self.spawns.append((p.copy(), h.copy()))
+        return False
 
     # -- one branch
     def _local_ball(self, q: np.ndarray) -> tuple[np.ndarray, float]:
