@@ -279,3 +279,50 @@ def test_every_piece_of_an_occluded_vault_section_is_traced():
     res = trend_skeleton(x, radius=0.25)
     far = polyline_distance(x, list(res.branches)) > 0.05
     assert far.mean() < 0.01, f"{far.sum()} of {len(x)} section points are off the skeleton"
+
+
+def _holed_ellipse():
+    pts, ref = synth_cloud("closed", dim=2, n=3000, noise=0.005, seed=0)
+    c = ref.branches[0][len(ref.branches[0]) // 3]
+    return pts.xyz[np.linalg.norm(pts.xyz - c, axis=1) > 0.15], ref  # a 0.3 gap
+
+
+def test_bridge_closes_an_occlusion_gap_along_the_curve():
+    x, ref = _holed_ellipse()
+    plain = trend_skeleton(x)
+    assert plain.edges.tolist() == [[0, 1]] and plain.info["bridges"] == []
+    res = trend_skeleton(x, bridge=0.5)
+    assert res.is_single_loop
+    (length,) = res.info["bridges"]
+    assert 0.3 <= length <= 0.45
+    # the bridge continues both ends' directions: it follows the ellipse across the gap
+    assert polyline_distance(res.branches[0], list(ref.branches)).max() <= 2 * 0.005
+
+
+def test_bridge_leaves_longer_gaps_and_ends_that_do_not_face():
+    x, _ = _holed_ellipse()
+    assert trend_skeleton(x, bridge=0.2).edges.tolist() == [[0, 1]]
+    rng = np.random.default_rng(0)
+    a = np.column_stack([np.linspace(0, 1, 500), rng.normal(0, 0.005, 500)])
+    b = np.column_stack([np.linspace(0.02, 1, 500), 0.08 + rng.normal(0, 0.005, 500)])
+    res = trend_skeleton(np.vstack([a, b]), bridge=0.5)  # side by side, ends 0.08 apart
+    assert len(res.branches) == 2 and res.info["bridges"] == []
+
+
+def test_node_reports_bridges_in_its_stats():
+    x, _ = _holed_ellipse()
+    out = trend_node.run(trend_node.params(bridge=0.5), points=Points(x))
+    assert out["stats"]["n_bridges"] == 1 and 0.3 <= out["stats"]["bridged_length"] <= 0.45
+
+
+def test_bridge_across_a_corner_keeps_it_sharp():
+    # floor and wall of a section with the corner occluded: the end lines meet at it
+    rng = np.random.default_rng(1)
+    floor = np.column_stack([np.linspace(0.2, 1.5, 700), rng.normal(0, 0.004, 700)])
+    wall = np.column_stack([rng.normal(0, 0.004, 700), np.linspace(0.2, 1.5, 700)])
+    x = np.vstack([floor, wall])
+    assert len(trend_skeleton(x).branches) == 2
+    res = trend_skeleton(x, bridge=0.6)
+    assert len(res.branches) == 1
+    b = res.branches[0]
+    assert np.linalg.norm(b, axis=1).min() <= 0.01  # a vertex on the corner (0, 0)

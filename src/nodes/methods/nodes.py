@@ -54,7 +54,7 @@ class NormalVectorParams(Params):
     unshrink: bool | None = Field(None, description="Final residual (twicing) pass.")
 
 
-@node("method.normal_vector", version="2",
+@node("method.normal_vector", version="3",
       inputs={"points": Input(Points, "ordered points (run preprocess.order first)")},
       outputs={"points": Output(Points, "smoothed points, same order and count"),
                "stats": STATS})

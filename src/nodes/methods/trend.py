@@ -51,6 +51,7 @@ _SPARSE_LINK = 0.6  # sparse groups: link angle ≤ 0.6 rad, N ≥ 3 (see _Trace
 _SPARSE_N = 3
 _END_GAP = 4.0  # a free end's extension stops at a gap > max(0.25·r, 4 × its spacing)
 _MIN_LOOP = 4.0  # a piece closes into a loop only when it is ≥ _MIN_LOOP·r long
+_BRIDGE_TRIM = 0.5  # a bridged end drops its last _BRIDGE_TRIM·r (end nodes hook at gaps)
 _MAX_CLUSTER = 400  # at most this many projected points are clustered per group
 _MIN_POINTS = 10
 _PROGRESS = 0.5  # a group mean lagging > (1 − _PROGRESS)·s·(its radius / r) behind the
@@ -1262,6 +1263,118 @@ def _join_ends(net: _Net, free: dict, tree: cKDTree, r: float, need: float) -> _
                 corners)
 
 
+def _end_direction(V: np.ndarray, path: list[int], reach: float) -> np.ndarray:
+    """Outward unit direction at the last vertex of ``path``: the principal direction of
+    the vertices within ``reach`` (arc length, at most half the path) of it, pointing
+    out of the branch (a line fit, so a hooked end vertex does not tilt it)."""
+    P = V[path[::-1]]
+    arc = _arc(P)
+    near = P[arc <= min(reach, 0.5 * arc[-1])]
+    if len(near) < 3:
+        near = P[: min(3, len(P))]
+    _, _, vt = np.linalg.svd(near - near.mean(axis=0), full_matrices=False)
+    u = vt[0]
+    return u if u @ (near[0] - near[-1]) >= 0 else -u
+
+
+def _corner(ca: np.ndarray, ua: np.ndarray, cb: np.ndarray, ub: np.ndarray, gap: float,
+            r: float) -> np.ndarray | None:
+    """Where the end lines ca + t·ua and cb + s·ub meet, when both ends run into it: the
+    corner X (midpoint of the lines' closest points) for t, s > 0, t + s ≤ ``gap``, the
+    lines within 0.25·r of each other there and turning by ≥ 30° (else None)."""
+    M = np.array([[ua @ ua, -(ua @ ub)], [ua @ ub, -(ub @ ub)]])
+    rhs = np.array([(cb - ca) @ ua, (cb - ca) @ ub])
+    if abs(np.linalg.det(M)) < 1e-9 or -(ua @ ub) > _CORNER_COS:
+        return None
+    t, s_ = np.linalg.solve(M, rhs)
+    pa, pb = ca + t * ua, cb + s_ * ub
+    if t <= 0 or s_ <= 0 or t + s_ > gap or np.linalg.norm(pa - pb) > 0.25 * r:
+        return None
+    return 0.5 * (pa + pb)
+
+
+def _bridge_gaps(V: np.ndarray, paths: list[list[int]], r: float, gap: float
+                 ) -> tuple[np.ndarray, list[list[int]], list[float]]:
+    """Join facing free ends across gaps of the cloud (occlusions) up to ``gap`` long.
+
+    Each free end (a path end of degree 1) first gives up its last _BRIDGE_TRIM·r (end
+    nodes next to a gap hook off the data, their end line pulled by the gap's ragged
+    edge); its outward direction u is a line fit to the 2·r before that. Free ends i, j
+    at distance g = ‖c_j − c_i‖ ≤ ``gap`` are joined when each points at the other within
+    45° (u_i·d ≥ cos 45°, −u_j·d ≥ cos 45°, d = (c_j − c_i)/g), closest
+    pairs first, each end once; both ends of one branch only when it is at least
+    _MIN_LOOP·r long (it closes into a loop). The bridge is the cubic Hermite curve
+    with end tangents g·u_i and −g·u_j (so it continues both branches' directions),
+    sampled every _SPACING·r. Ends that do not face each other but whose end lines meet
+    ahead of both (a gap at a corner: floor and wall of a section) are joined by two
+    straight legs through that corner (:func:`_corner`), so it stays sharp. Returns the
+    new vertices, the branches re-split at their nodes, and the bridge lengths (they
+    are inferred, not measured).
+    """
+    deg: dict[int, int] = {}
+    for p in paths:
+        for v in (p[0], p[-1]):
+            deg[v] = deg.get(v, 0) + (1 if p[0] != p[-1] else 2)
+    ends = []  # (end vertex, path index, trimmed end vertex, outward direction)
+    for k, p in enumerate(paths):
+        if p[0] == p[-1]:
+            continue
+        for path in (p, p[::-1]):
+            if deg[path[-1]] == 1:
+                back = _arc(V[path[::-1]])
+                cut = int(np.searchsorted(back, min(_BRIDGE_TRIM * r, 0.25 * back[-1])))
+                ends.append((path[-1], k, path[-1 - cut], _end_direction(
+                    V, path[: len(path) - cut], 2.0 * r)))
+    cos45 = math.cos(math.radians(45.0))
+    cand = []
+    for (a, ka, ta, ua), (b, kb, tb, ub) in itertools.combinations(ends, 2):
+        dv = V[tb] - V[ta]
+        g = float(np.linalg.norm(dv))
+        if not 0 < g <= gap or (ka == kb and _length(V, paths[ka]) < _MIN_LOOP * r):
+            continue
+        if ua @ dv >= cos45 * g and -(ub @ dv) >= cos45 * g:
+            cand.append((g, a, b, ta, tb, ua, ub, None))
+            continue
+        X = _corner(V[ta], ua, V[tb], ub, gap, r)
+        if X is not None:
+            cand.append((g, a, b, ta, tb, ua, ub, X))
+    edges = {tuple(sorted(e)) for p in paths for e in itertools.pairwise(p)}
+    verts, used, lengths = [V], set(), []
+    n = len(V)
+    for g, a, b, ta, tb, ua, ub, X in sorted(cand, key=lambda c: c[0]):
+        if a in used or b in used:
+            continue
+        used |= {a, b}
+        for end, trim in ((a, ta), (b, tb)):  # drop the end's last stretch (hooks)
+            p = next(q for q in paths if end in (q[0], q[-1]))
+            q = p if p[-1] == end else p[::-1]
+            for e in itertools.pairwise(q[q.index(trim):]):
+                edges.discard(tuple(sorted(e)))
+        if X is None:
+            m = max(2, math.ceil(g / (_SPACING * r)))
+            t = np.linspace(0.0, 1.0, m + 1)[1:-1, None]
+            h = ((2 * t**3 - 3 * t**2 + 1) * V[ta] + (t**3 - 2 * t**2 + t) * g * ua
+                 + (-2 * t**3 + 3 * t**2) * V[tb] + (t**3 - t**2) * g * -ub)
+        else:  # two straight legs meeting at the corner X (kept sharp)
+            legs = []
+            for p0, p1, last in ((V[ta], X, True), (X, V[tb], False)):
+                m = max(1, math.ceil(np.linalg.norm(p1 - p0) / (_SPACING * r)))
+                t = np.linspace(0.0, 1.0, m + 1)[1:, None] if last else \
+                    np.linspace(0.0, 1.0, m + 1)[1:-1, None]
+                legs.append(p0 + t * (p1 - p0))
+            h = np.vstack(legs)
+        ids = list(range(n, n + len(h)))
+        n += len(h)
+        verts.append(h)
+        edges.update(tuple(sorted(e)) for e in itertools.pairwise([ta, *ids, tb]))
+        lengths.append(float(np.sum(np.linalg.norm(np.diff(
+            np.vstack([V[ta], h, V[tb]]), axis=0), axis=1))))
+    if not lengths:
+        return V, paths, []
+    V2 = np.vstack(verts)
+    return V2, _paths(len(V2), sorted(edges)), lengths
+
+
 # --------------------------------------------------------------------------- public
 
 
@@ -1281,6 +1394,7 @@ def trend_skeleton(
     max_steps: int = 100_000,
     refine_iterations: int = 3,
     refine_points: int = 200_000,
+    bridge: float = 0.0,
     seed: int = 0,
 ) -> TrendResult:
     """Trace the curve skeleton of an unordered 2D/3D cloud with the Trend method.
@@ -1326,6 +1440,11 @@ def trend_skeleton(
         the raw trace (vertices every s, the pre-refinement behaviour).
     refine_points : the refinement runs on at most this many points of the *input*
         cloud (all of them up to this size; a random subsample, fixed ``seed``, beyond).
+    bridge : join facing free ends across gaps up to this long (cloud units; 0 = off,
+        the paper's behaviour): occlusions in a scan cut an arch or a rib into pieces
+        that the modeller wants as one curve. The bridges are cubic Hermite curves that
+        continue both ends' directions (:func:`_bridge_gaps`); their lengths are listed
+        in ``info["bridges"]`` because they are inferred, not measured.
     seed : random seed of the subsamples.
 
     Returns
@@ -1464,7 +1583,12 @@ def trend_skeleton(
         cloud = full if len(full) <= refine_points else \
             full[np.sort(rng.choice(len(full), refine_points, replace=False))]
         V, paths = _refine(cloud, V, paths, apex, r, refine_iterations)
-    return _result(V, paths, res, r, s, len(pts), tr.steps)
+    bridges: list[float] = []
+    if bridge > 0 and paths:
+        V, paths, bridges = _bridge_gaps(V, paths, r, float(bridge))
+    out = _result(V, paths, res, r, s, len(pts), tr.steps)
+    out.info["bridges"] = bridges
+    return out
 
 
 def _result(V: np.ndarray, paths: list[list[int]], res: float, r: float, s: float,

@@ -46,10 +46,13 @@ class TrendParams(Params):
                                    "junctions, corners); 0 = raw trace.")
     refine_points: int = Field(200_000, ge=100, description="The refinement uses at "
                                "most this many input points (random subsample beyond).")
+    bridge: float = Field(0.0, ge=0, description="Join facing free ends across gaps up "
+                          "to this long (cloud units; occlusion gaps of a scan); 0 = off. "
+                          "Bridges are listed in stats (n_bridges, bridged_length).")
     seed: int = Field(0, description="Random seed of the subsamples.")
 
 
-@node("method.trend", version="4",
+@node("method.trend", version="5",
       inputs={"points": Input(Points, "unordered 2D/3D cloud")},
       outputs={"skeleton": Output(Skeleton, "branches, junctions and ends"),
                "points": Output(Points, "skeleton vertices; ordered (and closed) when the "
@@ -65,4 +68,8 @@ def trend_node(params: TrendParams, points: Points) -> dict[str, Any]:
     single = len(res.branches) == 1
     out = Points(res.vertices(), ordered=single, closed=res.is_single_loop,
                  frame=points.frame)
-    return {"skeleton": skel, "points": out, "stats": run_stats(t0, len(points), len(out))}
+    stats = run_stats(t0, len(points), len(out))
+    bridges = res.info.get("bridges", [])
+    stats = Metrics({**stats.values, "n_bridges": float(len(bridges)),
+                     "bridged_length": float(sum(bridges))}, stats.label)
+    return {"skeleton": skel, "points": out, "stats": stats}
