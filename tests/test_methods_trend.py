@@ -266,19 +266,35 @@ def test_non_finite():
         trend_skeleton(x)
 
 
-def test_every_piece_of_an_occluded_vault_section_is_traced():
-    # section 20 of graphs/hbim/vault_synthetic.json: occlusion gaps cut the profile into
-    # pieces. The floor/wall corner used to spawn short traces that spawned each other
-    # again until the step budget ran out, so the upper-left arc was never seeded
+@pytest.fixture(scope="module")
+def vault_sections():
+    """Sections of graphs/hbim/vault_synthetic.json's scan with occlusion gaps: at
+    2.5 m (arch), 10.5 m (arch, two gaps), 12 m and 14.5 m (floor/wall corners)."""
     from curveflow.graph import REGISTRY
 
     scan, sec = REGISTRY.get("synth.scan"), REGISTRY.get("preprocess.section")
     cloud = scan.run(scan.params(n=1_000_000, seed=0))["points"]
-    x = sec.run(sec.params(origin=(10.5, 0, 0), normal=(1, 0, 0), thickness=0.1),
-                points=cloud)["sections"][0].xyz
+    return {at: sec.run(sec.params(origin=(at, 0, 0), normal=(1, 0, 0), thickness=0.1),
+                        points=cloud)["sections"][0].xyz for at in (2.5, 10.5, 12.0, 14.5)}
+
+
+def test_every_piece_of_an_occluded_vault_section_is_traced(vault_sections):
+    # the floor/wall corner used to spawn short traces that spawned each other again
+    # until the step budget ran out, so the upper-left arc at 10.5 m was never seeded
+    x = vault_sections[10.5]
     res = trend_skeleton(x, radius=0.25)
     far = polyline_distance(x, list(res.branches)) > 0.05
     assert far.mean() < 0.01, f"{far.sum()} of {len(x)} section points are off the skeleton"
+
+
+@pytest.mark.parametrize("at", [2.5, 10.5, 12.0, 14.5])
+def test_bridged_vault_sections_are_complete_profiles(vault_sections, at):
+    # what the HBIM demo runs: each section one closed profile across its occlusions
+    x = vault_sections[at]
+    res = trend_skeleton(x, radius=0.25, bridge=1.2)
+    assert res.is_single_loop, res.edges.tolist()
+    assert polyline_distance(x, list(res.branches)).max() < 0.05
+    assert 0 < sum(res.info["bridges"]) < 3.0
 
 
 def _holed_ellipse():
