@@ -308,17 +308,29 @@ def _quat_matrix(q: np.ndarray) -> np.ndarray:
         [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
+def _prototype_kinds(libe57: Any, h: Any) -> dict[str, bool]:
+    """{field name: stored as an E57 Integer} for the fields of a scan's prototype."""
+    proto = libe57.StructureNode(h.points.prototype())
+    return {proto.get(i).elementName(): proto.get(i).type() == libe57.E57_INTEGER
+            for i in range(proto.childCount())}
+
+
 def _read_scan(e57: Any, libe57: Any, index: int) -> tuple[np.ndarray, Attrs]:
-    """One scan in world coordinates: every stored field read as float64, pose applied."""
+    """One scan in world coordinates, pose applied: every stored field, Integer fields
+    read as int64 (exact), the others as float64; curveflow attributes (see
+    :func:`write_e57`) get back their names, shapes and dtypes."""
     h = e57.get_header(index)
     n = int(h.point_count)
-    fields = list(h.point_fields)
+    kinds = _prototype_kinds(libe57, h)
     data: dict[str, np.ndarray] = {}
     bufs = libe57.VectorSourceDestBuffer()
-    for f in fields:
-        a = np.empty(n, np.float64)
+    for f, is_int in kinds.items():
+        # np.longlong, not np.int64: pye57 maps the buffer format "l" (np.int64 on
+        # Linux) to int32 and would read garbage; "q" is its int64.
+        a = np.empty(n, np.longlong if is_int else np.float64)
         data[f] = a
         bufs.append(libe57.SourceDestBuffer(e57.image_file, f, a, n, True, True))
+    fields = list(kinds)
     if n:
         reader = h.points.reader(bufs)
         got = reader.read()
@@ -327,10 +339,11 @@ def _read_scan(e57: Any, libe57: Any, index: int) -> tuple[np.ndarray, Attrs]:
             raise ValueError(f"{e57.path}: scan {index} declares {n} points but {got} "
                              f"could be read")
     if {"cartesianX", "cartesianY", "cartesianZ"} <= set(fields):
-        local = np.column_stack([data.pop(f"cartesian{c}") for c in "XYZ"])
+        local = np.column_stack([data.pop(f"cartesian{c}") for c in "XYZ"]).astype(float)
         invalid = data.pop("cartesianInvalidState", None)
     elif {"sphericalRange", "sphericalAzimuth", "sphericalElevation"} <= set(fields):
-        r, az, el = (data.pop(f"spherical{c}") for c in ("Range", "Azimuth", "Elevation"))
+        r, az, el = (data.pop(f"spherical{c}").astype(float)
+                     for c in ("Range", "Azimuth", "Elevation"))
         local = np.column_stack([r * np.cos(el) * np.cos(az), r * np.cos(el) * np.sin(az),
                                  r * np.sin(el)])
         invalid = data.pop("sphericalInvalidState", None)
@@ -348,10 +361,20 @@ def _read_scan(e57: Any, libe57: Any, index: int) -> tuple[np.ndarray, Attrs]:
                                         for c in ("Red", "Green", "Blue")]) / lim
     normals = [f"nor:normal{c}" for c in "XYZ"]
     if set(normals) <= set(data):
-        nrm = np.column_stack([data.pop(f)[keep] for f in normals])
+        nrm = np.column_stack([data.pop(f)[keep] for f in normals]).astype(float)
         attrs["normals"] = nrm @ _quat_matrix(h.rotation).T if h.has_pose() else nrm
+    prefix = _e57_prefix(e57.image_file, E57_ATTRIBUTES_URI)
+    for name, fnames, shape, dtype in _e57_attribute_table(e57, h, index, prefix):
+        if set(fnames) <= set(data):  # else the fields were dropped: read them as found
+            cols = [data.pop(f)[keep] for f in fnames]
+            v = np.column_stack(cols) if cols else np.empty((int(keep.sum()), 0))
+            attrs[name] = v.reshape((len(v), *shape)).astype(dtype)
     for f, v in data.items():
-        name = re.sub(r"(?<!^)(?=[A-Z])", "_", f.split(":")[-1]).lower()
+        ns, _, local_name = f.rpartition(":")
+        if prefix is not None and ns == prefix:
+            name = e57_attribute_name(local_name)
+        else:
+            name = re.sub(r"(?<!^)(?=[A-Z])", "_", local_name).lower()
         attrs[name] = v[keep]
     return xyz, attrs
 
