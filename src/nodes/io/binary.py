@@ -9,6 +9,7 @@ conventions (``rgb`` in [0, 1], ``normals`` (n, 3), scalars (n,)).
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import re
 import uuid
@@ -19,8 +20,9 @@ import numpy as np
 from curveflow.nodes.io.common import Progress, colour_keys, require, scale_colours
 from curveflow.nodes.types import Points
 
-__all__ = ["read_e57", "read_las", "read_pcd", "read_ply", "write_e57", "write_las",
-           "write_open3d"]
+__all__ = ["E57_ATTRIBUTES_PREFIX", "E57_ATTRIBUTES_URI", "E57_NORMALS_URI",
+           "e57_attribute_name", "e57_field_name", "read_e57", "read_las", "read_pcd",
+           "read_ply", "write_e57", "write_las", "write_open3d"]
 
 Attrs = dict[str, np.ndarray]
 
@@ -390,7 +392,9 @@ def _colour_max(h: Any) -> float:
 def read_e57(path: str, scan: int | None = None, progress: Progress | None = None
              ) -> tuple[np.ndarray, Attrs]:
     """All scans merged (or only ``scan``), each with its pose applied; ``progress``
-    gets the share of the points read after each scan."""
+    gets the share of the points read after each scan. Attributes written by
+    :func:`write_e57` come back with their names, shapes and dtypes; other fields as
+    snake_case names (``nor:normalX`` … → ``normals``), Integer fields as int64."""
     pye57 = require("pye57", "reading .e57")
     from pye57 import libe57
 
@@ -427,7 +431,82 @@ def read_e57(path: str, scan: int | None = None, progress: Progress | None = Non
 
 #: E57_EXT_surface_normals (libE57.org): the extension CloudCompare and libE57 use.
 E57_NORMALS_URI = "http://www.libe57.org/E57_NOR_surface_normals.txt"
+#: curveflow's E57 extension: the per-point attributes E57 has no standard field for
+#: (see :func:`write_e57` for what it holds and :func:`e57_field_name` for the names).
+E57_ATTRIBUTES_URI = "https://curveflow.dev/e57/attributes/1.0"
+E57_ATTRIBUTES_PREFIX = "cf"
+#: scan child ``cf:attributes``: a JSON table {"version": 1, "attributes": [{"name",
+#: "dtype", "shape", "fields"}, ...]} giving each stored attribute's exact name, NumPy
+#: dtype (``dtype.str``), per-point shape and the point fields that hold it, in order.
+_E57_TABLE = "attributes"
 _E57_CHUNK = 2_000_000
+_PLAIN_NAME = re.compile(r"[a-z][a-z0-9]*(?:_[a-z0-9]+)*")
+_ESCAPE = "_x"
+_INT64_MAX = int(np.iinfo(np.int64).max)
+
+
+def e57_field_name(name: str) -> str:
+    """The E57 element name (without the ``cf:`` prefix) that stores attribute ``name``.
+
+    A lower-case snake_case name (words of ``[a-z0-9]``, the first starting with a
+    letter, joined by single ``_``: what every curveflow reader produces) is used as
+    it is: ``scalar_field`` → ``cf:scalar_field``. Any other name (capitals, spaces,
+    non-ASCII, a leading digit or ``_``, ``__``) is escaped as ``_x`` followed by the
+    hex digits of its UTF-8 bytes (``"Scan Angle"`` → ``_x5363616e20416e676c65``): always
+    a valid XML name, never equal to a verbatim one (those never start with ``_``), and
+    decoded by :func:`e57_attribute_name`. Column ``j`` of an ``(n, k)`` attribute is
+    the field ``<element name>__<j>`` (neither form contains ``__`` itself).
+    """
+    if _PLAIN_NAME.fullmatch(name):
+        return name
+    return _ESCAPE + name.encode("utf-8", "surrogatepass").hex()
+
+
+def e57_attribute_name(element: str) -> str:
+    """Inverse of :func:`e57_field_name` (a ``__<j>`` column suffix is kept as is);
+    a name that is not an escape comes back unchanged."""
+    base, sep, col = element.rpartition("__")
+    if not sep or not col.isdigit():
+        base, col = element, ""
+    digits = base[len(_ESCAPE):]
+    if base.startswith(_ESCAPE) and re.fullmatch(r"(?:[0-9a-f]{2})*", digits):
+        with contextlib.suppress(UnicodeDecodeError):
+            base = bytes.fromhex(digits).decode("utf-8", "surrogatepass")
+    return f"{base}__{col}" if col else base
+
+
+def _e57_prefix(imf: Any, uri: str) -> str | None:
+    """The namespace prefix the file declares for ``uri``, or None."""
+    for i in range(imf.extensionsCount()):
+        if imf.extensionsUri(i) == uri:
+            return str(imf.extensionsPrefix(i))
+    return None
+
+
+def _e57_attribute_table(e57: Any, h: Any, index: int, prefix: str | None
+                         ) -> list[tuple[str, list[str], tuple[int, ...], np.dtype]]:
+    """(name, point fields, per-point shape, dtype) of each attribute listed in the
+    scan's ``cf:attributes`` table (written by :func:`write_e57`); [] without one."""
+    key = f"{prefix}:{_E57_TABLE}"
+    if prefix is None or not h.node.isDefined(key):
+        return []
+    out = []
+    try:
+        table = json.loads(h.node[key].value())
+        for e in table["attributes"]:
+            # the fields were written with our prefix; the file may declare another one
+            fields = [f"{prefix}:{f[len(E57_ATTRIBUTES_PREFIX) + 1:]}"
+                      if f.startswith(f"{E57_ATTRIBUTES_PREFIX}:") else str(f)
+                      for f in e["fields"]]
+            shape = tuple(int(k) for k in e["shape"])
+            if len(fields) != int(np.prod(shape, dtype=np.int64)):
+                raise ValueError(f"{e['name']!r} lists {len(fields)} fields for per-point "
+                                 f"shape {shape}")
+            out.append((str(e["name"]), fields, shape, np.dtype(e["dtype"])))
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"{e57.path}: scan {index}: the curveflow attribute table {key} "
+                         f"is damaged ({exc}); re-export the file") from exc
+    return out
 
 
 def _normals_3d(points: Points) -> np.ndarray | None:
@@ -453,62 +532,134 @@ def _normals_3d(points: Points) -> np.ndarray | None:
     return v
 
 
-def _e57_fields(points: Points, local: np.ndarray) -> dict[str, np.ndarray]:
-    """The E57 point fields to write, each (n,) float64: cartesian{X,Y,Z} (scan-local),
-    intensity, color{Red,Green,Blue} (0..255), nor:normal{X,Y,Z}."""
-    data = {f"cartesian{c}": local[:, j] for j, c in enumerate("XYZ")}
-    if "intensity" in points.attributes:
-        data["intensity"] = np.asarray(points.attributes["intensity"], np.float64)
-    if "rgb" in points.attributes:
-        c = np.round(np.clip(np.asarray(points.attributes["rgb"], np.float64), 0, 1) * 255)
-        data.update({f"color{name}": c[:, j] for j, name in
-                     enumerate(("Red", "Green", "Blue"))})
-    normals = _normals_3d(points)
-    if normals is not None:
-        data.update({f"nor:normal{c}": normals[:, j] for j, c in enumerate("XYZ")})
-    return data
+def _e57_storable(name: str, values: Any) -> tuple[np.ndarray, np.dtype]:
+    """``(n, k)`` columns of attribute ``name`` in the type E57 stores them exactly in
+    (int64 for booleans and integers, float32 for floats of ≤ 32 bits, else float64)
+    and the attribute's own dtype; ValueError naming the attribute if E57 cannot."""
+    v = np.asarray(values)
+    if v.ndim not in (1, 2):
+        raise ValueError(f"attribute {name!r}: E57 stores per-point values of shape (n,) or "
+                         f"(n, k), got {v.shape}; reshape it or drop it before writing")
+    kind, size = v.dtype.kind, v.dtype.itemsize
+    if kind == "u" and size == 8 and v.size and int(v.max()) > _INT64_MAX:
+        raise ValueError(f"attribute {name!r}: uint64 values above {_INT64_MAX} do not fit "
+                         f"an E57 Integer (max {int(v.max())}); convert or drop it")
+    if kind in "biu":
+        stored = v.astype(np.longlong)  # "q" buffers: see _read_scan
+    elif kind == "f" and size <= 8:
+        stored = v.astype(np.float32 if size <= 4 else np.float64)
+    else:
+        raise ValueError(f"attribute {name!r} has dtype {v.dtype}; E57 stores booleans, "
+                         f"integers and floats of up to 64 bits: convert or drop it")
+    return (stored if stored.ndim == 2 else stored[:, None]), v.dtype
 
 
-def _e57_write_scan(e57: Any, libe57: Any, data: dict[str, np.ndarray], off: np.ndarray
-                    ) -> None:
-    """Append one Data3D scan (identity rotation, translation ``off``) holding ``data``.
+def _e57_fields(points: Points, local: np.ndarray
+                ) -> tuple[dict[str, np.ndarray], list[dict[str, Any]]]:
+    """The point fields to write, each ``(n,)`` in the type it is stored in, and the
+    attribute table (see ``_E57_TABLE``).
+
+    float32: ``cartesian{X,Y,Z}`` (scan-local), ``nor:normal{X,Y,Z}``; int64
+    ``color{Red,Green,Blue}`` (0..255); ``intensity`` and every other attribute in its
+    own type (:func:`_e57_storable`), the others as ``cf:<name>`` or
+    ``cf:<name>__<j>`` (:func:`e57_field_name`). ValueError, before any file is
+    touched, for an attribute E57 cannot store exactly."""
+    data = {f"cartesian{c}": local[:, j].astype(np.float32) for j, c in enumerate("XYZ")}
+    table: list[dict[str, Any]] = []
+    n = len(local)
+    for name in sorted(points.attributes):
+        v = np.asarray(points.attributes[name])
+        if name == "normals":
+            nrm = _normals_3d(points)
+            data.update({f"nor:normal{c}": nrm[:, j].astype(np.float32)
+                         for j, c in enumerate("XYZ")})
+            continue
+        if name == "rgb" and v.shape == (n, 3) and v.dtype.kind in "biuf":
+            c = np.round(np.clip(v.astype(np.float64), 0, 1) * 255).astype(np.longlong)
+            data.update({f"color{k}": c[:, j] for j, k in
+                         enumerate(("Red", "Green", "Blue"))})
+            continue
+        cols, dtype = _e57_storable(name, v)
+        if name == "intensity" and v.ndim == 1:
+            fnames = ["intensity"]  # the standard field, in the attribute's own type
+        elif v.ndim == 1:
+            fnames = [f"{E57_ATTRIBUTES_PREFIX}:{e57_field_name(name)}"]
+        else:
+            fnames = [f"{E57_ATTRIBUTES_PREFIX}:{e57_field_name(name)}__{j}"
+                      for j in range(cols.shape[1])]
+        data.update({f: cols[:, j] for j, f in enumerate(fnames)})
+        table.append({"name": name, "dtype": dtype.str, "shape": list(v.shape[1:]),
+                      "fields": fnames})
+    return data, table
+
+
+def _e57_bounds(name: str, v: np.ndarray) -> tuple[float, float]:
+    """The [min, max] a float field declares: its finite values' range (normals at
+    least [−1, 1], as E57_EXT_surface_normals specifies), or the type's whole range
+    when it has no finite value. NaN and ±inf are stored as they are."""
+    fin = v[np.isfinite(v)]
+    if not len(fin):
+        top = float(np.finfo(v.dtype).max)
+        return -top, top
+    lo, hi = float(fin.min()), float(fin.max())
+    if name.startswith("nor:"):
+        lo, hi = min(lo, -1.0), max(hi, 1.0)
+    return lo, hi
+
+
+def _e57_element(libe57: Any, imf: Any, name: str, v: np.ndarray) -> Any:
+    """The prototype node for field ``name`` holding ``v``: IntegerNode with the data's
+    [min, max] (colours [0, 255]), else FloatNode, single for float32, double else."""
+    if v.dtype.kind == "i":
+        lo, hi = (0, 255) if name.startswith("color") else (int(v.min()), int(v.max()))
+        return libe57.IntegerNode(imf, lo, lo, hi)
+    lo, hi = _e57_bounds(name, v)
+    precision = libe57.E57_SINGLE if v.dtype == np.float32 else libe57.E57_DOUBLE
+    return libe57.FloatNode(imf, lo, precision, lo, hi)
+
+
+def _e57_write_scan(e57: Any, libe57: Any, data: dict[str, np.ndarray],
+                    table: list[dict[str, Any]], off: np.ndarray) -> None:
+    """Append one Data3D scan (identity rotation, translation ``off``) holding ``data``
+    (fields from :func:`_e57_fields`) and, when not empty, the attribute ``table`` as
+    the scan's ``cf:attributes`` string.
 
     Written through pye57's libE57 bindings rather than ``E57.write_scan_raw``: that
     method accepts only the fields in ``pye57.e57.SUPPORTED_POINT_FIELDS`` (cartesian,
     spherical, intensity, colours, row/column index, invalid states) and raises
-    "Unsupported point field" for ``nor:normalX/Y/Z``. Coordinates, intensity and
-    normals are float32 (``E57_SINGLE``) FloatNodes with the data's bounds, colours
-    IntegerNodes in [0, 255]; normals use the E57_EXT_surface_normals extension
-    (prefix ``nor``) with the bounds [−1, 1] it specifies, widened if the data exceeds
-    them (non-unit normals are stored as given, not rescaled).
+    "Unsupported point field" for extension fields. Each field's node follows its
+    array's type (:func:`_e57_element`); normals use the E57_EXT_surface_normals
+    extension (prefix ``nor``), the other attributes curveflow's (prefix ``cf``).
     """
     imf = e57.image_file
     n = len(data["cartesianX"])
-    if any(k.startswith("nor:") for k in data):
-        imf.extensionsAdd("nor", E57_NORMALS_URI)  # the prefix must exist before use
+    for prefix, uri, used in (
+            ("nor", E57_NORMALS_URI, any(k.startswith("nor:") for k in data)),
+            (E57_ATTRIBUTES_PREFIX, E57_ATTRIBUTES_URI, bool(table))):
+        if used and _e57_prefix(imf, uri) is None:
+            imf.extensionsAdd(prefix, uri)  # the prefix must exist before use
     proto = libe57.StructureNode(imf)
     for name, v in data.items():
-        lo, hi = float(v.min()), float(v.max())
-        if name.startswith("color"):
-            proto.set(name, libe57.IntegerNode(imf, 0, 0, 255))
-            continue
-        if name.startswith("nor:"):
-            lo, hi = min(lo, -1.0), max(hi, 1.0)
-        proto.set(name, libe57.FloatNode(imf, lo, libe57.E57_SINGLE, lo, hi))
+        proto.set(name, _e57_element(libe57, imf, name, v))
     scan = libe57.StructureNode(imf)
     scan.set("guid", libe57.StringNode(imf, f"{{{uuid.uuid4()}}}"))
     scan.set("name", libe57.StringNode(imf, f"Scan {len(e57.data3d)}"))
     scan.set("description", libe57.StringNode(imf, "curveflow"))
-    world = np.column_stack([data[f"cartesian{c}"] for c in "XYZ"]) + off
+    world = np.column_stack([data[f"cartesian{c}"] for c in "XYZ"]).astype(float) + off
     box = libe57.StructureNode(imf)
     for j, c in enumerate("xyz"):
         box.set(f"{c}Minimum", libe57.FloatNode(imf, float(world[:, j].min())))
         box.set(f"{c}Maximum", libe57.FloatNode(imf, float(world[:, j].max())))
     scan.set("cartesianBounds", box)
     if "intensity" in data:
-        lim = libe57.StructureNode(imf)
-        lim.set("intensityMinimum", libe57.FloatNode(imf, float(data["intensity"].min())))
-        lim.set("intensityMaximum", libe57.FloatNode(imf, float(data["intensity"].max())))
+        v, lim = data["intensity"], libe57.StructureNode(imf)
+        if v.dtype.kind == "i":
+            lo, hi = int(v.min()), int(v.max())
+            lim.set("intensityMinimum", libe57.IntegerNode(imf, lo, lo, hi))
+            lim.set("intensityMaximum", libe57.IntegerNode(imf, hi, lo, hi))
+        else:
+            for k, b in zip(("Minimum", "Maximum"), _e57_bounds("intensity", v)):
+                lim.set(f"intensity{k}", libe57.FloatNode(imf, b))
         scan.set("intensityLimits", lim)
     if "colorRed" in data:
         lim = libe57.StructureNode(imf)
@@ -516,6 +667,9 @@ def _e57_write_scan(e57: Any, libe57: Any, data: dict[str, np.ndarray], off: np.
             lim.set(f"color{c}Minimum", libe57.IntegerNode(imf, 0))
             lim.set(f"color{c}Maximum", libe57.IntegerNode(imf, 255))
         scan.set("colorLimits", lim)
+    if table:
+        scan.set(f"{E57_ATTRIBUTES_PREFIX}:{_E57_TABLE}", libe57.StringNode(
+            imf, json.dumps({"version": 1, "attributes": table}, ensure_ascii=True)))
     pose, rot, tr = (libe57.StructureNode(imf) for _ in range(3))
     for k, q in zip("wxyz", (1.0, 0.0, 0.0, 0.0)):
         rot.set(k, libe57.FloatNode(imf, q))
@@ -528,7 +682,7 @@ def _e57_write_scan(e57: Any, libe57: Any, data: dict[str, np.ndarray], off: np.
     scan.set("points", points)
     e57.data3d.append(scan)
     size = min(n, _E57_CHUNK)
-    arrays = {k: np.empty(size, np.float64) for k in data}
+    arrays = {k: np.empty(size, v.dtype) for k, v in data.items()}
     bufs = libe57.VectorSourceDestBuffer()
     for k, a in arrays.items():
         bufs.append(libe57.SourceDestBuffer(imf, k, a, size, True, True))
@@ -545,16 +699,39 @@ def _e57_write_scan(e57: Any, libe57: Any, data: dict[str, np.ndarray], off: np.
 
 def write_e57(points: Points, tmp: str, offset: tuple[float, float, float] | None = None
               ) -> None:
-    """One scan; coordinates stored float32 *relative to* ``offset`` (default the cloud's
-    bounding-box centre, rounded to whole units), the offset kept in float64 as the scan
-    pose's translation, so survey-grid coordinates keep sub-mm precision.
+    """One scan holding every per-point attribute of ``points``.
 
-    Stored per point: x, y, z; ``intensity``; ``rgb`` (8-bit); ``normals`` (world
-    directions, float32, E57_EXT_surface_normals fields ``nor:normalX/Y/Z``, as
-    CloudCompare writes them; :func:`read_e57` returns them as ``normals``). Plain
-    ``pye57.E57.read_scan_raw`` refuses such files unless given
-    ``ignore_unsupported_fields=True`` (it knows no extension fields). Other
-    attributes are not written.
+    Coordinates are stored float32 *relative to* ``offset`` (default the cloud's
+    bounding-box centre, rounded to whole units), the offset kept in float64 as the
+    scan pose's translation, so survey-grid coordinates keep sub-mm precision.
+
+    Stored per point:
+
+    - x, y, z (float32, scan-local, see above);
+    - ``rgb`` ((n, 3) in [0, 1]) as 8-bit ``colorRed/Green/Blue``;
+    - ``normals`` (world directions, float32, E57_EXT_surface_normals fields
+      ``nor:normalX/Y/Z``, as CloudCompare writes them);
+    - ``intensity`` ((n,)) as the standard ``intensity`` field in its own type;
+    - every other attribute, exactly, in curveflow's extension (prefix ``cf``, URI
+      :data:`E57_ATTRIBUTES_URI`): an ``(n,)`` attribute as the field
+      ``cf:<name>``, an ``(n, k)`` one as ``cf:<name>__0`` … ``cf:<name>__<k-1>``
+      (names mapped by :func:`e57_field_name`). Booleans and integers (up to
+      64 bits) are E57 Integers with the data's min/max (booleans as 0/1), floats
+      of ≤ 32 bits single-precision, others double-precision Floats; NaN and ±inf
+      are stored as they are. The scan's ``cf:attributes`` string holds a JSON
+      table of each attribute's name, NumPy dtype, per-point shape and fields, from
+      which :func:`read_e57` restores them as they were.
+
+    Other E57 readers (CloudCompare, libE57) see the ``cf`` fields as scalar fields
+    or ignore them; plain ``pye57.E57.read_scan_raw`` needs
+    ``ignore_unsupported_fields=True`` (it knows no extension fields). An empty cloud
+    is written as a file without scans.
+
+    Raises
+    ------
+    ValueError : an attribute E57 cannot store exactly (not boolean/integer/float, more
+        than 2 dimensions, uint64 above the int64 range, non-finite normals), raised
+        before the file is created.
     """
     pye57 = require("pye57", "writing .e57")
     from pye57 import libe57
@@ -564,12 +741,12 @@ def write_e57(points: Points, tmp: str, offset: tuple[float, float, float] | Non
     if len(xyz):
         off = np.round((xyz.min(axis=0) + xyz.max(axis=0)) / 2) if offset is None \
             else np.asarray(offset, float)
-        data = _e57_fields(points, xyz - off)  # checks the attributes before any I/O
+        data, table = _e57_fields(points, xyz - off)  # checks the attributes before I/O
     with contextlib.suppress(FileNotFoundError):
         os.unlink(tmp)  # libE57 creates the file itself
     e57 = pye57.E57(tmp, mode="w")
     try:
         if data is not None:
-            _e57_write_scan(e57, libe57, data, off)
+            _e57_write_scan(e57, libe57, data, table, off)
     finally:
         e57.close()
