@@ -69,12 +69,25 @@ def test_las_is_read_in_chunks_with_progress(tmp_path, monkeypatch) -> None:
     np.testing.assert_array_equal(got.attributes["intensity"], np.asarray(direct.intensity))
 
 
-def test_e57_and_ply_report_their_end(tmp_path) -> None:
-    pts = Points(np.random.default_rng(3).random((200, 3)))
-    for ext in ("e57", "ply"):
-        seen: list[float] = []
-        read_points(write_points(pts, tmp_path / f"c.{ext}"), progress=seen.append)
-        assert seen == [1.0], ext
+def test_e57_is_read_in_blocks_with_progress(tmp_path, monkeypatch) -> None:
+    monkeypatch.setattr(binary, "_E57_CHUNK", 1000)
+    rng = np.random.default_rng(4)
+    pts = Points(690_000 + rng.random((4500, 3)) * 10,
+                 attributes={"intensity": rng.random(4500)})
+    path = write_points(pts, tmp_path / "scan.e57")
+    seen: list[float] = []
+    got = read_points(path, progress=seen.append)
+    _increasing_to_one(seen)
+    assert seen[:5] == pytest.approx([1000 / 4500, 2000 / 4500, 3000 / 4500, 4000 / 4500, 1.0])
+    np.testing.assert_allclose(got.xyz, pts.xyz, atol=1e-3)  # float32 relative to offset
+    np.testing.assert_array_equal(got.attributes["intensity"], pts.attributes["intensity"])
+
+
+def test_ply_reports_its_end(tmp_path) -> None:
+    seen: list[float] = []
+    read_points(write_points(Points(np.random.default_rng(3).random((200, 3))),
+                             tmp_path / "c.ply"), progress=seen.append)
+    assert seen == [1.0]
 
 
 def test_report_progress_outside_a_run_does_nothing() -> None:

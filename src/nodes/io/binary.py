@@ -13,6 +13,7 @@ import json
 import os
 import re
 import uuid
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -317,28 +318,45 @@ def _prototype_kinds(libe57: Any, h: Any) -> dict[str, bool]:
             for i in range(proto.childCount())}
 
 
-def _read_scan(e57: Any, libe57: Any, index: int) -> tuple[np.ndarray, Attrs]:
+def _read_scan(e57: Any, libe57: Any, index: int,
+               progress: Callable[[int], None] | None = None) -> tuple[np.ndarray, Attrs]:
     """One scan in world coordinates, pose applied: every stored field, Integer fields
     read as int64 (exact), the others as float64; curveflow attributes (see
-    :func:`write_e57`) get back their names, shapes and dtypes."""
+    :func:`write_e57`) get back their names, shapes and dtypes. The points are read in
+    blocks of ``_E57_CHUNK``; ``progress`` gets the count read so far after each."""
     h = e57.get_header(index)
     n = int(h.point_count)
     kinds = _prototype_kinds(libe57, h)
+    m = max(1, min(n, _E57_CHUNK))
     data: dict[str, np.ndarray] = {}
+    block: dict[str, np.ndarray] = {}
     bufs = libe57.VectorSourceDestBuffer()
     for f, is_int in kinds.items():
         # np.longlong, not np.int64: pye57 maps the buffer format "l" (np.int64 on
         # Linux) to int32 and would read garbage; "q" is its int64.
-        a = np.empty(n, np.longlong if is_int else np.float64)
-        data[f] = a
-        bufs.append(libe57.SourceDestBuffer(e57.image_file, f, a, n, True, True))
+        dtype = np.longlong if is_int else np.float64
+        data[f] = np.empty(n, dtype)
+        block[f] = np.empty(m, dtype)
+        bufs.append(libe57.SourceDestBuffer(e57.image_file, f, block[f], m, True, True))
     fields = list(kinds)
     if n:
         reader = h.points.reader(bufs)
-        got = reader.read()
-        reader.close()
-        if got != n:
-            raise ValueError(f"{e57.path}: scan {index} declares {n} points but {got} "
+        done = 0
+        try:
+            while done < n:
+                got = int(reader.read())
+                if got == 0:
+                    break
+                got = min(got, n - done)
+                for f in fields:
+                    data[f][done:done + got] = block[f][:got]
+                done += got
+                if progress is not None:
+                    progress(done)
+        finally:
+            reader.close()
+        if done != n:
+            raise ValueError(f"{e57.path}: scan {index} declares {n} points but {done} "
                              f"could be read")
     if {"cartesianX", "cartesianY", "cartesianZ"} <= set(fields):
         local = np.column_stack([data.pop(f"cartesian{c}") for c in "XYZ"]).astype(float)
@@ -392,7 +410,7 @@ def _colour_max(h: Any) -> float:
 def read_e57(path: str, scan: int | None = None, progress: Progress | None = None
              ) -> tuple[np.ndarray, Attrs]:
     """All scans merged (or only ``scan``), each with its pose applied; ``progress``
-    gets the share of the points read after each scan. Attributes written by
+    gets the share of the points read after each block of 2,000,000 points. Attributes written by
     :func:`write_e57` come back with their names, shapes and dtypes; other fields as
     snake_case names (``nor:normalX`` … → ``normals``), Integer fields as int64."""
     pye57 = require("pye57", "reading .e57")
@@ -409,12 +427,16 @@ def read_e57(path: str, scan: int | None = None, progress: Progress | None = Non
             raise ValueError(f"{path}: scan={scan} does not exist; the file has {count} "
                              f"scan(s), numbered 0..{count - 1}")
         chosen = list(range(count)) if scan is None else [scan]
-        sizes = np.cumsum([int(e57.get_header(i).point_count) for i in chosen])
+        sizes = [int(e57.get_header(i).point_count) for i in chosen]
+        total = max(sum(sizes), 1)
+        before = np.concatenate([[0], np.cumsum(sizes)])
         parts = []
-        for i, done in zip(chosen, sizes):
-            parts.append(_read_scan(e57, libe57, i))
-            if progress is not None:
-                progress(float(done) / max(int(sizes[-1]), 1))
+        for j, i in enumerate(chosen):
+            tell = None if progress is None else \
+                (lambda k, b=int(before[j]): progress((b + k) / total))
+            parts.append(_read_scan(e57, libe57, i, tell))
+        if progress is not None:
+            progress(1.0)
     except ValueError:
         raise
     except Exception as exc:

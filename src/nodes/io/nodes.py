@@ -42,7 +42,7 @@ def read_points(params: ReadPointsParams) -> dict[str, Any]:
     along as point attributes. An empty file gives an empty cloud; a broken file is a
     ValueError naming the file. Optional libraries (laspy for LAS/LAZ, pye57 for E57) are
     imported only for their format; when missing the error gives the pip line. Long
-    reads report their progress (text and LAS/LAZ in blocks, E57 per scan).
+    reads report their progress (text, LAS/LAZ and E57 in blocks).
     """
     pts = _read(params.path, params.format, columns=params.columns,
                 delimiter=params.delimiter, skip_rows=params.skip_rows, dim=params.dim,

@@ -413,7 +413,7 @@ def read_points(
     scan : e57 only: index of the one scan to read; default all scans merged. Each scan's
         pose (rotation + translation) is applied in float64.
     progress : called with the fraction read so far while a long read runs: text files
-        every 1,000,000 rows, LAS/LAZ every 2,000,000 points, E57 after each scan; PLY,
+        every 1,000,000 rows, LAS/LAZ and E57 every 2,000,000 points; PLY,
         PCD and npy are read in one library call and report only their end.
 
     Returns
