@@ -61,7 +61,7 @@ from scipy.spatial import cKDTree
 
 from curveflow.nodes.methods.crawling import _check, group_scale, spaced_subset
 from curveflow.nodes.methods.normal_vector import auto_window
-from curveflow.nodes.preprocess.polyline import corner_indices
+from curveflow.nodes.preprocess.polyline import corner_indices, end_line
 from curveflow.nodes.preprocess.resolution import resolution
 
 __all__ = ["gravity_guided", "gravity_ordered", "gravity_stochastic"]
@@ -579,25 +579,6 @@ def _foot_centroids(x: np.ndarray, pw: np.ndarray | None, pieces: list[np.ndarra
     return mean
 
 
-def _end_line(y: np.ndarray, side: int, lo: float, hi: float
-              ) -> tuple[np.ndarray, np.ndarray] | None:
-    """Line (centroid, unit direction) through the vertices of open polyline ``y``
-    whose arc distance from end ``side`` (0 first, −1 last) is in [lo, hi] (> 0)."""
-    yy = y if side == 0 else y[::-1]
-    a = _arcs(yy, False)
-    sel = (a >= lo) & (a <= hi) & (a > 0)
-    if sel.sum() < 2:
-        sel = (a > 0) & (a <= hi)
-        if sel.sum() < 2:
-            sel[1:3] = True
-    seg = yy[sel]
-    if len(seg) < 2:
-        return None
-    g = seg.mean(axis=0)
-    t = np.linalg.svd(seg - g, full_matrices=False)[2][0]
-    return g, t
-
-
 def _meet(lines: list[tuple[np.ndarray, np.ndarray]], old: np.ndarray, r: float
           ) -> np.ndarray:
     """argmin_J Σ‖(I − tᵢtᵢᵀ)(J − gᵢ)‖² + ε‖J − old‖², ε = 0.05: the least-squares
@@ -725,14 +706,15 @@ def gravity_guided(
                                _GUIDED_MIN_COUNT)
         new = np.split(np.vstack(old) + move, np.cumsum([len(y) for y in old])[:-1])
         for i, s in free:  # re-insert the free ends on their end lines
-            ln = _end_line(new[i], s, 0.0, 1.5 * r)
+            ln = end_line(new[i] if s == 0 else new[i][::-1], 0.0, 1.5 * r)
             if ln is not None:
                 g, t = ln
                 new[i][s] = g + ((old[i][s] - g) @ t) * t
         for i, s in pinned:
             new[i][s] = old[i][s]
         for grp in groups:
-            ends = [_end_line(new[i], s, 0.5 * r, 2.0 * r) for i, s in grp]
+            ends = [end_line(new[i] if s == 0 else new[i][::-1], 0.5 * r, 2.0 * r)
+                    for i, s in grp]
             J = _meet([e for e in ends if e is not None], old[grp[0][0]][grp[0][1]], r)
             for i, s in grp:
                 new[i][s] = J

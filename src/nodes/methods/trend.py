@@ -26,6 +26,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from curveflow.nodes.preprocess.polyline import end_line
 from curveflow.nodes.preprocess.resolution import resolution
 
 __all__ = [
@@ -1263,20 +1264,6 @@ def _join_ends(net: _Net, free: dict, tree: cKDTree, r: float, need: float) -> _
                 corners)
 
 
-def _end_direction(V: np.ndarray, path: list[int], reach: float) -> np.ndarray:
-    """Outward unit direction at the last vertex of ``path``: the principal direction of
-    the vertices within ``reach`` (arc length, at most half the path) of it, pointing
-    out of the branch (a line fit, so a hooked end vertex does not tilt it)."""
-    P = V[path[::-1]]
-    arc = _arc(P)
-    near = P[arc <= min(reach, 0.5 * arc[-1])]
-    if len(near) < 3:
-        near = P[: min(3, len(P))]
-    _, _, vt = np.linalg.svd(near - near.mean(axis=0), full_matrices=False)
-    u = vt[0]
-    return u if u @ (near[0] - near[-1]) >= 0 else -u
-
-
 def _corner(ca: np.ndarray, ua: np.ndarray, cb: np.ndarray, ub: np.ndarray, gap: float,
             r: float) -> np.ndarray | None:
     """Where the end lines ca + t·ua and cb + s·ub meet, when both ends run into it: the
@@ -1299,15 +1286,20 @@ def _bridge_gaps(V: np.ndarray, paths: list[list[int]], r: float, gap: float
 
     Each free end (a path end of degree 1) first gives up its last _BRIDGE_TRIM·r (end
     nodes next to a gap hook off the data, their end line pulled by the gap's ragged
-    edge); its outward direction u is a line fit to the 2·r before that. Free ends i, j
+    edge); its outward direction u is the end line (:func:`end_line`) of the 2·r before
+    that. Free ends i, j
     at distance g = ‖c_j − c_i‖ ≤ ``gap`` are joined when each points at the other within
     45° (u_i·d ≥ cos 45°, −u_j·d ≥ cos 45°, d = (c_j − c_i)/g), closest
     pairs first, each end once; both ends of one branch only when it is at least
     _MIN_LOOP·r long (it closes into a loop). The bridge is the cubic Hermite curve
     with end tangents g·u_i and −g·u_j (so it continues both branches' directions),
-    sampled every _SPACING·r. Ends that do not face each other but whose end lines meet
-    ahead of both (a gap at a corner: floor and wall of a section) are joined by two
-    straight legs through that corner (:func:`_corner`), so it stays sharp. Returns the
+    sampled every _SPACING·r. Ends whose end lines meet ahead of both, turning by ≥ 30°
+    and by more than twice what the ends' own curvature κ (the turn between their end
+    lines over [0, ℓ] and [ℓ, 2ℓ] per unit length, ℓ = max(2r, g/2)) gives over the
+    gap, θ > 2·κ̄·g —
+    a gap at a corner, floor and wall of a section — are joined instead by two
+    straight legs through that corner (:func:`_corner`), so it stays sharp; an arc
+    turns as its ends curve, so it gets the smooth bridge. Returns the
     new vertices, the branches re-split at their nodes, and the bridge lengths (they
     are inferred, not measured).
     """
@@ -1323,20 +1315,33 @@ def _bridge_gaps(V: np.ndarray, paths: list[list[int]], r: float, gap: float
             if deg[path[-1]] == 1:
                 back = _arc(V[path[::-1]])
                 cut = int(np.searchsorted(back, min(_BRIDGE_TRIM * r, 0.25 * back[-1])))
-                ends.append((path[-1], k, path[-1 - cut], _end_direction(
-                    V, path[: len(path) - cut], 2.0 * r)))
+                tail = V[path[len(path) - 1 - cut::-1]]
+                line = end_line(tail, 0.0, 2.0 * r)
+                if line is not None:
+                    ends.append((path[-1], k, path[-1 - cut], line[1], tail))
     cos45 = math.cos(math.radians(45.0))
     cand = []
-    for (a, ka, ta, ua), (b, kb, tb, ub) in itertools.combinations(ends, 2):
+    def curvature(tail: np.ndarray, span: float) -> float:
+        """Turn per unit length between the end lines over [0, span] and [span, 2 span]
+        (at the gap's own scale: short windows see only noise)."""
+        near, far = end_line(tail, 0.0, span), end_line(tail, span, 2.0 * span)
+        if near is None or far is None:
+            return math.inf
+        return math.acos(float(np.clip(near[1] @ far[1], -1.0, 1.0))) / span
+
+    for (a, ka, ta, ua, pa), (b, kb, tb, ub, pb) in itertools.combinations(ends, 2):
         dv = V[tb] - V[ta]
         g = float(np.linalg.norm(dv))
         if not 0 < g <= gap or (ka == kb and _length(V, paths[ka]) < _MIN_LOOP * r):
             continue
-        if ua @ dv >= cos45 * g and -(ub @ dv) >= cos45 * g:
-            cand.append((g, a, b, ta, tb, ua, ub, None))
-            continue
-        X = _corner(V[ta], ua, V[tb], ub, gap, r)
-        if X is not None:
+        # a corner (floor and wall): the end lines meet ahead of both and turn far more
+        # than the ends' own curvature would over the gap; otherwise an arc continues
+        # and ends that face each other get a smooth bridge
+        turn = math.acos(float(np.clip(-(ua @ ub), -1.0, 1.0)))
+        span = max(2.0 * r, 0.5 * g)
+        X = _corner(V[ta], ua, V[tb], ub, gap, r) \
+            if turn > (curvature(pa, span) + curvature(pb, span)) * g else None
+        if X is not None or (ua @ dv >= cos45 * g and -(ub @ dv) >= cos45 * g):
             cand.append((g, a, b, ta, tb, ua, ub, X))
     edges = {tuple(sorted(e)) for p in paths for e in itertools.pairwise(p)}
     verts, used, lengths = [V], set(), []

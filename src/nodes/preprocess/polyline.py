@@ -13,7 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
-__all__ = ["arc_length", "as_coords", "polyline_distance", "project_to_polyline",
+__all__ = ["arc_length", "as_coords", "end_line", "polyline_distance", "project_to_polyline",
            "remove_consecutive_duplicates"]
 
 
@@ -147,6 +147,30 @@ def polyline_distance(pts: np.ndarray, lines: Sequence[np.ndarray], k: int = 4) 
     verts, _, valid = _stack(list(lines))
     return _segment_candidates(pts, verts, valid, k, False)[2]
 
+
+
+def end_line(line: np.ndarray, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """The line fitted to an open polyline's first end: (centroid g, unit direction u).
+
+    Fitted (principal axis) to the vertices whose arc distance from the first vertex is
+    in [lo, hi] and > 0 (the end vertex itself is left out: free ends tend to hook);
+    with fewer than two there, those within (0, hi], else the second and third vertex.
+    u points out of the polyline, from its interior towards the first vertex. None for
+    a polyline of fewer than three vertices.
+    """
+    y = np.asarray(line, dtype=np.float64)
+    a = arc_length(y)
+    sel = (a >= lo) & (a <= hi) & (a > 0)
+    if sel.sum() < 2:
+        sel = (a > 0) & (a <= hi)
+        if sel.sum() < 2:
+            sel[1:3] = True
+    seg = y[sel]
+    if len(seg) < 2:
+        return None
+    g = seg.mean(axis=0)
+    u = np.linalg.svd(seg - g, full_matrices=False)[2][0]
+    return g, (u if u @ (y[0] - g) >= 0 else -u)
 
 def corner_indices(line: np.ndarray, closed: bool = False, angle: float = 30.0,
                    span: int = 3) -> np.ndarray:
