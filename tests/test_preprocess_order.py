@@ -65,3 +65,15 @@ def test_resample_uniform_spacing() -> None:
     np.testing.assert_allclose(out[[0, -1]], line[[0, -1]])
     square = np.array([[0.0, 0], [1, 0], [1, 1], [0, 1]])
     assert len(resample_polyline(square, spacing=0.5, closed=True)) == 8
+
+
+def test_end_line_points_out_of_the_polyline_and_skips_a_hooked_end() -> None:
+    from curveflow.nodes.preprocess.polyline import end_line
+
+    t = np.linspace(0.0, 1.0, 21)
+    line = np.column_stack([t, 0.5 * t])
+    line[0] += [0.0, 0.05]  # the end vertex hooks off the line
+    g, u = end_line(line, 0.0, 0.5)
+    np.testing.assert_allclose(u, -np.array([1.0, 0.5]) / np.hypot(1.0, 0.5), atol=1e-12)
+    assert abs(g[1] - 0.5 * g[0]) < 1e-12  # the fit never saw the hooked vertex
+    assert end_line(line[:2], 0.0, 0.5) is None
