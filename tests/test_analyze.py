@@ -166,3 +166,11 @@ def test_sections_of_the_hbim_scan_are_read_as_angular_profiles():
         for c in d["corners"]:  # corners sit where the floor meets a wall
             y, z = c["position"]
             assert abs(abs(y) - 2.0) < 0.1 and abs(z) < 0.1, c
+
+
+def test_a_noisy_dirty_section_is_still_a_curve():
+    # σ = 0.03 and 5 % scattered outliers: a few outliers in every neighbourhood used to
+    # swamp λ₂, so no neighbourhood looked elongated and the cloud was refused
+    pts, _ = synth_cloud("angular", dim=2, n=8000, noise=0.03, outliers=0.05, seed=7)
+    a = analyze_cloud(pts.xyz)
+    assert a.data["is_curve"], a.data["reason"]

@@ -17,12 +17,14 @@ Pipeline (choices the paper leaves open, all made here):
    from it than T = max(6 σ̂, 2 R) is an outlier as well: 6 σ̂ is beyond the noise band
    (a Gaussian band leaves ~10⁻⁸ of its points out), 2 R beyond the skeleton's own
    error at ends and junctions. Measured over 216 synthetic clouds
-   (``python benchmarks/sweep_outliers.py``): 82 % of the outliers farther than
-   max(0.1, 6σ) from the true curve are found, against 11 % by (a) alone; 0.014 % of
+   (``python benchmarks/sweep_outliers.py``): 81 % of the outliers farther than
+   max(0.1, 6σ) from the true curve are found, against 11 % by (a) alone; 0.018 % of
    the inliers are flagged.
 2. **local scale** — kNN neighbourhoods of k = 8, 12, 16, … points around 400 sample
-   points; the smallest k whose median elongation √(λ₁/λ₂) ≥ 3 is the *curve scale*
-   k*. A cloud that never reaches it at any k ≤ n/2 is no curve (it fills an area,
+   points; the smallest k whose median elongation √(λ₁/λ₂) ≥ 2.5 is the *curve scale*
+   k* (λ from the neighbours within 5 × the median distance of the principal line, so
+   a few scattered outliers do not swamp λ₂: :func:`_robust_spread`). A cloud that
+   never reaches it at any k ≤ n/2 is no curve (it fills an area,
    a surface or a volume). With k_fit = 2k*, a quadratic y(x) fitted to each
    neighbourhood in its PCA frame gives the noise σ̂ (per normal direction, as
    ``synth_cloud``'s ``noise``): σ̂² = median(RSS) / median(χ²_{(k−3)(d−1)}).
@@ -81,6 +83,7 @@ _OUT_K = 8
 _OUT_FACTOR = 3.0
 _FAR_SIGMAS = 6.0  # a point farther than max(6 σ̂, 2 R) from the skeleton is an outlier
 _FAR_RADII = 2.0
+_TRIM = 5.0  # elongation: neighbours farther than 5 × the median from the principal line out
 _PLANAR_SIGMAS = 2.0
 _PLANAR_EXTENT = 0.005
 _CORNER_DEG = 65.0
@@ -125,6 +128,25 @@ def _pca(nb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return mu, w[:, ::-1], v[:, :, ::-1]
 
 
+def _robust_spread(nb: np.ndarray) -> np.ndarray:
+    """Eigenvalues (q, d), descending, of neighbourhoods (q, k, d) without their
+    stragglers: a first PCA gives each point's distance ρ from the principal line; the
+    covariance is recomputed on the points with ρ ≤ 5 × the neighbourhood's median ρ.
+    A few scattered outliers in a neighbourhood (their ρ is large, and enters squared)
+    would otherwise swamp λ₂ and hide an elongated band; a Gaussian band keeps all but
+    ~10⁻³ of its points (a tighter cut made small clean neighbourhoods look elongated)."""
+    mu, _, v = _pca(nb)
+    c = nb - mu[:, None, :]
+    along = np.einsum("qki,qi->qk", c, v[:, :, 0])
+    rho = np.linalg.norm(c - along[:, :, None] * v[:, None, :, 0], axis=2)
+    keep = (rho <= _TRIM * np.median(rho, axis=1, keepdims=True)).astype(float)
+    cnt = keep.sum(axis=1)
+    mu2 = np.einsum("qk,qki->qi", keep, nb) / cnt[:, None]
+    c2 = (nb - mu2[:, None, :]) * np.sqrt(keep)[:, :, None]
+    w = np.linalg.eigvalsh(np.einsum("qki,qkj->qij", c2, c2) / cnt[:, None, None])
+    return w[:, ::-1]
+
+
 def _median_chi2(k: float) -> float:
     return k * (1.0 - 2.0 / (9.0 * k)) ** 3
 
@@ -159,8 +181,7 @@ def _curve_scale(x: np.ndarray, rng: np.random.Generator) -> dict[str, Any]:
             ks = [k for k in ks if k >= _K_CANDIDATES[-1] // 2] or ks
         for k in ks:
             _, nn = tree.query(q, k=k, workers=-1)
-            _, w, _ = _pca(px[nn])
-            w = np.maximum(w, 1e-300)
+            w = np.maximum(_robust_spread(px[nn]), 1e-300)
             e = float(np.median(np.sqrt(w[:, 0] / w[:, 1])))
             elong.append(e)
             ktest.append(k)

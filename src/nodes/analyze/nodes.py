@@ -23,7 +23,7 @@ class AnalyzeParams(Params):
                             "on a random subsample of at most this many points.")
 
 
-@node("analyze.cloud", version="2",
+@node("analyze.cloud", version="3",
       inputs={"points": Input(Points, "the cloud to classify")},
       outputs={"report": Output(Report, "Table 3 attributes with the numbers behind them")})
 def analyze_cloud_node(params: AnalyzeParams, points: Points) -> dict[str, Any]:
@@ -58,7 +58,7 @@ class AutoFitParams(Params):
     seed: int = Field(0, description="Seed of the analysis and the stochastic methods.")
 
 
-@node("auto.fit", version="3",
+@node("auto.fit", version="4",
       inputs={"points": Input(Points, "the cloud to fit")},
       outputs={"curves": Output(Curve, "fitted B-splines, one per branch", many=True),
                "points": Output(Points, "the refined point result of the chosen method"),
