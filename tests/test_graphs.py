@@ -104,14 +104,15 @@ def test_hbim_vault_graph_exports_cad_bim_and_picture(tmp_path) -> None:
     assert (tmp_path / "vault_scan.ply").exists()
 
 
-def test_hbim_from_file_graph_runs_on_a_user_file(tmp_path) -> None:
+@pytest.mark.parametrize("ext", ["laz", "e57"])
+def test_hbim_from_file_graph_runs_on_a_user_file(tmp_path, ext) -> None:
     from curveflow.nodes.io.points_io import write_points
     from curveflow.nodes.synth.scan import vault_scan
     from curveflow.nodes.types import Points
 
-    write_points(Points(vault_scan(n=200_000).xyz), str(tmp_path / "scan.laz"))
+    write_points(Points(vault_scan(n=200_000).xyz), str(tmp_path / f"scan.{ext}"))
     doc = redirect(load_graph_document(ROOT / "hbim" / "vault_from_file.json"), tmp_path,
-                   load={"path": str(tmp_path / "scan.laz")},
+                   load={"path": str(tmp_path / f"scan.{ext}")},
                    sections={"origin": [6.0, 0, 0], "count": 1, "thickness": 0.2})
     r = Graph.from_json(doc, base_dir=ROOT / "hbim").run(use_cache=False)
     assert len(r["curves.curves"]) >= 1 and (tmp_path / "vault_sections.dxf").exists()
