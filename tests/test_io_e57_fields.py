@@ -20,6 +20,7 @@ from curveflow.nodes.io.points_io import read_points, write_points
 from curveflow.nodes.types import Frame, Points
 
 pye57 = pytest.importorskip("pye57")
+from e57_readback import read_scan0  # noqa: E402
 from pye57 import libe57  # noqa: E402
 
 GRID = np.array([690_000.0, 5_000_000.0, 120.0])  # UTM-like survey-grid coordinates
@@ -44,46 +45,12 @@ def _cloud(n: int = 400, seed: int = 7) -> tuple[np.ndarray, dict[str, np.ndarra
     return xyz, attrs
 
 
-def _node(node: object) -> tuple:
-    """(kind, minimum, maximum, precision or None) of a prototype node."""
-    if isinstance(node, libe57.IntegerNode):
-        return "int", node.minimum(), node.maximum(), None
-    return "float", node.minimum(), node.maximum(), node.precision()
-
-
-def _raw(path: str) -> tuple[dict[str, np.ndarray], dict[str, tuple], tuple, list]:
-    """Scan 0 read by pye57's own libE57 bindings: {field: values} (Integer fields into
-    int64 "q" buffers, others float64), {field: (kind, min, max, precision)}, (pose
-    translation, the cf:attributes table) and the file's (prefix, URI) extensions."""
-    e = pye57.E57(path)
-    try:
-        h = e.get_header(0)
-        n = h.point_count
-        proto = libe57.StructureNode(h.points.prototype())
-        nodes = {proto.get(i).elementName(): _node(proto[i])
-                 for i in range(proto.childCount())}
-        data = {f: np.empty(n, np.longlong if node[0] == "int" else np.float64)
-                for f, node in nodes.items()}
-        bufs = libe57.VectorSourceDestBuffer()
-        for f, a in data.items():
-            bufs.append(libe57.SourceDestBuffer(e.image_file, f, a, n, True, True))
-        reader = h.points.reader(bufs)
-        assert reader.read() == n
-        reader.close()
-        imf = e.image_file
-        ext = [(imf.extensionsPrefix(i), imf.extensionsUri(i))
-               for i in range(imf.extensionsCount())]
-        table = json.loads(h["cf:attributes"].value()) if h.node.isDefined(
-            "cf:attributes") else None
-        return data, nodes, (np.asarray(h.translation, float), table), ext
-    finally:
-        e.close()
 
 
 def test_attributes_stored_as_typed_extension_fields(tmp_path):
     xyz, attrs = _cloud()
     path = write_points(Points(xyz, attributes=attrs), tmp_path / "a.e57")
-    data, nodes, (off, table), ext = _raw(path)
+    data, nodes, (off, table), ext = read_scan0(path)
 
     assert (E57_ATTRIBUTES_PREFIX, E57_ATTRIBUTES_URI) in ext
     local = np.column_stack([data[f"cartesian{c}"] for c in "XYZ"])
@@ -152,7 +119,7 @@ def test_non_finite_floats_stored_as_they_are(tmp_path):
     v = np.array([np.nan, np.inf, -np.inf, 1.5, -2.0])
     attrs = {"d": v, "s": v.astype(np.float32), "all_nan": np.full(5, np.nan)}
     path = write_points(Points(np.eye(5, 3), attributes=attrs), tmp_path / "nan.e57")
-    _, nodes, _, _ = _raw(path)
+    _, nodes, _, _ = read_scan0(path)
     assert nodes["cf:d"] == ("float", -2.0, 1.5, libe57.E57_DOUBLE)  # the finite range
     assert nodes["cf:s"][3] == libe57.E57_SINGLE
     back = read_points(path)
@@ -170,7 +137,7 @@ def test_other_names_escaped_reversibly(tmp_path, name):
     v = np.arange(4, dtype=np.int64)
     path = write_points(Points(np.eye(4, 3), attributes={name: v, "plain": v}),
                         tmp_path / "n.e57")
-    data, _, _, _ = _raw(path)
+    data, _, _, _ = read_scan0(path)
     assert f"cf:{field}" in data and "cf:plain" in data  # snake_case names verbatim
     back = read_points(path)
     assert set(back.attributes) == {name, "plain"}

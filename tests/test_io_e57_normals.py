@@ -10,6 +10,7 @@ from curveflow.nodes.io.points_io import read_points, write_points
 from curveflow.nodes.types import Frame, Points
 
 pye57 = pytest.importorskip("pye57")
+from e57_readback import read_scan0  # noqa: E402
 
 
 def _unit(rng: np.random.Generator, n: int) -> np.ndarray:
@@ -18,26 +19,10 @@ def _unit(rng: np.random.Generator, n: int) -> np.ndarray:
 
 
 def _pye57_fields(path: str) -> tuple[dict[str, np.ndarray], np.ndarray, list[str]]:
-    """Every field of scan 0, read by pye57's own libE57 bindings (not our reader), the
-    pose translation, and the file's extension URIs."""
-    from pye57 import libe57
-
-    e = pye57.E57(path)
-    try:
-        h = e.get_header(0)
-        n = h.point_count
-        data = {f: np.empty(n, np.float64) for f in h.point_fields}
-        bufs = libe57.VectorSourceDestBuffer()
-        for f, a in data.items():
-            bufs.append(libe57.SourceDestBuffer(e.image_file, f, a, n, True, True))
-        reader = h.points.reader(bufs)
-        assert reader.read() == n
-        reader.close()
-        imf = e.image_file
-        uris = [imf.extensionsUri(i) for i in range(imf.extensionsCount())]
-        return data, np.asarray(h.translation, float), uris
-    finally:
-        e.close()
+    """Every field of scan 0 read by pye57's own bindings, the pose translation and the
+    file's extension URIs."""
+    data, _, (off, _), ext = read_scan0(path)
+    return data, off, [uri for _, uri in ext]
 
 
 def test_normals_round_trip_through_pye57(tmp_path):
