@@ -9,10 +9,12 @@ from curveflow.nodes.types import Metrics
 __all__ = ["run_stats", "sum_stats"]
 
 
-def run_stats(t0: float, n_in: int, n_out: int) -> Metrics:
-    """Seconds since ``t0`` (``time.perf_counter``) and the point counts in and out."""
+def run_stats(t0: float, n_in: int, n_out: int, **extra: float) -> Metrics:
+    """Seconds since ``t0`` (``time.perf_counter``), the point counts in and out, and
+    any ``extra`` figures of the run (e.g. ``n_bridges``)."""
     return Metrics({"seconds": time.perf_counter() - t0, "n_in": float(n_in),
-                    "n_out": float(n_out)}, "run")
+                    "n_out": float(n_out), **{k: float(v) for k, v in extra.items()}},
+                   "run")
 
 
 def sum_stats(*stats: Metrics) -> Metrics:

@@ -1306,7 +1306,7 @@ def _bridge_gaps(V: np.ndarray, paths: list[list[int]], r: float, gap: float
     deg: dict[int, int] = {}
     for p in paths:
         for v in (p[0], p[-1]):
-            deg[v] = deg.get(v, 0) + (1 if p[0] != p[-1] else 2)
+            deg[v] = deg.get(v, 0) + 1
     ends = []  # (end vertex, path index, trimmed end vertex, outward direction)
     for k, p in enumerate(paths):
         if p[0] == p[-1]:

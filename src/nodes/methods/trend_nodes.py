@@ -68,8 +68,7 @@ def trend_node(params: TrendParams, points: Points) -> dict[str, Any]:
     single = len(res.branches) == 1
     out = Points(res.vertices(), ordered=single, closed=res.is_single_loop,
                  frame=points.frame)
-    stats = run_stats(t0, len(points), len(out))
-    bridges = res.info.get("bridges", [])
-    stats = Metrics({**stats.values, "n_bridges": float(len(bridges)),
-                     "bridged_length": float(sum(bridges))}, stats.label)
+    bridges = res.info["bridges"]
+    stats = run_stats(t0, len(points), len(out), n_bridges=len(bridges),
+                      bridged_length=sum(bridges))
     return {"skeleton": skel, "points": out, "stats": stats}
