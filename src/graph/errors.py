@@ -5,11 +5,21 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-__all__ = ["GraphError", "NodeFailure", "Problem", "RunError", "UserError"]
+__all__ = ["GraphError", "InputError", "NodeFailure", "Problem", "RunError", "UserError"]
 
 
 class UserError(Exception):
     """An error caused by the graph, its params or its input data, not by a bug."""
+
+
+class InputError(UserError, ValueError):
+    """Bad input data or a bad param value met inside a node body.
+
+    Every message a node means for the user raises this (never a bare ``ValueError``):
+    the engine reports it as a user error (exit 2, no traceback), while any other
+    exception escaping a node is an internal error. It is also a ``ValueError`` so that
+    code catching ``ValueError`` around a check keeps working.
+    """
 
 
 @dataclass(frozen=True)
