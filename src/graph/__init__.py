@@ -15,7 +15,7 @@ from curveflow.graph.progress import report_progress
 from curveflow.graph.registry import REGISTRY, Registry
 from curveflow.graph.spec import Input, InputPath, NodeSpec, Output, OutputPath, Params, node
 
-__all__ = ["REGISTRY", "Files", "Graph", "GraphError", "Input", "InputError", "InputPath", "NodeFailure",
-           "NodeHandle", "NodeSpec", "Output", "OutputPath", "OutputRef", "Params", "Problem",
-           "Registry", "RunError", "RunResult", "UserError", "node", "port_type",
-           "report_progress"]
+__all__ = ["REGISTRY", "Files", "Graph", "GraphError", "Input", "InputError", "InputPath",
+           "NodeFailure", "NodeHandle", "NodeSpec", "Output", "OutputPath", "OutputRef",
+           "Params", "Problem", "Registry", "RunError", "RunResult", "UserError", "node",
+           "port_type", "report_progress"]
