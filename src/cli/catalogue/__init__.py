@@ -1,0 +1,5 @@
+"""Commands that describe what is registered: ``nodes`` and ``schema``."""
+
+from curveflow.cli.catalogue import nodes, schema
+
+__all__ = ["nodes", "schema"]

@@ -1,0 +1,96 @@
+"""``curveflow run GRAPH.json``: run a graph, show progress and a per-node table."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from curveflow.cli.common import add_cache_dir, cache_dir, last_run_file, load
+from curveflow.graph.executors import EXECUTORS
+from curveflow.graph.model import RunResult
+from curveflow.graph.scheduler import ProgressEvent
+from curveflow.graph.store import atomic_write_bytes
+
+NAME = "run"
+HELP = "run a graph file"
+
+
+def add_arguments(r: argparse.ArgumentParser) -> None:
+    r.add_argument("graph")
+    r.add_argument("--set", action="append", default=[], metavar="NODE.PARAM=VALUE",
+                   help="override a param (value parsed as JSON, else taken as a string)")
+    add_cache_dir(r)
+    r.add_argument("--no-cache", action="store_true", help="recompute everything, store nothing")
+    r.add_argument("--executor", choices=EXECUTORS, default="threads")
+    r.add_argument("--dask-address", help="scheduler address for --executor dask")
+    r.add_argument("--workers", type=int, help="number of workers")
+    r.add_argument("--report", help="write a JSON run report here")
+    r.add_argument("--quiet", action="store_true", help="print nothing but errors")
+
+
+def _progress() -> tuple[Any, Any]:
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+    bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                   TextColumn("tasks {task.fields[tasks]}"), transient=True)
+    tid = bar.add_task("running", total=None, tasks="0/0")
+
+    def update(ev: ProgressEvent) -> None:
+        inside = "" if ev.task_fraction is None else \
+            f" {ev.message} {ev.task_fraction:.0%}".replace("  ", " ")
+        bar.update(tid, completed=ev.nodes_done, total=ev.nodes_total,
+                   description=f"node {ev.node_id}{inside}",
+                   tasks=f"{ev.tasks_done}/{ev.tasks_total}")
+
+    return bar, update
+
+
+def _print_table(result: RunResult, seconds: float) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title=f"{result.graph.name}: {len(result.executed)} executed, "
+                    f"{len(result.cached)} cached, {seconds:.2f} s")
+    for col in ("node", "type", "status", "seconds", "output"):
+        t.add_column(col, justify="right" if col == "seconds" else "left")
+    for node_id, rec in result.records.items():
+        t.add_row(node_id, rec.type, rec.status, f"{rec.seconds:.3f}",
+                  rec.error.splitlines()[0] if rec.error else rec.summary)
+    Console(width=160).print(t)
+
+
+def run(args: argparse.Namespace) -> int:
+    graph = load(args.graph, args.set)
+    cache = cache_dir(args)
+    show = not args.quiet and sys.stderr.isatty()
+    bar, update = _progress() if show else (None, None)
+    t0 = time.perf_counter()
+    try:
+        if bar is not None:
+            bar.start()
+        result = graph.run(cache_dir=cache, use_cache=not args.no_cache,
+                           executor=args.executor, workers=args.workers,
+                           dask_address=args.dask_address, progress=update,
+                           raise_on_error=False)
+    finally:
+        if bar is not None:
+            bar.stop()
+    seconds = time.perf_counter() - t0
+    report = result.report()
+    report["seconds"] = round(seconds, 6)
+    if args.report:
+        atomic_write_bytes(Path(args.report), json.dumps(report, indent=2).encode())
+    if not args.no_cache:
+        atomic_write_bytes(last_run_file(cache, args.graph), json.dumps(report).encode())
+    if not args.quiet:
+        _print_table(result, seconds)
+    failures = [r for r in result.records.values() if r.status == "failed"]
+    if failures:
+        for rec in failures:
+            print(f"error: nodes.{rec.id} ({rec.type}) failed: {rec.error}", file=sys.stderr)
+        return 1 if any(r.internal for r in failures) else 2
+    return 0
