@@ -10,7 +10,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
-from curveflow.nodes.io.binary import (
+from curveflow.nodes.io.formats.e57 import (
     E57_ATTRIBUTES_PREFIX,
     E57_ATTRIBUTES_URI,
     e57_attribute_name,
@@ -101,9 +101,9 @@ def test_read_points_restores_names_values_dtypes(tmp_path):
 
 
 def test_chunked_write_and_2d_points_keep_attributes(tmp_path, monkeypatch):
-    from curveflow.nodes.io import binary
+    from curveflow.nodes.io.formats import e57
 
-    monkeypatch.setattr(binary, "_E57_CHUNK", 7)
+    monkeypatch.setattr(e57, "_E57_CHUNK", 7)
     frame = Frame(np.array([1.0, 2, 3]), np.array([0.0, 1, 0]), np.array([0.0, 0, 1]))
     rng = np.random.default_rng(2)
     attrs = {"label": rng.integers(0, 9, 50).astype(np.int32), "w": rng.random((50, 2)),

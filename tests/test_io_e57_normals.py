@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from curveflow.nodes.io.binary import E57_NORMALS_URI
+from curveflow.nodes.io.formats.e57 import E57_NORMALS_URI
 from curveflow.nodes.io.points_io import read_points, write_points
 from curveflow.nodes.types import Frame, Points
 
@@ -90,9 +90,9 @@ def test_bad_normals_are_an_error_and_nothing_written(tmp_path, normals, match):
 
 
 def test_large_cloud_written_in_chunks(tmp_path, monkeypatch):
-    from curveflow.nodes.io import binary
+    from curveflow.nodes.io.formats import e57
 
-    monkeypatch.setattr(binary, "_E57_CHUNK", 7)
+    monkeypatch.setattr(e57, "_E57_CHUNK", 7)
     rng = np.random.default_rng(5)
     xyz, nrm = rng.random((50, 3)), _unit(rng, 50)
     back = read_points(write_points(Points(xyz, attributes={"normals": nrm}),

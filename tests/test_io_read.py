@@ -250,3 +250,37 @@ def test_missing_optional_library_message(monkeypatch):
         read_points(f"{FORMATS}/cube-las-1.2-creation_date_and_crs_modified-valid.las")
     with pytest.raises(ImportError, match=r'pip install "curveflow\[e57\]"'):
         read_points(f"{FORMATS}/cube-e57-1.0-unmodified-valid.e57")
+
+
+def test_missing_library_fails_graph_validation_with_the_pip_line(monkeypatch, tmp_path):
+    import sys
+
+    from curveflow.graph import Graph, GraphError
+
+    monkeypatch.setitem(sys.modules, "lazrs", None)
+    g = Graph("v", base_dir=tmp_path)
+    with pytest.raises(GraphError) as info:
+        g.add("io.read_points", id="scan", path="scan.laz")
+    msg = str(info.value)
+    assert "nodes.scan.params.path" in msg and "'lazrs'" in msg
+    assert 'pip install "curveflow[las]"' in msg
+    scan = g.add("io.read_points", id="scan", path="scan.las")  # LAS needs no lazrs
+    with pytest.raises(GraphError) as info:
+        g.add("io.write_points", id="out", path="out.foo", points=scan.points)
+    assert "nodes.out.params.path" in str(info.value) and "'.foo'" in str(info.value)
+
+def test_every_registered_format_reads_what_it_writes(tmp_path):
+    from curveflow.nodes.io import registry
+    from curveflow.nodes.io.points_io import write_points
+    from curveflow.nodes.types import Points
+
+    rng = np.random.default_rng(9)
+    pts = Points(rng.random((20, 3)) * 10, attributes={"rgb": rng.random((20, 3)),
+                                                      "normals": rng.normal(size=(20, 3))})
+    for name in registry.format_names():
+        fmt = registry.get(name)
+        back = read_points(write_points(pts, tmp_path / f"c{fmt.extensions[0]}"))
+        tol = 0 if fmt.exact else 1e-3
+        np.testing.assert_allclose(back.xyz, pts.xyz, atol=tol, rtol=0, err_msg=name)
+        kept = set(pts.attributes) if fmt.attributes is True else set(fmt.attributes)
+        assert kept & set(pts.attributes) <= set(back.attributes), name

@@ -8,7 +8,7 @@ import pytest
 
 from curveflow.graph import Graph, report_progress
 from curveflow.graph import progress as progress_mod
-from curveflow.nodes.io import binary, points_io
+from curveflow.nodes.io.formats import e57, las, text
 from curveflow.nodes.io.points_io import read_points, write_points
 from curveflow.nodes.types import Points
 
@@ -28,7 +28,7 @@ def _increasing_to_one(fractions: list[float]) -> None:
 @pytest.mark.parametrize("executor", ["serial", "threads"])
 def test_a_long_read_reports_its_progress_to_the_run(tmp_path, monkeypatch, unthrottled,
                                                      executor) -> None:
-    monkeypatch.setattr(points_io, "_TEXT_BLOCK", 1000)
+    monkeypatch.setattr(text, "_TEXT_BLOCK", 1000)
     xyz = np.random.default_rng(0).random((5500, 3))
     np.savetxt(tmp_path / "scan.xyz", xyz)
     g = Graph("progress", base_dir=tmp_path)
@@ -45,7 +45,7 @@ def test_a_long_read_reports_its_progress_to_the_run(tmp_path, monkeypatch, unth
 
 
 def test_text_blocks_join_exactly_with_header_and_comments(tmp_path, monkeypatch) -> None:
-    monkeypatch.setattr(points_io, "_TEXT_BLOCK", 7)
+    monkeypatch.setattr(text, "_TEXT_BLOCK", 7)
     xyz = np.random.default_rng(1).random((30, 3))
     body = "\n".join(" ".join(f"{v:.17g}" for v in row) for row in xyz)
     (tmp_path / "c.txt").write_text(f"# a comment\nx y z\n{body}\n")
@@ -56,7 +56,7 @@ def test_text_blocks_join_exactly_with_header_and_comments(tmp_path, monkeypatch
 
 
 def test_las_is_read_in_chunks_with_progress(tmp_path, monkeypatch) -> None:
-    monkeypatch.setattr(binary, "_LAS_CHUNK", 1000)
+    monkeypatch.setattr(las, "_LAS_CHUNK", 1000)
     rng = np.random.default_rng(2)
     xyz = 500_000 + rng.random((4500, 3)) * 10
     pts = Points(xyz, attributes={"intensity": rng.integers(0, 9000, 4500).astype(float)})
@@ -70,7 +70,7 @@ def test_las_is_read_in_chunks_with_progress(tmp_path, monkeypatch) -> None:
 
 
 def test_e57_is_read_in_blocks_with_progress(tmp_path, monkeypatch) -> None:
-    monkeypatch.setattr(binary, "_E57_CHUNK", 1000)
+    monkeypatch.setattr(e57, "_E57_CHUNK", 1000)
     rng = np.random.default_rng(4)
     pts = Points(690_000 + rng.random((4500, 3)) * 10,
                  attributes={"intensity": rng.random(4500)})

@@ -8,26 +8,49 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["Progress", "colour_keys", "require", "scale_colours"]
+from curveflow.nodes.types import Points
+
+__all__ = ["Attrs", "Progress", "as_3d", "colour_keys", "install_hint", "require",
+           "scale_colours"]
 
 #: a reader's progress callback: receives the fraction of the file read so far, in [0, 1].
 Progress = Callable[[float], None]
+#: per-point attributes of a cloud read: name → ``(n,)`` or ``(n, k)`` array.
+Attrs = dict[str, np.ndarray]
 
-#: module → pip extra of curveflow that installs it.
-_EXTRAS = {"laspy": "las", "lazrs": "las", "pye57": "e57", "open3d": "open3d",
-           "ezdxf": "cad", "ifcopenshell": "ifc", "rhino3dm": "rhino", "matplotlib": "plot"}
+#: module → pip extra of curveflow that installs it, for the libraries that are not a
+#: point format's (those are declared by their format: :mod:`curveflow.nodes.io.registry`).
+_EXTRAS = {"ezdxf": "cad", "ifcopenshell": "ifc", "rhino3dm": "rhino", "matplotlib": "plot"}
 
 
-def require(module: str, what: str) -> Any:
-    """Import ``module`` or raise ``ImportError`` with the pip line that installs it."""
+def install_hint(module: str, extra: str | None) -> str:
+    """The pip line that installs ``module``: its curveflow extra, or the package itself
+    (``extra=None``: a core dependency, e.g. Open3D)."""
+    return f"pip install {module}" if extra is None else f'pip install "curveflow[{extra}]"'
+
+
+def require(module: str, what: str, extra: str | None = "") -> Any:
+    """Import ``module`` or raise ``ImportError`` with the pip line that installs it.
+
+    extra : the curveflow extra that installs it; default: looked up in ``_EXTRAS``;
+        ``None``: a core dependency.
+    """
     try:
         return importlib.import_module(module)
     except ImportError as exc:
-        extra = _EXTRAS.get(module.split(".")[0], module)
-        hint = ("pip install open3d" if extra == "open3d"
-                else f'pip install "curveflow[{extra}]"')
+        if extra == "":
+            extra = _EXTRAS.get(module.split(".")[0], module)
         raise ImportError(f"{what} needs the Python package {module!r}, which is not "
-                          f"installed: {hint}") from exc
+                          f"installed: {install_hint(module, extra)}") from exc
+
+
+def as_3d(points: Points) -> np.ndarray:
+    """World coordinates ``(n, 3) float64`` of ``points``: a 2D cloud with a frame mapped
+    through it, one without a frame given z = 0."""
+    p = points.to_3d()
+    if p.dim == 2:
+        return np.column_stack([p.xyz, np.zeros(len(p))])
+    return p.xyz
 
 
 def scale_colours(rgb: np.ndarray) -> np.ndarray:

@@ -1,0 +1,1 @@
+"""Point-format families: each module registers its formats (see ``..registry``)."""
