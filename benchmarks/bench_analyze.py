@@ -10,8 +10,8 @@ from __future__ import annotations
 import time
 
 from curveflow.nodes.analyze.cloud import analyze_cloud
-from curveflow.nodes.analyze.suite import classification_suite, hard_suite
 from curveflow.nodes.synth.clouds import KINDS
+from curveflow.nodes.synth.suites import classification_suite, hard_suite
 
 
 def confusion(clouds) -> tuple[dict, int, int, float]:

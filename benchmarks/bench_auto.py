@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import argparse
 
-from curveflow.nodes.analyze.suite import compare_methods, comparison_suite, summarise
+from curveflow.nodes.analyze.compare import compare_methods, summarise
+from curveflow.nodes.synth.suites import comparison_suite
 
 
 def main() -> None:

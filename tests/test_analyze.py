@@ -9,13 +9,9 @@ import pytest
 
 from curveflow.graph import REGISTRY
 from curveflow.nodes.analyze.cloud import analyze_cloud
-from curveflow.nodes.analyze.suite import (
-    classification_suite,
-    compare_methods,
-    comparison_suite,
-    summarise,
-)
+from curveflow.nodes.analyze.compare import compare_methods, summarise
 from curveflow.nodes.synth.clouds import synth_cloud
+from curveflow.nodes.synth.suites import classification_suite, comparison_suite
 from curveflow.nodes.types import Points
 
 

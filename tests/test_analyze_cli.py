@@ -78,9 +78,9 @@ def test_explicit_graph_of_a_dirty_cloud_equals_auto_fit(tmp_path, capsys):
 def test_every_chain_as_an_explicit_graph_equals_run_chain(tmp_path, chain):
     # what `fit --graph` writes must compute what auto.fit computed, chain by chain
     # (the gravity chain used to skip the auto preset's local quadratic fit)
+    from curveflow.cli.fit import fit_graph
+    from curveflow.nodes.analyze.chains import run_chain
     from curveflow.nodes.analyze.cloud import analyze_cloud
-    from curveflow.nodes.analyze.fit_cli import explicit_graph
-    from curveflow.nodes.analyze.select import run_chain
     from curveflow.nodes.io.points_io import read_points
 
     pts, _ = synth_cloud("closed", dim=2, n=1200, noise=0.01, outliers=0.03, seed=5)
@@ -89,9 +89,46 @@ def test_every_chain_as_an_explicit_graph_equals_run_chain(tmp_path, chain):
     pts = read_points(f)
     a = analyze_cloud(pts.xyz)
     want, _ = run_chain(pts, chain, a)
-    doc = explicit_graph({**a.data, "chain": chain}, "accurate", str(f))
+    fixed = fit_graph(str(f))
+    fixed["nodes"]["auto"]["params"]["chain"] = chain
+    doc = Graph.from_json(fixed).run(use_cache=False).explicit_graph()
     got = Graph.from_json(doc, base_dir=tmp_path).run(use_cache=False).value("fit", "curves")
     assert len(got) == len(want)
     for x, y in zip(want, got):
         u = np.linspace(*x.domain, 30)
         np.testing.assert_allclose(y.evaluate(u), x.evaluate(u), atol=1e-9)
+
+
+def test_fit_then_run_of_its_graph_executes_nothing(tmp_path, capsys):
+    # auto.fit expands into the chain's nodes, run and cached step by step with the keys
+    # of the explicit graph: `curveflow run used.json` on the same cache only looks up
+    pts, _ = synth_cloud("angular", dim=2, n=1500, noise=0.01, outliers=0.02, seed=11)
+    f = tmp_path / "cloud.xyz"
+    np.savetxt(f, pts.xyz)
+    g, cache = tmp_path / "used.json", str(tmp_path / "cache")
+    assert main(["fit", str(f), "--graph", str(g), "--out", str(tmp_path / "c.json"),
+                 "--cache-dir", cache]) == 0
+    doc = json.loads(g.read_text())
+    assert "auto" not in doc["nodes"] and doc["nodes"]["fit"]["type"] == "fit.bspline"
+    report = tmp_path / "report.json"
+    assert main(["run", str(g), "--cache-dir", cache, "--report", str(report),
+                 "--quiet"]) == 0
+    statuses = {n: r["status"] for n, r in json.loads(report.read_text())["nodes"].items()}
+    assert set(statuses) == set(doc["nodes"]) and set(statuses.values()) == {"cached"}
+
+
+def test_fit_of_an_empty_file_names_the_file(tmp_path, capsys):
+    f = tmp_path / "empty.xyz"
+    f.write_text("")
+    assert main(["fit", str(f), "--cache-dir", str(tmp_path / "c")]) == 2
+    err = capsys.readouterr().err
+    assert str(f) in err and "Traceback" not in err
+
+
+def test_auto_fit_expands_under_the_process_executor(tmp_path):
+    g = Graph("p")
+    src = g.add("synth.cloud", id="load", kind="closed", n=800, noise=0.01, seed=12)
+    g.add("auto.fit", id="auto", points=src.points)
+    r = g.run(cache_dir=tmp_path / "c", executor="processes", workers=2)
+    assert r.records["auto/fit"].status == "executed"
+    assert len(r.value("auto", "curves")) == 1 and r.value("auto", "report")["chain"]

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from curveflow.graph.errors import UserError
+from curveflow.graph.expansion import body_outputs
 from curveflow.graph.progress import Reporter, reporting
 from curveflow.graph.spec import NodeSpec
 
@@ -52,7 +53,7 @@ def execute_task(node_type: NodeSpec | str, params: dict[str, Any],
             raise UserError(f"node type {node_type!r} is not registered in this worker")
         model = spec.params.model_validate(params)
         with reporting(reporter):
-            outputs = dict(spec.run(model, **inputs))
+            outputs = body_outputs(spec, model, inputs)
         return TaskOutcome(outputs, time.perf_counter() - t0)
     except Exception as exc:
         user = isinstance(exc, USER_ERRORS)

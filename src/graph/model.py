@@ -221,7 +221,7 @@ class Graph:
             cache = Cache(MemoryStore(), None)
         base = self.base_dir or Path.cwd()
         with make_executor(executor, workers, dask_address) as ex:
-            sched = Scheduler(plan, cache, ex, base.resolve(), progress)
+            sched = Scheduler(plan, cache, ex, base.resolve(), progress, self.registry)
             try:
                 sched.run()
             except RunError as exc:
@@ -259,6 +259,14 @@ class RunResult:
         handles: list[Handle] = self._sched.outputs[node_id][port]
         values = [self._sched.value(h) for h in handles]
         return values if self._sched.plan.nodes[node_id].list_outputs[port] else values[0]
+
+    def explicit_graph(self) -> dict[str, Any]:
+        """The graph document with every node that expanded at run time replaced by the
+        nodes it ran (:func:`~curveflow.graph.expansion.inline`): running it after this
+        run executes nothing."""
+        from curveflow.graph.expansion import inline
+
+        return inline(self.graph.to_json(), self._sched.expansions)
 
     @property
     def executed(self) -> list[str]:

@@ -28,8 +28,10 @@ from typing import Any
 
 from curveflow.graph.errors import NodeFailure, RunError, UserError
 from curveflow.graph.executors import Executor, TaskOutcome, execute_task
+from curveflow.graph.expansion import Expansion, FragmentError, splice, stored_outputs
 from curveflow.graph.keys import FileFingerprints, task_key, value_key
 from curveflow.graph.ports import summarize
+from curveflow.graph.registry import REGISTRY, Registry
 from curveflow.graph.spec import Output
 from curveflow.graph.store import Cache, CorruptEntry, Entry
 from curveflow.graph.validate import Plan, PlannedNode
@@ -115,8 +117,10 @@ class Scheduler:
     """Runs one plan. Create one per run."""
 
     def __init__(self, plan: Plan, cache: Cache, executor: Executor, base_dir: Path,
-                 progress: Callable[[ProgressEvent], None] | None = None) -> None:
+                 progress: Callable[[ProgressEvent], None] | None = None,
+                 registry: Registry = REGISTRY) -> None:
         self.plan = plan
+        self.registry = registry  # where the node types of expansions are looked up
         self.cache = cache
         self.executor = executor
         self.base_dir = base_dir
@@ -125,6 +129,7 @@ class Scheduler:
         self.outputs: dict[str, dict[str, list[Handle]]] = {}
         self.records = {n: NodeRecord(n, p.spec.type_name) for n, p in plan.nodes.items()}
         self._producers: dict[str, Task] = {}
+        self.expansions: dict[str, dict[int, Expansion]] = {}  # node id → task index → fragment
         self._finished: set[str] = set()
         self._tasks_done = 0
         self._tasks_total = 0
@@ -183,7 +188,7 @@ class Scheduler:
 
     def _lookup(self, task: Task) -> dict[str, list[Handle]] | None:
         m = self.cache.manifest(task.key)
-        if m is None or set(m.outputs) != set(task.node.spec.outputs):
+        if m is None or set(m.outputs) != set(stored_outputs(task.node.spec)):
             return None
         for path, dig in m.files.items():
             if not self.fingerprints.unchanged(path, dig):
@@ -194,14 +199,14 @@ class Scheduler:
         spec = task.node.spec
         outputs = outcome.outputs or {}
         values: dict[str, list[Any]] = {}
-        for port, out in spec.outputs.items():
+        for port, out in stored_outputs(spec).items():
             if port not in outputs:
                 raise _BadOutput(f"returned no value for output {port!r}")
             values[port] = _check_output(port, out, outputs[port])
-        extra = set(outputs) - set(spec.outputs)
+        extra = set(outputs) - set(stored_outputs(spec))
         if extra:
             raise _BadOutput(f"returned unknown outputs {sorted(extra)}")
-        keys = {p: [value_key(task.key, p, i if spec.outputs[p].many else None)
+        keys = {p: [value_key(task.key, p, i if stored_outputs(spec)[p].many else None)
                     for i in range(len(vs))] for p, vs in values.items()}
         files = {}
         for path in task.write_paths:
@@ -280,8 +285,9 @@ class Scheduler:
                     continue
                 try:
                     pending = self._start(node_id)
-                except UserError as exc:
-                    failures.append(self._fail(node_id, str(exc), True))
+                except (UserError, RunError, FragmentError) as exc:
+                    failures.append(self._fail(node_id, str(exc),
+                                               getattr(exc, "user_error", True)))
                     finish(node_id)
                     continue
                 if pending is None:
@@ -321,6 +327,7 @@ class Scheduler:
         for i, task in enumerate(tasks):
             hit = self._lookup(task)
             if hit is not None:
+                hit = splice(self, task, i, hit)
                 self._tasks_done += 1
                 for port, hs in hit.items():
                     handles[port][i] = hs
@@ -355,9 +362,11 @@ class Scheduler:
                 reason = f"list item {i} of {len(pending.tasks)}: {reason}"
             return self._fail(node_id, reason, outcome.user_error)
         try:
-            stored = self._store(pending.tasks[i], outcome)
+            stored = splice(self, pending.tasks[i], i, self._store(pending.tasks[i], outcome))
         except _BadOutput as exc:
             return self._fail(node_id, str(exc), False)
+        except (RunError, FragmentError) as exc:  # its expansion failed
+            return self._fail(node_id, str(exc), exc.user_error)
         for port, hs in stored.items():
             pending.handles[port][i] = hs
         self._emit(node_id)

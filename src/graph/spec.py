@@ -22,6 +22,7 @@ Relative paths are resolved by the engine against the graph file's folder before
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import typing
 from collections.abc import Callable, Mapping
@@ -90,6 +91,7 @@ class NodeSpec:
     run: Callable[..., Mapping[str, Any]]
     doc: str
     requires: Mapping[str, str] = field(default_factory=dict)
+    expander: Callable[..., Any] | None = None  # see curveflow.graph.expansion
 
     def path_params(self, role: str) -> list[str]:
         """Names of params annotated as paths with ``role`` ("read" or "write")."""
@@ -145,15 +147,19 @@ def node(
     requires: Mapping[str, str] | None = None,
     params: type[Params] | None = None,
     registry: Any = None,
+    expands: bool = False,
 ) -> Callable[[Callable[..., Mapping[str, Any]]], NodeSpec]:
     """Declare a node type and register it (in the default registry unless given one).
 
     params : the params model; by default the annotation of ``run``'s first argument.
     requires : importable module → pip extra, e.g. ``{"ezdxf": "cad"}``; a graph using the
         node fails validation with an install hint when the module is missing.
+    expands : the body returns a :class:`~curveflow.graph.expansion.Expansion` (a graph
+        fragment chosen at run time) that the scheduler runs as nodes of the graph;
+        called directly, the node runs its fragment in memory.
     """
 
-    def deco(fn: Callable[..., Mapping[str, Any]]) -> NodeSpec:
+    def deco(fn: Callable[..., Any]) -> NodeSpec:
         spec = NodeSpec(
             type_name=type_name,
             version=str(version),
@@ -163,9 +169,14 @@ def node(
             run=fn,
             doc=inspect.cleandoc(fn.__doc__ or ""),
             requires=dict(requires or {}),
+            expander=fn if expands else None,
         )
         from curveflow.graph.registry import REGISTRY
 
+        if expands:
+            from curveflow.graph.expansion import run_direct
+
+            spec = dataclasses.replace(spec, run=run_direct(spec, registry or REGISTRY))
         (registry or REGISTRY).register(spec)
         return spec
 

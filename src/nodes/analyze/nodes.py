@@ -6,14 +6,16 @@ from typing import Any, Literal
 
 from pydantic import Field
 
+from curveflow.graph.expansion import Expansion
 from curveflow.graph.spec import Input, Output, Params, node
+from curveflow.nodes.analyze.chains import CHAINS, chain_expansion
 from curveflow.nodes.analyze.cloud import analyze_cloud
-from curveflow.nodes.analyze.select import CHAINS, auto_fit, choose_chain, run_chain
-from curveflow.nodes.types import Curve, Points, Report
+from curveflow.nodes.analyze.select import choose_chain
+from curveflow.nodes.types import Curve, Points, Report, Skeleton
 
 Chain = Literal["auto", "normal_vector", "crawling", "gravity", "trend", "trend_gravity",
                 "spline"]
-assert set(CHAINS) < set(Chain.__args__)  # type: ignore[attr-defined]
+assert set(CHAINS) | {"auto"} == set(Chain.__args__), "Chain lists every entry of CHAINS"
 
 
 class AnalyzeParams(Params):
@@ -58,26 +60,25 @@ class AutoFitParams(Params):
     seed: int = Field(0, description="Seed of the analysis and the stochastic methods.")
 
 
-@node("auto.fit", version="4",
+@node("auto.fit", version="5", expands=True,
       inputs={"points": Input(Points, "the cloud to fit")},
       outputs={"curves": Output(Curve, "fitted B-splines, one per branch", many=True),
                "points": Output(Points, "the refined point result of the chosen method"),
+               "skeleton": Output(Skeleton, "the curves densely sampled, as one skeleton"),
                "report": Output(Report, "analysis, chain chosen and why")})
-def auto_fit_node(params: AutoFitParams, points: Points) -> dict[str, Any]:
+def auto_fit_node(params: AutoFitParams, points: Points) -> Expansion:
     """Targeted method selection (paper §4, Conclusions): analyse the cloud, choose the
-    method chain for the goal (Normal Vector, Crawling, Trend, Trend → Gravity), run it
-    and finish with a smoothing B-spline. Refuses (ValueError) a cloud that is no curve."""
-    if params.chain == "auto":
-        r = auto_fit(points, params.goal, seed=params.seed)
-        chain, why, analysis = r.chain, r.reasons, r.analysis
-        curves, refined = r.curves, r.points
-    else:
-        analysis = analyze_cloud(points.xyz, stored_ordered=points.ordered, seed=params.seed)
-        choose_chain(analysis.data, params.goal)  # refuses non-curves
+    method chain for the goal (Normal Vector, Crawling, Trend, Trend → Gravity, or the
+    spline alone), run it and finish with a smoothing B-spline. The chain's nodes run as
+    nodes of the graph (each step cached; `curveflow fit --graph` writes them). Refuses a
+    cloud that is no curve."""
+    analysis = analyze_cloud(points.xyz, stored_ordered=points.ordered, seed=params.seed)
+    chain, why = choose_chain(analysis.data, params.goal)  # refuses non-curves
+    if params.chain != "auto":
         chain, why = params.chain, [f"chain {params.chain!r} fixed by the graph"]
-        curves, refined = run_chain(points, chain, analysis, seed=params.seed)
-    data = {**analysis.data, "goal": params.goal, "chain": chain, "reasons": why,
-            "n_curves": len(curves)}
+    data = {**analysis.data, "goal": params.goal, "chain": chain, "reasons": why}
     text = (f"Chain: {chain} (goal {params.goal}).\n" + "\n".join(f"- {w}" for w in why)
             + "\n" + analysis.text)
-    return {"curves": list(curves), "points": refined, "report": Report(data, text)}
+    return chain_expansion(chain, seed=params.seed,
+                           clean=analysis.data["outlier_fraction"] > 0.0,
+                           values={"report": Report(data, text)})

@@ -25,43 +25,15 @@ wider than a few point spacings); "high noise" is σ̂ > 0.01 × the skeleton le
 
 from __future__ import annotations
 
-import time
-from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
+from curveflow.graph.errors import InputError
 
-from curveflow.nodes.analyze.cloud import CloudAnalysis, analyze_cloud
-from curveflow.nodes.types import Curve, Points
-
-__all__ = ["CHAINS", "GOALS", "AutoResult", "auto_fit", "choose_chain", "run_chain"]
+__all__ = ["GOALS", "choose_chain"]
 
 GOALS = ("sketch", "accurate", "topology")
-CHAINS = ("normal_vector", "crawling", "gravity", "trend", "trend_gravity", "spline")
 _LOW_NOISE = 2.0  # σ̂ / resolution
 _HIGH_NOISE = 0.01  # σ̂ / skeleton length
-
-_STEPS = {
-    "normal_vector": ["order", "normal_vector", "bspline"],
-    "crawling": ["crawling", "bspline"],
-    "gravity": ["gravity", "order", "bspline"],
-    "trend": ["trend", "bspline"],
-    "trend_gravity": ["trend", "gravity", "bspline"],
-    "spline": ["order", "bspline"],
-}
-
-
-@dataclass(frozen=True)
-class AutoResult:
-    """curves: fitted B-splines (one per branch); points: the method's refined points;
-    chain: the chain name; reasons: plain-language reasons of the choice; seconds."""
-
-    curves: list[Curve]
-    points: Points
-    chain: str
-    reasons: list[str]
-    analysis: CloudAnalysis
-    seconds: float
 
 
 def choose_chain(data: dict[str, Any], goal: str = "accurate") -> tuple[str, list[str]]:
@@ -71,9 +43,9 @@ def choose_chain(data: dict[str, Any], goal: str = "accurate") -> tuple[str, lis
         ``"topology"`` (skeleton and branches first).
     """
     if goal not in GOALS:
-        raise ValueError(f"goal must be one of {', '.join(GOALS)} (got {goal!r})")
+        raise InputError(f"goal must be one of {', '.join(GOALS)} (got {goal!r})")
     if not data.get("is_curve"):
-        raise ValueError(f"this cloud is not a curve ({data.get('reason')}); no curve "
+        raise InputError(f"this cloud is not a curve ({data.get('reason')}); no curve "
                          "fitting method applies — crop it to one feature or slice it first")
     dist = data["distribution"]
     sig, res, length = data["noise"], data["resolution"], data["length"]
@@ -128,89 +100,3 @@ def choose_chain(data: dict[str, Any], goal: str = "accurate") -> tuple[str, lis
     why.append(noise_txt)
     why.append("a smoothing B-spline fit turns the points into curves (§3.1)")
     return chain, why
-
-
-def _order(xyz: np.ndarray, closed: bool | None) -> tuple[np.ndarray, bool]:
-    from curveflow.nodes.preprocess.order import order_points
-
-    o, c = order_points(xyz, closed=closed)
-    return xyz[o], bool(c)
-
-
-def _fit(lines: list[tuple[np.ndarray, bool]], corners: bool) -> list[Curve]:
-    """One spline per polyline, as fit.bspline does; skeleton branches (``corners``) are
-    split at their corners, raw point sequences are not (their noise would read as
-    corners)."""
-    from curveflow.nodes.fit.bspline import fit_skeleton
-
-    edges = np.array([(0, 0) if closed else (0, 1) for _, closed in lines])
-    return fit_skeleton([y for y, _ in lines], edges,
-                        corner_angle=30.0 if corners else None)
-
-
-def run_chain(points: Points, chain: str, analysis: CloudAnalysis | None = None,
-              seed: int = 0) -> tuple[list[Curve], Points]:
-    """Run one chain on the inliers of ``points``; returns (curves, refined points)."""
-    if chain not in CHAINS:
-        raise ValueError(f"chain must be one of {', '.join(CHAINS)} (got {chain!r})")
-    xyz = points.xyz
-    if analysis is not None and analysis.inliers.shape == (len(xyz),):
-        xyz = xyz[analysis.inliers]
-    closed_hint = analysis.closed if analysis is not None and analysis.is_curve else None
-    if chain == "normal_vector":
-        from curveflow.nodes.methods.normal_vector import normal_vector
-
-        if points.ordered and (analysis is None or analysis.inliers.all()):
-            seq, closed = xyz, points.closed
-        else:
-            seq, closed = _order(xyz, closed_hint)
-        y = normal_vector(seq, closed=closed, iterations=5, window=0, adaptive="off",
-                          unshrink=True)
-        lines = [(y, closed)]
-    elif chain == "spline":
-        seq, closed = _order(xyz, closed_hint)
-        y, lines = seq, [(seq, closed)]
-    elif chain == "crawling":
-        from curveflow.nodes.methods.crawling import crawling
-
-        y, closed = crawling(xyz, closed=closed_hint, seed=seed)
-        lines = [(y, closed)]
-    elif chain == "gravity":
-        from curveflow.nodes.methods.gravity import gravity_stochastic
-
-        g = gravity_stochastic(xyz, preset="auto", quadratic=True, seed=seed)
-        y, closed = _order(g, closed_hint)
-        lines = [(y, closed)]
-    else:
-        from curveflow.nodes.methods.trend import trend_skeleton
-
-        tr = trend_skeleton(xyz, seed=seed)
-        if not tr.branches:
-            raise ValueError("the Trend method found no branch in this cloud")
-        loops = [bool(a == b) for a, b in tr.edges]
-        branches = [np.asarray(b) for b in tr.branches]
-        if chain == "trend_gravity":
-            from curveflow.nodes.methods.gravity import gravity_guided
-
-            deg = tr.degrees
-            fixed = [(bool(deg[a] >= 3), bool(deg[b] >= 3)) for a, b in tr.edges]
-            branches = gravity_guided(xyz, branches, closed_branches=loops,
-                                      fixed_ends=fixed, preset="auto", seed=seed)
-        lines = list(zip(branches, loops))
-        y = np.vstack(branches)
-    curves = _fit(lines, corners=chain in ("trend", "trend_gravity"))
-    single = len(lines) == 1
-    return curves, Points(y, ordered=single, closed=single and lines[0][1],
-                          frame=points.frame)
-
-
-def auto_fit(points: Points, goal: str = "accurate", seed: int = 0) -> AutoResult:
-    """Analyse ``points``, choose the chain for ``goal`` and run it.
-
-    Raises ValueError (with the reason) when the cloud is no curve.
-    """
-    t0 = time.perf_counter()
-    analysis = analyze_cloud(points.xyz, stored_ordered=points.ordered, seed=seed)
-    chain, why = choose_chain(analysis.data, goal)
-    curves, refined = run_chain(points, chain, analysis, seed=seed)
-    return AutoResult(curves, refined, chain, why, analysis, time.perf_counter() - t0)

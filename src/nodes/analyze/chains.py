@@ -1,0 +1,120 @@
+"""The method chains of ``auto.fit``, each defined once, as a graph fragment.
+
+A chain is data: the nodes it runs (type, params, wiring), written as graph-document node
+declarations. Settings come from the node declarations' own presets (``preset:
+"improved"``, ``preset: "auto"``), never repeated here. ``"@points"`` is the cloud the
+chain receives; every chain ends in a node ``smooth`` (its refined point result) and
+``fit`` (fit.bspline), so :data:`OUTPUTS` is shared.
+
+Everything that runs a chain reads this table: ``auto.fit`` expands into it at run time
+(:mod:`curveflow.graph.expansion`), so the scheduler runs and caches each step;
+``curveflow fit --graph`` writes the same nodes; :func:`run_chain` runs one in memory
+for the method comparison. Adding a chain is one entry in :data:`CHAINS` (and, to have
+it chosen automatically, a rule in :func:`~curveflow.nodes.analyze.select.choose_chain`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from curveflow.graph.expansion import Expansion, run_fragment
+from curveflow.graph.registry import REGISTRY
+from curveflow.nodes.types import Curve, Points
+
+__all__ = ["CHAINS", "INPUT", "OUTPUTS", "chain_expansion", "chain_nodes", "run_chain"]
+
+INPUT = "@points"
+OUTPUTS = {"curves": "fit.curves", "points": "smooth.points", "skeleton": "fit.skeleton"}
+
+
+def _step(type_name: str, /, inputs: dict[str, str], **params: Any) -> dict[str, Any]:
+    decl: dict[str, Any] = {"type": type_name}
+    if params:
+        decl["params"] = params
+    decl["inputs"] = inputs
+    return decl
+
+
+def _fit(source: str) -> dict[str, Any]:
+    return _step("fit.bspline", {"points": source})
+
+
+CHAINS: dict[str, dict[str, dict[str, Any]]] = {
+    # ordered planar sections with little noise (§3.1.1)
+    "normal_vector": {
+        "order": _step("preprocess.order", {"points": INPUT}),
+        "smooth": _step("method.normal_vector", {"points": "order.points"}, preset="improved"),
+        "fit": _fit("smooth.points"),
+    },
+    # quick sketches of unordered or 3D single curves (§3.1.2)
+    "crawling": {
+        "smooth": _step("method.crawling", {"points": INPUT}),
+        "fit": _fit("smooth.points"),
+    },
+    # stochastic Gravity, then put in curve order (§3.2.1)
+    "gravity": {
+        "gravity": _step("method.gravity", {"points": INPUT}, mode="stochastic", preset="auto"),
+        "smooth": _step("preprocess.order", {"points": "gravity.points"}),
+        "fit": _fit("smooth.points"),
+    },
+    # branching, closed and variable-density clouds (§3.1.3); the spline is split at corners
+    "trend": {
+        "smooth": _step("method.trend", {"points": INPUT}),
+        "fit": _fit("smooth.skeleton"),
+    },
+    # the paper's pair for noisy clouds (Conclusions): Trend skeleton refined by Gravity
+    "trend_gravity": {
+        "trend": _step("method.trend", {"points": INPUT}),
+        "smooth": _step("method.gravity", {"points": INPUT, "guide": "trend.skeleton"},
+                        mode="guided", preset="auto"),
+        "fit": _fit("smooth.skeleton"),
+    },
+    # one curve without corners or density changes: order the points, fit the spline
+    "spline": {
+        "smooth": _step("preprocess.order", {"points": INPUT}),
+        "fit": _fit("smooth.points"),
+    },
+}
+
+
+def chain_nodes(chain: str, *, seed: int = 0, clean: bool = False) -> dict[str, Any]:
+    """The node declarations of ``chain`` (a copy), with ``seed`` given to every node
+    that takes one; ``clean`` puts an ``analyze.inliers`` node (id ``clean``) in front,
+    the cleaning auto.fit applies when the analysis found outliers."""
+    nodes: dict[str, Any] = {}
+    source = INPUT
+    if clean:
+        nodes["clean"] = _step("analyze.inliers", {"points": INPUT})
+        source = "clean.points"
+    for node_id, decl in CHAINS[chain].items():
+        nodes[node_id] = {**decl, "inputs": {p: source if r == INPUT else r
+                                             for p, r in decl["inputs"].items()}}
+    for node_id, decl in nodes.items():
+        spec = REGISTRY.get(decl["type"])
+        if spec is not None and "seed" in spec.params.model_fields:
+            nodes[node_id] = _step(decl["type"], decl["inputs"],
+                                   **{**decl.get("params", {}), "seed": seed})
+    return nodes
+
+
+def chain_expansion(chain: str, *, seed: int = 0, clean: bool = False,
+                    values: dict[str, Any] | None = None) -> Expansion:
+    """``chain`` as the expansion of a node with input ``points`` and outputs
+    :data:`OUTPUTS` (plus ``values`` it computed itself)."""
+    return Expansion(chain_nodes(chain, seed=seed, clean=clean), OUTPUTS, values or {})
+
+
+def run_chain(points: Points, chain: str, analysis: Any = None, seed: int = 0
+              ) -> tuple[list[Curve], Points]:
+    """Run one chain in memory on ``points`` without the outliers ``analysis`` (a
+    :class:`~curveflow.nodes.analyze.cloud.CloudAnalysis`) found; returns (curves, the
+    refined points). The same nodes as auto.fit's expansion, without the cache."""
+    if chain not in CHAINS:
+        from curveflow.graph.errors import InputError
+
+        raise InputError(f"chain must be one of {', '.join(CHAINS)} (got {chain!r})")
+    if analysis is not None and analysis.inliers.shape == (len(points),) \
+            and not analysis.inliers.all():
+        points = points.take(analysis.inliers)
+    out = run_fragment(chain_expansion(chain, seed=seed), {"points": points})
+    return list(out["curves"]), out["points"]

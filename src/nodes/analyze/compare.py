@@ -1,0 +1,83 @@
+"""Every method chain and the automatic choice, scored on clouds with known curves.
+
+This is how the comparison tables of ``docs/results.md`` are made (``python
+benchmarks/bench_auto.py``), and how a user can check the choice on their own labelled
+clouds: give :func:`compare_methods` any iterable of objects with ``kind``, ``label``,
+``points`` and ``reference`` (e.g. :mod:`curveflow.nodes.synth.suites`).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+
+from curveflow.graph.errors import UserError
+from curveflow.nodes.analyze.chains import CHAINS, run_chain
+from curveflow.nodes.analyze.cloud import analyze_cloud
+from curveflow.nodes.analyze.select import choose_chain
+from curveflow.nodes.evaluate.deviation import deviation
+
+__all__ = ["compare_methods", "score", "summarise"]
+
+
+def score(curves: list[Any], cloud: Any) -> tuple[float, float]:
+    """(d%, coverage %) of ``curves`` against ``cloud.reference`` (400 samples a curve)."""
+    lines = [c.sample(400) for c in curves]
+    d = deviation(np.vstack(lines), list(cloud.reference.branches), cloud.points.xyz, lines)
+    return float(d["d_percent"]), float(d["coverage_percent"])
+
+
+def compare_methods(clouds: Iterable[Any], goal: str = "accurate",
+                    chains: Iterable[str] = tuple(CHAINS)) -> list[dict[str, Any]]:
+    """Run every chain and the automatic choice on each cloud.
+
+    Returns one record per (cloud, chain) with ``kind``, ``label``, ``chain`` (a chain
+    name or ``"auto"``), ``d_percent``, ``coverage_percent``, ``seconds``, ``error``. A
+    chain that refuses the cloud (e.g. "no branch found") scores 0 / 0 with the message
+    in ``error``. The auto
+    record reuses the run of the chain it chose (same seed, identical output) and adds
+    the analysis time.
+    """
+    rows = []
+    chains = tuple(chains)
+    for c in clouds:
+        t0 = time.perf_counter()
+        a = analyze_cloud(c.points.xyz, stored_ordered=c.points.ordered)
+        chosen = choose_chain(a.data, goal)[0]
+        t_an = time.perf_counter() - t0
+        got = {}
+        for ch in dict.fromkeys((*chains, chosen)):
+            t = time.perf_counter()
+            error = ""
+            try:
+                d, cov = score(run_chain(c.points, ch, a)[0], c)
+            except (UserError, ValueError) as exc:  # ValueError: methods not yet swept
+                d, cov, error = 0.0, 0.0, str(exc)
+            got[ch] = (d, cov, time.perf_counter() - t)
+            if ch in chains:
+                rows.append({"kind": c.kind, "label": c.label, "chain": ch, "d_percent": d,
+                             "coverage_percent": cov, "seconds": got[ch][2], "error": error})
+        d, cov, s = got[chosen]
+        rows.append({"kind": c.kind, "label": c.label, "chain": "auto", "chosen": chosen,
+                     "d_percent": d, "coverage_percent": cov, "seconds": s + t_an})
+    return rows
+
+
+def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Mean d%, coverage and seconds per (kind, chain); per kind the best fixed chain by
+    mean d%; the overall mean per chain."""
+    kinds = list(dict.fromkeys(r["kind"] for r in rows))
+    chains = list(dict.fromkeys(r["chain"] for r in rows))
+    mean = {}
+    for k in kinds:
+        for ch in chains:
+            sel = [r for r in rows if r["kind"] == k and r["chain"] == ch]
+            mean[(k, ch)] = tuple(float(np.mean([r[f] for r in sel])) for f in
+                                  ("d_percent", "coverage_percent", "seconds"))
+    best = {k: max((ch for ch in chains if ch != "auto"), key=lambda ch: mean[(k, ch)][0])
+            for k in kinds}
+    overall = {ch: float(np.mean([mean[(k, ch)][0] for k in kinds])) for ch in chains}
+    return {"kinds": kinds, "chains": chains, "mean": mean, "best": best, "overall": overall}

@@ -1,0 +1,75 @@
+"""The fixed-seed suites of labelled synthetic clouds behind curveflow's published
+figures.
+
+Every accuracy figure in ``docs/results.md`` and ``docs/analysis.md`` (the classifier's
+confusion matrices, the automatic choice against every fixed chain, sketch against
+accurate) is measured on these suites, so anyone can reproduce them — and a plugin
+author can score a new method on the very same clouds::
+
+    from curveflow.nodes.synth.suites import hard_suite
+    for c in hard_suite():
+        c.label, c.kind, c.points, c.reference   # 'open/2D/σ=0.003/n=400/out=0.0', ...
+
+Each suite is a deterministic generator over :func:`~curveflow.nodes.synth.clouds.
+synth_cloud`: the six distribution types of the paper's Table 2, in 2D and 3D, over a
+grid of noise levels and sizes, cloud *i* of a suite drawn with seed ``seed0 + i``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+from curveflow.nodes.synth.clouds import KINDS, synth_cloud
+from curveflow.nodes.types import Points, Skeleton
+
+__all__ = ["SuiteCloud", "classification_suite", "comparison_suite", "hard_suite"]
+
+
+@dataclass(frozen=True)
+class SuiteCloud:
+    """One cloud of a suite: how it was drawn, the points and their true curve(s)."""
+
+    kind: str
+    dim: int
+    noise: float
+    n: int
+    outliers: float
+    seed: int
+    points: Points
+    reference: Skeleton
+
+    @property
+    def label(self) -> str:
+        return f"{self.kind}/{self.dim}D/σ={self.noise}/n={self.n}/out={self.outliers}"
+
+
+def _clouds(noises: tuple[float, ...], sizes: tuple[tuple[int, float], ...],
+            seed0: int) -> Iterator[SuiteCloud]:
+    i = 0
+    for kind in KINDS:
+        for dim in (2, 3):
+            for noise in noises:
+                for n, out in sizes:
+                    pts, ref = synth_cloud(kind, dim=dim, n=n, noise=noise, outliers=out,
+                                           seed=seed0 + i)
+                    yield SuiteCloud(kind, dim, noise, n, out, seed0 + i, pts, ref)
+                    i += 1
+
+
+def classification_suite() -> Iterator[SuiteCloud]:
+    """72 clouds: 6 kinds × 2D/3D × σ ∈ {0.005, 0.01, 0.02} × (n = 800 clean,
+    n = 2500 with 2 % outliers); seeds 0–71. The classifier's thresholds were set on it."""
+    return _clouds((0.005, 0.01, 0.02), ((800, 0.0), (2500, 0.02)), 0)
+
+
+def hard_suite() -> Iterator[SuiteCloud]:
+    """108 clouds: σ ∈ {0.003, 0.01, 0.03} × (400 clean, 1500 with 5 % outliers,
+    5000 with 1 %); seeds 1000–1107 (held out: not used to set any threshold)."""
+    return _clouds((0.003, 0.01, 0.03), ((400, 0.0), (1500, 0.05), (5000, 0.01)), 1000)
+
+
+def comparison_suite(n: int = 800) -> Iterator[SuiteCloud]:
+    """24 clouds for the method comparison: 6 kinds × 2D/3D × σ ∈ {0.005, 0.02}, n points
+    each, no outliers; seeds 500–523."""
+    return _clouds((0.005, 0.02), ((n, 0.0),), 500)
