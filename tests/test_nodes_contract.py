@@ -62,3 +62,11 @@ def test_unknown_param_rejected_with_node_id(spec) -> None:
     with pytest.raises(GraphError) as info:
         g.add(spec.type_name, id="n", colour_of_the_sky=1)
     assert "nodes.n.params.colour_of_the_sky: unknown param" in str(info.value)
+
+
+def test_description_names_path_params() -> None:
+    """The catalogue says which params are files (the canvas shows a file picker)."""
+    read = REGISTRY.get("io.read_points").describe()["paths"]
+    write = REGISTRY.get("io.write_points").describe()["paths"]
+    assert read == {"read": ["path"], "write": []}
+    assert write == {"read": [], "write": ["path"]}

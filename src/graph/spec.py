@@ -99,7 +99,8 @@ class NodeSpec:
                 if role in _path_roles(info.annotation, info.metadata)]
 
     def describe(self) -> dict[str, Any]:
-        """JSON-able description: ports, params (with defaults, bounds, docs), docstring."""
+        """JSON-able description: ports, params (with defaults, bounds, docs), which params
+        are file paths (``paths``: read / write), docstring."""
         from curveflow.graph.ports import type_name
 
         def port_types(classes: tuple[type, ...]) -> list[str]:
@@ -114,6 +115,7 @@ class NodeSpec:
             "outputs": {n: {"type": type_name(p.type), "many": p.many, "doc": p.doc}
                         for n, p in self.outputs.items()},
             "params": self.params.model_json_schema(),
+            "paths": {"read": self.path_params("read"), "write": self.path_params("write")},
             "requires": dict(self.requires),
         }
 

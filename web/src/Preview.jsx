@@ -1,0 +1,145 @@
+// Preview of the selected node's output: points, curves and skeletons in the viewer
+// (2D with equal axes or 3D), the node's input cloud greyed underneath, Metrics,
+// Reports and Tables as tables; list outputs item by item with a chooser.
+import { useEffect, useRef, useState } from "react";
+import { api } from "./api.js";
+import { Viewer } from "./viewer.js";
+
+export const MAX_POINTS = 200000;
+const GEOMETRY = new Set(["Points", "Curve", "Skeleton"]);
+
+let worker = null;
+let jobs = 0;
+const waiting = new Map();
+
+function fetchPreview(main, under) {
+  if (!worker) {
+    worker = new Worker(new URL("preview-worker.js", document.baseURI), { type: "module" });
+    worker.onmessage = (e) => {
+      const done = waiting.get(e.data.job);
+      waiting.delete(e.data.job);
+      done?.(e.data);
+    };
+  }
+  const job = ++jobs;
+  for (const [j, done] of waiting) if (j < job) { done({ job: j, superseded: true }); waiting.delete(j); }
+  return new Promise((resolve) => {
+    waiting.set(job, resolve);
+    worker.postMessage({ job, main, under });
+  });
+}
+
+/** The first wire into `decl` that carries Points: the cloud to grey under the result. */
+function underlay(decl, spec) {
+  for (const [port, inp] of Object.entries(spec?.inputs || {})) {
+    if (!inp.types.includes("Points")) continue;
+    const ref = (decl?.inputs || {})[port];
+    const first = Array.isArray(ref) ? ref[0] : ref;
+    if (first) return { node: first.split(".")[0], port: first.slice(first.indexOf(".") + 1) };
+  }
+  return null;
+}
+
+function Table({ table }) {
+  return (
+    <div className="preview-table">
+      {table.title ? <h4>{table.title}</h4> : null}
+      {table.text ? <pre className="report-text">{table.text}</pre> : null}
+      <table>
+        <thead><tr>{table.columns.map((c) => <th key={c}>{c}</th>)}</tr></thead>
+        <tbody>
+          {table.rows.map((r, i) => (
+            <tr key={i}>{r.map((x, j) => <td key={j}>{typeof x === "number" ? +x.toPrecision(6) : String(x)}</td>)}</tr>
+          ))}
+        </tbody>
+      </table>
+    </div>
+  );
+}
+
+export default function Preview({ id, decl, spec, state, stamp, labels }) {
+  const box = useRef(null);
+  const viewer = useRef(null);
+  const [port, setPort] = useState(null);
+  const [item, setItem] = useState(0);
+  const [shown, setShown] = useState(null);
+  const [busy, setBusy] = useState(false);
+  const outputs = Object.entries(spec?.outputs || {}).filter(([, o]) => o.type !== "Files");
+  const current = outputs.find(([n]) => n === port) ? port : outputs[0]?.[0];
+  const ready = state && (state.status === "executed" || state.status === "cached");
+
+  useEffect(() => {
+    viewer.current = new Viewer(box.current);
+    return () => viewer.current.dispose();
+  }, []);
+  useEffect(() => setItem(0), [id]);
+
+  useEffect(() => {
+    if (!id || !current || !ready) {
+      setShown(null);
+      viewer.current.show([], 2);
+      return;
+    }
+    let live = true;
+    const itemArg = state.items != null || state.list ? item : null;
+    const main = api.valueUrl(id, current, itemArg, MAX_POINTS);
+    const src = GEOMETRY.has(spec.outputs[current].type) ? underlay(decl, spec) : null;
+    const under = src ? api.valueUrl(src.node, src.port, itemArg, MAX_POINTS) : null;
+    setBusy(true);
+    fetchPreview(main, under).then((res) => {
+      if (!live || res.superseded) return;
+      setBusy(false);
+      if (res.error) {
+        setShown({ error: res.error });
+        viewer.current.show([], 2);
+        return;
+      }
+      const same = shown && shown.key === `${id}.${current}`;
+      viewer.current.show(res.layers, res.dim, { keepCamera: same });
+      setShown({ key: `${id}.${current}`, info: res.info, table: res.table, stamp });
+    });
+    return () => { live = false; };
+    // stamp: a new run result for this node
+  }, [id, current, item, ready, stamp]); // eslint-disable-line react-hooks/exhaustive-deps
+
+  const info = shown?.info;
+  const count = info?.items ?? info?.length ?? state?.items;
+  const geometric = spec && current && GEOMETRY.has(spec.outputs[current].type);
+  return (
+    <div className="preview" data-preview={id || ""} data-stamp={shown?.stamp ?? ""}>
+      <div className="preview-bar">
+        <strong>{id ? `${id}` : "Preview"}</strong>
+        {outputs.length > 1 ? (
+          <select aria-label="output port" value={current || ""} onChange={(e) => setPort(e.target.value)}>
+            {outputs.map(([n, o]) => <option key={n} value={n}>{n} · {o.type}</option>)}
+          </select>
+        ) : current ? <span className="muted">{current}</span> : null}
+        {count != null && count > 0 ? (
+          <span className="item-chooser">
+            <button type="button" onClick={() => setItem(Math.max(0, item - 1))} disabled={item <= 0} aria-label="previous item">‹</button>
+            <select aria-label="list item" value={item} onChange={(e) => setItem(Number(e.target.value))}>
+              {Array.from({ length: count }, (_, i) => <option key={i} value={i}>{i + 1} / {count}{labels?.[i] ? ` · ${labels[i]}` : ""}</option>)}
+            </select>
+            <button type="button" onClick={() => setItem(Math.min(count - 1, item + 1))} disabled={item >= count - 1} aria-label="next item">›</button>
+          </span>
+        ) : null}
+        {busy ? <span className="muted">loading…</span> : null}
+        <button type="button" className="fit" onClick={() => viewer.current.fit()} title="Zoom to fit">⤢</button>
+      </div>
+      <div className="preview-info">
+        {!id ? "Select a node to preview its output." : !ready ? (state?.status === "failed" ? "The node failed: see its error." : "No result yet for the current parameters.") : shown?.error ? <span className="field-error">{shown.error}</span> : info ? describe(info) : null}
+      </div>
+      <div className={`viewport${geometric && ready ? "" : " hidden"}`} ref={box} />
+      {ready && shown?.table ? <Table table={shown.table} /> : null}
+    </div>
+  );
+}
+
+function describe(info) {
+  const parts = [];
+  if (info.count != null) parts.push(info.shown != null && info.shown < info.count ? `${info.count.toLocaleString()} points (${info.shown.toLocaleString()} shown)` : `${info.count.toLocaleString()} points`);
+  if (info.summary) parts.push(info.summary);
+  if (info.under) parts.push(`input cloud greyed: ${info.under.count?.toLocaleString() ?? "?"} points${info.under.shown != null && info.under.shown < info.under.count ? ` (${info.under.shown.toLocaleString()} shown)` : ""}`);
+  if (info.bridged) parts.push(`dashed: ${info.bridged} inferred segments (no input point within 5× its spacing)`);
+  return parts.join(" · ");
+}
