@@ -7,7 +7,7 @@ import {
 } from "@xyflow/react";
 import { useCallback, useEffect, useMemo, useRef, useState } from "react";
 import { api, problemsOf } from "./api.js";
-import { STATE_COLOURS, typeColour } from "./colours.js";
+import { setStyle, statusColour, typeColour } from "./colours.js";
 import * as G from "./graphdoc.js";
 import FilePicker from "./FilePicker.jsx";
 import NodeBox from "./NodeBox.jsx";
@@ -15,7 +15,8 @@ import Palette, { DRAG_TYPE } from "./Palette.jsx";
 import ParamPanel from "./ParamPanel.jsx";
 import Preview from "./Preview.jsx";
 
-const SOLVE_DELAY = 300; // ms after the last edit
+const SEND_DELAY = 120; // ms after the last engine edit (the server debounces runs too)
+const UI_DELAY = 800; // ms after the last move: positions are only saved, never solved
 const HISTORY = 200;
 const nodeTypes = { curveflow: NodeBox };
 const EMPTY = { curveflow: 1, name: "untitled", nodes: {} };
@@ -52,11 +53,14 @@ function Editor() {
   const [progress, setProgress] = useState(null);
   const [running, setRunning] = useState(false);
   const [picker, setPicker] = useState(null);
-  const [stamp, setStamp] = useState(0);
+  const [revision, setRevision] = useState(0);
   const [loaded, setLoaded] = useState(false);
   const history = useRef({ past: [], future: [], key: null, at: 0 });
   const docRef = useRef(doc);
-  const rev = useRef(0);
+  const latest = useRef(0); // the server's revision of the document on screen
+  const editSeq = useRef(0); // edits made so far
+  const unsent = useRef(false); // edits not yet accepted by the server
+  const shiftHeld = useRef(false);
   const timer = useRef(null);
   const clipboard = useRef(null);
 
@@ -64,106 +68,124 @@ function Editor() {
   const say = useCallback((text, kind = "info") => setToast({ text, kind, at: Date.now() }), []);
 
   // ---- loading ---------------------------------------------------------------------
-  const adopt = useCallback(async (graph, path) => {
-    let next = graph;
-    const unplaced = Object.values(next.nodes).some((d) => !d.ui || d.ui.x == null);
-    if (unplaced) {
+  /** Show `view` (the server's {revision, path, graph, problems}); nodes without a saved
+   * position get the server's layered layout, the one `curveflow graph` draws. */
+  const adopt = useCallback(async (view) => {
+    let next = view.graph;
+    const unplaced = Object.entries(next.nodes || {}).filter(([, d]) => d?.ui?.x == null).map(([id]) => id);
+    if (unplaced.length) {
       try {
         const lay = await api.layout(next);
-        next = G.setPositions(next, Object.fromEntries(Object.entries(lay.positions || lay).filter(([id]) => !next.nodes[id]?.ui || next.nodes[id].ui.x == null)));
+        next = G.setPositions(next, Object.fromEntries(unplaced.map((id) => [id, lay.nodes[id]])));
       } catch (err) {
         say(`layout: ${err.message}`, "error");
       }
     }
     history.current = { past: [], future: [], key: null, at: 0 };
+    docRef.current = next;
     setDoc(next);
-    setFile(path ?? null);
-    setSaved(JSON.stringify(graph));
-    setStates({});
-    setProblems([]);
+    setFile(view.path ?? null);
+    setSaved(JSON.stringify(view.graph));
+    latest.current = view.revision;
+    setRevision(view.revision);
+    setProblems(problemsOf(view));
     setLoaded(true);
-    requestAnimationFrame(() => flow.fitView({ padding: 0.12 }));
+    requestAnimationFrame(() => flow.fitView({ padding: 0.08 }));
+    refreshState(view.revision);
     return next;
-  }, [flow, say]);
+  }, [flow, say]); // eslint-disable-line react-hooks/exhaustive-deps
 
   useEffect(() => {
     (async () => {
       try {
-        const nodes = await api.nodes();
+        const [nodes, style, view] = await Promise.all([api.nodes(), api.style(), api.graph()]);
+        setStyle(style);
         setCatalogue(new Map(nodes.map((s) => [s.type, s])));
-        const g = await api.graph();
-        const graph = g.graph || g;
-        const next = await adopt(graph.nodes ? graph : EMPTY, g.path);
-        if (Object.keys(next.nodes).length) schedule(0);
+        await adopt(view);
       } catch (err) {
         say(`cannot reach the server: ${err.message}`, "error");
       }
     })();
   }, []); // eslint-disable-line react-hooks/exhaustive-deps
 
-  // ---- node states from the event stream --------------------------------------------
+  // ---- node states: the server solves every accepted revision by itself ------------
+  /** Take the server's node states when they belong to the revision on screen. */
+  const takeState = useCallback((st) => {
+    if (st.revision !== latest.current || unsent.current) return;
+    setStates(st.nodes || {});
+    setRunning(!!st.running);
+    if (!st.running) setProgress(null);
+  }, []);
+  const refreshState = useCallback((rev) => {
+    api.state().then((st) => (rev == null || st.revision === rev) && takeState(st), () => {});
+  }, [takeState]);
+
   useEffect(() => {
     const es = api.events();
-    const handle = (e) => {
-      let m;
-      try { m = JSON.parse(e.data); } catch { return; }
-      if (m.revision != null && m.revision !== rev.current) return;
-      if (m.node && m.status) setStates((s) => ({ ...s, [m.node]: { ...s[m.node], status: m.status, seconds: m.seconds ?? s[m.node]?.seconds, error: m.error } }));
-      if (m.fraction != null) {
-        setProgress({ fraction: m.fraction, message: m.message || "", node: m.node, done: m.done, total: m.total });
-        if (m.node) setStates((s) => ({ ...s, [m.node]: { ...s[m.node], status: "running", progress: m.fraction } }));
-      }
+    const parse = (e) => {
+      try { return JSON.parse(e.data); } catch { return null; }
     };
-    es.onmessage = handle;
-    for (const kind of ["node", "progress", "state", "run"]) es.addEventListener(kind, handle);
+    const mine = (m) => m && m.revision === latest.current && !unsent.current;
+    es.addEventListener("hello", (e) => { const m = parse(e); if (m) takeState(m); });
+    es.addEventListener("state", (e) => { const m = parse(e); if (m) takeState(m); });
+    es.addEventListener("resync", () => refreshState());
+    es.addEventListener("node", (e) => {
+      const m = parse(e);
+      if (!mine(m)) return;
+      const { revision, run, node, ...st } = m;
+      setStates((s) => ({ ...s, [node]: st }));
+    });
+    es.addEventListener("progress", (e) => {
+      const m = parse(e);
+      if (!mine(m)) return;
+      const total = Math.max(m.tasks_total, 1);
+      const fraction = Math.min(1, (m.tasks_done + (m.task_fraction ?? 0)) / total);
+      setRunning(true);
+      setProgress({ fraction, node: m.node, message: m.message, done: m.nodes_done, total: m.nodes_total });
+      if (m.task_fraction != null) setStates((s) => (s[m.node] ? { ...s, [m.node]: { ...s[m.node], status: "running", progress: m.task_fraction } } : s));
+    });
+    es.addEventListener("run", (e) => {
+      const m = parse(e);
+      if (!mine(m)) return;
+      if (m.phase === "start") {
+        setRunning(true);
+        setProgress({ fraction: 0, node: "", message: "" });
+      } else refreshState(m.revision);
+    });
     return () => es.close();
-  }, []);
+  }, [refreshState, takeState]);
 
-  // ---- solving ----------------------------------------------------------------------
-  const solve = useCallback(async () => {
-    const my = rev.current;
-    const current = docRef.current;
+  // ---- sending edits ----------------------------------------------------------------
+  /** PUT the document as it is now; the answer's revision is the one shown from then on. */
+  const send = useCallback(async () => {
+    const seq = editSeq.current;
     try {
-      await api.putGraph(current);
+      const view = await api.putGraph(docRef.current);
+      if (seq !== editSeq.current) return; // a newer edit is on its way
+      unsent.current = false;
+      latest.current = view.revision;
+      setRevision(view.revision);
+      setProblems(problemsOf(view));
+      refreshState(view.revision);
     } catch (err) {
-      if (my !== rev.current) return;
-      if (err.status === 422) {
-        setProblems(problemsOf(err));
-        return;
-      }
+      if (seq !== editSeq.current) return;
+      unsent.current = false;
+      if (err.status === 422) setProblems(problemsOf(err));
       say(`could not send the graph: ${err.message}`, "error");
-      return;
     }
-    if (my !== rev.current) return;
-    setProblems([]);
-    if (!Object.keys(current.nodes).length) return;
-    setRunning(true);
-    try {
-      const report = await api.run();
-      if (my !== rev.current) return; // superseded: a newer edit is on its way
-      const nodes = report.nodes || {};
-      setStates(Object.fromEntries(Object.entries(nodes).map(([id, r]) => [id, { ...r, status: r.status }])));
-      setStamp((s) => s + 1);
-    } catch (err) {
-      if (my !== rev.current) return;
-      if (err.status === 409) return; // the server dropped a run that a newer edit replaced
-      if (err.body?.nodes) {
-        setStates(err.body.nodes);
-        setStamp((s) => s + 1);
-      }
-      say(`run failed: ${err.message}`, "error");
-    } finally {
-      if (my === rev.current) {
-        setRunning(false);
-        setProgress(null);
-      }
-    }
-  }, [say]);
+  }, [refreshState, say]);
 
-  const schedule = useCallback((delay = SOLVE_DELAY) => {
+  const schedule = useCallback((delay = SEND_DELAY) => {
     clearTimeout(timer.current);
-    timer.current = setTimeout(solve, delay);
-  }, [solve]);
+    timer.current = setTimeout(send, delay);
+  }, [send]);
+
+  /** Send what is pending now (before a save, a run or a download). */
+  const flush = useCallback(async () => {
+    if (!unsent.current) return;
+    clearTimeout(timer.current);
+    await send();
+  }, [send]);
 
   // ---- editing ----------------------------------------------------------------------
   /** Make `next` the document; `key` merges a burst of the same edit (a slider drag)
@@ -182,18 +204,20 @@ function Editor() {
     h.at = now;
     docRef.current = next;
     setDoc(next);
-    const changed = G.changedNodes(prev, next);
-    if (engine && changed.length) {
-      rev.current += 1;
+    editSeq.current += 1;
+    unsent.current = true;
+    const changed = engine ? G.changedNodes(prev, next) : [];
+    if (changed.length) {
+      // show at once what the edit made stale; the server's states follow
       const stale = G.downstream(next, changed.filter((id) => next.nodes[id]));
       setStates((s) => {
         const out = {};
-        for (const [id, st] of Object.entries(s)) if (next.nodes[id]) out[id] = stale.has(id) ? { ...st, status: "stale", error: null } : st;
+        for (const [id, st] of Object.entries(s)) if (next.nodes[id]) out[id] = stale.has(id) ? { status: "stale" } : st;
         for (const id of stale) if (!out[id]) out[id] = { status: "stale" };
         return out;
       });
-      schedule();
     }
+    schedule(changed.length ? SEND_DELAY : UI_DELAY);
   }, [schedule]);
 
   const undoRedo = useCallback((back) => {
@@ -206,10 +230,9 @@ function Editor() {
     const prev = docRef.current;
     docRef.current = next;
     setDoc(next);
-    if (G.changedNodes(prev, next).length) {
-      rev.current += 1;
-      schedule();
-    }
+    editSeq.current += 1;
+    unsent.current = true;
+    schedule(G.changedNodes(prev, next).length ? SEND_DELAY : UI_DELAY);
   }, [schedule]);
 
   const addType = useCallback((type, position) => {
@@ -230,26 +253,19 @@ function Editor() {
 
   const onConnect = useCallback(async (c) => {
     const spec = catalogue.get(docRef.current.nodes[c.target]?.type);
-    const inp = spec?.inputs?.[c.targetHandle];
-    const source = `${c.source}.${c.sourceHandle}`;
-    const append = inp?.many || window.event?.shiftKey;
-    const trial = G.connect(docRef.current, source, c.target, c.targetHandle, append);
+    const many = spec?.inputs?.[c.targetHandle]?.many;
+    const mode = many || shiftHeld.current ? "add" : "replace";
     // the engine decides what may be wired: ask it, and show its own words on refusal
     try {
-      await api.validate(trial);
+      const r = await api.connect(`${c.source}.${c.sourceHandle}`, `${c.target}.${c.targetHandle}`, mode, docRef.current);
+      if (!r.ok) {
+        say(r.message || problemsOf(r).map((p) => `${p.where}: ${p.message}`).join("; "), "refused");
+        return;
+      }
+      edit(G.setNodeInputs(docRef.current, c.target, { ...(docRef.current.nodes[c.target].inputs || {}), ...r.inputs }));
     } catch (err) {
-      if (err.status !== 422) {
-        say(err.message, "error");
-        return;
-      }
-      const where = `nodes.${c.target}.inputs.${c.targetHandle}`;
-      const refusal = problemsOf(err).find((p) => p.where === where && !/required input/.test(p.message));
-      if (refusal) {
-        say(`${refusal.where}: ${refusal.message}`, "refused");
-        return;
-      }
+      say(err.message, "error");
     }
-    edit(trial);
   }, [catalogue, edit, say]);
 
   const onNodesChange = useCallback((changes) => {
@@ -302,47 +318,61 @@ function Editor() {
   }, []);
 
   // ---- files ------------------------------------------------------------------------
-  const save = useCallback(async (asPath) => {
+  const save = useCallback(async (asPath, overwrite = false) => {
     try {
-      await api.putGraph(docRef.current);
-      const r = await api.save(asPath || file);
-      setFile(r.path || asPath || file);
-      setSaved(JSON.stringify(docRef.current));
-      say(`saved ${r.path || asPath || file}`);
+      await flush();
+      const view = await api.save(asPath, overwrite);
+      setFile(view.saved || view.path);
+      setSaved(JSON.stringify(view.graph));
+      if (view.revision !== latest.current) {
+        latest.current = view.revision;
+        setRevision(view.revision);
+      }
+      say(`saved ${view.saved || view.path}`);
     } catch (err) {
-      if (err.status === 422) setProblems(problemsOf(err));
+      if (err.status === 409 && asPath && window.confirm(`${err.message}\n\nReplace it?`)) return save(asPath, true);
+      if (err.status === 400 && !asPath) return setPicker({ mode: "save", start: `${docRef.current.name || "graph"}.json`, filter: "json", done: (p) => save(p) });
       say(`save failed: ${err.message}`, "error");
     }
-  }, [file, say]);
+    return undefined;
+  }, [flush, say]);
 
-  const saveAs = useCallback(() => setPicker({ mode: "save", start: file || "graph.json", done: (p) => save(p) }), [file, save]);
+  const saveAs = useCallback(() => setPicker({ mode: "save", start: file || `${docRef.current.name || "graph"}.json`, filter: "json", done: (p) => save(p) }), [file, save]);
   const openFile = useCallback(() => setPicker({
-    mode: "open", filter: ".json",
+    mode: "open", filter: "json",
     done: async (p) => {
       try {
-        const r = await api.open(p);
-        const graph = r.graph || r;
-        rev.current += 1;
-        await adopt(graph, r.path || p);
-        schedule(0);
+        await adopt(await api.open(p));
       } catch (err) {
-        say(`cannot open ${p}: ${err.message}`, "error");
+        say(`cannot open ${p}: ${err.message}${err.status === 422 ? `: ${problemsOf(err).map((x) => `${x.where}: ${x.message}`).join("; ")}` : ""}`, "error");
       }
     },
-  }), [adopt, schedule, say]);
-  const download = useCallback(() => {
-    const blob = new Blob([JSON.stringify(docRef.current, null, 2) + "\n"], { type: "application/json" });
+  }), [adopt, say]);
+  const download = useCallback(async () => {
+    await flush();
     const a = document.createElement("a");
-    a.href = URL.createObjectURL(blob);
+    a.href = "api/download";
     a.download = (file || `${docRef.current.name || "graph"}.json`).split("/").pop();
+    document.body.appendChild(a);
     a.click();
-    setTimeout(() => URL.revokeObjectURL(a.href), 1000);
-  }, [file]);
+    a.remove();
+  }, [file, flush]);
+  const runNow = useCallback(async () => {
+    await flush();
+    setRunning(true);
+    try {
+      const report = await api.run();
+      if (report.revision === latest.current) refreshState(report.revision);
+    } catch (err) {
+      say(`run: ${err.message}`, "error");
+    }
+  }, [flush, refreshState, say]);
   const browse = useCallback((role, done) => setPicker({ mode: role === "write" ? "save" : "open", done }), []);
 
   // ---- keyboard ---------------------------------------------------------------------
   useEffect(() => {
     const onKey = (e) => {
+      shiftHeld.current = e.shiftKey;
       const typing = /^(INPUT|TEXTAREA|SELECT)$/.test(document.activeElement?.tagName);
       const mod = e.ctrlKey || e.metaKey;
       if (mod && e.key.toLowerCase() === "s") {
@@ -377,8 +407,13 @@ function Editor() {
         removeSelected();
       }
     };
+    const onUp = (e) => { shiftHeld.current = e.shiftKey; };
     window.addEventListener("keydown", onKey);
-    return () => window.removeEventListener("keydown", onKey);
+    window.addEventListener("keyup", onUp);
+    return () => {
+      window.removeEventListener("keydown", onKey);
+      window.removeEventListener("keyup", onUp);
+    };
   }, [edit, removeSelected, rfNodes, save, undoRedo]);
 
   const onDrop = useCallback((e) => {
@@ -409,20 +444,20 @@ function Editor() {
         <span className="brand">curveflow</span>
         <span className="file" title={file || "not saved yet"}>{file || "(unsaved graph)"}{dirty ? " ●" : ""}</span>
         <button type="button" onClick={openFile}>Open…</button>
-        <button type="button" onClick={() => save()} disabled={!file} title="Ctrl+S">Save</button>
+        <button type="button" onClick={() => save()} title="Ctrl+S">Save</button>
         <button type="button" onClick={saveAs}>Save as…</button>
         <button type="button" onClick={download}>Download</button>
         <span className="sep" />
         <button type="button" onClick={() => undoRedo(true)} disabled={!history.current.past.length} title="Ctrl+Z">Undo</button>
         <button type="button" onClick={() => undoRedo(false)} disabled={!history.current.future.length} title="Ctrl+Shift+Z">Redo</button>
         <span className="sep" />
-        <button type="button" className="run" onClick={() => { rev.current += 1; schedule(0); }} disabled={running}>{running ? "Running…" : "Run"}</button>
+        <button type="button" className="run" onClick={runNow} disabled={running}>{running ? "Running…" : "Run"}</button>
         <div className="progress" role="progressbar" aria-valuemin={0} aria-valuemax={100} aria-valuenow={progress ? Math.round(progress.fraction * 100) : running ? 0 : 100}>
           <div style={{ width: `${progress ? progress.fraction * 100 : running ? 3 : 0}%` }} />
           <span>{progress ? `${progress.node || ""} ${progress.message || ""} ${Math.round(progress.fraction * 100)}%` : running ? "solving…" : ""}</span>
         </div>
         <span className="counts">
-          {Object.entries(counts).map(([k, n]) => <span key={k} className="count" style={{ background: STATE_COLOURS[k] }}>{n} {k}</span>)}
+          {Object.entries(counts).map(([k, n]) => <span key={k} className="count" style={{ background: statusColour(k) }}>{n} {k}</span>)}
           {problems.length ? <span className="count bad">{problems.length} problem{problems.length > 1 ? "s" : ""}</span> : null}
         </span>
       </header>
@@ -444,9 +479,10 @@ function Editor() {
           proOptions={{ hideAttribution: false }}
         >
           <Background gap={24} />
-          <MiniMap pannable zoomable nodeColor={(n) => STATE_COLOURS[n.data.state?.status] || "#eee"} />
+          <MiniMap pannable zoomable nodeColor={(n) => statusColour(n.data.state?.status)} />
           <Controls />
         </ReactFlow>
+        <Legend doc={doc} catalogue={catalogue} />
         {problems.length ? (
           <div className="problems" role="alert">
             <strong>curveflow validate:</strong>
@@ -460,9 +496,25 @@ function Editor() {
         <div className="side-params">
           <ParamPanel id={one} decl={decl} spec={spec} state={one ? states[one] : null} problems={one ? problems.filter((p) => p.where.startsWith(`nodes.${one}.`) || p.where === `nodes.${one}`) : []} onParam={(id, name, v) => edit(G.setParam(docRef.current, id, name, v), { key: `param:${id}.${name}` })} onBrowse={browse} />
         </div>
-        <Preview id={one} decl={decl} spec={spec} state={one ? states[one] : null} stamp={stamp} />
+        <Preview id={one} decl={decl} spec={spec} state={one ? states[one] : null} revision={revision} />
       </aside>
       {picker ? <FilePicker {...picker} onClose={() => setPicker(null)} /> : null}
+    </div>
+  );
+}
+
+/** The port types wired in this graph, with their colours. */
+function Legend({ doc, catalogue }) {
+  const types = new Set();
+  for (const decl of Object.values(doc.nodes)) {
+    const spec = catalogue.get(decl.type);
+    for (const o of Object.values(spec?.outputs || {})) types.add(o.type);
+  }
+  if (!types.size) return null;
+  return (
+    <div className="legend" aria-label="port types">
+      {[...types].sort().map((t) => <span key={t}><i style={{ background: typeColour(t) }} />{t}</span>)}
+      <span className="muted">▮ list port</span>
     </div>
   );
 }

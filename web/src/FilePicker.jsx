@@ -9,9 +9,9 @@ export default function FilePicker({ mode, start = "", filter, done, onClose }) 
   const [listing, setListing] = useState(null);
   const [error, setError] = useState("");
   useEffect(() => {
-    api.files(dir).then(setListing, (err) => setError(err.message));
-  }, [dir]);
-  const entries = (listing?.entries || listing?.files || []).filter((e) => e.dir || !filter || e.name.endsWith(filter));
+    api.files(dir, filter).then((l) => { setListing(l); setError(""); }, (err) => setError(err.message));
+  }, [dir, filter]);
+  const entries = (listing?.entries || []).map((e) => ({ ...e, dir: e.kind === "folder" }));
   const choose = (path) => {
     onClose();
     done(path);
@@ -32,7 +32,7 @@ export default function FilePicker({ mode, start = "", filter, done, onClose }) 
           {dir ? <li><button type="button" onClick={() => setDir(dir.split("/").slice(0, -1).join("/"))}>⬑ ..</button></li> : null}
           {entries.map((e) => (
             <li key={e.name}>
-              <button type="button" className={e.dir ? "dir" : "file"} onClick={() => (e.dir ? setDir(join(e.name)) : mode === "save" ? setName(e.name) : choose(join(e.name)))}>
+              <button type="button" className={e.dir ? "dir" : "file"} onClick={() => (e.dir ? setDir(e.path) : mode === "save" ? setName(e.name) : choose(e.path))}>
                 {e.dir ? "📁 " : ""}{e.name}
               </button>
             </li>

@@ -1,14 +1,18 @@
-// One node on the canvas: a box with its id and type, named typed inputs on the left,
-// outputs on the right, its run state and seconds, and its problems or error.
+// One node on the canvas: a box with its id and type, named inputs on the left and
+// outputs on the right (coloured by port type; the type is in the tooltip and the
+// legend), its run state and seconds, and its problems or error. Its size follows the
+// rules of the server's layout (curveflow.graph.layout: a 40 px header, 20 px per port
+// row), so the canvas and `curveflow graph --format png` draw the same picture.
 import { Handle, Position } from "@xyflow/react";
 import { memo } from "react";
-import { STATE_COLOURS, typeColour } from "./colours.js";
+import { statusColour, typeColour } from "./colours.js";
 
 function Port({ side, name, types, many, optional }) {
   const colour = typeColour(types[0]);
   const label = types.join(" | ");
+  const tip = `${name}: ${label}${many ? " (takes a list: several wires)" : ""}${optional ? " (optional)" : ""}`;
   return (
-    <div className={`port port-${side}`} title={`${name}: ${label}${many ? " (list)" : ""}${optional ? " (optional)" : ""}`}>
+    <div className={`port port-${side}${optional ? " optional" : ""}`} title={tip} data-port={name} data-types={label}>
       <Handle
         type={side === "in" ? "target" : "source"}
         position={side === "in" ? Position.Left : Position.Right}
@@ -17,25 +21,37 @@ function Port({ side, name, types, many, optional }) {
         style={{ background: colour, borderColor: colour }}
       />
       <span className="port-name">{name}</span>
-      <span className="port-type" style={{ color: colour }}>{label}{many ? "[]" : ""}</span>
     </div>
   );
+}
+
+export function formatSeconds(s) {
+  if (s < 0.001) return "<1 ms";
+  if (s < 1) return `${Math.round(s * 1000)} ms`;
+  return `${s.toFixed(s < 10 ? 2 : 1)} s`;
 }
 
 function NodeBox({ id, data, selected }) {
   const { spec, state, problems } = data;
   const status = state?.status || "";
-  const badge = STATE_COLOURS[status];
   const inputs = spec ? Object.entries(spec.inputs) : [];
   const outputs = spec ? Object.entries(spec.outputs) : [];
   const rows = Math.max(inputs.length, outputs.length);
-  const message = state?.error || (problems.length ? problems[0].message : "");
-  const cls = ["node", selected ? "selected" : "", problems.length || status === "failed" ? "has-error" : ""];
+  const message = state?.error || (problems.length ? problems.map((p) => p.message).join("; ") : "");
+  const running = status === "running" && state?.progress != null ? ` ${Math.round(state.progress * 100)}%` : "";
+  const timed = (status === "executed" || status === "cached" || status === "failed") && state?.seconds != null;
+  const cls = ["node", selected ? "selected" : "", problems.length || status === "failed" || status === "invalid" ? "has-error" : ""];
   return (
     <div className={cls.join(" ")} data-node={id} data-status={status}>
-      <div className="node-head" style={{ borderTopColor: badge || "#888" }}>
-        <span className="node-id">{id}</span>
-        <span className="node-type">{data.type}</span>
+      <div className="node-head" style={{ background: statusColour(status) }}>
+        <div className="node-line">
+          <span className="node-id">{id}</span>
+          {timed ? <span className="seconds">{formatSeconds(state.seconds)}</span> : null}
+        </div>
+        <div className="node-line">
+          <span className="node-type">{data.type}</span>
+          <span className="state">{status ? `${status}${running}` : "not run"}{state?.tasks > 1 ? ` ×${state.tasks}` : ""}</span>
+        </div>
       </div>
       <div className="node-ports">
         {Array.from({ length: rows }, (_, i) => (
@@ -45,20 +61,9 @@ function NodeBox({ id, data, selected }) {
           </div>
         ))}
       </div>
-      <div className="node-foot">
-        {status ? <span className="state" style={{ background: badge }}>{status}{state?.progress != null && status === "running" ? ` ${Math.round(state.progress * 100)}%` : ""}</span> : <span className="state state-none">not run</span>}
-        {state?.seconds != null ? <span className="seconds">{formatSeconds(state.seconds)}</span> : null}
-        {state?.items != null ? <span className="items">×{state.items}</span> : null}
-      </div>
       {message ? <div className="node-error" title={message}>{message}</div> : null}
     </div>
   );
-}
-
-export function formatSeconds(s) {
-  if (s < 0.001) return "<1 ms";
-  if (s < 1) return `${Math.round(s * 1000)} ms`;
-  return `${s.toFixed(s < 10 ? 2 : 1)} s`;
 }
 
 export default memo(NodeBox);

@@ -2,6 +2,7 @@
 // searchable by name and doc; drag one onto the canvas or double-click it to add it.
 import { useMemo, useState } from "react";
 import { typeColour } from "./colours.js";
+import { reflow } from "./ParamPanel.jsx";
 
 export const DRAG_TYPE = "application/x-curveflow-node";
 
@@ -59,7 +60,7 @@ export default function Palette({ catalogue, onAdd }) {
                     ))}
                   </span>
                 </div>
-                <div className="palette-doc">{open === spec.type ? spec.doc : spec.doc.split("\n")[0]}</div>
+                <div className="palette-doc">{open === spec.type ? reflow(spec.doc) : reflow(spec.doc.split("\n\n")[0])}</div>
               </div>
             ))}
           </section>

@@ -192,6 +192,15 @@ function Field({ name, schema, root, value, set, problems, path, onBrowse }) {
   );
 }
 
+/** A docstring as running text: paragraphs kept, line breaks inside them and RST
+ * markup (``code``, :func:`name`) dropped. */
+export function reflow(doc) {
+  return (doc || "")
+    .replace(/:\w+:`~?([^`]+)`/g, "$1")
+    .replace(/``([^`]+)``/g, "$1")
+    .replace(/([^\n])\n(?![\n\-*•]|\s*\d+[.)])/g, "$1 ");
+}
+
 export default function ParamPanel({ id, decl, spec, state, problems, onParam, onBrowse }) {
   if (!decl) return <div className="panel-empty muted">Select a node to edit its parameters.</div>;
   if (!spec) return <div className="panel-empty field-error">Unknown node type {decl.type}</div>;
@@ -204,7 +213,7 @@ export default function ParamPanel({ id, decl, spec, state, problems, onParam, o
   return (
     <div className="params" data-node={id}>
       <h2>{id} <small>{spec.type} v{spec.version}</small></h2>
-      <p className="node-doc">{spec.doc}</p>
+      <p className="node-doc">{reflow(spec.doc)}</p>
       {state?.error ? <pre className="node-failure" role="alert">{state.error}</pre> : null}
       {other.map((p, i) => <div key={i} className="field-error" role="alert">{p.where}: {p.message}</div>)}
       {Object.entries(root.properties || {}).map(([name, schema]) => (

@@ -57,16 +57,21 @@ function Table({ table }) {
   );
 }
 
-export default function Preview({ id, decl, spec, state, stamp, labels }) {
+export default function Preview({ id, decl, spec, state, revision }) {
   const box = useRef(null);
   const viewer = useRef(null);
+  const shownKey = useRef("");
+  const latest = useRef(revision);
   const [port, setPort] = useState(null);
   const [item, setItem] = useState(0);
   const [shown, setShown] = useState(null);
   const [busy, setBusy] = useState(false);
+  latest.current = revision;
   const outputs = Object.entries(spec?.outputs || {}).filter(([, o]) => o.type !== "Files");
   const current = outputs.find(([n]) => n === port) ? port : outputs[0]?.[0];
-  const ready = state && (state.status === "executed" || state.status === "cached");
+  const ready = !!state && (state.status === "executed" || state.status === "cached");
+  // a new result of this node (or a new state) is a new key; equal keys mean equal values
+  const stateKey = ready ? `${state.status}|${state.seconds}|${state.summary}|${state.executed_tasks}` : "";
 
   useEffect(() => {
     viewer.current = new Viewer(box.current);
@@ -77,14 +82,14 @@ export default function Preview({ id, decl, spec, state, stamp, labels }) {
   useEffect(() => {
     if (!id || !current || !ready) {
       setShown(null);
+      shownKey.current = "";
       viewer.current.show([], 2);
-      return;
+      return undefined;
     }
     let live = true;
-    const itemArg = state.items != null || state.list ? item : null;
-    const main = api.valueUrl(id, current, itemArg, MAX_POINTS);
+    const main = api.valueUrl(id, current, item, MAX_POINTS);
     const src = GEOMETRY.has(spec.outputs[current].type) ? underlay(decl, spec) : null;
-    const under = src ? api.valueUrl(src.node, src.port, itemArg, MAX_POINTS) : null;
+    const under = src ? api.valueUrl(src.node, src.port, item, MAX_POINTS) : null;
     setBusy(true);
     fetchPreview(main, under).then((res) => {
       if (!live || res.superseded) return;
@@ -94,31 +99,33 @@ export default function Preview({ id, decl, spec, state, stamp, labels }) {
         viewer.current.show([], 2);
         return;
       }
-      const same = shown && shown.key === `${id}.${current}`;
-      viewer.current.show(res.layers, res.dim, { keepCamera: same });
-      setShown({ key: `${id}.${current}`, info: res.info, table: res.table, stamp });
+      // a value of another revision belongs to parameters no longer on screen
+      if (res.info.revision != null && res.info.revision !== latest.current) return;
+      const key = `${id}.${current}`;
+      viewer.current.show(res.layers, res.dim, { keepCamera: shownKey.current === key });
+      shownKey.current = key;
+      setShown({ info: res.info, table: res.table, stamp: `${res.info.revision}|${stateKey}|${item}` });
     });
     return () => { live = false; };
-    // stamp: a new run result for this node
-  }, [id, current, item, ready, stamp]); // eslint-disable-line react-hooks/exhaustive-deps
+  }, [id, current, item, stateKey]); // eslint-disable-line react-hooks/exhaustive-deps
 
   const info = shown?.info;
-  const count = info?.items ?? info?.length ?? state?.items;
+  const count = info?.list ? info.items : null;
   const geometric = spec && current && GEOMETRY.has(spec.outputs[current].type);
   return (
     <div className="preview" data-preview={id || ""} data-stamp={shown?.stamp ?? ""}>
       <div className="preview-bar">
-        <strong>{id ? `${id}` : "Preview"}</strong>
+        <strong>{id || "Preview"}</strong>
         {outputs.length > 1 ? (
           <select aria-label="output port" value={current || ""} onChange={(e) => setPort(e.target.value)}>
-            {outputs.map(([n, o]) => <option key={n} value={n}>{n} · {o.type}</option>)}
+            {outputs.map(([n, o]) => <option key={n} value={n}>{n} · {o.type}{o.many ? "[]" : ""}</option>)}
           </select>
         ) : current ? <span className="muted">{current}</span> : null}
-        {count != null && count > 0 ? (
+        {count ? (
           <span className="item-chooser">
             <button type="button" onClick={() => setItem(Math.max(0, item - 1))} disabled={item <= 0} aria-label="previous item">‹</button>
             <select aria-label="list item" value={item} onChange={(e) => setItem(Number(e.target.value))}>
-              {Array.from({ length: count }, (_, i) => <option key={i} value={i}>{i + 1} / {count}{labels?.[i] ? ` · ${labels[i]}` : ""}</option>)}
+              {Array.from({ length: count }, (_, i) => <option key={i} value={i}>item {i + 1} / {count}</option>)}
             </select>
             <button type="button" onClick={() => setItem(Math.min(count - 1, item + 1))} disabled={item >= count - 1} aria-label="next item">›</button>
           </span>
@@ -127,7 +134,7 @@ export default function Preview({ id, decl, spec, state, stamp, labels }) {
         <button type="button" className="fit" onClick={() => viewer.current.fit()} title="Zoom to fit">⤢</button>
       </div>
       <div className="preview-info">
-        {!id ? "Select a node to preview its output." : !ready ? (state?.status === "failed" ? "The node failed: see its error." : "No result yet for the current parameters.") : shown?.error ? <span className="field-error">{shown.error}</span> : info ? describe(info) : null}
+        {!id ? "Select a node to preview its output." : !ready ? (state?.status === "failed" ? "The node failed: see its error above." : `No result for the current parameters yet${state?.status ? ` (${state.status})` : ""}.`) : shown?.error ? <span className="field-error">{shown.error}</span> : info ? describe(info) : null}
       </div>
       <div className={`viewport${geometric && ready ? "" : " hidden"}`} ref={box} />
       {ready && shown?.table ? <Table table={shown.table} /> : null}
@@ -137,8 +144,9 @@ export default function Preview({ id, decl, spec, state, stamp, labels }) {
 
 function describe(info) {
   const parts = [];
-  if (info.count != null) parts.push(info.shown != null && info.shown < info.count ? `${info.count.toLocaleString()} points (${info.shown.toLocaleString()} shown)` : `${info.count.toLocaleString()} points`);
-  if (info.summary) parts.push(info.summary);
+  if (info.count != null && info.kind === "points") parts.push(info.shown != null && info.shown < info.count ? `${info.count.toLocaleString()} points (${info.shown.toLocaleString()} shown)` : `${info.count.toLocaleString()} points`);
+  if (info.kind === "curve") parts.push(`${info.closed ? "closed" : "open"} B-spline, degree ${info.degree}, length ${+info.length.toPrecision(4)}`);
+  if (info.kind === "skeleton") parts.push(`skeleton: ${info.count?.toLocaleString()} vertices; ■ junctions, ● ends`);
   if (info.under) parts.push(`input cloud greyed: ${info.under.count?.toLocaleString() ?? "?"} points${info.under.shown != null && info.under.shown < info.under.count ? ` (${info.under.shown.toLocaleString()} shown)` : ""}`);
   if (info.bridged) parts.push(`dashed: ${info.bridged} inferred segments (no input point within 5× its spacing)`);
   return parts.join(" · ");

@@ -4,7 +4,7 @@
 
 export class ApiError extends Error {
   constructor(status, body) {
-    super(body?.message || body?.detail || `HTTP ${status}`);
+    super(body?.message || `HTTP ${status}`);
     this.status = status;
     this.body = body;
   }
@@ -30,33 +30,29 @@ async function call(method, path, body) {
 
 export const api = {
   nodes: () => call("GET", "api/nodes"),
+  style: () => call("GET", "api/style"),
+  session: () => call("GET", "api/session"),
   graph: () => call("GET", "api/graph"),
-  putGraph: (doc) => call("PUT", "api/graph", doc),
-  validate: (doc) => call("POST", "api/validate", doc),
+  /** Send the edited document; drafts with problems are accepted (and listed). */
+  putGraph: (doc) => call("PUT", "api/graph?draft=1", doc),
+  state: () => call("GET", "api/state"),
+  connect: (from, to, mode, graph) => call("POST", "api/connect", { from, to, mode, graph }),
   run: () => call("POST", "api/run"),
   layout: (doc) => call("POST", "api/layout", doc),
-  files: (dir) => call("GET", `api/files?dir=${encodeURIComponent(dir || "")}`),
+  files: (dir, ext) => call("GET", `api/files?dir=${encodeURIComponent(dir || "")}${ext ? `&ext=${encodeURIComponent(ext)}` : ""}`),
   open: (path) => call("POST", "api/open", { path }),
-  save: (path) => call("POST", "api/save", path ? { path } : {}),
+  save: (path, overwrite = false) => call("POST", "api/save", path ? { path, overwrite } : {}),
   valueUrl: (node, port, item, maxPoints) => {
-    const q = new URLSearchParams();
+    const q = new URLSearchParams({ encoding: "base64" });
     if (item != null) q.set("item", item);
     if (maxPoints) q.set("max_points", maxPoints);
-    q.set("encoding", "base64");
     return new URL(`api/value/${encodeURIComponent(node)}/${encodeURIComponent(port)}?${q}`, document.baseURI).href;
   },
   events: () => new EventSource("api/events", { withCredentials: true }),
 };
 
-/** The engine's problems from a 422 answer, as [{where, message}]. */
-export function problemsOf(err) {
-  const b = err?.body || {};
-  const list = b.problems || b.errors || b.detail;
-  if (Array.isArray(list)) return list.map((p) => (typeof p === "string" ? splitProblem(p) : { where: p.where ?? p.path ?? "", message: p.message ?? p.msg ?? String(p) }));
-  return [{ where: "", message: err.message }];
-}
-
-function splitProblem(text) {
-  const i = text.indexOf(": ");
-  return i > 0 ? { where: text.slice(0, i), message: text.slice(i + 2) } : { where: "", message: text };
+/** The engine's problems as [{where, message}] from an answer or an error. */
+export function problemsOf(x) {
+  const list = x?.problems ?? x?.body?.problems;
+  return Array.isArray(list) ? list : x instanceof Error ? [{ where: "", message: x.message }] : [];
 }

@@ -60,14 +60,9 @@ function packRef(decl, port, refs) {
   return refs.length === 1 && !Array.isArray(was) ? refs[0] : refs;
 }
 
-/** Wire `source` ("node.port") into `target.port`; `append` keeps the wires already there. */
-export function connect(doc, source, target, port, append) {
-  const decl = doc.nodes[target];
-  const old = sources(decl, port).filter((r) => r !== source);
-  const refs = append ? [...old, source] : [source];
-  const value = refs.length === 1 ? refs[0] : refs;
-  const inputs = { ...(decl.inputs || {}), [port]: value };
-  return withNodes(doc, { ...doc.nodes, [target]: setInputs(decl, inputs) });
+/** Replace the inputs of node `id` (as the server's /api/connect answers them). */
+export function setNodeInputs(doc, id, inputs) {
+  return withNodes(doc, { ...doc.nodes, [id]: setInputs(doc.nodes[id], inputs) });
 }
 
 /** Remove the wire from `source` into `target.port`. */

@@ -230,7 +230,7 @@ self.onmessage = async (e) => {
     const layers = [];
     if (cloud) layers.push({ kind: "points", xyz: cloud, colour: "#b9b9b9", size: 1.5, grey: true });
     layers.push(...layersOf(value, cloud, origin));
-    const info = { type: value.type, kind: value.kind, count: value.count, shown: value.shown, dim, length: value.length, degree: value.degree, closed: value.closed, summary: value.summary, items: v.items, item: v.item, label: v.label, origin };
+    const info = { type: value.type, kind: value.kind, count: value.count, shown: value.shown, dim, length: value.length, degree: value.degree, closed: value.closed, summary: value.summary, items: v.items, item: v.item, list: v.list, revision: v.revision, origin };
     info.under = cloud ? { count: base.count, shown: base.shown } : null;
     info.bridged = layers.filter((l) => l.bridged).reduce((a, l) => a + l.bridged, 0);
     info.inferredFlags = !!value.inferred;

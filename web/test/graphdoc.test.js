@@ -1,0 +1,67 @@
+// Unit tests of the pure document edits behind the canvas (node's own test runner).
+import assert from "node:assert/strict";
+import { test } from "node:test";
+import * as G from "../src/graphdoc.js";
+
+const doc = () => ({
+  curveflow: 1,
+  name: "t",
+  nodes: {
+    scan: { type: "synth.scan", params: { n: 1000 } },
+    trend: { type: "method.trend", inputs: { points: "scan.points" }, ui: { x: 300, y: 0 } },
+    table: { type: "eval.table", inputs: { metrics: ["trend.stats"] } },
+  },
+});
+
+test("edits never mutate their argument", () => {
+  const d = doc();
+  const frozen = JSON.stringify(d);
+  G.setParam(d, "scan", "n", 5);
+  G.setNodeInputs(d, "trend", { points: "scan.reference" });
+  G.removeNodes(d, ["scan"]);
+  G.setPositions(d, { scan: { x: 1, y: 2 } });
+  G.pasteNodes(d, G.copyNodes(d, ["scan", "trend"]), { x: 10, y: 10 });
+  assert.equal(JSON.stringify(d), frozen);
+});
+
+test("a list of wires stays a list when one is removed", () => {
+  let d = G.setNodeInputs(doc(), "table", { metrics: ["trend.stats", "scan.reference"] });
+  d = G.disconnect(d, "trend.stats", "table", "metrics");
+  assert.deepEqual(d.nodes.table.inputs.metrics, ["scan.reference"]);
+  d = G.disconnect(d, "scan.points", "trend", "points");
+  assert.equal(d.nodes.trend.inputs, undefined);
+});
+
+test("removing a node removes its wires and nothing else", () => {
+  const d = G.removeNodes(doc(), ["scan"]);
+  assert.deepEqual(Object.keys(d.nodes), ["trend", "table"]);
+  assert.equal(d.nodes.trend.inputs, undefined);
+  assert.deepEqual(d.nodes.table.inputs, { metrics: ["trend.stats"] });
+});
+
+test("params set and reset; positions only touch ui", () => {
+  let d = G.setParam(doc(), "trend", "radius", 0.3);
+  assert.deepEqual(d.nodes.trend.params, { radius: 0.3 });
+  d = G.setParam(d, "trend", "radius", undefined);
+  assert.equal(d.nodes.trend.params, undefined);
+  const moved = G.setPositions(doc(), { trend: { x: 10.4, y: 20.6 } });
+  assert.deepEqual(moved.nodes.trend.ui, { x: 10, y: 21 });
+  assert.deepEqual(G.changedNodes(doc(), moved), [], "a move is no engine edit");
+  assert.equal(G.engineView(moved), G.engineView(doc()));
+});
+
+test("copy and paste renames and rewires inside the selection only", () => {
+  const clip = G.copyNodes(doc(), ["trend", "table"]);
+  assert.equal(clip.nodes.trend.inputs, undefined, "the wire from outside is dropped");
+  const { doc: d, ids } = G.pasteNodes(doc(), clip, { x: 40, y: 40 });
+  assert.deepEqual(ids, ["trend_2", "table_2"]);
+  assert.deepEqual(d.nodes.table_2.inputs, { metrics: ["trend_2.stats"] });
+  assert.deepEqual(d.nodes.trend_2.ui, { x: 340, y: 40 });
+});
+
+test("downstream and fresh ids", () => {
+  assert.deepEqual([...G.downstream(doc(), ["trend"])].sort(), ["table", "trend"]);
+  assert.deepEqual([...G.downstream(doc(), ["scan"])].sort(), ["scan", "table", "trend"]);
+  assert.equal(G.freshId(doc(), "method.trend"), "trend_2");
+  assert.equal(G.freshId(doc(), "fit.bspline"), "bspline");
+});
