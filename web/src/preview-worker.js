@@ -150,12 +150,33 @@ function extent(xyz) {
   return hi > lo ? hi - lo : 1;
 }
 
+/** Per-point colours of a 3D cloud by height (z): dark blue low, orange high, as a depth
+ * cue where a dense cloud would otherwise be one flat blot. */
+function heightRamp(xyz) {
+  let lo = Infinity, hi = -Infinity;
+  for (let i = 2; i < xyz.length; i += 3) {
+    if (xyz[i] < lo) lo = xyz[i];
+    if (xyz[i] > hi) hi = xyz[i];
+  }
+  const span = hi - lo || 1;
+  const stops = [[0.1, 0.2, 0.5], [0.2, 0.55, 0.85], [0.95, 0.6, 0.2]];
+  const out = new Float32Array(xyz.length);
+  for (let i = 0; i < xyz.length; i += 3) {
+    const t = ((xyz[i + 2] - lo) / span) * 2;
+    const k = Math.min(1, Math.floor(t));
+    const f = t - k;
+    for (let a = 0; a < 3; a++) out[i + a] = stops[k][a] * (1 - f) + stops[k + 1][a] * f;
+  }
+  return out;
+}
+
 /** The layers of one decoded preview value. */
 export function layersOf(v, cloud, origin) {
   const colour = RESULT[v.type] || "#333";
   if (v.kind === "points") {
     const xyz = flat(v.xyz, origin);
-    const out = [{ kind: "points", xyz, colour, size: xyz.length / 3 > 20000 ? 1.5 : 3.5 }];
+    const big = xyz.length / 3 > 20000;
+    const out = [{ kind: "points", xyz, colour, size: big ? 1.5 : 3, colours: big && v.dim === 3 ? heightRamp(xyz) : null }];
     if (v.ordered) out.push(...lines([xyz], v.closed, cloud, colour, v.inferred));
     return out;
   }
@@ -228,13 +249,13 @@ self.onmessage = async (e) => {
     const dim = value.dim || 3;
     const cloud = base && base.kind === "points" && (base.dim || 3) === dim ? flat(base.xyz, origin) : null;
     const layers = [];
-    if (cloud) layers.push({ kind: "points", xyz: cloud, colour: "#b9b9b9", size: 1.5, grey: true });
+    if (cloud) layers.push({ kind: "points", xyz: cloud, colour: "#a9a9a9", size: cloud.length / 3 > 50000 ? 1.5 : 2.5, grey: true });
     layers.push(...layersOf(value, cloud, origin));
     const info = { type: value.type, kind: value.kind, count: value.count, shown: value.shown, dim, length: value.length, degree: value.degree, closed: value.closed, summary: value.summary, items: v.items, item: v.item, list: v.list, revision: v.revision, origin };
     info.under = cloud ? { count: base.count, shown: base.shown } : null;
     info.bridged = layers.filter((l) => l.bridged).reduce((a, l) => a + l.bridged, 0);
     info.inferredFlags = !!value.inferred;
-    const transfer = layers.map((l) => l.xyz.buffer);
+    const transfer = layers.flatMap((l) => (l.colours ? [l.xyz.buffer, l.colours.buffer] : [l.xyz.buffer]));
     self.postMessage({ job, dim, layers, info, table: tableOf(value) }, transfer);
   } catch (err) {
     if (err.name !== "AbortError") self.postMessage({ job, error: String(err.message || err) });

@@ -109,13 +109,16 @@ export class Viewer {
     const geom = new THREE.BufferGeometry();
     geom.setAttribute("position", new THREE.BufferAttribute(layer.xyz, 3));
     const colour = new THREE.Color(layer.colour || "#333");
+    if (layer.colours) geom.setAttribute("color", new THREE.BufferAttribute(layer.colours, 3));
     if (layer.kind === "points" || layer.kind === "markers") {
       const mat = new THREE.PointsMaterial({
-        color: colour,
+        color: layer.colours ? 0xffffff : colour,
+        vertexColors: !!layer.colours,
         size: layer.size || 2,
         sizeAttenuation: false,
-        map: this.textures[layer.shape || "dot"],
-        alphaTest: 0.5,
+        // a sprite only where a point is big enough to show its shape
+        map: (layer.size || 2) >= 4 ? this.textures[layer.shape || "dot"] : null,
+        alphaTest: (layer.size || 2) >= 4 ? 0.5 : 0,
         transparent: false,
         depthTest: layer.kind !== "markers",
       });
@@ -168,10 +171,15 @@ export class Viewer {
     } else {
       this.label.textContent = "drag: orbit · right-drag: pan · wheel: zoom";
       const r = size.length() / 2 || 1;
-      this.camera.position.set(c.x - r * 1.2, c.y - r * 1.6, c.z + r * 1.1);
+      // far enough for the bounding sphere to fit both the height and the width
+      const half = (this.camera.fov * Math.PI) / 360;
+      const dist = (r / Math.sin(half)) / Math.min(1, aspect);
+      const dir = new THREE.Vector3(-0.9, -2.0, 1.3).normalize();
+      this.camera.aspect = aspect;
+      this.camera.position.copy(c).addScaledVector(dir, dist);
       this.camera.up.set(0, 0, 1);
-      this.camera.near = r / 1000;
-      this.camera.far = r * 100;
+      this.camera.near = dist / 1000;
+      this.camera.far = dist * 100;
       this.controls.target.copy(c);
     }
     this.camera.updateProjectionMatrix();
