@@ -42,35 +42,33 @@ def serve(graph: Path | None, root: Path, cache_dir: Path, *extra: str,
     cmd = [sys.executable, "-m", "curveflow.cli", "serve", *([str(graph)] if graph else []),
            "--root", str(root), "--cache-dir", str(cache_dir), "--port", str(free_port()),
            *extra]
-    log = tempfile.TemporaryFile(mode="w+")
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=log, text=True,
-                            env={**os.environ, "PYTHONUNBUFFERED": "1"})
-    lines: list[str] = []
-    found = threading.Event()
+    with tempfile.TemporaryFile(mode="w+") as log:
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=log, text=True,
+                                env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        lines: list[str] = []
+        found = threading.Event()
 
-    def pump() -> None:
-        assert proc.stdout is not None
-        for line in proc.stdout:
-            lines.append(line)
-            if URL.search(line):
-                found.set()
+        def pump() -> None:
+            assert proc.stdout is not None
+            for line in proc.stdout:
+                lines.append(line)
+                if URL.search(line):
+                    found.set()
 
-    threading.Thread(target=pump, daemon=True).start()
-    try:
-        if not found.wait(timeout):
-            log.seek(0)
-            raise RuntimeError(f"curveflow serve printed no URL in {timeout} s:\n"
-                               f"{''.join(lines)}\n{log.read()}")
-        url = next(m.group(1) for line in lines if (m := URL.search(line)))
-        yield url
-    finally:
-        proc.terminate()
+        threading.Thread(target=pump, daemon=True).start()
         try:
-            proc.wait(10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-        log.close()
+            if not found.wait(timeout):
+                log.seek(0)
+                raise RuntimeError(f"curveflow serve printed no URL in {timeout} s:\n"
+                                   f"{''.join(lines)}\n{log.read()}")
+            yield next(m.group(1) for line in lines if (m := URL.search(line)))
+        finally:
+            proc.terminate()
+            try:
+                proc.wait(10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
 
 
 @contextlib.contextmanager
