@@ -14,7 +14,7 @@ import time
 import numpy as np
 
 from curveflow.nodes.fit.bspline import fit_bspline, sample_curve
-from curveflow.nodes.preprocess.polyline import polyline_distance
+from curveflow.nodes.geometry import polyline_distance
 from curveflow.nodes.synth.clouds import synth_cloud
 
 TARGET = 0.5  # seconds for 100,000 points

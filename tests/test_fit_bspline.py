@@ -9,7 +9,7 @@ from pydantic import ValidationError
 
 from curveflow.nodes.fit import nodes as fit_nodes
 from curveflow.nodes.fit.bspline import estimate_noise, fit_bspline, sample_curve
-from curveflow.nodes.preprocess.polyline import polyline_distance
+from curveflow.nodes.geometry import polyline_distance
 from curveflow.nodes.synth.clouds import synth_cloud
 from curveflow.nodes.types import Curve, Frame, Points, Skeleton
 

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from curveflow.nodes.evaluate.deviation import deviation
-from curveflow.nodes.methods.crawling import crawling, group_scale, spaced_subset
+from curveflow.nodes.geometry import spaced_subset
+from curveflow.nodes.methods.crawling import crawling, group_scale
 from curveflow.nodes.methods.nodes import crawling_node
 from curveflow.nodes.synth.clouds import synth_cloud
 from curveflow.nodes.types import Points

@@ -132,7 +132,7 @@ def test_improved_on_variable_density(dim, seed):
     # 10× density variation along the curve: a window of s points spans 10× more curve
     # in the sparse part. Measured (seeds 0–5): d% 90.0–93.5, coverage 86.0–93.2, worst
     # point 0.3–0.7 σ; with point-count windows d% 62–78, coverage 11–55, worst 2.4–3.3 σ.
-    from curveflow.nodes.preprocess.polyline import polyline_distance
+    from curveflow.nodes.geometry import polyline_distance
 
     noise = 0.02
     pts, ref = synth_cloud("variable_density", dim=dim, n=2000, noise=noise, seed=seed,

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from curveflow.nodes.evaluate.deviation import deviation
+from curveflow.nodes.geometry import polyline_distance
 from curveflow.nodes.methods.trend import sphere_clusters, trend_directions, trend_skeleton
 from curveflow.nodes.methods.trend_nodes import trend_node
-from curveflow.nodes.preprocess.polyline import polyline_distance
 from curveflow.nodes.synth.clouds import synth_cloud
 from curveflow.nodes.types import Points, Skeleton
 

@@ -5,9 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from curveflow.nodes.geometry import resample_polyline, resolution
 from curveflow.nodes.preprocess.order import order_points
-from curveflow.nodes.preprocess.resample import resample_polyline
-from curveflow.nodes.preprocess.resolution import resolution
 from curveflow.nodes.synth.clouds import synth_cloud
 
 
@@ -68,7 +67,7 @@ def test_resample_uniform_spacing() -> None:
 
 
 def test_end_line_points_out_of_the_polyline_and_skips_a_hooked_end() -> None:
-    from curveflow.nodes.preprocess.polyline import end_line
+    from curveflow.nodes.geometry import end_line
 
     t = np.linspace(0.0, 1.0, 21)
     line = np.column_stack([t, 0.5 * t])

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from curveflow.nodes.preprocess.polyline import polyline_distance
+from curveflow.nodes.geometry import polyline_distance
 from curveflow.nodes.synth.clouds import KINDS, synth_cloud
 
 

@@ -19,6 +19,8 @@ import numpy as np
 from scipy.interpolate import BSpline
 
 from curveflow.graph.ports import port_type
+from curveflow.nodes.geometry.checks import check_coords
+from curveflow.nodes.geometry.polyline import length as polyline_length
 
 __all__ = ["Curve", "Frame", "Metrics", "Points", "Report", "Skeleton", "Table"]
 
@@ -30,14 +32,6 @@ def _frozen(a: Any, dtype: Any = np.float64) -> np.ndarray:
         arr = np.array(arr, dtype=dtype, order="C", copy=True)
         arr.flags.writeable = False
     return arr
-
-
-def _check_coords(xyz: np.ndarray, what: str) -> None:
-    if xyz.ndim != 2 or xyz.shape[1] not in (2, 3):
-        raise ValueError(f"{what} must be an (n, 2) or (n, 3) array (got shape {xyz.shape})")
-    if xyz.size and not np.isfinite(xyz).all():
-        bad = int((~np.isfinite(xyz)).any(axis=1).sum())
-        raise ValueError(f"{what} contains {bad} point(s) with NaN or infinite coordinates")
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,7 +95,7 @@ class Points:
         xyz = _frozen(self.xyz)
         if xyz.ndim == 2 and xyz.shape[0] == 0 and xyz.shape[1] == 0:
             xyz = xyz.reshape(0, 3)
-        _check_coords(xyz, "points")
+        check_coords(xyz, "points")
         object.__setattr__(self, "xyz", xyz)
         attrs = {}
         for name, values in dict(self.attributes).items():
@@ -197,7 +191,7 @@ class Curve:
     def __post_init__(self) -> None:
         t = _frozen(self.knots).reshape(-1)
         c = _frozen(self.control)
-        _check_coords(c, "curve control points")
+        check_coords(c, "curve control points")
         p = int(self.degree)
         if p < 1 or len(t) != len(c) + p + 1:
             raise ValueError(
@@ -238,10 +232,7 @@ class Curve:
         return self.evaluate(u)
 
     def length(self, n: int = 2000) -> float:
-        pts = self.sample(n)
-        if self.closed:
-            pts = np.vstack([pts, pts[:1]])
-        return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+        return polyline_length(self.sample(n), self.closed)
 
     def to_3d(self) -> Curve:
         if self.dim == 3 or self.frame is None:
@@ -290,10 +281,10 @@ class Skeleton:
         nodes = _frozen(self.nodes)
         if nodes.size == 0:
             nodes = nodes.reshape(0, 3 if not self.branches else np.shape(self.branches[0])[1])
-        _check_coords(nodes, "skeleton nodes")
+        check_coords(nodes, "skeleton nodes")
         branches = tuple(_frozen(b) for b in self.branches)
         for b in branches:
-            _check_coords(b, "skeleton branch")
+            check_coords(b, "skeleton branch")
         edges = _frozen(np.asarray(self.edges, dtype=np.int64).reshape(-1, 2), np.int64)
         if len(edges) != len(branches):
             raise ValueError(f"skeleton has {len(branches)} branches but {len(edges)} edges")

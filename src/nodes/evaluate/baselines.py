@@ -9,7 +9,7 @@ import numpy as np
 from scipy.interpolate import splev, splprep
 from scipy.signal import savgol_filter
 
-from curveflow.nodes.preprocess.polyline import as_coords, remove_consecutive_duplicates
+from curveflow.nodes.geometry import as_coords, remove_consecutive_duplicates
 
 __all__ = ["savgol_baseline", "splprep_baseline"]
 

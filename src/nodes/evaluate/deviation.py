@@ -14,7 +14,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
-from curveflow.nodes.preprocess.polyline import as_coords, polyline_distance
+from curveflow.nodes.geometry import as_coords, polyline_distance
 
 __all__ = ["deviation"]
 

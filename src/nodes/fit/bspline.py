@@ -18,7 +18,6 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from itertools import pairwise
 from typing import Any
 
 import numpy as np
@@ -26,12 +25,14 @@ from scipy.interpolate import BSpline, CubicHermiteSpline
 from scipy.linalg import LinAlgError, cho_solve_banded, cholesky_banded
 from scipy.sparse import csr_matrix, diags
 
-from curveflow.nodes.preprocess.polyline import (
+from curveflow.nodes.geometry import (
     arc_length,
     as_coords,
-    corner_indices,
+    corner_pieces,
     project_to_polyline,
+    quadratic_scatter,
     remove_consecutive_duplicates,
+    scatter_sigma,
 )
 from curveflow.nodes.types import Curve
 
@@ -43,11 +44,6 @@ _LOG_LAMBDA = np.arange(-9.0, 9.5, 1.0)  # coarse grid of log10(λ) (λ relative
 _PENALTY_ORDER = 2  # difference order of the penalty (3 measured no better)
 PILOT_POINTS = 20_000  # parameters are found on a subsample of at most this size
 _NEWTON_STEPS = 3  # safeguarded Newton steps per foot-point projection
-
-
-def _median_chi2(k: float) -> float:
-    """Median of χ²_k (Wilson–Hilferty)."""
-    return k * (1.0 - 2.0 / (9.0 * k)) ** 3
 
 
 def estimate_noise(xyz: np.ndarray, window: int = 20) -> float:
@@ -85,16 +81,8 @@ def _noise_and_stride(xyz: np.ndarray, window: int = 20) -> tuple[float, int]:
     while n // (w * stride) >= 1:
         nb = min(n // (w * stride), 512)  # at most 512 evenly spread blocks per stride
         start = np.linspace(0, n - w * stride, nb).astype(np.int64)
-        blk = pts[start[:, None] + stride * np.arange(w)]
-        blk = blk - blk.mean(axis=1, keepdims=True)
-        _, evecs = np.linalg.eigh(np.einsum("bwi,bwj->bij", blk, blk) / w)
-        loc = np.einsum("bwi,bij->bwj", blk, evecs)  # last column = principal axis
-        x, y = loc[:, :, -1], loc[:, :, :-1]
-        v = np.stack([np.ones_like(x), x, x * x], axis=2)
-        vtv = np.einsum("bwi,bwj->bij", v, v) + 1e-300 * np.eye(3)
-        beta = np.linalg.solve(vtv, np.einsum("bwi,bwk->bik", v, y))
-        rss = ((y - np.einsum("bwi,bik->bwk", v, beta)) ** 2).sum(axis=(1, 2))
-        sigma = float(np.sqrt(np.median(rss) / _median_chi2((w - 3) * (d - 1))))
+        rss, x = quadratic_scatter(pts[start[:, None] + stride * np.arange(w)])
+        sigma = scatter_sigma(rss, w, d)
         # the block's principal axis must follow the sequence, not cross the band
         idx = np.arange(w) - 0.5 * (w - 1)
         corr = np.abs(x @ idx) / (np.linalg.norm(x, axis=1) * np.linalg.norm(idx) + 1e-300)
@@ -604,7 +592,7 @@ def sample_curve(curve: Curve, count: int | None = None,
     curve : the B-spline curve.
     count : number of points (≥ 2). Open: both ends included, step L/(count − 1);
         closed: the seam is not doubled, step L/count (as
-        :func:`~curveflow.nodes.preprocess.resample.resample_polyline`).
+        :func:`~curveflow.nodes.geometry.resample_polyline`).
     spacing : target step (curve units, > 0) instead of ``count``; the step is
         adjusted to divide the length exactly.
 
@@ -635,17 +623,10 @@ def _pieces(branch: np.ndarray, closed: bool, angle: float | None
     """A branch cut at its corners: open pieces sharing the corner vertices (or the
     whole branch and its closed flag when it has no corner)."""
     line = branch[:-1] if closed and np.array_equal(branch[0], branch[-1]) else branch
-    corners = corner_indices(line, closed, angle) if angle is not None else []
-    if len(corners) == 0:
+    cut = corner_pieces(line, closed, angle) if angle is not None else None
+    if cut is None:
         return [branch], closed
-    if closed:
-        start = corners[0]
-        line = np.roll(line, -start, axis=0)
-        line = np.vstack([line, line[:1]])
-        cuts = [0, *(c - start for c in corners[1:]), len(line) - 1]
-    else:
-        cuts = [0, *corners, len(line) - 1]
-    return [line[a:b + 1] for a, b in pairwise(cuts)], False
+    return [line[idx] for idx in cut], False
 
 
 def _snap_ends(curve: Curve, start: np.ndarray, end: np.ndarray) -> Curve:
@@ -668,7 +649,7 @@ def fit_skeleton(branches: Sequence[np.ndarray], edges: np.ndarray, *, degree: i
     degree : spline degree; a branch with fewer than degree + 1 distinct vertices gets the
         highest degree it supports (2 vertices: a line); a single-vertex branch is skipped.
     corner_angle : split branches at vertices turning more than this many degrees
-        (:func:`curveflow.nodes.preprocess.polyline.corner_indices`) and fit each piece,
+        (:func:`curveflow.nodes.geometry.corner_indices`) and fit each piece,
         its ends snapped exactly onto the corner vertex, so angular joints stay sharp
         (C0 there); None = never split.
     fit : keyword arguments of :func:`fit_bspline` (n_control, tolerance, noise,

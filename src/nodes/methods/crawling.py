@@ -41,27 +41,10 @@ from typing import Literal
 import numpy as np
 from scipy.spatial import cKDTree
 
-from curveflow.nodes.preprocess.polyline import as_coords
+from curveflow.graph.errors import InputError
+from curveflow.nodes.geometry import as_coords, ball_count, curve_scale, spaced_subset
 
-__all__ = ["crawling", "group_scale", "spaced_subset"]
-
-_K_CANDIDATES = (6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)
-
-
-def _check(xyz: np.ndarray, what: str, min_points: int) -> np.ndarray:
-    """:func:`as_coords` plus a zero-extent check (every method needs a spread)."""
-    x = as_coords(xyz, what, min_points)
-    if not (np.ptp(x, axis=0) > 0).any():
-        raise ValueError(f"{what} got a zero-extent cloud (all points identical)")
-    return x
-
-
-def _elongation(groups: np.ndarray) -> np.ndarray:
-    """√(λ₁/λ₂) of every group's covariance; groups (m, k, d)."""
-    d = groups - groups.mean(axis=1, keepdims=True)
-    cov = np.einsum("mki,mkj->mij", d, d)
-    lam = np.linalg.eigvalsh(cov)
-    return np.sqrt(lam[:, -1] / np.maximum(lam[:, -2], 1e-300))
+__all__ = ["crawling", "group_scale"]
 
 
 def group_scale(
@@ -70,12 +53,13 @@ def group_scale(
 ) -> float:
     """Radius ρ of the smallest neighbourhoods that look like a piece of line.
 
-    On a random pool of ≤ ``pool`` points, for ``samples`` random seed points and
-    N = 6 … 256 nearest neighbours, the median elongation √(λ₁/λ₂) of the groups is
-    measured; ρ is the median N-th-neighbour distance of the smallest N that reaches
-    ``elongation``. If none does on this pool, the pool is halved (which doubles the
-    radius per N) until one does or the pool has < 64 points (then the largest radius
-    tried is returned). For a noise band of σ around a smooth curve ρ ≈ 5σ.
+    The curve-scale search (:func:`curveflow.nodes.geometry.curve_scale`) on a random
+    pool of ≤ ``pool`` distinct points, ``samples`` random centres and N = 6 … 256
+    nearest neighbours: ρ is the median N-th-neighbour distance of the smallest N whose
+    median elongation √(λ₁/λ₂) reaches ``elongation``. If none does, the pool is halved
+    (which doubles the radius per N) until one does or the pool has < 128 points (then
+    the last radius tried is returned). For a noise band of σ around a smooth curve
+    ρ ≈ 5σ.
 
     Returns
     -------
@@ -86,50 +70,19 @@ def group_scale(
     x = np.unique(x, axis=0) if len(x) <= 200_000 else x
     if len(x) > pool:
         x = x[rng.choice(len(x), pool, replace=False)]
-    best = None
-    while True:
-        tree = cKDTree(x)
-        seeds = x[rng.choice(len(x), min(samples, len(x)), replace=False)]
-        kmax = min(_K_CANDIDATES[-1], len(x) - 1)
-        if kmax < 4:
-            break
-        dist, idx = tree.query(seeds, k=kmax + 1, workers=-1)
-        for k in _K_CANDIDATES:
-            if k > kmax:
-                break
-            el = np.median(_elongation(x[idx[:, : k + 1]]))
-            best = float(np.median(dist[:, k]))
-            if el >= elongation:
-                return max(best, 1e-12)
-        if len(x) < 128:
-            break
-        x = x[rng.choice(len(x), len(x) // 2, replace=False)]
-    if best is None or best <= 0:
-        raise ValueError("could not size the neighbourhoods: the cloud has fewer than 5 "
+    found = curve_scale(x, rng, threshold=elongation, samples=samples)
+    if found.reached:
+        return max(found.radius, 1e-12)
+    if found.radius is None or found.radius <= 0:
+        raise InputError("could not size the neighbourhoods: the cloud has fewer than 5 "
                          "distinct points; give more points or an explicit neighbour count")
-    return best
-
-
-def spaced_subset(xyz: np.ndarray, cell: float, rng: np.random.Generator) -> np.ndarray:
-    """Indices of one random point per occupied cubic cell of side ``cell`` (sorted)."""
-    if not cell > 0:
-        raise ValueError(f"cell size must be > 0 (got {cell})")
-    key = np.floor((xyz - xyz.min(axis=0)) / cell).astype(np.int64)
-    span = key.max(axis=0) + 1
-    flat = key[:, 0]
-    for j in range(1, key.shape[1]):
-        flat = flat * span[j] + key[:, j]
-    perm = rng.permutation(len(xyz))
-    _, first = np.unique(flat[perm], return_index=True)
-    return np.sort(perm[first])
+    return found.radius
 
 
 def _pool(x: np.ndarray, rho: float, n_group: int, max_points: int,
           rng: np.random.Generator) -> np.ndarray:
     """Random subsample such that ~n_group points fall within ρ of a point."""
-    tree = cKDTree(x)
-    probe = x[rng.choice(len(x), min(64, len(x)), replace=False)]
-    count = np.median([len(c) for c in tree.query_ball_point(probe, rho, workers=-1)])
+    count = ball_count(x, rho, rng, probes=64, tree=cKDTree(x))
     keep = int(min(len(x), max_points, max(n_group * 4, len(x) * 2.0 * n_group / count)))
     if keep >= len(x):
         return x
@@ -146,9 +99,7 @@ def crawl_once(
         pool = _pool(x, rho, 64, max_points, rng)
         tree = cKDTree(pool)
         # N = pool points within ρ (at least 6, at most 256)
-        probe = pool[rng.choice(len(pool), min(128, len(pool)), replace=False)]
-        cnt = np.median([len(c) for c in tree.query_ball_point(probe, rho, workers=-1)])
-        n_group = int(np.clip(cnt, 6, 256))
+        n_group = int(np.clip(ball_count(pool, rho, rng, probes=128, tree=tree), 6, 256))
     else:
         pool = x if len(x) <= max_points else x[rng.choice(len(x), max_points, replace=False)]
         tree = cKDTree(pool)
@@ -207,7 +158,7 @@ def crawling(
     points : (m, d) float64 ordered curve points (m ≪ n in general).
     closed : whether the ordered result is a closed loop.
     """
-    x = _check(xyz, "crawling", 8)
+    x = as_coords(xyz, "crawling", 8, spread=True)
     if iterations < 1:
         raise ValueError(f"iterations must be ≥ 1 (got {iterations})")
     if not 0 < step <= 4:

@@ -52,29 +52,42 @@ smoothed points, at the index-regression intercept (τⱼ = α + βj, end = g + 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from itertools import pairwise
 from typing import Literal
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 from scipy.spatial import cKDTree
 
-from curveflow.nodes.methods.crawling import _check, group_scale, spaced_subset
+from curveflow.nodes.geometry import (
+    CHI_MEDIAN,
+    arc_length,
+    as_coords,
+    ball_count,
+    corner_pieces,
+    end_line,
+    fit_line,
+    meet_lines,
+    moving_average,
+    points_at,
+    resolution,
+    spaced_subset,
+)
+from curveflow.nodes.methods.crawling import group_scale
 from curveflow.nodes.methods.normal_vector import auto_window
-from curveflow.nodes.preprocess.polyline import corner_indices, end_line
-from curveflow.nodes.preprocess.resolution import resolution
 
 __all__ = ["gravity_guided", "gravity_ordered", "gravity_stochastic"]
 
 Weights = str | np.ndarray
 _K_CAP = 256
 _CHUNK = 20_000
+_COUNT_CAP = 50_000  # ball counts are taken on ≤ this many points and scaled
 _BIG = 200_000  # clouds above this many points are thinned harder (speed)
 _POOL_BALL_BIG = 48  # target pool points per neighbourhood ball on big clouds
 _QUAD_COUNT = 160  # quadratic fit: points per window, sd(a₀) = 1.5σ/√N ≤ 0.12σ
 _QUAD_GROW = 1.5  # … reached by growing the auto radius at most this much
 _GUIDED_MIN_COUNT = 30  # guided: a window widens (≤ 1.5 r) to hold this many points
 _CORNER_ANGLE = 30.0  # guided "meet": corners cut like fit.bspline's default corner_angle
+_JOINT_PULL = 0.05  # guided "meet": ε of the pull towards the old joint position
 
 
 def _point_weights(weights: Weights, n: int) -> np.ndarray | None:
@@ -100,28 +113,14 @@ def _window_mean(x: np.ndarray, w: np.ndarray | None, h: int, closed: bool,
                  gaussian: bool) -> np.ndarray:
     """Weighted window means along the sequence; open ends use symmetric, truncated
     windows (uniform) so no point is pulled along the curve."""
-    n = len(x)
-    wx = x if w is None else x * w[:, None]
     if gaussian:
+        wx = x if w is None else x * w[:, None]
         mode = "wrap" if closed else "nearest"
         num = gaussian_filter1d(wx, sigma=h / 2, axis=0, mode=mode, truncate=2.0)
         if w is None:
             return num
         return num / gaussian_filter1d(w, sigma=h / 2, mode=mode, truncate=2.0)[:, None]
-    ww = np.ones(n) if w is None else w
-    if closed:
-        idx = np.arange(-h, n + h) % n
-        wx, ww = wx[idx], ww[idx]
-        lo = np.arange(n)
-        hi = lo + 2 * h + 1
-    else:
-        i = np.arange(n)
-        r = np.minimum(np.minimum(i, n - 1 - i), h)
-        lo, hi = i - r, i + r + 1
-    cx = np.vstack([np.zeros((1, x.shape[1])), np.cumsum(wx, axis=0)])
-    cw = np.concatenate([[0.0], np.cumsum(ww)])
-    den = cw[hi] - cw[lo]
-    return (cx[hi] - cx[lo]) / np.where(den > 0, den, 1.0)[:, None]
+    return moving_average(x, h, closed, ends="shrink", weights=w)
 
 
 def _reinsert_ends(y: np.ndarray, m: int) -> np.ndarray:
@@ -130,8 +129,7 @@ def _reinsert_ends(y: np.ndarray, m: int) -> np.ndarray:
     m = int(np.clip(m, 2, len(y) - 2))
     j = np.arange(1, m + 1, dtype=np.float64)
     for end, seg in ((0, y[1:m + 1]), (-1, y[-2:-m - 2:-1])):
-        g = seg.mean(axis=0)
-        t = np.linalg.svd(seg - g, full_matrices=False)[2][0]
+        g, t = fit_line(seg)
         tau = (seg - g) @ t
         _, alpha = np.polyfit(j, tau, 1)
         y[end] = g + alpha * t
@@ -157,7 +155,7 @@ def gravity_ordered(
     -------
     (n, d) float64 smoothed sequence, same order.
     """
-    x = _check(xyz, "gravity (ordered)", 5)
+    x = as_coords(xyz, "gravity (ordered)", 5, spread=True)
     n = len(x)
     pw = _point_weights(weights, n)
     if half_window == 0:
@@ -186,22 +184,13 @@ def _radius(x: np.ndarray, radius: float, preset: str, rng: np.random.Generator)
     return 0.7 * group_scale(x, 2.5, rng)
 
 
-def _ball_count(x: np.ndarray, radius: float, rng: np.random.Generator) -> float:
-    """Median number of cloud points in a ball of ``radius`` around 64 random points
-    (counted on ≤ 50 000 of them and scaled)."""
-    probe = x[rng.choice(len(x), min(64, len(x)), replace=False)]
-    tree = cKDTree(x if len(x) <= 50_000 else x[rng.choice(len(x), 50_000, replace=False)])
-    count = np.median(tree.query_ball_point(probe, radius, workers=-1, return_length=True))
-    return float(count) * len(x) / tree.n
-
-
 def _neighbour_pool(x: np.ndarray, w: np.ndarray | None, radius: float,
                     rng: np.random.Generator, target: int = 128
                     ) -> tuple[np.ndarray, np.ndarray | None, float]:
     """The cloud, or a random subsample of it when a ball of ``radius`` would hold more
     than ``target`` points (~48 for clouds over 200 000 points: the centroid of 48 random
     ball points is nearly as good and 3× cheaper), and the expected pool points per ball."""
-    count = _ball_count(x, radius, rng)
+    count = ball_count(x, radius, rng, cap=_COUNT_CAP)
     target = target if len(x) <= _BIG else _POOL_BALL_BIG
     if count <= target:
         return x, w, count
@@ -348,7 +337,7 @@ def _neighbourhoods(x: np.ndarray, weights: Weights, radius: float, preset: str,
     r = _radius(x, radius, preset, rng)
     target = _QUAD_COUNT if quadratic else 128
     if quadratic and radius <= 0 and preset == "auto" and len(x) <= _BIG:
-        count = _ball_count(x, r, rng)
+        count = ball_count(x, r, rng, cap=_COUNT_CAP)
         if count < _QUAD_COUNT:
             r *= min(_QUAD_COUNT / max(count, 1.0), _QUAD_GROW)
     pool, ppw, expect = _neighbour_pool(x, pw, r, rng, target)
@@ -413,7 +402,7 @@ def gravity_stochastic(
     the correction the 2D minimum is 82.7 (closed, ogee), without the radius growth
     82.6 (closed).
     """
-    x = _check(xyz, "gravity (stochastic)", 5)
+    x = as_coords(xyz, "gravity (stochastic)", 5, spread=True)
     rng = np.random.default_rng(seed)
     r, pool, ppw, tree, k_max = _neighbourhoods(x, weights, radius, preset, rng, quadratic)
     cand = pool if len(pool) <= 8 * max_seeds else \
@@ -458,18 +447,11 @@ def _pieces(lines: list[np.ndarray], closed: list[bool], split: bool) -> list[_P
     cuts them) when ``split``; pieces share the corner vertex."""
     out = []
     for b, (y, cl) in enumerate(zip(lines, closed)):
-        m = len(y)
-        c = corner_indices(y, cl, _CORNER_ANGLE) if split and m >= 7 else np.empty(0, int)
-        if len(c) == 0:
-            out.append(_Piece(b, np.arange(m), cl))
-            continue
-        if cl:  # a loop with corners: open pieces from corner to corner, round the seam
-            order = np.concatenate([np.roll(np.arange(m), -c[0]), [c[0]]])
-            cuts = [0, *(c[1:] - c[0]), m]
+        cut = corner_pieces(y, cl, _CORNER_ANGLE, min_vertices=7) if split else None
+        if cut is None:
+            out.append(_Piece(b, np.arange(len(y)), cl))
         else:
-            order = np.arange(m)
-            cuts = [0, *c, m - 1]
-        out += [_Piece(b, order[a:e + 1], False) for a, e in pairwise(cuts)]
+            out += [_Piece(b, idx, False) for idx in cut]
     return out
 
 
@@ -497,11 +479,6 @@ def _joints(pieces: list[_Piece], lines: list[np.ndarray], closed: list[bool],
     return groups
 
 
-def _arcs(y: np.ndarray, closed: bool) -> np.ndarray:
-    yy = np.vstack([y, y[:1]]) if closed else y
-    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(yy, axis=0), axis=1))])
-
-
 def _feet(x: np.ndarray, pieces: list[np.ndarray], closed: list[bool], step: float
           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Piece id, foot arc length and distance of every point on the nearest piece
@@ -509,9 +486,9 @@ def _feet(x: np.ndarray, pieces: list[np.ndarray], closed: list[bool], step: flo
     samples, pid, arc = [], [], []
     for i, (y, cl) in enumerate(zip(pieces, closed)):
         yy = np.vstack([y, y[:1]]) if cl else y
-        s = _arcs(y, cl)
+        s = arc_length(yy)
         a = np.linspace(0.0, s[-1], max(int(np.ceil(s[-1] / step)), 1) + 1)
-        samples.append(np.column_stack([np.interp(a, s, c) for c in yy.T]))
+        samples.append(points_at(yy, a, s))
         pid.append(np.full(len(a), i))
         arc.append(a)
     dist, j = cKDTree(np.vstack(samples)).query(x, workers=-1)
@@ -522,12 +499,13 @@ def _guide_radius(x: np.ndarray, pieces: list[np.ndarray], closed: list[bool],
                   rng: np.random.Generator) -> float:
     """3.5 σ̂, σ̂ the noise width measured as the median distance of (≤ 5000 random)
     points to the guide: median |N(0, σ²)| = 0.674σ across a 2D band, median of the
-    Rayleigh distance 1.177σ across a 3D tube. The same 3.5σ as the unordered auto
-    radius (0.7 ρ, ρ ≈ 5σ), measured around the guide instead of by group elongation."""
+    Rayleigh distance 1.177σ across a 3D tube (``CHI_MEDIAN``). The same 3.5σ as the
+    unordered auto radius (0.7 ρ, ρ ≈ 5σ), measured around the guide instead of by
+    group elongation."""
     sub = x if len(x) <= 5000 else x[rng.choice(len(x), 5000, replace=False)]
     extent = float(np.ptp(np.vstack(pieces), axis=0).max())
     med = float(np.median(_feet(sub, pieces, closed, 0.005 * extent)[2]))
-    return 3.5 * med / (0.6745 if x.shape[1] == 2 else 1.1774)
+    return 3.5 * med / CHI_MEDIAN[x.shape[1] - 1]
 
 
 def _foot_centroids(x: np.ndarray, pw: np.ndarray | None, pieces: list[np.ndarray],
@@ -543,7 +521,7 @@ def _foot_centroids(x: np.ndarray, pw: np.ndarray | None, pieces: list[np.ndarra
     pid, foot, dist = _feet(x, pieces, closed, 0.05 * r)
     near = dist <= r
     pid, foot, src = pid[near], foot[near], np.flatnonzero(near)
-    arcs = [_arcs(y, cl) for y, cl in zip(pieces, closed)]
+    arcs = [arc_length(y, cl) for y, cl in zip(pieces, closed)]
     span = max(a[-1] for a in arcs) + 4.0 * r + 1.0  # one sort key: piece·span + arc
     keys, ids = [pid * span + foot], [src]
     for i, cl in enumerate(closed):  # loops: the points near the seam once more, shifted
@@ -577,21 +555,6 @@ def _foot_centroids(x: np.ndarray, pw: np.ndarray | None, pieces: list[np.ndarra
     mean -= T * np.einsum("md,md->m", mean, T)[:, None]  # normal part only
     mean[ksum <= 0] = 0.0
     return mean
-
-
-def _meet(lines: list[tuple[np.ndarray, np.ndarray]], old: np.ndarray, r: float
-          ) -> np.ndarray:
-    """argmin_J Σ‖(I − tᵢtᵢᵀ)(J − gᵢ)‖² + ε‖J − old‖², ε = 0.05: the least-squares
-    intersection of the incident end lines, staying at ``old`` along directions the
-    lines do not fix (parallel lines); ``old`` if it would move by more than r."""
-    d = len(old)
-    M, b = 0.05 * np.eye(d), 0.05 * old
-    for g, t in lines:
-        P = np.eye(d) - np.outer(t, t)
-        M += P
-        b += P @ g
-    J = np.linalg.solve(M, b)
-    return J if np.linalg.norm(J - old) <= r else old
 
 
 def gravity_guided(
@@ -658,7 +621,7 @@ def gravity_guided(
     end lines fitted to the vertices 0.5 r–2 r from them, so no centroid of a mixed
     neighbourhood sets them; fixed junctions keep whatever error the guide had there.
     """
-    x = _check(xyz, "gravity (guided)", 5)
+    x = as_coords(xyz, "gravity (guided)", 5, spread=True)
     if not branches:
         raise ValueError("gravity (guided): the guide skeleton has no branches; run "
                          "method.trend first or use mode='stochastic'")
@@ -713,9 +676,15 @@ def gravity_guided(
         for i, s in pinned:
             new[i][s] = old[i][s]
         for grp in groups:
-            ends = [end_line(new[i] if s == 0 else new[i][::-1], 0.5 * r, 2.0 * r)
+            fits = [end_line(new[i] if s == 0 else new[i][::-1], 0.5 * r, 2.0 * r)
                     for i, s in grp]
-            J = _meet([e for e in ends if e is not None], old[grp[0][0]][grp[0][1]], r)
+            fits = [f for f in fits if f is not None]
+            at = old[grp[0][0]][grp[0][1]]
+            # where the end lines meet, held at the old joint (weight ε) along directions
+            # they leave free (parallel lines); a jump of more than r is refused
+            J = meet_lines([g for g, _ in fits], [t for _, t in fits], prior=at,
+                           weight=_JOINT_PULL)
+            J = J if np.linalg.norm(J - at) <= r else at
             for i, s in grp:
                 new[i][s] = J
         lines = [y.copy() for y in lines]

@@ -64,29 +64,13 @@ from typing import Literal
 
 import numpy as np
 
+from curveflow.nodes.geometry import as_coords, moving_average
+
 __all__ = ["arc_windows", "auto_window", "normal_vector"]
 
 _COLLINEAR = 1e-12
 _ARC_ALPHA = 1.0 / 3.0  # spacing exponent of the arc-length bound (see arc_windows)
 _BLOCK = 8192  # columns per cache-sized block of _circle_step
-
-
-def _check(xyz: np.ndarray, closed: bool) -> np.ndarray:
-    x = np.asarray(xyz, dtype=np.float64)
-    if x.ndim != 2 or x.shape[1] not in (2, 3):
-        raise ValueError(f"normal_vector needs an (n, 2) or (n, 3) array (got shape {x.shape})")
-    need = 3 if closed else 4
-    if len(x) < need:
-        raise ValueError(
-            f"normal_vector needs at least {need} ordered points for a "
-            f"{'closed' if closed else 'open'} sequence (got {len(x)})"
-        )
-    if not np.isfinite(x).all():
-        raise ValueError("normal_vector got NaN or infinite coordinates; clean the cloud first")
-    step = np.linalg.norm(np.diff(x, axis=0), axis=1)
-    if not (step > 0).any():
-        raise ValueError("normal_vector got a zero-extent sequence (all points identical)")
-    return x
 
 
 def _box_neighbours(p: np.ndarray, s: int, pad: int) -> tuple[np.ndarray, np.ndarray]:
@@ -387,7 +371,8 @@ def normal_vector(
     -----
     Each pass costs O(n·d) vectorised operations (no loop over points).
     """
-    x = _check(xyz, closed)
+    x = as_coords(xyz, f"normal_vector ({'closed' if closed else 'open'} sequence)",
+                  3 if closed else 4, spread=True)
     n, d = x.shape
     if iterations < 0:
         raise ValueError(f"iterations must be ≥ 0 (got {iterations})")
@@ -459,11 +444,7 @@ def normal_vector(
         # twicing: window mean of the residual vectors x - y, minus its tangential part
         # (vector form: per-point normals flip sign on flat stretches)
         if arc is None:
-            q = 2 * s + 1
-            rp = _pad(xt - y, True, s, 1) if closed else np.pad(xt - y, ((0, 0), (s, s)), "edge")
-            cs = np.zeros((d, rp.shape[1] + 1))
-            np.cumsum(rp, axis=1, out=cs[:, 1:])
-            mean = (cs[:, q:] - cs[:, :-q]) / q
+            mean = np.ascontiguousarray(moving_average((xt - y).T, s, closed, "edge").T)
             p = _pad(y, closed, pad, fit)
             t = p[:, pad + s:pad + s + n] - p[:, pad - s:pad - s + n]
         elif closed:  # the same over the arc-length windows i − wl_i … i + wr_i

@@ -26,8 +26,18 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from curveflow.nodes.preprocess.polyline import end_line
-from curveflow.nodes.preprocess.resolution import resolution
+from curveflow.nodes.geometry import (
+    arc_length,
+    as_coords,
+    end_line,
+    fit_line,
+    length,
+    line_normal_equations,
+    meet_lines,
+    points_at,
+    resample_polyline,
+    resolution,
+)
 
 __all__ = [
     "TrendResult",
@@ -119,24 +129,6 @@ class TrendResult:
 
 
 # --------------------------------------------------------------------------- helpers
-
-
-def _check_xyz(xyz: np.ndarray, min_points: int = _MIN_POINTS) -> np.ndarray:
-    xyz = np.asarray(xyz, dtype=np.float64)
-    if xyz.ndim != 2 or xyz.shape[1] not in (2, 3):
-        raise ValueError(f"trend: points must be an (n, 2) or (n, 3) array (got shape {xyz.shape})")
-    if len(xyz) < min_points:
-        raise ValueError(
-            f"trend: needs at least {min_points} points to find trends (got {len(xyz)}); "
-            "pass a larger cloud"
-        )
-    if not np.isfinite(xyz).all():
-        raise ValueError("trend: points contain NaN or infinite coordinates; drop them first")
-    extent = float(np.ptp(xyz, axis=0).max())
-    if extent <= 0.0:
-        raise ValueError("trend: the cloud has zero extent (all points coincide); "
-                         "there is no curve to trace")
-    return xyz
 
 
 def sphere_clusters(
@@ -635,10 +627,6 @@ def _paths(nv: int, edges: list[tuple[int, int]]) -> list[list[int]]:
     return paths
 
 
-def _length(V: np.ndarray, path: list[int]) -> float:
-    return float(np.linalg.norm(np.diff(V[path], axis=0), axis=1).sum())
-
-
 def _defects(V: np.ndarray, paths: list[list[int]], deg: np.ndarray, r: float,
              prune: float) -> list[tuple[float, str, list[int]]]:
     """Branches that are tracing artefacts, as (length, action, path)."""
@@ -646,7 +634,7 @@ def _defects(V: np.ndarray, paths: list[list[int]], deg: np.ndarray, r: float,
     pair_len: dict[tuple[int, int], tuple[float, list[int]]] = {}
     for path in paths:
         a, b = path[0], path[-1]
-        ln = _length(V, path)
+        ln = length(V[path])
         key = (min(a, b), max(a, b))
         if a == b:
             if deg[a] > 2 and ln < 4 * r:  # small loop hanging on a junction
@@ -707,20 +695,16 @@ def _refine_junctions(V: np.ndarray, paths: list[list[int]], r: float) -> list[l
     for j, inc in ends.items():
         if len(inc) < 3:
             continue
-        M, b = np.zeros((d, d)), np.zeros(d)
+        lines = []
         for i, side in inc:
             pts = V[paths[i] if side == 0 else paths[i][::-1]]
-            arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+            arc = arc_length(pts)
             sel = pts[(arc >= 0.75 * r) & (arc <= 3.0 * r)]
             if len(sel) < 2:
                 sel = pts[1:4]
-            if len(sel) < 2:
-                continue
-            c = sel.mean(axis=0)
-            dvec = np.linalg.svd(sel - c, full_matrices=False)[2][0]
-            P = np.eye(d) - np.outer(dvec, dvec)
-            M += P
-            b += P @ c
+            if len(sel) >= 2:
+                lines.append(fit_line(sel))
+        M, b = line_normal_equations([c for c, _ in lines], [t for _, t in lines], d)
         if np.linalg.cond(M) > 1e6:
             continue
         x = np.linalg.solve(M, b)
@@ -735,11 +719,6 @@ def _refine_junctions(V: np.ndarray, paths: list[list[int]], r: float) -> list[l
     return paths
 
 
-def _line(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    c = pts.mean(axis=0)
-    return c, np.linalg.svd(pts - c, full_matrices=False)[2][0]
-
-
 def _refine_corners(V: np.ndarray, paths: list[list[int]], corners: set[int],
                     r: float) -> tuple[np.ndarray, list[list[int]], set[int]]:
     """Replace each run of corner vertices (where the forward and backward trends bend by
@@ -748,14 +727,13 @@ def _refine_corners(V: np.ndarray, paths: list[list[int]], corners: set[int],
     apex is kept only if the lines differ by ≥ 20° and it lies within 1.5·r of the run."""
     extra: list[np.ndarray] = []
     out = []
-    d = V.shape[1]
     for path in paths:
         flags = [k in corners for k in path]
         if not any(flags[1:-1]):
             out.append(path)
             continue
         pts = V[path]
-        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        arc = arc_length(pts)
         new, i = [path[0]], 1
         while i < len(path) - 1:
             if not flags[i]:
@@ -773,10 +751,9 @@ def _refine_corners(V: np.ndarray, paths: list[list[int]], corners: set[int],
             after = pts[(arc >= arc[j] + 0.25 * r) & (arc <= arc[j] + 3 * r)]
             apex = None
             if len(before) >= 2 and len(after) >= 2:
-                (c1, d1), (c2, d2) = _line(before), _line(after)
+                (c1, d1), (c2, d2) = fit_line(before), fit_line(after)
                 if abs(float(d1 @ d2)) < math.cos(math.radians(20.0)):
-                    P1, P2 = np.eye(d) - np.outer(d1, d1), np.eye(d) - np.outer(d2, d2)
-                    x = np.linalg.solve(P1 + P2, P1 @ c1 + P2 @ c2)
+                    x = meet_lines([c1, c2], [d1, d2])
                     if np.linalg.norm(x - pts[(i + j) // 2]) < 1.5 * r:
                         apex = x
             if apex is None:
@@ -866,24 +843,11 @@ class _Net:
         return V, _paths(len(V), edges)
 
 
-def _arc(P: np.ndarray) -> np.ndarray:
-    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
-
-
-def _at(P: np.ndarray, arc: np.ndarray, u: np.ndarray | float, cyclic: bool) -> np.ndarray:
-    """Points of polyline P at arc lengths u (clipped, or wrapped for a cyclic P)."""
-    u = np.atleast_1d(np.asarray(u, dtype=np.float64))
-    u = np.mod(u, arc[-1]) if cyclic else np.clip(u, 0.0, arc[-1])
-    return np.column_stack([np.interp(u, arc, P[:, i]) for i in range(P.shape[1])])
-
-
 def _resample(P: np.ndarray, spacing: float) -> np.ndarray:
     """Uniform arc-length resampling at ≤ spacing, first and last rows kept."""
-    arc = _arc(P)
-    if arc[-1] <= 0:
+    if length(P) <= 0:
         return P[[0, -1]]
-    n = max(2, math.ceil(arc[-1] / spacing) + 1)
-    return _at(P, arc, np.linspace(0.0, arc[-1], n), False)
+    return resample_polyline(P, max_spacing=spacing)
 
 
 def _local_fit(x: np.ndarray, q: np.ndarray, h: np.ndarray, u: np.ndarray, quad: bool):
@@ -952,9 +916,9 @@ class _Refiner:
         """Per piece: (arc of the nearest skeleton sample, point ids), sorted by arc."""
         samples, pid, sarc = [], [], []
         for i, P in enumerate(net.pieces):
-            arc = _arc(P)
+            arc = arc_length(P)
             u = np.linspace(0.0, arc[-1], max(2, math.ceil(arc[-1] / (0.25 * self.h)) + 1))
-            samples.append(_at(P, arc, u, False))
+            samples.append(points_at(P, u, arc))
             pid.append(np.full(len(u), i))
             sarc.append(u)
         S, pid, sarc = np.vstack(samples), np.concatenate(pid), np.concatenate(sarc)
@@ -982,7 +946,7 @@ class _Refiner:
         if n < self.k:
             w = min(self.wmax, w * self.k / max(n, 1))
         for _ in range(3):
-            a, o, b = _at(P, arc, [s0 - w, s0, s0 + w], cyclic)
+            a, o, b = points_at(P, [s0 - w, s0, s0 + w], arc, cyclic)
             h1, h2 = o - a, b - o
             n1, n2 = np.linalg.norm(h1), np.linalg.norm(h2)
             if min(n1, n2) < 0.25 * w:
@@ -1019,12 +983,12 @@ class _Refiner:
                   cyclic: bool) -> tuple[np.ndarray, np.ndarray]:
         """Moved vertices of one piece and their window half widths (a vertex without
         enough points, or whose fit would move it by more than r, stays)."""
-        arc = _arc(P)
+        arc = arc_length(P)
         L = arc[-1]
         out, ws = P.copy(), np.zeros(len(P))
         for j, s0 in enumerate(arc):
             w = ws[j] = self.window(P, arc, s, s0, cyclic)
-            a, b = _at(P, arc, [s0 - 0.5 * w, s0 + 0.5 * w], cyclic)
+            a, b = points_at(P, [s0 - 0.5 * w, s0 + 0.5 * w], arc, cyclic)
             h = b - a
             if np.linalg.norm(h) == 0:
                 continue
@@ -1039,16 +1003,16 @@ class _Refiner:
                  skip: float):
         """Line (point, outward unit direction) fitted to a piece's points with arc
         distance in [skip, skip + 1.5·w] from its end ``side`` (0 first, 1 last row)."""
-        arc = _arc(P)
+        arc = arc_length(P)
         L = arc[-1]
         span = min(skip + (min(1.5 * w, _END_SPAN * self.r) if skip > 0 else 1.5 * w), L)
         if side == 0:
             x, xa = self.points(s, idx, skip, span, L, False)
-            q, far = P[0], _at(P, arc, span, False)[0]
+            q, far = P[0], points_at(P, span, arc)[0]
         else:
             x, xa = self.points(s, idx, L - span, L - skip, L, False)
             xa = L - xa
-            q, far = P[-1], _at(P, arc, L - span, False)[0]
+            q, far = P[-1], points_at(P, L - span, arc)[0]
         h = q - far
         if np.linalg.norm(h) == 0 or len(x) < _FIT_MIN:
             return None
@@ -1113,7 +1077,7 @@ class _Refiner:
             if deg[nd] == 1:
                 c, u, i, side = inc[0]
                 s, idx = asg[i]
-                L = _arc(new[i])[-1]
+                L = arc_length(new[i])[-1]
                 w = widths[i][0 if side == 0 else -1]
                 x = (self.points(s, idx, 0.0, 2 * w, L, False) if side == 0 else
                      self.points(s, idx, L - 2 * w, L, L, False))[0]
@@ -1152,17 +1116,9 @@ def _meet(points: list[np.ndarray], dirs: list[np.ndarray], fallback: np.ndarray
     """Least-squares intersection of lines (p_i, u_i): argmin Σ‖(I − u_i u_iᵀ)(x − p_i)‖².
     Nearly parallel lines (< 20° apart) or an intersection farther than r from
     ``fallback`` give the mean of the p_i instead."""
-    d = len(fallback)
-    M, b = np.zeros((d, d)), np.zeros(d)
-    for p, u in zip(points, dirs):
-        Pm = np.eye(d) - np.outer(u, u)
-        M += Pm
-        b += Pm @ p
+    x = meet_lines(points, dirs, min_angle=20.0)
     mean = np.mean(points, axis=0)
-    if len(points) < 2 or np.linalg.eigvalsh(M)[0] < 1.0 - math.cos(math.radians(20.0)):
-        return mean
-    x = np.linalg.solve(M, b)
-    return x if np.linalg.norm(x - fallback) <= r else mean
+    return x if x is not None and np.linalg.norm(x - fallback) <= r else mean
 
 
 def _trim_ends(Q: np.ndarray, reach: float) -> np.ndarray:
@@ -1173,8 +1129,8 @@ def _trim_ends(Q: np.ndarray, reach: float) -> np.ndarray:
     keep = np.ones(len(Q), dtype=bool)
     for side in (0, 1):
         Qs = Q if side == 0 else Q[::-1]
-        arc = _arc(Qs)
-        u = Qs[0] - _at(Qs, arc, min(reach, arc[-1]), False)[0]
+        arc = arc_length(Qs)
+        u = Qs[0] - points_at(Qs, min(reach, arc[-1]), arc)[0]
         if np.linalg.norm(u) == 0:
             continue
         bad = (arc <= reach) & ((Qs - Qs[0]) @ u > 0)
@@ -1204,14 +1160,12 @@ def _join_ends(net: _Net, free: dict, tree: cKDTree, r: float, need: float) -> _
         if ui @ uj < -math.cos(math.radians(20.0)):
             if (cj - ci) @ ui < -0.25 * r:
                 continue
-            if pi == pj and _arc(net.pieces[pi])[-1] < _MIN_LOOP * r:
+            if pi == pj and arc_length(net.pieces[pi])[-1] < _MIN_LOOP * r:
                 continue  # a stub's two ends face each other too: no loop
             X = None
             via = [ci, cj]
         else:
-            M = 2 * np.eye(len(ci)) - np.outer(ui, ui) - np.outer(uj, uj)
-            X = np.linalg.solve(M, (np.eye(len(ci)) - np.outer(ui, ui)) @ ci
-                                + (np.eye(len(ci)) - np.outer(uj, uj)) @ cj)
+            X = meet_lines([ci, cj], [ui, uj])
             ok = True
             for c, u in ((ci, ui), (cj, uj)):
                 t = float((X - c) @ u)
@@ -1313,7 +1267,7 @@ def _bridge_gaps(V: np.ndarray, paths: list[list[int]], r: float, gap: float
             continue
         for path in (p, p[::-1]):
             if deg[path[-1]] == 1:
-                back = _arc(V[path[::-1]])
+                back = arc_length(V[path[::-1]])
                 cut = int(np.searchsorted(back, min(_BRIDGE_TRIM * r, 0.25 * back[-1])))
                 tail = V[path[len(path) - 1 - cut::-1]]
                 line = end_line(tail, 0.0, 2.0 * r)
@@ -1332,7 +1286,7 @@ def _bridge_gaps(V: np.ndarray, paths: list[list[int]], r: float, gap: float
     for (a, ka, ta, ua, pa), (b, kb, tb, ub, pb) in itertools.combinations(ends, 2):
         dv = V[tb] - V[ta]
         g = float(np.linalg.norm(dv))
-        if not 0 < g <= gap or (ka == kb and _length(V, paths[ka]) < _MIN_LOOP * r):
+        if not 0 < g <= gap or (ka == kb and length(V[paths[ka]]) < _MIN_LOOP * r):
             continue
         # a corner (floor and wall): the end lines meet ahead of both and turn far more
         # than the ends' own curvature would over the gap; otherwise an arc continues
@@ -1372,8 +1326,7 @@ def _bridge_gaps(V: np.ndarray, paths: list[list[int]], r: float, gap: float
         n += len(h)
         verts.append(h)
         edges.update(tuple(sorted(e)) for e in itertools.pairwise([ta, *ids, tb]))
-        lengths.append(float(np.sum(np.linalg.norm(np.diff(
-            np.vstack([V[ta], h, V[tb]]), axis=0), axis=1))))
+        lengths.append(length(np.vstack([V[ta], h, V[tb]])))
     if not lengths:
         return V, paths, []
     V2 = np.vstack(verts)
@@ -1532,7 +1485,7 @@ def trend_skeleton(
       corner the tracer stopped at), collinear facing ends are merged. 3 passes.
     * Branches meeting at < 45° or corners sharper than ``max_turn`` are not resolved.
     """
-    pts = full = _check_xyz(xyz)
+    pts = full = as_coords(xyz, "trend", _MIN_POINTS, spread=True)
     if radius is not None and not radius > 0:
         raise ValueError(f"trend: radius must be > 0 (got {radius})")
     if not 0 < step_factor <= 1:

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from curveflow.nodes.geometry import arc_length, points_at
 from curveflow.nodes.io.atomic import atomic_output
 from curveflow.nodes.types import Curve, Metrics, Points, Skeleton
 
@@ -89,13 +90,12 @@ def _dense(draw: Drawable) -> np.ndarray:
     step = max(float(np.linalg.norm(np.ptp(v, axis=0))) / 2000, 1e-12)
     parts = [draw.dots]
     for line in draw.lines:
-        seg = np.linalg.norm(np.diff(line, axis=0), axis=1)
-        s = np.concatenate([[0.0], np.cumsum(seg)])
+        s = arc_length(line)
         if s[-1] <= 0:
             parts.append(line[:1])
             continue
         t = np.linspace(0.0, s[-1], max(int(s[-1] / step) + 2, len(line)))
-        parts.append(np.column_stack([np.interp(t, s, line[:, j]) for j in range(line.shape[1])]))
+        parts.append(points_at(line, t, s))
     return np.vstack([p for p in parts if len(p)])
 
 

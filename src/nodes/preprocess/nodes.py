@@ -8,9 +8,9 @@ import numpy as np
 from pydantic import Field
 
 from curveflow.graph.spec import Input, Output, Params, node
+from curveflow.nodes.geometry import resample_polyline
+from curveflow.nodes.geometry import resolution as _resolution
 from curveflow.nodes.preprocess.order import order_points
-from curveflow.nodes.preprocess.resample import resample_polyline
-from curveflow.nodes.preprocess.resolution import resolution as _resolution
 from curveflow.nodes.types import Curve, Points
 
 

@@ -11,7 +11,13 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra, minimum_spanning_tree
 from scipy.spatial import cKDTree
 
-from curveflow.nodes.preprocess.polyline import arc_length, as_coords, project_to_polyline
+from curveflow.nodes.geometry import (
+    arc_length,
+    as_coords,
+    fit_line,
+    moving_average,
+    project_to_polyline,
+)
 
 __all__ = ["order_points"]
 
@@ -59,22 +65,6 @@ def _tree_diameter(mst: csr_matrix) -> np.ndarray:
     return np.asarray(path[::-1], dtype=np.int64)
 
 
-def _moving_average(xyz: np.ndarray, half: int, closed: bool) -> np.ndarray:
-    """Centred moving average over 2·half + 1 vertices (open: window clipped at ends)."""
-    n = len(xyz)
-    half = int(min(half, (n - 1) // 2))
-    if half < 1:
-        return xyz.copy()
-    if closed:
-        ext = np.vstack([xyz[-half:], xyz, xyz[:half]])
-        c = np.vstack([np.zeros((1, xyz.shape[1])), np.cumsum(ext, axis=0)])
-        return (c[2 * half + 1:] - c[:-2 * half - 1]) / (2 * half + 1)
-    c = np.vstack([np.zeros((1, xyz.shape[1])), np.cumsum(xyz, axis=0)])
-    i = np.arange(n)
-    lo, hi = np.maximum(i - half, 0), np.minimum(i + half + 1, n)
-    return (c[hi] - c[lo]) / (hi - lo)[:, None]
-
-
 def order_points(
     xyz: np.ndarray, closed: bool | None = None, k: int = 8,
 ) -> tuple[np.ndarray, bool]:
@@ -117,18 +107,19 @@ def order_points(
     path = _tree_diameter(mst)
     route = pts[path]
     if len(route) < 4:  # degenerate: order along the first principal axis
-        axis = np.linalg.svd(pts - pts.mean(axis=0), full_matrices=False)[2][0]
+        axis = fit_line(pts)[1]
         return np.argsort(pts @ axis, kind="stable"), bool(closed)
     step = float(np.mean(np.linalg.norm(np.diff(route, axis=0), axis=1))) or res
-    rough = _moving_average(route, 4, bool(closed))
+    cap = (len(route) - 1) // 2  # moving averages over at most the whole route
+    rough = moving_average(route, min(4, cap), bool(closed))
     band = float(project_to_polyline(pts, rough, closed=bool(closed), extend=True)[1].mean())
     half = max(2, int(np.ceil(2.0 * band / step)))
     half = min(half, max(1, len(route) // 8))
     if closed is None:
-        trial = _moving_average(route, half, False)
+        trial = moving_average(route, min(half, cap), False)
         gap = float(np.linalg.norm(trial[0] - trial[-1]))
         length = float(arc_length(trial)[-1])
         closed = gap < 0.2 * length and _gap_is_bridged(trial, tree, band, res)
-    smooth = _moving_average(route, half, closed)
+    smooth = moving_average(route, min(half, cap), closed)
     s, _ = project_to_polyline(pts, smooth, closed=closed, extend=not closed)
     return np.argsort(s, kind="stable").astype(np.int64), bool(closed)

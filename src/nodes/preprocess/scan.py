@@ -22,7 +22,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from curveflow.nodes.preprocess.resolution import resolution
+from curveflow.nodes.geometry import as_coords, resolution
 from curveflow.nodes.types import Frame
 
 __all__ = [
@@ -46,16 +46,6 @@ def _vec3(a: object, name: str) -> np.ndarray:
     if v.shape != (3,) or not np.isfinite(v).all():
         raise ValueError(f"{name} must be three finite numbers [x, y, z] (got {a!r})")
     return v
-
-
-def _coords(xyz: np.ndarray, dims: tuple[int, ...] = (2, 3)) -> np.ndarray:
-    xyz = np.asarray(xyz, dtype=np.float64)
-    if xyz.ndim != 2 or xyz.shape[1] not in dims:
-        want = " or ".join(f"(n, {d})" for d in dims)
-        raise ValueError(f"points must be an {want} array (got shape {xyz.shape})")
-    if xyz.size and not np.isfinite(xyz).all():
-        raise ValueError("points contain NaN or infinite coordinates")
-    return xyz
 
 
 def plane_frame(origin: np.ndarray, normal: np.ndarray) -> Frame:
@@ -158,7 +148,7 @@ def section_slabs(
     count · (log n + m_k)), no per-plane scan of the full cloud (1M points × 100 planes
     take well under a second).
     """
-    xyz = _coords(xyz, (3,))
+    xyz = as_coords(xyz, min_points=0, dim=3)
     if not thickness > 0 or not np.isfinite(thickness):
         raise ValueError(f"thickness must be a positive slab width (got {thickness!r})")
     if int(count) < 1:
@@ -210,7 +200,7 @@ def split_components(
     xyz : (n, d) float64, d ∈ {2, 3}
     radius : float, optional
         Link distance; default ``factor`` × the resolution
-        (:func:`curveflow.nodes.preprocess.resolution.resolution`).
+        (:func:`curveflow.nodes.geometry.resolution`).
         Must stay below the smallest gap between separate parts.
     factor : float
         Multiplier of the mean spacing for the automatic radius. Scans sampled at random
@@ -225,7 +215,7 @@ def split_components(
         Rows of each kept component, ascending; components largest first (ties by
         their smallest row).
     """
-    xyz = _coords(xyz)
+    xyz = as_coords(xyz, min_points=0)
     n = len(xyz)
     if n == 0:
         return []
@@ -277,7 +267,7 @@ def voxel_downsample(xyz: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndar
         For each centroid, the row of the nearest input point: attributes are carried
         over from it (works for every dtype; averaging would blur class labels).
     """
-    xyz = _coords(xyz)
+    xyz = as_coords(xyz, min_points=0)
     if not voxel > 0:
         raise ValueError(f"voxel size must be > 0 (got {voxel!r})")
     if len(xyz) == 0:
@@ -298,7 +288,7 @@ def statistical_outlier_indices(xyz: np.ndarray, nb_neighbors: int = 20,
 
     Returns (k,) int64 ascending rows of the inliers.
     """
-    xyz = _coords(xyz)
+    xyz = as_coords(xyz, min_points=0)
     if int(nb_neighbors) < 1 or not std_ratio > 0:
         raise ValueError(f"need nb_neighbors ≥ 1 and std_ratio > 0 "
                          f"(got {nb_neighbors!r}, {std_ratio!r})")
@@ -312,7 +302,7 @@ def radius_outlier_indices(xyz: np.ndarray, nb_points: int = 16,
                            radius: float = 0.05) -> np.ndarray:
     """Rows kept by Open3D's radius outlier removal: points with at least ``nb_points``
     other points within ``radius`` (cloud units). Returns (k,) int64 ascending rows."""
-    xyz = _coords(xyz)
+    xyz = as_coords(xyz, min_points=0)
     if int(nb_points) < 1 or not radius > 0:
         raise ValueError(f"need nb_points ≥ 1 and radius > 0 (got {nb_points!r}, {radius!r})")
     if len(xyz) == 0:
@@ -327,7 +317,7 @@ def crop_indices(xyz: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.nd
     lower, upper : (d,) float64 with d the cloud's dimension (±inf allowed: unbounded).
     Returns (k,) int64 ascending rows.
     """
-    xyz = _coords(xyz)
+    xyz = as_coords(xyz, min_points=0)
     d = xyz.shape[1]
     lo = np.asarray(lower, dtype=np.float64).reshape(-1)
     hi = np.asarray(upper, dtype=np.float64).reshape(-1)

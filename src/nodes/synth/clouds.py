@@ -28,7 +28,7 @@ from typing import Literal, get_args
 
 import numpy as np
 
-from curveflow.nodes.preprocess.polyline import arc_length
+from curveflow.nodes.geometry import arc_length, points_at
 from curveflow.nodes.types import Points, Skeleton
 
 __all__ = ["KINDS", "Kind", "synth_cloud"]
@@ -120,10 +120,9 @@ def _angular(dim: int) -> list[_Branch]:
     and the corners stay sharp, but the four vertices are not coplanar.
     """
     corners = np.array([[-0.5, -0.25], [-0.1, 0.25], [0.2, -0.25], [0.5, 0.2]])
-    seg = np.linalg.norm(np.diff(corners, axis=0), axis=1)
-    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    cum = arc_length(corners)
     s = np.union1d(np.linspace(0.0, cum[-1], _FINE), cum)
-    xy = np.column_stack([np.interp(s, cum, corners[:, 0]), np.interp(s, cum, corners[:, 1])])
+    xy = points_at(corners, s, cum)
     keep = np.searchsorted(s, cum[1:-1])
     return [_Branch(_lift(xy, 0.3 * s / s[-1], dim), keep)]
 
@@ -149,7 +148,7 @@ def _resample_keep(br: _Branch, n_seg: int) -> np.ndarray:
     """Uniform arc-length resampling of a fine branch, keeping its corner vertices."""
     s = arc_length(br.xyz)
     targets = np.union1d(np.linspace(0.0, s[-1], n_seg + 1), s[br.keep])
-    out = np.column_stack([np.interp(targets, s, br.xyz[:, i]) for i in range(br.xyz.shape[1])])
+    out = points_at(br.xyz, targets, s)
     if br.closed:
         out[-1] = out[0]
     return out

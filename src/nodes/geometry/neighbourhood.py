@@ -1,0 +1,114 @@
+"""Neighbourhoods of a cloud: resolution, ball counts and well-spaced subsets.
+
+The paper sizes every neighbourhood (search radii, group sizes) from the spacing of the
+input points (§2/§3); these are the measurements it takes. Clouds are ``(n, d)`` float64,
+d ∈ {2, 3}, in cloud units.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from curveflow.graph.errors import InputError
+from curveflow.nodes.geometry.checks import as_coords
+
+__all__ = ["ball_count", "resolution", "spaced_subset"]
+
+
+def resolution(xyz: np.ndarray, sample: int | None = None, seed: int = 0,
+               tree: cKDTree | None = None, rng: np.random.Generator | None = None) -> float:
+    """Mean distance from each distinct point to its nearest distinct neighbour.
+
+    Parameters
+    ----------
+    xyz : (n, d) float64, d ∈ {2, 3}, at least two distinct points.
+    sample : average over at most this many random query points, each taking its
+        nearest neighbour at a positive distance among its 8 nearest — the fast estimate
+        the methods use on big clouds; None = exact, over every distinct point.
+    seed, rng : the random query points (``rng`` when given, else ``seed``).
+    tree : a KD-tree over ``xyz`` to re-use (sampled estimate only).
+
+    Returns
+    -------
+    float, in the units of ``xyz``: ``mean_i min_{j≠i} |x_i − x_j|`` over the distinct
+    positions.
+
+    Raises
+    ------
+    InputError
+        Bad coordinates, or fewer than two distinct points.
+
+    Notes
+    -----
+    Exactly coincident points (duplicates from merged scans or tiled exports) would give
+    zero nearest-neighbour distances and drag the mean towards 0, so duplicates are
+    collapsed first (``np.unique`` on rows) and the mean is taken over distinct
+    positions. Near-duplicates are kept: they are real, dense samples. O(n log n).
+    """
+    pts = as_coords(xyz, "resolution input", 2)
+    if sample is not None:
+        rng = np.random.default_rng(seed) if rng is None else rng
+        return _sampled(pts, sample, rng, tree)
+    pts = np.unique(pts, axis=0)
+    if len(pts) < 2:
+        raise InputError("resolution needs at least two distinct points (all points coincide)")
+    d, _ = cKDTree(pts).query(pts, k=2, workers=-1)
+    return float(d[:, 1].mean())
+
+
+def _sampled(pts: np.ndarray, sample: int, rng: np.random.Generator,
+             tree: cKDTree | None) -> float:
+    tree = tree if tree is not None else cKDTree(pts)
+    q = pts
+    if len(pts) > sample:
+        q = pts[rng.choice(len(pts), sample, replace=False)]
+    d, _ = tree.query(q, k=min(len(pts), 8), workers=-1)
+    d = np.where(d > 0, d, np.inf).min(axis=1)  # first positive distance: skips duplicates
+    d = d[np.isfinite(d)]
+    if len(d) == 0:
+        raise InputError("resolution needs at least two distinct points (all points coincide)")
+    return float(d.mean())
+
+
+def ball_count(x: np.ndarray, radius: float, rng: np.random.Generator, probes: int = 64,
+               tree: cKDTree | None = None, cap: int | None = None) -> float:
+    """Median number of points of ``x`` within ``radius`` of ``probes`` random points of it.
+
+    Parameters
+    ----------
+    x : (n, d) float64 cloud.
+    radius : ball radius, cloud units.
+    rng : draws the probes (first), then the counting subsample (with ``cap``).
+    tree : a KD-tree over ``x`` to count on (``cap`` is then ignored).
+    cap : count on a random ``cap`` points when x is larger, scaled by n / cap.
+
+    Returns
+    -------
+    float, points per ball (the probe itself included).
+    """
+    probe = x[rng.choice(len(x), min(probes, len(x)), replace=False)]
+    if tree is None:
+        tree = cKDTree(x if cap is None or len(x) <= cap else
+                       x[rng.choice(len(x), cap, replace=False)])
+    count = np.median(tree.query_ball_point(probe, radius, workers=-1, return_length=True))
+    return float(count) * len(x) / tree.n
+
+
+def spaced_subset(xyz: np.ndarray, cell: float, rng: np.random.Generator) -> np.ndarray:
+    """Indices of one random point per occupied cubic cell of side ``cell`` (sorted).
+
+    The cells tile the bounding box from its minimum corner; a random permutation picks
+    the representative of each, so consecutive calls with one ``rng`` differ. What a
+    walk with step ``cell`` through the cloud would visit, in any order. (k,) int64.
+    """
+    if not cell > 0:
+        raise InputError(f"cell size must be > 0 (got {cell})")
+    key = np.floor((xyz - xyz.min(axis=0)) / cell).astype(np.int64)
+    span = key.max(axis=0) + 1
+    flat = key[:, 0]
+    for j in range(1, key.shape[1]):
+        flat = flat * span[j] + key[:, j]
+    perm = rng.permutation(len(xyz))
+    _, first = np.unique(flat[perm], return_index=True)
+    return np.sort(perm[first])

@@ -1,0 +1,58 @@
+"""Robust noise estimates: the scatter σ of a band of points across the curve it samples.
+
+σ is per normal direction (the ``noise`` of ``synth_cloud``: offsets N(0, σ²) in each of
+the d − 1 directions normal to the curve), in cloud units. Estimates take medians over
+many local groups, so corners, ends and outliers (a minority of the groups) do not move
+them.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["CHI_MEDIAN", "median_chi2", "quadratic_scatter", "scatter_sigma"]
+
+# Median of the χ distribution with k degrees of freedom (the norm of a k-dimensional
+# standard normal vector), to 4 digits: a half-normal (k = 1), Rayleigh (2), Maxwell (3).
+# median(‖δ‖) = CHI_MEDIAN[k]·σ for δ ~ N(0, σ² I_k).
+CHI_MEDIAN = {1: 0.6745, 2: 1.1774, 3: 1.5382}
+
+
+def median_chi2(k: float) -> float:
+    """Median of the χ²_k distribution, k(1 − 2/(9k))³ (Wilson–Hilferty; relative error
+    +3.4 % at k = 1, +1.3 % at k = 2, < 1 % for k ≥ 3)."""
+    return k * (1.0 - 2.0 / (9.0 * k)) ** 3
+
+
+def quadratic_scatter(groups: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Residuals of a local quadratic curve through each group.
+
+    Each group (b, w, d) gets its PCA frame (t along the principal axis, the d − 1
+    normal coordinates y); every normal coordinate is fitted by least squares as
+    y ≈ β₀ + β₁t + β₂t² (the curve's local osculating parabola, so curvature does not
+    count as noise).
+
+    Returns
+    -------
+    rss : (b,) float64 residual sum of squares of each group over its (w)(d − 1) normal
+        coordinates, squared cloud units; for a band of Gaussian scatter σ it is
+        σ²·χ²_{(w−3)(d−1)}.
+    t : (b, w) float64 principal coordinates of the points (centred), cloud units.
+    """
+    w = groups.shape[1]
+    blk = groups - groups.mean(axis=1, keepdims=True)
+    _, evecs = np.linalg.eigh(np.einsum("bwi,bwj->bij", blk, blk) / w)
+    loc = np.einsum("bwi,bij->bwj", blk, evecs)  # last column = principal axis
+    x, y = loc[:, :, -1], loc[:, :, :-1]
+    v = np.stack([np.ones_like(x), x, x * x], axis=2)
+    vtv = np.einsum("bwi,bwj->bij", v, v) + 1e-300 * np.eye(3)  # 1e-300: never singular
+    beta = np.linalg.solve(vtv, np.einsum("bwi,bwk->bik", v, y))
+    rss = ((y - np.einsum("bwi,bik->bwk", v, beta)) ** 2).sum(axis=(1, 2))
+    return rss, x
+
+
+def scatter_sigma(rss: np.ndarray, w: int, d: int) -> float:
+    """σ from the residuals of :func:`quadratic_scatter` over groups of w points in d
+    dimensions: σ² = median(rss) / median(χ²_k), k = (w − 3)(d − 1) (robust to the
+    groups at corners, ends and outliers)."""
+    return float(np.sqrt(np.median(rss) / median_chi2((w - 3) * (d - 1))))

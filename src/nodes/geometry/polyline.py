@@ -1,0 +1,134 @@
+"""Polylines: arc length, points at given arc lengths, resampling, duplicate removal.
+
+A polyline is an ``(m, d)`` float64 array of vertices, d ∈ {2, 3}, in cloud units. A
+*closed* polyline (a loop) does not repeat its first vertex unless a function says so:
+``closed=True`` adds the closing segment from the last vertex back to the first.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from curveflow.graph.errors import InputError
+from curveflow.nodes.geometry.checks import as_coords
+
+__all__ = ["arc_length", "length", "points_at", "remove_consecutive_duplicates",
+           "resample_polyline"]
+
+
+def arc_length(xyz: np.ndarray, closed: bool = False) -> np.ndarray:
+    """Cumulative chord length at every vertex: s₀ = 0, sᵢ = Σ_{j<i} ‖x_{j+1} − x_j‖.
+
+    Parameters
+    ----------
+    xyz : (n, d) float64 vertices.
+    closed : add the closing segment x_{n−1} → x₀.
+
+    Returns
+    -------
+    s : (n,) float64 for an open polyline (s[-1] = its length), or (n + 1,) for a closed
+        one (the last entry is the full loop length, back at vertex 0). Cloud units.
+    """
+    pts = np.vstack([xyz, xyz[:1]]) if closed else xyz
+    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    return np.concatenate([[0.0], np.cumsum(seg)])
+
+
+def length(xyz: np.ndarray, closed: bool = False) -> float:
+    """Total chord length Σ‖x_{i+1} − x_i‖ of a polyline (closed: with x_{n−1} → x₀), as
+    a float in cloud units (pairwise summation: the same value as ``arc_length[-1]`` up
+    to rounding)."""
+    pts = np.vstack([xyz, xyz[:1]]) if closed else xyz
+    return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+
+
+def points_at(xyz: np.ndarray, u: np.ndarray | float, s: np.ndarray | None = None,
+              wrap: bool = False) -> np.ndarray:
+    """Points of a polyline at arc lengths ``u`` (linear between vertices).
+
+    Parameters
+    ----------
+    xyz : (m, d) float64 vertices (a loop repeats its first vertex at the end).
+    u : (k,) float64 arc lengths, or a scalar.
+    s : (m,) its cumulative arc length (:func:`arc_length`); computed when None.
+    wrap : take u modulo the length (a loop) instead of clipping it to [0, length].
+
+    Returns
+    -------
+    (k, d) float64. Duplicate vertices give flat stretches of s; ``np.interp`` takes the
+    first of them, so the result is still a point of the polyline.
+    """
+    s = arc_length(xyz) if s is None else s
+    u = np.atleast_1d(np.asarray(u, dtype=np.float64))
+    u = np.mod(u, s[-1]) if wrap else np.clip(u, 0.0, s[-1])
+    return np.column_stack([np.interp(u, s, xyz[:, i]) for i in range(xyz.shape[1])])
+
+
+def resample_polyline(
+    xyz: np.ndarray, count: int | None = None, spacing: float | None = None,
+    closed: bool = False, *, max_spacing: float | None = None,
+) -> np.ndarray:
+    """Points at equal arc-length steps along an ordered polyline.
+
+    Parameters
+    ----------
+    xyz : (n, d) float64 ordered vertices, n ≥ 2 (closed: the loop closes from the last
+        vertex back to the first; do not repeat the first vertex).
+    count : number of output points (≥ 2). Open: both ends included, step L/(count−1).
+        Closed: the seam is not doubled, step L/count.
+    spacing : target step (curve units, > 0) instead of ``count``; the step is adjusted
+        to divide the length exactly: count = round(L / spacing) (+1 when open).
+    max_spacing : largest step (> 0) instead: count = ⌈L / max_spacing⌉ (+1 when open),
+        so the points are at most ``max_spacing`` apart.
+
+    Give exactly one of ``count``, ``spacing`` and ``max_spacing``.
+
+    Returns
+    -------
+    (count, d) float64 points on the polyline (linear interpolation between vertices).
+
+    Raises
+    ------
+    InputError
+        Bad points, zero length, or a count/spacing out of range.
+    """
+    pts = as_coords(xyz, "polyline to resample", 2)
+    if sum(v is not None for v in (count, spacing, max_spacing)) != 1:
+        raise InputError("give exactly one of count (number of points), spacing (step) or "
+                         f"max_spacing (largest step) (got count={count}, spacing={spacing}, "
+                         f"max_spacing={max_spacing})")
+    s = arc_length(pts, closed)
+    total = s[-1]
+    if total <= 0:
+        raise InputError("polyline has zero length (all vertices coincide)")
+    for name, step in (("spacing", spacing), ("max_spacing", max_spacing)):
+        if step is not None and not step > 0:
+            raise InputError(f"{name} must be > 0 (got {step})")
+    if spacing is not None:
+        count = max(2, round(total / spacing) + (0 if closed else 1))
+    elif max_spacing is not None:
+        count = max(2, int(np.ceil(total / max_spacing)) + (0 if closed else 1))
+    if count is None or count < 2:
+        raise InputError(f"count must be ≥ 2 (got {count})")
+    verts = np.vstack([pts, pts[:1]]) if closed else pts
+    u = np.linspace(0.0, total, count, endpoint=not closed)
+    return points_at(verts, u, s)
+
+
+def remove_consecutive_duplicates(xyz: np.ndarray, closed: bool = False,
+                                  tol: float = 0.0) -> np.ndarray:
+    """Indices of the vertices kept after dropping each vertex within ``tol`` of its
+    predecessor (for a closed polyline also the last vertex if it repeats the first).
+
+    Returns
+    -------
+    (k,) int64 sorted indices into ``xyz``.
+    """
+    if len(xyz) == 0:
+        return np.arange(0)
+    step = np.linalg.norm(np.diff(xyz, axis=0), axis=1)
+    keep = np.concatenate([[True], step > tol])
+    idx = np.flatnonzero(keep)
+    if closed and len(idx) > 1 and np.linalg.norm(xyz[idx[-1]] - xyz[idx[0]]) <= tol:
+        idx = idx[:-1]
+    return idx

@@ -1,0 +1,149 @@
+"""The curve scale of a cloud: the smallest neighbourhoods that look like a piece of line.
+
+A noisy band around a curve looks like a blob at small scales (neighbourhoods inside the
+noise band are round) and like a line once the neighbourhood reaches across the band and
+along the curve. The *curve scale* is the smallest k-nearest-neighbour group whose median
+elongation √(λ₁/λ₂) (the two largest eigenvalues of the group's covariance) reaches a
+threshold, 2.5 by default. Crawling sizes its groups from it, Gravity its automatic
+radius, the cloud analysis its noise estimate. For a band of σ around a smooth curve the
+group radius is ≈ 5σ.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+__all__ = ["CANDIDATES", "CurveScale", "ScaleTrial", "curve_scale", "elongation", "pca",
+           "robust_spread"]
+
+CANDIDATES = (6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)  # neighbour counts tried
+_TRIM = 5.0  # robust spread: neighbours beyond 5 × the median distance from the axis out
+
+
+def pca(nb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Batched PCA of neighbourhoods ``nb`` (q, k, d): means (q, d), eigenvalues (q, d)
+    of the covariance (divided by k) in descending order, eigenvectors (q, d, d)
+    (column j ↔ eigenvalue j)."""
+    mu = nb.mean(axis=1)
+    c = nb - mu[:, None, :]
+    w, v = np.linalg.eigh(np.einsum("qki,qkj->qij", c, c) / nb.shape[1])
+    return mu, w[:, ::-1], v[:, :, ::-1]
+
+
+def robust_spread(nb: np.ndarray) -> np.ndarray:
+    """Eigenvalues (q, d), descending, of neighbourhoods (q, k, d) without their
+    stragglers: a first PCA gives each point's distance ρ from the principal line; the
+    covariance is recomputed on the points with ρ ≤ 5 × the neighbourhood's median ρ.
+
+    A few scattered outliers in a neighbourhood (their ρ is large, and enters squared)
+    would otherwise swamp λ₂ and hide an elongated band; a Gaussian band keeps all but
+    ~10⁻³ of its points (a tighter cut made small clean neighbourhoods look elongated).
+    """
+    mu, _, v = pca(nb)
+    c = nb - mu[:, None, :]
+    along = np.einsum("qki,qi->qk", c, v[:, :, 0])
+    rho = np.linalg.norm(c - along[:, :, None] * v[:, None, :, 0], axis=2)
+    keep = (rho <= _TRIM * np.median(rho, axis=1, keepdims=True)).astype(float)
+    cnt = keep.sum(axis=1)
+    mu2 = np.einsum("qk,qki->qi", keep, nb) / cnt[:, None]
+    c2 = (nb - mu2[:, None, :]) * np.sqrt(keep)[:, :, None]
+    w = np.linalg.eigvalsh(np.einsum("qki,qkj->qij", c2, c2) / cnt[:, None, None])
+    return w[:, ::-1]
+
+
+def elongation(groups: np.ndarray, robust: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Per group (m, k, d): elongation √(λ₁/λ₂) and flatness √(λ₂/λ₃) (1 in 2D) of its
+    covariance eigenvalues λ₁ ≥ λ₂ ≥ λ₃; ``robust`` uses :func:`robust_spread`."""
+    if robust:
+        lam = np.maximum(robust_spread(groups), 1e-300)[:, ::-1]  # ascending
+    else:
+        d = groups - groups.mean(axis=1, keepdims=True)
+        lam = np.linalg.eigvalsh(np.einsum("mki,mkj->mij", d, d))
+    el = np.sqrt(lam[:, -1] / np.maximum(lam[:, -2], 1e-300))
+    if lam.shape[1] < 3:
+        return el, np.ones(len(lam))
+    return el, np.sqrt(np.maximum(lam[:, -2], 0.0) / np.maximum(lam[:, 0], 1e-300))
+
+
+@dataclass(frozen=True)
+class ScaleTrial:
+    """One group size tried: pool size, k, median elongation, median flatness, median
+    distance to the k-th neighbour (cloud units)."""
+
+    pool: int
+    k: int
+    elongation: float
+    flatness: float
+    radius: float
+
+
+@dataclass(frozen=True)
+class CurveScale:
+    """Result of :func:`curve_scale`.
+
+    reached : some group size reached the elongation threshold.
+    k : that group size (neighbours besides the centre point), or the last one tried.
+    radius : median distance to the k-th neighbour on the final pool (cloud units).
+    pool : (m,) int64 indices into the input of the points searched last (the input
+        thinned by random halves).
+    trials : every group size tried, in order.
+    """
+
+    reached: bool
+    k: int | None
+    radius: float | None
+    pool: np.ndarray
+    trials: tuple[ScaleTrial, ...]
+
+
+def curve_scale(x: np.ndarray, rng: np.random.Generator, *, threshold: float = 2.5,
+                samples: int = 256, candidates: Sequence[int] = CANDIDATES,
+                robust: bool = False, min_pool: int = 128) -> CurveScale:
+    """Search the smallest elongated neighbourhood size.
+
+    For ``samples`` random centres of the pool and k = each of ``candidates`` (ascending,
+    k < pool size), the group of a centre is the centre and its k nearest neighbours; the
+    search stops at the first k whose median elongation (:func:`elongation`) reaches
+    ``threshold``. When none does on this pool, the pool is halved at random (which
+    doubles the radius per k) and the search starts again, until the pool has fewer
+    than ``min_pool`` points (or 5).
+
+    Parameters
+    ----------
+    x : (n, d) float64 cloud (distinct points; duplicates make groups look smaller).
+    rng : draws the centres, then the halvings.
+    threshold : elongation to reach (2–4 sensible).
+    robust : use :func:`robust_spread` (outliers in a group do not hide its elongation).
+
+    Returns
+    -------
+    :class:`CurveScale`. O(samples · k_max log n) per pool.
+    """
+    pool = np.arange(len(x))
+    trials: list[ScaleTrial] = []
+    while True:
+        px = x[pool]
+        tree = cKDTree(px)
+        seeds = px[rng.choice(len(px), min(samples, len(px)), replace=False)]
+        kmax = min(candidates[-1], len(px) - 1)
+        if kmax < 4:
+            break
+        dist, idx = tree.query(seeds, k=kmax + 1, workers=-1)
+        for k in candidates:
+            if k > kmax:
+                break
+            el, flat = elongation(px[idx[:, : k + 1]], robust)
+            trial = ScaleTrial(len(px), k, float(np.median(el)), float(np.median(flat)),
+                               float(np.median(dist[:, k])))
+            trials.append(trial)
+            if trial.elongation >= threshold:
+                return CurveScale(True, k, trial.radius, pool, tuple(trials))
+        if len(px) < min_pool:
+            break
+        pool = pool[rng.choice(len(pool), len(pool) // 2, replace=False)]
+    last = trials[-1] if trials else None
+    return CurveScale(False, last and last.k, last and last.radius, pool, tuple(trials))
