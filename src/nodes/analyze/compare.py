@@ -46,7 +46,7 @@ def compare_methods(clouds: Iterable[Any], goal: str = "accurate",
     for c in clouds:
         t0 = time.perf_counter()
         a = analyze_cloud(c.points.xyz, stored_ordered=c.points.ordered)
-        chosen = choose_chain(a.data, goal)[0]
+        chosen = choose_chain(a, goal)[0]
         t_an = time.perf_counter() - t0
         got = {}
         for ch in dict.fromkeys((*chains, chosen)):

@@ -73,12 +73,12 @@ def auto_fit_node(params: AutoFitParams, points: Points) -> Expansion:
     nodes of the graph (each step cached; `curveflow fit --graph` writes them). Refuses a
     cloud that is no curve."""
     analysis = analyze_cloud(points.xyz, stored_ordered=points.ordered, seed=params.seed)
-    chain, why = choose_chain(analysis.data, params.goal)  # refuses non-curves
+    chain, why = choose_chain(analysis, params.goal)  # refuses non-curves
     if params.chain != "auto":
         chain, why = params.chain, [f"chain {params.chain!r} fixed by the graph"]
     data = {**analysis.data, "goal": params.goal, "chain": chain, "reasons": why}
     text = (f"Chain: {chain} (goal {params.goal}).\n" + "\n".join(f"- {w}" for w in why)
             + "\n" + analysis.text)
     return chain_expansion(chain, seed=params.seed,
-                           clean=analysis.data["outlier_fraction"] > 0.0,
+                           clean=bool(analysis.outlier_fraction),
                            values={"report": Report(data, text)})

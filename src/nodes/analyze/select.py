@@ -25,9 +25,8 @@ wider than a few point spacings); "high noise" is σ̂ > 0.01 × the skeleton le
 
 from __future__ import annotations
 
-from typing import Any
-
 from curveflow.graph.errors import InputError
+from curveflow.nodes.analyze.cloud import CloudAnalysis
 
 __all__ = ["GOALS", "choose_chain"]
 
@@ -36,22 +35,25 @@ _LOW_NOISE = 2.0  # σ̂ / resolution
 _HIGH_NOISE = 0.01  # σ̂ / skeleton length
 
 
-def choose_chain(data: dict[str, Any], goal: str = "accurate") -> tuple[str, list[str]]:
-    """The chain for the measured attributes ``data`` and the goal, with the reasons.
+def choose_chain(analysis: CloudAnalysis, goal: str = "accurate") -> tuple[str, list[str]]:
+    """The chain (a key of :data:`~curveflow.nodes.analyze.chains.CHAINS`) for the
+    measured ``analysis`` and the goal, with the reasons in plain language.
 
     goal : ``"sketch"`` (fastest interactive result), ``"accurate"`` (best fidelity) or
         ``"topology"`` (skeleton and branches first).
+    Raises InputError for an unknown goal or a cloud that is no curve.
     """
     if goal not in GOALS:
         raise InputError(f"goal must be one of {', '.join(GOALS)} (got {goal!r})")
-    if not data.get("is_curve"):
-        raise InputError(f"this cloud is not a curve ({data.get('reason')}); no curve "
+    if not analysis.is_curve:
+        raise InputError(f"this cloud is not a curve ({analysis.reason}); no curve "
                          "fitting method applies — crop it to one feature or slice it first")
-    dist = data["distribution"]
-    sig, res, length = data["noise"], data["resolution"], data["length"]
+    dist = analysis.distribution
+    sig, res, length = analysis.noise, analysis.resolution, analysis.length
+    assert dist is not None and sig is not None and res is not None and length is not None
     low = sig <= _LOW_NOISE * res
     high = sig > _HIGH_NOISE * length
-    organised_planar = data["organised"] and data["dimension"] == 2
+    organised_planar = analysis.organised and analysis.dimension == 2
     noise_txt = (f"noise σ ≈ {sig:.3g} is {'high' if high else 'low' if low else 'moderate'} "
                  f"({sig / res:.1f} × resolution, {100 * sig / length:.2f} % of the length)")
     why: list[str] = []

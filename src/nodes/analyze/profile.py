@@ -1,0 +1,225 @@
+"""Along a cloud's main path: corners, turning legs (inflections), density and width.
+
+Steps 6–8 of :mod:`curveflow.nodes.analyze.cloud` (see its docstring for the pipeline
+and the thresholds). All lengths are in cloud units, angles in degrees.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from curveflow.nodes.preprocess.polyline import arc_length, project_to_polyline
+
+__all__ = ["Density", "Profile", "corner_profile", "path_profile"]
+
+CORNER_DEG = 65.0
+CORNER_PSI = 0.12
+LEG_DEG = 30.0
+
+
+@dataclass(frozen=True)
+class Density:
+    """Point density and band width along the main path, in 6–20 bins of equal arc
+    length: ``density_cv`` = √max(CV² − 1/mean, 0) of the counts (the Poisson part
+    removed), ``density_cv_raw`` their CV, ``density_ratio`` = 90th / 10th percentile
+    count, ``width_cv`` = CV of the per-bin RMS distance to the path."""
+
+    density_cv: float
+    density_cv_raw: float
+    density_ratio: float
+    width_cv: float
+    bins: int
+
+    def to_json(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+@dataclass(frozen=True)
+class Corner:
+    """A sharp corner of the main path: vertex ``index`` of the resampled path, its
+    ``position`` ((d,) float64), corner angle θ (``angle_deg``) and side ``curvedness``
+    ψ."""
+
+    index: int
+    angle_deg: float
+    curvedness: float
+    position: np.ndarray
+
+    def to_json(self) -> dict[str, Any]:
+        return {"index": self.index, "angle_deg": self.angle_deg,
+                "curvedness": self.curvedness, "position": self.position.tolist()}
+
+
+@dataclass(frozen=True)
+class Profile:
+    """What the main path shows: the corner scale a, the corners, the monotone turning
+    legs (signed degrees; two or more = the curvature changes sign) and the density."""
+
+    corner_scale: float
+    corners: tuple[Corner, ...]
+    legs: tuple[float, ...]
+    density: Density
+
+
+def _resample(path: np.ndarray, step: float, closed: bool) -> np.ndarray:
+    s = arc_length(path, closed)
+    pts = np.vstack([path, path[:1]]) if closed else path
+    m = max(int(s[-1] / step), 4)
+    t = np.linspace(0.0, s[-1], m, endpoint=not closed)
+    return np.column_stack([np.interp(t, s, pts[:, i]) for i in range(path.shape[1])])
+
+
+def _smooth(p: np.ndarray, half: int, closed: bool) -> np.ndarray:
+    if half < 1 or len(p) < 2 * half + 2:
+        return p
+    q = 2 * half + 1
+    ext = np.vstack([p[-half:], p, p[:half]]) if closed else np.pad(p, ((half, half), (0, 0)),
+                                                                    mode="edge")
+    cs = np.vstack([np.zeros((1, p.shape[1])), np.cumsum(ext, axis=0)])
+    return (cs[q:] - cs[:-q]) / q
+
+
+def _chord_angle(p: np.ndarray, i0: np.ndarray, i1: np.ndarray, j0: np.ndarray,
+                 j1: np.ndarray) -> np.ndarray:
+    """Angle (rad) between chords p[i1] − p[i0] and p[j1] − p[j0] (index arrays)."""
+    u, v = p[i1] - p[i0], p[j1] - p[j0]
+    cos = np.einsum("ij,ij->i", u, v) / np.maximum(
+        np.linalg.norm(u, axis=1) * np.linalg.norm(v, axis=1), 1e-300)
+    return np.arccos(np.clip(cos, -1.0, 1.0))
+
+
+def corner_profile(p: np.ndarray, step: float, a: float, blur: float, closed: bool
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Corner angle and side curvedness along a resampled path.
+
+    For vertex i, with k = a/step and b = blur/step: the *corner angle* θ(i) between
+    the side chords [i − k, i − b] and [i + b, i + k] (the blurred zone ±b around i
+    left out), and the *curvedness* ψ(i) = the larger turning angle within one side
+    chord (between its two halves), relative to θ(i). A corner has straight sides
+    (ψ ≈ 0); an arc of radius ρ gives ψ ≈ (k − b) / (2 (k + b)).
+
+    Returns (m,) θ in degrees (NaN where the window leaves an open path) and (m,) ψ.
+    """
+    m = len(p)
+    k = max(3, round(a / step))
+    b = int(np.clip(round(blur / step), 1, k - 2))
+    mid = (k + b) // 2
+    i = np.arange(m)
+    idx = [i - k, i - mid, i - b, i + b, i + mid, i + k]
+    if closed:
+        idx = [j % m for j in idx]
+        ok = np.ones(m, bool)
+    else:
+        ok = (i - k >= 0) & (i + k < m)
+    sel = [j[ok] for j in idx]
+    th = np.full(m, np.nan)
+    psi = np.full(m, np.nan)
+    theta = _chord_angle(p, sel[0], sel[2], sel[3], sel[5])
+    left = _chord_angle(p, sel[0], sel[1], sel[1], sel[2])
+    right = _chord_angle(p, sel[3], sel[4], sel[4], sel[5])
+    th[ok] = np.rad2deg(theta)
+    psi[ok] = np.maximum(left, right) / np.maximum(theta, 1e-9)
+    return th, psi
+
+
+def _corners(p: np.ndarray, step: float, a: float, blur: float, closed: bool
+             ) -> list[tuple[int, float, float]]:
+    """(index, θ in degrees, ψ) of the corners: the peaks θ ≥ 65° (one per ±a window,
+    strongest first) whose sides are straight (ψ ≤ 0.12)."""
+    th, psi = corner_profile(p, step, a, blur, closed)
+    k = max(3, round(a / step))
+    found: list[tuple[int, float, float]] = []
+    taken = np.zeros(len(p), bool)
+    for i in np.argsort(-np.nan_to_num(th, nan=-1.0)):
+        if not th[i] >= CORNER_DEG:
+            break
+        if taken[i]:
+            continue
+        taken[max(0, i - k):i + k + 1] = True
+        if psi[i] <= CORNER_PSI:
+            found.append((int(i), float(th[i]), float(psi[i])))
+    return found
+
+
+def _signed_turning(p: np.ndarray, k: int) -> np.ndarray:
+    """(m,) cumulative signed tangent direction (degrees) along an open path.
+
+    Tangents are chords over ±k steps; each step's turn is signed by its binormal
+    t_i × t_{i+1} against the dominant binormal (2D: the plane normal), so in 3D the
+    sign flips where the curve starts bending the other way (an inflection).
+    """
+    tan = p[2 * k:] - p[: -2 * k] if len(p) > 2 * k + 2 else np.diff(p, axis=0)
+    tan = tan / np.maximum(np.linalg.norm(tan, axis=1, keepdims=True), 1e-300)
+    t0, t1 = tan[:-1], tan[1:]
+    turn = np.arccos(np.clip(np.einsum("ij,ij->i", t0, t1), -1.0, 1.0))
+    if p.shape[1] == 2:
+        sign = np.sign(t0[:, 0] * t1[:, 1] - t0[:, 1] * t1[:, 0])
+    else:
+        b = np.cross(t0, t1)
+        ref = np.linalg.eigh(b.T @ b)[1][:, -1]
+        sign = np.sign(b @ ref)
+    return np.rad2deg(np.concatenate([[0.0], np.cumsum(sign * turn)]))
+
+
+def _legs(p: np.ndarray, step: float, a: float, closed: bool) -> list[float]:
+    """Monotone legs (signed degrees, each ≥ LEG_DEG) of the signed tangent direction:
+    a zig-zag filter with amplitude LEG_DEG over :func:`_signed_turning`."""
+    if closed or len(p) < 8:
+        return []
+    phi = _signed_turning(p, max(1, round(0.5 * a / step)))
+    legs: list[float] = []
+    pivot = hi = lo = phi[0]
+    trend = 0
+    for v in phi[1:]:
+        hi, lo = max(hi, v), min(lo, v)
+        if trend >= 0 and v <= hi - LEG_DEG:
+            if hi - pivot >= LEG_DEG:
+                legs.append(float(hi - pivot))
+            pivot, trend, lo = hi, -1, v
+        elif trend <= 0 and v >= lo + LEG_DEG:
+            if pivot - lo >= LEG_DEG:
+                legs.append(float(lo - pivot))
+            pivot, trend, hi = lo, 1, v
+    last = (hi - pivot) if trend >= 0 else (lo - pivot)
+    if abs(last) >= LEG_DEG:
+        legs.append(float(last))
+    return legs
+
+
+def _density(x: np.ndarray, path: np.ndarray, closed: bool, r: float) -> Density:
+    s, dist = project_to_polyline(x, path, closed=closed, extend=False)
+    length = float(arc_length(path, closed)[-1])
+    nb = int(np.clip(length / (3.0 * r), 6, 20))
+    lo, hi = (0.0, length) if closed else (0.05 * length, 0.95 * length)
+    edges = np.linspace(lo, hi, nb + 1)
+    b = np.searchsorted(edges, s, side="right") - 1
+    ok = (b >= 0) & (b < nb)
+    counts = np.bincount(b[ok], minlength=nb).astype(float)
+    mean = float(counts.mean())
+    cv = float(counts.std() / mean) if mean > 0 else 0.0
+    excess = float(np.sqrt(max(cv**2 - 1.0 / max(mean, 1e-300), 0.0)))
+    sq = np.bincount(b[ok], weights=dist[ok] ** 2, minlength=nb)
+    width = np.sqrt(sq / np.maximum(counts, 1))
+    wcv = float(width.std() / width.mean()) if width.mean() > 0 else 0.0
+    return Density(excess, cv, float(np.percentile(counts, 90)
+                                     / max(np.percentile(counts, 10), 1.0)), wcv, nb)
+
+
+def path_profile(xi: np.ndarray, main: np.ndarray, closed: bool, r: float,
+                 junctions: bool) -> Profile:
+    """The profile of the main path ``main`` ((m, d) float64) of the inlier cloud ``xi``
+    at band radius R = ``r``: the path is resampled at R/4 and smoothed, the corner scale
+    is a = clip(3R, 0.05 ℓ, 0.12 ℓ) (ℓ its length); corners and legs are looked for only
+    without ``junctions`` (a branching network's arms meet at angles that are no
+    corners)."""
+    step = r / 4.0
+    p = _smooth(_resample(main, step, closed), 2, closed)
+    main_len = float(arc_length(p, closed)[-1])
+    a = float(np.clip(3.0 * r, 0.05 * main_len, 0.12 * main_len))
+    corners = _corners(p, step, a, r, closed) if not junctions else []
+    legs = _legs(p, step, a, closed) if not junctions else []
+    return Profile(a, tuple(Corner(i, th, psi, p[i]) for i, th, psi in corners), tuple(legs),
+                   _density(xi, main, closed, r))
