@@ -84,11 +84,14 @@ class NodeRecord:
 
 @dataclass(frozen=True)
 class ProgressEvent:
-    """A node finished a task, or a running task reported how far it is.
+    """A node started or finished, finished a task, or a running task reported how far
+    it is.
 
     ``task_fraction`` (in [0, 1]) and ``message`` come from the node body's
     :func:`~curveflow.graph.progress.report_progress`; they are ``None`` and ``""`` for
-    task-completion events and for tasks run in other processes.
+    the other events and for tasks run in other processes. ``status`` is the node's
+    record status when the event was sent (``executed`` while its tasks run) and
+    ``finished`` says that status is final.
     """
 
     node_id: str
@@ -98,6 +101,8 @@ class ProgressEvent:
     tasks_total: int
     task_fraction: float | None = None
     message: str = ""
+    status: str = ""
+    finished: bool = False
 
 
 @dataclass
@@ -343,6 +348,7 @@ class Scheduler:
             pending.futures[fut] = i
         if pending.futures:
             rec.status = "executed"
+            self._emit(node_id)
             return pending
         rec.status = "cached"
         self._finalize(node_id, pending)
@@ -406,9 +412,11 @@ class Scheduler:
         if self.progress is not None:
             done = sum((r.status not in ("pending",) and r.id in self.outputs) or
                        r.status in ("failed", "skipped") for r in self.records.values())
+            status = self.records[node_id].status
+            finished = node_id in self.outputs or status in ("failed", "skipped")
             self.progress(ProgressEvent(node_id, done, len(self.records), self._tasks_done,
                                         max(self._tasks_total, self._tasks_done),
-                                        fraction, message))
+                                        fraction, message, status, finished))
 
 
 class _BadOutput(Exception):
