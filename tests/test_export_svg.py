@@ -155,3 +155,29 @@ def test_3d_curve_refused(tmp_path):
     with pytest.raises(ValueError, match="2D"):
         _write(tmp_path, [Curve(s.t, s.c, 3)], name="h.svg")
     assert not os.path.exists(tmp_path / "h.svg")
+
+
+def test_inferred_stretch_is_a_dashed_group_and_exact(tmp_path):
+    """An inferred interval becomes its own exact path in a dashed '<layer>_inferred'
+    group nested in the section's group; measured pieces stay solid."""
+    curve = _open(3)
+    a, b = curve.domain
+    gap = (a + 0.25 * (b - a), a + 0.5 * (b - a))
+    bridged = Curve(curve.knots, curve.control, 3, inferred=[gap])
+    spec = ex.export_svg
+    path = spec.run(spec.params(path=str(tmp_path / "i.svg")), curves=[bridged],
+                    layers=["sec::0"])["files"].paths[0]
+    svg = se.SVG.parse(path)
+    groups = {g.id: g for g in svg.elements() if isinstance(g, se.Group) and g.id}
+    assert set(groups) == {"sec", "sec::0", "sec::0_inferred"}
+    text = open(path).read()  # noqa: SIM115
+    assert text.count("stroke-dasharray") == 1
+    assert 'id="sec::0_inferred" stroke-dasharray' in text
+    pieces = _read_paths(path)
+    assert len(pieces) == 3
+    from curveflow.nodes.export.geometry import split_curve
+
+    split = split_curve(bridged, bridged.inferred)
+    in_file = [p for p, inf in split if not inf] + [p for p, inf in split if inf]
+    for piece, segs in zip(in_file, pieces):  # measured group first, then inferred
+        _check_path(piece, segs)

@@ -75,7 +75,6 @@ def test_recommended_chain_graph_runs(tmp_path) -> None:
 
 
 def test_hbim_vault_graph_exports_cad_bim_and_picture(tmp_path) -> None:
-    import ezdxf
     import ifcopenshell
     import rhino3dm
 
@@ -83,23 +82,26 @@ def test_hbim_vault_graph_exports_cad_bim_and_picture(tmp_path) -> None:
                    scan={"n": 300_000}, sections={"origin": [2.0, 0, 0], "spacing": 4.0,
                                                   "count": 3, "thickness": 0.2})
     r = Graph.from_json(doc, base_dir=ROOT / "hbim").run(use_cache=False)
+    from dxf_readback import read_dxf
+
     layers = r["curves.layers"]
     assert len(layers) == len(r["curves.curves"]) >= 3
-    assert {lay.split("_at_")[0] for lay in layers} == {"section_000", "section_001",
-                                                        "section_002"}
-    dxf = ezdxf.readfile(tmp_path / "vault_sections.dxf")
+    sections = {lay.split("::")[0] for lay in layers}
+    assert {s.split("_at_")[0] for s in sections} == {"section_000", "section_001",
+                                                      "section_002"}
+    dxf = read_dxf(tmp_path / "vault_sections.dxf")
     splines = dxf.modelspace().query("SPLINE")
-    assert len(splines) == len(layers)
-    assert {e.dxf.layer for e in splines} == set(layers)
+    assert len(splines) >= len(layers)  # inferred stretches are pieces of their own
+    assert {e.dxf.layer.removesuffix("_inferred") for e in splines} == sections
     # the section at x = 2 m maps back into the scan's 3D frame
     xs = [p[0] for e in splines if e.dxf.layer.startswith("section_000")
           for p in e.control_points]
     assert abs(np.mean(xs) - 2.0) < 0.1
     ifc = ifcopenshell.open(str(tmp_path / "vault_sections.ifc"))
-    assert len(ifc.by_type("IfcBSplineCurveWithKnots")) + \
-        len(ifc.by_type("IfcIndexedPolyCurve")) == len(layers)
+    assert len(ifc.by_type("IfcAnnotation")) == len(splines)
+    assert len(ifc.by_type("IfcBSplineCurveWithKnots")) == len(splines)
     model = rhino3dm.File3dm.Read(str(tmp_path / "vault_sections.3dm"))
-    assert len(model.Objects) == len(layers)
+    assert len(model.Objects) == len(splines)
     assert (tmp_path / "vault_sections.png").read_bytes()[:4] == b"\x89PNG"
     assert (tmp_path / "vault_scan.ply").exists()
 
@@ -115,4 +117,7 @@ def test_hbim_from_file_graph_runs_on_a_user_file(tmp_path, ext) -> None:
                    load={"path": str(tmp_path / f"scan.{ext}")},
                    sections={"origin": [6.0, 0, 0], "count": 1, "thickness": 0.2})
     r = Graph.from_json(doc, base_dir=ROOT / "hbim").run(use_cache=False)
-    assert len(r["curves.curves"]) >= 1 and (tmp_path / "vault_sections.dxf").exists()
+    assert len(r["curves.curves"]) >= 1
+    from dxf_readback import read_dxf
+
+    assert read_dxf(tmp_path / "vault_sections.dxf").modelspace().query("SPLINE")

@@ -34,6 +34,33 @@ def _frozen(a: Any, dtype: Any = np.float64) -> np.ndarray:
     return arr
 
 
+def _meta(meta: Mapping[str, Any] | None) -> dict[str, Any]:
+    """A provenance mapping as a plain dict (keys str; values JSON: str, numbers, bools,
+    lists). Documented keys: ``source`` (file read), ``crs`` (coordinate reference
+    system of the file: WKT or ``EPSG:<code>``), ``offset`` ([x, y, z] survey-grid
+    offset of the file), ``section`` (section label), ``chain`` (list of the node types
+    the value went through), ``noise`` (σ̂ of the scatter, cloud units)."""
+    return {str(k): v for k, v in dict(meta or {}).items()}
+
+
+def _segment_flags(flags: Any, branches: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
+    """Per-branch (m_i − 1,) bool segment flags; () means none set."""
+    flags = tuple(flags or ())
+    if not flags:
+        return ()
+    if len(flags) != len(branches):
+        raise ValueError(f"skeleton has {len(branches)} branches but {len(flags)} "
+                         f"inferred-flag arrays")
+    out = []
+    for f, b in zip(flags, branches):
+        arr = _frozen(np.asarray(f, dtype=bool).reshape(-1), bool)
+        if len(arr) != max(len(b) - 1, 0):
+            raise ValueError(f"inferred flags: {len(arr)} for a branch of {len(b)} vertices "
+                             f"(one per segment expected)")
+        out.append(arr)
+    return tuple(out)
+
+
 @dataclass(frozen=True, eq=False)
 class Frame:
     """An orthonormal plane frame: 2D plane coordinates (x, y) ↦ origin + x·u + y·v.
@@ -83,6 +110,8 @@ class Points:
     attributes : per-point arrays, each of length n (e.g. ``weights``, ``rgb`` (n, 3),
         ``intensity``).
     frame : for 2D points cut from a 3D scan, the plane frame that maps them back.
+    meta : provenance (source file, CRS, survey offset, …; see :func:`_meta`), kept by
+        ``with_xyz``, ``take`` and ``to_3d``.
     """
 
     xyz: np.ndarray
@@ -90,6 +119,7 @@ class Points:
     closed: bool = False
     attributes: Mapping[str, np.ndarray] = field(default_factory=dict)
     frame: Frame | None = None
+    meta: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         xyz = _frozen(self.xyz)
@@ -106,6 +136,7 @@ class Points:
                 )
             attrs[str(name)] = _frozen(arr, arr.dtype)
         object.__setattr__(self, "attributes", attrs)
+        object.__setattr__(self, "meta", _meta(self.meta))
 
     def __len__(self) -> int:
         return len(self.xyz)
@@ -126,6 +157,7 @@ class Points:
             "closed": self.closed,
             "attributes": attrs,
             "frame": self.frame,
+            "meta": self.meta,
         }
         kw.update(changes)
         return Points(xyz, **kw)
@@ -135,7 +167,7 @@ class Points:
         attributes follow, the frame and flags are kept unless ``changes`` set them."""
         kw: dict[str, Any] = {"ordered": self.ordered, "closed": self.closed,
                               "attributes": {k: v[rows] for k, v in self.attributes.items()},
-                              "frame": self.frame}
+                              "frame": self.frame, "meta": self.meta}
         kw.update(changes)
         return Points(self.xyz[rows], **kw)
 
@@ -143,7 +175,8 @@ class Points:
         """World coordinates: 2D points with a frame are mapped through it."""
         if self.dim == 3 or self.frame is None:
             return self
-        return Points(self.frame.to_3d(self.xyz), self.ordered, self.closed, self.attributes)
+        return Points(self.frame.to_3d(self.xyz), self.ordered, self.closed, self.attributes,
+                      meta=self.meta)
 
     def encode(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         meta = {
@@ -151,6 +184,7 @@ class Points:
             "closed": self.closed,
             "frame": self.frame.to_json() if self.frame else None,
             "attributes": sorted(self.attributes),
+            "meta": self.meta,
         }
         arrays = {"xyz": self.xyz, **{f"attr.{k}": v for k, v in self.attributes.items()}}
         return meta, arrays
@@ -159,7 +193,8 @@ class Points:
     def decode(cls, meta: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) -> Points:
         frame = Frame.from_json(meta["frame"]) if meta.get("frame") else None
         attrs = {k: arrays[f"attr.{k}"] for k in meta.get("attributes", [])}
-        return cls(arrays["xyz"], bool(meta["ordered"]), bool(meta["closed"]), attrs, frame)
+        return cls(arrays["xyz"], bool(meta["ordered"]), bool(meta["closed"]), attrs, frame,
+                   meta.get("meta", {}))
 
     def summary(self) -> str:
         kind = "closed" if self.closed else "ordered" if self.ordered else "unordered"
@@ -178,6 +213,10 @@ class Curve:
     closed : periodic curve: the first ``degree`` control points are repeated at the end
         and the knot spacing wraps, so C and its first p−1 derivatives match at the seam.
     frame : plane frame of a 2D curve cut from a 3D scan.
+    inferred : (k, 2) float64 parameter intervals [u0, u1] of the stretches that were
+        inferred (bridged across a gap or extrapolated), not measured; the exporters cut
+        the curve there exactly (knot insertion), so continuity is kept.
+    meta : provenance (see :func:`_meta`).
 
     The parameter domain is [t[p], t[m−p−1]].
     """
@@ -187,6 +226,8 @@ class Curve:
     degree: int = 3
     closed: bool = False
     frame: Frame | None = None
+    inferred: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
+    meta: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         t = _frozen(self.knots).reshape(-1)
@@ -200,9 +241,14 @@ class Curve:
             )
         if np.any(np.diff(t) < 0):
             raise ValueError("curve knots must be non-decreasing")
+        iv = _frozen(np.asarray(self.inferred, dtype=np.float64).reshape(-1, 2))
+        if iv.size and (not np.isfinite(iv).all() or np.any(iv[:, 1] < iv[:, 0])):
+            raise ValueError("curve inferred intervals must be finite [u0, u1] with u0 ≤ u1")
         object.__setattr__(self, "knots", t)
         object.__setattr__(self, "control", c)
         object.__setattr__(self, "degree", p)
+        object.__setattr__(self, "inferred", iv)
+        object.__setattr__(self, "meta", _meta(self.meta))
 
     @property
     def dim(self) -> int:
@@ -237,21 +283,24 @@ class Curve:
     def to_3d(self) -> Curve:
         if self.dim == 3 or self.frame is None:
             return self
-        return Curve(self.knots, self.frame.to_3d(self.control), self.degree, self.closed)
+        return Curve(self.knots, self.frame.to_3d(self.control), self.degree, self.closed,
+                     inferred=self.inferred, meta=self.meta)
 
     def encode(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         meta = {
             "degree": self.degree,
             "closed": self.closed,
             "frame": self.frame.to_json() if self.frame else None,
+            "meta": self.meta,
         }
-        return meta, {"knots": self.knots, "control": self.control}
+        return meta, {"knots": self.knots, "control": self.control, "inferred": self.inferred}
 
     @classmethod
     def decode(cls, meta: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) -> Curve:
         frame = Frame.from_json(meta["frame"]) if meta.get("frame") else None
         return cls(arrays["knots"], arrays["control"], int(meta["degree"]),
-                   bool(meta["closed"]), frame)
+                   bool(meta["closed"]), frame, arrays.get("inferred", np.empty((0, 2))),
+                   meta.get("meta", {}))
 
     def summary(self) -> str:
         kind = "closed" if self.closed else "open"
@@ -270,12 +319,17 @@ class Skeleton:
     A node of degree 1 is an end, of degree ≥ 3 a junction. A closed loop is a branch
     whose two edge ends are the same node.
     frame : for a 2D skeleton of a section cut from a 3D scan, the plane frame.
+    inferred : per branch, (m_i − 1,) bool flags: segment j (vertex j → j + 1) was
+        inferred (bridged across a gap), not measured; () = every segment measured.
+    meta : provenance (see :func:`_meta`).
     """
 
     nodes: np.ndarray
     branches: tuple[np.ndarray, ...]
     edges: np.ndarray
     frame: Frame | None = None
+    inferred: tuple[np.ndarray, ...] = ()
+    meta: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         nodes = _frozen(self.nodes)
@@ -293,6 +347,8 @@ class Skeleton:
         object.__setattr__(self, "nodes", nodes)
         object.__setattr__(self, "branches", branches)
         object.__setattr__(self, "edges", edges)
+        object.__setattr__(self, "inferred", _segment_flags(self.inferred, branches))
+        object.__setattr__(self, "meta", _meta(self.meta))
 
     @property
     def dim(self) -> int:
@@ -336,20 +392,25 @@ class Skeleton:
             return self
         f = self.frame
         return Skeleton(f.to_3d(self.nodes), tuple(f.to_3d(b) for b in self.branches),
-                        self.edges)
+                        self.edges, inferred=self.inferred, meta=self.meta)
 
     def encode(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         arrays = {"nodes": self.nodes, "edges": self.edges}
         arrays.update({f"branch.{i}": b for i, b in enumerate(self.branches)})
+        arrays.update({f"inferred.{i}": f for i, f in enumerate(self.inferred)})
         meta = {"branches": len(self.branches),
-                "frame": self.frame.to_json() if self.frame else None}
+                "frame": self.frame.to_json() if self.frame else None,
+                "inferred": bool(self.inferred), "meta": self.meta}
         return meta, arrays
 
     @classmethod
     def decode(cls, meta: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) -> Skeleton:
         branches = tuple(arrays[f"branch.{i}"] for i in range(int(meta["branches"])))
         frame = Frame.from_json(meta["frame"]) if meta.get("frame") else None
-        return cls(arrays["nodes"], branches, arrays["edges"], frame)
+        inferred = tuple(arrays[f"inferred.{i}"] for i in range(len(branches))) \
+            if meta.get("inferred") else ()
+        return cls(arrays["nodes"], branches, arrays["edges"], frame, inferred,
+                   meta.get("meta", {}))
 
     def summary(self) -> str:
         return (f"skeleton: {len(self.branches)} branches, {len(self.junctions)} junctions, "

@@ -1,8 +1,15 @@
-"""Node declarations of the export job: dxf, ifc, 3dm, svg, json."""
+"""Node declarations of the export job: dxf, ifc, 3dm, svg, json.
+
+Every export refuses an input with nothing to draw (no curve, or skeletons without a
+branch) and non-finite coordinates with an InputError naming the curve, so an empty or
+``nan`` file is never written with exit 0. Provenance (``meta`` of each value: source
+file, CRS, offset, section, method chain, σ̂) and measured / inferred lengths go into
+the formats that hold properties (IFC property set, 3DM user strings, JSON).
+"""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import Field
 
@@ -20,10 +27,34 @@ _INPUTS = {
 _OUTPUTS = {"files": Output(Files, "The absolute path written.")}
 
 
+Units = Literal["m", "mm", "cm", "km", "in", "ft", "unitless"]
+
+
 class CadExportParams(Params):
     path: OutputPath = Field(description="Target file.")
     world: bool = Field(True, description="Write 2D section curves with a frame in 3D "
                                           "world coordinates (Curve.to_3d / Points.to_3d).")
+    units: Units = Field("m", description="Units of the coordinates (the cloud's), "
+                         "written into the file's header.")
+
+
+class IfcParams(CadExportParams):
+    units: Literal["m", "mm", "cm", "km"] = Field(
+        "m", description="Length unit of the coordinates (the cloud's), the IFC project "
+        "unit.")
+    tolerance: float | None = Field(None, gt=0, description=(
+        "Largest distance of the drawn polyline from its curve (units); empty = 1e-5 × "
+        "the drawing's size."))
+
+
+class DxfParams(CadExportParams):
+    entities: Literal["both", "spline", "polyline"] = Field("both", description=(
+        "'both': exact SPLINEs plus a polyline copy on a '<layer>_polyline' layer that "
+        "is switched off (CAD tools show the splines, CloudCompare, which reads no "
+        "SPLINE, the polylines); 'spline': SPLINEs only; 'polyline': polylines only."))
+    tolerance: float | None = Field(None, gt=0, description=(
+        "Largest distance of a polyline from its curve (units); empty = 1e-5 × the "
+        "drawing's size."))
 
 
 class SvgParams(Params):
@@ -43,62 +74,87 @@ def _files(path: str) -> dict[str, Any]:
     return {"files": Files((path,))}
 
 
-@node("export.dxf", version="1", inputs=_INPUTS, outputs=_OUTPUTS, requires={"ezdxf": "cad"})
-def export_dxf(params: CadExportParams, curves: list, layers: list | None = None
+def _values(curves: Any) -> list:
+    return list(curves) if isinstance(curves, list | tuple) else [curves]
+
+
+def _items(curves: Any, layers: list | None, world: bool):
+    """The export items of ``curves``, each with its value's provenance."""
+    values = _values(curves)
+    props = [dict(getattr(v, "meta", {}) or {}) for v in values]
+    return export_items(values, layers, world, props)
+
+
+@node("export.dxf", version="2", inputs=_INPUTS, outputs=_OUTPUTS, requires={"ezdxf": "cad"})
+def export_dxf(params: DxfParams, curves: list, layers: list | None = None
                ) -> dict[str, Any]:
-    """DXF (R2018): SPLINEs with our exact knots/control points/degree (periodic curves
-    clamped by knot insertion, same geometry), LWPOLYLINE/POLYLINE for point sequences,
-    a layer per curve or skeleton branch."""
+    """DXF (R2018) that CAD tools, LibreCAD, CloudCompare, ezdxf and dxfgrabber open:
+    SPLINEs with our exact knots/control points/degree (periodic curves clamped by knot
+    insertion, same geometry, CLOSED flag) plus, by default, polyline copies for
+    readers without SPLINE (``entities``); LWPOLYLINE/POLYLINE for point sequences; one
+    layer per section (the first level of a ``section::branch`` layer path), inferred
+    stretches on ``<layer>_inferred`` with a dashed linetype; units, extents and limits
+    set so viewers frame the drawing. Reader support: see curveflow.nodes.export.dxf."""
     from curveflow.nodes.export.dxf import write_dxf
 
-    return _files(write_dxf(export_items(curves, layers, params.world), params.path))
+    items = _items(curves, layers, params.world)
+    return _files(write_dxf(items, params.path, params.entities, params.tolerance,
+                            params.units))
 
 
-@node("export.ifc", version="1", inputs=_INPUTS, outputs=_OUTPUTS,
+@node("export.ifc", version="2", inputs=_INPUTS, outputs=_OUTPUTS,
       requires={"ifcopenshell": "ifc"})
-def export_ifc(params: CadExportParams, curves: list, layers: list | None = None
+def export_ifc(params: IfcParams, curves: list, layers: list | None = None
                ) -> dict[str, Any]:
-    """IFC4 in metres: each curve an IfcBSplineCurveWithKnots (polylines an
-    IfcIndexedPolyCurve) as the Axis/Curve3D representation of an
-    IfcBuildingElementProxy in Project/Site/Building/Storey; passes ifcopenshell.validate."""
+    """IFC4: each curve piece an IfcAnnotation with a drawn polyline (Annotation) and the
+    exact IfcBSplineCurveWithKnots (Axis), in Project/Site/Building/Storey; a
+    presentation layer per section (and per ``…_inferred`` layer), a CF_Provenance
+    property set, georeferencing (IfcMapConversion + IfcProjectedCRS) when the scan
+    carries an offset or CRS; passes ifcopenshell.validate."""
     from curveflow.nodes.export.ifc import write_ifc
 
-    return _files(write_ifc(export_items(curves, layers, params.world), params.path))
+    items = _items(curves, layers, params.world)
+    return _files(write_ifc(items, params.path, params.units, params.tolerance))
 
 
-@node("export.3dm", version="1", inputs=_INPUTS, outputs=_OUTPUTS,
+@node("export.3dm", version="2", inputs=_INPUTS, outputs=_OUTPUTS,
       requires={"rhino3dm": "rhino"})
 def export_3dm(params: CadExportParams, curves: list, layers: list | None = None
                ) -> dict[str, Any]:
     """Rhino 8 .3dm: NurbsCurves with our exact knots (periodic curves stay periodic),
-    polylines for point sequences, a layer per curve or skeleton branch."""
+    polylines for point sequences; a parent layer per section with a sublayer per
+    branch (``…_inferred`` sublayers dashed), named objects with the provenance as user
+    strings."""
     from curveflow.nodes.export.rhino import write_3dm
 
-    return _files(write_3dm(export_items(curves, layers, params.world), params.path))
+    items = _items(curves, layers, params.world)
+    return _files(write_3dm(items, params.path, params.units))
 
 
-@node("export.svg", version="2", inputs=_INPUTS, outputs=_OUTPUTS)
+@node("export.svg", version="3", inputs=_INPUTS, outputs=_OUTPUTS)
 def export_svg(params: SvgParams, curves: list, layers: list | None = None
                ) -> dict[str, Any]:
     """2D SVG drawing (y up, as in the data), grouped per layer: B-splines of degree ≤ 3
     exactly as <path> Bézier segments (C/Q/L, Z when closed; periodic curves clamped by
     knot insertion), point sequences as polylines/polygons, higher degrees sampled
-    per_span times per knot span. 3D curves are refused: export.dxf keeps them."""
+    per_span times per knot span; inferred stretches in a dashed ``…_inferred`` group.
+    3D curves are refused: export.dxf keeps them."""
     from curveflow.nodes.export.plain import write_svg
 
-    items = export_items(curves, layers, world=False)
+    items = _items(curves, layers, world=False)
     return _files(write_svg(items, params.path, params.per_span, params.stroke))
 
 
-@node("export.json", version="1", inputs=_INPUTS, outputs=_OUTPUTS)
+@node("export.json", version="2", inputs=_INPUTS, outputs=_OUTPUTS)
 def export_json(params: JsonParams, curves: list, layers: list | None = None
                 ) -> dict[str, Any]:
     """curveflow curve JSON (lossless): knots, control points, degree, closed and frame
-    of each curve, point sequences and skeletons."""
+    of each curve, point sequences and skeletons, with their inferred stretches and
+    provenance."""
     from curveflow.nodes.export.plain import write_json
 
-    items = list(curves) if isinstance(curves, list | tuple) else [curves]
-    export_items(items, layers, world=False)  # validation only
+    items = _values(curves)
+    _items(items, layers, world=False)  # validation only
     names = list(layers) if layers else [f"curve_{i}" for i in range(len(items))]
     return _files(write_json(items, names, params.path))
 

@@ -11,7 +11,8 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 from scipy.interpolate import BSpline
 
-from curveflow.nodes.export.geometry import Item, clamp
+from curveflow.graph.errors import InputError
+from curveflow.nodes.export.geometry import SEP, Item, clamp
 from curveflow.nodes.io.atomic import atomic_output
 from curveflow.nodes.types import Curve, Points, Skeleton
 
@@ -42,7 +43,7 @@ def bezier_segments(curve: Curve) -> list[np.ndarray]:
     """
     p = curve.degree
     if p > 3:
-        raise ValueError(f"bezier_segments handles degree ≤ 3 (got {p})")
+        raise InputError(f"bezier_segments handles degree ≤ 3 (got {p})")
     t, c, _ = clamp(curve)
     spl = BSpline(t, c, p)
     for x in np.unique(t[p + 1: len(t) - p - 1]):
@@ -103,14 +104,15 @@ def write_svg(items: list[Item], path: str, per_span: int = 32, stroke: float = 
     ``<g transform="scale(1,-1)">`` (SVG's y axis points down, so user (x, y) is drawn
     at (x, −y)); the viewBox is the bounding box of the (sampled) drawing in those
     flipped coordinates, padded by 2 % of its size. ``stroke`` 0 → 0.2 % of the size.
-    3D items are refused (ValueError).
+    Groups nest as the layer paths do (``id`` = the path); inferred pieces are in a
+    ``…_inferred`` group drawn dashed. 3D items are refused (InputError).
     """
     if per_span < 1:
-        raise ValueError(f"per_span must be ≥ 1 (got {per_span})")
+        raise InputError(f"per_span must be ≥ 1 (got {per_span})")
     polys = []
     for it in items:
         if it.dim != 2:
-            raise ValueError(f"export.svg draws 2D curves; layer {it.layer!r} is 3D (use "
+            raise InputError(f"export.svg draws 2D curves; layer {it.layer!r} is 3D (use "
                              f"world=False for 2D section curves, or export.dxf)")
         polys.append((it, _sample(it, per_span)))
     allp = np.vstack([p for _, p in polys])
@@ -123,18 +125,35 @@ def write_svg(items: list[Item], path: str, per_span: int = 32, stroke: float = 
            f'<svg xmlns="http://www.w3.org/2000/svg" viewBox="{x0:.17g} {y0:.17g} '
            f'{w:.17g} {h:.17g}">',
            f'<g transform="scale(1,-1)" fill="none" stroke="black" stroke-width="{sw:.6g}">']
-    layers: dict[str, list[str]] = {}
-    for it, p in polys:
-        layers.setdefault(it.layer, []).append(_element(it, p))
-    for name, els in layers.items():
-        out.append(f"<g id={quoteattr(name)}>")
-        out.extend(els)
-        out.append("</g>")
+    out += _groups(polys, sw)
     out += ["</g>", "</svg>", ""]
     final = os.path.abspath(path)
     with atomic_output(final) as tmp, open(tmp, "w", encoding="utf-8") as f:
         f.write("\n".join(out))
     return final
+
+
+def _groups(polys: list[tuple[Item, np.ndarray]], stroke: float) -> list[str]:
+    """Nested ``<g>`` per layer path level; inferred leaves get a dash pattern."""
+    tree: dict = {}
+    for it, p in polys:
+        node = tree
+        for level in it.levels:
+            node = node.setdefault(level, {})
+        node.setdefault("", []).append(_element(it, p))
+    dash = f' stroke-dasharray="{6 * stroke:.6g} {4 * stroke:.6g}"'
+
+    def emit(node: dict, path: list[str]) -> list[str]:
+        lines: list[str] = list(node.get("", []))
+        for name, child in node.items():
+            if name == "":
+                continue
+            full = SEP.join([*path, name])
+            extra = dash if name.endswith("_inferred") else ""
+            lines += [f"<g id={quoteattr(full)}{extra}>", *emit(child, [*path, name]), "</g>"]
+        return lines
+
+    return emit(tree, [])
 
 
 def curve_json(value: Curve | Points | Skeleton, layer: str) -> dict:
@@ -143,26 +162,34 @@ def curve_json(value: Curve | Points | Skeleton, layer: str) -> dict:
         return {"type": "bspline", "layer": layer, "degree": value.degree,
                 "closed": value.closed, "knots": value.knots.tolist(),
                 "control": value.control.tolist(),
-                "frame": value.frame.to_json() if value.frame else None}
+                "frame": value.frame.to_json() if value.frame else None,
+                "inferred": value.inferred.tolist(), "meta": dict(value.meta)}
     if isinstance(value, Points):
         return {"type": "polyline", "layer": layer, "closed": value.closed,
                 "points": value.xyz.tolist(),
-                "frame": value.frame.to_json() if value.frame else None}
+                "frame": value.frame.to_json() if value.frame else None,
+                "meta": dict(value.meta)}
     return {"type": "skeleton", "layer": layer, "nodes": value.nodes.tolist(),
-            "edges": value.edges.tolist(), "branches": [b.tolist() for b in value.branches]}
+            "edges": value.edges.tolist(), "branches": [b.tolist() for b in value.branches],
+            "inferred": [f.tolist() for f in value.inferred],
+            "frame": value.frame.to_json() if value.frame else None,
+            "meta": dict(value.meta)}
 
 
 def write_json(values: Sequence[Curve | Points | Skeleton], layers: Sequence[str], path: str
                ) -> str:
-    """Our own curve JSON: ``{"format": "curveflow.curves", "version": 1, "items": [...]}``
+    """Our own curve JSON: ``{"format": "curveflow.curves", "version": 2, "items": [...]}``
     with knots, control points, degree, closed and frame of every curve (in its own
-    coordinates: 2D section curves stay 2D with their frame), and point sequences."""
+    coordinates: 2D section curves stay 2D with their frame), point sequences and
+    skeletons. ``inferred`` flags what was inferred, not measured: a curve's parameter
+    intervals [[u0, u1], …], a skeleton's per-branch segment flags. ``meta`` is the
+    provenance (source file, CRS, offset, section, method chain, σ̂)."""
     for v in values:
         arr = v.control if isinstance(v, Curve) else v.xyz if isinstance(v, Points) else \
             v.nodes
         if not np.isfinite(arr).all():
-            raise ValueError("export.json: non-finite coordinates")
-    doc = {"format": JSON_FORMAT, "version": 1,
+            raise InputError("export.json: non-finite coordinates; nothing was written")
+    doc = {"format": JSON_FORMAT, "version": 2,
            "items": [curve_json(v, ly) for v, ly in zip(values, layers)]}
     text = json.dumps(doc, allow_nan=False)
     final = os.path.abspath(path)

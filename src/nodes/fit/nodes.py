@@ -76,7 +76,7 @@ def _as_skeleton(curves: list[Curve]) -> Skeleton:  # frame: that of the curves
                     curves[0].frame)
 
 
-@node("fit.bspline", version="5",
+@node("fit.bspline", version="6",
       inputs={"points": Input((Points, Skeleton), "ordered points (one curve) or a "
                               "skeleton (one curve per branch)"),
               "label": Input(str, "a name for these curves (e.g. the section label)",
@@ -84,8 +84,9 @@ def _as_skeleton(curves: list[Curve]) -> Skeleton:  # frame: that of the curves
       outputs={"curves": Output(Curve, "fitted B-spline curves (one for Points)", many=True),
                "skeleton": Output(Skeleton, "the same curves densely sampled, as one "
                                   "skeleton (one item per input, for evaluation)"),
-               "layers": Output(str, "a layer name per curve: the label (or 'curve'), "
-                                "with _<i> when there are several", many=True),
+               "layers": Output(str, "a layer path per curve: the label (or 'curve'), "
+                                "with ::<i> (a sublayer per branch) when there are "
+                                "several", many=True),
                "stats": Output(Metrics, "run statistics: seconds, n_in, n_out")})
 def fit_bspline_node(params: FitBSplineParams, points: Points | Skeleton,
                      label: str | None = None) -> dict[str, Any]:
@@ -102,7 +103,7 @@ def fit_bspline_node(params: FitBSplineParams, points: Points | Skeleton,
     curves = _fit_curves(params, points)
     n_in = len(points) if isinstance(points, Points) else len(points.points())
     name = label or "curve"
-    layers = [name] if len(curves) == 1 else [f"{name}_{i}" for i in range(len(curves))]
+    layers = [name] if len(curves) == 1 else [f"{name}::{i}" for i in range(len(curves))]
     return {"curves": curves, "skeleton": _as_skeleton(curves), "layers": layers,
             "stats": run_stats(t0, n_in, sum(len(c.control) for c in curves))}
 
