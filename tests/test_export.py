@@ -385,8 +385,13 @@ def test_3dm_sublayers_names_user_strings_and_inferred(tmp_path):
     assert paths == ["s0::0", "s0::0_inferred", "s0::1"]
     parent = next(ly for ly in by_index.values() if ly.FullPath == "s0")
     assert all(by_index[o.Attributes.LayerIndex].ParentLayerId == parent.Id for o in objs)
-    dashed = by_index[objs[1].Attributes.LayerIndex].LinetypeIndex
-    assert model.Linetypes.FindIndex(dashed).Name == "Dashed"
+    # the inferred sublayer uses the file's one linetype, Rhino's Dashed (rhino3dm 8
+    # crashes when a linetype of a read model is inspected, so the name is checked in
+    # the bytes)
+    assert by_index[objs[1].Attributes.LayerIndex].LinetypeIndex == 0
+    assert by_index[objs[0].Attributes.LayerIndex].LinetypeIndex == -1
+    assert len(model.Linetypes) == 1
+    assert "Dashed".encode("utf-16-le") in (tmp_path / "i.3dm").read_bytes()
     assert objs[1].Attributes.Name == "s0/0 (inferred)"
     strings = dict(objs[1].Attributes.GetUserStrings())
     assert strings["inferred"] == "true" and strings["source"] == "scan.e57"

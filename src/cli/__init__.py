@@ -15,13 +15,13 @@ import sys
 from collections.abc import Sequence
 from types import ModuleType
 
-from curveflow.cli import cache, catalogue, draw, fit, run, serve, validate
+from curveflow.cli import cache, catalogue, draw, examples, fit, run, serve, validate
 from curveflow.graph.errors import UserError
 
 __all__ = ["COMMANDS", "main"]
 
 COMMANDS: tuple[ModuleType, ...] = (run, validate, catalogue.nodes, catalogue.schema, draw,
-                                    cache, fit, serve)
+                                    cache, fit, serve, examples)
 
 
 def _parser() -> argparse.ArgumentParser:

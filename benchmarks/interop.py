@@ -1,0 +1,208 @@
+"""Open the HBIM demo's drawings in independent readers and report what each saw.
+
+    python benchmarks/interop.py [--scan-points N] [--sections N] [--png DIR] [FILE ...]
+
+Without files, runs graphs/hbim/vault_synthetic.json (through the engine and its cache;
+``--scan-points`` / ``--sections`` make a smaller run for a quick check) into a
+temporary folder and checks the DXF, IFC and 3DM it writes:
+
+- DXF: ezdxf and dxfgrabber (entities per type), CloudCompare (``CloudCompare -SILENT
+  -O FILE``: the polylines it loaded, from its log), LibreCAD (``librecad dxf2pdf
+  FILE`` headless under ``xvfb-run``, the PDF rendered with ``pdftoppm``: the share of
+  the page the drawing covers). A tool that is not installed is reported as such.
+- IFC: ``ifcopenshell.validate`` and the annotations IfcOpenShell's geometry iterator
+  draws.
+- 3DM: rhino3dm (layers, objects, named objects).
+
+Prints one Markdown table (docs/interop.md records a run). Exit 1 when a reader that is
+installed fails to load what the file holds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _headless(cmd: list[str]) -> tuple[list[str], dict]:
+    """Run a Qt tool without a display: under xvfb-run when present, else Qt's
+    offscreen platform."""
+    env = dict(os.environ, QT_QPA_PLATFORM="offscreen")
+    if shutil.which("xvfb-run"):
+        env.pop("QT_QPA_PLATFORM")
+        return ["xvfb-run", "-a", *cmd], env
+    return cmd, env
+
+
+def run_demo(scan_points: int | None, sections: int | None, out: Path) -> list[Path]:
+    from curveflow.graph import REGISTRY, Graph
+    from curveflow.graph.model import load_graph_document
+
+    path = ROOT / "graphs" / "hbim" / "vault_synthetic.json"
+    doc = load_graph_document(path)
+    for decl in doc["nodes"].values():
+        spec = REGISTRY.get(decl["type"])
+        for name in spec.path_params("write"):
+            if decl.get("params", {}).get(name):
+                decl["params"][name] = str(out / Path(decl["params"][name]).name)
+    if scan_points:
+        doc["nodes"]["scan"]["params"]["n"] = scan_points
+    if sections:
+        doc["nodes"]["sections"]["params"]["count"] = sections
+    Graph.from_json(doc, base_dir=path.parent).run()
+    return [out / f"vault_sections.{ext}" for ext in ("dxf", "ifc", "3dm")]
+
+
+def dxf_python(path: Path) -> dict:
+    import dxfgrabber
+    import ezdxf
+
+    doc = ezdxf.readfile(str(path))
+    msp = doc.modelspace()
+    ez = Counter(e.dxftype() for e in msp)
+    grab = Counter(e.dxftype for e in dxfgrabber.readfile(str(path)).entities)
+    polylines = [e for e in msp if e.dxftype() in ("LWPOLYLINE", "POLYLINE")]
+    vertices = sum(len(e) if e.dxftype() == "LWPOLYLINE" else len(e.vertices)
+                   for e in polylines)
+    layers = [ly.dxf.name for ly in doc.layers]
+    return {"ezdxf": dict(ez), "dxfgrabber": dict(grab), "polylines": len(polylines),
+            "vertices": vertices, "layers": len(layers),
+            "inferred_layers": sum(n.endswith("_inferred") for n in layers),
+            "extmin": list(doc.header["$EXTMIN"]), "extmax": list(doc.header["$EXTMAX"])}
+
+
+def cloudcompare(path: Path, work: Path) -> dict:
+    exe = shutil.which("CloudCompare") or shutil.which("cloudcompare")
+    if not exe:
+        return {"installed": False}
+    log = work / "cc.log"
+    cmd, env = _headless([exe, "-SILENT", "-LOG_FILE", str(log), "-O", str(path)])
+    r = subprocess.run(cmd, cwd=work, env=env, capture_output=True, text=True, timeout=600)
+    text = log.read_text(errors="replace") if log.exists() else r.stdout + r.stderr
+    clouds = [int(n) for n in re.findall(r"Found one cloud with (\d+) points", text)]
+    return {"installed": True, "returncode": r.returncode,
+            "loaded": "loaded successfully" in text, "polylines": len(clouds),
+            "vertices": sum(clouds),
+            "unsupported": sorted(set(re.findall(r"\[DxfImporter\] (\w[\w ]*) not supported",
+                                                 text)))}
+
+
+def librecad(path: Path, work: Path, png_dir: Path | None) -> dict:
+    exe = shutil.which("librecad")
+    if not exe or not shutil.which("pdftoppm"):
+        return {"installed": False}
+    local = work / path.name
+    shutil.copy(path, local)
+    cmd, env = _headless([exe, "dxf2pdf", str(local)])
+    r = subprocess.run(cmd, cwd=work, env=env, capture_output=True, text=True, timeout=600)
+    pdf = local.with_suffix(".pdf")
+    if not pdf.exists():
+        return {"installed": True, "returncode": r.returncode, "pdf": False}
+    subprocess.run(["pdftoppm", "-png", "-singlefile", "-scale-to", "1600", str(pdf),
+                    str(work / "page")], check=True, capture_output=True, timeout=300)
+    from matplotlib.image import imread
+
+    img = imread(str(work / "page.png"))
+    ink = img[..., :3].mean(axis=2) < 0.6
+    ys, xs = np.nonzero(ink)
+    h, w = ink.shape
+    cover = [float(np.ptp(xs) + 1) / w, float(np.ptp(ys) + 1) / h] if len(xs) else [0.0, 0.0]
+    if png_dir is not None:
+        png_dir.mkdir(parents=True, exist_ok=True)
+        shutil.copy(work / "page.png", png_dir / f"{path.stem}_librecad.png")
+    return {"installed": True, "returncode": r.returncode, "pdf": True,
+            "ink_pixels": int(ink.sum()), "covers_width": round(cover[0], 3),
+            "covers_height": round(cover[1], 3)}
+
+
+def ifc_check(path: Path) -> dict:
+    import ifcopenshell
+    import ifcopenshell.geom
+    import ifcopenshell.validate
+
+    f = ifcopenshell.open(str(path))
+    logger = ifcopenshell.validate.json_logger()
+    ifcopenshell.validate.validate(f, logger, express_rules=True)
+    st = ifcopenshell.geom.settings()
+    st.set("dimensionality", ifcopenshell.ifcopenshell_wrapper.CURVES)
+    it = ifcopenshell.geom.iterator(st, f, 1)
+    shown = 0
+    if it.initialize():
+        while True:
+            shown += 1
+            if not it.next():
+                break
+    return {"valid": not logger.statements, "problems": len(logger.statements),
+            "annotations": len(f.by_type("IfcAnnotation")), "drawn": shown,
+            "layers": len(f.by_type("IfcPresentationLayerAssignment")),
+            "psets": len(f.by_type("IfcPropertySet")),
+            "map_conversion": len(f.by_type("IfcMapConversion"))}
+
+
+def rhino_check(path: Path) -> dict:
+    import rhino3dm
+
+    m = rhino3dm.File3dm.Read(str(path))
+    layers = [m.Layers[i] for i in range(len(m.Layers))]
+    objs = list(m.Objects)
+    return {"layers": len(layers), "sublayers": sum("::" in ly.FullPath for ly in layers),
+            "objects": len(objs), "named": sum(bool(o.Attributes.Name) for o in objs),
+            "with_user_strings": sum(o.Attributes.UserStringCount > 0 for o in objs)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("files", nargs="*", type=Path)
+    ap.add_argument("--scan-points", type=int, default=None)
+    ap.add_argument("--sections", type=int, default=None)
+    ap.add_argument("--png", type=Path, default=None, help="keep LibreCAD's page here")
+    ap.add_argument("--json", type=Path, default=None, help="write the results here")
+    args = ap.parse_args(argv)
+    results: dict[str, dict] = {}
+    ok = True
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        files = args.files or run_demo(args.scan_points, args.sections, tmp / "out")
+        for path in files:
+            work = tmp / f"w_{path.name}"
+            work.mkdir()
+            if path.suffix == ".dxf":
+                res = {"python": dxf_python(path), "cloudcompare": cloudcompare(path, work),
+                       "librecad": librecad(path, work, args.png)}
+                cc, lc = res["cloudcompare"], res["librecad"]
+                if cc["installed"]:
+                    ok &= cc["loaded"] and cc["polylines"] == res["python"]["polylines"]
+                if lc["installed"]:
+                    ok &= lc.get("pdf", False) and lc["ink_pixels"] > 0 and \
+                        max(lc["covers_width"], lc["covers_height"]) > 0.5
+            elif path.suffix == ".ifc":
+                res = ifc_check(path)
+                ok &= res["valid"] and res["drawn"] == res["annotations"]
+            else:
+                res = rhino_check(path)
+                ok &= res["objects"] > 0
+            results[path.name] = res
+    print("| file | reader | result |\n|---|---|---|")
+    for name, res in results.items():
+        for reader, value in res.items():
+            print(f"| {name} | {reader} | `{json.dumps(value)}` |")
+    if args.json:
+        args.json.write_text(json.dumps(results, indent=1))
+    print("all readers loaded the drawings" if ok else "A READER FAILED", file=sys.stderr)
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,2 @@
+"""The example graphs that ship with curveflow (package data of ``curveflow.examples``;
+``curveflow examples DIR`` copies them out)."""
