@@ -94,7 +94,7 @@ def test_auto_unordered_density_correction_removes_the_inward_offset(kind, monke
     # curve (measured, seed 1: 0.05–0.07σ); the correction leaves 0.01–0.03σ
     from scipy.spatial import cKDTree
 
-    from curveflow.nodes.methods import gravity as g
+    from curveflow.nodes.methods.gravity import stochastic as g
 
     pts, ref = synth_cloud(kind, dim=2, n=2000, noise=0.02, seed=1)
     line = ref.branches[0]

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from curveflow.nodes.evaluate.deviation import deviation
 from curveflow.nodes.geometry import polyline_distance
@@ -313,6 +314,23 @@ def test_bridge_closes_an_occlusion_gap_along_the_curve():
     assert 0.3 <= length <= 0.45
     # the bridge continues both ends' directions: it follows the ellipse across the gap
     assert polyline_distance(res.branches[0], list(ref.branches)).max() <= 2 * 0.005
+
+
+def test_bridge_marks_the_inferred_vertices():
+    x, _ = _holed_ellipse()
+    plain = trend_skeleton(x)
+    assert [len(f) for f in plain.inferred] == [len(b) for b in plain.branches]
+    assert not any(f.any() for f in plain.inferred)
+    res = trend_skeleton(x, bridge=0.5)
+    (flags,) = res.inferred
+    b = res.branches[0]
+    assert flags.shape == (len(b),) and 1 <= flags.sum() < len(b)
+    gap = cKDTree(x).query(b)[0] > 0.05  # skeleton vertices with no cloud point near
+    assert gap.any() and not (gap & ~flags).any()  # every vertex in the gap is inferred
+    (length,) = res.info["bridges"]
+    seg = np.linalg.norm(np.diff(b, axis=0), axis=1)
+    inferred_length = seg[flags[1:] | flags[:-1]].sum()  # segments touching one
+    assert inferred_length == pytest.approx(length, rel=1e-9)
 
 
 def test_bridge_leaves_longer_gaps_and_ends_that_do_not_face():

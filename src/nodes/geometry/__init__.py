@@ -30,6 +30,7 @@ from curveflow.nodes.geometry.polyline import (
     points_at,
     remove_consecutive_duplicates,
     resample_polyline,
+    tangents,
 )
 from curveflow.nodes.geometry.projection import polyline_distance, project_to_polyline
 from curveflow.nodes.geometry.scale import (
@@ -74,4 +75,5 @@ __all__ = [
     "robust_spread",
     "scatter_sigma",
     "spaced_subset",
+    "tangents",
 ]

@@ -13,7 +13,7 @@ from curveflow.graph.errors import InputError
 from curveflow.nodes.geometry.checks import as_coords
 
 __all__ = ["arc_length", "length", "points_at", "remove_consecutive_duplicates",
-           "resample_polyline"]
+           "resample_polyline", "tangents"]
 
 
 def arc_length(xyz: np.ndarray, closed: bool = False) -> np.ndarray:
@@ -132,3 +132,15 @@ def remove_consecutive_duplicates(xyz: np.ndarray, closed: bool = False,
     if closed and len(idx) > 1 and np.linalg.norm(xyz[idx[-1]] - xyz[idx[0]]) <= tol:
         idx = idx[:-1]
     return idx
+
+
+def tangents(xyz: np.ndarray, closed: bool = False) -> np.ndarray:
+    """(n, d) float64 unit tangents at the vertices by central differences,
+    tᵢ ∝ x_{i+1} − x_{i−1} (one-sided at the ends of an open polyline, wrapped when
+    closed); 0 where the neighbours coincide."""
+    if closed:
+        t = np.roll(xyz, -1, axis=0) - np.roll(xyz, 1, axis=0)
+    else:
+        t = np.gradient(xyz, axis=0)
+    nrm = np.linalg.norm(t, axis=1, keepdims=True)
+    return t / np.where(nrm > 0, nrm, 1.0)

@@ -1,6 +1,6 @@
 """Node declarations for the paper's point methods: Normal Vector (§3.1.1), Crawling
 (§3.1.2) and Gravity (§3.2.1). The numerics live in ``normal_vector.py``,
-``crawling.py`` and ``gravity.py``; these bodies only unpack ports, apply the preset and
+``crawling.py`` and the ``gravity`` package; these bodies only unpack ports, apply the preset and
 wrap the arrays back into port types.
 """
 

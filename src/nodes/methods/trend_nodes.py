@@ -1,4 +1,4 @@
-"""Node declaration of the Trend method (paper §3.1.3); numerics in ``trend.py``."""
+"""Node declaration of the Trend method (paper §3.1.3); numerics in the ``trend`` package."""
 
 from __future__ import annotations
 

@@ -1,0 +1,252 @@
+"""One smoothing B-spline through an ordered point sequence (:func:`fit_bspline`) and
+points sampled on a curve at equal arc-length steps (:func:`sample_curve`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from curveflow.nodes.fit.bspline.knots import (
+    arc_length_parameters,
+    by_index,
+    extend_ends,
+    foot_parameters,
+    initial_parameters,
+    quantile_knots,
+    spline,
+    uniform_knots,
+    wrap,
+)
+from curveflow.nodes.fit.bspline.noise import noise_and_stride
+from curveflow.nodes.fit.bspline.system import Normal, design, penalty
+from curveflow.nodes.geometry import arc_length, as_coords, remove_consecutive_duplicates
+from curveflow.nodes.types import Curve
+
+__all__ = ["MAX_CONTROL", "MAX_DEFAULT_CONTROL", "PILOT_POINTS", "fit_bspline", "sample_curve"]
+
+MAX_DEFAULT_CONTROL = 300  # default cap on control points (the penalty sets smoothness)
+MAX_CONTROL = 2000  # cap for 'auto' (each GCV trial costs O(m² p))
+PILOT_POINTS = 20_000  # parameters are found on a subsample of at most this size
+
+
+@dataclass
+class _Fit:
+    t: np.ndarray  # knots
+    c: np.ndarray  # (m, d) distinct control points (centred)
+    u: np.ndarray  # (n,) foot-point parameters of the points on the fitted curve
+    dev: np.ndarray  # (n,) |x − C(u)| (≥ the point-to-curve distance)
+
+
+def _fit_at(x: np.ndarray, u0: np.ndarray, length: float, m: int, p: int, closed: bool,
+            smoothing: str, sigma: float | None, project: bool = True) -> _Fit:
+    """Fit m control points to the points x at parameters u0; with ``project`` also
+    the points' foot points on the fit and their deviations (else u0 and NaN)."""
+    if smoothing == "lsq" and not closed:
+        t = quantile_knots(u0, m, p, length)
+    else:
+        t = uniform_knots(m, p, length, closed)
+    system = Normal.build(design(u0, t, p, m, closed), x, penalty(m, closed), closed)
+    c = system.solve(0.0 if smoothing == "lsq" else system.select(sigma, x.shape[1]))
+    if not project:
+        return _Fit(t, c, u0, np.full(len(x), np.nan))
+    spl = spline(t, c, p, closed)
+    span = length / (m - (0 if closed else p))
+    u = foot_parameters(spl, x, u0, length, closed, span)
+    return _Fit(t, c, u, np.linalg.norm(spl(u) - x, axis=1))
+
+
+def _default_control(n: int, length: float, sigma: float, need: int) -> int:
+    """min(n/4, length/(4σ)), at least p + 1, at most MAX_DEFAULT_CONTROL."""
+    by_noise = length / (4.0 * sigma) if sigma > 0 else np.inf
+    return int(np.clip(round(min(n / 4.0, by_noise)), need, max(need, MAX_DEFAULT_CONTROL)))
+
+
+def fit_bspline(
+    xyz: np.ndarray, closed: bool = False, degree: int = 3, n_control: int | None = None,
+    tolerance: float | None = None, noise: float | None = None, smoothing: str = "auto",
+    correct: bool = True,
+) -> Curve:
+    """Smoothing (or least-squares) B-spline curve through an ordered point sequence.
+
+    Parameters
+    ----------
+    xyz : (n, d) float64 points in curve order, d ∈ {2, 3} (units of the cloud, m).
+        Consecutive duplicates (and, closed, a last point repeating the first) are
+        dropped first.
+    closed : fit a periodic curve (the sequence is a loop; the start need not repeat).
+    degree : spline degree p, 1–5 (3 = cubic).
+    n_control : number of control points m (closed: distinct ones), ≥ p + 1; plain
+        least squares also needs m ≤ the number of distinct points. Default
+        clip(min(n/4, L/(4σ)), p + 1, 300), L the sequence's length, σ the noise.
+    tolerance : if given (> 0), the smallest m (doubling, then bisection, from p + 1
+        up to ``n_control`` or the number of points, at most 2000 for "auto") whose
+        fit keeps every point within ``tolerance`` of the curve (|x_i − C(u_i)| at the
+        foot points, an upper bound of the distance). ValueError when the largest m
+        misses it, or when two doublings in a row shrink the deviation by < 20 %
+        (it is then the points' own scatter).
+    noise : σ of the scatter perpendicular to the curve per normal direction (as in
+        ``synth_cloud``). Given: sets the default m and λ by C_p. Default: estimated
+        (:func:`estimate_noise`) for m; λ by GCV.
+    smoothing : "auto" — P-spline (second-difference penalty) with λ by GCV (C_p when
+        ``noise`` is given); "lsq" — plain least squares on m control points.
+    correct : one parameter correction: fit a pilot curve (half the default m, "auto"),
+        take the points' foot points on it as their parameters, then fit. Without it the
+        guide-polyline parameters (step 1 below) are used directly (less accurate).
+
+    Returns
+    -------
+    Curve of degree p on the domain [0, L] (parameter ≈ arc length); closed curves are
+    periodic (first p control points repeated at the end, uniform periodic knots), so
+    position and the first p − 1 derivatives match at the seam.
+
+    Notes
+    -----
+    Minimises Σ_i |x_i − C(u_i)|² + λ s Σ_j |Δ² P_j|² (P-spline, Eilers & Marx 1996;
+    cyclic differences when closed), a discrete ∫|C''|² on uniform knots in arc length.
+
+    1. Parameters: foot points on a guide polyline of block means (block = 5 × the
+       stride at which :func:`estimate_noise` finds coherent runs; open ends folding
+       back by > 60° trimmed, end segments extended as rays). Chord lengths of the raw
+       points would follow the noise, not the curve. Noise estimate, guide and pilot
+       (step 2) use at most 20 000 evenly spread points of the sequence; the others
+       start from their neighbours' parameters (by index).
+    2. Correction (``correct``): the guide's corners leave parameter kinks that GCV
+       reads as signal (it then under-smooths); a pilot fit on half as many control
+       points is smooth, and the foot points on it (safeguarded Newton, never moving a
+       point's foot farther away), mapped to arc length along the pilot, are kink-free.
+       Open ends: points beyond a pilot end extend the domain by (their count / the
+       point density at that end), so the ends do not shrink. One pass only: further
+       project-and-refit passes lock the curve onto the noise (measured: d% drops
+       1–3 points per pass on the synthetic clouds).
+    3. Knots: uniform in u for "auto" and closed curves; for open "lsq" halfway
+       between uniform and the parameter quantiles (every span holds data).
+    4. λ: GCV (or C_p) with the exact edf = tr((BᵀB + λP)⁻¹BᵀB), minimised over
+       log λ (grid, then golden section; ≈ 30 banded factorisations).
+
+    The paper (§3.1) does not fix the curve model; the choices above are ours.
+    Measured (σ = 0.02, n = 2000, ordered synthetic open / closed / ogee curves, 2D and
+    3D): d% 90–94, fitted ends within 1.1σ of the true ends. Cost: O(n p) to assemble,
+    O(m² p) per λ trial; 100 000 points ≈ 0.2 s.
+    """
+    pts = as_coords(xyz, "points to fit")
+    p = int(degree)
+    if not 1 <= p <= 5:
+        raise ValueError(f"degree must be between 1 and 5 (got {degree})")
+    if smoothing not in ("auto", "lsq"):
+        raise ValueError(f"smoothing must be 'auto' or 'lsq' (got {smoothing!r})")
+    if tolerance is not None and not tolerance > 0:
+        raise ValueError(f"tolerance must be > 0 (got {tolerance})")
+    if noise is not None and not noise >= 0:
+        raise ValueError(f"noise must be ≥ 0 (got {noise})")
+    pts = pts[remove_consecutive_duplicates(pts, closed)]
+    n = len(pts)
+    need = p + 1
+    if n < need:
+        raise ValueError(f"a degree-{p} fit needs at least {need} distinct points "
+                         f"(got {n}); lower the degree or give more points")
+    top = n if smoothing == "lsq" else MAX_CONTROL
+    if n_control is not None and not need <= int(n_control) <= top:
+        raise ValueError(f"n_control must be between {need} (degree + 1) and {top} "
+                         f"{'(the number of distinct points) ' if smoothing == 'lsq' else ''}"
+                         f"(got {n_control})")
+    center = pts.mean(axis=0)
+    x = pts - center
+    # parameters (noise estimate, guide, pilot) from at most PILOT_POINTS of the points
+    sub = np.unique(np.append(np.arange(0, n, -(-n // PILOT_POINTS)), n - 1))
+    est_sigma, stride = noise_and_stride(x[sub]) if len(sub) >= 8 else (0.0, 1)
+    sigma = est_sigma if noise is None else float(noise)
+    known = None if noise is None else sigma
+    u, length = initial_parameters(x[sub], closed, 5 * stride)
+    m_default = _default_control(n, length, sigma, need)
+    if correct:
+        pilot = _fit_at(x[sub], u, length, max(need, m_default // 2), p, closed, "auto",
+                        known)
+        u = by_index(pilot.u, sub, n, length, closed)
+        if len(sub) < n:  # the other points' foot points on the pilot
+            span = length / (len(pilot.c) - (0 if closed else p))
+            u = foot_parameters(spline(pilot.t, pilot.c, p, closed), x, u, length, closed,
+                                 span, steps=2)
+        u_pilot, u_end = u, length
+        u, length = arc_length_parameters(pilot.t, pilot.c, p, closed, u_pilot)
+        if not closed:  # points beyond the pilot's ends extend the domain (no shrinkage)
+            u, length = extend_ends(spline(pilot.t, pilot.c, p, closed), x, u_pilot, u,
+                                     length, u_end)
+    else:
+        u = by_index(u, sub, n, length, closed)
+    if tolerance is None:
+        m = int(n_control) if n_control is not None else m_default
+        fit = _fit_at(x, u, length, m, p, closed, smoothing, known, project=False)
+    else:
+        fit = _search_control(
+            lambda m: _fit_at(x, u, length, m, p, closed, smoothing, known), need,
+            int(n_control) if n_control else min(top, n), float(tolerance))
+    return Curve(fit.t, wrap(fit.c, p, closed) + center, p, closed)
+
+
+def _search_control(run: Callable[[int], _Fit], lo: int, hi: int, tol: float) -> _Fit:
+    """The fit of the smallest m in [lo, hi] with max deviation ≤ tol (doubling, then
+    bisection between the last failing and the first passing m). Gives up early when
+    two doublings in a row shrink the max deviation by less than 20 % each: the
+    deviation is then the points' own scatter, which more control points do not fix."""
+    m, fail, history = lo, None, []
+    while True:
+        fit = run(m)
+        worst = float(fit.dev.max())
+        if worst <= tol:
+            break
+        history.append(worst)
+        stalled = len(history) >= 3 and history[-1] > 0.8 * history[-2] > 0.64 * history[-3]
+        if m >= hi or stalled:
+            raise ValueError(
+                f"no fit with up to {m} control points keeps every point within "
+                f"tolerance {tol:g} (max deviation {worst:.3g}"
+                f"{', no longer shrinking' if stalled else ''}); the points scatter more "
+                f"than that: raise tolerance or denoise first")
+        fail, m = m, min(2 * m, hi)
+    best, good = fit, m
+    while fail is not None and good - fail > 1:
+        mid = (good + fail) // 2
+        trial = run(mid)
+        if trial.dev.max() <= tol:
+            best, good = trial, mid
+        else:
+            fail = mid
+    return best
+
+
+def sample_curve(curve: Curve, count: int | None = None,
+                 spacing: float | None = None) -> np.ndarray:
+    """Points on a curve at (nearly) equal arc-length steps.
+
+    Parameters
+    ----------
+    curve : the B-spline curve.
+    count : number of points (≥ 2). Open: both ends included, step L/(count − 1);
+        closed: the seam is not doubled, step L/count (as
+        :func:`~curveflow.nodes.geometry.resample_polyline`).
+    spacing : target step (curve units, > 0) instead of ``count``; the step is
+        adjusted to divide the length exactly.
+
+    Returns
+    -------
+    (count, d) float64 points exactly on the curve, at the parameters of an
+    arc-length table of 64 samples per knot span (relative step error ≲ 1e-6).
+    """
+    if (count is None) == (spacing is None):
+        raise ValueError("give exactly one of count (number of points) or spacing (step)")
+    a, b = curve.domain
+    grid = np.linspace(a, b, max(2048, 64 * len(curve.control)))
+    s = arc_length(curve.evaluate(grid))
+    if s[-1] <= 0:
+        raise ValueError("curve has zero length")
+    if spacing is not None:
+        if not spacing > 0:
+            raise ValueError(f"spacing must be > 0 (got {spacing})")
+        count = max(2, round(s[-1] / spacing) + (0 if curve.closed else 1))
+    if count is None or count < 2:
+        raise ValueError(f"count must be ≥ 2 (got {count})")
+    target = np.linspace(0.0, s[-1], count, endpoint=not curve.closed)
+    return curve.evaluate(np.interp(target, s, grid))

@@ -1,0 +1,185 @@
+"""Parameters and knots: where each point sits along the curve (foot points on a guide,
+then on a pilot fit, mapped to arc length) and the knot vectors on that parameter.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.interpolate import BSpline, CubicHermiteSpline
+
+from curveflow.nodes.geometry import arc_length, project_to_polyline, remove_consecutive_duplicates
+
+__all__ = ["arc_length_parameters", "by_index", "extend_ends", "foot_parameters",
+           "initial_parameters", "quantile_knots", "spline", "uniform_knots", "wrap"]
+
+_NEWTON_STEPS = 3  # safeguarded Newton steps per foot-point projection
+
+
+def initial_parameters(x: np.ndarray, closed: bool, block: int) -> tuple[np.ndarray, float]:
+    """Arc-length parameters of the points' foot points on a coarse guide polyline.
+
+    The guide is the polyline of the means of ``block`` consecutive points: on a dense
+    noisy sequence the raw chords zig-zag across the noise band (their sum grows with
+    σ, not with the curve), while block means are ≈ σ/√block off the curve and
+    ≈ block·spacing apart. Open ends: the end segments are extended as rays, so points
+    beyond the first / last block mean get parameters outside the guide, and the
+    extreme data projections fix the curve's ends (no end shrinkage).
+
+    Returns (u, length): open u ∈ [0, length], closed u ∈ [0, length) (the period).
+    """
+    n = len(x)
+    block = int(min(max(block, 1), max(1, n // 8)))
+    if block > 1:
+        starts = np.linspace(0, n, n // block + 1).astype(np.int64)[:-1]
+        counts = np.diff(np.append(starts, n))
+        guide = np.add.reduceat(x, starts, axis=0) / counts[:, None]
+        guide = guide[remove_consecutive_duplicates(guide, closed)]
+        if not closed:
+            guide = _trim_folds(guide)
+    else:
+        guide = x
+    if len(guide) < 2 or arc_length(guide, closed)[-1] <= 0:
+        raise ValueError("the points to fit span zero length (all points coincide)")
+    s, _ = project_to_polyline(x, guide, closed=closed, extend=not closed, k=2)
+    if closed:
+        return s, float(arc_length(guide, True)[-1])
+    s = s - s.min()
+    if s.max() <= 0:
+        raise ValueError("the points to fit span zero length (all points coincide)")
+    return s, float(s.max())
+
+
+def _trim_folds(guide: np.ndarray) -> np.ndarray:
+    """Drop end vertices of an open guide polyline where it folds back (turns by more
+    than 60°): a sequence ordered from a noisy band is often shuffled near its ends,
+    and a folded last segment would send the end ray back into the curve."""
+    lo, hi = 0, len(guide)
+
+    def cos(a: int, b: int, c: int) -> float:
+        u, v = guide[b] - guide[a], guide[c] - guide[b]
+        return float(u @ v) / max(float(np.linalg.norm(u) * np.linalg.norm(v)), 1e-300)
+
+    while hi - lo > 3 and cos(hi - 3, hi - 2, hi - 1) < 0.5:
+        hi -= 1
+    while hi - lo > 3 and cos(lo, lo + 1, lo + 2) < 0.5:
+        lo += 1
+    return guide[lo:hi]
+
+
+def extend_ends(spl: BSpline, x: np.ndarray, u: np.ndarray, s: np.ndarray,
+                 length: float, u_end: float) -> tuple[np.ndarray, float]:
+    """Open curve: extend the arc-length parameters s past an end of ``spl`` where
+    points lie beyond it (their foot point is the end, u = 0 or u_end).
+
+    The shortfall is estimated from how many points lie beyond, k, and the point
+    density next to the end, ρ (points per length over the last 5 % of the curve):
+    Δ = k / ρ; those points move up to Δ past the end along the end tangent. (The
+    farthest point alone would be a noisy estimate: the end would then rest on a
+    single point.) Returns (s shifted to start at 0, new length)."""
+    s = s.copy()
+    window = 0.05 * length
+    for at, sign, base in ((0.0, -1.0, 0.0), (u_end, 1.0, length)):
+        hit = u == at
+        near = np.abs(s - base) <= window
+        if not hit.any() or near.sum() <= hit.sum():
+            continue
+        delta = hit.sum() * window / (near.sum() - hit.sum())
+        tan = spl(np.array([at]), 1)[0]
+        tan = tan / max(float(np.linalg.norm(tan)), 1e-300)
+        beyond = np.clip(sign * ((x[hit] - spl(np.array([at]))[0]) @ tan), 0.0, delta)
+        s[hit] = base + sign * beyond
+    s -= s.min()
+    return s, float(s.max())
+
+
+def uniform_knots(m: int, p: int, length: float, closed: bool) -> np.ndarray:
+    """Uniform knots on [0, length]: clamped (open) or periodic with period length."""
+    if closed:
+        return np.arange(-p, m + p + 1, dtype=np.float64) * (length / m)
+    inner = np.linspace(0.0, length, m - p + 1)
+    return np.concatenate([np.zeros(p), inner, np.full(p, length)])
+
+
+def quantile_knots(u: np.ndarray, m: int, p: int, length: float) -> np.ndarray:
+    """Clamped knots halfway between uniform and the parameter quantiles: each span
+    holds at least about half its share of the points (least squares needs data under
+    every control point), while the random gaps of the quantiles, whose wide spans
+    would dominate the error of a noise-free fit, are halved."""
+    spans = m - p
+    levels = np.linspace(0.0, 1.0, spans + 1)
+    inner = 0.5 * (np.quantile(u, levels) + levels * length)
+    inner[0], inner[-1] = 0.0, length  # exactly, so every parameter is inside the domain
+    return np.concatenate([np.zeros(p), inner, np.full(p, length)])
+
+
+def wrap(c: np.ndarray, p: int, closed: bool) -> np.ndarray:
+    """Control points in scipy's convention (periodic: the first p repeated at the end)."""
+    return np.vstack([c, c[:p]]) if closed else c
+
+
+def spline(t: np.ndarray, c: np.ndarray, p: int, closed: bool) -> BSpline:
+    return BSpline(t, wrap(c, p, closed), p, extrapolate="periodic" if closed else True)
+
+
+def foot_parameters(spl: BSpline, x: np.ndarray, u: np.ndarray, length: float,
+                     closed: bool, span: float, steps: int = _NEWTON_STEPS) -> np.ndarray:
+    """Parameters of the points' foot points on ``spl``, by safeguarded Newton steps on
+    g(u) = (C(u) − x)·C'(u) = 0 from ``u``: each step is capped at one knot span and
+    kept only where it brings the point closer to the curve (so it never diverges).
+    Open curves: parameters stay in [0, length]; closed: taken mod length."""
+    d1 = spl.derivative(1)
+    d2 = spl.derivative(2) if spl.k >= 2 else None
+    res = spl(u) - x
+    dist2 = (res * res).sum(axis=1)
+    for _ in range(steps):
+        t1 = d1(u)
+        g = (res * t1).sum(axis=1)
+        h = (t1 * t1).sum(axis=1) + ((res * d2(u)).sum(axis=1) if d2 is not None else 0.0)
+        h = np.where(h > 1e-300, h, (t1 * t1).sum(axis=1) + 1e-300)  # Gauss–Newton fallback
+        new = u - np.clip(g / h, -span, span)
+        new = np.mod(new, length) if closed else np.clip(new, 0.0, length)
+        res_new = spl(new) - x
+        d_new = (res_new * res_new).sum(axis=1)
+        better = d_new < dist2
+        u = np.where(better, new, u)
+        res = np.where(better[:, None], res_new, res)
+        dist2 = np.where(better, d_new, dist2)
+    return u
+
+
+def arc_length_parameters(t: np.ndarray, c: np.ndarray, p: int, closed: bool,
+                           u: np.ndarray) -> tuple[np.ndarray, float]:
+    """Parameters u on the spline (t, c, p) mapped to arc length along it.
+
+    s(u) = ∫|C'| by 5-point Gauss–Legendre on 16 sub-intervals per knot span (the
+    integrand is smooth inside a span), interpolated by the cubic Hermite spline
+    through (u_k, s_k, |C'(u_k)|): O(h⁴)-accurate and smooth, so the parameter map
+    adds no kinks for the final fit to follow. Returns (s, length)."""
+    d1 = spline(t, c, p, closed).derivative(1)
+    knots = np.unique(t[p:len(t) - p])
+    sub = knots[:-1, None] + np.diff(knots)[:, None] * (np.arange(16) / 16.0)
+    grid = np.append(sub.reshape(-1), knots[-1])
+    xg, wg = np.polynomial.legendre.leggauss(5)
+    half = 0.5 * np.diff(grid)
+    q = (grid[:-1] + half)[:, None] + half[:, None] * xg
+    speed = np.linalg.norm(d1(q.reshape(-1)), axis=1).reshape(q.shape)
+    s = np.concatenate([[0.0], np.cumsum(half * (speed @ wg))])
+    if s[-1] <= 0:
+        raise ValueError("the points to fit span zero length (all points coincide)")
+    smap = CubicHermiteSpline(grid, s, np.linalg.norm(d1(grid), axis=1))
+    s_u = np.clip(smap(u), 0.0, s[-1])
+    if closed:
+        s_u = np.where(s_u >= s[-1], 0.0, s_u)
+    return s_u, float(s[-1])
+
+
+def by_index(u_sub: np.ndarray, sub: np.ndarray, n: int, length: float,
+              closed: bool) -> np.ndarray:
+    """Parameters of all n points interpolated by sequence index from those of the
+    points ``sub`` (closed: unwrapped across the seam first, then taken mod length)."""
+    if len(sub) == n:
+        return u_sub
+    if closed:
+        u = np.interp(np.arange(n), sub, np.unwrap(u_sub, period=length))
+        return np.mod(u, length)
+    return np.interp(np.arange(n), sub, u_sub)

@@ -1,0 +1,143 @@
+"""The penalised least-squares system of a P-spline: the sparse B-spline design matrix,
+the difference penalty, the banded normal equations and the choice of λ (GCV or C_p).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.interpolate import BSpline
+from scipy.linalg import LinAlgError, cho_solve_banded, cholesky_banded
+from scipy.sparse import csr_matrix, diags
+
+__all__ = ["Normal", "design", "penalty"]
+
+_LOG_LAMBDA = np.arange(-9.0, 9.5, 1.0)  # coarse grid of log10(λ) (λ relative, see _Normal)
+_PENALTY_ORDER = 2  # difference order of the penalty (3 measured no better)
+
+
+def design(u: np.ndarray, t: np.ndarray, p: int, m: int, closed: bool) -> csr_matrix:
+    """(n, m) sparse B-spline collocation matrix; periodic columns folded mod m (the
+    p + 1 columns of a row stay distinct since m ≥ p + 1)."""
+    b = BSpline.design_matrix(u, t, p)
+    if closed:
+        return csr_matrix((b.data, b.indices % m, b.indptr), shape=(len(u), m))
+    return csr_matrix(b)
+
+
+def penalty(m: int, closed: bool, order: int | None = None) -> np.ndarray:
+    """(m, m) DᵀD of the ``order``-th differences of the control points (cyclic when
+    closed)."""
+    order = _PENALTY_ORDER if order is None else order
+    coef = np.diff(np.eye(order + 1), n=order, axis=0)[0]  # e.g. [1, -2, 1], [-1, 3, -3, 1]
+    if closed:
+        dmat = diags(list(coef), list(range(order + 1)), shape=(m, m + order)).toarray()
+        dmat[:, :order] += dmat[:, m:]
+        dmat = dmat[:, :m]
+    else:
+        dmat = diags(list(coef), list(range(order + 1)), shape=(m - order, m)).toarray()
+    return dmat.T @ dmat
+
+
+def _fold_order(m: int, closed: bool) -> np.ndarray:
+    """Order of the unknowns that makes the normal matrix banded: identity when open;
+    closed, 0, m−1, 1, m−2, … (a cyclic band of width w becomes a band of ≈ 2w)."""
+    if not closed:
+        return np.arange(m)
+    order = np.empty(m, dtype=np.int64)
+    order[0::2] = np.arange((m + 1) // 2)
+    order[1::2] = np.arange(m - 1, (m + 1) // 2 - 1, -1)
+    return order
+
+
+def _to_banded(mat: csr_matrix, pos: np.ndarray, width: int) -> np.ndarray:
+    """Upper banded storage (``scipy.linalg.solveh_banded``) of the symmetric ``mat``
+    with its unknowns moved to positions ``pos``."""
+    coo = mat.tocoo()
+    i, j = pos[coo.row], pos[coo.col]
+    keep = i <= j
+    ab = np.zeros((width + 1, mat.shape[0]))
+    np.add.at(ab, (width + i[keep] - j[keep], j[keep]), coo.data[keep])
+    return ab
+
+
+@dataclass
+class Normal:
+    """Normal equations (BᵀB + λ s DᵀD) c = Bᵀx of one parametrisation, in banded form.
+
+    s = tr(BᵀB) / tr(DᵀD) makes λ dimensionless (λ = 1: the penalty weighs as much as
+    the data per control point). Periodic systems are cyclically banded; reordering the
+    unknowns (:func:`_fold_order`) makes them banded too, so every solve is a banded
+    Cholesky (LAPACK pbtrf/pbtrs): O(m w²), single-threaded (dense multi-threaded
+    LAPACK on this shared 2-core machine ran 10–50× below its single-thread speed).
+    """
+
+    ab_a: np.ndarray  # (w+1, m) BᵀB, banded, reordered
+    ab_p: np.ndarray  # (w+1, m) s·DᵀD, banded, reordered
+    a_dense: np.ndarray  # (m, m) BᵀB reordered (right-hand side of the edf trace)
+    r: np.ndarray  # (m, d) Bᵀx reordered
+    xx: float  # Σ|x|²
+    order: np.ndarray  # reordered unknown k is control point order[k]
+    n: int
+
+    @classmethod
+    def build(cls, b: csr_matrix, x: np.ndarray, pen: np.ndarray, closed: bool) -> Normal:
+        m = b.shape[1]
+        a = csr_matrix(b.T @ b)
+        p = csr_matrix(pen * (a.diagonal().sum() / max(np.trace(pen), 1e-300)))
+        order = _fold_order(m, closed)
+        pos = np.argsort(order)
+        both = (abs(a) + abs(p)).tocoo()
+        width = int(np.abs(pos[both.row] - pos[both.col]).max()) if both.nnz else 0
+        a_dense = a.toarray()[np.ix_(order, order)]
+        return cls(_to_banded(a, pos, width), _to_banded(p, pos, width), a_dense,
+                   np.asarray(b.T @ x)[order], float((x * x).sum()), order, len(x))
+
+    def _factor(self, lam: float) -> np.ndarray:
+        try:
+            return cholesky_banded(self.ab_a + lam * self.ab_p if lam > 0 else self.ab_a)
+        except LinAlgError:
+            raise ValueError(
+                "least-squares fit is singular: some control points have no points "
+                "under them; use fewer control points or smoothing='auto'") from None
+
+    def solve(self, lam: float) -> np.ndarray:
+        """(m, d) coefficients (control points) for λ (0: plain least squares)."""
+        c = cho_solve_banded((self._factor(lam), False), self.r)
+        out = np.empty_like(c)
+        out[self.order] = c
+        return out
+
+    def _score(self, log_lam: float, sigma: float | None, d: int) -> float:
+        cb = (self._factor(10.0**log_lam), False)
+        c = cho_solve_banded(cb, self.r)
+        edf = float(np.trace(cho_solve_banded(cb, self.a_dense)))  # tr((A + λP)⁻¹ A)
+        rss = max(self.xx - 2.0 * float((c * self.r).sum())
+                  + float((c * (self.a_dense @ c)).sum()), 0.0)
+        if sigma is None:
+            return rss / max(self.n - edf, 1e-3) ** 2
+        return rss + 2.0 * max(d - 1, 1) * sigma**2 * edf
+
+    def select(self, sigma: float | None, d: int) -> float:
+        """λ minimising GCV = n·RSS/(n − edf)², or C_p = RSS + 2 (d−1) σ² edf when σ is
+        known; edf = tr((A + λP)⁻¹A) exactly. Grid over log10 λ ∈ [−9, 9] in steps of
+        1, then golden-section search to 0.02 around the best grid value."""
+        grid = _LOG_LAMBDA
+        scores = [self._score(q, sigma, d) for q in grid]
+        k = int(np.argmin(scores))
+        lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+        g = (np.sqrt(5.0) - 1.0) / 2.0
+        x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
+        f1, f2 = self._score(x1, sigma, d), self._score(x2, sigma, d)
+        while hi - lo > 0.02:
+            if f1 <= f2:
+                hi, x2, f2 = x2, x1, f1
+                x1 = hi - g * (hi - lo)
+                f1 = self._score(x1, sigma, d)
+            else:
+                lo, x1, f1 = x1, x2, f2
+                x2 = lo + g * (hi - lo)
+                f2 = self._score(x2, sigma, d)
+        best = min((f1, x1), (f2, x2), (scores[k], grid[k]))
+        return float(10.0 ** best[1])

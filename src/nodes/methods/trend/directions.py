@@ -1,0 +1,145 @@
+"""Trend directions of one neighbourhood (paper §3.1.3, Figure 4): central projection onto
+the unit sphere around the group mean and clustering of the projected points.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+
+from curveflow.nodes.methods.trend.tolerances import _CORE, _EXTRA_SEP_COS, _INNER, _MAX_CLUSTER
+
+__all__ = ["sphere_clusters", "trend_directions"]
+
+
+def sphere_clusters(
+    u: np.ndarray, link_angle: float, min_size: int, core_fraction: float = _CORE,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Cluster unit vectors on the sphere by single linkage on angular distance.
+
+    Two projected points are linked when their angle is at most ``link_angle``; the
+    connected components of that graph are the clusters (nearest-neighbour chaining, as
+    in the paper's Figure 4 right). Only *core* points chain (DBSCAN-like): a point is
+    core when it has at least ``core_fraction`` × the largest number of linked
+    neighbours of any point; the other points join the cluster of their closest core
+    neighbour (or are dropped). Without this the sparse noise tails between the trends
+    of a junction (a Y seen from its centre) or of a dense cloud chain all trends into
+    one cluster. Clusters with fewer than ``min_size`` members are discarded (outliers,
+    stray points).
+
+    Parameters
+    ----------
+    u : (m, d) float64 unit vectors (the centrally projected group), d ∈ {2, 3}.
+    link_angle : linking threshold in radians, (0, π).
+    min_size : the paper's N, the least number of projected points of a trend.
+    core_fraction : density threshold of the core points, relative to the densest
+        point; 0 gives plain single linkage of all points.
+
+    Returns
+    -------
+    dirs : (c, d) float64 unit trend directions (normalised mean of each cluster's
+        vectors), largest cluster first.
+    sizes : (c,) int64 cluster sizes.
+    """
+    d = u.shape[1] if u.ndim == 2 else 3
+    if len(u) < max(min_size, 1):
+        return np.empty((0, d)), np.empty(0, dtype=np.int64)
+    cos_link = math.cos(link_angle)
+    S = u @ u.T
+    A = cos_link <= S
+    labels = _core_labels(S, A, core_fraction) if core_fraction > 0 else \
+        connected_components(csr_matrix(A), directed=False)[1]
+    ok = labels >= 0
+    u, labels = u[ok], labels[ok]
+    n_comp = int(labels.max()) + 1 if len(labels) else 0
+    sizes = np.bincount(labels, minlength=n_comp)
+    sums = np.zeros((n_comp, d))
+    np.add.at(sums, labels, u)
+    keep = np.flatnonzero(sizes >= min_size)
+    norms = np.linalg.norm(sums[keep], axis=1)
+    keep, norms = keep[norms > 0], norms[norms > 0]
+    order = np.argsort(-sizes[keep], kind="stable")
+    keep, norms = keep[order], norms[order]
+    return sums[keep] / norms[:, None], sizes[keep].astype(np.int64)
+
+
+def _core_labels(S: np.ndarray, A: np.ndarray, frac: float) -> np.ndarray:
+    """Cluster labels of the projected points (−1: noise), linking dense points only.
+
+    A point is *core* when its angular neighbourhood (``A``: within the link angle)
+    holds at least ``frac`` × the largest neighbourhood count. Core points are linked by
+    single linkage; every other point joins the cluster of its closest core neighbour
+    (by the cosines ``S``), or is noise when it has none. The sparse tails of the noise
+    between two trends (points of the band seen almost sideways, near a junction or on
+    a dense cloud) then no longer chain the trends into one cluster.
+    """
+    deg = A.sum(axis=1)
+    core = deg >= frac * deg.max()
+    ci = np.flatnonzero(core)
+    labels = np.full(len(S), -1, dtype=np.int64)
+    _, lab = connected_components(csr_matrix(A[np.ix_(ci, ci)]), directed=False)
+    labels[ci] = lab
+    border = np.flatnonzero(~core)
+    if len(border):
+        Sb = np.where(A[np.ix_(border, ci)], S[np.ix_(border, ci)], -np.inf)
+        j = np.argmax(Sb, axis=1)
+        has = np.isfinite(Sb[np.arange(len(border)), j])
+        labels[border[has]] = lab[j[has]]
+    return labels
+
+
+def trend_directions(
+    group: np.ndarray, radius: float, link_angle: float, min_cluster: int,
+    min_cluster_fraction: float = 0.05,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Trend directions of one local group (paper §3.1.3, Figure 4).
+
+    The group is projected centrally onto the unit sphere around its arithmetic mean
+    ``c``: uᵢ = (xᵢ − c)/‖xᵢ − c‖. Points closer than 0.35·r to ``c`` are skipped (their
+    direction is dominated by the noise across the curve, a choice the paper leaves
+    open). The projected points are clustered by :func:`sphere_clusters`.
+
+    Parameters
+    ----------
+    group : (m, d) float64 neighbours of a trace position (within ``radius``).
+    radius : neighbourhood radius r, input units.
+    link_angle : clustering threshold, radians.
+    min_cluster : N, the least cluster size.
+    min_cluster_fraction : also require at least this fraction of the projected points
+        (so N scales with the group size on dense clouds).
+
+    Returns
+    -------
+    dirs : (c, d) unit trend directions, largest cluster first (c = 0 when none).
+    sizes : (c,) cluster sizes.
+    centre : (d,) the projection centre (group mean).
+    """
+    centre = group.mean(axis=0)
+    vec = group - centre
+    dist = np.linalg.norm(vec, axis=1)
+    shell = dist > _INNER * radius
+    u = vec[shell] / dist[shell, None]
+    if len(u) > _MAX_CLUSTER:  # deterministic thinning keeps the clustering O(1) per step
+        u = u[np.linspace(0, len(u) - 1, _MAX_CLUSTER).astype(np.int64)]
+    n_min = max(int(min_cluster), math.ceil(min_cluster_fraction * len(u)))
+    dirs, sizes = sphere_clusters(u, link_angle, n_min)
+    return (*_merge_close(dirs, sizes), centre)
+
+
+def _merge_close(dirs: np.ndarray, sizes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Merge trend clusters less than 45° apart (one noisy trend split by a gap on the
+    sphere); the merged direction is the size-weighted mean. Largest first."""
+    if len(dirs) < 2:
+        return dirs, sizes
+    close = (dirs @ dirs.T) > _EXTRA_SEP_COS
+    _, lab = connected_components(csr_matrix(close), directed=False)
+    k = lab.max() + 1
+    sums = np.zeros((k, dirs.shape[1]))
+    np.add.at(sums, lab, dirs * sizes[:, None])
+    tot = np.bincount(lab, weights=sizes, minlength=k).astype(np.int64)
+    sums /= np.linalg.norm(sums, axis=1, keepdims=True)
+    order = np.argsort(-tot, kind="stable")
+    return sums[order], tot[order]

@@ -1,0 +1,402 @@
+"""Refinement of the traced skeleton on the cloud: robust local regression of the points
+on their foot arc, free ends moved to the cloud's end, junctions and corners to the
+intersection of the incident end lines, facing free ends joined (docs/methods.md).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from curveflow.nodes.geometry import arc_length, length, meet_lines, points_at, resample_polyline
+from curveflow.nodes.methods.trend.network import Net
+from curveflow.nodes.methods.trend.tolerances import (
+    _END_SPAN,
+    _FIT_ANGLE,
+    _FIT_COUNT,
+    _FIT_MIN,
+    _FIT_WIDTH,
+    _MIN_LOOP,
+    _QCOV,
+    _SPACING,
+)
+
+__all__ = ["refine"]
+
+
+def _resample(P: np.ndarray, spacing: float) -> np.ndarray:
+    """Uniform arc-length resampling at ≤ spacing, first and last rows kept."""
+    if length(P) <= 0:
+        return P[[0, -1]]
+    return resample_polyline(P, max_spacing=spacing)
+
+
+def _local_fit(x: np.ndarray, q: np.ndarray, h: np.ndarray, u: np.ndarray, quad: bool):
+    """Robust local polynomial regression of cloud points on their foot parameter.
+
+    Parameters
+    ----------
+    x : (m, d) float64 cloud points assigned to a piece near q.
+    q : (d,) current vertex; h : (d,) unit tangent there (orients the result).
+    u : (m,) foot parameter of each point (its arc on the skeleton) relative to q, in
+        window half widths (the fit uses |u| < 1).
+    quad : allow the quadratic term (used only when the points cover both sides of q,
+        u below −0.4 and above 0.4).
+
+    Fits x − q ≈ A + B·u (+ C·u²) by weighted least squares with tricube weights
+    (1 − |u|³)³, once more without the points whose residual exceeds 3 × the median
+    residual (outliers, a neighbouring part of the cloud). The conditional mean of the
+    points with a given foot is the curve point, so regressing on the foot (not on the
+    along-tangent coordinate, where the inner side of a bend is compressed) has no
+    shrinkage of order κσ² at bends; the quadratic term removes the chord bias of order
+    κw²/6.
+
+    Returns
+    -------
+    (q + A, unit tangent B/‖B‖ oriented along h), or None with fewer than ``_FIT_MIN``
+    weighted points or a rank-deficient design.
+    """
+    wt = np.clip(1.0 - np.abs(u) ** 3, 0.0, None) ** 3
+    m = wt > 0
+    if m.sum() < _FIT_MIN:
+        return None
+    quad = quad and m.sum() >= 2 * _FIT_MIN and u[m].min() < -_QCOV and u[m].max() > _QCOV
+    rel = x - q
+    A = np.column_stack([np.ones_like(u), u, u * u] if quad else [np.ones_like(u), u])
+    coef = None
+    for it in range(2):
+        sw = np.sqrt(wt * m)
+        coef, _, rank, _ = np.linalg.lstsq(A * sw[:, None], rel * sw[:, None], rcond=None)
+        if rank < A.shape[1]:
+            return None
+        if it == 0:
+            e = np.linalg.norm(rel - A @ coef, axis=1)
+            med = float(np.median(e[m]))
+            if med > 0:
+                m = m & (e <= 3.0 * med)
+            if m.sum() < _FIT_MIN:
+                return None
+    tan = coef[1]
+    nt = np.linalg.norm(tan)
+    tan = h if nt == 0 else tan / nt
+    return q + coef[0], (tan if tan @ h >= 0 else -tan)
+
+
+class _Refiner:
+    """Moving least squares of the skeleton pieces on the (full) cloud, see
+    :func:`trend_skeleton` Notes."""
+
+    def __init__(self, cloud: np.ndarray, r: float, spacing: float, min_count: int,
+                 max_width: float, max_angle: float) -> None:
+        self.x, self.r, self.h = cloud, r, spacing
+        self.k, self.wmax, self.amax = min_count, max_width, max_angle
+        self.tree = cKDTree(cloud)
+
+    # -- assignment of cloud points to pieces
+    def assign(self, net: Net) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Per piece: (arc of the nearest skeleton sample, point ids), sorted by arc."""
+        samples, pid, sarc = [], [], []
+        for i, P in enumerate(net.pieces):
+            arc = arc_length(P)
+            u = np.linspace(0.0, arc[-1], max(2, math.ceil(arc[-1] / (0.25 * self.h)) + 1))
+            samples.append(points_at(P, u, arc))
+            pid.append(np.full(len(u), i))
+            sarc.append(u)
+        S, pid, sarc = np.vstack(samples), np.concatenate(pid), np.concatenate(sarc)
+        dist, j = cKDTree(S).query(self.x, distance_upper_bound=1.5 * self.r, workers=-1)
+        ok = np.isfinite(dist)
+        ids, j = np.flatnonzero(ok), j[ok]
+        out = []
+        for i in range(len(net.pieces)):
+            sel = pid[j] == i
+            s, idx = sarc[j[sel]], ids[sel]
+            order = np.argsort(s, kind="stable")
+            out.append((s[order], idx[order]))
+        return out
+
+    def window(self, P: np.ndarray, arc: np.ndarray, s: np.ndarray, s0: float,
+               cyclic: bool) -> float:
+        """Half width w of the fit window at arc s0: r, widened (≤ max_width) until it
+        holds ``min_count`` points, then narrowed while the polyline turns by more than
+        max_angle between the chords [s0 − w, s0] and [s0, s0 + w] (≈ κ·w)."""
+        L = arc[-1]
+        w = self.r
+        n = np.searchsorted(s, s0 + w) - np.searchsorted(s, s0 - w)
+        if cyclic:
+            n += np.searchsorted(s, s0 + w - L) + len(s) - np.searchsorted(s, s0 - w + L)
+        if n < self.k:
+            w = min(self.wmax, w * self.k / max(n, 1))
+        for _ in range(3):
+            a, o, b = points_at(P, [s0 - w, s0, s0 + w], arc, cyclic)
+            h1, h2 = o - a, b - o
+            n1, n2 = np.linalg.norm(h1), np.linalg.norm(h2)
+            if min(n1, n2) < 0.25 * w:
+                break
+            turn = math.acos(float(np.clip(h1 @ h2 / (n1 * n2), -1.0, 1.0)))
+            if turn <= self.amax or w <= 0.5 * self.r:
+                break
+            w = max(0.5 * self.r, w * self.amax / turn)
+        return w
+
+    def points(self, s: np.ndarray, idx: np.ndarray, lo: float, hi: float, length: float,
+               cyclic: bool, cap: int = 3000) -> tuple[np.ndarray, np.ndarray]:
+        """Cloud points of a piece whose arc lies in [lo, hi] (wrapped when cyclic) and
+        their arcs (shifted by ∓length where wrapped, so they lie in [lo, hi])."""
+        i0, i1 = np.searchsorted(s, lo), np.searchsorted(s, hi, side="right")
+        parts, arcs = [idx[i0:i1]], [s[i0:i1]]
+        if cyclic:
+            if lo < 0:
+                k = np.searchsorted(s, lo + length)
+                parts.append(idx[k:])
+                arcs.append(s[k:] - length)
+            if hi > length:
+                k = np.searchsorted(s, hi - length, side="right")
+                parts.append(idx[:k])
+                arcs.append(s[:k] + length)
+        sel, arc = np.concatenate(parts), np.concatenate(arcs)
+        if len(sel) > cap:  # deterministic thinning keeps dense scans fast
+            keep = np.linspace(0, len(sel) - 1, cap).astype(np.int64)
+            sel, arc = sel[keep], arc[keep]
+        return self.x[sel], arc
+
+    # -- one pass
+    def fit_piece(self, P: np.ndarray, s: np.ndarray, idx: np.ndarray,
+                  cyclic: bool) -> tuple[np.ndarray, np.ndarray]:
+        """Moved vertices of one piece and their window half widths (a vertex without
+        enough points, or whose fit would move it by more than r, stays)."""
+        arc = arc_length(P)
+        L = arc[-1]
+        out, ws = P.copy(), np.zeros(len(P))
+        for j, s0 in enumerate(arc):
+            w = ws[j] = self.window(P, arc, s, s0, cyclic)
+            a, b = points_at(P, [s0 - 0.5 * w, s0 + 0.5 * w], arc, cyclic)
+            h = b - a
+            if np.linalg.norm(h) == 0:
+                continue
+            h /= np.linalg.norm(h)
+            x, xa = self.points(s, idx, s0 - w, s0 + w, L, cyclic)
+            fit = _local_fit(x, P[j], h, (xa - s0) / w, True)
+            if fit is not None and np.linalg.norm(fit[0] - P[j]) <= self.r:
+                out[j] = fit[0]  # a jump > r is a fit on stray points: keep the vertex
+        return out, ws
+
+    def end_line(self, P: np.ndarray, s: np.ndarray, idx: np.ndarray, side: int, w: float,
+                 skip: float):
+        """Line (point, outward unit direction) fitted to a piece's points with arc
+        distance in [skip, skip + 1.5·w] from its end ``side`` (0 first, 1 last row)."""
+        arc = arc_length(P)
+        L = arc[-1]
+        span = min(skip + (min(1.5 * w, _END_SPAN * self.r) if skip > 0 else 1.5 * w), L)
+        if side == 0:
+            x, xa = self.points(s, idx, skip, span, L, False)
+            q, far = P[0], points_at(P, span, arc)[0]
+        else:
+            x, xa = self.points(s, idx, L - span, L - skip, L, False)
+            xa = L - xa
+            q, far = P[-1], points_at(P, L - span, arc)[0]
+        h = q - far
+        if np.linalg.norm(h) == 0 or len(x) < _FIT_MIN:
+            return None
+        h /= np.linalg.norm(h)
+        wspan = max(span, 1e-12) * 1.5
+        fit = _local_fit(x, q, h, xa / wspan, False)
+        if fit is None:
+            return None
+        c, u = fit
+        return c, (u if u @ h > 0 else -u)
+
+    def extend(self, c: np.ndarray, u: np.ndarray, x: np.ndarray, w: float) -> np.ndarray:
+        """Free end on the line (c, u): the robust last point of the cloud along u.
+
+        With t = (x − c)·u of the piece's points near the end within 0.5·r of the line,
+        runs separated by a gap > clip(6/λ, 0.25·r, 0.5·r) (λ: points per unit length on
+        t ∈ (−w, 0]) are cut off (isolated outliers); the end is the second largest t
+        plus 1/λ (the expected spacing of the last points of a uniform sampling), moved
+        by at most r per pass (later passes continue along the refitted end line)."""
+        rel = x - c
+        t = rel @ u
+        lat = np.linalg.norm(rel - t[:, None] * u, axis=1)
+        t = np.sort(t[(lat < 0.5 * self.r) & (t > -w)])
+        if len(t) < _FIT_MIN:
+            return c
+        lam = max(int(np.sum(t <= 0)), 1) / w  # density behind the end, not the tail
+        tol = min(max(0.25 * self.r, 6.0 / lam), 0.5 * self.r)
+        gaps = np.flatnonzero((np.diff(t) > tol) & (t[1:] > -0.5 * w))
+        if len(gaps):
+            t = t[: gaps[0] + 1]
+        if len(t) < 2:
+            return c
+        return c + float(np.clip(t[-2] + 1.0 / lam, -self.r, self.r)) * u
+
+    def run(self, net: Net) -> tuple[Net, dict]:
+        """One pass: resample, assign, fit every piece, then move the nodes (free ends
+        to the cloud end, junctions and corners to the intersection of the incident end
+        lines). Returns the new net and its free ends {node: (position, outward unit
+        direction, piece, side)}."""
+        pieces = [_resample(P, self.h) for P in net.pieces]
+        net = Net(net.nodes.copy(), pieces, list(net.ends), set(net.corners))
+        asg = self.assign(net)
+        new, widths = [], []
+        for P, (s, idx), (a, _) in zip(pieces, asg, net.ends):
+            Q, ws = self.fit_piece(P, s, idx, a < 0)
+            new.append(Q)
+            widths.append(ws)
+        deg = net.degrees()
+        lines: dict[int, list[tuple[np.ndarray, np.ndarray, int, int]]] = {}
+        for i, (a, b) in enumerate(net.ends):
+            if a < 0:
+                continue
+            for side, nd in ((0, a), (1, b)):
+                w = widths[i][0 if side == 0 else -1]
+                skip = 0.0 if deg[nd] == 1 else 0.5 * self.r
+                ln = self.end_line(new[i], *asg[i], side, w, skip)
+                if ln is not None:
+                    lines.setdefault(nd, []).append((*ln, i, side))
+        nodes = net.nodes.copy()
+        free: dict[int, tuple[np.ndarray, np.ndarray, int, int]] = {}
+        for nd, inc in lines.items():
+            if deg[nd] == 1:
+                c, u, i, side = inc[0]
+                s, idx = asg[i]
+                L = arc_length(new[i])[-1]
+                w = widths[i][0 if side == 0 else -1]
+                x = (self.points(s, idx, 0.0, 2 * w, L, False) if side == 0 else
+                     self.points(s, idx, L - 2 * w, L, L, False))[0]
+                nodes[nd] = self.extend(c, u, x, w)
+                free[nd] = (nodes[nd], u, i, side)
+            else:
+                nodes[nd] = _meet([ln[0] for ln in inc], [ln[1] for ln in inc], nodes[nd],
+                                  self.r)
+        for i, (a, b) in enumerate(net.ends):
+            if a < 0:
+                new[i][-1] = new[i][0]
+                continue
+            Q = new[i]
+            Q[0], Q[-1] = nodes[a], nodes[b]
+            new[i] = _trim_ends(Q, 2.0 * self.r)
+        return Net(nodes, new, list(net.ends), set(net.corners)), free
+
+
+def refine(cloud: np.ndarray, V: np.ndarray, paths: list[list[int]], apex: set[int],
+            r: float, iterations: int) -> tuple[np.ndarray, list[list[int]]]:
+    """Refine the traced skeleton on the cloud: ``iterations`` passes of
+    :class:`_Refiner`, joining facing free ends after the first."""
+    net = Net.from_paths(V, paths, apex)
+    ref = _Refiner(cloud, r, _SPACING * r, _FIT_COUNT, _FIT_WIDTH * r, _FIT_ANGLE)
+    for it in range(iterations):
+        net, free = ref.run(net)
+        if it == 0 and len(free) >= 2:
+            verts = np.vstack(net.pieces)
+            med = float(np.median(ref.tree.query_ball_point(verts, 0.5 * r, return_length=True)))
+            net = _join_ends(net, free, ref.tree, r, max(3.0, 0.05 * med))
+    return net.to_paths()
+
+
+def _meet(points: list[np.ndarray], dirs: list[np.ndarray], fallback: np.ndarray,
+          r: float) -> np.ndarray:
+    """Least-squares intersection of lines (p_i, u_i): argmin Σ‖(I − u_i u_iᵀ)(x − p_i)‖².
+    Nearly parallel lines (< 20° apart) or an intersection farther than r from
+    ``fallback`` give the mean of the p_i instead."""
+    x = meet_lines(points, dirs, min_angle=20.0)
+    mean = np.mean(points, axis=0)
+    return x if x is not None and np.linalg.norm(x - fallback) <= r else mean
+
+
+def _trim_ends(Q: np.ndarray, reach: float) -> np.ndarray:
+    """Drop inner vertices within ``reach`` (arc) of an end that lie beyond the end
+    along the end direction (a moved end node would fold the polyline back)."""
+    if len(Q) < 4:
+        return Q
+    keep = np.ones(len(Q), dtype=bool)
+    for side in (0, 1):
+        Qs = Q if side == 0 else Q[::-1]
+        arc = arc_length(Qs)
+        u = Qs[0] - points_at(Qs, min(reach, arc[-1]), arc)[0]
+        if np.linalg.norm(u) == 0:
+            continue
+        bad = (arc <= reach) & ((Qs - Qs[0]) @ u > 0)
+        bad[0] = False
+        keep &= ~(bad if side == 0 else bad[::-1])
+    return Q[keep]
+
+
+def _join_ends(net: Net, free: dict, tree: cKDTree, r: float, need: float) -> Net:
+    """Join facing free ends: a corner the tracer stopped at leaves two ends that face.
+
+    Two free ends with end lines (c_i, u_i) (u pointing out of the piece) within 2·r
+    are joined when the lines meet near both ends (t_i = (X − c_i)·u_i in [−r, 2·r]:
+    an end that reached the corner overshoots it by about the noise width; X within
+    0.5·r of both lines): X becomes a corner node. Ends facing each other along one
+    line (u_i·u_j < −cos 20°, gap ahead) merge the pieces into one (a cyclic piece when
+    both ends belong to it). The joining segments must be backed by the cloud: ≥
+    ``need`` points within 0.5·r every 0.25·r. Closest pairs first.
+    """
+    cand = []
+    keys = sorted(free)
+    for i, j in itertools.combinations(keys, 2):
+        (ci, ui, pi, _), (cj, uj, pj, _) = free[i], free[j]
+        gap = float(np.linalg.norm(cj - ci))
+        if gap > 2 * r:
+            continue
+        if ui @ uj < -math.cos(math.radians(20.0)):
+            if (cj - ci) @ ui < -0.25 * r:
+                continue
+            if pi == pj and arc_length(net.pieces[pi])[-1] < _MIN_LOOP * r:
+                continue  # a stub's two ends face each other too: no loop
+            X = None
+            via = [ci, cj]
+        else:
+            X = meet_lines([ci, cj], [ui, uj])
+            ok = True
+            for c, u in ((ci, ui), (cj, uj)):
+                t = float((X - c) @ u)
+                ok &= -r <= t <= 2 * r
+                ok &= float(np.linalg.norm(X - c - t * u)) <= 0.5 * r
+            if not ok:
+                continue
+            via = [ci, X, cj]
+        probes = []
+        for a, b in itertools.pairwise(via):
+            k = max(2, math.ceil(np.linalg.norm(b - a) / (0.25 * r)) + 1)
+            probes.append(a + np.linspace(0.0, 1.0, k)[:, None] * (b - a))
+        cnt = tree.query_ball_point(np.vstack(probes), 0.5 * r, return_length=True)
+        if np.min(cnt) >= need:
+            cand.append((gap, i, j, X))
+    done: set[int] = set()
+    nodes = [*net.nodes]
+    pieces, ends, corners = list(net.pieces), list(net.ends), set(net.corners)
+    drop: set[int] = set()
+    for _, i, j, X in sorted(cand, key=lambda c: c[0]):
+        if i in done or j in done:
+            continue
+        done |= {i, j}
+        pi, si, pj, sj = free[i][2], free[i][3], free[j][2], free[j][3]
+        if X is not None:  # corner node at the intersection of the end lines
+            k = len(nodes)
+            nodes.append(X)
+            corners.add(k)
+            for p, sd in ((pi, si), (pj, sj)):
+                P, (a, b) = pieces[p], ends[p]
+                pieces[p] = np.vstack([X, P]) if sd == 0 else np.vstack([P, X])
+                ends[p] = (k, b) if sd == 0 else (a, k)
+            continue
+        if pi == pj:  # both ends of one piece: it closes into a loop
+            P = pieces[pi]
+            pieces[pi] = np.vstack([P, P[:1]])
+            ends[pi] = (-1, -1)
+            continue
+        A = pieces[pi] if si == 1 else pieces[pi][::-1]
+        B = pieces[pj] if sj == 0 else pieces[pj][::-1]
+        ea = ends[pi][0] if si == 1 else ends[pi][1]
+        eb = ends[pj][1] if sj == 0 else ends[pj][0]
+        pieces[pi], ends[pi] = np.vstack([A, B]), (ea, eb)
+        drop.add(pj)
+        for f, (c, u, p, _sd) in list(free.items()):  # the merged piece's other free ends
+            if p in (pi, pj):  # A may be reversed: its free end is now the first vertex
+                free[f] = (c, u, pi, 0 if f == ea else 1)
+    keep = [k for k in range(len(pieces)) if k not in drop]
+    return Net(np.asarray(nodes), [pieces[k] for k in keep], [ends[k] for k in keep],
+                corners)
