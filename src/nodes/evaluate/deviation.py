@@ -14,6 +14,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
+from curveflow.graph.errors import InputError
 from curveflow.nodes.geometry import as_coords, polyline_distance
 
 __all__ = ["deviation"]
@@ -63,12 +64,12 @@ def deviation(
     inp = as_coords(input_xyz, "input cloud", 1)
     ref = np.vstack([as_coords(r, "reference", 2) for r in reference_lines])
     if res.shape[1] != ref.shape[1] or inp.shape[1] != ref.shape[1]:
-        raise ValueError(f"result ({res.shape[1]}D), input ({inp.shape[1]}D) and reference "
+        raise InputError(f"result ({res.shape[1]}D), input ({inp.shape[1]}D) and reference "
                          f"({ref.shape[1]}D) must have the same dimension")
     to_ref = polyline_distance(res, reference_lines)
     b = float(polyline_distance(inp, reference_lines).mean())
     if b <= 0:
-        raise ValueError("the input lies exactly on the reference (B = 0): d% is undefined")
+        raise InputError("the input lies exactly on the reference (B = 0): d% is undefined")
     from_ref = _distance_to(ref, result_lines, res)
     g, r = float(to_ref.mean()), float(from_ref.mean())
     return {

@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 from pydantic import Field
 
+from curveflow.graph.errors import InputError
 from curveflow.graph.spec import Input, Output, Params, node
 from curveflow.nodes.evaluate.deviation import deviation as _deviation
 from curveflow.nodes.types import Curve, Metrics, Points, Skeleton, Table
@@ -55,7 +56,7 @@ def deviation(params: DeviationParams, result: Any, reference: Any, input: Point
     if ref_lines is None:
         ref_lines = [ref_pts[i:i + 1].repeat(2, axis=0) for i in range(len(ref_pts))]
     if len(res_pts) == 0:
-        raise ValueError("the result is empty: the method produced no points")
+        raise InputError("the result is empty: the method produced no points")
     values = _deviation(res_pts, ref_lines, input.xyz, res_lines)
     if stats is not None and "seconds" in stats.values:
         values["seconds"] = float(stats.values["seconds"])

@@ -9,6 +9,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field, model_validator
 
+from curveflow.graph.errors import InputError
 from curveflow.graph.spec import Input, Output, Params, node
 from curveflow.nodes.evaluate.stats import run_stats
 from curveflow.nodes.fit.bspline import fit_bspline, fit_skeleton, sample_curve
@@ -116,13 +117,13 @@ def _fit_curves(params: FitBSplineParams, points: Points | Skeleton) -> list[Cur
                               smoothing=params.smoothing)
         return [Curve(c.knots, c.control, c.degree, c.closed, points.frame) for c in curves]
     if not points.ordered:
-        raise ValueError("fit.bspline needs ordered points (a sequence along the curve, "
+        raise InputError("fit.bspline needs ordered points (a sequence along the curve, "
                          f"got {points.summary()}); run preprocess.order first")
     closed = points.closed if params.closed is None else params.closed
     try:
         curve = _fit(points.xyz, closed, params.degree, params)
-    except ValueError as err:
-        raise ValueError(f"fit.bspline: {err}") from None
+    except InputError as err:
+        raise InputError(f"fit.bspline: {err}") from err
     return [Curve(curve.knots, curve.control, curve.degree, curve.closed, points.frame)]
 
 

@@ -106,7 +106,7 @@ def crawl_once(
         n_group = int(neighbours)
     n_group = min(n_group, len(pool))
     if n_group < 3:
-        raise ValueError(f"crawling needs groups of ≥ 3 points (got {n_group}); "
+        raise InputError(f"crawling needs groups of ≥ 3 points (got {n_group}); "
                          "increase neighbours or give more points")
     centres = pool[spaced_subset(pool, step * rho, rng)]
     _, idx = tree.query(centres, k=n_group, workers=-1)
@@ -160,15 +160,15 @@ def crawling(
     """
     x = as_coords(xyz, "crawling", 8, spread=True)
     if iterations < 1:
-        raise ValueError(f"iterations must be ≥ 1 (got {iterations})")
+        raise InputError(f"iterations must be ≥ 1 (got {iterations})")
     if not 0 < step <= 4:
-        raise ValueError(f"step must be in (0, 4] (got {step})")
+        raise InputError(f"step must be in (0, 4] (got {step})")
     if neighbours and neighbours < 3:
-        raise ValueError(f"neighbours must be ≥ 3, or 0 for automatic (got {neighbours})")
+        raise InputError(f"neighbours must be ≥ 3, or 0 for automatic (got {neighbours})")
     rng = np.random.default_rng(seed)
     for it in range(iterations):
         if len(x) < 8:
-            raise ValueError(f"crawling pass {it + 1} has only {len(x)} points left; use "
+            raise InputError(f"crawling pass {it + 1} has only {len(x)} points left; use "
                              "fewer iterations, a smaller step or a denser cloud")
         # an explicit N sizes the groups of the first pass; later passes work on the
         # much sparser midpoints and size their groups automatically
@@ -176,7 +176,7 @@ def crawling(
                        midpoint=midpoint,
                        elongation=elongation, max_points=max_points, rng=rng)
     if len(x) < 3:
-        raise ValueError(f"crawling produced only {len(x)} points; use a smaller step")
+        raise InputError(f"crawling produced only {len(x)} points; use a smaller step")
     from curveflow.nodes.preprocess.order import order_points
 
     order, is_closed = order_points(x, closed=closed)

@@ -12,6 +12,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field
 
+from curveflow.graph.errors import InputError
 from curveflow.graph.spec import Input, Output, Params, node
 from curveflow.nodes.evaluate.stats import run_stats
 from curveflow.nodes.methods.crawling import crawling
@@ -63,7 +64,7 @@ def normal_vector_node(params: NormalVectorParams, points: Points) -> dict[str, 
     the normal of its three-point circle, with curvature-adaptive weights."""
     t0 = time.perf_counter()
     if not points.ordered:
-        raise ValueError("method.normal_vector needs ordered points (a sequence along the "
+        raise InputError("method.normal_vector needs ordered points (a sequence along the "
                          "curve); run preprocess.order first")
     cfg = dict(_NV_PRESETS[params.preset])
     for name in ("window", "adaptive", "a", "unshrink"):
@@ -147,7 +148,7 @@ def _weights(params: GravityParams, points: Points, mode: str) -> str | np.ndarr
         return w
     if w not in points.attributes:
         have = ", ".join(sorted(points.attributes)) or "none"
-        raise ValueError(f"method.gravity: weights {w!r} is not 'uniform', 'distance' or a "
+        raise InputError(f"method.gravity: weights {w!r} is not 'uniform', 'distance' or a "
                          f"point attribute (attributes: {have})")
     return np.asarray(points.attributes[w], dtype=np.float64)
 
@@ -182,7 +183,7 @@ def _gravity(params: GravityParams, points: Points, guide: Skeleton | None) -> d
     quad = params.quadratic if params.quadratic is not None else params.preset == "auto"
     if mode == "ordered":
         if not points.ordered:
-            raise ValueError("method.gravity mode 'ordered' needs ordered points; run "
+            raise InputError("method.gravity mode 'ordered' needs ordered points; run "
                              "preprocess.order first or use mode 'stochastic'")
         y = gravity_ordered(points.xyz, closed=points.closed, iterations=params.iterations,
                             half_window=params.half_window, weights=w,
@@ -191,7 +192,7 @@ def _gravity(params: GravityParams, points: Points, guide: Skeleton | None) -> d
                 "skeleton": _line_skeleton(y, points.closed, points.frame)}
     if mode == "guided":
         if guide is None:
-            raise ValueError("method.gravity mode 'guided' needs a guide skeleton "
+            raise InputError("method.gravity mode 'guided' needs a guide skeleton "
                              "(connect method.trend's skeleton)")
         deg = guide.degrees()
         loops = [bool(a == b) for a, b in guide.edges]

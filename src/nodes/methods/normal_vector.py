@@ -64,6 +64,7 @@ from typing import Literal
 
 import numpy as np
 
+from curveflow.graph.errors import InputError
 from curveflow.nodes.geometry import as_coords, moving_average
 
 __all__ = ["arc_windows", "auto_window", "normal_vector"]
@@ -375,12 +376,12 @@ def normal_vector(
                   3 if closed else 4, spread=True)
     n, d = x.shape
     if iterations < 0:
-        raise ValueError(f"iterations must be ≥ 0 (got {iterations})")
+        raise InputError(f"iterations must be ≥ 0 (got {iterations})")
     s = auto_window(x, closed) if window == 0 else int(window)
     if s < 1:
-        raise ValueError(f"window must be ≥ 1, or 0 for automatic (got {window})")
+        raise InputError(f"window must be ≥ 1, or 0 for automatic (got {window})")
     if closed and 2 * s + 1 > n:
-        raise ValueError(f"window {s} needs at least {2 * s + 1} points on a closed curve "
+        raise InputError(f"window {s} needs at least {2 * s + 1} points on a closed curve "
                          f"(got {n}); use a smaller window")
     xt = np.ascontiguousarray(x.T)
     arc = arc_windows(x, s, closed) if window == 0 else None  # (wl, wr) per point

@@ -7,6 +7,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field
 
+from curveflow.graph.errors import InputError
 from curveflow.graph.spec import Input, Output, Params, node
 from curveflow.nodes.geometry import resample_polyline
 from curveflow.nodes.geometry import resolution as _resolution
@@ -61,7 +62,7 @@ def resample(params: ResampleParams, points: Points | Curve) -> dict[str, Any]:
         return {"points": Points(xyz, True, points.closed, {}, points.frame)}
     else:
         if not points.ordered:
-            raise ValueError("preprocess.resample needs ordered points: run "
+            raise InputError("preprocess.resample needs ordered points: run "
                              "preprocess.order first")
         dense, closed, frame = points.xyz, points.closed, points.frame
     count, spacing = params.count, None if params.count else params.spacing

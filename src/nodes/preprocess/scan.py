@@ -22,6 +22,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from curveflow.graph.errors import InputError
 from curveflow.nodes.geometry import as_coords, resolution
 from curveflow.nodes.types import Frame
 
@@ -44,7 +45,7 @@ _HORIZONTAL = 0.9999
 def _vec3(a: object, name: str) -> np.ndarray:
     v = np.asarray(a, dtype=np.float64).reshape(-1)
     if v.shape != (3,) or not np.isfinite(v).all():
-        raise ValueError(f"{name} must be three finite numbers [x, y, z] (got {a!r})")
+        raise InputError(f"{name} must be three finite numbers [x, y, z] (got {a!r})")
     return v
 
 
@@ -72,7 +73,7 @@ def plane_frame(origin: np.ndarray, normal: np.ndarray) -> Frame:
     n = _vec3(normal, "normal")
     norm = np.linalg.norm(n)
     if norm < 1e-12:
-        raise ValueError(f"normal must be a non-zero vector (got {normal!r})")
+        raise InputError(f"normal must be a non-zero vector (got {normal!r})")
     n = n / norm
     if abs(n[2]) < _HORIZONTAL:
         v = np.array([0.0, 0.0, 1.0]) - n[2] * n
@@ -150,14 +151,14 @@ def section_slabs(
     """
     xyz = as_coords(xyz, min_points=0, dim=3)
     if not thickness > 0 or not np.isfinite(thickness):
-        raise ValueError(f"thickness must be a positive slab width (got {thickness!r})")
+        raise InputError(f"thickness must be a positive slab width (got {thickness!r})")
     if int(count) < 1:
-        raise ValueError(f"count must be at least 1 (got {count!r})")
+        raise InputError(f"count must be at least 1 (got {count!r})")
     count = int(count)
     if count > 1 and not spacing > 0:
-        raise ValueError(f"spacing must be > 0 for a family of {count} planes (got {spacing!r})")
+        raise InputError(f"spacing must be > 0 for a family of {count} planes (got {spacing!r})")
     if empty not in ("error", "skip"):
-        raise ValueError(f"empty must be 'error' or 'skip' (got {empty!r})")
+        raise InputError(f"empty must be 'error' or 'skip' (got {empty!r})")
     base = plane_frame(origin, normal)
     n = base.normal
     d = (xyz - base.origin) @ n  # signed distances, one pass
@@ -172,7 +173,7 @@ def section_slabs(
             if empty == "skip":
                 continue
             near = float(np.min(np.abs(d - o))) if len(d) else float("inf")
-            raise ValueError(
+            raise InputError(
                 f"section plane at offset {o:g} (origin {(base.origin + o * n).tolist()}, "
                 f"normal {n.tolist()}) has no point within thickness {thickness:g}; the "
                 f"nearest point is {near:.4g} away: use a thicker slab (thickness > "
@@ -221,10 +222,10 @@ def split_components(
         return []
     if radius is None:
         if not factor > 0:
-            raise ValueError(f"factor must be > 0 (got {factor!r})")
+            raise InputError(f"factor must be > 0 (got {factor!r})")
         radius = factor * resolution(xyz) if n > 1 else 1.0
     if not radius > 0:
-        raise ValueError(f"radius must be > 0 (got {radius!r})")
+        raise InputError(f"radius must be > 0 (got {radius!r})")
     pairs = cKDTree(xyz).query_pairs(float(radius), output_type="ndarray")
     graph = coo_matrix((np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])),
                        shape=(n, n))
@@ -269,7 +270,7 @@ def voxel_downsample(xyz: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndar
     """
     xyz = as_coords(xyz, min_points=0)
     if not voxel > 0:
-        raise ValueError(f"voxel size must be > 0 (got {voxel!r})")
+        raise InputError(f"voxel size must be > 0 (got {voxel!r})")
     if len(xyz) == 0:
         return xyz.copy(), np.empty(0, dtype=np.int64)
     out = np.asarray(_o3d_cloud(xyz).voxel_down_sample(float(voxel)).points)
@@ -290,7 +291,7 @@ def statistical_outlier_indices(xyz: np.ndarray, nb_neighbors: int = 20,
     """
     xyz = as_coords(xyz, min_points=0)
     if int(nb_neighbors) < 1 or not std_ratio > 0:
-        raise ValueError(f"need nb_neighbors ≥ 1 and std_ratio > 0 "
+        raise InputError(f"need nb_neighbors ≥ 1 and std_ratio > 0 "
                          f"(got {nb_neighbors!r}, {std_ratio!r})")
     if len(xyz) == 0:
         return np.empty(0, dtype=np.int64)
@@ -304,7 +305,7 @@ def radius_outlier_indices(xyz: np.ndarray, nb_points: int = 16,
     other points within ``radius`` (cloud units). Returns (k,) int64 ascending rows."""
     xyz = as_coords(xyz, min_points=0)
     if int(nb_points) < 1 or not radius > 0:
-        raise ValueError(f"need nb_points ≥ 1 and radius > 0 (got {nb_points!r}, {radius!r})")
+        raise InputError(f"need nb_points ≥ 1 and radius > 0 (got {nb_points!r}, {radius!r})")
     if len(xyz) == 0:
         return np.empty(0, dtype=np.int64)
     _, ind = _o3d_cloud(xyz).remove_radius_outlier(int(nb_points), float(radius))
@@ -322,10 +323,10 @@ def crop_indices(xyz: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.nd
     lo = np.asarray(lower, dtype=np.float64).reshape(-1)
     hi = np.asarray(upper, dtype=np.float64).reshape(-1)
     if lo.shape != (d,) or hi.shape != (d,):
-        raise ValueError(f"box min and max need {d} values each for a {d}D cloud "
+        raise InputError(f"box min and max need {d} values each for a {d}D cloud "
                          f"(got {lo.tolist()} and {hi.tolist()})")
     if np.any(lo > hi) or np.isnan(lo).any() or np.isnan(hi).any():
-        raise ValueError(f"box min must be ≤ max on every axis (got {lo.tolist()}, {hi.tolist()})")
+        raise InputError(f"box min must be ≤ max on every axis (got {lo.tolist()}, {hi.tolist()})")
     if len(xyz) == 0:
         return np.empty(0, dtype=np.int64)
     import open3d as o3d

@@ -8,6 +8,7 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import Field
 
+from curveflow.graph.errors import InputError
 from curveflow.graph.spec import Input, Output, Params, node
 from curveflow.nodes.preprocess import scan
 from curveflow.nodes.types import Curve, Points
@@ -47,7 +48,7 @@ def section(params: SectionParams, points: Points) -> dict[str, Any]:
     projected, v = n̂ × u. Point attributes follow their points.
     """
     if points.dim != 3:
-        raise ValueError(f"preprocess.section needs a 3D cloud (got {points.summary()})")
+        raise InputError(f"preprocess.section needs a 3D cloud (got {points.summary()})")
     normal = np.asarray(params.normal, dtype=np.float64)
     base = float(np.dot(params.origin, normal) / np.linalg.norm(normal))  # plane 0 position
     slabs = scan.section_slabs(points.xyz, params.origin, params.normal, params.thickness,
@@ -141,7 +142,7 @@ def split(params: SplitParams, points: Points) -> dict[str, Any]:
 
 def _world(value: Curve | Points, node_name: str) -> Curve | Points:
     if value.dim == 2 and value.frame is None:
-        raise ValueError(f"{node_name}: the 2D input has no frame, so its plane in 3D is "
+        raise InputError(f"{node_name}: the 2D input has no frame, so its plane in 3D is "
                          "unknown; cut it with preprocess.section (which attaches one)")
     return value.to_3d()
 

@@ -28,6 +28,7 @@ from typing import Literal, get_args
 
 import numpy as np
 
+from curveflow.graph.errors import InputError
 from curveflow.nodes.geometry import arc_length, points_at
 from curveflow.nodes.types import Points, Skeleton
 
@@ -237,19 +238,19 @@ def synth_cloud(
         ≤ length/4000, end nodes and (branching) the junction node.
     """
     if kind not in _CURVES:
-        raise ValueError(f"kind must be one of {', '.join(KINDS)} (got {kind!r})")
+        raise InputError(f"kind must be one of {', '.join(KINDS)} (got {kind!r})")
     if dim not in (2, 3):
-        raise ValueError(f"dim must be 2 or 3 (got {dim!r})")
+        raise InputError(f"dim must be 2 or 3 (got {dim!r})")
     if n < 10:
-        raise ValueError(f"n must be at least 10 points (got {n})")
+        raise InputError(f"n must be at least 10 points (got {n})")
     if not noise >= 0:
-        raise ValueError(f"noise must be ≥ 0 (got {noise})")
+        raise InputError(f"noise must be ≥ 0 (got {noise})")
     if not 0 <= outliers <= 0.5:
-        raise ValueError(f"outliers must be a fraction in [0, 0.5] (got {outliers})")
+        raise InputError(f"outliers must be a fraction in [0, 0.5] (got {outliers})")
     ratio = (10.0 if kind == "variable_density" else 1.0) if density_ratio is None \
         else float(density_ratio)
     if not ratio >= 1:
-        raise ValueError(f"density_ratio must be ≥ 1 (got {density_ratio})")
+        raise InputError(f"density_ratio must be ≥ 1 (got {density_ratio})")
     rng = np.random.default_rng(seed)
     branches = _CURVES[kind](dim)
     ref = _reference(kind, branches)

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from curveflow.graph.errors import InputError
 from curveflow.nodes.types import Frame
 
 __all__ = ["VaultScan", "arch_profile", "vault_scan"]
@@ -92,7 +93,7 @@ def arch_profile(width: float, height: float, rho: float, depth: float = 0.0,
     ecc = rho - width / 2
     r = rho - depth
     if r <= ecc or r <= 0:
-        raise ValueError(f"rib depth {depth} leaves no arch for span {width} (radius {rho})")
+        raise InputError(f"rib depth {depth} leaves no arch for span {width} (radius {rho})")
     a = np.arccos(ecc / r)
     half = (n + 1) // 2
     phi = np.linspace(0.0, a, half)
@@ -263,19 +264,21 @@ def vault_scan(
     1M points take about a second.
     """
     if int(n) < 1:
-        raise ValueError(f"n must be ≥ 1 (got {n!r})")
+        raise InputError(f"n must be ≥ 1 (got {n!r})")
     if not (length > 0 and width > 0 and height > 0):
-        raise ValueError(f"length, width, height must be > 0 (got {length}, {width}, {height})")
+        raise InputError(f"length, width, height must be > 0 (got {length}, {width}, {height})")
     if vault not in ("semicircular", "pointed"):
-        raise ValueError(f"vault must be 'semicircular' or 'pointed' (got {vault!r})")
+        raise InputError(f"vault must be 'semicircular' or 'pointed' (got {vault!r})")
     if vault == "pointed" and pointed_ratio < 0.5:
-        raise ValueError(f"pointed_ratio must be ≥ 0.5 (got {pointed_ratio!r})")
+        raise InputError(f"pointed_ratio must be ≥ 0.5 (got {pointed_ratio!r})")
     if not 0 < rib_depth < width / 2 or not rib_width > 0 or not rib_spacing > rib_width:
-        raise ValueError(
+        raise InputError(
             f"need 0 < rib_depth < width/2 and rib_spacing > rib_width > 0 (got depth "
             f"{rib_depth}, width {rib_width}, spacing {rib_spacing})")
     if sigma < 0 or falloff <= 0 or gaps < 0 or gap_radius <= 0:
-        raise ValueError("sigma ≥ 0, falloff > 0, gaps ≥ 0 and gap_radius > 0 are required")
+        raise InputError(f"need sigma ≥ 0, falloff > 0, gaps ≥ 0 and gap_radius > 0 (got sigma "
+                         f"{sigma!r}, falloff {falloff!r}, gaps {gaps!r}, gap_radius "
+                         f"{gap_radius!r})")
     rng = np.random.default_rng(seed)
     rho = width / 2 if vault == "semicircular" else pointed_ratio * width
     nr = int(np.floor(length / rib_spacing + 1e-9))
@@ -304,7 +307,7 @@ def vault_scan(
             q = xyz[idx] - c
             keep[idx[np.einsum("ij,ij->i", q, q) <= r * r]] = False
         if not keep.any() and have == 0 and m >= 4_000_000:
-            raise ValueError("no surface point is visible from the scanner positions")
+            raise InputError("no surface point is visible from the scanner positions")
         rate = max(keep.mean(), 1e-3)
         kept_xyz.append(xyz[keep])
         kept_nrm.append(nrm[keep])

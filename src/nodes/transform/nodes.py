@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 from pydantic import Field
 
+from curveflow.graph.errors import InputError
 from curveflow.graph.spec import Input, Output, Params, node
 from curveflow.nodes.types import Points
 
@@ -28,7 +29,7 @@ def translate(params: TranslateParams, points: Points) -> dict[str, Any]:
     a 2D cloud uses its first two components."""
     t = np.asarray(params.offset, dtype=np.float64)
     if len(t) < points.dim:
-        raise ValueError(f"offset has {len(t)} components for {points.dim}D points")
+        raise InputError(f"offset has {len(t)} components for {points.dim}D points")
     return {"points": points.with_xyz(points.xyz + t[: points.dim])}
 
 

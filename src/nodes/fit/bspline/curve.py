@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from curveflow.graph.errors import InputError
 from curveflow.nodes.fit.bspline.knots import (
     arc_length_parameters,
     by_index,
@@ -134,22 +135,22 @@ def fit_bspline(
     pts = as_coords(xyz, "points to fit")
     p = int(degree)
     if not 1 <= p <= 5:
-        raise ValueError(f"degree must be between 1 and 5 (got {degree})")
+        raise InputError(f"degree must be between 1 and 5 (got {degree})")
     if smoothing not in ("auto", "lsq"):
-        raise ValueError(f"smoothing must be 'auto' or 'lsq' (got {smoothing!r})")
+        raise InputError(f"smoothing must be 'auto' or 'lsq' (got {smoothing!r})")
     if tolerance is not None and not tolerance > 0:
-        raise ValueError(f"tolerance must be > 0 (got {tolerance})")
+        raise InputError(f"tolerance must be > 0 (got {tolerance})")
     if noise is not None and not noise >= 0:
-        raise ValueError(f"noise must be ≥ 0 (got {noise})")
+        raise InputError(f"noise must be ≥ 0 (got {noise})")
     pts = pts[remove_consecutive_duplicates(pts, closed)]
     n = len(pts)
     need = p + 1
     if n < need:
-        raise ValueError(f"a degree-{p} fit needs at least {need} distinct points "
+        raise InputError(f"a degree-{p} fit needs at least {need} distinct points "
                          f"(got {n}); lower the degree or give more points")
     top = n if smoothing == "lsq" else MAX_CONTROL
     if n_control is not None and not need <= int(n_control) <= top:
-        raise ValueError(f"n_control must be between {need} (degree + 1) and {top} "
+        raise InputError(f"n_control must be between {need} (degree + 1) and {top} "
                          f"{'(the number of distinct points) ' if smoothing == 'lsq' else ''}"
                          f"(got {n_control})")
     center = pts.mean(axis=0)
@@ -200,7 +201,7 @@ def _search_control(run: Callable[[int], _Fit], lo: int, hi: int, tol: float) ->
         history.append(worst)
         stalled = len(history) >= 3 and history[-1] > 0.8 * history[-2] > 0.64 * history[-3]
         if m >= hi or stalled:
-            raise ValueError(
+            raise InputError(
                 f"no fit with up to {m} control points keeps every point within "
                 f"tolerance {tol:g} (max deviation {worst:.3g}"
                 f"{', no longer shrinking' if stalled else ''}); the points scatter more "
@@ -236,17 +237,17 @@ def sample_curve(curve: Curve, count: int | None = None,
     arc-length table of 64 samples per knot span (relative step error ≲ 1e-6).
     """
     if (count is None) == (spacing is None):
-        raise ValueError("give exactly one of count (number of points) or spacing (step)")
+        raise InputError("give exactly one of count (number of points) or spacing (step)")
     a, b = curve.domain
     grid = np.linspace(a, b, max(2048, 64 * len(curve.control)))
     s = arc_length(curve.evaluate(grid))
     if s[-1] <= 0:
-        raise ValueError("curve has zero length")
+        raise InputError("curve has zero length")
     if spacing is not None:
         if not spacing > 0:
-            raise ValueError(f"spacing must be > 0 (got {spacing})")
+            raise InputError(f"spacing must be > 0 (got {spacing})")
         count = max(2, round(s[-1] / spacing) + (0 if curve.closed else 1))
     if count is None or count < 2:
-        raise ValueError(f"count must be ≥ 2 (got {count})")
+        raise InputError(f"count must be ≥ 2 (got {count})")
     target = np.linspace(0.0, s[-1], count, endpoint=not curve.closed)
     return curve.evaluate(np.interp(target, s, grid))

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.interpolate import BSpline, CubicHermiteSpline
 
+from curveflow.graph.errors import InputError
 from curveflow.nodes.geometry import arc_length, project_to_polyline, remove_consecutive_duplicates
 
 __all__ = ["arc_length_parameters", "by_index", "extend_ends", "foot_parameters",
@@ -39,13 +40,13 @@ def initial_parameters(x: np.ndarray, closed: bool, block: int) -> tuple[np.ndar
     else:
         guide = x
     if len(guide) < 2 or arc_length(guide, closed)[-1] <= 0:
-        raise ValueError("the points to fit span zero length (all points coincide)")
+        raise InputError("the points to fit span zero length (all points coincide)")
     s, _ = project_to_polyline(x, guide, closed=closed, extend=not closed, k=2)
     if closed:
         return s, float(arc_length(guide, True)[-1])
     s = s - s.min()
     if s.max() <= 0:
-        raise ValueError("the points to fit span zero length (all points coincide)")
+        raise InputError("the points to fit span zero length (all points coincide)")
     return s, float(s.max())
 
 
@@ -165,7 +166,7 @@ def arc_length_parameters(t: np.ndarray, c: np.ndarray, p: int, closed: bool,
     speed = np.linalg.norm(d1(q.reshape(-1)), axis=1).reshape(q.shape)
     s = np.concatenate([[0.0], np.cumsum(half * (speed @ wg))])
     if s[-1] <= 0:
-        raise ValueError("the points to fit span zero length (all points coincide)")
+        raise InputError("the points to fit span zero length (all points coincide)")
     smap = CubicHermiteSpline(grid, s, np.linalg.norm(d1(grid), axis=1))
     s_u = np.clip(smap(u), 0.0, s[-1])
     if closed:

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from curveflow.graph.errors import InputError
 from curveflow.nodes.fit.bspline.curve import fit_bspline
 from curveflow.nodes.geometry import corner_pieces, remove_consecutive_duplicates
 from curveflow.nodes.types import Curve
@@ -67,12 +68,12 @@ def fit_skeleton(branches: Sequence[np.ndarray], edges: np.ndarray, *, degree: i
                 continue  # a single-vertex branch (a dot) carries no curve
             try:
                 c = fit_bspline(branch, closed=closed, degree=min(degree, distinct - 1), **fit)
-            except ValueError as err:
-                raise ValueError(f"skeleton branch {i}: {err}") from None
+            except InputError as err:
+                raise InputError(f"skeleton branch {i}: {err}") from err
             if len(pieces) > 1:
                 c = _snap_ends(c, branch[0], branch[-1])
             curves.append(c)
     if not curves:
-        raise ValueError("the skeleton has no branch with two distinct vertices (nothing "
+        raise InputError("the skeleton has no branch with two distinct vertices (nothing "
                          "to fit); check the method before it")
     return curves

@@ -11,6 +11,8 @@ from scipy.interpolate import BSpline
 from scipy.linalg import LinAlgError, cho_solve_banded, cholesky_banded
 from scipy.sparse import csr_matrix, diags
 
+from curveflow.graph.errors import InputError
+
 __all__ = ["Normal", "design", "penalty"]
 
 _LOG_LAMBDA = np.arange(-9.0, 9.5, 1.0)  # coarse grid of log10(λ) (λ relative, see _Normal)
@@ -97,10 +99,10 @@ class Normal:
     def _factor(self, lam: float) -> np.ndarray:
         try:
             return cholesky_banded(self.ab_a + lam * self.ab_p if lam > 0 else self.ab_a)
-        except LinAlgError:
-            raise ValueError(
+        except LinAlgError as err:
+            raise InputError(
                 "least-squares fit is singular: some control points have no points "
-                "under them; use fewer control points or smoothing='auto'") from None
+                "under them; use fewer control points or smoothing='auto'") from err
 
     def solve(self, lam: float) -> np.ndarray:
         """(m, d) coefficients (control points) for λ (0: plain least squares)."""

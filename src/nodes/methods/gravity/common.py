@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from curveflow.graph.errors import InputError
 from curveflow.nodes.geometry import resolution
 from curveflow.nodes.methods.crawling import group_scale
 
@@ -20,12 +21,16 @@ def point_weights(weights: Weights, n: int) -> np.ndarray | None:
     (``"uniform"``, ``"distance"``: computed per neighbourhood)."""
     if isinstance(weights, str):
         if weights not in ("uniform", "distance"):
-            raise ValueError(f"weights must be 'uniform', 'distance' or a per-point array "
+            raise InputError(f"weights must be 'uniform', 'distance' or a per-point array "
                              f"(got {weights!r})")
         return None
     w = np.asarray(weights, dtype=np.float64).reshape(-1)
     if len(w) != n or not np.isfinite(w).all() or (w < 0).any() or not (w > 0).any():
-        raise ValueError(f"per-point weights must be {n} finite values ≥ 0, not all zero")
+        got = f"{len(w)} values" if len(w) != n else \
+            "NaN or infinite values" if not np.isfinite(w).all() else \
+            f"a minimum of {w.min():g}" if (w < 0).any() else "all zeros"
+        raise InputError(f"per-point weights must be {n} finite values ≥ 0, not all zero "
+                         f"(got {got})")
     return w
 
 

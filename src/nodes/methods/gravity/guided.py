@@ -11,6 +11,7 @@ from typing import Literal
 import numpy as np
 from scipy.spatial import cKDTree
 
+from curveflow.graph.errors import InputError
 from curveflow.nodes.geometry import (
     CHI_MEDIAN,
     arc_length,
@@ -211,10 +212,10 @@ def gravity_guided(
     """
     x = as_coords(xyz, "gravity (guided)", 5, spread=True)
     if not branches:
-        raise ValueError("gravity (guided): the guide skeleton has no branches; run "
+        raise InputError("gravity (guided): the guide skeleton has no branches; run "
                          "method.trend first or use mode='stochastic'")
     if joints not in (None, "fixed", "meet"):
-        raise ValueError(f"joints must be 'fixed', 'meet' or None (got {joints!r})")
+        raise InputError(f"joints must be 'fixed', 'meet' or None (got {joints!r})")
     joints = joints or ("fixed" if preset == "paper" else "meet")
     rng = np.random.default_rng(seed)
     pw = point_weights(weights, len(x))
@@ -227,7 +228,7 @@ def gravity_guided(
     for line, cl in zip(branches, closed):
         y = np.array(line, dtype=np.float64)
         if y.ndim != 2 or y.shape[1] != x.shape[1]:
-            raise ValueError(f"guide is {y.shape[-1]}D but the cloud is {x.shape[1]}D")
+            raise InputError(f"guide is {y.shape[-1]}D but the cloud is {x.shape[1]}D")
         dup = cl and len(y) > 1 and np.allclose(y[0], y[-1])
         lines.append(y[:-1] if dup else y)
         dups.append(dup)

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
+from curveflow.graph.errors import InputError
 from curveflow.nodes.geometry import as_coords, fit_line, moving_average
 from curveflow.nodes.methods.gravity.common import Weights, is_gaussian, point_weights
 from curveflow.nodes.methods.normal_vector import auto_window
@@ -69,7 +70,7 @@ def gravity_ordered(
     else:
         h = int(half_window)
     if h < 1:
-        raise ValueError(f"half_window must be ≥ 1, or 0 for automatic (got {half_window})")
+        raise InputError(f"half_window must be ≥ 1, or 0 for automatic (got {half_window})")
     h = min(h, max(1, (n - 1) // (2 if closed else 4)))
     y = x
     for _ in range(iterations):

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from curveflow.graph.errors import InputError
 from curveflow.nodes.geometry import as_coords, ball_count, spaced_subset
 from curveflow.nodes.methods.gravity.common import (
     BIG,
@@ -164,7 +165,7 @@ def _density_shift(y: np.ndarray, rescov: np.ndarray, radius: float) -> np.ndarr
 def _require(counts: np.ndarray, radius: float, what: str) -> None:
     med = float(np.median(counts)) if len(counts) else 0.0
     if med < 3:
-        raise ValueError(f"gravity ({what}): radius {radius:.4g} finds a median of {med:g} "
+        raise InputError(f"gravity ({what}): radius {radius:.4g} finds a median of {med:g} "
                          "neighbours per point; increase radius (or use radius=0 for "
                          "automatic)")
 

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
+from curveflow.graph.errors import InputError
 from curveflow.nodes.geometry import as_coords, resolution
 from curveflow.nodes.methods.trend.bridges import bridge_gaps
 from curveflow.nodes.methods.trend.junctions import refine_corners, refine_junctions
@@ -201,16 +202,16 @@ def trend_skeleton(
     """
     pts = full = as_coords(xyz, "trend", _MIN_POINTS, spread=True)
     if radius is not None and not radius > 0:
-        raise ValueError(f"trend: radius must be > 0 (got {radius})")
+        raise InputError(f"trend: radius must be > 0 (got {radius})")
     if not 0 < step_factor <= 1:
-        raise ValueError(f"trend: step_factor must be in (0, 1] (got {step_factor})")
+        raise InputError(f"trend: step_factor must be in (0, 1] (got {step_factor})")
     rng = np.random.default_rng(seed)
     if len(pts) > max_points:
         pts = pts[np.sort(rng.choice(len(pts), max_points, replace=False))]
     tree = cKDTree(pts)
     res = resolution(pts, sample=20_000, seed=seed, tree=tree)
     if res <= 0:
-        raise ValueError("trend: all points are duplicates; the cloud has no resolution")
+        raise InputError("trend: all points are duplicates; the cloud has no resolution")
     if radius is not None:
         r = float(radius)
     elif thickness_factor > 0:
@@ -221,14 +222,14 @@ def trend_skeleton(
     med = float(np.median(counts))
     need = max(min_cluster, 3)
     if med < 2 * need:
-        raise ValueError(
+        raise InputError(
             f"trend: radius {r:.4g} finds a median of {med:.0f} neighbours per point "
             f"(resolution {res:.4g}); at least {2 * need} are needed: increase radius "
             "or radius_factor"
         )
     extent = float(np.ptp(pts, axis=0).max())
     if r >= extent:
-        raise ValueError(
+        raise InputError(
             f"trend: radius {r:.4g} is not smaller than the cloud extent {extent:.4g}; "
             "decrease radius or radius_factor"
         )
