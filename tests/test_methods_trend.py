@@ -329,8 +329,9 @@ def test_bridge_marks_the_inferred_vertices():
     assert gap.any() and not (gap & ~flags).any()  # every vertex in the gap is inferred
     (length,) = res.info["bridges"]
     seg = np.linalg.norm(np.diff(b, axis=0), axis=1)
-    inferred_length = seg[flags[1:] | flags[:-1]].sum()  # segments touching one
-    assert inferred_length == pytest.approx(length, rel=1e-9)
+    (segments,) = res.inferred_segments  # segment flags, as Skeleton.inferred takes them
+    assert seg[segments].sum() == pytest.approx(length, rel=1e-9)
+    assert plain.inferred_segments == ()
 
 
 def test_bridge_leaves_longer_gaps_and_ends_that_do_not_face():

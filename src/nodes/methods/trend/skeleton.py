@@ -59,6 +59,15 @@ class TrendResult:
         return self.nodes[self.degrees >= 3]
 
     @property
+    def inferred_segments(self) -> tuple[np.ndarray, ...]:
+        """Per branch, (m_i − 1,) bool: segment j (vertex j → j + 1) touches a vertex a
+        bridge placed, so it is inferred, not measured (the convention of
+        ``Skeleton.inferred``); () when nothing was bridged."""
+        if not any(f.any() for f in self.inferred):
+            return ()
+        return tuple(f[1:] | f[:-1] for f in self.inferred)
+
+    @property
     def is_single_loop(self) -> bool:
         return len(self.branches) == 1 and int(self.edges[0, 0]) == int(self.edges[0, 1])
 
