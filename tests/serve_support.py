@@ -54,7 +54,10 @@ def make_served(tmp_path: Path) -> Path:
     return root
 
 
-def client(root: Path, graph: str | None = "graphs/section.json", **kw: Any) -> TestClient:
+def client(root: Path, graph: str | None = "graphs/section.json", *,
+           raise_server_exceptions: bool = True, **kw: Any) -> TestClient:
+    """A test client of an app serving ``root`` (``graph`` inside it), sending the token."""
     app = create_app(root=root, graph=root / graph if graph else None, token=TOKEN,
                      cache_dir=root.parent / "cache", debounce=kw.pop("debounce", 0.02), **kw)
-    return TestClient(app, base_url=BASE, headers={"Authorization": f"Bearer {TOKEN}"})
+    return TestClient(app, base_url=BASE, headers={"Authorization": f"Bearer {TOKEN}"},
+                      raise_server_exceptions=raise_server_exceptions)

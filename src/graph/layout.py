@@ -95,7 +95,8 @@ class Box:
 
 @dataclass(frozen=True)
 class Wire:
-    """One wire, with its route: port, the dummy points it passes, port."""
+    """One wire, with its route: source port, where it enters and leaves each layer it
+    passes (a horizontal lane between that layer's boxes), target port."""
 
     source: str
     source_port: str
@@ -231,26 +232,26 @@ def layered_layout(nodes: Mapping[str, Any], registry: Registry = REGISTRY) -> L
         rows = max(len(ins), len(outs), 1)
         items[n] = _Item(n, layer[n], HEADER + ROW * rows + PAD, _port_offsets(list(ins)),
                          _port_offsets(list(outs)))
-    # layered edges (a, a_port, b, b_port) between consecutive layers, through dummies
+    # layered edges (a, a_port, b, b_port) between consecutive layers, through dummies;
+    # the wires of one output port share their dummies (a trunk that fans out at the end)
     chains: list[list[str]] = []
-    links: list[tuple[str, str, str, str]] = []
-    for k, (s, sp, t, tp) in enumerate(wires):
+    links: dict[tuple[str, str, str, str], None] = {}
+    for s, sp, t, tp in wires:
         if s == t or layer[t] <= layer[s]:
             chains.append([s, t])
             continue
         chain = [s]
         for lay in range(layer[s] + 1, layer[t]):
-            d = f"\0{k}:{lay}"
-            items[d] = _Item(d, lay, 0.0, {"": 0.0}, {"": 0.0})
+            d = f"\0{s}.{sp}:{lay}"
+            items.setdefault(d, _Item(d, lay, 0.0, {"": 0.0}, {"": 0.0}))
             chain.append(d)
         chain.append(t)
         chains.append(chain)
-        ports = [sp] + [""] * (len(chain) - 2) + [tp]
         for i in range(len(chain) - 1):
-            links.append((chain[i], ports[i] if i == 0 else "", chain[i + 1],
-                          ports[-1] if i == len(chain) - 2 else ""))
-    order = _order(items, links)
-    ys = _coordinates(items, links, order)
+            links[(chain[i], sp if i == 0 else "", chain[i + 1],
+                   tp if i == len(chain) - 2 else "")] = None
+    order = _order(items, list(links))
+    ys = _coordinates(items, list(links), order)
     # columns
     n_layers = max((it.layer for it in items.values()), default=-1) + 1
     widths = [0.0] * n_layers
@@ -277,14 +278,17 @@ def layered_layout(nodes: Mapping[str, Any], registry: Registry = REGISTRY) -> L
     for (s, sp, t, tp), chain in zip(wires, chains):
         a, b = boxes[s], boxes[t]
         mids: list[tuple[float, float]] = []
-        if not (a.saved or b.saved):
-            mids = [(xs[items[d].layer] + widths[items[d].layer] / 2, ys[d]) for d in chain[1:-1]]
+        if not (a.saved or b.saved):  # a lane across each column it passes
+            for d in chain[1:-1]:
+                lay = items[d].layer
+                mids += [(xs[lay], ys[d]), (xs[lay] + widths[lay], ys[d])]
         typ = b_type = a.outputs.get(sp, (0.0, "?"))[1]
         if typ == "?":
             typ = b_type
         routed.append(Wire(s, sp, t, tp, typ, (a.port("out", sp), *mids, b.port("in", tp))))
     width = max((b.x + b.width for b in boxes.values()), default=0.0)
-    height = max((b.y + b.height for b in boxes.values()), default=0.0)
+    height = max([*(b.y + b.height for b in boxes.values()),
+                  *(y for w in routed for _, y in w.points)], default=0.0)
     return Layout(boxes, tuple(routed), width, height)
 
 

@@ -174,7 +174,7 @@ def create_app(*, root: str | Path | None = None, graph: str | Path | None = Non
     session = Session(served, registry)
     hub = EventHub()
     runner = Runner(hub, Path(cache_dir) if cache_dir else default_cache_dir(),
-                    debounce=debounce, executor=executor)
+                    debounce=debounce, executor=executor, registry=registry)
     if graph is not None:
         path = Path(graph).absolute()
         if not served.contains(path):

@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from curveflow.graph.model import Graph, RunResult
+from curveflow.graph.registry import REGISTRY, Registry
 from curveflow.graph.scheduler import ProgressEvent
 from curveflow.serve.events import EventHub
 from curveflow.serve.session import Snapshot
@@ -67,16 +68,20 @@ class _Run:
     snap: Snapshot
     done: threading.Event = field(default_factory=threading.Event)
     cancelled: bool = False
-    report: dict[str, Any] | None = None
+    result: RunResult | None = None
+    error: str = ""
+    finished: bool = False  # and not superseded
     t0: float = field(default_factory=time.perf_counter)
+    seconds: float = 0.0
 
 
 class Runner:
     """Solves the session's graph in background threads and keeps node states."""
 
     def __init__(self, hub: EventHub, cache_dir: Path, *, debounce: float = 0.25,
-                 executor: str = "threads") -> None:
+                 executor: str = "threads", registry: Registry = REGISTRY) -> None:
         self.hub = hub
+        self.registry = registry
         self.cache_dir = cache_dir
         self.debounce = debounce
         self.executor = executor
@@ -99,7 +104,7 @@ class Runner:
             self._states = self._restate(snap)
             active = self._active
             if active is not None and active.snap.checked.signatures != snap.checked.signatures:
-                active.cancelled = True
+                self._cancel(active)
             stale = any(s.status == "stale" for s in self._states.values())
             if solve and stale and (active is None or active.cancelled):
                 self._arm(self.debounce)
@@ -119,6 +124,15 @@ class Runner:
             states[node_id] = old if keep else NodeState("stale", signature=sig)
         return states
 
+    def _cancel(self, run: _Run) -> None:
+        """Supersede ``run`` (the lock is held): it stops at its next progress event and
+        its results are dropped."""
+        if not run.cancelled:
+            run.cancelled = True
+            self.hub.publish("run-cancelled", {"revision": run.snap.revision, "run": run.id,
+                                               "seconds": round(time.perf_counter() - run.t0,
+                                                                6)})
+
     def _arm(self, delay: float) -> None:
         if self._timer is not None:
             self._timer.cancel()
@@ -136,7 +150,7 @@ class Runner:
                 self._timer.cancel()
                 self._timer = None
             if self._active is not None:
-                self._active.cancelled = True
+                self._cancel(self._active)
             run = _Run(next(self._ids), self._snap)
             self._active = run
         threading.Thread(target=self._execute, args=(run,), name=f"curveflow-run-{run.id}",
@@ -159,8 +173,11 @@ class Runner:
             left = None if deadline is None else max(0.0, deadline - time.monotonic())
             if not active.done.wait(left):
                 raise TimeoutError(f"run {active.id} did not finish in {timeout} s")
-            if active.report is not None and not active.cancelled:
-                return active.report
+            with self._lock:
+                current = self._snap
+                if active.finished and current is not None and \
+                        active.snap.checked.signatures == current.checked.signatures:
+                    return self._report(active)
 
     def _execute(self, run: _Run) -> None:
         snap = run.snap
@@ -168,7 +185,8 @@ class Runner:
         self.hub.publish("run-start", {**base,
                                  "nodes": sorted(snap.checked.runnable)})
         graph = Graph.from_json({**snap.doc, "nodes": snap.checked.runnable},
-                                base_dir=snap.base_dir) if snap.checked.runnable else None
+                                base_dir=snap.base_dir, registry=self.registry) \
+            if snap.checked.runnable else None
         result: RunResult | None = None
         error = ""
         try:
@@ -229,21 +247,22 @@ class Runner:
                         if self._states[node_id].status in ("stale", "running"):
                             self._states[node_id] = replace(self._states[node_id],
                                                             status="failed", error=error)
-                run.report = self._report(run, result, error)
+                run.result, run.error, run.finished = result, error, True
+                run.seconds = time.perf_counter() - run.t0
+                report = self._report(run)
         seconds = time.perf_counter() - run.t0
         if current:
-            self.hub.publish("run-end", {"revision": self._revision(), "run": run.id,
+            self.hub.publish("run-end", {"revision": report["revision"], "run": run.id,
                                          "seconds": round(seconds, 6),
-                                     "error": error, "report": run.report})
-        else:
-            self.hub.publish("run-cancelled", {"revision": snap.revision, "run": run.id,
-                                               "seconds": round(seconds, 6)})
+                                         "error": error, "report": report})
         run.done.set()
 
-    def _report(self, run: _Run, result: RunResult | None, error: str) -> dict[str, Any]:
+    def _report(self, run: _Run) -> dict[str, Any]:
         """The run report as ``curveflow run --report`` writes it, plus ``revision``,
-        ``problems`` and the nodes that could not run."""
-        snap = run.snap
+        ``problems`` and the nodes that could not run, for the current revision (whose
+        runnable nodes are the run's: the caller holds the lock and checked that)."""
+        snap = self._snap or run.snap
+        result, error = run.result, run.error
         nodes = dict(result.report()["nodes"]) if result else {}
         for node_id, decl in (snap.doc.get("nodes") or {}).items():
             if node_id not in nodes and node_id in snap.checked.blocked:
@@ -252,8 +271,8 @@ class Runner:
                                   "status": status, "seconds": 0.0, "tasks": 0,
                                   "executed_tasks": 0, "summary": "", "error": reason}
         report = {"graph": snap.doc.get("name", "graph"), "nodes": nodes,
-                  "seconds": round(time.perf_counter() - run.t0, 6),
-                  "revision": self._revision(), "run": run.id,
+                  "seconds": round(run.seconds, 6), "revision": snap.revision,
+                  "run": run.id,
                   "problems": [{"where": p.where, "message": p.message}
                                for p in snap.checked.problems]}
         if error:
@@ -294,4 +313,4 @@ class Runner:
             if self._timer is not None:
                 self._timer.cancel()
             if self._active is not None:
-                self._active.cancelled = True
+                self._cancel(self._active)
