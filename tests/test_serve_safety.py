@@ -278,7 +278,7 @@ def live_server(tmp_path):
     served = make_served(tmp_path)
     import socket
 
-    sock = socket.socket()
+    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM, socket.IPPROTO_TCP)  # nodelay
     sock.bind(("127.0.0.1", 0))
     port = sock.getsockname()[1]
     app = create_app(root=served, graph=served / "graphs" / "section.json", token=TOKEN,
