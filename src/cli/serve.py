@@ -1,9 +1,9 @@
 """``curveflow serve [GRAPH.json]``: the canvas in a browser, on a local web server.
 
 Binds 127.0.0.1 unless told otherwise and prints the URL with a fresh access token, as
-Jupyter does. ``--root`` is the only folder the app reads or writes; by default the
-working directory when GRAPH lies inside it (so the demos' ``../../out`` files are in
-reach), else GRAPH's folder.
+Jupyter does. ``--root`` is the only folder the app reads or writes; by default GRAPH's
+folder (the shipped graphs write into ``out/`` beside themselves), else the working
+directory.
 """
 
 from __future__ import annotations
@@ -27,8 +27,7 @@ def add_arguments(s: argparse.ArgumentParser) -> None:
     s.add_argument("graph", nargs="?", help="graph file to open (created on first save "
                                             "when it does not exist)")
     s.add_argument("--root", help="the only folder the app may read or write (default: "
-                                  "the working directory when GRAPH is inside it, else "
-                                  "GRAPH's folder)")
+                                  "GRAPH's folder, else the working directory)")
     s.add_argument("--host", default="127.0.0.1",
                    help="address to bind (default 127.0.0.1: this machine only)")
     s.add_argument("--port", type=int, default=8765, help="port (default 8765; 0: any free)")
@@ -39,11 +38,7 @@ def add_arguments(s: argparse.ArgumentParser) -> None:
 
 
 def default_root(graph: str | None) -> Path:
-    cwd = Path.cwd().resolve()
-    if graph is None:
-        return cwd
-    g = Path(graph).resolve()
-    return cwd if cwd in g.parents else g.parent
+    return Path(graph).resolve().parent if graph else Path.cwd().resolve()
 
 
 def _bind(host: str, port: int) -> socket.socket:
