@@ -101,6 +101,17 @@ def test_requests_from_other_pages_are_refused(tmp_path, headers) -> None:
     assert after["revision"] == before["revision"]
 
 
+def test_a_link_from_another_page_still_needs_the_token(tmp_path) -> None:
+    served = make_served(tmp_path)
+    nav = {"sec-fetch-site": "cross-site", "sec-fetch-mode": "navigate"}
+    with client(served) as c:
+        anonymous = httpx.Client(transport=c._transport, base_url=BASE)
+        assert anonymous.get("/", headers=nav).status_code == 401
+        assert anonymous.get(f"/?token={TOKEN}", headers=nav).status_code == 303
+        assert c.put("/api/graph", json=section_graph(),
+                     headers={**nav, "sec-fetch-mode": "cors"}).status_code == 403
+
+
 def test_same_origin_requests_pass_and_no_cors_headers_are_sent(tmp_path) -> None:
     served = make_served(tmp_path)
     with client(served) as c:

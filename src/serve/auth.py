@@ -10,8 +10,9 @@
   127.0.0.1 (DNS rebinding) is refused.
 - **Origin.** A browser request sent from another page (its ``Origin`` header is not
   this server's, or ``Sec-Fetch-Site`` says ``cross-site``/``same-site``) is refused, so
-  a web page open in the same browser cannot drive the server. There are no CORS
-  headers: no other origin may read the answers.
+  a web page open in the same browser cannot drive the server; only following a link
+  (a GET navigation, which cannot read the answer and carries no cookie) goes on to the
+  token check. There are no CORS headers: no other origin may read the answers.
 """
 
 from __future__ import annotations
@@ -76,13 +77,17 @@ class Guard:
         return bool(name) and (name in _LOCAL_NAMES or _is_ip(name) or
                                name == _host_name(self.bound_host))
 
-    def _origin_ok(self, headers: dict[str, str]) -> bool:
+    def _origin_ok(self, method: str, headers: dict[str, str]) -> bool:
         origin = headers.get("origin")
         if origin is not None and origin not in self.allowed_origins and \
                 origin.lower() != f"http://{headers.get('host', '').lower()}":
             return False
         site = headers.get("sec-fetch-site")
-        return site in (None, "same-origin", "none") or origin in self.allowed_origins
+        # a link followed from another page (a GET navigation) cannot read the answer and
+        # carries no cookie (SameSite=Strict): it is let through to the token check
+        navigation = method == "GET" and headers.get("sec-fetch-mode") == "navigate"
+        return site in (None, "same-origin", "none") or origin in self.allowed_origins \
+            or navigation
 
     def _token_of(self, scope: Scope, headers: dict[str, str]) -> tuple[str | None, bool]:
         """The token presented, and whether it came in the query string."""
@@ -112,7 +117,7 @@ class Guard:
                           "addressed to localhost or an IP address (Host header "
                           f"{headers.get('host', '')!r} refused)")
             return
-        if not self._origin_ok(headers):
+        if not self._origin_ok(scope.get("method", ""), headers):
             await _refuse(send, 403, "cross_origin", "requests from other web pages are "
                           "refused (Origin "
                           f"{headers.get('origin', headers.get('sec-fetch-site'))!r})")

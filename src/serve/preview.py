@@ -15,9 +15,12 @@ Each port type becomes a JSON object with a ``kind``; coordinates are arrays of 
 - Metrics, Report, Table: their JSON; numbers, text and flags: the value; Files: the
   paths.
 
-Where a value marks stretches as inferred rather than measured (a boolean point
-attribute ``inferred``, or an ``inferred`` flag per skeleton branch), the flags are
-sent along (``inferred``), so the canvas can dash them.
+Stretches inferred rather than measured (bridged across an occlusion, extrapolated)
+are sent as ``inferred``: one flag per segment of each shown polyline (a sampled curve,
+each skeleton branch), or one per shown point for points with a boolean ``inferred``
+attribute, so the canvas can dash them. A decimated segment is inferred when any
+segment it stands for is. Provenance (``meta``: source file, CRS, section, …) is sent
+as it is.
 """
 
 from __future__ import annotations
@@ -37,12 +40,18 @@ MAX_POINTS = 200_000
 CURVE_SAMPLES = 400
 
 
+def _span(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-column min and max of an (n, d) array (column by column: numpy's axis-0
+    reduction of a narrow array is about ten times slower)."""
+    cols = [a[:, j] for j in range(a.shape[1])]
+    return np.array([c.min() for c in cols]), np.array([c.max() for c in cols])
+
+
 def _array(a: np.ndarray, encoding: str) -> Any:
     a = np.asarray(a, dtype=np.float64)
     if encoding == "base64":
         a2 = a.reshape(len(a), -1) if a.ndim > 1 else a.reshape(-1, 1)
-        offset = ((a2.min(axis=0) + a2.max(axis=0)) / 2 if len(a2) else
-                  np.zeros(a2.shape[1]))
+        offset = sum(_span(a2)) / 2 if len(a2) else np.zeros(a2.shape[1])
         packed = np.ascontiguousarray(a2 - offset, dtype="<f4")
         return {"dtype": "float32", "shape": list(a2.shape), "offset": offset.tolist(),
                 "base64": base64.b64encode(packed.tobytes()).decode("ascii")}
@@ -54,13 +63,15 @@ def _rows(n: int, keep: int, ordered: bool) -> np.ndarray:
         return np.arange(n)
     if ordered:
         return np.unique(np.linspace(0, n - 1, keep).round().astype(np.int64))
-    return np.sort(np.random.default_rng(0).choice(n, size=keep, replace=False))
+    keys = np.random.default_rng(0).random(n)  # a uniform random subset, row order kept
+    return np.sort(np.argpartition(keys, keep)[:keep])
 
 
 def _bounds(xyz: np.ndarray) -> dict[str, list[float]] | None:
     if not len(xyz):
         return None
-    return {"min": xyz.min(axis=0).tolist(), "max": xyz.max(axis=0).tolist()}
+    lo, hi = _span(xyz)
+    return {"min": lo.tolist(), "max": hi.tolist()}
 
 
 def _frame(value: Any) -> Any:
@@ -72,38 +83,63 @@ def _points(v: Any, max_points: int, encoding: str) -> dict[str, Any]:
     rows = _rows(len(v.xyz), max_points, bool(v.ordered))
     out = {"kind": "points", "dim": v.dim, "count": len(v.xyz), "shown": len(rows),
            "ordered": bool(v.ordered), "closed": bool(v.closed), "frame": _frame(v),
-           "bounds": _bounds(v.xyz), "xyz": _array(v.xyz[rows], encoding)}
+           "bounds": _bounds(v.xyz), "xyz": _array(v.xyz[rows], encoding), **_meta(v)}
     inferred = v.attributes.get("inferred")
     if inferred is not None and inferred.dtype == bool:
         out["inferred"] = np.asarray(inferred)[rows].tolist()
     return out
 
 
+def _segments_kept(flags: np.ndarray, rows: np.ndarray) -> list[bool]:
+    """Segment flags (m − 1,) of a polyline reduced to its vertices ``rows`` (sorted):
+    kept segment k covers segments rows[k] … rows[k+1] − 1."""
+    if len(rows) < 2:
+        return []
+    count = np.concatenate([[0], np.cumsum(np.asarray(flags, dtype=np.int64))])
+    return (count[rows[1:]] - count[rows[:-1]] > 0).tolist()
+
+
+def _meta(value: Any) -> dict[str, Any]:
+    meta = getattr(value, "meta", None)
+    return {"meta": dict(meta)} if meta else {}
+
+
 def _curve(v: Any, samples: int, encoding: str) -> dict[str, Any]:
     n = max(2, min(int(samples), 20_000))
-    pts = v.sample(n)
+    a, b = v.domain
+    u = np.linspace(a, b, n, endpoint=not v.closed)
     if v.closed:
-        pts = np.vstack([pts, pts[:1]])
-    return {"kind": "curve", "dim": v.dim, "degree": v.degree, "closed": bool(v.closed),
-            "frame": _frame(v), "length": v.length(), "bounds": _bounds(pts),
-            "points": _array(pts, encoding), "control": _array(v.control, encoding)}
+        u = np.append(u, b)
+    pts = v.evaluate(u)
+    out = {"kind": "curve", "dim": v.dim, "degree": v.degree, "closed": bool(v.closed),
+           "frame": _frame(v), "length": v.length(), "bounds": _bounds(pts),
+           "points": _array(pts, encoding), "control": _array(v.control, encoding),
+           **_meta(v)}
+    intervals = np.asarray(getattr(v, "inferred", np.empty((0, 2)))).reshape(-1, 2)
+    if len(intervals):
+        mid = (u[1:] + u[:-1]) / 2
+        inside = (mid[:, None] >= intervals[:, 0]) & (mid[:, None] <= intervals[:, 1])
+        out["inferred"] = inside.any(axis=1).tolist()
+    return out
 
 
 def _skeleton(v: Any, max_points: int, encoding: str) -> dict[str, Any]:
     total = sum(len(b) for b in v.branches)
     share = 1.0 if total <= max_points else max_points / total
-    branches = []
-    for b in v.branches:
-        keep = max(2, math.floor(len(b) * share))
-        branches.append(_array(b[_rows(len(b), keep, True)], encoding))
-    out = {"kind": "skeleton", "dim": v.dim, "frame": _frame(v),
-           "count": total, "shown": sum(min(len(b), max(2, math.floor(len(b) * share)))
-                                        for b in v.branches),
-           "bounds": _bounds(v.points()), "branches": branches,
-           "junctions": _array(v.junctions, encoding), "ends": _array(v.ends, encoding)}
-    inferred = getattr(v, "inferred", None)
-    if inferred is not None:
-        out["inferred"] = [bool(x) for x in inferred]
+    flags = tuple(getattr(v, "inferred", ()) or ())
+    branches, inferred, shown = [], [], 0
+    for i, b in enumerate(v.branches):
+        rows = _rows(len(b), max(2, math.floor(len(b) * share)), True)
+        shown += len(rows)
+        branches.append(_array(b[rows], encoding))
+        if flags:
+            inferred.append(_segments_kept(flags[i], rows))
+    out = {"kind": "skeleton", "dim": v.dim, "frame": _frame(v), "count": total,
+           "shown": shown, "bounds": _bounds(v.points()), "branches": branches,
+           "junctions": _array(v.junctions, encoding), "ends": _array(v.ends, encoding),
+           **_meta(v)}
+    if flags:
+        out["inferred"] = inferred
     return out
 
 

@@ -108,8 +108,8 @@ async def get_graph(request: Request) -> Response:
 
 
 def _accept(ctx: Context, snap: Snapshot) -> Response:
-    ctx.runner.edited(snap)
     ctx.hub.publish("graph", {"revision": snap.revision, "path": ctx.session.relpath(snap)})
+    ctx.runner.edited(snap)
     return JSON(_graph_view(ctx, snap))
 
 
@@ -358,8 +358,7 @@ async def save(request: Request) -> Response:
     except FileNotFoundError as exc:
         raise ApiError(400, "no_path", str(exc)) from exc
     if snap.revision != before:
-        ctx.runner.edited(snap)
-        ctx.hub.publish("graph", {"revision": snap.revision, "path": ctx.session.relpath(snap)})
+        _accept(ctx, snap)
     return JSON({**_graph_view(ctx, snap), "saved": ctx.session.relpath(snap)})
 
 

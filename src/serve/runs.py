@@ -255,6 +255,7 @@ class Runner:
             self.hub.publish("run-end", {"revision": report["revision"], "run": run.id,
                                          "seconds": round(seconds, 6),
                                          "error": error, "report": report})
+            self.hub.publish("state", self.state())
         run.done.set()
 
     def _report(self, run: _Run) -> dict[str, Any]:
