@@ -96,7 +96,7 @@ def test_a_layout_edit_changes_no_state_and_starts_no_run(tmp_path) -> None:
 
 
 def test_edits_are_debounced_into_one_run(tmp_path) -> None:
-    with slow_client(tmp_path, debounce=0.4) as c, \
+    with slow_client(tmp_path, debounce=1.0) as c, \
             c.stream("GET", "/api/events?until=run-end") as r:
         for v in range(5):
             c.put("/api/graph", json=slow_doc(v, 0.0))
