@@ -454,7 +454,7 @@ function Editor() {
         <button type="button" className="run" onClick={runNow} disabled={running}>{running ? "Running…" : "Run"}</button>
         <div className="progress" role="progressbar" aria-valuemin={0} aria-valuemax={100} aria-valuenow={progress ? Math.round(progress.fraction * 100) : running ? 0 : 100}>
           <div style={{ width: `${progress ? progress.fraction * 100 : running ? 3 : 0}%` }} />
-          <span>{progress ? `${progress.node || ""} ${progress.message || ""} ${Math.round(progress.fraction * 100)}%` : running ? "solving…" : ""}</span>
+          <span>{progress ? `${Math.round(progress.fraction * 100)}%${progress.total ? ` · ${progress.done}/${progress.total} nodes` : ""}${progress.node ? ` · ${progress.node}` : ""}${progress.message ? `: ${progress.message}` : ""}` : running ? "solving…" : ""}</span>
         </div>
         <span className="counts">
           {Object.entries(counts).map(([k, n]) => <span key={k} className="count" style={{ background: statusColour(k) }}>{n} {k}</span>)}

@@ -39,7 +39,8 @@ function NodeBox({ id, data, selected }) {
   const rows = Math.max(inputs.length, outputs.length);
   const message = state?.error || (problems.length ? problems.map((p) => p.message).join("; ") : "");
   const running = status === "running" && state?.progress != null ? ` ${Math.round(state.progress * 100)}%` : "";
-  const timed = (status === "executed" || status === "cached" || status === "failed") && state?.seconds != null;
+  // seconds arrive with the end of a run; a node finished mid-run has none yet
+  const timed = (status === "executed" || status === "cached" || status === "failed") && state?.seconds > 0;
   const cls = ["node", selected ? "selected" : "", problems.length || status === "failed" || status === "invalid" ? "has-error" : ""];
   return (
     <div className={cls.join(" ")} data-node={id} data-status={status}>
