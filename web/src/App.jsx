@@ -53,7 +53,6 @@ function Editor() {
   const [progress, setProgress] = useState(null);
   const [running, setRunning] = useState(false);
   const [picker, setPicker] = useState(null);
-  const [revision, setRevision] = useState(0);
   const [loaded, setLoaded] = useState(false);
   const history = useRef({ past: [], future: [], key: null, at: 0 });
   const docRef = useRef(doc);
@@ -61,6 +60,7 @@ function Editor() {
   const editSeq = useRef(0); // edits made so far
   const unsent = useRef(false); // edits not yet accepted by the server
   const shiftHeld = useRef(false);
+  const dragFrom = useRef(null); // the document when the current drag began
   const timer = useRef(null);
   const clipboard = useRef(null);
 
@@ -87,7 +87,6 @@ function Editor() {
     setFile(view.path ?? null);
     setSaved(JSON.stringify(view.graph));
     latest.current = view.revision;
-    setRevision(view.revision);
     setProblems(problemsOf(view));
     setLoaded(true);
     requestAnimationFrame(() => flow.fitView({ padding: 0.08 }));
@@ -164,7 +163,6 @@ function Editor() {
       if (seq !== editSeq.current) return; // a newer edit is on its way
       unsent.current = false;
       latest.current = view.revision;
-      setRevision(view.revision);
       setProblems(problemsOf(view));
       refreshState(view.revision);
     } catch (err) {
@@ -190,8 +188,8 @@ function Editor() {
   // ---- editing ----------------------------------------------------------------------
   /** Make `next` the document; `key` merges a burst of the same edit (a slider drag)
    * into one undo step; engine edits mark what they touch stale and re-solve. */
-  const edit = useCallback((next, { key = null, engine = true } = {}) => {
-    const prev = docRef.current;
+  const edit = useCallback((next, { key = null, engine = true, from = null } = {}) => {
+    const prev = from || docRef.current;
     if (next === prev) return;
     const h = history.current;
     const now = Date.now();
@@ -270,35 +268,48 @@ function Editor() {
 
   const onNodesChange = useCallback((changes) => {
     setRfNodes((ns) => applyNodeChanges(changes.filter((c) => c.type !== "remove"), ns));
-    const moved = changes.filter((c) => c.type === "position" && c.position);
+    const at = docRef.current.nodes;
+    const moved = changes.filter((c) => c.type === "position" && c.position &&
+      (c.position.x !== at[c.id]?.ui?.x || c.position.y !== at[c.id]?.ui?.y));
     const dropped = changes.some((c) => c.type === "position" && c.dragging === false);
+    let next = docRef.current;
     if (moved.length) {
-      const positions = Object.fromEntries(moved.map((c) => [c.id, c.position]));
-      const next = G.setPositions(docRef.current, positions);
-      if (dropped) edit(next, { key: "move", engine: false });
-      else {
-        docRef.current = next;
-        setDoc(next);
-      }
-    } else if (dropped) {
-      edit({ ...docRef.current }, { key: "move", engine: false });
+      dragFrom.current ??= docRef.current;
+      next = G.setPositions(next, Object.fromEntries(moved.map((c) => [c.id, c.position])));
+    }
+    if (dropped && dragFrom.current) {
+      // the whole drag is one undo step, from where the boxes were when it began
+      edit(next, { engine: false, from: dragFrom.current });
+      dragFrom.current = null;
+    } else if (moved.length) {
+      docRef.current = next;
+      setDoc(next);
     }
   }, [edit]);
 
   const onSelectionChange = useCallback(({ nodes }) => setSelected(nodes.map((n) => n.id)), []);
 
-  // React Flow's nodes follow the document; their measured sizes and selection stay.
+  // React Flow's nodes follow the document; their measured sizes and selection stay,
+  // and a node whose declaration, state and problems did not change keeps its data
+  // object, so its box does not re-render.
   useEffect(() => {
     setRfNodes((prev) => {
       const old = new Map(prev.map((n) => [n.id, n]));
       return Object.entries(doc.nodes).map(([id, decl]) => {
         const o = old.get(id);
+        const mine = problems.filter((p) => p.where === `nodes.${id}` || p.where.startsWith(`nodes.${id}.`));
+        const spec = catalogue.get(decl.type);
+        const same = o && o.data.type === decl.type && o.data.spec === spec && o.data.state === states[id] &&
+          JSON.stringify(o.data.problems) === JSON.stringify(mine);
+        const position = { x: decl.ui?.x ?? 0, y: decl.ui?.y ?? 0 };
+        const moved = !o || o.position.x !== position.x || o.position.y !== position.y;
+        if (same && !moved) return o;
         return {
           ...(o || {}),
           id, type: "curveflow",
-          position: { x: decl.ui?.x ?? 0, y: decl.ui?.y ?? 0 },
+          position: moved ? position : o.position,
           selected: o ? o.selected : selected.includes(id),
-          data: { type: decl.type, spec: catalogue.get(decl.type), state: states[id], problems: problems.filter((p) => p.where === `nodes.${id}` || p.where.startsWith(`nodes.${id}.`)) },
+          data: same ? o.data : { type: decl.type, spec, state: states[id], problems: mine },
         };
       });
     });
@@ -324,10 +335,7 @@ function Editor() {
       const view = await api.save(asPath, overwrite);
       setFile(view.saved || view.path);
       setSaved(JSON.stringify(view.graph));
-      if (view.revision !== latest.current) {
-        latest.current = view.revision;
-        setRevision(view.revision);
-      }
+      latest.current = view.revision;
       say(`saved ${view.saved || view.path}`);
     } catch (err) {
       if (err.status === 409 && asPath && window.confirm(`${err.message}\n\nReplace it?`)) return save(asPath, true);
@@ -424,6 +432,7 @@ function Editor() {
   }, [addType, flow]);
 
   // ---- page -------------------------------------------------------------------------
+  const paletteTypes = useMemo(() => [...catalogue.values()], [catalogue]);
   const one = selected.length === 1 ? selected[0] : null;
   const decl = one ? doc.nodes[one] : null;
   const spec = decl ? catalogue.get(decl.type) : null;
@@ -461,7 +470,7 @@ function Editor() {
           {problems.length ? <span className="count bad">{problems.length} problem{problems.length > 1 ? "s" : ""}</span> : null}
         </span>
       </header>
-      <Palette catalogue={[...catalogue.values()]} onAdd={(t) => addType(t)} />
+      <Palette catalogue={paletteTypes} onAdd={addType} />
       <main className="canvas" onDragOver={(e) => { e.preventDefault(); e.dataTransfer.dropEffect = "copy"; }} onDrop={onDrop}>
         <ReactFlow
           nodes={rfNodes}
@@ -496,7 +505,7 @@ function Editor() {
         <div className="side-params">
           <ParamPanel id={one} decl={decl} spec={spec} state={one ? states[one] : null} problems={one ? problems.filter((p) => p.where.startsWith(`nodes.${one}.`) || p.where === `nodes.${one}`) : []} onParam={(id, name, v) => edit(G.setParam(docRef.current, id, name, v), { key: `param:${id}.${name}` })} onBrowse={browse} />
         </div>
-        <Preview id={one} decl={decl} spec={spec} state={one ? states[one] : null} revision={revision} />
+        <Preview id={one} decl={decl} spec={spec} state={one ? states[one] : null} />
       </aside>
       {picker ? <FilePicker {...picker} onClose={() => setPicker(null)} /> : null}
     </div>

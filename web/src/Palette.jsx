@@ -1,6 +1,6 @@
 // The palette: every registered node type (plugins included, as /api/nodes lists them),
 // searchable by name and doc; drag one onto the canvas or double-click it to add it.
-import { useMemo, useState } from "react";
+import { memo, useMemo, useState } from "react";
 import { typeColour } from "./colours.js";
 import { reflow } from "./ParamPanel.jsx";
 
@@ -11,7 +11,7 @@ function matches(spec, words) {
   return words.every((w) => hay.includes(w));
 }
 
-export default function Palette({ catalogue, onAdd }) {
+function Palette({ catalogue, onAdd }) {
   const [query, setQuery] = useState("");
   const [open, setOpen] = useState(null);
   const groups = useMemo(() => {
@@ -70,3 +70,5 @@ export default function Palette({ catalogue, onAdd }) {
     </aside>
   );
 }
+
+export default memo(Palette);

@@ -15,6 +15,10 @@ const waiting = new Map();
 function fetchPreview(main, under) {
   if (!worker) {
     worker = new Worker(new URL("preview-worker.js", document.baseURI), { type: "module" });
+    worker.onerror = (e) => {
+      for (const [j, done] of waiting) done({ job: j, error: `preview: ${e.message}` });
+      waiting.clear();
+    };
     worker.onmessage = (e) => {
       const done = waiting.get(e.data.job);
       waiting.delete(e.data.job);
@@ -57,21 +61,23 @@ function Table({ table }) {
   );
 }
 
-export default function Preview({ id, decl, spec, state, revision }) {
+export default function Preview({ id, decl, spec, state }) {
   const box = useRef(null);
   const viewer = useRef(null);
   const shownKey = useRef("");
-  const latest = useRef(revision);
+  const liveKey = useRef("");
   const [port, setPort] = useState(null);
   const [item, setItem] = useState(0);
   const [shown, setShown] = useState(null);
   const [busy, setBusy] = useState(false);
-  latest.current = revision;
-  const outputs = Object.entries(spec?.outputs || {}).filter(([, o]) => o.type !== "Files");
-  const current = outputs.find(([n]) => n === port) ? port : outputs[0]?.[0];
+  const outputs = Object.entries(spec?.outputs || {});
+  // by default the first output that is not just the files a writer wrote
+  const current = outputs.find(([n]) => n === port) ? port :
+    (outputs.find(([, o]) => o.type !== "Files") || outputs[0])?.[0];
   const ready = !!state && (state.status === "executed" || state.status === "cached");
   // a new result of this node (or a new state) is a new key; equal keys mean equal values
   const stateKey = ready ? `${state.status}|${state.seconds}|${state.summary}|${state.executed_tasks}` : "";
+  liveKey.current = `${id}|${stateKey}`;
 
   useEffect(() => {
     viewer.current = new Viewer(box.current);
@@ -87,6 +93,7 @@ export default function Preview({ id, decl, spec, state, revision }) {
       return undefined;
     }
     let live = true;
+    const asked = `${id}|${stateKey}`;
     const main = api.valueUrl(id, current, item, MAX_POINTS);
     const src = GEOMETRY.has(spec.outputs[current].type) ? underlay(decl, spec) : null;
     const under = src ? api.valueUrl(src.node, src.port, item, MAX_POINTS) : null;
@@ -99,8 +106,9 @@ export default function Preview({ id, decl, spec, state, revision }) {
         viewer.current.show([], 2);
         return;
       }
-      // a value of another revision belongs to parameters no longer on screen
-      if (res.info.revision != null && res.info.revision !== latest.current) return;
+      // the node was edited (or re-solved) meanwhile: this value belongs to parameters
+      // no longer on screen, and the effect asks again for the new ones
+      if (liveKey.current !== asked) return;
       const key = `${id}.${current}`;
       viewer.current.show(res.layers, res.dim, { keepCamera: shownKey.current === key });
       shownKey.current = key;

@@ -170,6 +170,27 @@ function heightRamp(xyz) {
   return out;
 }
 
+/** Shuffle the points of a large layer (and their colours) in place, so that any run of
+ * consecutive points is an even subsample: the viewer draws big clouds in chunks. */
+function shuffle(layer) {
+  const n = layer.xyz.length / 3;
+  if (n <= 40000) return layer;
+  let seed = 12345;
+  const rand = () => ((seed = (seed * 1103515245 + 12345) >>> 0) / 4294967296);
+  const arrays = [layer.xyz, layer.colours].filter(Boolean);
+  for (let i = n - 1; i > 0; i--) {
+    const j = Math.floor(rand() * (i + 1));
+    for (const a of arrays) {
+      for (let k = 0; k < 3; k++) {
+        const t = a[3 * i + k];
+        a[3 * i + k] = a[3 * j + k];
+        a[3 * j + k] = t;
+      }
+    }
+  }
+  return layer;
+}
+
 /** The layers of one decoded preview value. */
 export function layersOf(v, cloud, origin) {
   const colour = RESULT[v.type] || "#333";
@@ -255,6 +276,7 @@ self.onmessage = async (e) => {
     info.under = cloud ? { count: base.count, shown: base.shown } : null;
     info.bridged = layers.filter((l) => l.bridged).reduce((a, l) => a + l.bridged, 0);
     info.inferredFlags = !!value.inferred;
+    for (const l of layers) if (l.kind === "points") shuffle(l);
     const transfer = layers.flatMap((l) => (l.colours ? [l.xyz.buffer, l.colours.buffer] : [l.xyz.buffer]));
     self.postMessage({ job, dim, layers, info, table: tableOf(value) }, transfer);
   } catch (err) {

@@ -1,6 +1,12 @@
 // The preview viewport: three.js points and polylines in 2D (orthographic, equal axes,
 // pan/zoom, a labelled grid) or 3D (perspective, orbit/pan/zoom). Renders on demand
 // only (after a change or a camera move), so an idle page costs nothing.
+//
+// A large cloud is drawn progressively, CHUNK points per animation frame (the worker
+// sends its points in random order, so every chunk is an even subsample): where WebGL
+// runs in software (headless Chromium, a machine without a GPU) drawing 200,000 points
+// in one frame holds the page for ~170 ms, a chunk for a fraction of it. While the
+// camera moves only the first chunk is drawn; the rest follows when it stops.
 import * as THREE from "three";
 import { OrbitControls } from "three/addons/controls/OrbitControls.js";
 
@@ -27,10 +33,12 @@ export function niceStep(span, count = 8) {
   return [1, 2, 5, 10].map((m) => m * p).find((v) => v >= raw) || p;
 }
 
+export const CHUNK = 40000;
+
 export class Viewer {
   constructor(container) {
     this.container = container;
-    this.renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+    this.renderer = new THREE.WebGLRenderer({ antialias: false, preserveDrawingBuffer: true });
     this.renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
     this.renderer.setClearColor(0xffffff);
     container.appendChild(this.renderer.domElement);
@@ -76,6 +84,7 @@ export class Viewer {
   }
 
   clear() {
+    cancelAnimationFrame(this.pending);
     for (const obj of [...this.group.children]) {
       obj.geometry?.dispose();
       obj.material?.dispose();
@@ -101,8 +110,13 @@ export class Viewer {
     if (box.isEmpty()) box.set(new THREE.Vector3(-1, -1, -1), new THREE.Vector3(1, 1, 1));
     this.box = box;
     if (dim === 2) this._grid(box);
-    if (!keepCamera) this.fit();
-    else this.render();
+    // compile new shader variants without blocking the page (KHR_parallel_shader_compile)
+    const token = (this.showing = {});
+    this.renderer.compileAsync(this.scene, this.camera).catch(() => {}).then(() => {
+      if (this.showing !== token) return;
+      if (!keepCamera) this.fit();
+      else this.render();
+    });
   }
 
   _object(layer) {
@@ -187,11 +201,37 @@ export class Viewer {
     this.render();
   }
 
+  /** Draw the scene: at once when it is small, else chunk by chunk over frames. */
   render() {
-    this.renderer.render(this.scene, this.camera);
+    cancelAnimationFrame(this.pending);
+    const objects = this.group.children;
+    const big = objects.filter((o) => o.isPoints && o.geometry.attributes.position.count > CHUNK);
+    const small = objects.filter((o) => !big.includes(o));
+    if (!big.length) {
+      this.renderer.autoClear = true;
+      this.renderer.render(this.scene, this.camera);
+      return;
+    }
+    const passes = Math.ceil(Math.max(...big.map((o) => o.geometry.attributes.position.count)) / CHUNK);
+    const draw = (pass) => {
+      // pass 0: everything, big clouds' first chunk; then one chunk of each big cloud per
+      // frame; last: the small objects again, on top of the points drawn after them
+      const last = pass === passes;
+      for (const o of small) o.visible = pass === 0 || last;
+      for (const o of big) {
+        o.visible = !last && pass * CHUNK < o.geometry.attributes.position.count;
+        o.geometry.setDrawRange(pass * CHUNK, CHUNK);
+      }
+      this.renderer.autoClear = pass === 0;
+      this.renderer.render(this.scene, this.camera);
+      for (const o of objects) o.visible = true;
+      if (!last) this.pending = requestAnimationFrame(() => draw(pass + 1));
+    };
+    draw(0);
   }
 
   dispose() {
+    cancelAnimationFrame(this.pending);
     this.resizer.disconnect();
     this.clear();
     this.controls.dispose();
