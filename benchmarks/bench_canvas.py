@@ -12,6 +12,7 @@ Chromium (Debian's /usr/bin/chromium driven by Playwright, software WebGL):
   main thread over 50 ms) must hold no task over 100 ms.
 
 Run: python benchmarks/bench_canvas.py [--loads 5] [--screenshot docs/canvas.png]
+(``--url URL`` measures a ``curveflow serve`` already serving the demo instead.)
 The first solve of the demo takes a minute or two; it is cached (--cache-dir) for the
 next run. Timings on a busy machine are noisy; this is a measurement, not a test.
 """
@@ -19,6 +20,7 @@ next run. Timings on a busy machine are noisy; this is a measurement, not a test
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import shutil
 import statistics
@@ -63,58 +65,68 @@ def main() -> None:
     ap.add_argument("--cache-dir", default=str(Path(tempfile.gettempdir()) /
                                                "curveflow-bench-canvas"))
     ap.add_argument("--screenshot", help="also save a screenshot of the canvas here")
+    ap.add_argument("--url", help="a running curveflow serve of the demo (with its token)")
     args = ap.parse_args()
+    with contextlib.ExitStack() as stack:
+        if args.url:
+            url = args.url
+        else:
+            root = Path(stack.enter_context(tempfile.TemporaryDirectory()))
+            graph = root / "graphs" / "hbim" / DEMO.name
+            graph.parent.mkdir(parents=True)
+            shutil.copy(DEMO, graph)
+            url = stack.enter_context(serve(graph, root, Path(args.cache_dir)))
+        measure(url, stack.enter_context(chromium()), args)
+
+
+def measure(url: str, page, args: argparse.Namespace) -> None:
     doc = json.loads(DEMO.read_text())
-    with tempfile.TemporaryDirectory() as tmp:
-        root = Path(tmp)
-        graph = root / "graphs" / "hbim" / DEMO.name
-        graph.parent.mkdir(parents=True)
-        shutil.copy(DEMO, graph)
-        with serve(graph, root, Path(args.cache_dir)) as url, chromium() as page:
-            page.add_init_script(LONG_TASKS)
-            page.goto(url)
-            page.wait_for_selector(".react-flow__node[data-id='scan']")
-            t0 = time.perf_counter()
-            wait_until(lambda: (s := statuses(page)) and all(
-                v in ("executed", "cached") for v in s.values()), 1800, 1.0)
-            print(f"demo solved (or read from the cache) in {time.perf_counter() - t0:.1f} s")
-            plain = url.split("?")[0]  # the token is in the cookie now
-            loads = [page_load(page, plain, len(doc["nodes"])) for _ in range(args.loads)]
-            load_ms = [a for a, _ in loads]
-            drawn_ms = [b for _, b in loads]
-            print(f"page load over {args.loads} loads: load event median "
-                  f"{statistics.median(load_ms):.0f} ms (max {max(load_ms):.0f}), "
-                  f"graph drawn median {statistics.median(drawn_ms):.0f} ms "
-                  f"(max {max(drawn_ms):.0f})")
-            wait_until(lambda: all(v in ("executed", "cached")
-                                   for v in statuses(page).values()), 120)
-            page.evaluate("window.__longtasks = []")
-            t1 = time.perf_counter()
-            page.click(".react-flow__node[data-id='scan'] .node-head")
-            wait_until(lambda: page.get_attribute(".preview", "data-stamp"), 120, 0.05)
-            shown = time.perf_counter() - t1
-            info = page.inner_text(".preview-info")
-            view = page.locator(".viewport").bounding_box()
-            cx, cy = view["x"] + view["width"] / 2, view["y"] + view["height"] / 2
-            page.mouse.move(cx, cy)
-            page.mouse.down()
-            for i in range(30):  # orbit the 3D view
-                page.mouse.move(cx + 4 * i, cy + 2 * i)
-            page.mouse.up()
-            page.mouse.wheel(0, -300)
-            time.sleep(1.0)
-            tasks = page.evaluate("window.__longtasks")
-            worst = max((t["ms"] for t in tasks), default=0.0)
-            print(f"1,000,000-point preview: {info}; shown {shown * 1000:.0f} ms after the "
-                  f"click; long tasks (> 50 ms) during select + orbit + zoom: {len(tasks)}, "
-                  f"longest {worst:.0f} ms (target: none over 100 ms)")
-            if args.screenshot:
-                page.click(".react-flow__node[data-id='trend'] .node-head")
-                wait_until(lambda: page.get_attribute(".preview", "data-stamp"), 120)
-                page.select_option("select[aria-label='list item']", "12")
-                time.sleep(2.0)
-                page.screenshot(path=args.screenshot)
-                print(f"screenshot: {args.screenshot}")
+    page.add_init_script(LONG_TASKS)
+    page.goto(url)
+    page.wait_for_selector(".react-flow__node[data-id='scan']")
+    t0 = time.perf_counter()
+    wait_until(lambda: (s := statuses(page)) and all(
+        v in ("executed", "cached") for v in s.values()), 1800, 1.0)
+    print(f"demo solved (or read from the cache) in {time.perf_counter() - t0:.1f} s")
+    plain = url.split("?")[0]  # the token is in the cookie now
+    loads = [page_load(page, plain, len(doc["nodes"])) for _ in range(args.loads)]
+    load_ms = [a for a, _ in loads]
+    drawn_ms = [b for _, b in loads]
+    during = page.evaluate("window.__longtasks")
+    print(f"page load over {args.loads} loads: load event median "
+          f"{statistics.median(load_ms):.0f} ms (max {max(load_ms):.0f}), "
+          f"graph drawn median {statistics.median(drawn_ms):.0f} ms "
+          f"(max {max(drawn_ms):.0f}); long tasks of the last load: {len(during)}, "
+          f"longest {max((t['ms'] for t in during), default=0):.0f} ms")
+    wait_until(lambda: all(v in ("executed", "cached")
+                           for v in statuses(page).values()), 120)
+    page.evaluate("window.__longtasks = []")
+    t1 = time.perf_counter()
+    page.click(".react-flow__node[data-id='scan'] .node-head")
+    wait_until(lambda: page.get_attribute(".preview", "data-stamp"), 120, 0.05)
+    shown = time.perf_counter() - t1
+    info = page.inner_text(".preview-info")
+    view = page.locator(".viewport").bounding_box()
+    cx, cy = view["x"] + view["width"] / 2, view["y"] + view["height"] / 2
+    page.mouse.move(cx, cy)
+    page.mouse.down()
+    for i in range(30):  # orbit the 3D view
+        page.mouse.move(cx + 4 * i, cy + 2 * i)
+    page.mouse.up()
+    page.mouse.wheel(0, -300)
+    time.sleep(1.0)
+    tasks = page.evaluate("window.__longtasks")
+    worst = max((t["ms"] for t in tasks), default=0.0)
+    print(f"1,000,000-point preview: {info}; shown {shown * 1000:.0f} ms after the "
+          f"click; long tasks (> 50 ms) during select + orbit + zoom: {len(tasks)}, "
+          f"longest {worst:.0f} ms (target: none over 100 ms)")
+    if args.screenshot:
+        page.click(".react-flow__node[data-id='trend'] .node-head")
+        wait_until(lambda: page.get_attribute(".preview", "data-stamp"), 120)
+        page.select_option("select[aria-label='list item']", "12")
+        time.sleep(2.0)
+        page.screenshot(path=args.screenshot)
+        print(f"screenshot: {args.screenshot}")
 
 
 if __name__ == "__main__":
