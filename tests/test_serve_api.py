@@ -245,3 +245,20 @@ def test_the_page_says_how_to_build_a_missing_bundle(tmp_path, monkeypatch) -> N
     with client(served) as c:
         r = c.get("/", headers={"accept": "text/html"})
     assert r.status_code == 503 and "npm ci" in r.text and "API works" in r.text
+
+
+def test_packed_preview_of_a_skeleton_without_junctions() -> None:
+    """An open skeleton has no junction: its (0, 2) array packs as shape [0, 2]."""
+    import base64
+
+    import numpy as np
+
+    from curveflow.nodes.types import Skeleton
+    from curveflow.serve.preview import encode_value
+
+    line = np.array([[0.0, 0.0], [1.0, 0.5], [2.0, 0.0]])
+    out = encode_value(Skeleton(line[[0, 2]], (line,), [[0, 1]]), encoding="base64")
+    assert out["junctions"]["shape"] == [0, 2] and out["junctions"]["base64"] == ""
+    assert out["ends"]["shape"] == [2, 2]
+    ends = np.frombuffer(base64.b64decode(out["ends"]["base64"]), "<f4").reshape(2, 2)
+    assert np.allclose(ends + out["ends"]["offset"], line[[0, 2]])

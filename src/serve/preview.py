@@ -50,7 +50,8 @@ def _span(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _array(a: np.ndarray, encoding: str) -> Any:
     a = np.asarray(a, dtype=np.float64)
     if encoding == "base64":
-        a2 = a.reshape(len(a), -1) if a.ndim > 1 else a.reshape(-1, 1)
+        a2 = a.reshape(a.shape[0], int(np.prod(a.shape[1:]))) if a.ndim > 1 else \
+            a.reshape(-1, 1)  # (0, d) stays (0, d): reshape(0, -1) is ambiguous
         offset = sum(_span(a2)) / 2 if len(a2) else np.zeros(a2.shape[1])
         packed = np.ascontiguousarray(a2 - offset, dtype="<f4")
         return {"dtype": "float32", "shape": list(a2.shape), "offset": offset.tolist(),

@@ -143,14 +143,14 @@ function Editor() {
       setProgress({ fraction, node: m.node, message: m.message, done: m.nodes_done, total: m.nodes_total });
       if (m.task_fraction != null) setStates((s) => (s[m.node] ? { ...s, [m.node]: { ...s[m.node], status: "running", progress: m.task_fraction } } : s));
     });
-    es.addEventListener("run", (e) => {
-      const m = parse(e);
-      if (!mine(m)) return;
-      if (m.phase === "start") {
-        setRunning(true);
-        setProgress({ fraction: 0, node: "", message: "" });
-      } else refreshState(m.revision);
+    es.addEventListener("run-start", (e) => {
+      if (!mine(parse(e))) return;
+      setRunning(true);
+      setProgress({ fraction: 0, node: "", message: "" });
     });
+    // a finished run: its report has the seconds; the state has everything
+    es.addEventListener("run-end", (e) => { const m = parse(e); if (mine(m)) refreshState(m.revision); });
+    es.addEventListener("run-cancelled", (e) => { const m = parse(e); if (mine(m)) refreshState(m.revision); });
     return () => es.close();
   }, [refreshState, takeState]);
 
