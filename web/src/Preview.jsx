@@ -156,6 +156,6 @@ function describe(info) {
   if (info.kind === "curve") parts.push(`${info.closed ? "closed" : "open"} B-spline, degree ${info.degree}, length ${+info.length.toPrecision(4)}`);
   if (info.kind === "skeleton") parts.push(`skeleton: ${info.count?.toLocaleString()} vertices; ■ junctions, ● ends`);
   if (info.under) parts.push(`input cloud greyed: ${info.under.count?.toLocaleString() ?? "?"} points${info.under.shown != null && info.under.shown < info.under.count ? ` (${info.under.shown.toLocaleString()} shown)` : ""}`);
-  if (info.bridged) parts.push(`dashed: ${info.bridged} inferred segments (no input point within 5× its spacing)`);
+  if (info.bridged) parts.push(info.flagged ? `dashed: ${info.bridged} inferred segments (bridged, not measured)` : `dashed: ${info.bridged} segments with no input point within 5× its spacing`);
   return parts.join(" · ");
 }

@@ -191,27 +191,22 @@ function shuffle(layer) {
   return layer;
 }
 
-/** The layers of one decoded preview value. */
+/** The layers of one decoded preview value. Stretches the value itself flags as
+ * inferred (`inferred`: per segment of a curve or of each skeleton branch, per point of
+ * points) are dashed; a value without flags is dashed where it runs far from its input
+ * cloud (splitSupported). */
 export function layersOf(v, cloud, origin) {
   const colour = RESULT[v.type] || "#333";
   if (v.kind === "points") {
     const xyz = flat(v.xyz, origin);
     const big = xyz.length / 3 > 20000;
     const out = [{ kind: "points", xyz, colour, size: big ? 1.5 : 3, colours: big && v.dim === 3 ? heightRamp(xyz) : null }];
-    if (v.ordered) out.push(...lines([xyz], v.closed, cloud, colour, v.inferred));
+    if (v.ordered) out.push(...lines([xyz], v.closed, cloud, colour, v.inferred ? [pointsToSegments(v.inferred, v.closed)] : null));
     return out;
   }
-  if (v.kind === "curve") return lines([flat(v.points, origin)], false, cloud, colour);
+  if (v.kind === "curve") return lines([flat(v.points, origin)], false, cloud, colour, v.inferred ? [v.inferred] : null);
   if (v.kind === "skeleton") {
-    const branches = v.branches.map((b) => flat(b, origin));
-    const out = [];
-    if (v.inferred) {
-      // the value says which branches are inferred: draw exactly those dashed
-      const dash = extent(segments(branches, false)) / 120;
-      out.push({ kind: "segments", xyz: segments(branches.filter((_, i) => !v.inferred[i]), false), colour });
-      const bridged = branches.filter((_, i) => v.inferred[i]);
-      if (bridged.length) out.push({ kind: "segments", xyz: segments(bridged, false), colour, dashed: true, dash, bridged: bridged.length });
-    } else out.push(...lines(branches, false, cloud, colour));
+    const out = lines(v.branches.map((b) => flat(b, origin)), false, cloud, colour, v.inferred || null);
     const j = flat(v.junctions, origin), e = flat(v.ends, origin);
     if (j.length) out.push({ kind: "markers", xyz: j, colour: "#d62828", size: 11, shape: "square" });
     if (e.length) out.push({ kind: "markers", xyz: e, colour: "#2a9d8f", size: 10, shape: "circle" });
@@ -220,31 +215,36 @@ export function layersOf(v, cloud, origin) {
   return [];
 }
 
-function lines(polylines, closed, cloud, colour, flags) {
-  const all = segments(polylines, closed);
-  if (flags) return flaggedLines(polylines[0], closed, flags, colour, extent(all) / 120);
-  if (!cloud || !cloud.length) return [{ kind: "segments", xyz: all, colour }];
-  const { solid, dashed } = splitSupported(polylines, cloud, closed);
-  const dash = extent(all) / 120;
-  const out = [{ kind: "segments", xyz: solid, colour }];
-  if (dashed.length) out.push({ kind: "segments", xyz: dashed, colour, dashed: true, dash, bridged: dashed.length / 6 });
+/** Per-point flags → per-segment flags: a segment is inferred when both its ends are. */
+export function pointsToSegments(flags, closed) {
+  const n = flags.length;
+  const out = [];
+  for (let i = 0; i < (closed && n > 2 ? n : n - 1); i++) out.push(!!(flags[i] && flags[(i + 1) % n]));
   return out;
 }
 
-/** An ordered point sequence whose points carry `inferred` flags: a segment between two
- * inferred points is drawn dashed. */
-function flaggedLines(xyz, closed, flags, colour, dash) {
-  const n = xyz.length / 3;
-  const solid = [], dashed = [];
-  const last = closed && n > 2 ? n : n - 1;
-  for (let i = 0; i < last; i++) {
-    const j = (i + 1) % n;
-    const seg = [...xyz.subarray(3 * i, 3 * i + 3), ...xyz.subarray(3 * j, 3 * j + 3)];
-    (flags[i] && flags[j] ? dashed : solid).push(...seg);
+function lines(polylines, closed, cloud, colour, flags) {
+  const all = segments(polylines, closed);
+  let split;
+  if (flags) split = splitFlagged(polylines, closed, flags);
+  else if (cloud && cloud.length) split = splitSupported(polylines, cloud, closed);
+  else return [{ kind: "segments", xyz: all, colour }];
+  const out = [{ kind: "segments", xyz: split.solid, colour }];
+  if (split.dashed.length) {
+    out.push({ kind: "segments", xyz: split.dashed, colour, dashed: true, dash: extent(all) / 120, bridged: split.dashed.length / 6, flagged: !!flags });
   }
-  const out = [{ kind: "segments", xyz: new Float32Array(solid), colour }];
-  if (dashed.length) out.push({ kind: "segments", xyz: new Float32Array(dashed), colour, dashed: true, dash, bridged: dashed.length / 6 });
   return out;
+}
+
+/** The segments of each polyline split by its per-segment flags (true: inferred). */
+export function splitFlagged(polylines, closed, flags) {
+  const solid = [], dashed = [];
+  polylines.forEach((p, k) => {
+    const seg = segments([p], closed);
+    const f = flags[k] || [];
+    for (let s = 0, i = 0; s < seg.length; s += 6, i++) (f[i] ? dashed : solid).push(...seg.subarray(s, s + 6));
+  });
+  return { solid: new Float32Array(solid), dashed: new Float32Array(dashed) };
 }
 
 async function get(url, signal) {
@@ -256,7 +256,7 @@ async function get(url, signal) {
 
 const controllers = new Map();
 
-self.onmessage = async (e) => {
+async function answer(e) {
   const { job, main, under } = e.data;
   for (const [j, c] of controllers) if (j < job) { c.abort(); controllers.delete(j); }
   const ctl = new AbortController();
@@ -275,7 +275,7 @@ self.onmessage = async (e) => {
     const info = { type: value.type, kind: value.kind, count: value.count, shown: value.shown, dim, length: value.length, degree: value.degree, closed: value.closed, summary: value.summary, items: v.items, item: v.item, list: v.list, revision: v.revision, origin };
     info.under = cloud ? { count: base.count, shown: base.shown } : null;
     info.bridged = layers.filter((l) => l.bridged).reduce((a, l) => a + l.bridged, 0);
-    info.inferredFlags = !!value.inferred;
+    info.flagged = layers.some((l) => l.flagged);
     for (const l of layers) if (l.kind === "points") shuffle(l);
     const transfer = layers.flatMap((l) => (l.colours ? [l.xyz.buffer, l.colours.buffer] : [l.xyz.buffer]));
     self.postMessage({ job, dim, layers, info, table: tableOf(value) }, transfer);
@@ -284,7 +284,10 @@ self.onmessage = async (e) => {
   } finally {
     controllers.delete(job);
   }
-};
+}
+
+// a worker answers messages; imported elsewhere (the unit tests) this file only exports
+if (typeof WorkerGlobalScope !== "undefined") self.onmessage = answer;
 
 /** Metrics, Reports and Tables as {columns, rows} (plus a report's text); numbers,
  * text and file lists as one-column tables. */
