@@ -65,7 +65,7 @@ def test_noise_estimate_within_factor_1_5(kind, sigma, dim):
 
 
 def test_resolution_and_outliers():
-    from curveflow.nodes.preprocess.polyline import polyline_distance
+    from curveflow.nodes.geometry import polyline_distance
 
     pts, ref = synth_cloud("open", n=2000, noise=0.01, outliers=0.05, seed=7)
     a = analyze_cloud(pts.xyz)
@@ -84,7 +84,7 @@ def test_resolution_and_outliers():
 def test_scattered_outliers_are_found_and_inliers_kept(kind, dim):
     # 5 % uniform outliers form a scatter whose points neighbour each other: the
     # isolation test alone found ~11 % of them; the skeleton-distance pass finds most
-    from curveflow.nodes.preprocess.polyline import polyline_distance
+    from curveflow.nodes.geometry import polyline_distance
 
     pts, ref = synth_cloud(kind, dim=dim, n=2000, noise=0.01, outliers=0.05, seed=3)
     truth = pts.attributes["outlier"]

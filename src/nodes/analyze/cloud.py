@@ -77,13 +77,12 @@ from curveflow.nodes.analyze.scale import (
     ELONGATION,
     OUT_FACTOR,
     OUT_K,
-    CurveScale,
-    curve_scale,
+    CloudScale,
+    cloud_scale,
     isolated_outliers,
-    resolution,
 )
 from curveflow.nodes.analyze.skeleton import CloudSkeleton, cloud_skeleton
-from curveflow.nodes.preprocess.polyline import as_coords, polyline_distance
+from curveflow.nodes.geometry import as_coords, polyline_distance, resolution
 
 __all__ = ["CloudAnalysis", "Organisation", "Plane", "analyze_cloud"]
 
@@ -133,7 +132,7 @@ class CloudAnalysis:
     is_curve, reason : whether a curve fitting method applies, and why not.
     resolution : mean nearest-neighbour distance; outlier_fraction : 1 − mean(inliers)
         (isolated points only, while the skeleton is not known).
-    scale : the curve scale and noise (:class:`~curveflow.nodes.analyze.scale.CurveScale`).
+    scale : the curve scale and noise (:class:`~curveflow.nodes.analyze.scale.CloudScale`).
     dimension, planarity_rms, planarity_tolerance, plane : 2 or 3, the RMS distance to
         the best plane, the tolerance it was compared with, the plane when planar 3D.
     skeleton : :class:`~curveflow.nodes.analyze.skeleton.CloudSkeleton`.
@@ -151,7 +150,7 @@ class CloudAnalysis:
     reason: str = ""
     resolution: float | None = None
     outlier_fraction: float | None = None
-    scale: CurveScale | None = None
+    scale: CloudScale | None = None
     dimension: int | None = None
     planarity_rms: float | None = None
     planarity_tolerance: float | None = None
@@ -254,7 +253,7 @@ def _inlier_mask(x: np.ndarray, sub: np.ndarray, tree: cKDTree, isolated: np.nda
     return mask
 
 
-def _no_curve_scale(scale: CurveScale, d: int) -> str:
+def _no_curve_scale(scale: CloudScale, d: int) -> str:
     e = max(scale.elongation)
     if d == 3 and max(scale.flatness) >= ELONGATION:
         what = "the points fill a surface patch (locally flat, no dominant direction)"
@@ -347,11 +346,11 @@ def analyze_cloud(xyz: np.ndarray, *, stored_ordered: bool | None = None, seed: 
     f["inliers"] = _inlier_mask(x, sub, tree_all, out)
     f["outlier_fraction"] = float(out.mean())
     xi = w[~out]
-    res_w = resolution(xi)
-    f["resolution"] = resolution(x, rng, 100_000) if n > max_points else res_w
-    if len(xi) < MIN_POINTS or res_w <= 0:
+    if len(np.unique(xi, axis=0)) < MIN_POINTS:
         return CloudAnalysis(**f, reason="almost every point is an isolated outlier")
-    scale = f["scale"] = curve_scale(xi, rng)
+    f["resolution"] = resolution(x, sample=100_000, rng=rng) if n > max_points else \
+        resolution(xi)
+    scale = f["scale"] = cloud_scale(xi, rng)
     if scale.k_curve is None:
         return CloudAnalysis(**f, reason=_no_curve_scale(scale, d))
     sigma = float(scale.noise)  # type: ignore[arg-type]

@@ -11,7 +11,12 @@ from typing import Any
 
 import numpy as np
 
-from curveflow.nodes.preprocess.polyline import arc_length, project_to_polyline
+from curveflow.nodes.geometry import (
+    arc_length,
+    moving_average,
+    project_to_polyline,
+    resample_polyline,
+)
 
 __all__ = ["Density", "Profile", "corner_profile", "path_profile"]
 
@@ -62,24 +67,6 @@ class Profile:
     corners: tuple[Corner, ...]
     legs: tuple[float, ...]
     density: Density
-
-
-def _resample(path: np.ndarray, step: float, closed: bool) -> np.ndarray:
-    s = arc_length(path, closed)
-    pts = np.vstack([path, path[:1]]) if closed else path
-    m = max(int(s[-1] / step), 4)
-    t = np.linspace(0.0, s[-1], m, endpoint=not closed)
-    return np.column_stack([np.interp(t, s, pts[:, i]) for i in range(path.shape[1])])
-
-
-def _smooth(p: np.ndarray, half: int, closed: bool) -> np.ndarray:
-    if half < 1 or len(p) < 2 * half + 2:
-        return p
-    q = 2 * half + 1
-    ext = np.vstack([p[-half:], p, p[:half]]) if closed else np.pad(p, ((half, half), (0, 0)),
-                                                                    mode="edge")
-    cs = np.vstack([np.zeros((1, p.shape[1])), np.cumsum(ext, axis=0)])
-    return (cs[q:] - cs[:-q]) / q
 
 
 def _chord_angle(p: np.ndarray, i0: np.ndarray, i1: np.ndarray, j0: np.ndarray,
@@ -216,7 +203,8 @@ def path_profile(xi: np.ndarray, main: np.ndarray, closed: bool, r: float,
     without ``junctions`` (a branching network's arms meet at angles that are no
     corners)."""
     step = r / 4.0
-    p = _smooth(_resample(main, step, closed), 2, closed)
+    count = max(int(arc_length(main, closed)[-1] / step), 4)
+    p = moving_average(resample_polyline(main, count, closed=closed), 2, closed, ends="edge")
     main_len = float(arc_length(p, closed)[-1])
     a = float(np.clip(3.0 * r, 0.05 * main_len, 0.12 * main_len))
     corners = _corners(p, step, a, r, closed) if not junctions else []

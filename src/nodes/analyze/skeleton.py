@@ -16,7 +16,7 @@ from scipy.sparse import coo_matrix, csr_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra, minimum_spanning_tree
 from scipy.spatial import cKDTree
 
-from curveflow.nodes.analyze.scale import pca
+from curveflow.nodes.geometry import pca
 
 __all__ = ["CloudSkeleton", "cloud_skeleton"]
 
