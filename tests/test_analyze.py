@@ -170,3 +170,49 @@ def test_a_noisy_dirty_section_is_still_a_curve():
     pts, _ = synth_cloud("angular", dim=2, n=8000, noise=0.03, outliers=0.05, seed=7)
     a = analyze_cloud(pts.xyz)
     assert a.data["is_curve"], a.data["reason"]
+
+
+def _raster_section(angle_deg: float, seed: int, sigma: float = 0.003, thickness: float = 0.05
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """A barrel vault (radius 2, 4 long) scanned in straight raster lines in its
+    (length, arc) parameter plane — 0°: each line sweeps the whole profile, 90°: the
+    lines run along the vault — sliced across at mid-length. Returns the section's
+    (y, z) points in scan order and the permutation that puts them in curve order."""
+    rng = np.random.default_rng(seed)
+    radius, arc = 2.0, 2.0 * np.pi
+    a = np.deg2rad(angle_deg)
+    along, across = np.array([np.sin(a), np.cos(a)]), np.array([np.cos(a), -np.sin(a)])
+    box = np.array([[0, 0], [4, 0], [0, arc], [4, arc]])
+    t = np.arange((box @ along).min() - 1, (box @ along).max() + 1, 0.005)
+    lines = [o * across + t[:, None] * along
+             for o in np.arange((box @ across).min(), (box @ across).max(), 0.01)]
+    uv = np.vstack([p[(p[:, 0] >= 0) & (p[:, 0] <= 4) & (p[:, 1] >= 0) & (p[:, 1] <= arc)]
+                    for p in lines])
+    theta = uv[:, 1] / radius
+    xyz = np.column_stack([uv[:, 0], radius * np.cos(theta), radius * np.sin(theta)])
+    xyz += sigma * rng.standard_normal(xyz.shape)
+    cut = np.abs(xyz[:, 0] - 2.0) < thickness / 2
+    return xyz[cut][:, 1:], np.argsort(theta[cut])
+
+
+@pytest.mark.parametrize("angle", [0.0, 30.0])
+@pytest.mark.parametrize("seed", [21, 22])
+def test_a_section_in_scan_line_order_is_not_organised(angle, seed):
+    # consecutive scan points are close (the old step test called this ordered), but the
+    # order sweeps the profile once per scan line (0°) or zig-zags along it (30°)
+    section, curve_order = _raster_section(angle, seed)
+    scan = analyze_cloud(section).data
+    assert scan["consecutive_ratio"] <= 5.0 and not scan["organised"], scan["order_crossings"]
+    ordered = analyze_cloud(section[curve_order]).data
+    assert ordered["organised"] and ordered["order_crossings"] == 1
+
+
+def test_ordered_synthetic_curves_of_every_kind_are_organised():
+    from curveflow.nodes.synth.clouds import KINDS
+
+    for kind in (k for k in KINDS if k != "branching"):
+        for dim, sigma, n in ((2, 0.003, 400), (3, 0.03, 5000)):
+            pts, _ = synth_cloud(kind, dim=dim, n=n, noise=sigma, ordered=True, seed=31)
+            d = analyze_cloud(pts.xyz).data
+            assert d["organised"], (kind, dim, sigma, d["consecutive_ratio"],
+                                    d["order_crossings"])

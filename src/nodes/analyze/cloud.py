@@ -53,9 +53,13 @@ Pipeline (choices the paper leaves open, all made here):
 8. **density / width** — inliers projected onto the main path, counted in 6–20 bins of
    equal arc length; CV of the counts with the Poisson part removed,
    √max(CV² − 1/mean, 0); width CV = CV of the per-bin RMS distance to the path.
-9. **organisation** — the median distance between consecutive stored points, over the
-   local spacing max(resolution, σ̂, L/n), is ≤ 5 (see :mod:`~curveflow.nodes.analyze.
-   profile` for the test on the order along the path).
+9. **organisation** — the stored order follows the curve when the median distance
+   between consecutive stored inliers, over the local spacing max(resolution, σ̂, L/n),
+   is ≤ 5 *and* the order runs along the main path in one pass: projected onto it, the
+   sequence passes each of 9 probes (10 %–90 % of the path) once, with a dead band of
+   ± 2 max(σ̂, resolution) (:func:`~curveflow.nodes.analyze.profile.organisation`). A
+   scan section in scan-line order has small steps but sweeps the curve once per scan
+   line, or zig-zags: the step test alone called it organised.
 
 Decision order for the single ``distribution`` label (a cloud may carry several
 ``features``): not a curve → branching → closed → angular → variable_density →
@@ -72,7 +76,14 @@ from typing import Any
 import numpy as np
 from scipy.spatial import cKDTree
 
-from curveflow.nodes.analyze.profile import LEG_DEG, Profile, path_profile
+from curveflow.nodes.analyze.profile import (
+    LEG_DEG,
+    ORDERED_STEP,
+    Organisation,
+    Profile,
+    organisation,
+    path_profile,
+)
 from curveflow.nodes.analyze.scale import (
     ELONGATION,
     OUT_FACTOR,
@@ -84,7 +95,7 @@ from curveflow.nodes.analyze.scale import (
 from curveflow.nodes.analyze.skeleton import CloudSkeleton, cloud_skeleton
 from curveflow.nodes.geometry import as_coords, polyline_distance, resolution
 
-__all__ = ["CloudAnalysis", "Organisation", "Plane", "analyze_cloud"]
+__all__ = ["CloudAnalysis", "Plane", "analyze_cloud"]
 
 # Tolerances, one place (the steps' own are in scale, skeleton and profile).
 MIN_POINTS = 10
@@ -93,7 +104,6 @@ _FAR_RADII = 2.0
 _PLANAR_SIGMAS = 2.0
 _PLANAR_EXTENT = 0.005
 DENSITY_CV = 0.35
-_ORDERED_STEP = 5.0  # organised: median consecutive step ≤ 5 × the local spacing
 
 
 @dataclass(frozen=True)
@@ -108,15 +118,6 @@ class Plane:
 
     def to_json(self) -> dict[str, list[float]]:
         return {k: np.asarray(getattr(self, k)).tolist() for k in ("origin", "normal", "u", "v")}
-
-
-@dataclass(frozen=True)
-class Organisation:
-    """Does the stored order follow the curve: ``consecutive_ratio`` = median distance
-    between consecutive stored points / local spacing; ``organised`` when ≤ 5."""
-
-    organised: bool
-    consecutive_ratio: float
 
 
 @dataclass(frozen=True)
@@ -136,8 +137,9 @@ class CloudAnalysis:
     dimension, planarity_rms, planarity_tolerance, plane : 2 or 3, the RMS distance to
         the best plane, the tolerance it was compared with, the plane when planar 3D.
     skeleton : :class:`~curveflow.nodes.analyze.skeleton.CloudSkeleton`.
-    organisation : :class:`Organisation`; profile : corners, legs, density
-        (:class:`~curveflow.nodes.analyze.profile.Profile`).
+    organisation, profile : the stored order, and corners, legs and density along the
+        main path (:class:`~curveflow.nodes.analyze.profile.Organisation`,
+        :class:`~curveflow.nodes.analyze.profile.Profile`).
     features : every distribution type that applies, the first being ``distribution``.
     outlier_distance : the skeleton distance T beyond which a point is an outlier.
     """
@@ -213,8 +215,7 @@ class CloudAnalysis:
                      n_leaves=sk.n_leaves, n_components=sk.n_components,
                      skeleton_cell=sk.cell)
         if self.organisation is not None:
-            d.update(consecutive_ratio=self.organisation.consecutive_ratio,
-                     organised=self.organisation.organised)
+            d.update(self.organisation.to_json())
         if self.profile is not None:
             d.update(corner_scale=self.profile.corner_scale,
                      corners=[c.to_json() for c in self.profile.corners],
@@ -273,13 +274,6 @@ def _dimension(xi: np.ndarray, d: int, sigma: float) -> dict[str, Any]:
     return {"dimension": 2 if planar else 3, "planarity_rms": float(rms[2]),
             "planarity_tolerance": tol,
             "plane": Plane(mu, axes[2], axes[0], axes[1]) if planar else None}
-
-
-def _organisation(x: np.ndarray, res: float, sigma: float, length: float) -> Organisation:
-    n = len(x)
-    local = max(res, sigma, length / n)
-    consec = float(np.median(np.linalg.norm(np.diff(x, axis=0), axis=1))) if n > 1 else 0.0
-    return Organisation(bool(consec <= _ORDERED_STEP * local), consec / local)
 
 
 def _features(sk: CloudSkeleton, prof: Profile) -> tuple[str, ...]:
@@ -361,12 +355,13 @@ def analyze_cloud(xyz: np.ndarray, *, stored_ordered: bool | None = None, seed: 
     if sk.length < 4.0 * max(r, sigma):
         return CloudAnalysis(**f, reason=f"the skeleton is only {sk.length:.3g} long for a "
                              f"band {r:.3g} wide: a compact blob, not a curve")
-    f["organisation"] = _organisation(x, f["resolution"], sigma, sk.length)
     prof = f["profile"] = path_profile(xi, sk.paths[0], sk.closed, r, sk.n_junctions > 0)
     far = max(_FAR_SIGMAS * sigma, _FAR_RADII * r)
     inliers = f["inliers"] & (polyline_distance(x, list(sk.edges)) <= far)
     f.update(inliers=inliers, outlier_fraction=float(1.0 - inliers.mean()),
              outlier_distance=far)
+    f["organisation"] = organisation(x[inliers], sk.paths[0], sk.closed, f["resolution"],
+                                     sigma, sk.length)
     return CloudAnalysis(**f, is_curve=True, features=_features(sk, prof))
 
 
@@ -393,7 +388,9 @@ def _explain(a: CloudAnalysis) -> str:
     how = "organised: the stored order follows the curve" if org.organised else \
         "unorganised: the stored order does not follow the curve"
     lines.append(f"It is {how} (median step between consecutive points = "
-                 f"{org.consecutive_ratio:.1f} × the local spacing; ≤ 5 means ordered).")
+                 f"{org.consecutive_ratio:.1f} × the local spacing, ≤ {ORDERED_STEP:g} for "
+                 f"an order; the order passes each probe of the curve {org.crossings:g}×, "
+                 "1 for one pass).")
     if a.input_dim == 2:
         lines.append("It is 2D (planar input).")
     elif a.plane is not None:

@@ -18,11 +18,17 @@ from curveflow.nodes.geometry import (
     resample_polyline,
 )
 
-__all__ = ["Density", "Profile", "corner_profile", "path_profile"]
+__all__ = ["Corner", "Density", "Organisation", "Profile", "corner_profile", "organisation",
+           "path_profile"]
 
 CORNER_DEG = 65.0
 CORNER_PSI = 0.12
 LEG_DEG = 30.0
+ORDERED_STEP = 5.0  # organised: median consecutive step ≤ 5 × the local spacing …
+ORDERED_CROSSINGS = 1  # … and each probe of the main path crossed once (one pass)
+_PROBES = 9  # at 10 %, 20 %, … 90 % of the main path
+_BAND = 2.0  # probe dead band: ± 2 × max(σ̂, resolution)
+_MAX_ORDER_POINTS = 200_000
 
 
 @dataclass(frozen=True)
@@ -40,6 +46,29 @@ class Density:
 
     def to_json(self) -> dict[str, Any]:
         return dict(self.__dict__)
+
+
+@dataclass(frozen=True)
+class Organisation:
+    """Does the stored order follow the curve (Table 3, 1 a/b)?
+
+    consecutive_ratio : median distance between consecutive stored points / the local
+        spacing max(resolution, σ̂, L/n).
+    crossings : median over probes at 10 %, 20 %, … 90 % of the main path of how often
+        the stored sequence, projected onto the path, passes the probe (with a dead band
+        of ± 2 max(σ̂, resolution), so noise does not count): 1 for one pass along the
+        curve, 2k − 1 for k scan lines each sweeping the whole section, many for a
+        zig-zag.
+    organised : consecutive_ratio ≤ 5 and crossings ≤ 1.
+    """
+
+    organised: bool
+    consecutive_ratio: float
+    crossings: float
+
+    def to_json(self) -> dict[str, Any]:
+        return {"organised": self.organised, "consecutive_ratio": self.consecutive_ratio,
+                "order_crossings": self.crossings}
 
 
 @dataclass(frozen=True)
@@ -211,3 +240,52 @@ def path_profile(xi: np.ndarray, main: np.ndarray, closed: bool, r: float,
     legs = _legs(p, step, a, closed) if not junctions else []
     return Profile(a, tuple(Corner(i, th, psi, p[i]) for i, th, psi in corners), tuple(legs),
                    _density(xi, main, closed, r))
+
+
+def _probe_crossings(s: np.ndarray, probes: np.ndarray, band: float, period: float | None
+                     ) -> np.ndarray:
+    """(p,) times the sequence of arc lengths ``s`` passes each probe, counted with a
+    dead band ± ``band`` (a pass goes from below p − band to above p + band or back).
+    With a ``period`` (a loop), ``s`` is unwrapped first and every level p + k·period
+    counts: k laps pass each probe k times."""
+    if period is not None:
+        ds = np.diff(s)
+        ds = (ds + period / 2) % period - period / 2
+        s = s[0] + np.concatenate([[0.0], np.cumsum(ds)])
+    out = np.zeros(len(probes))
+    for i, p in enumerate(probes):
+        q = s - p
+        if period is None:
+            side = q[np.abs(q) > band] > 0
+        else:
+            frac = q - period * np.round(q / period)
+            side = np.floor(q[np.abs(frac) > band] / period)
+        out[i] = np.abs(np.diff(side.astype(np.float64))).sum() if len(side) > 1 else 0.0
+    return out
+
+
+def organisation(x: np.ndarray, main: np.ndarray, closed: bool, resolution: float,
+                 sigma: float, length: float) -> Organisation:
+    """How the stored order of the inliers ``x`` ((n, d) float64, as stored) runs along
+    the main path ``main`` of a skeleton of length ``length`` (see
+    :class:`Organisation`; the first 200 000 points are looked at).
+
+    A scan section whose points come in scan-line order has small consecutive steps but
+    sweeps the curve once per scan line (or zig-zags across it), so the step test alone
+    took it for ordered; the probe crossings tell it apart. A path whose ends are within
+    a quarter of its length is treated as a loop here (a loop the skeleton left open),
+    which cannot hide a second pass.
+    """
+    n = len(x)
+    local = max(resolution, sigma, length / max(n, 1))
+    consec = float(np.median(np.linalg.norm(np.diff(x, axis=0), axis=1))) if n > 1 else 0.0
+    seq = x[:_MAX_ORDER_POINTS]
+    s, _ = project_to_polyline(seq, main, closed=closed)
+    total = float(arc_length(main, closed)[-1])
+    gap = 0.0 if closed else float(np.linalg.norm(main[-1] - main[0]))
+    period = total + gap if closed or gap <= 0.25 * total else None
+    probes = np.linspace(0.1, 0.9, _PROBES) * total
+    cross = float(np.median(_probe_crossings(s, probes, _BAND * max(sigma, resolution),
+                                             period)))
+    ordered = consec <= ORDERED_STEP * local and cross <= ORDERED_CROSSINGS
+    return Organisation(bool(ordered), consec / local, cross)
