@@ -11,18 +11,22 @@ from curveflow.graph.spec import Input, Output, OutputPath, Params, node
 from curveflow.nodes.types import Curve, Metrics, Points, Skeleton
 
 _GEOMETRY = (Points, Curve, Skeleton)
+_UNITS = Field("m", max_length=20, description=(
+    "Units of the coordinates (the cloud's), written on the colour bar and scale bars."))
 
 
 class OverlayParams(Params):
     path: OutputPath = Field("overlay.png", description="PNG file to write.")
     title: str = Field("", description="Figure title (the metrics are added below it).")
     width: int = Field(1200, ge=200, le=8000, description="Image width (pixels).")
-    height: int = Field(900, ge=200, le=8000, description="Image height (pixels).")
+    height: int | None = Field(None, ge=200, le=8000, description=(
+        "Image height (pixels); empty: from the drawing's aspect, so it fills the image."))
     dpi: int = Field(100, ge=50, le=600, description="Resolution (dots per inch).")
-    cmap: str = Field("viridis", description="Matplotlib colour map of the deviation.")
+    cmap: str = Field("viridis", description="Matplotlib colour map of the distances.")
+    units: str = _UNITS
 
 
-@node("plot.overlay", version="1",
+@node("plot.overlay", version="2",
       inputs={"input": Input(Points, "the (noisy) input cloud"),
               "result": Input(_GEOMETRY, "the fitted curve / smoothed points / skeleton"),
               "reference": Input(_GEOMETRY, "ground truth, drawn dashed", optional=True),
@@ -31,16 +35,15 @@ class OverlayParams(Params):
       requires={"matplotlib": "plot"})
 def overlay(params: OverlayParams, input: Points, result: Any, reference: Any = None,
             metrics: Metrics | None = None) -> dict[str, Any]:
-    """Draw the result over its input cloud as a PNG.
-
-    Input light grey (≤ 50k points), result coloured by its distance to the reference
-    (or, without one, to the nearest input point) with a colour bar, reference thin
-    dashed; 2D: one view, 3D: plan, elevation and section views. Written atomically.
-    """
+    """Draw the result over its input cloud as a PNG: the cloud coloured by each
+    point's distance to the result (colour bar in ``units``), the result red (dashed
+    where inferred), the reference dashed black, a legend. 2D data in its plane; 3D
+    data in the cloud's best-fit plane, with a side view when the cloud is not flat.
+    Written atomically."""
     from curveflow.nodes.plot.overlay import save_overlay
 
     path = save_overlay(params.path, input, result, reference, metrics, params.title,
-                        params.width, params.height, params.dpi, params.cmap)
+                        params.width, params.height, params.dpi, params.cmap, params.units)
     return {"files": Files((path,))}
 
 
@@ -48,14 +51,18 @@ class GridParams(Params):
     path: OutputPath = Field("grid.png", description="PNG file to write.")
     title: str = Field("", description="Figure title.")
     columns: int = Field(4, ge=1, le=50, description=(
-        "Panels per row; results are laid out row-major (rows = distribution types, "
-        "columns = methods for the paper's Figure 7)."))
+        "Panels per row; results are laid out row-major (rows = methods, columns = "
+        "distribution types for the paper's Figure 7)."))
     panel: int = Field(320, ge=100, le=2000, description="Panel size (pixels, square).")
     dpi: int = Field(100, ge=50, le=600, description="Resolution (dots per inch).")
-    cmap: str = Field("viridis", description="Matplotlib colour map of the deviation.")
+    units: str = _UNITS
+    row_labels: list[str] = Field(default_factory=list, description=(
+        "A header per row; empty: the metrics' 'method' tags when each row has one."))
+    column_labels: list[str] = Field(default_factory=list, description=(
+        "A header per column; empty: the metrics' 'case' tags when each column has one."))
 
 
-@node("plot.grid", version="1",
+@node("plot.grid", version="2",
       inputs={"inputs": Input(Points, "input cloud per result (or one for all)", many=True),
               "results": Input(_GEOMETRY, "results, row-major", many=True),
               "references": Input(_GEOMETRY, "reference per result (or one for all)",
@@ -69,11 +76,14 @@ def grid(params: GridParams, inputs: list[Points], results: list[Any],
          metrics: list[Metrics] | None = None) -> dict[str, Any]:
     """One PNG with a grid of small panels (comparative study, cf. the paper's Fig. 7).
 
-    Each panel: its input cloud, its result coloured by deviation (one shared scale)
-    and its reference dashed, titled with its label and metrics. Written atomically.
+    Each panel: its input cloud grey, its result red (dashed where inferred), its
+    reference dashed black, 3D panels in their cloud's best-fit plane, a scale bar, a
+    one-line title of its metrics (and inferred length); row and column headers when
+    the panels form a methods × cases table; one legend. Written atomically.
     """
-    from curveflow.nodes.plot.overlay import save_grid
+    from curveflow.nodes.plot.grid import save_grid
 
     path = save_grid(params.path, inputs, results, references, labels, metrics,
-                     params.columns, params.title, params.panel, params.dpi, params.cmap)
+                     params.columns, params.title, params.panel, params.dpi, params.units,
+                     params.row_labels, params.column_labels)
     return {"files": Files((path,))}

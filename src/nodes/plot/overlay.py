@@ -1,318 +1,190 @@
-"""Figures: a result drawn over its input cloud, coloured by its deviation, and a grid
-of such panels for the comparative study (the paper's Figure 7: rows = distribution
-types, columns = methods).
+"""plot.overlay's figure: a result drawn over its input cloud, the cloud coloured by
+each point's distance to the result (the residual a modeller checks: where does the
+curve leave the points, and by how much, in the data's units).
 
-Matplotlib is used through its object-oriented API with the Agg canvas (no pyplot, no
-global backend switch, safe in worker threads). PNGs are written atomically.
-
-Deviation of a result vertex = its distance to the reference (Curve: 4,000 samples;
-ordered Points / Skeleton branches: the polyline densified to 1/2,000 of the bounding
-box diagonal; unordered Points: the points), or, with no reference, to the nearest
-input point. Units are those of the cloud.
+Deviation used for the colour: the Euclidean distance of an input point to the nearest
+segment of the result's polylines (a Curve sampled at 2,000 parameters, an ordered
+sequence or a skeleton's branches as they are) or to the nearest result point
+(unordered Points), in 3D for 3D data. The scale runs from 0 to the 98th percentile
+(the colour bar says when farther points are clipped).
 """
 
 from __future__ import annotations
 
-import math
-import os
-from collections.abc import Sequence
-from dataclasses import dataclass
-
 import numpy as np
-from scipy.spatial import cKDTree
 
-from curveflow.nodes.geometry import arc_length, points_at
-from curveflow.nodes.io.atomic import atomic_output
-from curveflow.nodes.types import Curve, Metrics, Points, Skeleton
+from curveflow.nodes.plot.draw import (
+    CLOUD,
+    Drawable,
+    View,
+    _lift,
+    check_cmap,
+    common_dim,
+    distance_to,
+    draw_reference,
+    draw_result,
+    drawable,
+    fmt_length,
+    legend_handles,
+    new_figure,
+    save,
+    subsample,
+    view_of,
+    with_units,
+)
+from curveflow.nodes.plot.text import metrics_text
+from curveflow.nodes.types import Metrics, Points
 
-__all__ = ["Drawable", "deviation", "drawable", "save_grid", "save_overlay"]
+__all__ = ["overlay_figure", "save_overlay"]
 
-Geometry = Points | Curve | Skeleton
 _MAX_CLOUD = 50_000
-_VIEWS = ((0, 1, "x", "y"), (0, 2, "x", "z"), (1, 2, "y", "z"))
+_PAD = 0.04  # data margin around the drawing, fraction of its extent
+# figure margins (inches) around the axes, measured on the layout Matplotlib makes
+_LEFT, _RIGHT, _TOP, _BOTTOM, _GAP = 0.85, 1.5, 0.95, 0.95, 0.25
 
 
-@dataclass(frozen=True)
-class Drawable:
-    """A geometry reduced to what a plot needs.
+def _extent(view: View, parts: list[np.ndarray], side: bool) -> tuple[np.ndarray, np.ndarray]:
+    pts = np.vstack([p for p in parts if len(p)])
+    xy = view.project(pts)
+    if side:
+        xy = np.column_stack([xy[:, 0], view.across(pts)])
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    pad = _PAD * max(float(np.max(hi - lo)), 1e-12)
+    return lo - pad, hi + pad
 
-    lines : list of (m_i, d) float64 polylines (closed ones repeat their first vertex).
-    dots : (k, d) float64 isolated points (unordered Points, skeleton junctions).
-    dim : d ∈ {2, 3}.
+
+def _layout(width_in: float, height_in: float | None, boxes: list) -> tuple[float, list]:
+    """Figure height (from the drawing's aspect when not given, so the axes fill it)
+    and the panels' height ratios."""
+    axes_w = max(width_in - _LEFT - _RIGHT, 1.0)
+    aspects = [max((hi[1] - lo[1]) / max(hi[0] - lo[0], 1e-12), 0.02) for lo, hi in boxes]
+    if len(aspects) > 1:  # a side view is at least a fifth of the main view
+        aspects[1:] = [max(a, 0.2 * aspects[0]) for a in aspects[1:]]
+    total = float(np.clip(sum(aspects), 0.3, 1.6))
+    if height_in is None:
+        height_in = axes_w * total + _TOP + _BOTTOM + _GAP * (len(aspects) - 1)
+    return height_in, aspects
+
+
+def save_overlay(path: str, input: Points, result, reference=None,
+                 metrics: Metrics | None = None, title: str = "", width: int = 1200,
+                 height: int | None = None, dpi: int = 100, cmap: str = "viridis",
+                 units: str = "m") -> str:
+    """Write :func:`overlay_figure` as a PNG (atomically); returns its absolute path."""
+    fig = overlay_figure(input, result, reference, metrics, title, width, height, dpi, cmap,
+                         units)
+    return save(fig, path, dpi)
+
+
+def overlay_figure(input: Points, result, reference=None, metrics: Metrics | None = None,
+                   title: str = "", width: int = 1200, height: int | None = None,
+                   dpi: int = 100, cmap: str = "viridis", units: str = "m"):
+    """The figure of ``result`` over ``input`` (and ``reference``).
+
+    The view: 2D data in its plane; 3D data in the cloud's best-fit plane
+    (:func:`~curveflow.nodes.plot.draw.view_of`), alone when the cloud is flat in it (a
+    section, a plan), else with a side view below (same horizontal axis, the distance
+    across the plane upwards). The input cloud (≤ 50,000 points shown) is coloured by
+    its distance to the result in ``units``; the result is drawn red, dashed where it
+    was inferred; the reference dashed black; the metrics go in the title.
+    ``width`` × ``height`` pixels; ``height`` None: from the drawing's aspect (no blank
+    bands).
     """
-
-    lines: list[np.ndarray]
-    dots: np.ndarray
-    dim: int
-
-    def vertices(self) -> np.ndarray:
-        parts = [*self.lines, self.dots]
-        return np.vstack([p for p in parts if len(p)]) if any(len(p) for p in parts) \
-            else np.empty((0, self.dim))
-
-
-def _lift(xyz: np.ndarray, frame, dim: int) -> np.ndarray:
-    if xyz.shape[1] == dim:
-        return xyz
-    if frame is None:  # a 2D value drawn in a 3D figure without a frame: z = 0
-        return np.column_stack([xyz, np.zeros(len(xyz))])
-    return frame.to_3d(xyz)
-
-
-def drawable(value: Geometry, dim: int | None = None) -> Drawable:
-    """``value`` as polylines and dots in ``dim`` dimensions (2D with a frame → 3D)."""
-    if isinstance(value, Points):
-        d = dim or value.dim
-        xyz = _lift(value.xyz, value.frame, d) if d == 3 else value.xyz[:, :2]
-        if value.ordered and len(xyz) > 1:
-            line = np.vstack([xyz, xyz[:1]]) if value.closed else xyz
-            return Drawable([line], np.empty((0, d)), d)
-        return Drawable([], xyz, d)
-    if isinstance(value, Curve):
-        d = dim or value.dim
-        pts = value.sample(2000)
-        if value.closed:
-            pts = np.vstack([pts, pts[:1]])
-        pts = _lift(pts, value.frame, d) if d == 3 else pts[:, :2]
-        return Drawable([pts], np.empty((0, d)), d)
-    if isinstance(value, Skeleton):
-        d = dim or value.dim
-        fix = (lambda a: _lift(a, None, d)) if d == 3 else (lambda a: a[:, :2])
-        return Drawable([fix(b) for b in value.branches], fix(value.junctions), d)
-    raise TypeError(f"cannot draw a {type(value).__name__} (expected Points, Curve or Skeleton)")
-
-
-def _dense(draw: Drawable) -> np.ndarray:
-    """Vertices of ``draw`` with its polylines densified (for nearest distances)."""
-    v = draw.vertices()
-    if not len(v):
-        return v
-    step = max(float(np.linalg.norm(np.ptp(v, axis=0))) / 2000, 1e-12)
-    parts = [draw.dots]
-    for line in draw.lines:
-        s = arc_length(line)
-        if s[-1] <= 0:
-            parts.append(line[:1])
-            continue
-        t = np.linspace(0.0, s[-1], max(int(s[-1] / step) + 2, len(line)))
-        parts.append(points_at(line, t, s))
-    return np.vstack([p for p in parts if len(p)])
-
-
-def deviation(result: Drawable, target: np.ndarray) -> list[np.ndarray]:
-    """Distance of every vertex of ``result`` to the nearest of ``target`` (k, d) points.
-
-    Returns one (m_i,) array per polyline of ``result`` followed by one for its dots.
-    """
-    tree = cKDTree(target)
-    return [tree.query(p, k=1, workers=-1)[0] if len(p) else np.empty(0)
-            for p in [*result.lines, result.dots]]
-
-
-def _subsample(xyz: np.ndarray, limit: int) -> np.ndarray:
-    if len(xyz) <= limit:
-        return xyz
-    return xyz[np.sort(np.random.default_rng(0).choice(len(xyz), limit, replace=False))]
-
-
-_HEADLINE = {"d_percent": "d% {:.1f}", "coverage_percent": "coverage {:.1f}%",
-             "hausdorff": "Hausdorff {:.3g}", "seconds": "{:.2f} s"}
-
-
-def _metrics_text(metrics: Metrics | None, label: bool = True) -> str:
-    """The headline figures (d%, coverage, Hausdorff, seconds) when present, else all."""
-    if metrics is None:
-        return ""
-    vals = metrics.values
-    shown = [fmt.format(vals[k]) for k, fmt in _HEADLINE.items() if k in vals]
-    if not shown:
-        shown = [f"{k} = {v:.4g}" for k, v in vals.items()]
-    prefix = f"{metrics.label}: " if label and metrics.label else ""
-    return prefix + ", ".join(shown)
-
-
-def _draw_panel(ax, cloud: np.ndarray, res: Drawable, dev: list[np.ndarray],
-                ref: Drawable | None, axes: tuple[int, int], norm, cmap,
-                marker: float = 1.0) -> object:
-    """One 2D view (projection on ``axes``) of cloud, reference and coloured result."""
-    from matplotlib.collections import LineCollection
-
-    i, j = axes
-    if len(cloud):
-        ax.scatter(cloud[:, i], cloud[:, j], s=marker, c="0.78", linewidths=0,
-                   rasterized=True, zorder=1)
-    if ref is not None:
-        for line in ref.lines:
-            ax.plot(line[:, i], line[:, j], "k--", lw=0.8, zorder=2)
-        if len(ref.dots):
-            ax.scatter(ref.dots[:, i], ref.dots[:, j], s=marker, c="k", linewidths=0, zorder=2)
-    mappable = None
-    for line, d in zip(res.lines, dev):
-        if len(line) < 2:
-            continue
-        segs = np.stack([line[:-1][:, [i, j]], line[1:][:, [i, j]]], axis=1)
-        lc = LineCollection(segs, cmap=cmap, norm=norm, linewidths=2.0, zorder=3)
-        lc.set_array((d[:-1] + d[1:]) / 2)
-        mappable = ax.add_collection(lc)
-    if len(res.dots):
-        mappable = ax.scatter(res.dots[:, i], res.dots[:, j], s=max(4 * marker, 3),
-                              c=dev[-1], cmap=cmap, norm=norm, linewidths=0, zorder=3)
-    ax.set_aspect("equal", adjustable="box")
-    ax.autoscale_view()
-    return mappable
-
-
-def _prepare(input: Points, result: Geometry, reference: Geometry | None, limit: int):
-    dim = 3 if 3 in (input.dim, _dim(result), _dim(reference)) else 2
-    cloud = input.xyz if dim == input.dim else _lift(input.xyz, input.frame, dim)
+    check_cmap(cmap)
+    dim = common_dim([input, result, reference])
+    cloud = subsample(_lift(input.xyz, input.frame, dim), _MAX_CLOUD)
     res = drawable(result, dim)
     ref = drawable(reference, dim) if reference is not None else None
-    target = _dense(ref) if ref is not None and len(ref.vertices()) else cloud
-    dev = deviation(res, target) if len(target) else [np.zeros(len(p)) for p in
-                                                      [*res.lines, res.dots]]
-    return dim, _subsample(cloud, limit), res, ref, dev
+    view = view_of(cloud, input.frame if dim == 2 else None, units)
+    views = [(view, False)] if dim == 2 or view.flat else [(view, False), (view, True)]
+    parts = [cloud, res.vertices(), ref.vertices() if ref is not None else np.empty((0, dim))]
+    boxes = [_extent(view, parts, side) for _, side in views]
+    fig_h, ratios = _layout(width / dpi, None if height is None else height / dpi, boxes)
+    fig = new_figure(width / dpi, fig_h, dpi)
+    axs = fig.subplots(len(views), 1, squeeze=False, sharex=True,
+                       gridspec_kw={"height_ratios": ratios})[:, 0]
+    dist, dist_units = _readable(distance_to(res, cloud), units)
+    order = np.argsort(dist)  # far points last, on top
+    scale = _colour_scale(dist)
+    mappable = None
+    for ax, (v, side) in zip(axs, views):
+        def project(xyz: np.ndarray, v: View = v, side: bool = side) -> np.ndarray:
+            xy = v.project(xyz)
+            return np.column_stack([xy[:, 0], v.across(xyz)]) if side else xy
 
-
-def _dim(value: Geometry | None) -> int:
-    """Dimension of a value (0 for none); 2D-with-frame stays 2D unless another is 3D."""
-    return 0 if value is None else value.dim
-
-
-def _norm(devs: Sequence[np.ndarray]):
-    from matplotlib.colors import Normalize
-
-    allv = np.concatenate([d for d in devs if len(d)] or [np.zeros(1)])
-    vmax = float(np.percentile(allv, 98)) if len(allv) else 1.0
-    return Normalize(0.0, vmax if vmax > 0 else 1.0)
-
-
-def _new_figure(width: int, height: int, dpi: int):
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi, layout="constrained")
-    FigureCanvasAgg(fig)
+        mappable = _draw_cloud(ax, project(cloud[order]), dist[order], scale, cmap) \
+            or mappable
+        if ref is not None:
+            draw_reference(ax, ref, project, width=0.8, on_top=True)
+        draw_result(ax, res, project, halo=True)
+        ax.margins(_PAD)
+        ax.set_aspect("equal", adjustable="datalim")  # the limits grow to fill the axes
+        ax.set_ylabel(with_units("across the plane" if side else v.labels[1], units))
+        ax.grid(True, lw=0.3, alpha=0.4)
+    axs[-1].set_xlabel(with_units(view.labels[0], units))
+    if mappable is not None:
+        target = "the fitted curve" if res.lines else "the nearest result point"
+        cb = fig.colorbar(mappable, ax=list(axs), fraction=0.04, pad=0.02,
+                          extend="max" if scale[2] else "neither")
+        cb.set_label(with_units(f"distance of each input point to {target}",
+                                dist_units or "cloud units"))
+    _titles(fig, axs[0], title, metrics, view, res, units, dim)
+    shown = f", {len(cloud):,} drawn" if len(cloud) < len(input) else ""
+    handles = legend_handles(f"input cloud ({len(input):,} points{shown}), coloured by "
+                             f"distance", cloud_colour=_mid(cmap) if mappable else None,
+                             result=bool(res.lines), dots=bool(len(res.dots)),
+                             inferred=res.has_inferred, reference=ref is not None)
+    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=9,
+               frameon=False)
     return fig
 
 
-def _save(fig, path: str, dpi: int) -> str:
-    final = os.path.abspath(path)
-    with atomic_output(final) as tmp:
-        fig.savefig(tmp, format="png", dpi=dpi)
-    return final
+def _readable(dist: np.ndarray, units: str) -> tuple[np.ndarray, str]:
+    """Distances in metres shown in millimetres when they are all below 10 cm (a
+    colour bar reading 0–25 mm, not 0–0.025 m)."""
+    finite = dist[np.isfinite(dist)]
+    if units == "m" and len(finite) and float(np.percentile(finite, 98)) < 0.1:
+        return dist * 1000.0, "mm"
+    return dist, units
 
 
-def save_overlay(path: str, input: Points, result: Geometry, reference: Geometry | None = None,
-                 metrics: Metrics | None = None, title: str = "", width: int = 1200,
-                 height: int = 900, dpi: int = 100, cmap: str = "viridis") -> str:
-    """Write a PNG of ``result`` over ``input`` (and ``reference``); returns its abs path.
+def _mid(cmap: str):
+    import matplotlib
 
-    2D values: one view in plane coordinates. 3D (or 2D-with-frame mixed with 3D):
-    three orthographic views (plan x–y, elevation x–z, section y–z). The input cloud is
-    drawn light grey, subsampled to ≤ 50,000 points; the result coloured by deviation
-    (colour bar in cloud units, clipped at the 98th percentile); the reference thin
-    dashed; the metrics in the title. The image is exactly width × height pixels.
-    """
-    if not isinstance(input, Points):
-        raise TypeError(f"input must be Points (got {type(input).__name__})")
-    dim, cloud, res, ref, dev = _prepare(input, result, reference, _MAX_CLOUD)
-    fig = _new_figure(width, height, dpi)
-    norm = _norm(dev)
-    views = [(0, 1, "u" if input.frame is not None else "x",
-              "v" if input.frame is not None else "y")] if dim == 2 else list(_VIEWS)
-    axs = fig.subplots(1, len(views), squeeze=False)[0]
-    mappable = None
-    for ax, (i, j, li, lj) in zip(axs, views):
-        m = _draw_panel(ax, cloud, res, dev, ref, (i, j), norm, cmap,
-                        marker=2.0 if dim == 2 else 0.5)
-        mappable = mappable or m
-        ax.set_xlabel(li)
-        ax.set_ylabel(lj)
-        ax.grid(True, lw=0.3, alpha=0.5)
-    what = "reference" if ref is not None else "nearest input point"
-    if mappable is not None:
-        fig.colorbar(mappable, ax=list(axs), label=f"deviation to {what}",
-                     orientation="horizontal" if dim == 3 else "vertical",
-                     fraction=0.05, pad=0.12 if dim == 3 else 0.04)
-    head = title or "result over input"
-    text = _metrics_text(metrics)
-    fig.suptitle(f"{head}\n{text}" if text else head, fontsize=11)
-    return _save(fig, path, dpi)
+    return matplotlib.colormaps[cmap](0.5)
 
 
-def _broadcast(items: Sequence | None, n: int, what: str) -> list:
-    if not items:
-        return [None] * n
-    if len(items) == 1:
-        return list(items) * n
-    if len(items) != n:
-        raise ValueError(f"plot.grid got {len(items)} {what} for {n} results "
-                         f"(give one, or one per result)")
-    return list(items)
+def _colour_scale(dist: np.ndarray) -> tuple[float, float, bool]:
+    """(vmin, vmax, clipped): 0 to the 98th percentile of the finite distances."""
+    d = dist[np.isfinite(dist)]
+    if not len(d):
+        return 0.0, 1.0, False
+    vmax = float(np.percentile(d, 98))
+    vmax = vmax if vmax > 0 else max(float(d.max()), 1.0)
+    return 0.0, vmax, bool(d.max() > vmax)
 
 
-def save_grid(path: str, inputs: Sequence[Points], results: Sequence[Geometry],
-              references: Sequence[Geometry] | None = None,
-              labels: Sequence[str] | None = None,
-              metrics: Sequence[Metrics] | None = None, columns: int = 4, title: str = "",
-              panel: int = 320, dpi: int = 100, cmap: str = "viridis") -> str:
-    """Write a grid of small panels, one per result, row-major with ``columns`` columns.
-
-    ``inputs`` / ``references`` / ``labels`` / ``metrics`` give one item per result
-    (or one for all). Lay results out as rows = distribution types, columns = methods
-    to get the paper's Figure 7. 3D panels use a single perspective (mplot3d) view. One
-    colour scale (deviation, 98th percentile of all panels) is shared by all panels.
-    Each panel is ``panel`` pixels square; returns the PNG's absolute path.
-    """
-    n = len(results)
-    if n == 0:
-        raise ValueError("plot.grid needs at least one result")
-    if columns < 1:
-        raise ValueError(f"columns must be ≥ 1 (got {columns})")
-    ins = _broadcast(inputs, n, "inputs")
-    if any(i is None for i in ins):
-        raise ValueError("plot.grid needs at least one input cloud")
-    refs = _broadcast(references, n, "references")
-    labs = _broadcast(labels, n, "labels")
-    mets = _broadcast(metrics, n, "metrics")
-    preps = [_prepare(i, r, f, 10_000) for i, r, f in zip(ins, results, refs)]
-    norm = _norm([d for p in preps for d in p[4]])
-    cols = min(columns, n)
-    rows = math.ceil(n / cols)
-    fig = _new_figure(cols * panel, rows * panel + 60, dpi)
-    mappable = None
-    for k, (dim, cloud, res, ref, dev) in enumerate(preps):
-        if dim == 3:
-            ax = fig.add_subplot(rows, cols, k + 1, projection="3d")
-            mappable = _draw_3d(ax, cloud, res, dev, ref, norm, cmap) or mappable
-        else:
-            ax = fig.add_subplot(rows, cols, k + 1)
-            mappable = _draw_panel(ax, cloud, res, dev, ref, (0, 1), norm, cmap) or mappable
-            ax.tick_params(labelsize=6)
-        met = mets[k]
-        text = _metrics_text(met, label=False)
-        head = labs[k] if labs[k] is not None else (met.label if met and met.label
-                                                    else f"#{k + 1}")
-        ax.set_title(f"{head}\n{text}" if text else head, fontsize=7)
-    if mappable is not None:
-        fig.colorbar(mappable, ax=fig.axes, label="deviation", fraction=0.02, pad=0.02)
-    if title:
-        fig.suptitle(title, fontsize=10)
-    return _save(fig, path, dpi)
+def _draw_cloud(ax, xy: np.ndarray, dist: np.ndarray, scale, cmap: str):
+    if not len(xy):
+        return None
+    if not np.isfinite(dist).any():  # nothing to measure against: plain grey
+        ax.scatter(xy[:, 0], xy[:, 1], s=1.5, c=CLOUD, linewidths=0, rasterized=True)
+        return None
+    size = float(np.clip(6e4 / len(xy), 0.4, 9.0))
+    return ax.scatter(xy[:, 0], xy[:, 1], s=size, c=dist, cmap=cmap, vmin=scale[0],
+                      vmax=scale[1], linewidths=0, rasterized=True, zorder=2)
 
 
-def _draw_3d(ax, cloud, res: Drawable, dev, ref: Drawable | None, norm, cmap):
-    if len(cloud):
-        ax.scatter(cloud[:, 0], cloud[:, 1], cloud[:, 2], s=0.3, c="0.78", linewidths=0,
-                   depthshade=False)
-    if ref is not None:
-        for line in ref.lines:
-            ax.plot(line[:, 0], line[:, 1], line[:, 2], "k--", lw=0.6)
-    mappable = None
-    verts = [*res.lines, res.dots]
-    for p, d in zip(verts, dev):
-        if len(p):
-            mappable = ax.scatter(p[:, 0], p[:, 1], p[:, 2], s=2, c=d, cmap=cmap, norm=norm,
-                                  linewidths=0, depthshade=False)
-    ax.tick_params(labelsize=5)
-    return mappable
+def _titles(fig, ax, title: str, metrics: Metrics | None, view: View, res: Drawable,
+            units: str, dim: int) -> None:
+    lines = [title or "result over input"]
+    text = metrics_text(metrics)
+    inferred = res.inferred_length()
+    if inferred > 0:
+        text = ", ".join(t for t in (text, f"inferred {fmt_length(inferred, units)}") if t)
+    if text:
+        lines.append(text)
+    fig.suptitle("\n".join(lines), fontsize=12)
+    if dim == 3:
+        ax.set_title(view.note + ("" if view.flat else "; below: across it"), fontsize=8,
+                     loc="left", color="0.3")
