@@ -79,7 +79,7 @@ def test_hbim_vault_graph_exports_cad_bim_and_picture(tmp_path) -> None:
     import rhino3dm
 
     doc = redirect(load_graph_document(ROOT / "hbim" / "vault_synthetic.json"), tmp_path,
-                   scan={"n": 300_000}, sections={"origin": [2.0, 0, 0], "spacing": 4.0,
+                   scan={"n": 300_000}, sections={"origin": [0.5, 0, 0], "spacing": 5.5,
                                                   "count": 3, "thickness": 0.2})
     r = Graph.from_json(doc, base_dir=ROOT / "hbim").run(use_cache=False)
     from dxf_readback import read_dxf
@@ -93,10 +93,10 @@ def test_hbim_vault_graph_exports_cad_bim_and_picture(tmp_path) -> None:
     splines = dxf.modelspace().query("SPLINE")
     assert len(splines) >= len(layers)  # inferred stretches are pieces of their own
     assert {e.dxf.layer.removesuffix("_inferred") for e in splines} == sections
-    # the section at x = 2 m maps back into the scan's 3D frame
+    # the section at x = 0.5 m maps back into the scan's 3D frame
     xs = [p[0] for e in splines if e.dxf.layer.startswith("section_000")
           for p in e.control_points]
-    assert abs(np.mean(xs) - 2.0) < 0.1
+    assert abs(np.mean(xs) - 0.5) < 0.1
     ifc = ifcopenshell.open(str(tmp_path / "vault_sections.ifc"))
     assert len(ifc.by_type("IfcAnnotation")) == len(splines)
     assert len(ifc.by_type("IfcBSplineCurveWithKnots")) == len(splines)
@@ -104,6 +104,22 @@ def test_hbim_vault_graph_exports_cad_bim_and_picture(tmp_path) -> None:
     assert len(model.Objects) == len(splines)
     assert (tmp_path / "vault_sections.png").read_bytes()[:4] == b"\x89PNG"
     assert (tmp_path / "vault_scan.ply").exists()
+    # the occlusion gaps the bridges closed are inferred pieces in every drawing, and
+    # their length is what Trend bridged
+    bridged = sum(m["bridged_length"] for m in r["trend.stats"])
+    assert bridged > 0
+    inferred = [e for e in splines if e.dxf.layer.endswith("_inferred")]
+    assert inferred
+    import ifcopenshell.util.element as ue
+
+    flagged = [a for a in ifc.by_type("IfcAnnotation")
+               if ue.get_pset(a, "CF_Provenance").get("Inferred")]
+    assert len(flagged) == len(inferred)
+    assert len([o for o in model.Objects
+                if o.Attributes.GetUserString("inferred") == "true"]) == len(inferred)
+    assert 'stroke-dasharray' in (tmp_path / "vault_sections.svg").read_text()
+    assert r["lengths.report"]["inferred_length"] == pytest.approx(bridged, rel=0.05)
+    assert "inferred" in (tmp_path / "vault_lengths.md").read_text()
 
 
 @pytest.mark.parametrize("ext", ["laz", "e57"])

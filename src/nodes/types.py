@@ -22,7 +22,7 @@ from curveflow.graph.ports import port_type
 from curveflow.nodes.geometry.checks import check_coords
 from curveflow.nodes.geometry.polyline import length as polyline_length
 
-__all__ = ["Curve", "Frame", "Metrics", "Points", "Report", "Skeleton", "Table"]
+__all__ = ["Curve", "Frame", "Metrics", "Points", "Report", "Skeleton", "Table", "provenance"]
 
 
 def _frozen(a: Any, dtype: Any = np.float64) -> np.ndarray:
@@ -41,6 +41,18 @@ def _meta(meta: Mapping[str, Any] | None) -> dict[str, Any]:
     offset of the file), ``section`` (section label), ``chain`` (list of the node types
     the value went through), ``noise`` (σ̂ of the scatter, cloud units)."""
     return {str(k): v for k, v in dict(meta or {}).items()}
+
+
+def provenance(meta: Mapping[str, Any] | None, step: str | None = None,
+               **fields: Any) -> dict[str, Any]:
+    """``meta`` passed on by a node: ``step`` (its type) appended to ``chain``, and
+    ``fields`` set (None values skipped). What nodes between a reader and an exporter
+    call so the source, CRS and offset of the scan reach the drawing."""
+    out = _meta(meta)
+    if step:
+        out["chain"] = [*out.get("chain", []), step]
+    out.update({k: v for k, v in fields.items() if v is not None})
+    return out
 
 
 def _segment_flags(flags: Any, branches: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:
@@ -270,6 +282,26 @@ class Curve:
         a, b = self.domain
         u = np.clip(np.asarray(u, dtype=np.float64), a, b)
         return self._spline()(u, nu)
+
+    def is_inferred(self, u: np.ndarray) -> np.ndarray:
+        """(n,) bool: parameter u lies strictly inside an inferred interval."""
+        u = np.asarray(u, dtype=np.float64)
+        out = np.zeros(u.shape, dtype=bool)
+        for lo, hi in self.inferred:
+            out |= (u > lo) & (u < hi)
+        return out
+
+    def inferred_length(self, n: int = 2000) -> float:
+        """Length of the curve over its inferred intervals (merged where they overlap;
+        each sampled at n points)."""
+        a, b = self.domain
+        total, end = 0.0, -np.inf
+        for lo, hi in sorted(np.clip(self.inferred, a, b).tolist()):
+            lo = max(lo, end)
+            if hi > lo:
+                total += polyline_length(self.evaluate(np.linspace(lo, hi, n)))
+            end = max(end, hi)
+        return total
 
     def sample(self, n: int) -> np.ndarray:
         """(n, d) points at n parameters evenly spaced over the domain (seam not doubled)."""

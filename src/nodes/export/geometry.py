@@ -264,6 +264,23 @@ def _polyline_props(xyz: np.ndarray, closed: bool, props: Mapping[str, Any]) -> 
             "length": n}
 
 
+def _branch_items(layer: str, br: np.ndarray, flags: np.ndarray,
+                  props: Mapping[str, Any]) -> list[Item]:
+    """A skeleton branch as polylines, cut where its segments turn from measured to
+    inferred (consecutive pieces share their end vertex)."""
+    seg = np.linalg.norm(np.diff(br, axis=0), axis=1)
+    inferred = float(seg[flags].sum())
+    whole = {**props, "measured_length": float(seg.sum()) - inferred,
+             "inferred_length": inferred}
+    cut = np.flatnonzero(np.diff(flags.astype(np.int8))) + 1
+    out = []
+    for a, b in itertools.pairwise([0, *cut.tolist(), len(flags)]):
+        inf = bool(flags[a])
+        out.append(Item(layer, points=br[a:b + 1], inferred=inf,
+                        props={**whole, "inferred": inf, "length": float(seg[a:b].sum())}))
+    return out
+
+
 def export_items(curves: Sequence[Curve | Points | Skeleton] | Curve | Points | Skeleton,
                  layers: Sequence[str] | None, world: bool,
                  props: Sequence[Mapping[str, Any]] | None = None) -> list[Item]:
@@ -273,7 +290,8 @@ def export_items(curves: Sequence[Curve | Points | Skeleton] | Curve | Points | 
     layers : one layer path per value, or None (``curve_<i>``; skeleton branches go to
         ``<layer>::branch_<j>``).
     world : map 2D values that carry a frame to 3D world coordinates.
-    props : provenance per value (merged into each item's ``props``).
+    props : extra provenance per value, merged over the value's own ``meta`` into each
+        item's ``props``.
 
     Raises :class:`InputError` when there is nothing to export (no value, or only
     skeletons without a branch of two points), on non-finite coordinates, a value of
@@ -293,7 +311,8 @@ def export_items(curves: Sequence[Curve | Points | Skeleton] | Curve | Points | 
     items: list[Item] = []
     for i, c in enumerate(curves):
         layer = layer_path(layers[i] if layers else f"curve_{i}")
-        base = {"layer": layer, **(props[i] if props else {})}
+        base = {"layer": layer, **dict(getattr(c, "meta", {}) or {}),
+                **(props[i] if props else {})}
         if isinstance(c, Curve):
             _finite(c.control, f"curves[{i}] ({layer})")
             items += _curve_items(c.to_3d() if world else c, layer, base)
@@ -310,8 +329,9 @@ def export_items(curves: Sequence[Curve | Points | Skeleton] | Curve | Points | 
             for j, br in enumerate(s.branches):
                 _finite(br, f"curves[{i}] ({layer}) branch {j}")
                 if len(br) >= 2:
-                    items.append(Item(layer_path(f"{layer}{SEP}branch_{j}"), points=br,
-                                      props=_polyline_props(br, False, base)))
+                    flags = s.inferred[j] if s.inferred else np.zeros(len(br) - 1, bool)
+                    items += _branch_items(layer_path(f"{layer}{SEP}branch_{j}"), br, flags,
+                                           base)
         else:
             raise InputError(f"curves[{i}] is a {type(c).__name__}; export takes Curve, "
                              f"Points or Skeleton values")

@@ -1,4 +1,4 @@
-"""Node declarations of the export job: dxf, ifc, 3dm, svg, json.
+"""Node declarations of the export job: dxf, ifc, 3dm, svg, json, table, lengths.
 
 Every export refuses an input with nothing to draw (no curve, or skeletons without a
 branch) and non-finite coordinates with an InputError naming the curve, so an empty or
@@ -16,7 +16,7 @@ from pydantic import Field
 from curveflow.graph.ports import Files
 from curveflow.graph.spec import Input, Output, OutputPath, Params, node
 from curveflow.nodes.export.geometry import export_items
-from curveflow.nodes.types import Curve, Points, Skeleton, Table
+from curveflow.nodes.types import Curve, Points, Report, Skeleton, Table
 
 _INPUTS = {
     "curves": Input((Curve, Points, Skeleton), "Curves, ordered point sequences or "
@@ -80,9 +80,7 @@ def _values(curves: Any) -> list:
 
 def _items(curves: Any, layers: list | None, world: bool):
     """The export items of ``curves``, each with its value's provenance."""
-    values = _values(curves)
-    props = [dict(getattr(v, "meta", {}) or {}) for v in values]
-    return export_items(values, layers, world, props)
+    return export_items(_values(curves), layers, world)
 
 
 @node("export.dxf", version="2", inputs=_INPUTS, outputs=_OUTPUTS, requires={"ezdxf": "cad"})
@@ -176,3 +174,42 @@ def export_table(params: TableExportParams, table: Table) -> dict[str, Any]:
     if params.csv_path:
         paths.append(write_text(params.csv_path, table_csv(table.columns, table.rows)))
     return {"files": Files(tuple(paths))}
+
+
+class LengthsParams(Params):
+    path: OutputPath = Field(description="Markdown file (.md) with one row per section.")
+    csv_path: OutputPath | None = Field(None, description="Also write the table as CSV here.")
+    units: str = Field("m", max_length=20, description="Units of the coordinates (the "
+                       "cloud's), written in the column headers.")
+
+
+@node("export.lengths", version="1", inputs=_INPUTS,
+      outputs={**_OUTPUTS, "report": Output(Report, "per section: measured and inferred "
+                                            "length; its first line (the run summary) "
+                                            "lists every section with an inferred "
+                                            "stretch")})
+def export_lengths(params: LengthsParams, curves: list, layers: list | None = None
+                   ) -> dict[str, Any]:
+    """Measured vs inferred length per section (the first level of each layer path, as
+    in the DXF/IFC layers): a Markdown (and CSV) table and a Report, so a survey
+    deliverable says how much of each section was inferred across a gap rather than
+    measured. Lengths are those of the exported pieces."""
+    from curveflow.nodes.export.lengths import lengths_text, section_lengths
+    from curveflow.nodes.export.table import table_csv, table_markdown, write_text
+
+    rows = section_lengths(_items(curves, layers, world=False))
+    u = f" ({params.units})" if params.units else ""
+    columns = ("section", f"measured{u}", f"inferred{u}", "inferred %", "inferred pieces")
+    cells = [(r.section, round(r.measured, 4), round(r.inferred, 4),
+              round(r.inferred_percent, 2), r.inferred_pieces) for r in rows]
+    paths = [write_text(params.path, table_markdown(columns, cells))]
+    if params.csv_path:
+        paths.append(write_text(params.csv_path, table_csv(columns, cells)))
+    data = {"units": params.units,
+            "measured_length": sum(r.measured for r in rows),
+            "inferred_length": sum(r.inferred for r in rows),
+            "sections": {r.section: {"measured_length": r.measured,
+                                     "inferred_length": r.inferred,
+                                     "inferred_pieces": r.inferred_pieces} for r in rows}}
+    return {"files": Files(tuple(paths)),
+            "report": Report(data, lengths_text(rows, params.units))}

@@ -12,8 +12,8 @@ from pydantic import Field, model_validator
 from curveflow.graph.errors import InputError
 from curveflow.graph.spec import Input, Output, Params, node
 from curveflow.nodes.evaluate.stats import run_stats
-from curveflow.nodes.fit.bspline import fit_bspline, fit_skeleton, sample_curve
-from curveflow.nodes.types import Curve, Metrics, Points, Skeleton
+from curveflow.nodes.fit.bspline import fit_bspline, fit_skeleton, sample_curve, sample_parameters
+from curveflow.nodes.types import Curve, Metrics, Points, Skeleton, provenance
 
 
 class FitBSplineParams(Params):
@@ -54,8 +54,10 @@ def _fit(xyz: Any, closed: bool, degree: int, params: FitBSplineParams) -> Curve
 
 def _as_skeleton(curves: list[Curve]) -> Skeleton:  # frame: that of the curves
     """The fitted curves sampled densely, as one Skeleton item (curve ends that coincide
-    share a node), so one case stays one item downstream."""
-    lines, nodes, edges = [], [], []
+    share a node), so one case stays one item downstream. The ends of the curves'
+    inferred intervals are vertices too, and a segment inside an interval is flagged
+    inferred, so the skeleton's inferred length is the curves' (to the sampling)."""
+    lines, nodes, edges, flags = [], [], [], []
 
     def node_of(p: np.ndarray) -> int:
         for j, q in enumerate(nodes):
@@ -65,19 +67,26 @@ def _as_skeleton(curves: list[Curve]) -> Skeleton:  # frame: that of the curves
         return len(nodes) - 1
 
     for c in curves:
-        pts = sample_curve(c, count=max(400, 10 * len(c.control)))
+        u = sample_parameters(c, count=max(400, 10 * len(c.control)))
+        u = np.unique(np.concatenate([u, np.clip(c.inferred.ravel(), *c.domain)]))
+        pts = c.evaluate(u)
         if c.closed:
+            if u[-1] >= c.domain[1]:  # an interval ending at the seam: the seam is vertex 0
+                u, pts = u[:-1], pts[:-1]
             lines.append(np.vstack([pts, pts[:1]]))
+            u = np.append(u, c.domain[1])
             a = node_of(pts[0])
             edges.append((a, a))
         else:
             lines.append(pts)
             edges.append((node_of(pts[0]), node_of(pts[-1])))
+        flags.append(c.is_inferred((u[:-1] + u[1:]) / 2))
     return Skeleton(np.array(nodes), tuple(lines), np.array(edges, dtype=np.int64),
-                    curves[0].frame)
+                    curves[0].frame, flags if any(f.any() for f in flags) else (),
+                    curves[0].meta)
 
 
-@node("fit.bspline", version="6",
+@node("fit.bspline", version="7",
       inputs={"points": Input((Points, Skeleton), "ordered points (one curve) or a "
                               "skeleton (one curve per branch)"),
               "label": Input(str, "a name for these curves (e.g. the section label)",
@@ -88,7 +97,8 @@ def _as_skeleton(curves: list[Curve]) -> Skeleton:  # frame: that of the curves
                "layers": Output(str, "a layer path per curve: the label (or 'curve'), "
                                 "with ::<i> (a sublayer per branch) when there are "
                                 "several", many=True),
-               "stats": Output(Metrics, "run statistics: seconds, n_in, n_out")})
+               "stats": Output(Metrics, "run statistics: seconds, n_in, n_out, "
+                               "measured_length and inferred_length (cloud units)")})
 def fit_bspline_node(params: FitBSplineParams, points: Points | Skeleton,
                      label: str | None = None) -> dict[str, Any]:
     """Fit smoothing B-spline curves (paper §3.1: the continuous curve after the
@@ -101,21 +111,27 @@ def fit_bspline_node(params: FitBSplineParams, points: Points | Skeleton,
     point is skipped.
     """
     t0 = time.perf_counter()
-    curves = _fit_curves(params, points)
+    meta = provenance(points.meta, "fit.bspline", section=label)
+    curves = [Curve(c.knots, c.control, c.degree, c.closed, c.frame, c.inferred, meta)
+              for c in _fit_curves(params, points)]
     n_in = len(points) if isinstance(points, Points) else len(points.points())
     name = label or "curve"
     layers = [name] if len(curves) == 1 else [f"{name}::{i}" for i in range(len(curves))]
+    inferred = sum(c.inferred_length() for c in curves)
+    total = sum(c.length() for c in curves)
     return {"curves": curves, "skeleton": _as_skeleton(curves), "layers": layers,
-            "stats": run_stats(t0, n_in, sum(len(c.control) for c in curves))}
+            "stats": run_stats(t0, n_in, sum(len(c.control) for c in curves),
+                               measured_length=total - inferred, inferred_length=inferred)}
 
 
 def _fit_curves(params: FitBSplineParams, points: Points | Skeleton) -> list[Curve]:
     if isinstance(points, Skeleton):
         curves = fit_skeleton(points.branches, points.edges, degree=params.degree,
-                              corner_angle=params.corner_angle, n_control=params.n_control,
-                              tolerance=params.tolerance, noise=params.noise,
-                              smoothing=params.smoothing)
-        return [Curve(c.knots, c.control, c.degree, c.closed, points.frame) for c in curves]
+                              corner_angle=params.corner_angle, inferred=points.inferred,
+                              n_control=params.n_control, tolerance=params.tolerance,
+                              noise=params.noise, smoothing=params.smoothing)
+        return [Curve(c.knots, c.control, c.degree, c.closed, points.frame, c.inferred)
+                for c in curves]
     if not points.ordered:
         raise InputError("fit.bspline needs ordered points (a sequence along the curve, "
                          f"got {points.summary()}); run preprocess.order first")

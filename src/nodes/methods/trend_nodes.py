@@ -10,7 +10,7 @@ from pydantic import Field
 from curveflow.graph.spec import Input, Output, Params, node
 from curveflow.nodes.evaluate.stats import run_stats
 from curveflow.nodes.methods.trend import trend_skeleton
-from curveflow.nodes.types import Metrics, Points, Skeleton
+from curveflow.nodes.types import Metrics, Points, Skeleton, provenance
 
 __all__ = ["TrendParams"]
 
@@ -52,9 +52,10 @@ class TrendParams(Params):
     seed: int = Field(0, description="Random seed of the subsamples.")
 
 
-@node("method.trend", version="5",
+@node("method.trend", version="6",
       inputs={"points": Input(Points, "unordered 2D/3D cloud")},
-      outputs={"skeleton": Output(Skeleton, "branches, junctions and ends"),
+      outputs={"skeleton": Output(Skeleton, "branches, junctions and ends; segments a "
+                                  "bridge inferred are flagged (Skeleton.inferred)"),
                "points": Output(Points, "skeleton vertices; ordered (and closed) when the "
                                 "skeleton is a single branch (or loop)"),
                "stats": Output(Metrics, "run statistics: seconds, n_in, n_out")})
@@ -64,10 +65,12 @@ def trend_node(params: TrendParams, points: Points) -> dict[str, Any]:
     neighbourhood projected onto a sphere around its mean."""
     t0 = time.perf_counter()
     res = trend_skeleton(points.xyz, **params.model_dump())
-    skel = Skeleton(res.nodes, res.branches, res.edges, points.frame)
+    meta = provenance(points.meta, "method.trend")
+    skel = Skeleton(res.nodes, res.branches, res.edges, points.frame, res.inferred_segments,
+                    meta)
     single = len(res.branches) == 1
     out = Points(res.vertices(), ordered=single, closed=res.is_single_loop,
-                 frame=points.frame)
+                 frame=points.frame, meta=meta)
     bridges = res.info["bridges"]
     stats = run_stats(t0, len(points), len(out), n_bridges=len(bridges),
                       bridged_length=sum(bridges))

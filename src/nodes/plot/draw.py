@@ -6,8 +6,8 @@ Matplotlib is used through its object-oriented API with the Agg canvas (no pyplo
 global backend switch, safe in worker threads).
 
 Styles (one place, shared by plot.overlay and plot.grid): the input cloud light grey
-(or coloured by its distance to the result), the result red, solid where it was
-measured and dashed where it was inferred (bridged across a gap or extrapolated), the
+(or coloured by its distance to the result), the result red where it was measured and
+dashed blue where it was inferred (bridged across a gap or extrapolated), the
 reference (ground truth) dashed black: under the result in small panels (where the
 result leaves it, its dashes show), thin over it in a single big picture.
 """
@@ -28,15 +28,17 @@ from curveflow.nodes.io.atomic import atomic_output
 from curveflow.nodes.preprocess.scan import plane_frame
 from curveflow.nodes.types import Curve, Frame, Points, Skeleton
 
-__all__ = ["CLOUD", "REFERENCE", "RESULT", "Drawable", "View", "distance_to", "draw_result",
-           "drawable", "emptiest_corner", "fmt_length", "legend_handles", "new_figure",
-           "save", "scale_bar", "view_of", "with_units"]
+__all__ = ["CLOUD", "INFERRED", "REFERENCE", "RESULT", "Drawable", "View", "distance_to",
+           "draw_result", "drawable", "emptiest_corner", "fmt_length", "legend_handles",
+           "new_figure", "save", "scale_bar", "view_of", "with_units"]
 
 Geometry = Points | Curve | Skeleton
 
 CLOUD = "0.72"  # light grey
 RESULT = "#d62728"  # red
+INFERRED = "#1f77b4"  # blue, dashed: stands out from the measured red even when small
 REFERENCE = "black"
+_DASH = (0, (2.5, 1.5))
 _CURVE_SAMPLES = 2000
 #: a cloud is drawn in its plane alone when its spread across the best-fit plane is at
 #: most this fraction of its second-largest spread (rms distances)
@@ -91,10 +93,7 @@ def _curve_line(curve: Curve) -> tuple[np.ndarray, np.ndarray]:
     iv = np.clip(np.asarray(curve.inferred).reshape(-1, 2), a, b)
     u = np.unique(np.concatenate([np.linspace(a, b, _CURVE_SAMPLES), iv.ravel()]))
     pts = curve.evaluate(u)
-    mid = (u[:-1] + u[1:]) / 2
-    flags = np.zeros(len(mid), dtype=bool)
-    for lo, hi in iv:
-        flags |= (mid > lo) & (mid < hi)
+    flags = curve.is_inferred((u[:-1] + u[1:]) / 2)
     if curve.closed:
         pts, flags = np.vstack([pts, pts[:1]]), np.append(flags, flags[-1:] & flags[:1])
     return pts, flags
@@ -215,7 +214,8 @@ def _runs(flags: np.ndarray) -> list[tuple[int, int, bool]]:
 
 def draw_result(ax, result: Drawable, project, width: float = 1.6, halo: bool = False,
                 marker: float = 3.0) -> None:
-    """The result on ``ax``: measured runs solid, inferred runs dashed, dots as dots.
+    """The result on ``ax``: measured runs solid red, inferred runs dashed blue (a bit
+    wider), dots as dots.
 
     project : (n, d) → (n, 2) drawing coordinates. halo : a white outline under the
     line (for a line drawn over coloured points).
@@ -229,8 +229,9 @@ def draw_result(ax, result: Drawable, project, width: float = 1.6, halo: bool = 
             continue
         xy = project(line)
         for a, b, inferred in _runs(flags):
-            ax.plot(xy[a:b + 1, 0], xy[a:b + 1, 1], color=RESULT, lw=width,
-                    ls=(0, (3, 2)) if inferred else "-", solid_capstyle="round",
+            ax.plot(xy[a:b + 1, 0], xy[a:b + 1, 1], color=INFERRED if inferred else RESULT,
+                    lw=width * 1.3 if inferred else width,
+                    ls=_DASH if inferred else "-", solid_capstyle="round",
                     path_effects=effects, zorder=4)
     if len(result.dots):
         xy = project(result.dots)
@@ -267,7 +268,7 @@ def legend_handles(cloud: str | None, result: bool = True, dots: bool = False,
         out.append(Line2D([], [], ls="", marker="o", ms=4, mfc=RESULT, mec="none",
                           label="result points"))
     if inferred:
-        out.append(Line2D([], [], color=RESULT, lw=2, ls=(0, (3, 2)),
+        out.append(Line2D([], [], color=INFERRED, lw=2.6, ls=_DASH,
                           label="result, inferred (bridged, not measured)"))
     if reference:
         out.append(Line2D([], [], color=REFERENCE, lw=1, ls=(0, (4, 3)),

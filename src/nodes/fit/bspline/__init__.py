@@ -19,8 +19,9 @@ banded normal matrix and ≈ 30 banded Cholesky factorisations of it (one per tr
 100 000 points in a fraction of a second.
 """
 
-from curveflow.nodes.fit.bspline.curve import fit_bspline, sample_curve
+from curveflow.nodes.fit.bspline.curve import fit_bspline, sample_curve, sample_parameters
 from curveflow.nodes.fit.bspline.noise import estimate_noise
-from curveflow.nodes.fit.bspline.skeleton import fit_skeleton
+from curveflow.nodes.fit.bspline.skeleton import fit_skeleton, inferred_intervals
 
-__all__ = ["estimate_noise", "fit_bspline", "fit_skeleton", "sample_curve"]
+__all__ = ["estimate_noise", "fit_bspline", "fit_skeleton", "inferred_intervals",
+           "sample_curve", "sample_parameters"]

@@ -26,7 +26,8 @@ from curveflow.nodes.fit.bspline.system import Normal, design, penalty
 from curveflow.nodes.geometry import arc_length, as_coords, remove_consecutive_duplicates
 from curveflow.nodes.types import Curve
 
-__all__ = ["MAX_CONTROL", "MAX_DEFAULT_CONTROL", "PILOT_POINTS", "fit_bspline", "sample_curve"]
+__all__ = ["MAX_CONTROL", "MAX_DEFAULT_CONTROL", "PILOT_POINTS", "fit_bspline", "sample_curve",
+           "sample_parameters"]
 
 MAX_DEFAULT_CONTROL = 300  # default cap on control points (the penalty sets smoothness)
 MAX_CONTROL = 2000  # cap for 'auto' (each GCV trial costs O(m² p))
@@ -220,7 +221,14 @@ def _search_control(run: Callable[[int], _Fit], lo: int, hi: int, tol: float) ->
 
 def sample_curve(curve: Curve, count: int | None = None,
                  spacing: float | None = None) -> np.ndarray:
-    """Points on a curve at (nearly) equal arc-length steps.
+    """(count, d) float64 points exactly on ``curve`` at (nearly) equal arc-length
+    steps: the curve at :func:`sample_parameters`."""
+    return curve.evaluate(sample_parameters(curve, count, spacing))
+
+
+def sample_parameters(curve: Curve, count: int | None = None,
+                      spacing: float | None = None) -> np.ndarray:
+    """Parameters of points on a curve at (nearly) equal arc-length steps.
 
     Parameters
     ----------
@@ -233,8 +241,8 @@ def sample_curve(curve: Curve, count: int | None = None,
 
     Returns
     -------
-    (count, d) float64 points exactly on the curve, at the parameters of an
-    arc-length table of 64 samples per knot span (relative step error ≲ 1e-6).
+    (count,) float64 increasing parameters, read off an arc-length table of 64 samples
+    per knot span (relative step error ≲ 1e-6).
     """
     if (count is None) == (spacing is None):
         raise InputError("give exactly one of count (number of points) or spacing (step)")
@@ -250,4 +258,4 @@ def sample_curve(curve: Curve, count: int | None = None,
     if count is None or count < 2:
         raise InputError(f"count must be ≥ 2 (got {count})")
     target = np.linspace(0.0, s[-1], count, endpoint=not curve.closed)
-    return curve.evaluate(np.interp(target, s, grid))
+    return np.interp(target, s, grid)

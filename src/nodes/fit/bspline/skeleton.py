@@ -11,22 +11,67 @@ import numpy as np
 
 from curveflow.graph.errors import InputError
 from curveflow.nodes.fit.bspline.curve import fit_bspline
-from curveflow.nodes.geometry import corner_pieces, remove_consecutive_duplicates
+from curveflow.nodes.geometry import (
+    arc_length,
+    corner_pieces,
+    project_to_polyline,
+    remove_consecutive_duplicates,
+)
 from curveflow.nodes.types import Curve
 
-__all__ = ["fit_skeleton"]
+__all__ = ["fit_skeleton", "inferred_intervals"]
 
 
 
-def _pieces(branch: np.ndarray, closed: bool, angle: float | None
-            ) -> tuple[list[np.ndarray], bool]:
-    """A branch cut at its corners: open pieces sharing the corner vertices (or the
-    whole branch and its closed flag when it has no corner)."""
+def _pieces(branch: np.ndarray, flags: np.ndarray, closed: bool, angle: float | None
+            ) -> tuple[list[tuple[np.ndarray, np.ndarray]], bool]:
+    """A branch cut at its corners: open pieces sharing the corner vertices, each with
+    its segments' inferred flags (or the whole branch and its closed flag when it has
+    no corner). ``flags`` (m − 1,): segment j joins vertex j to j + 1."""
     line = branch[:-1] if closed and np.array_equal(branch[0], branch[-1]) else branch
     cut = corner_pieces(line, closed, angle) if angle is not None else None
     if cut is None:
-        return [branch], closed
-    return [line[idx] for idx in cut], False
+        return [(branch, flags)], closed
+    # closed: segment i joins vertex i to i + 1 (mod m); a loop that does not repeat its
+    # first vertex has no flag for the closing segment: measured
+    wrap = np.append(flags, False) if closed and len(flags) < len(line) else flags
+    return [(line[idx], wrap[idx[:-1]]) for idx in cut], False
+
+
+def inferred_intervals(curve: Curve, vertices: np.ndarray, flags: np.ndarray
+                       ) -> np.ndarray:
+    """(k, 2) parameter intervals of ``curve`` over its inferred stretches.
+
+    vertices : (m, d) the polyline the curve was fitted to; flags : (m − 1,) bool,
+    segment j (vertex j → j + 1) inferred. Each run of inferred segments, vertices a to
+    b, becomes [u_a, u_b] with u the vertices' foot parameters on the curve (projected
+    onto the curve sampled at 64 points per knot span, then read off its parameter
+    grid: within 1/64 span). On a closed curve a run across the seam is split there.
+    """
+    flags = np.asarray(flags, dtype=bool)
+    if not flags.any():
+        return np.empty((0, 2))
+    a, b = curve.domain
+    grid = np.linspace(a, b, max(2048, 64 * len(curve.control)))
+    line = curve.evaluate(grid)
+    s, _ = project_to_polyline(np.asarray(vertices, dtype=np.float64), line, extend=False)
+    u = np.interp(s, arc_length(line), grid)
+    cut = np.flatnonzero(np.diff(np.concatenate([[0], flags.astype(np.int8), [0]])))
+    out = []
+    for first, last in zip(cut[::2], cut[1::2]):  # segments first..last-1
+        run = u[first: last + 1]
+        if curve.closed:  # unwrap across the seam, then split at it
+            period = b - a
+            run = a + np.unwrap(run - a, period=period)
+            lo, hi = float(run.min()), float(run.max())
+            if hi > b:
+                out += [[lo, b], [a, hi - period]]
+                continue
+            if lo < a:
+                out += [[lo + period, b], [a, hi]]
+                continue
+        out.append([float(run.min()), float(run.max())])
+    return np.array(out, dtype=np.float64).reshape(-1, 2)
 
 
 def _snap_ends(curve: Curve, start: np.ndarray, end: np.ndarray) -> Curve:
@@ -38,7 +83,8 @@ def _snap_ends(curve: Curve, start: np.ndarray, end: np.ndarray) -> Curve:
 
 
 def fit_skeleton(branches: Sequence[np.ndarray], edges: np.ndarray, *, degree: int = 3,
-                 corner_angle: float | None = 30.0, **fit: Any) -> list[Curve]:
+                 corner_angle: float | None = 30.0,
+                 inferred: Sequence[np.ndarray] = (), **fit: Any) -> list[Curve]:
     """One smoothing B-spline per skeleton branch, split at corners.
 
     Parameters
@@ -52,6 +98,9 @@ def fit_skeleton(branches: Sequence[np.ndarray], edges: np.ndarray, *, degree: i
         (:func:`curveflow.nodes.geometry.corner_indices`) and fit each piece,
         its ends snapped exactly onto the corner vertex, so angular joints stay sharp
         (C0 there); None = never split.
+    inferred : per branch, (m_i − 1,) bool segment flags (``Skeleton.inferred``; () =
+        all measured): each curve gets the parameter intervals of its inferred
+        stretches (:func:`inferred_intervals`), so the exporters cut them out.
     fit : keyword arguments of :func:`fit_bspline` (n_control, tolerance, noise,
         smoothing).
 
@@ -61,8 +110,11 @@ def fit_skeleton(branches: Sequence[np.ndarray], edges: np.ndarray, *, degree: i
     """
     curves = []
     for i, (whole, (a, b)) in enumerate(zip(branches, edges)):
-        pieces, closed = _pieces(np.asarray(whole), bool(a == b), corner_angle)
-        for branch in pieces:
+        whole = np.asarray(whole)
+        flags = np.asarray(inferred[i], dtype=bool) if len(inferred) else \
+            np.zeros(max(len(whole) - 1, 0), dtype=bool)
+        pieces, closed = _pieces(whole, flags, bool(a == b), corner_angle)
+        for branch, piece_flags in pieces:
             distinct = len(remove_consecutive_duplicates(branch, closed))
             if distinct < 2:
                 continue  # a single-vertex branch (a dot) carries no curve
@@ -72,6 +124,9 @@ def fit_skeleton(branches: Sequence[np.ndarray], edges: np.ndarray, *, degree: i
                 raise InputError(f"skeleton branch {i}: {err}") from err
             if len(pieces) > 1:
                 c = _snap_ends(c, branch[0], branch[-1])
+            if piece_flags.any():
+                c = Curve(c.knots, c.control, c.degree, c.closed, c.frame,
+                          inferred_intervals(c, branch, piece_flags))
             curves.append(c)
     if not curves:
         raise InputError("the skeleton has no branch with two distinct vertices (nothing "
