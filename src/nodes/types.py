@@ -11,7 +11,7 @@ Coordinates are in the units of the input cloud (usually metres).
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import networkx as nx
@@ -22,7 +22,8 @@ from curveflow.graph.ports import port_type
 from curveflow.nodes.geometry.checks import check_coords
 from curveflow.nodes.geometry.polyline import length as polyline_length
 
-__all__ = ["Curve", "Frame", "Metrics", "Points", "Report", "Skeleton", "Table", "provenance"]
+__all__ = ["Curve", "Frame", "Metrics", "Points", "Report", "Skeleton", "Table", "carry",
+           "provenance"]
 
 
 def _frozen(a: Any, dtype: Any = np.float64) -> np.ndarray:
@@ -53,6 +54,23 @@ def provenance(meta: Mapping[str, Any] | None, step: str | None = None,
         out["chain"] = [*out.get("chain", []), step]
     out.update({k: v for k, v in fields.items() if v is not None})
     return out
+
+
+def carry(outputs: dict[str, Any], meta: Mapping[str, Any] | None,
+          step: str | None = None) -> dict[str, Any]:
+    """A node's ``outputs`` with every Points / Curve / Skeleton value (or list of them)
+    given :func:`provenance` (``meta``, ``step``): one line at the end of a node body
+    passes the scan's source, CRS and offset on."""
+    new = provenance(meta, step)
+
+    def one(v: Any) -> Any:
+        if isinstance(v, Points | Curve | Skeleton):
+            return replace(v, meta=new)
+        if isinstance(v, list):
+            return [one(x) for x in v]
+        return v
+
+    return {k: one(v) for k, v in outputs.items()}
 
 
 def _segment_flags(flags: Any, branches: tuple[np.ndarray, ...]) -> tuple[np.ndarray, ...]:

@@ -55,7 +55,7 @@ class ReadPointsParams(Params):
         return _check_format(self, "reading")
 
 
-@node("io.read_points", version="1", outputs={"points": Output(Points, "The cloud read.")})
+@node("io.read_points", version="2", outputs={"points": Output(Points, "The cloud read.")})
 def read_points(params: ReadPointsParams) -> dict[str, Any]:
     """Read a point cloud file (format by extension or ``format``).
 

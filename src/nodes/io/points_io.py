@@ -48,7 +48,7 @@ __all__ = ["read_points", "write_points"]
 
 
 def _make_points(path: str, xyz: np.ndarray, attrs: Mapping[str, np.ndarray], dim: str | int,
-                 ordered: bool) -> Points:
+                 ordered: bool, meta: Mapping[str, Any] | None = None) -> Points:
     """Apply ``dim`` (auto/2/3) and build the Points, with errors naming the file."""
     xyz = np.asarray(xyz, dtype=np.float64)
     if xyz.ndim != 2 or xyz.shape[1] not in (2, 3):
@@ -62,7 +62,7 @@ def _make_points(path: str, xyz: np.ndarray, attrs: Mapping[str, np.ndarray], di
         rows = np.flatnonzero(~np.isfinite(xyz).all(axis=1))
         raise InputError(f"{path}: {len(rows)} point(s) have NaN or infinite coordinates "
                          f"(first at point {int(rows[0])}); clean the file first")
-    return Points(xyz, ordered=ordered, attributes=dict(attrs))
+    return Points(xyz, ordered=ordered, attributes=dict(attrs), meta=meta)
 
 
 def read_points(
@@ -104,7 +104,9 @@ def read_points(
 
     Returns
     -------
-    Points : ``xyz`` ``(n, d) float64``, attributes as found (see the module docstring).
+    Points : ``xyz`` ``(n, d) float64``, attributes as found (see the module docstring);
+        ``meta`` the file's name (``source``) and, for LAS/LAZ and E57, the
+        georeferencing its header holds (``offset``, ``crs``).
 
     Raises
     ------
@@ -131,7 +133,9 @@ def read_points(
     xyz, attrs = fmt.read(path, request)
     if progress is not None and not fmt.progress:
         progress(1.0)
-    return _make_points(path, xyz, attrs, dim, ordered)
+    meta = {"source": os.path.basename(path),
+            **(fmt.provenance(path, request) if fmt.provenance is not None else {})}
+    return _make_points(path, xyz, attrs, dim, ordered, meta)
 
 
 def write_points(points: Points, path: str | os.PathLike[str], format: str | None = None,

@@ -77,6 +77,9 @@ class PointFormat:
     needs_3d : the format stores x, y and z: 2D points are written with z = 0.
     read_options : the :class:`ReadRequest` options it accepts besides ``progress``.
     progress : reports progress inside a read (others report only its end).
+    provenance : ``(path, request) -> dict`` reading the georeferencing a file carries
+        (``offset`` [x, y, z], ``crs``: WKT or ``EPSG:<code>``; see
+        :attr:`Points.meta <curveflow.nodes.types.Points>`) from its header; None: none.
     """
 
     name: str
@@ -91,6 +94,7 @@ class PointFormat:
     needs_3d: bool = False
     read_options: frozenset[str] = frozenset()
     progress: bool = False
+    provenance: Callable[[str, ReadRequest], dict[str, Any]] | None = None
 
 
 _FORMATS: dict[str, PointFormat] = {}

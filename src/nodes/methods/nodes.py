@@ -22,7 +22,7 @@ from curveflow.nodes.methods.gravity import (
     gravity_stochastic,
 )
 from curveflow.nodes.methods.normal_vector import normal_vector
-from curveflow.nodes.types import Metrics, Points, Skeleton
+from curveflow.nodes.types import Metrics, Points, Skeleton, carry
 
 __all__ = ["CrawlingParams", "GravityParams", "NormalVectorParams"]
 
@@ -55,7 +55,7 @@ class NormalVectorParams(Params):
     unshrink: bool | None = Field(None, description="Final residual (twicing) pass.")
 
 
-@node("method.normal_vector", version="3",
+@node("method.normal_vector", version="4",
       inputs={"points": Input(Points, "ordered points (run preprocess.order first)")},
       outputs={"points": Output(Points, "smoothed points, same order and count"),
                "stats": STATS})
@@ -72,7 +72,8 @@ def normal_vector_node(params: NormalVectorParams, points: Points) -> dict[str, 
             cfg[name] = getattr(params, name)
     y = normal_vector(points.xyz, closed=points.closed, iterations=params.iterations,
                       w0=params.w0, min_run=params.min_run, **cfg)
-    return {"points": points.with_xyz(y), "stats": run_stats(t0, len(points), len(y))}
+    return carry({"points": points.with_xyz(y), "stats": run_stats(t0, len(points), len(y))},
+                 points.meta, "method.normal_vector")
 
 
 # --- Crawling -----------------------------------------------------------------------
@@ -94,7 +95,7 @@ class CrawlingParams(Params):
     seed: int = Field(0, description="Random seed of the stochastic traversal.")
 
 
-@node("method.crawling", version="2",
+@node("method.crawling", version="3",
       inputs={"points": Input(Points, "cloud (order ignored)")},
       outputs={"points": Output(Points, "ordered FitLine midpoints"), "stats": STATS})
 def crawling_node(params: CrawlingParams, points: Points) -> dict[str, Any]:
@@ -105,8 +106,8 @@ def crawling_node(params: CrawlingParams, points: Points) -> dict[str, Any]:
                          neighbours=params.neighbours, step=params.step,
                          midpoint=params.midpoint, elongation=params.elongation,
                          max_points=params.max_points, seed=params.seed)
-    return {"points": Points(y, ordered=True, closed=closed, frame=points.frame),
-            "stats": run_stats(t0, len(points), len(y))}
+    return carry({"points": Points(y, ordered=True, closed=closed, frame=points.frame),
+                  "stats": run_stats(t0, len(points), len(y))}, points.meta, "method.crawling")
 
 
 # --- Gravity ------------------------------------------------------------------------
@@ -159,7 +160,7 @@ def _line_skeleton(y: np.ndarray, closed: bool, frame: Any = None) -> Skeleton:
     return Skeleton(np.vstack([y[0], y[-1]]), (y,), np.array([[0, 1]]), frame)
 
 
-@node("method.gravity", version="5",
+@node("method.gravity", version="6",
       inputs={"points": Input(Points, "cloud or ordered sequence"),
               "guide": Input(Skeleton, "trend skeleton to refine", optional=True)},
       outputs={"points": Output(Points, "gravity points"),
@@ -172,7 +173,9 @@ def gravity_node(params: GravityParams, points: Points,
     neighbourhoods, ordered, guided by a Trend skeleton, or stochastic."""
     t0 = time.perf_counter()
     out = _gravity(params, points, guide)
-    return {**out, "stats": run_stats(t0, len(points), len(out["points"]))}
+    meta = guide.meta if guide is not None and guide.meta else points.meta  # its chain
+    return carry({**out, "stats": run_stats(t0, len(points), len(out["points"]))}, meta,
+                 "method.gravity")
 
 
 def _gravity(params: GravityParams, points: Points, guide: Skeleton | None) -> dict[str, Any]:

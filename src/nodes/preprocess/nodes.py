@@ -47,7 +47,7 @@ class ResampleParams(Params):
                                   "(cloud units); used when count is not given.")
 
 
-@node("preprocess.resample", version="1",
+@node("preprocess.resample", version="2",
       inputs={"points": Input((Points, Curve), "ordered points or a curve")},
       outputs={"points": Output(Points, "uniformly spaced ordered points")})
 def resample(params: ResampleParams, points: Points | Curve) -> dict[str, Any]:
@@ -59,14 +59,14 @@ def resample(params: ResampleParams, points: Points | Curve) -> dict[str, Any]:
 
         count, spacing = params.count, None if params.count else params.spacing
         xyz = sample_curve(points, count=count or (None if spacing else 200), spacing=spacing)
-        return {"points": Points(xyz, True, points.closed, {}, points.frame)}
+        return {"points": Points(xyz, True, points.closed, {}, points.frame, points.meta)}
     else:
         if not points.ordered:
             raise InputError("preprocess.resample needs ordered points: run "
                              "preprocess.order first")
-        dense, closed, frame = points.xyz, points.closed, points.frame
+        dense, closed, frame, meta = points.xyz, points.closed, points.frame, points.meta
     count, spacing = params.count, None if params.count else params.spacing
     if count is None and spacing is None:
         count = len(dense)
     xyz = resample_polyline(dense, count=count, spacing=spacing, closed=closed)
-    return {"points": Points(np.asarray(xyz), True, closed, {}, frame)}
+    return {"points": Points(np.asarray(xyz), True, closed, {}, frame, meta)}

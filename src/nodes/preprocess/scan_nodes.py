@@ -11,7 +11,7 @@ from pydantic import Field
 from curveflow.graph.errors import InputError
 from curveflow.graph.spec import Input, Output, Params, node
 from curveflow.nodes.preprocess import scan
-from curveflow.nodes.types import Curve, Points
+from curveflow.nodes.types import Curve, Points, provenance
 
 Vec3 = tuple[float, float, float]
 
@@ -29,7 +29,7 @@ class SectionParams(Params):
         "error", description="An empty slab raises ('error') or is left out ('skip').")
 
 
-@node("preprocess.section", version="3",
+@node("preprocess.section", version="4",
       inputs={"points": Input(Points, "3D scan")},
       outputs={"sections": Output(Points, "2D points of each slab, with their plane frame",
                                   many=True),
@@ -53,21 +53,21 @@ def section(params: SectionParams, points: Points) -> dict[str, Any]:
     base = float(np.dot(params.origin, normal) / np.linalg.norm(normal))  # plane 0 position
     slabs = scan.section_slabs(points.xyz, params.origin, params.normal, params.thickness,
                                params.spacing, params.count, params.empty)
+    labels = [f"section_{round(s.offset / params.spacing):03d}_at_{base + s.offset:.2f}m"
+              for s in slabs]
     sections = [
         Points(s.xy, attributes={k: v[s.index] for k, v in points.attributes.items()},
-               frame=s.frame)
-        for s in slabs
+               frame=s.frame, meta=provenance(points.meta, section=label))
+        for s, label in zip(slabs, labels)
     ]
-    return {"sections": sections, "offsets": [s.offset for s in slabs],
-            "labels": [f"section_{round(s.offset / params.spacing):03d}_at_"
-                       f"{base + s.offset:.2f}m" for s in slabs]}
+    return {"sections": sections, "offsets": [s.offset for s in slabs], "labels": labels}
 
 
 class DownsampleParams(Params):
     voxel: float = Field(0.01, gt=0, description="Voxel edge length (cloud units, m).")
 
 
-@node("preprocess.downsample", version="1",
+@node("preprocess.downsample", version="2",
       inputs={"points": Input(Points)}, outputs={"points": Output(Points)})
 def downsample(params: DownsampleParams, points: Points) -> dict[str, Any]:
     """Voxel-grid down-sampling (Open3D): one centroid per occupied voxel.
@@ -77,7 +77,7 @@ def downsample(params: DownsampleParams, points: Points) -> dict[str, Any]:
     """
     xyz, nearest = scan.voxel_downsample(points.xyz, params.voxel)
     attrs = {k: v[nearest] for k, v in points.attributes.items()}
-    return {"points": Points(xyz, attributes=attrs, frame=points.frame)}
+    return {"points": Points(xyz, attributes=attrs, frame=points.frame, meta=points.meta)}
 
 
 class DenoiseParams(Params):

@@ -22,7 +22,13 @@ class TranslateParams(Params):
                                 "(same units as the cloud); 2 or 3 components.")
 
 
-@node("transform.translate", version="1", inputs={"points": Input(Points, "cloud to move")},
+def _moved(points: Points) -> dict[str, Any]:
+    """Provenance of moved points: no longer in the scan's CRS, so without ``crs`` and
+    ``offset`` (an export must not georeference them as if they were)."""
+    return {k: v for k, v in points.meta.items() if k not in ("crs", "offset")}
+
+
+@node("transform.translate", version="2", inputs={"points": Input(Points, "cloud to move")},
       outputs={"points": Output(Points, "moved cloud")})
 def translate(params: TranslateParams, points: Points) -> dict[str, Any]:
     """Translate every point by ``offset``: p' = p + t. A 3-component offset applied to
@@ -30,7 +36,7 @@ def translate(params: TranslateParams, points: Points) -> dict[str, Any]:
     t = np.asarray(params.offset, dtype=np.float64)
     if len(t) < points.dim:
         raise InputError(f"offset has {len(t)} components for {points.dim}D points")
-    return {"points": points.with_xyz(points.xyz + t[: points.dim])}
+    return {"points": points.with_xyz(points.xyz + t[: points.dim], meta=_moved(points))}
 
 
 class ScaleParams(Params):
@@ -40,13 +46,14 @@ class ScaleParams(Params):
                                        "origin when omitted.")
 
 
-@node("transform.scale", version="1", inputs={"points": Input(Points, "cloud to scale")},
+@node("transform.scale", version="2", inputs={"points": Input(Points, "cloud to scale")},
       outputs={"points": Output(Points, "scaled cloud")})
 def scale(params: ScaleParams, points: Points) -> dict[str, Any]:
     """Uniform scaling about a centre c: p' = c + s·(p − c). Use it to convert units
     (e.g. millimetres → metres with s = 0.001)."""
     c = np.zeros(points.dim) if params.center is None else np.asarray(params.center)[: points.dim]
-    return {"points": points.with_xyz(c + params.factor * (points.xyz - c))}
+    return {"points": points.with_xyz(c + params.factor * (points.xyz - c),
+                                      meta=_moved(points))}
 
 
 class NumberParams(Params):

@@ -166,6 +166,40 @@ def read_e57(path: str, request: ReadRequest) -> RawCloud:
     return xyz, attrs
 
 
+def e57_provenance(path: str, request: ReadRequest) -> dict[str, Any]:
+    """The georeferencing of an E57 file: ``crs`` (the root's ``coordinateMetadata``,
+    the standard's WKT / EPSG text of the coordinate system, when set) and, with a
+    CRS, ``offset`` (the pose translation of the scans read, which places them in that
+    system; their mean rounded to whole units when they differ, one grid origin near
+    all of them; left out when zero). Without a CRS a pose is a scanner station in
+    local coordinates, not a grid origin, and no offset is reported."""
+    import pye57
+    from pye57 import libe57
+
+    try:
+        e57 = pye57.E57(path)
+    except Exception as exc:  # libE57 raises its own exception types
+        raise InputError(f"{path}: not a readable E57 file ({exc})") from exc
+    try:
+        root = e57.root
+        crs = libe57.StringNode(root.get("coordinateMetadata")).value().strip() \
+            if root.isDefined("coordinateMetadata") else ""
+        chosen = range(e57.scan_count) if request.scan is None else [request.scan]
+        moves = [np.asarray(h.translation, dtype=np.float64) for h in
+                 (e57.get_header(i) for i in chosen) if h.has_pose()]
+    finally:
+        e57.close()
+    out: dict[str, Any] = {}
+    if crs and moves:
+        same = all(np.array_equal(m, moves[0]) for m in moves)
+        offset = moves[0] if same else np.round(np.mean(moves, axis=0))
+        if np.any(offset != 0):
+            out["offset"] = offset.tolist()
+    if crs:
+        out["crs"] = crs
+    return out
+
+
 #: E57_EXT_surface_normals (libE57.org): the extension CloudCompare and libE57 use.
 E57_NORMALS_URI = "http://www.libe57.org/E57_NOR_surface_normals.txt"
 #: curveflow's E57 extension: the per-point attributes E57 has no standard field for
@@ -257,4 +291,5 @@ register(PointFormat(
     description="ASTM E57 (pye57): all scans merged with their poses, or one; float32 "
                 "relative to a float64 pose offset; every attribute kept",
     requires={"pye57": "e57"}, exact=False, offset=True, needs_3d=True,
+    provenance=e57_provenance,
     read_options=frozenset({"scan"}), progress=True))

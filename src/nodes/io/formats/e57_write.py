@@ -213,13 +213,42 @@ def _e57_write_scan(e57: Any, libe57: Any, data: dict[str, np.ndarray],
         writer.close()
 
 
+def _writer(pye57: Any, libe57: Any, path: str, crs: str) -> Any:
+    """A pye57 writer whose root header carries ``coordinateMetadata`` = ``crs`` (the
+    E57 standard's coordinate-system text; pye57 writes it empty, and libE57 cannot
+    set a field twice, so the header is written here)."""
+
+    class _Writer(pye57.E57):
+        def write_default_header(self) -> None:
+            imf, root = self.image_file, self.root
+            imf.extensionsAdd("", libe57.E57_V1_0_URI)
+            for name, node in (
+                    ("formatName", libe57.StringNode(imf, "ASTM E57 3D Imaging Data File")),
+                    ("guid", libe57.StringNode(imf, f"{{{uuid.uuid4()}}}")),
+                    ("versionMajor", libe57.IntegerNode(imf, libe57.E57_FORMAT_MAJOR)),
+                    ("versionMinor", libe57.IntegerNode(imf, libe57.E57_FORMAT_MINOR)),
+                    ("e57LibraryVersion", libe57.StringNode(imf, libe57.E57_LIBRARY_ID)),
+                    ("coordinateMetadata", libe57.StringNode(imf, crs))):
+                root.set(name, node)
+            created = libe57.StructureNode(imf)
+            created.set("dateTimeValue", libe57.FloatNode(imf, 0.0))
+            created.set("isAtomicClockReferenced", libe57.IntegerNode(imf, 0))
+            root.set("creationDateTime", created)
+            root.set("data3D", libe57.VectorNode(imf, True))
+            root.set("images2D", libe57.VectorNode(imf, True))
+
+    return _Writer(path, mode="w")
+
+
 def write_e57(points: Points, tmp: str, offset: tuple[float, float, float] | None = None
               ) -> None:
     """One scan holding every per-point attribute of ``points``.
 
-    Coordinates are stored float32 *relative to* ``offset`` (default the cloud's
-    bounding-box centre, rounded to whole units), the offset kept in float64 as the
-    scan pose's translation, so survey-grid coordinates keep sub-mm precision.
+    Coordinates are stored float32 *relative to* ``offset`` (default the ``offset`` of
+    ``points.meta``, else the cloud's bounding-box centre, rounded to whole units), the
+    offset kept in float64 as the scan pose's translation, so survey-grid coordinates
+    keep sub-mm precision. ``points.meta["crs"]`` goes into the root's
+    ``coordinateMetadata``.
 
     Stored per point:
 
@@ -254,13 +283,15 @@ def write_e57(points: Points, tmp: str, offset: tuple[float, float, float] | Non
 
     xyz = as_3d(points)
     data = None
+    if offset is None and points.meta.get("offset"):  # the grid origin it was read with
+        offset = tuple(points.meta["offset"])
     if len(xyz):
         off = np.round((xyz.min(axis=0) + xyz.max(axis=0)) / 2) if offset is None \
             else np.asarray(offset, float)
         data, table = _e57_fields(points, xyz - off)  # checks the attributes before I/O
     with contextlib.suppress(FileNotFoundError):
         os.unlink(tmp)  # libE57 creates the file itself
-    e57 = pye57.E57(tmp, mode="w")
+    e57 = _writer(pye57, libe57, tmp, str(points.meta.get("crs") or ""))
     try:
         if data is not None:
             _e57_write_scan(e57, libe57, data, table, off)

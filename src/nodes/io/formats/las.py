@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from curveflow.graph.errors import InputError
@@ -53,6 +55,39 @@ def read_las(path: str, request: ReadRequest) -> RawCloud:
     return xyz, attrs
 
 
+#: GeoTIFF keys of a LAS GeoKeyDirectory VLR naming an EPSG CRS: projected, geographic
+_GEOKEYS = (3072, 2048)
+
+
+def las_provenance(path: str, request: ReadRequest) -> dict[str, Any]:
+    """The georeferencing of a LAS/LAZ header: ``offset`` (its x/y/z offsets, the
+    survey-grid origin the integer coordinates are stored from; left out when all zero)
+    and ``crs`` (the OGC WKT of a WKT (E)VLR, else ``EPSG:<code>`` of the GeoTIFF
+    projected or geographic CRS key; left out when the file has neither)."""
+    import laspy
+
+    try:
+        with laspy.open(path) as reader:
+            header = reader.header
+            vlrs = [*header.vlrs, *(reader.evlrs or [])]
+            offsets = np.asarray(header.offsets, dtype=np.float64)
+    except (laspy.errors.LaspyException, OSError, ValueError, EOFError) as exc:
+        raise InputError(f"{path}: not a readable LAS/LAZ header ({exc})") from exc
+    out: dict[str, Any] = {}
+    if np.any(offsets != 0):
+        out["offset"] = offsets.tolist()
+    wkt = next((str(v.string).strip("\x00 ") for v in vlrs if hasattr(v, "string")
+                and isinstance(v.string, str) and v.string.strip("\x00 ")), None)
+    keys = {int(k.id): int(k.value_offset) for v in vlrs for k in getattr(v, "geo_keys", [])
+            if int(k.tiff_tag_location) == 0}
+    code = next((keys[k] for k in _GEOKEYS if 1024 <= keys.get(k, 0) <= 32766), None)
+    if wkt:
+        out["crs"] = wkt
+    elif code:
+        out["crs"] = f"EPSG:{code}"
+    return out
+
+
 def _is_laz(path: str) -> bool:
     with open(path, "rb") as f:
         head = f.read(227)
@@ -79,6 +114,8 @@ def write_las(points: Points, tmp: str, scale: float = 1e-4,
     xyz = as_3d(points)
     rgb = "rgb" in points.attributes
     header = laspy.LasHeader(point_format=7 if rgb else 6, version="1.4")
+    if offset is None and points.meta.get("offset"):  # the grid origin it was read with
+        offset = tuple(points.meta["offset"])
     off = (np.floor(xyz.min(axis=0)) if len(xyz) else np.zeros(3)) if offset is None \
         else np.asarray(offset, float)
     span = np.max(np.abs(xyz - off)) if len(xyz) else 0.0
@@ -88,9 +125,12 @@ def write_las(points: Points, tmp: str, scale: float = 1e-4,
     header.scales = np.full(3, float(scale))
     header.offsets = off
     extra = {}
+    # standard fields of the format (flags a LAS 1.2 file had, …): kept as they are
+    fields = set(header.point_format.dimension_names) - {"X", "Y", "Z", *_LAS_STANDARD}
     for key, v in points.attributes.items():
         v = np.asarray(v)
-        if key in _LAS_STANDARD or key == "rgb" or not np.issubdtype(v.dtype, np.number):
+        if key in _LAS_STANDARD or key in fields or key == "rgb" or \
+                not np.issubdtype(v.dtype, np.number):
             continue
         if key == "normals" and v.shape == (len(xyz), 3):
             for j, c in enumerate(("nx", "ny", "nz")):
@@ -108,6 +148,10 @@ def write_las(points: Points, tmp: str, scale: float = 1e-4,
             info = np.finfo(dt) if np.issubdtype(dt, np.floating) else np.iinfo(dt)
             las[key] = np.clip(np.round(v) if dt is not np.float64 else v,
                                info.min, info.max).astype(dt)
+    for key in fields & set(points.attributes):
+        v = np.asarray(points.attributes[key])
+        if v.shape == (len(xyz),) and np.issubdtype(v.dtype, np.number):
+            las[key] = v.astype(np.asarray(las[key]).dtype)
     if rgb:
         c = np.round(np.clip(np.asarray(points.attributes["rgb"]), 0, 1) * 65535)
         las.red, las.green, las.blue = (c[:, j].astype(np.uint16) for j in range(3))
@@ -120,9 +164,10 @@ register(PointFormat(
     name="las", extensions=(".las",), read=read_las, write=write_las,
     description="ASPRS LAS 1.4 (laspy): int32 x scale (0.1 mm) + float64 offset; "
                 "standard dimensions and extra bytes",
-    requires={"laspy": "las"}, exact=False, offset=True, needs_3d=True, progress=True))
+    requires={"laspy": "las"}, exact=False, offset=True, needs_3d=True, progress=True,
+    provenance=las_provenance))
 register(PointFormat(
     name="laz", extensions=(".laz",), read=read_las, write=write_las,
     description="LAS compressed with LASzip (laspy + lazrs)",
     requires={"laspy": "las", "lazrs": "las"}, exact=False, offset=True, needs_3d=True,
-    progress=True))
+    progress=True, provenance=las_provenance))
