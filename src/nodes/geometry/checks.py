@@ -55,7 +55,7 @@ def as_coords(xyz: np.ndarray, what: str = "points", min_points: int = 1, *,
     check_coords(arr, what, dim)
     if len(arr) < min_points:
         raise InputError(f"{what} needs at least {min_points} points (got {len(arr)})")
-    if spread and not (np.ptp(arr, axis=0) > 0).any():
+    if spread and len(arr) and not (arr != arr[0]).any():  # every row equals the first
         raise InputError(f"{what} has zero extent: all {len(arr)} points coincide "
                          "(a zero-extent cloud has no curve to find)")
     return arr
