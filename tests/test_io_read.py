@@ -284,3 +284,123 @@ def test_every_registered_format_reads_what_it_writes(tmp_path):
         np.testing.assert_allclose(back.xyz, pts.xyz, atol=tol, rtol=0, err_msg=name)
         kept = set(pts.attributes) if fmt.attributes is True else set(fmt.attributes)
         assert kept & set(pts.attributes) <= set(back.attributes), name
+
+
+# ---- PLY / PCD headers that disagree with their bodies: errors, never garbage --------
+
+_PLY = "ply\nformat ascii 1.0\nelement vertex 2\n{props}end_header\n{rows}"
+
+
+@pytest.mark.parametrize(("props", "rows", "match"), [
+    (["y", "z"], "1 2\n3 4\n", r"no 'x' property"),
+    (["x", "w", "y", "z"], "1 2 3\n4 5 6\n", r"line 9: 3 values.*4 vertex properties"),
+    (["x", "x", "y", "z"], "1 2 3 4\n5 6 7 8\n", r"broken PLY header"),
+    (["x", "y", "x"], "1 2 3\n4 5 6\n", r"broken PLY header"),
+    (["x", "y", "z"], "1 2 3\n", r"truncated.*2 vertices.*only 1"),
+    (["x", "y", "z"], "1 2 3\n4 5 six\n", r"line 9 column 3 is not a number"),
+])
+def test_ply_header_body_mismatch_is_an_error(tmp_path, props, rows, match):
+    types = ["double" if i == 2 and props == ["x", "y", "x"] else "float"
+             for i in range(len(props))]
+    f = tmp_path / "m.ply"
+    f.write_text(_PLY.format(props="".join(f"property {t} {p}\n" for t, p in
+                                           zip(types, props)), rows=rows))
+    with pytest.raises(ValueError, match=match) as info:
+        read_points(f)
+    assert str(f) in str(info.value) and "six" not in str(info.value)
+
+
+def test_ply_binary_header_body_mismatch(tmp_path):
+    head = ("ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\n"
+            "property float y\nproperty double x\nend_header\n")
+    f = tmp_path / "d.ply"
+    f.write_bytes(head.encode() + bytes(48))
+    with pytest.raises(ValueError, match="broken PLY header"):
+        read_points(f)
+    g = tmp_path / "s.ply"  # 3 vertices declared, 2 in the body
+    g.write_bytes(head.replace("double x", "float z").encode() + bytes(24))
+    with pytest.raises(ValueError, match=r"truncated PLY.*36 bytes.*24"):
+        read_points(g)
+
+
+def test_ply_mesh_big_endian_and_lists(tmp_path):
+    import plyfile
+
+    v = np.array([(0.5, 1.0, 2.0, 7), (3.0, 4.0, 5.0, 8), (6.0, 7.0, 8.0, 9)],
+                 dtype=[("x", ">f8"), ("y", ">f8"), ("z", ">f8"), ("Label", ">i4")])
+    faces = np.array([([0, 1, 2],), ([2, 1, 0, 1],)], dtype=[("vertex_indices", "O")])
+    for text, order in ((False, ">"), (True, "=")):
+        f = tmp_path / f"mesh{int(text)}.ply"
+        plyfile.PlyData([plyfile.PlyElement.describe(v, "vertex"),
+                         plyfile.PlyElement.describe(faces, "face")],
+                        text=text, byte_order=order).write(str(f))
+        p = read_points(f)
+        np.testing.assert_array_equal(p.xyz, [[0.5, 1, 2], [3, 4, 5], [6, 7, 8]])
+        np.testing.assert_array_equal(p.attributes["label"], [7, 8, 9])
+    # faces before the vertices: plyfile's own reader; a list property is refused
+    f = tmp_path / "first.ply"
+    plyfile.PlyData([plyfile.PlyElement.describe(faces, "face"),
+                     plyfile.PlyElement.describe(v, "vertex")], text=False).write(str(f))
+    np.testing.assert_array_equal(read_points(f).xyz[:, 0], [0.5, 3, 6])
+    lst = np.array([(1.0, 2.0, [1, 2])], dtype=[("x", "f8"), ("y", "f8"), ("ids", "O")])
+    plyfile.PlyData([plyfile.PlyElement.describe(lst, "vertex")], text=True).write(str(f))
+    with pytest.raises(ValueError, match="'ids' is a list"):
+        read_points(f)
+
+
+def test_ply_we_write_is_read_alike_by_open3d(tmp_path):
+    import open3d as o3d
+
+    from curveflow.nodes.io.points_io import write_points
+    from curveflow.nodes.types import Points
+
+    rng = np.random.default_rng(11)
+    n = 30
+    pts = Points(5e5 + rng.random((n, 3)), attributes={
+        "rgb": np.round(rng.random((n, 3)) * 255) / 255, "normals": rng.normal(size=(n, 3)),
+        "big": np.arange(n, dtype=np.int64) * 1_000_000, "flag": rng.random(n) > 0.5})
+    path = write_points(pts, tmp_path / "ours.ply")
+    o = o3d.t.io.read_point_cloud(path)
+    np.testing.assert_array_equal(o.point.positions.numpy(), pts.xyz)
+    np.testing.assert_array_equal(o.point.colors.numpy() / 255, pts.attributes["rgb"])
+    np.testing.assert_array_equal(o.point.normals.numpy(), pts.attributes["normals"])
+    back = read_points(path)
+    np.testing.assert_array_equal(back.attributes["big"], pts.attributes["big"])
+    np.testing.assert_array_equal(back.attributes["flag"], pts.attributes["flag"])
+
+
+@pytest.mark.parametrize(("fields", "body", "match"), [
+    ("x w y z", "1 2 3\n4 5 6\n", r"line 11: 3 values"),
+    ("x x y z", "1 2 3 4\n5 6 7 8\n", r"listed twice"),
+    ("y z", "1 2\n3 4\n", r"no 'x' and 'y'"),
+    ("x y z", "1 2 3\n", r"truncated PCD.*2 points.*only 1"),
+])
+def test_pcd_header_body_mismatch_is_an_error(tmp_path, fields, body, match):
+    k = len(fields.split())
+    f = tmp_path / "m.pcd"
+    f.write_text(f"VERSION 0.7\nFIELDS {fields}\nSIZE {' '.join(['4'] * k)}\n"
+                 f"TYPE {' '.join(['F'] * k)}\nCOUNT {' '.join(['1'] * k)}\nWIDTH 2\n"
+                 f"HEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS 2\nDATA ascii\n{body}")
+    with pytest.raises(ValueError, match=match) as info:
+        read_points(f)
+    assert str(f) in str(info.value)
+
+
+@pytest.mark.parametrize("how", [{"write_ascii": True}, {"compressed": True}, {}])
+def test_pcd_written_by_open3d(tmp_path, how):
+    import open3d as o3d
+
+    rng = np.random.default_rng(12)
+    n = 25
+    pc = o3d.t.geometry.PointCloud()
+    xyz = rng.random((n, 3))
+    rgb = rng.integers(0, 256, (n, 3)).astype(np.uint8)
+    pc.point.positions = o3d.core.Tensor(xyz)
+    pc.point.colors = o3d.core.Tensor(rgb)
+    pc.point.label = o3d.core.Tensor(np.arange(n, dtype=np.int32).reshape(-1, 1))
+    path = str(tmp_path / "o.pcd")
+    o3d.t.io.write_point_cloud(path, pc, **how)
+    p = read_points(path)
+    np.testing.assert_allclose(p.xyz, xyz, atol=1e-9)  # Open3D's ASCII has 10 digits
+    np.testing.assert_array_equal(p.attributes["rgb"], rgb / 255)
+    np.testing.assert_array_equal(p.attributes["label"], np.arange(n))

@@ -10,8 +10,8 @@ import numpy as np
 
 from curveflow.nodes.types import Points
 
-__all__ = ["Attrs", "Progress", "as_3d", "colour_keys", "install_hint", "require",
-           "scale_colours"]
+__all__ = ["Attrs", "Progress", "as_3d", "colour_keys", "first_bad_line", "install_hint",
+           "is_number", "require", "row_problem", "scale_colours"]
 
 #: a reader's progress callback: receives the fraction of the file read so far, in [0, 1].
 Progress = Callable[[float], None]
@@ -76,4 +76,45 @@ def colour_keys(names: Sequence[str]) -> dict[str, list[int]]:
                 break
     return groups
 
+
+def is_number(token: str) -> bool:
+    """``token`` parses as a float (``nan`` and ``inf`` included)."""
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return True
+
+
+def row_problem(width: int) -> Callable[[str], str | None]:
+    """A check for :func:`first_bad_line`: the line holds exactly ``width`` numbers."""
+
+    def check(line: str) -> str | None:
+        tokens = line.split()
+        if len(tokens) != width:
+            return f"has {len(tokens)} value(s), expected {width}"
+        if not all(map(is_number, tokens)):
+            return f"column {next(j for j, t in enumerate(tokens) if not is_number(t)) + 1} " \
+                   f"is not a number"
+        return None
+
+    return check
+
+
+def first_bad_line(path: str, first: int, problem: Callable[[str], str | None],
+                   rows: int | None = None) -> str:
+    """"line N <why>" for the first line from 0-based line ``first`` on (at most ``rows``
+    lines) for which ``problem`` gives a reason. For messages after a parse failed: it
+    names the line and what was expected but never quotes the file (a reader pointed at
+    the wrong file must not echo it)."""
+    with open(path, encoding="latin-1") as f:
+        for i, line in enumerate(f):
+            if i < first:
+                continue
+            if rows is not None and i >= first + rows:
+                break
+            why = problem(line)
+            if why:
+                return f"line {i + 1} {why}"
+    return "a data line does not parse"
 

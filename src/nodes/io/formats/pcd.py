@@ -1,77 +1,238 @@
-"""PCD (Point Cloud Library) through Open3D's tensor API, which keeps every per-point
-field: ``colors`` → ``rgb``, ``normals``, the others under their lower-case names."""
+"""PCD (Point Cloud Library): header checked by curveflow, bodies read with NumPy.
+
+Why not Open3D's reader alone: it trusts the header. An ASCII row shorter than the
+FIELDS line, a short body or a repeated field make it return uninitialised memory as
+points. So the header is parsed and checked here (FIELDS/SIZE/TYPE/COUNT agree, names
+unique, x and y present, POINTS = WIDTH·HEIGHT) and the ``ascii`` and ``binary``
+bodies are read with NumPy: ``np.loadtxt`` with exactly one value per field and row,
+or a bounds-checked ``np.fromfile`` of the records. ``binary_compressed`` (LZF) bodies
+are decoded by Open3D once the header and the declared sizes check out. Written by
+Open3D (binary).
+
+Attributes: ``rgb``/``rgba`` (packed 0xAARRGGBB, as PCL and Open3D store them) →
+``rgb`` in [0, 1]; ``normal_x/y/z`` → ``normals``; every other field under its
+lower-case name in its own dtype, ``(n, COUNT)`` when COUNT > 1.
+"""
 
 from __future__ import annotations
 
-import re
+import os
+import warnings
+from dataclasses import dataclass
 
 import numpy as np
 
 from curveflow.graph.errors import InputError
-from curveflow.nodes.io.common import Attrs, as_3d, scale_colours
+from curveflow.nodes.io.common import (
+    Attrs,
+    as_3d,
+    colour_keys,
+    first_bad_line,
+    row_problem,
+    scale_colours,
+)
 from curveflow.nodes.io.registry import PointFormat, RawCloud, ReadRequest, register
 from curveflow.nodes.types import Points
 
+_HEADER_MAX = 1 << 14
+_KEYS = ("VERSION", "FIELDS", "SIZE", "TYPE", "COUNT", "WIDTH", "HEIGHT", "VIEWPOINT",
+         "POINTS", "DATA")
+_TYPES = {("F", 4), ("F", 8), ("I", 1), ("I", 2), ("I", 4), ("I", 8), ("U", 1), ("U", 2),
+          ("U", 4), ("U", 8)}
 
-def _pcd_header(path: str) -> int:
-    """Point count from a PCD header; ValueError if it is broken."""
+
+@dataclass(frozen=True)
+class _Header:
+    fields: list[str]
+    dtype: np.dtype  # one record (little-endian, as PCL writes)
+    points: int
+    data: str  # ascii, binary, binary_compressed
+    body: int  # byte offset of the body
+    lines: int  # header lines (for line numbers of ASCII rows)
+
+
+def _ints(path: str, key: str, tokens: list[str], n: int | None = None) -> list[int]:
+    if not tokens or not all(t.isdigit() for t in tokens) or (n is not None and
+                                                            len(tokens) != n):
+        want = f"{n} whole number(s) ≥ 0" if n is not None else "whole numbers ≥ 0"
+        raise InputError(f"{path}: broken PCD header: {key} must be {want}")
+    return [int(t) for t in tokens]
+
+
+def _header(path: str) -> _Header:
+    """The checked header of ``path``; :class:`InputError` naming what is wrong."""
     with open(path, "rb") as f:
-        raw = f.read(1 << 14)
-    text = raw.decode("ascii", "replace")
-    m = re.search(r"^POINTS\s+(\d+)", text, re.M)
-    if not m or not re.search(r"^DATA\s+(ascii|binary|binary_compressed)", text, re.M):
-        raise InputError(f"{path}: not a PCD file or its header is broken (no POINTS/DATA "
+        raw = f.read(_HEADER_MAX)
+    entries: dict[str, list[str]] = {}
+    offset, lines = 0, 0
+    for line in raw.splitlines(keepends=True):
+        offset += len(line)
+        lines += 1
+        text = line.decode("ascii", "replace").strip()
+        if not text or text.startswith("#"):
+            continue
+        key, *tokens = text.split()
+        if key not in _KEYS:
+            raise InputError(f"{path}: not a PCD file or its header is broken (line "
+                             f"{lines} is not a PCD header entry); re-export it")
+        entries[key] = tokens
+        if key == "DATA":
+            break
+    if "DATA" not in entries or "FIELDS" not in entries:
+        raise InputError(f"{path}: not a PCD file or its header is broken (no FIELDS/DATA "
                          f"line); re-export it")
-    return int(m.group(1))
+    fields = entries["FIELDS"]
+    k = len(fields)
+    sizes = _ints(path, "SIZE", entries.get("SIZE", []), k)
+    types = entries.get("TYPE", [])
+    counts = _ints(path, "COUNT", entries["COUNT"], k) if "COUNT" in entries else [1] * k
+    if len(types) != k:
+        raise InputError(f"{path}: broken PCD header: TYPE must give one type per field")
+    bad = [f for f, t, s in zip(fields, types, sizes) if (t, s) not in _TYPES]
+    if bad or 0 in counts:
+        raise InputError(f"{path}: broken PCD header: field {(bad or fields)[0]!r} has an "
+                         f"unsupported TYPE/SIZE/COUNT (types F 4|8, I or U 1|2|4|8)")
+    if len(set(fields)) != k:
+        raise InputError(f"{path}: broken PCD header: a field is listed twice in FIELDS")
+    if "x" not in fields or "y" not in fields:
+        raise InputError(f"{path}: the PCD fields have no 'x' and 'y' "
+                         f"(fields: {', '.join(fields)})")
+    width = _ints(path, "WIDTH", entries.get("WIDTH", []), 1)[0]
+    height = _ints(path, "HEIGHT", entries.get("HEIGHT", ["1"]), 1)[0]
+    points = _ints(path, "POINTS", entries.get("POINTS", [str(width * height)]), 1)[0]
+    if points != width * height:
+        raise InputError(f"{path}: broken PCD header: POINTS {points} ≠ WIDTH × HEIGHT "
+                         f"({width} × {height})")
+    data = (entries["DATA"] or [""])[0]
+    if data not in ("ascii", "binary", "binary_compressed"):
+        raise InputError(f"{path}: broken PCD header: DATA must be ascii, binary or "
+                         f"binary_compressed")
+    dtype = np.dtype([(f, f"<{t.lower()}{s}", (c,)) if c > 1 else (f, f"<{t.lower()}{s}")
+                      for f, t, s, c in zip(fields, types, sizes, counts)])
+    return _Header(fields, dtype, points, data, offset, lines)
 
 
-def o3d_read(path: str, expected: int, kind: str) -> tuple[np.ndarray, Attrs]:
+def _read_binary(path: str, h: _Header) -> np.ndarray:
+    need = h.points * h.dtype.itemsize
+    have = os.path.getsize(path) - h.body
+    if have < need:
+        raise InputError(f"{path}: truncated PCD: the header declares {h.points} points "
+                         f"({need} bytes) but only {have} bytes follow it")
+    return np.fromfile(path, dtype=h.dtype, count=h.points, offset=h.body)
+
+
+def _read_ascii(path: str, h: _Header) -> np.ndarray:
+    width = sum(int(np.prod(h.dtype[f].shape, dtype=int)) for f in h.fields)
+    with open(path, encoding="latin-1") as f:
+        for _ in range(h.lines):
+            f.readline()
+        try:
+            with warnings.catch_warnings():
+                warnings.filterwarnings("ignore", "loadtxt: input contained no data")
+                table = np.loadtxt(f, dtype=np.float64, max_rows=h.points, ndmin=2,
+                                   comments=None) if h.points else np.empty((0, width))
+        except ValueError as exc:
+            where = first_bad_line(path, h.lines, row_problem(width), h.points)
+            raise InputError(f"{path}: {where} (one value per field: "
+                             f"{', '.join(h.fields)})") from exc
+    if len(table) < h.points:
+        raise InputError(f"{path}: truncated PCD: the header declares {h.points} points but "
+                         f"only {len(table)} data lines follow it")
+    if table.shape[1] != width:
+        raise InputError(f"{path}: line {h.lines + 1}: {table.shape[1]} values, but the "
+                         f"fields ({', '.join(h.fields)}) need {width}")
+    out = np.empty(h.points, h.dtype)
+    j = 0
+    for name in h.fields:
+        dt, shape = h.dtype[name].base, h.dtype[name].shape
+        k = int(np.prod(shape, dtype=int))
+        col = table[:, j:j + k]
+        j += k
+        if dt.kind in "iu":
+            info = np.iinfo(dt)
+            bad = ((col != np.round(col)) | (col < info.min) | (col > info.max)).any(axis=1)
+            if bad.any():
+                raise InputError(f"{path}: line {h.lines + 1 + int(np.argmax(bad))}: field "
+                                 f"{name!r} must hold integers in [{info.min}, {info.max}]")
+        out[name] = col.reshape((h.points, *shape))
+    return out
+
+
+def _read_compressed(path: str, h: _Header) -> np.ndarray:
     import open3d as o3d
 
+    with open(path, "rb") as f:
+        f.seek(h.body)
+        sizes = np.frombuffer(f.read(8), "<u4")
+    have = os.path.getsize(path) - h.body - 8
+    if len(sizes) < 2 or sizes[1] != h.points * h.dtype.itemsize or sizes[0] > have:
+        raise InputError(f"{path}: truncated or damaged compressed PCD: the sizes in the "
+                         f"body do not match the {h.points} points the header declares")
     pc = o3d.t.io.read_point_cloud(path)
-    if "positions" not in pc.point:
-        n = 0
-    else:
-        n = len(pc.point.positions)
-    if n != expected:
-        raise InputError(f"{path}: the header declares {expected} points but {n} could be "
-                         f"read: the file is truncated or damaged; re-export it")
-    if n == 0:
-        return np.empty((0, 3)), {}
-    xyz = pc.point.positions.numpy().astype(np.float64)
-    attrs: Attrs = {}
-    for key in pc.point:
-        if key == "positions":
-            continue
-        v = pc.point[key].numpy()
-        v = v[:, 0] if v.ndim == 2 and v.shape[1] == 1 else v
-        if key == "colors":
-            attrs["rgb"] = scale_colours(v)
-        elif key == "normals":
-            attrs["normals"] = v.astype(np.float64)
-        else:
-            attrs[key.lower()] = v
-    return xyz, attrs
+    n = len(pc.point.positions) if "positions" in pc.point else 0
+    if n != h.points:
+        raise InputError(f"{path}: damaged compressed PCD: {n} of the {h.points} points "
+                         f"declared could be decoded; re-export it")
+    out = np.empty(h.points, h.dtype)
+    pos = pc.point.positions.numpy()
+    for j, c in enumerate("xyz"):
+        if c in h.fields:
+            out[c] = pos[:, j]
+    if "normal_x" in h.fields and "normals" in pc.point:
+        for j, c in enumerate(("normal_x", "normal_y", "normal_z")):
+            out[c] = pc.point.normals.numpy()[:, j]
+    if "colors" in pc.point:
+        c = pc.point.colors.numpy().astype(np.uint32)
+        packed = (c[:, 0] << 16) | (c[:, 1] << 8) | c[:, 2]
+        name = "rgb" if "rgb" in h.fields else "rgba"
+        out[name] = packed.view(out.dtype[name]) if out.dtype[name].kind == "f" else packed
+    for name in h.fields:
+        if name in pc.point and name not in ("positions", "normals", "colors"):
+            out[name] = pc.point[name].numpy().reshape(out[name].shape)
+    return out
 
 
 def read_pcd(path: str, request: ReadRequest) -> RawCloud:
-    return o3d_read(path, _pcd_header(path), "pcd")
+    """The points of a PCD file; see the module docstring."""
+    h = _header(path)
+    rec = {"ascii": _read_ascii, "binary": _read_binary,
+           "binary_compressed": _read_compressed}[h.data](path, h)
+    coords = ["x", "y", "z"] if "z" in h.fields else ["x", "y"]
+    xyz = np.column_stack([np.asarray(rec[c], np.float64) for c in coords])
+    attrs: Attrs = {}
+    used = set(coords)
+    packed = next((f for f in ("rgb", "rgba") if f in h.fields), None)
+    if packed is not None and h.dtype[packed].itemsize == 4 and not h.dtype[packed].shape:
+        v = np.ascontiguousarray(rec[packed]).view(np.uint32)
+        attrs["rgb"] = scale_colours(np.column_stack(
+            [(v >> 16) & 255, (v >> 8) & 255, v & 255]).astype(np.uint8))
+        used.add(packed)
+    for key, idx in colour_keys(h.fields).items():
+        if key not in attrs:
+            block = np.column_stack([rec[h.fields[i]] for i in idx])
+            attrs[key] = scale_colours(block) if key == "rgb" else block.astype(np.float64)
+            used.update(h.fields[i] for i in idx)
+    for name in h.fields:
+        if name not in used:
+            if name.lower() in attrs:
+                raise InputError(f"{path}: the PCD fields {name!r} and another one both map "
+                                 f"to the attribute {name.lower()!r}; rename one")
+            attrs[name.lower()] = np.array(rec[name])
+    return xyz, attrs
 
 
-_EMPTY_PLY = ("ply\nformat ascii 1.0\ncomment curveflow\nelement vertex 0\n"
-              "property double x\nproperty double y\nproperty double z\nend_header\n")
 _EMPTY_PCD = ("# .PCD v0.7 - Point Cloud Data file format\nVERSION 0.7\nFIELDS x y z\n"
               "SIZE 8 8 8\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 0\nHEIGHT 1\n"
               "VIEWPOINT 0 0 0 1 0 0 0\nPOINTS 0\nDATA ascii\n")
 
 
-def write_open3d(points: Points, tmp: str) -> None:
-    """PLY (binary, double coordinates) or PCD (binary) with colours, normals, scalars."""
+def write_pcd(points: Points, tmp: str) -> None:
+    """Binary PCD through Open3D: double coordinates, colours, normals, scalar fields."""
     import open3d as o3d
 
     if len(points) == 0:  # Open3D refuses to write an empty cloud
         with open(tmp, "w", encoding="ascii") as f:
-            f.write(_EMPTY_PCD if tmp.lower().endswith(".pcd") else _EMPTY_PLY)
+            f.write(_EMPTY_PCD)
         return
     pc = o3d.t.geometry.PointCloud()
     pc.point.positions = o3d.core.Tensor(np.ascontiguousarray(as_3d(points)))
@@ -89,8 +250,8 @@ def write_open3d(points: Points, tmp: str) -> None:
         raise InputError(f"{tmp}: Open3D could not write the file")
 
 
-
 register(PointFormat(
-    name="pcd", extensions=(".pcd",), read=read_pcd, write=write_open3d,
-    description="Point Cloud Library PCD (Open3D), with colours, normals and scalar fields",
+    name="pcd", extensions=(".pcd",), read=read_pcd, write=write_pcd,
+    description="Point Cloud Library PCD: binary (Open3D), double coordinates, colours, "
+                "normals and scalar fields",
     requires={"open3d": None}, needs_3d=True))

@@ -13,13 +13,14 @@ import functools
 import os
 import re
 import warnings
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from curveflow.graph.errors import InputError
 from curveflow.nodes.io.columns import column_map
-from curveflow.nodes.io.common import Attrs, Progress, scale_colours
+from curveflow.nodes.io.common import Attrs, Progress, first_bad_line, scale_colours
 from curveflow.nodes.io.registry import PointFormat, RawCloud, ReadRequest, register
 from curveflow.nodes.types import Points
 
@@ -117,22 +118,20 @@ def _loadtxt(path: str, first: int, progress: Progress | None, **kw: Any) -> np.
         np.empty((0, len(kw["usecols"])))
 
 
-def _first_bad_line(path: str, first: int, delim: str | None, ncols: int,
-                    used: list[int]) -> str:
-    """Where and why the data lines from ``first`` on do not parse, without quoting the
-    file (a reader pointed at the wrong file must not echo it)."""
-    with open(path, encoding="utf-8", errors="replace") as f:
-        for i, line in enumerate(f):
-            if i < first or _is_comment(line):
-                continue
-            tokens = _split(line.strip().removeprefix("//"), delim)
-            if len(tokens) <= max(used):
-                return (f"line {i + 1} has {len(tokens)} value(s), expected {ncols} like the "
-                        f"first data line")
-            bad = [j for j in used if not _FLOAT_RE.match(tokens[j])]
-            if bad:
-                return f"line {i + 1}, column {bad[0] + 1} is not a number"
-    return "a data line does not parse"
+def _data_problem(delim: str | None, ncols: int, used: list[int]
+                  ) -> Callable[[str], str | None]:
+    """A :func:`first_bad_line` check of a data line of a table (comments pass)."""
+
+    def check(line: str) -> str | None:
+        if _is_comment(line):
+            return None
+        tokens = _split(line.strip().removeprefix("//"), delim)
+        if len(tokens) <= max(used):
+            return f"has {len(tokens)} value(s), expected {ncols} like the first data line"
+        bad = [j for j in used if not _FLOAT_RE.match(tokens[j])]
+        return f"column {bad[0] + 1} is not a number" if bad else None
+
+    return check
 
 
 def read_text(path: str, request: ReadRequest, fmt: str) -> RawCloud:
@@ -147,9 +146,9 @@ def read_text(path: str, request: ReadRequest, fmt: str) -> RawCloud:
         data = _loadtxt(path, first, request.progress, delimiter=delim, usecols=used,
                         comments=list(_COMMENTS))
     except ValueError as exc:
-        raise InputError(f"{path}: cannot parse the numbers: "
-                         f"{_first_bad_line(path, first, delim, ncols, used)}; check "
-                         f"delimiter= (now {delim!r}), skip_rows= and columns=") from exc
+        where = first_bad_line(path, first, _data_problem(delim, ncols, used))
+        raise InputError(f"{path}: cannot parse the numbers: {where}; check delimiter= "
+                         f"(now {delim!r}), skip_rows= and columns=") from exc
     pos = {c: j for j, c in enumerate(used)}
     coord_keys = ["x", "y"] + (["z"] if "z" in cmap else [])
     xyz = np.column_stack([data[:, pos[cmap[k][0]]] for k in coord_keys]) if len(data) else \
