@@ -111,11 +111,16 @@ def test_nan_coordinates_rejected(tmp_path):
         read_points(f)
 
 
-def test_empty_text_file_is_empty_cloud(tmp_path):
+def test_empty_text_file_is_refused_unless_allowed(tmp_path):
     f = tmp_path / "e.xyz"
     f.write_text("")
-    p = read_points(f)
+    with pytest.raises(ValueError, match=r"e\.xyz: the file is empty \(0 bytes\)"):
+        read_points(f)
+    p = read_points(f, allow_empty=True)
     assert len(p) == 0 and p.xyz.shape == (0, 3)
+    f.write_text("x y z\n \n")
+    with pytest.raises(ValueError, match=r"e\.xyz: the file holds no points"):
+        read_points(f)
 
 
 def test_unknown_extension_and_missing_file(tmp_path):
@@ -183,8 +188,11 @@ def test_real_cube_files(name):
     ("minimal-e57-1.0-unmodified-valid.e57", 0),
 ])
 def test_real_minimal_files(name, n):
-    p = read_points(f"{FORMATS}/{name}")
+    p = read_points(f"{FORMATS}/{name}", allow_empty=True)
     assert p.xyz.shape == (n, 3)
+    if not n:
+        with pytest.raises(ValueError, match="holds no points"):
+            read_points(f"{FORMATS}/{name}")
     if n:
         np.testing.assert_allclose(p.xyz, 0.0)
 
@@ -404,3 +412,100 @@ def test_pcd_written_by_open3d(tmp_path, how):
     np.testing.assert_allclose(p.xyz, xyz, atol=1e-9)  # Open3D's ASCII has 10 digits
     np.testing.assert_array_equal(p.attributes["rgb"], rgb / 255)
     np.testing.assert_array_equal(p.attributes["label"], np.arange(n))
+
+
+# ---- damaged files found by the red team ------------------------------------------------
+
+def _crc32c(data: bytes) -> int:
+    """CRC-32C (Castagnoli), the checksum of every 1024-byte E57 page."""
+    crc = 0xFFFFFFFF
+    for b in data:
+        crc ^= b
+        for _ in range(8):
+            crc = (crc >> 1) ^ 0x82F63B78 if crc & 1 else crc >> 1
+    return crc ^ 0xFFFFFFFF
+
+
+def test_e57_negative_record_count(tmp_path):
+    from curveflow.nodes.io.points_io import write_points
+    from curveflow.nodes.types import Points
+
+    path = write_points(Points(np.random.default_rng(0).random((12, 3))), tmp_path / "n.e57")
+    raw = bytearray(Path(path).read_bytes())
+    i = raw.find(b'recordCount="12"')
+    raw[i:i + 16] = b'recordCount="-8"'  # same length: only the page checksum changes
+    page = i // 1024 * 1024
+    assert i + 16 <= page + 1020
+    raw[page + 1020:page + 1024] = _crc32c(bytes(raw[page:page + 1020])).to_bytes(4, "big")
+    Path(path).write_bytes(raw)
+    with pytest.raises(ValueError, match=r"n\.e57: scan 0 declares -8 points"):
+        read_points(path)
+
+
+def test_e57_attribute_of_object_dtype_is_refused(tmp_path, monkeypatch):
+    from curveflow.nodes.io.formats import e57_write
+    from curveflow.nodes.io.points_io import write_points
+    from curveflow.nodes.types import Points
+
+    real = e57_write._e57_storable
+    monkeypatch.setattr(e57_write, "_e57_storable",
+                        lambda name, v: (real(name, v)[0], np.dtype(object)))
+    path = write_points(Points(np.random.default_rng(1).random((5, 3)),
+                               attributes={"label": np.arange(5)}), tmp_path / "o.e57")
+    with pytest.raises(ValueError, match=r"o\.e57.*attribute table.*'\|O'"):
+        read_points(path)
+
+
+def test_reader_attributes_must_be_real_numbers(tmp_path, monkeypatch):
+    from curveflow.nodes.io import registry
+
+    fake = registry.PointFormat(
+        name="fake", extensions=(".fake",), write=lambda *a: None, description="test",
+        read=lambda path, req: (np.zeros((2, 3)), {"tag": np.array(["a", None], object)}))
+    monkeypatch.setitem(registry._FORMATS, "fake", fake)
+    f = tmp_path / "a.fake"
+    f.write_text("x")
+    with pytest.raises(ValueError, match=r"a\.fake: the per-point field 'tag' holds object"):
+        read_points(f)
+
+
+def test_truncated_laz_and_las_before_allocating(tmp_path):
+    from curveflow.nodes.io.points_io import write_points
+    from curveflow.nodes.types import Points
+
+    pts = Points(5e5 + np.random.default_rng(2).random((3000, 3)))
+    for ext in ("laz", "las"):
+        raw = Path(write_points(pts, tmp_path / f"a.{ext}")).read_bytes()
+        for cut in (400, len(raw) // 2, len(raw) - 5):
+            f = tmp_path / f"t.{ext}"
+            f.write_bytes(raw[:cut])
+            with pytest.raises(ValueError, match=rf"t\.{ext}") as info:
+                read_points(f)
+            assert "Traceback" not in str(info.value)
+    big = bytearray(raw)  # an uncompressed LAS claiming 10^12 points
+    big[247:255] = (10**12).to_bytes(8, "little")  # LAS 1.4 number of point records
+    (tmp_path / "big.las").write_bytes(big)
+    with pytest.raises(ValueError, match="truncated LAS"):
+        read_points(tmp_path / "big.las")
+
+
+def test_not_regular_files(tmp_path):
+    import os
+
+    (tmp_path / "d.xyz").mkdir()
+    with pytest.raises(ValueError, match=r"d\.xyz: is a directory"):
+        read_points(tmp_path / "d.xyz")
+    os.symlink(tmp_path / "gone.xyz", tmp_path / "link.xyz")
+    with pytest.raises(ValueError, match="broken symbolic link"):
+        read_points(tmp_path / "link.xyz")
+    os.mkfifo(tmp_path / "p.ply")
+    with pytest.raises(ValueError, match=r"p\.ply: not a regular file \(a named pipe"):
+        read_points(tmp_path / "p.ply")
+    with pytest.raises(ValueError, match=r"/dev/zero: not a regular file \(a device"):
+        read_points("/dev/zero", format="npy")
+
+
+def test_complex_npy_is_refused(tmp_path):
+    np.save(tmp_path / "c.npy", np.ones((4, 3)) * (1 + 1j))
+    with pytest.raises(ValueError, match=r"c\.npy: expected a real numeric array, got complex"):
+        read_points(tmp_path / "c.npy")

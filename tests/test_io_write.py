@@ -66,7 +66,7 @@ def test_open3d_text_formats_round_trip(tmp_path, ext):
 def test_empty_cloud_round_trip(tmp_path):
     empty = Points(np.empty((0, 3)))
     for ext in ("xyz", "csv", "npy"):
-        back = read_points(write_points(empty, tmp_path / f"e.{ext}"))
+        back = read_points(write_points(empty, tmp_path / f"e.{ext}"), allow_empty=True)
         assert len(back) == 0
 
 
@@ -192,7 +192,8 @@ def test_e57_merges_scans_with_poses(tmp_path):
 
 @pytest.mark.parametrize("ext", ["ply", "pcd", "las", "laz", "e57"])
 def test_binary_empty_and_2d(tmp_path, ext):
-    empty = read_points(write_points(Points(np.empty((0, 3))), tmp_path / f"e.{ext}"))
+    empty = read_points(write_points(Points(np.empty((0, 3))), tmp_path / f"e.{ext}"),
+                        allow_empty=True)
     assert len(empty) == 0
     flat = Points(np.array([[1.0, 2.0], [3.0, 4.0]]))
     back = read_points(write_points(flat, tmp_path / f"f.{ext}"))

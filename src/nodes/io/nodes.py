@@ -60,11 +60,11 @@ def read_points(params: ReadPointsParams) -> dict[str, Any]:
     """Read a point cloud file (format by extension or ``format``).
 
     Colours (``rgb`` in [0, 1]), normals, intensity and other per-point fields come
-    along as point attributes. An empty file gives an empty cloud; a broken file is an
-    error naming the file. Optional libraries (laspy for LAS/LAZ, pye57 for E57) are
-    imported only for their format; when one is missing, validating the graph already
-    fails with the pip line. Long reads report their progress (text, LAS/LAZ and E57 in
-    blocks).
+    along as point attributes. A file without points (0 bytes, only a header) and a
+    broken, truncated or non-regular file are errors naming the file. Optional
+    libraries (laspy for LAS/LAZ, pye57 for E57) are imported only for their format;
+    when one is missing, validating the graph already fails with the pip line. Long
+    reads report their progress (text, LAS/LAZ and E57 in blocks).
     """
     pts = _read(params.path, params.format, columns=params.columns,
                 delimiter=params.delimiter, skip_rows=params.skip_rows, dim=params.dim,

@@ -12,8 +12,9 @@ Conventions shared by every format
   ``rgb`` ``(n, 3) float64`` in [0, 1] (8- and 16-bit colours are scaled), ``normals``
   ``(n, 3) float64``, ``intensity`` ``(n,)`` and any other per-point field under its own
   (lower-case) name (e.g. ``classification``, ``return_number``).
-- An empty file (zero points) gives an empty cloud of shape ``(0, 3)``; it is valid
-  output of a reader. A broken, truncated or unreadable file is an
+- A file without points (0 bytes, blank lines, only a header) is refused with an
+  :class:`~curveflow.graph.InputError` naming it; ``allow_empty=True`` returns an
+  empty cloud of shape ``(0, 3)`` instead. A broken, truncated or unreadable file is an
   :class:`~curveflow.graph.InputError` that names the file and what to change.
 - Optional libraries (laspy, pye57) are imported only when their format is used; a
   missing one raises ``ImportError`` with the ``pip install "curveflow[extra]"`` line
@@ -26,6 +27,7 @@ replaced in one rename, never left half-written.
 from __future__ import annotations
 
 import os
+import stat
 from collections.abc import Mapping
 from typing import Any
 
@@ -50,9 +52,11 @@ __all__ = ["read_points", "write_points"]
 def _make_points(path: str, xyz: np.ndarray, attrs: Mapping[str, np.ndarray], dim: str | int,
                  ordered: bool, meta: Mapping[str, Any] | None = None) -> Points:
     """Apply ``dim`` (auto/2/3) and build the Points, with errors naming the file."""
-    xyz = np.asarray(xyz, dtype=np.float64)
-    if xyz.ndim != 2 or xyz.shape[1] not in (2, 3):
-        raise InputError(f"{path}: expected 2 or 3 coordinate columns, got shape {xyz.shape}")
+    xyz = np.asarray(xyz)
+    if xyz.dtype.kind not in "iuf" or xyz.ndim != 2 or xyz.shape[1] not in (2, 3):
+        raise InputError(f"{path}: expected 2 or 3 real coordinate columns, got shape "
+                         f"{xyz.shape} of dtype {xyz.dtype}")
+    xyz = xyz.astype(np.float64, copy=False)
     if str(dim) == "2":
         xyz = xyz[:, :2]
     elif str(dim) == "3" and xyz.shape[1] == 2:
@@ -62,7 +66,53 @@ def _make_points(path: str, xyz: np.ndarray, attrs: Mapping[str, np.ndarray], di
         rows = np.flatnonzero(~np.isfinite(xyz).all(axis=1))
         raise InputError(f"{path}: {len(rows)} point(s) have NaN or infinite coordinates "
                          f"(first at point {int(rows[0])}); clean the file first")
-    return Points(xyz, ordered=ordered, attributes=dict(attrs), meta=meta)
+    return Points(xyz, ordered=ordered, attributes=_attributes(path, attrs, len(xyz)),
+                  meta=meta)
+
+
+def _attributes(path: str, attrs: Mapping[str, np.ndarray], n: int) -> dict[str, np.ndarray]:
+    """The attributes, each an ``(n, ...)`` array of booleans, integers or real floats.
+
+    Anything else (Python objects, complex numbers, strings) cannot be cached without
+    pickling nor written by most formats, so a file holding it is refused, naming the
+    attribute; a reader never hands it on."""
+    out = {}
+    for key, v in attrs.items():
+        v = np.asarray(v)
+        if v.dtype.kind not in "biuf":
+            raise InputError(f"{path}: the per-point field {key!r} holds {v.dtype} values "
+                             f"(dtype {v.dtype.str!r}), not booleans, integers or real "
+                             f"numbers; curveflow cannot keep it: drop or convert it")
+        if v.ndim == 0 or len(v) != n:
+            raise InputError(f"{path}: the per-point field {key!r} has "
+                             f"{len(v) if v.ndim else 0} values for {n} points: the file "
+                             f"is damaged")
+        out[key] = v
+    return out
+
+
+def _regular_file(path: str) -> int:
+    """The size of ``path`` in bytes, or an :class:`InputError` if it is not a regular
+    file that can be read (checked before a byte is read: a FIFO or a device such as
+    ``/dev/zero`` would block a reader or never end)."""
+    try:
+        info = os.stat(path)
+    except FileNotFoundError as exc:
+        broken = " (a broken symbolic link)" if os.path.islink(path) else ""
+        raise InputError(f"{path}: no such file{broken}") from exc
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read the file ({exc.strerror})") from exc
+    if stat.S_ISDIR(info.st_mode):
+        raise InputError(f"{path}: is a directory, not a point file")
+    if not stat.S_ISREG(info.st_mode):
+        kind = ("a named pipe (FIFO)" if stat.S_ISFIFO(info.st_mode) else
+                "a device" if stat.S_ISCHR(info.st_mode) or stat.S_ISBLK(info.st_mode) else
+                "a socket" if stat.S_ISSOCK(info.st_mode) else "a special file")
+        raise InputError(f"{path}: not a regular file ({kind}); save the points to a "
+                         f"file and read that")
+    if not os.access(path, os.R_OK):
+        raise InputError(f"{path}: cannot read the file (permission denied)")
+    return info.st_size
 
 
 def read_points(
@@ -76,6 +126,7 @@ def read_points(
     ordered: bool = False,
     scan: int | None = None,
     progress: Progress | None = None,
+    allow_empty: bool = False,
 ) -> Points:
     """Read a point cloud file into :class:`Points`.
 
@@ -101,6 +152,9 @@ def read_points(
     progress : called with the fraction read so far while a long read runs: text files
         every 1,000,000 rows, LAS/LAZ and E57 every 2,000,000 points; PLY,
         PCD and npy are read in one library call and report only their end.
+    allow_empty : return an empty cloud for a file that holds no points (a 0-byte file,
+        only a header) instead of refusing it: a cloud that silently has no points
+        would only fail later, far from the file.
 
     Returns
     -------
@@ -116,8 +170,7 @@ def read_points(
     """
     path = os.fspath(path)
     fmt = detect_format(path, format)
-    if not os.path.isfile(path):
-        raise InputError(f"{path}: no such file")
+    size = _regular_file(path)
     if skip_rows < 0:
         raise InputError(f"skip_rows must be ≥ 0 (got {skip_rows})")
     if str(dim) not in ("auto", "2", "3"):
@@ -129,10 +182,15 @@ def read_points(
             takes = [f.name for f in map(get, format_names()) if option in f.read_options]
             raise InputError(f"{path}: {option}= does not apply to .{fmt.name} files (only "
                              f"to {', '.join(takes)})")
+    if size == 0 and not allow_empty:
+        raise InputError(f"{path}: the file is empty (0 bytes): it holds no points")
     load_libraries(fmt, "reading")
     xyz, attrs = fmt.read(path, request)
     if progress is not None and not fmt.progress:
         progress(1.0)
+    if len(xyz) == 0 and not allow_empty:
+        raise InputError(f"{path}: the file holds no points (only a header, or blank "
+                         f"lines); a point file needs at least one point")
     meta = {"source": os.path.basename(path),
             **(fmt.provenance(path, request) if fmt.provenance is not None else {})}
     return _make_points(path, xyz, attrs, dim, ordered, meta)

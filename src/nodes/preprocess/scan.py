@@ -251,6 +251,9 @@ def _o3d_cloud(xyz: np.ndarray):  # -> open3d.geometry.PointCloud
     return o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pad))
 
 
+_MAX_VOXELS = 2**31 - 1
+
+
 def voxel_downsample(xyz: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndarray]:
     """Open3D voxel-grid down-sampling: one point (the centroid) per occupied voxel.
 
@@ -258,7 +261,8 @@ def voxel_downsample(xyz: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndar
     ----------
     xyz : (n, d) float64, d ∈ {2, 3}
     voxel : float
-        Voxel edge length (> 0, cloud units).
+        Voxel edge length (> 0, cloud units), at least the cloud's extent / (2**31 − 2):
+        Open3D numbers the voxels along each axis with an int32.
 
     Returns
     -------
@@ -273,6 +277,11 @@ def voxel_downsample(xyz: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndar
         raise InputError(f"voxel size must be > 0 (got {voxel!r})")
     if len(xyz) == 0:
         return xyz.copy(), np.empty(0, dtype=np.int64)
+    extent = float(np.ptp(xyz, axis=0).max())
+    if extent / voxel >= _MAX_VOXELS:  # Open3D indexes voxels with int32 per axis
+        raise InputError(f"voxel must be ≥ {extent / (_MAX_VOXELS - 1):.3g} for this cloud "
+                         f"(extent {extent:.6g}: at most {_MAX_VOXELS - 1} voxels per axis; "
+                         f"got {voxel!r})")
     out = np.asarray(_o3d_cloud(xyz).voxel_down_sample(float(voxel)).points)
     out = np.ascontiguousarray(out[:, : xyz.shape[1]])
     _, nearest = cKDTree(xyz).query(out, k=1, workers=-1)

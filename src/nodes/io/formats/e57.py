@@ -40,6 +40,9 @@ def _read_scan(e57: Any, libe57: Any, index: int,
     blocks of ``_E57_CHUNK``; ``progress`` gets the count read so far after each."""
     h = e57.get_header(index)
     n = int(h.point_count)
+    if n < 0:
+        raise InputError(f"{e57.path}: scan {index} declares {n} points (its recordCount "
+                         f"must be ≥ 0): the file is damaged; re-export it")
     kinds = _prototype_kinds(libe57, h)
     m = max(1, min(n, _E57_CHUNK))
     data: dict[str, np.ndarray] = {}
@@ -49,7 +52,11 @@ def _read_scan(e57: Any, libe57: Any, index: int,
         # np.longlong, not np.int64: pye57 maps the buffer format "l" (np.int64 on
         # Linux) to int32 and would read garbage; "q" is its int64.
         dtype = np.longlong if is_int else np.float64
-        data[f] = np.empty(n, dtype)
+        try:
+            data[f] = np.empty(n, dtype)
+        except (MemoryError, ValueError) as exc:
+            raise InputError(f"{e57.path}: scan {index} declares {n} points, more than "
+                             f"fit in memory: the file is damaged or too large") from exc
         block[f] = np.empty(m, dtype)
         bufs.append(libe57.SourceDestBuffer(e57.image_file, f, block[f], m, True, True))
     fields = list(kinds)
@@ -121,6 +128,11 @@ def _colour_max(h: Any) -> float:
     return 255.0
 
 
+def _reason(exc: Exception) -> str:
+    """The first line of a libE57 error (the rest is its debug report)."""
+    return (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+
+
 def read_e57(path: str, request: ReadRequest) -> RawCloud:
     """All scans merged (or only ``scan``), each with its pose applied; ``progress``
     gets the share of the points read after each block of 2,000,000 points. Attributes written by
@@ -131,11 +143,15 @@ def read_e57(path: str, request: ReadRequest) -> RawCloud:
 
     scan, progress = request.scan, request.progress
 
+    with open(path, "rb") as f:
+        if f.read(8) != b"ASTM-E57":
+            raise InputError(f"{path}: not an E57 file (it does not start with the "
+                             f"ASTM-E57 signature); give the right extension or format=")
     try:
         e57 = pye57.E57(path)
-    except Exception as exc:  # libE57 raises its own exception types
-        raise InputError(f"{path}: not a readable E57 file ({exc}); check that it is not "
-                         f"truncated") from exc
+    except libe57.E57Exception as exc:
+        raise InputError(f"{path}: not a readable E57 file ({_reason(exc)}); check that it "
+                         f"is not truncated") from exc
     try:
         count = e57.scan_count
         if scan is not None and not 0 <= scan < count:
@@ -152,10 +168,8 @@ def read_e57(path: str, request: ReadRequest) -> RawCloud:
             parts.append(_read_scan(e57, libe57, i, tell))
         if progress is not None:
             progress(1.0)
-    except ValueError:
-        raise
-    except Exception as exc:
-        raise InputError(f"{path}: cannot read the E57 point data ({exc})") from exc
+    except libe57.E57Exception as exc:
+        raise InputError(f"{path}: cannot read the E57 point data ({_reason(exc)})") from exc
     finally:
         e57.close()
     if not parts:
@@ -273,7 +287,11 @@ def _e57_attribute_table(e57: Any, h: Any, index: int, prefix: str | None
             if len(fields) != int(np.prod(shape, dtype=np.int64)):
                 raise InputError(f"{e['name']!r} lists {len(fields)} fields for per-point "
                                  f"shape {shape}")
-            out.append((str(e["name"]), fields, shape, np.dtype(e["dtype"])))
+            dtype = np.dtype(e["dtype"])
+            if dtype.kind not in "biuf":
+                raise InputError(f"{e['name']!r} has dtype {dtype.str!r}; curveflow writes "
+                                 f"booleans, integers and real floats only")
+            out.append((str(e["name"]), fields, shape, dtype))
     except (ValueError, KeyError, TypeError) as exc:
         raise InputError(f"{e57.path}: scan {index}: the curveflow attribute table {key} "
                          f"is damaged ({exc}); re-export the file") from exc

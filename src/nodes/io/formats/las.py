@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
 from typing import Any
 
 import numpy as np
 
 from curveflow.graph.errors import InputError
-from curveflow.nodes.io.common import Attrs, as_3d, colour_keys, scale_colours
+from curveflow.nodes.io.common import Attrs, as_3d, colour_keys, require, scale_colours
 from curveflow.nodes.io.registry import PointFormat, RawCloud, ReadRequest, register
 from curveflow.nodes.types import Points
 
@@ -20,11 +22,19 @@ def read_las(path: str, request: ReadRequest) -> RawCloud:
     ``progress(fraction)`` can follow a long read) into one preallocated record array."""
     import laspy
 
+    with open(path, "rb") as f:
+        head = f.read(227)
+    if head[:4] != b"LASF":
+        raise InputError(f"{path}: not a LAS/LAZ file (it does not start with the LASF "
+                         f"signature); give the right extension or format=")
+    if _is_laz(head):
+        require("lazrs", f"reading {path} (LAZ-compressed data)", "las")
     progress = request.progress
     try:
         with laspy.open(path) as reader:
             header = reader.header
             n = header.point_count
+            _check_size(path, header, n, compressed=_is_laz(head))
             buf = np.empty(n, dtype=header.point_format.dtype())
             got = 0
             for chunk in reader.chunk_iterator(_LAS_CHUNK):
@@ -32,7 +42,7 @@ def read_las(path: str, request: ReadRequest) -> RawCloud:
                 got += len(chunk)
                 if progress is not None:
                     progress(got / max(n, 1))
-    except (laspy.errors.LaspyException, OSError, ValueError, EOFError) as exc:
+    except _errors(laspy) as exc:
         raise InputError(f"{path}: not a readable LAS/LAZ file ({exc}); check that it is not "
                          f"truncated") from exc
     if got != n:
@@ -88,10 +98,32 @@ def las_provenance(path: str, request: ReadRequest) -> dict[str, Any]:
     return out
 
 
-def _is_laz(path: str) -> bool:
-    with open(path, "rb") as f:
-        head = f.read(227)
+def _is_laz(head: bytes) -> bool:
+    """The header (its first 227 bytes) marks the points as LASzip-compressed."""
     return len(head) > 104 and head[:4] == b"LASF" and bool(head[104] & 0x80)
+
+
+def _check_size(path: str, header: Any, n: int, compressed: bool) -> None:
+    """An uncompressed file holds its ``n`` records: refuse a truncated one (or a header
+    declaring absurdly many points) before memory is set aside for them."""
+    if compressed:
+        return
+    need = header.offset_to_point_data + n * header.point_format.size
+    have = os.path.getsize(path)
+    if need > have:
+        raise InputError(f"{path}: truncated LAS: the header declares {n} points "
+                         f"({need} bytes with the header) but the file has {have} bytes")
+
+
+def _errors(laspy: Any) -> tuple[type[BaseException], ...]:
+    """What laspy and lazrs raise for a broken or truncated file."""
+    out: list[type[BaseException]] = [laspy.errors.LaspyException, OSError, ValueError,
+                                      EOFError, MemoryError]
+    with contextlib.suppress(ImportError):
+        import lazrs
+
+        out.append(lazrs.LazrsError)
+    return tuple(out)
 
 
 #: our attribute name → standard LAS 1.4 (point format 6/7) dimension and its dtype.

@@ -15,10 +15,25 @@ from curveflow.nodes.types import Points
 
 def read_npy(path: str, request: ReadRequest) -> RawCloud:
     """The points of a ``.npy`` array (never unpickled)."""
+    with open(path, "rb") as f:
+        if f.read(6) != b"\x93NUMPY":
+            raise InputError(f"{path}: not a .npy file (it does not start with the NumPy "
+                             f"magic bytes); give the right extension or format=")
     try:
         arr = np.load(path, allow_pickle=False)
-    except (ValueError, OSError, EOFError) as exc:
+    except ValueError as exc:
+        if "allow_pickle" in str(exc):
+            raise InputError(f"{path}: the array holds Python objects (dtype object), not "
+                             f"numbers; save it as a float array") from exc
         raise InputError(f"{path}: not a readable .npy array ({exc})") from exc
+    except (OSError, EOFError) as exc:
+        raise InputError(f"{path}: not a readable .npy array ({exc})") from exc
+    kinds = [arr.dtype[n].base.kind for n in arr.dtype.names] if arr.dtype.names else \
+        [arr.dtype.kind]
+    if any(k not in "biuf" for k in kinds):
+        what = "complex" if "c" in kinds else str(arr.dtype)
+        raise InputError(f"{path}: expected a real numeric array, got {what} values (dtype "
+                         f"{arr.dtype}); store the real coordinates as floats")
     if arr.dtype.names:  # structured array with named fields
         names = list(arr.dtype.names)
         arr = np.column_stack([np.asarray(arr[n], np.float64).reshape(len(arr), -1)
@@ -28,8 +43,6 @@ def read_npy(path: str, request: ReadRequest) -> RawCloud:
         header = None
     if arr.ndim != 2 or arr.shape[1] < 2:
         raise InputError(f"{path}: expected an (n, 2) or (n, 3+) array, got shape {arr.shape}")
-    if not np.issubdtype(arr.dtype, np.number):
-        raise InputError(f"{path}: expected a numeric array, got dtype {arr.dtype}")
     cmap = column_map(path, request.columns, header, arr.shape[1])
     coord_keys = ["x", "y"] + (["z"] if "z" in cmap else [])
     xyz = arr[:, [cmap[k][0] for k in coord_keys]].astype(np.float64)

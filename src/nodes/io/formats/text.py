@@ -80,8 +80,8 @@ def _scan_text(path: str, fmt: str, delimiter: str | None, skip_rows: int
                 if not all(numeric):
                     if header is not None:
                         raise InputError(
-                            f"{path}: line {i + 1} is not a row of numbers (expected "
-                            f"{len(header)} numbers after the header line); use "
+                            f"{path}: line {i + 1} is not a row of numbers (the header "
+                            f"line before it names {len(header)} column(s)); use "
                             f"skip_rows= to skip leading lines")
                     header = [t.strip().strip('"').strip("'") for t in tokens]
                     continue
