@@ -29,7 +29,7 @@ def _normals_3d(points: Points) -> np.ndarray | None:
     """World-space normals (n, 3) float64 of ``points``, or None when it has none.
 
     2D normals (n_x, n_y) of a 2D cloud with a frame map to n_x·u + n_y·v (a direction:
-    no origin); without a frame they get n_z = 0, like the coordinates. ValueError for
+    no origin); without a frame they get n_z = 0, like the coordinates. InputError for
     another shape or non-finite values (E57 would store them as garbage)."""
     if "normals" not in points.attributes:
         return None
@@ -51,7 +51,7 @@ def _normals_3d(points: Points) -> np.ndarray | None:
 def _e57_storable(name: str, values: Any) -> tuple[np.ndarray, np.dtype]:
     """``(n, k)`` columns of attribute ``name`` in the type E57 stores them exactly in
     (int64 for booleans and integers, float32 for floats of ≤ 32 bits, else float64)
-    and the attribute's own dtype; ValueError naming the attribute if E57 cannot."""
+    and the attribute's own dtype; InputError naming the attribute if E57 cannot."""
     v = np.asarray(values)
     if v.ndim not in (1, 2):
         raise InputError(f"attribute {name!r}: E57 stores per-point values of shape (n,) or "
@@ -78,7 +78,7 @@ def _e57_fields(points: Points, local: np.ndarray
     float32: ``cartesian{X,Y,Z}`` (scan-local), ``nor:normal{X,Y,Z}``; int64
     ``color{Red,Green,Blue}`` (0..255); ``intensity`` and every other attribute in its
     own type (:func:`_e57_storable`), the others as ``cf:<name>`` or
-    ``cf:<name>__<j>`` (:func:`e57_field_name`). ValueError, before any file is
+    ``cf:<name>__<j>`` (:func:`e57_field_name`). InputError, before any file is
     touched, for an attribute E57 cannot store exactly."""
     data = {f"cartesian{c}": local[:, j].astype(np.float32) for j, c in enumerate("XYZ")}
     table: list[dict[str, Any]] = []
@@ -274,7 +274,7 @@ def write_e57(points: Points, tmp: str, offset: tuple[float, float, float] | Non
 
     Raises
     ------
-    ValueError : an attribute E57 cannot store exactly (not boolean/integer/float, more
+    InputError : an attribute E57 cannot store exactly (not boolean/integer/float, more
         than 2 dimensions, uint64 above the int64 range, non-finite normals), raised
         before the file is created.
     """

@@ -42,6 +42,8 @@ def read_las(path: str, request: ReadRequest) -> RawCloud:
                 got += len(chunk)
                 if progress is not None:
                     progress(got / max(n, 1))
+    except InputError:
+        raise
     except _errors(laspy) as exc:
         raise InputError(f"{path}: not a readable LAS/LAZ file ({exc}); check that it is not "
                          f"truncated") from exc
@@ -139,7 +141,7 @@ def write_las(points: Points, tmp: str, scale: float = 1e-4,
     Coordinates are stored as int32 · scale + offset: ``scale`` (default 1e-4, i.e.
     0.1 mm) and ``offset`` (default the cloud's minimum corner, floored to whole
     units) keep sub-mm precision at survey-grid coordinates (e.g. UTM 5,000,000 m). If
-    the extent does not fit int32 at that scale, a ValueError says which scale would.
+    the extent does not fit int32 at that scale, an InputError says which scale would.
     """
     import laspy
 
