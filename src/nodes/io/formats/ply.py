@@ -11,8 +11,9 @@ How: plyfile parses the header (given with every element count set to 0, so it r
 no body), then the vertex rows are read with NumPy: a bounds-checked ``np.fromfile``
 of the binary record, or ``np.loadtxt`` of the ASCII lines with the exact number of
 values per row. plyfile's own body reader is used only when rows with variable-length
-lists come before the vertices or sit among them (rare; its pure-Python ASCII reader
-is ~10× slower than Open3D's, the NumPy paths are as fast or faster). Elements after
+lists come before the vertices or sit among them (rare: its pure-Python ASCII reader
+took 22.5 s for 1M points where Open3D took 2.2 s). Measured on 1M points with colours
+and normals: binary 0.32 s (Open3D 0.46 s), ASCII 2.8 s (Open3D 1.2 s). Elements after
 the vertices (mesh faces) are not read at all.
 
 Attributes: ``red green blue`` (or ``r g b``) → ``rgb`` in [0, 1], ``nx ny nz`` →
