@@ -301,7 +301,7 @@ _PLY = "ply\nformat ascii 1.0\nelement vertex 2\n{props}end_header\n{rows}"
 
 @pytest.mark.parametrize(("props", "rows", "match"), [
     (["y", "z"], "1 2\n3 4\n", r"no 'x' property"),
-    (["x", "w", "y", "z"], "1 2 3\n4 5 6\n", r"line 9: 3 values.*4 vertex properties"),
+    (["x", "w", "y", "z"], "1 2 3\n4 5 6\n", r"line 9: 3 values.*4 fields \(x, w, y, z\)"),
     (["x", "x", "y", "z"], "1 2 3 4\n5 6 7 8\n", r"broken PLY header"),
     (["x", "y", "x"], "1 2 3\n4 5 6\n", r"broken PLY header"),
     (["x", "y", "z"], "1 2 3\n", r"truncated.*2 vertices.*only 1"),

@@ -4,10 +4,10 @@ Why not Open3D's reader alone: it trusts the header. An ASCII row shorter than t
 FIELDS line, a short body or a repeated field make it return uninitialised memory as
 points. So the header is parsed and checked here (FIELDS/SIZE/TYPE/COUNT agree, names
 unique, x and y present, POINTS = WIDTH·HEIGHT) and the ``ascii`` and ``binary``
-bodies are read with NumPy: ``np.loadtxt`` with exactly one value per field and row,
-or a bounds-checked ``np.fromfile`` of the records. ``binary_compressed`` (LZF) bodies
-are decoded by Open3D once the header and the declared sizes check out. Written by
-Open3D (binary).
+bodies are read with NumPy (:mod:`curveflow.nodes.io.records`): ``np.loadtxt`` with
+exactly one value per field and row, or a bounds-checked ``np.fromfile``.
+``binary_compressed`` (LZF) bodies are decoded by Open3D once the header and the
+declared sizes check out. Written by Open3D (binary).
 
 Attributes: ``rgb``/``rgba`` (packed 0xAARRGGBB, as PCL and Open3D store them) →
 ``rgb`` in [0, 1]; ``normal_x/y/z`` → ``normals``; every other field under its
@@ -17,20 +17,13 @@ lower-case name in its own dtype, ``(n, COUNT)`` when COUNT > 1.
 from __future__ import annotations
 
 import os
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
 
 from curveflow.graph.errors import InputError
-from curveflow.nodes.io.common import (
-    Attrs,
-    as_3d,
-    colour_keys,
-    first_bad_line,
-    row_problem,
-    scale_colours,
-)
+from curveflow.nodes.io.common import Attrs, as_3d, colour_keys, scale_colours
+from curveflow.nodes.io.records import ascii_records, binary_records
 from curveflow.nodes.io.registry import PointFormat, RawCloud, ReadRequest, register
 from curveflow.nodes.types import Points
 
@@ -112,52 +105,6 @@ def _header(path: str) -> _Header:
     return _Header(fields, dtype, points, data, offset, lines)
 
 
-def _read_binary(path: str, h: _Header) -> np.ndarray:
-    need = h.points * h.dtype.itemsize
-    have = os.path.getsize(path) - h.body
-    if have < need:
-        raise InputError(f"{path}: truncated PCD: the header declares {h.points} points "
-                         f"({need} bytes) but only {have} bytes follow it")
-    return np.fromfile(path, dtype=h.dtype, count=h.points, offset=h.body)
-
-
-def _read_ascii(path: str, h: _Header) -> np.ndarray:
-    width = sum(int(np.prod(h.dtype[f].shape, dtype=int)) for f in h.fields)
-    with open(path, encoding="latin-1") as f:
-        for _ in range(h.lines):
-            f.readline()
-        try:
-            with warnings.catch_warnings():
-                warnings.filterwarnings("ignore", "loadtxt: input contained no data")
-                table = np.loadtxt(f, dtype=np.float64, max_rows=h.points, ndmin=2,
-                                   comments=None) if h.points else np.empty((0, width))
-        except ValueError as exc:
-            where = first_bad_line(path, h.lines, row_problem(width), h.points)
-            raise InputError(f"{path}: {where} (one value per field: "
-                             f"{', '.join(h.fields)})") from exc
-    if len(table) < h.points:
-        raise InputError(f"{path}: truncated PCD: the header declares {h.points} points but "
-                         f"only {len(table)} data lines follow it")
-    if table.shape[1] != width:
-        raise InputError(f"{path}: line {h.lines + 1}: {table.shape[1]} values, but the "
-                         f"fields ({', '.join(h.fields)}) need {width}")
-    out = np.empty(h.points, h.dtype)
-    j = 0
-    for name in h.fields:
-        dt, shape = h.dtype[name].base, h.dtype[name].shape
-        k = int(np.prod(shape, dtype=int))
-        col = table[:, j:j + k]
-        j += k
-        if dt.kind in "iu":
-            info = np.iinfo(dt)
-            bad = ((col != np.round(col)) | (col < info.min) | (col > info.max)).any(axis=1)
-            if bad.any():
-                raise InputError(f"{path}: line {h.lines + 1 + int(np.argmax(bad))}: field "
-                                 f"{name!r} must hold integers in [{info.min}, {info.max}]")
-        out[name] = col.reshape((h.points, *shape))
-    return out
-
-
 def _read_compressed(path: str, h: _Header) -> np.ndarray:
     import open3d as o3d
 
@@ -195,8 +142,12 @@ def _read_compressed(path: str, h: _Header) -> np.ndarray:
 def read_pcd(path: str, request: ReadRequest) -> RawCloud:
     """The points of a PCD file; see the module docstring."""
     h = _header(path)
-    rec = {"ascii": _read_ascii, "binary": _read_binary,
-           "binary_compressed": _read_compressed}[h.data](path, h)
+    if h.data == "ascii":
+        rec = ascii_records(path, h.lines, h.dtype, h.points, "PCD", "points")
+    elif h.data == "binary":
+        rec = binary_records(path, h.body, h.dtype, h.points, "PCD", "points")
+    else:
+        rec = _read_compressed(path, h)
     coords = ["x", "y", "z"] if "z" in h.fields else ["x", "y"]
     xyz = np.column_stack([np.asarray(rec[c], np.float64) for c in coords])
     attrs: Attrs = {}

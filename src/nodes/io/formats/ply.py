@@ -8,13 +8,13 @@ types, repeated names, misplaced lines are errors) and reads the body with NumPy
 mismatch is an error and never garbage.
 
 How: plyfile parses the header (given with every element count set to 0, so it reads
-no body), then the vertex rows are read with NumPy: a bounds-checked ``np.fromfile``
-of the binary record, or ``np.loadtxt`` of the ASCII lines with the exact number of
-values per row. plyfile's own body reader is used only when rows with variable-length
-lists come before the vertices or sit among them (rare: its pure-Python ASCII reader
-took 22.5 s for 1M points where Open3D took 2.2 s). Measured on 1M points with colours
-and normals: binary 0.32 s (Open3D 0.46 s), ASCII 2.8 s (Open3D 1.2 s). Elements after
-the vertices (mesh faces) are not read at all.
+no body), then the vertex rows are read with NumPy (:mod:`curveflow.nodes.io.records`):
+a bounds-checked ``np.fromfile`` of the binary records, or ``np.loadtxt`` of the ASCII
+lines with exactly one value per property. plyfile's own body reader is used only when
+rows with variable-length lists come before the vertices or sit among them (rare: its
+pure-Python ASCII reader took 22.5 s for 1M points where Open3D took 2.2 s). Measured
+on 1M points with colours and normals: binary 0.32 s (Open3D 0.46 s), ASCII 2.8 s
+(Open3D 1.2 s). Elements after the vertices (mesh faces) are not read at all.
 
 Attributes: ``red green blue`` (or ``r g b``) → ``rgb`` in [0, 1], ``nx ny nz`` →
 ``normals``, every other vertex property under its lower-case name in its own dtype.
@@ -25,22 +25,14 @@ their own type (64-bit integers as 32-bit when they fit, else double when exact)
 from __future__ import annotations
 
 import io
-import os
 import re
-import warnings
 from typing import Any
 
 import numpy as np
 
 from curveflow.graph.errors import InputError
-from curveflow.nodes.io.common import (
-    Attrs,
-    as_3d,
-    colour_keys,
-    first_bad_line,
-    row_problem,
-    scale_colours,
-)
+from curveflow.nodes.io.common import Attrs, as_3d, colour_keys, scale_colours
+from curveflow.nodes.io.records import ascii_records, binary_records
 from curveflow.nodes.io.registry import PointFormat, RawCloud, ReadRequest, register
 from curveflow.nodes.types import Points
 
@@ -49,9 +41,10 @@ _ELEMENT = re.compile(rb"^(element[ \t]+\S+[ \t]+)(\S+)", re.M)
 _END = re.compile(rb"^end_header[ \t]*\r?\n", re.M)
 
 
-def _header(path: str) -> tuple[Any, list[int], int]:
+def _header(path: str) -> tuple[Any, list[int], int, int]:
     """(plyfile ``PlyData`` of the header with empty elements, the declared element
-    counts, the byte offset of the body); :class:`InputError` for a broken header."""
+    counts, the byte offset of the body, the number of header lines);
+    :class:`InputError` for a broken header."""
     import plyfile
 
     with open(path, "rb") as f:
@@ -78,7 +71,7 @@ def _header(path: str) -> tuple[Any, list[int], int]:
         raise InputError(f"{path}: broken PLY header: {exc}") from exc
     if len(counts) != len(data.elements):
         raise InputError(f"{path}: broken PLY header: an 'element' line is malformed")
-    return data, counts, end.end()
+    return data, counts, end.end(), head.count(b"\n")
 
 
 def _has_lists(element: Any) -> bool:
@@ -95,75 +88,23 @@ def _vertex_index(path: str, data: Any) -> int:
     return names.index("vertex")
 
 
-def _read_binary(path: str, data: Any, counts: list[int], body: int, k: int) -> np.ndarray:
-    """The vertex records as a structured array, read from their byte range."""
-    dtypes = [e.dtype(data.byte_order) for e in data.elements]
-    offset = body + sum(c * d.itemsize for c, d in zip(counts[:k], dtypes[:k]))
-    need = counts[k] * dtypes[k].itemsize
-    have = os.path.getsize(path) - offset
-    if have < need:
-        raise InputError(f"{path}: truncated PLY: the header declares {counts[k]} vertices "
-                         f"({need} bytes) but only {max(have, 0)} bytes follow")
-    return np.fromfile(path, dtype=dtypes[k], count=counts[k], offset=offset)
-
-
-def _read_ascii(path: str, data: Any, counts: list[int], k: int) -> np.ndarray:
-    """The vertex rows of an ASCII body, exactly one value per property on each line."""
-    vertex = data.elements[k]
-    props = [p.name for p in vertex.properties]
-    dtype = vertex.dtype()
-    out = np.empty(counts[k], dtype)
-    with open(path, encoding="latin-1") as f:
-        lines = 0
-        for line in f:
-            lines += 1
-            if line.startswith("end_header"):
-                break
-        for _ in range(sum(counts[:k])):
-            f.readline()
-        first = lines + sum(counts[:k]) + 1
-        try:
-            with warnings.catch_warnings():
-                warnings.filterwarnings("ignore", "loadtxt: input contained no data")
-                table = np.loadtxt(f, dtype=np.float64, max_rows=counts[k], ndmin=2,
-                                   comments=None) if counts[k] else np.empty((0, len(props)))
-        except ValueError as exc:
-            where = first_bad_line(path, first - 1, row_problem(len(props)), counts[k])
-            raise InputError(f"{path}: {where} (one value per vertex property: "
-                             f"{', '.join(props)})") from exc
-    if len(table) < counts[k]:
-        raise InputError(f"{path}: truncated PLY: the header declares {counts[k]} vertices "
-                         f"but only {len(table)} vertex lines follow it")
-    if table.shape[1] != len(props):
-        raise InputError(f"{path}: line {first}: {table.shape[1]} values, but the header "
-                         f"declares {len(props)} vertex properties ({', '.join(props)})")
-    for j, name in enumerate(props):
-        col, dt = table[:, j], dtype[name]
-        if dt.kind in "iu":
-            info = np.iinfo(dt)
-            bad = (col != np.round(col)) | (col < info.min) | (col > info.max)
-            if bad.any():
-                raise InputError(f"{path}: line {first + int(np.argmax(bad))}: property "
-                                 f"{name!r} must be an integer in [{info.min}, {info.max}]")
-        out[name] = col
-    return out
-
-
 def _vertices(path: str) -> np.ndarray:
     """The vertex element of ``path`` as a structured array (one field per property)."""
     import plyfile
 
-    data, counts, body = _header(path)
+    data, counts, body, lines = _header(path)
     k = _vertex_index(path, data)
     if _has_lists(data.elements[k]) or any(_has_lists(e) for e in data.elements[:k]):
         try:  # rows of variable length: plyfile's own reader
             return np.asarray(plyfile.PlyData.read(path)["vertex"].data)
         except (plyfile.PlyParseError, ValueError, EOFError) as exc:
             raise InputError(f"{path}: cannot read the PLY vertices ({exc})") from exc
-    if data.text:
-        return _read_ascii(path, data, counts, k)
-    return _read_binary(path, data, counts, body, k)
-
+    if data.text:  # one line per row of each element before the vertices
+        return ascii_records(path, lines + sum(counts[:k]), data.elements[k].dtype(),
+                             counts[k], "PLY", "vertices")
+    dtypes = [e.dtype(data.byte_order) for e in data.elements]
+    offset = body + sum(c * d.itemsize for c, d in zip(counts[:k], dtypes[:k]))
+    return binary_records(path, offset, dtypes[k], counts[k], "PLY", "vertices")
 
 def read_ply(path: str, request: ReadRequest) -> RawCloud:
     """The vertices of a PLY file; see the module docstring."""
