@@ -102,12 +102,15 @@ def measure(url: str, page, args: argparse.Namespace) -> None:
                            for v in statuses(page).values()), 120)
     page.evaluate("window.__longtasks = []")
     t1 = time.perf_counter()
+    clicked = page.evaluate("performance.now()")
     page.click(".react-flow__node[data-id='scan'] .node-head")
     wait_until(lambda: page.get_attribute(".preview", "data-stamp"), 120, 0.05)
     shown = time.perf_counter() - t1
+    drawn = page.evaluate("performance.now()") - clicked
     info = page.inner_text(".preview-info")
     view = page.locator(".viewport").bounding_box()
     cx, cy = view["x"] + view["width"] / 2, view["y"] + view["height"] / 2
+    orbit = page.evaluate("performance.now()") - clicked
     page.mouse.move(cx, cy)
     page.mouse.down()
     for i in range(30):  # orbit the 3D view
@@ -120,6 +123,9 @@ def measure(url: str, page, args: argparse.Namespace) -> None:
     print(f"1,000,000-point preview: {info}; shown {shown * 1000:.0f} ms after the "
           f"click; long tasks (> 50 ms) during select + orbit + zoom: {len(tasks)}, "
           f"longest {worst:.0f} ms (target: none over 100 ms)")
+    print(f"  long tasks, ms after the click (preview drawn at {drawn:.0f}, orbit from "
+          f"{orbit:.0f}): " + ", ".join(f"{t['start'] - clicked:.0f}+{t['ms']:.0f}"
+                                        for t in tasks))
     if args.screenshot:
         page.click(".react-flow__node[data-id='trend'] .node-head")
         wait_until(lambda: page.get_attribute(".preview", "data-stamp"), 120)

@@ -47,7 +47,12 @@ function NodeBox({ id, data, selected }) {
       <div className="node-head" style={{ background: statusColour(status) }}>
         <div className="node-line">
           <span className="node-id">{id}</span>
-          {timed ? <span className="seconds">{formatSeconds(state.seconds)}</span> : null}
+          {timed ? (
+            // a cached node reports what computing it cost: the time the cache saved
+            <span className="seconds" title={status === "cached" ? `read from the cache; computing it took ${formatSeconds(state.seconds)}` : "seconds to compute"}>
+              {status === "cached" ? `${formatSeconds(state.seconds)} saved` : formatSeconds(state.seconds)}
+            </span>
+          ) : null}
         </div>
         <div className="node-line">
           <span className="node-type">{data.type}</span>

@@ -7,6 +7,8 @@
 // colour, size, shape, dashed, dash, grey}; `info` says what is shown (true count,
 // points sent, list length).
 
+import { CHUNK } from "./chunk.js";
+
 const RESULT = { Points: "#1f5fd1", Curve: "#d1145a", Skeleton: "#7b2cbf" };
 
 /** Rows of coordinates as xyz triples relative to `origin` (float64 arithmetic, then
@@ -174,7 +176,7 @@ function heightRamp(xyz) {
  * consecutive points is an even subsample: the viewer draws big clouds in chunks. */
 function shuffle(layer) {
   const n = layer.xyz.length / 3;
-  if (n <= 40000) return layer;
+  if (n <= CHUNK) return layer;
   let seed = 12345;
   const rand = () => ((seed = (seed * 1103515245 + 12345) >>> 0) / 4294967296);
   const arrays = [layer.xyz, layer.colours].filter(Boolean);

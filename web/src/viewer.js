@@ -9,6 +9,7 @@
 // camera moves only the first chunk is drawn; the rest follows when it stops.
 import * as THREE from "three";
 import { OrbitControls } from "three/addons/controls/OrbitControls.js";
+import { CHUNK } from "./chunk.js";
 
 function sprite(shape) {
   const c = document.createElement("canvas");
@@ -33,7 +34,6 @@ export function niceStep(span, count = 8) {
   return [1, 2, 5, 10].map((m) => m * p).find((v) => v >= raw) || p;
 }
 
-export const CHUNK = 40000;
 
 export class Viewer {
   constructor(container) {
