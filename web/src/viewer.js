@@ -178,10 +178,12 @@ export class Viewer {
     const { clientWidth: w, clientHeight: h } = this.container;
     const aspect = w / Math.max(h, 1);
     if (this.camera.isOrthographicCamera) {
-      const half = Math.max(size.y / 2, size.x / 2 / aspect) * 1.08 || 1;
+      // margins all round, and a little more below for the grid's label
+      const half = Math.max(size.y / 2, size.x / 2 / aspect) * 1.12 || 1;
+      const y = c.y - half * 0.05;
       Object.assign(this.camera, { left: -half * aspect, right: half * aspect, top: half, bottom: -half, zoom: 1 });
-      this.camera.position.set(c.x, c.y, 10);
-      this.controls.target.set(c.x, c.y, 0);
+      this.camera.position.set(c.x, y, 10);
+      this.controls.target.set(c.x, y, 0);
     } else {
       this.label.textContent = "drag: orbit · right-drag: pan · wheel: zoom";
       const r = size.length() / 2 || 1;
