@@ -93,6 +93,20 @@ def drag(page: Any, start: Any, end: Any) -> None:
     page.mouse.up()
 
 
+def descendants(doc: dict[str, Any], node: str) -> set[str]:
+    """``node`` and every node wired (transitively) from it."""
+    out, grew = {node}, True
+    while grew:
+        grew = False
+        for n, d in doc["nodes"].items():
+            refs = [r for v in (d.get("inputs") or {}).values()
+                    for r in (v if isinstance(v, list) else [v])]
+            if n not in out and any(r.split(".")[0] in out for r in refs):
+                out.add(n)
+                grew = True
+    return out
+
+
 def without_ui(doc: dict[str, Any]) -> dict[str, Any]:
     return {**doc, "nodes": {k: {f: v for f, v in d.items() if f != "ui"}
                              for k, d in doc["nodes"].items()}}
@@ -126,7 +140,9 @@ def test_the_vault_demo_is_drawn_laid_out_and_solved(page: Any, served: dict[str
     assert page.locator(".react-flow__node[data-id='trend'] .seconds").inner_text()
 
 
-def test_a_slider_re_solves_only_downstream_and_the_preview_follows(page: Any) -> None:
+def test_a_slider_re_solves_only_downstream_and_the_preview_follows(page: Any,
+                                                                   served: dict[str, Any]
+                                                                   ) -> None:
     wait_until(lambda: settled(page), 240)
     page.click(".react-flow__node[data-id='trend'] .node-head")
     page.select_option("select[aria-label='output port']", "points")
@@ -140,9 +156,9 @@ def test_a_slider_re_solves_only_downstream_and_the_preview_follows(page: Any) -
     assert float(radius.input_value()) > old
     wait_until(lambda: statuses(page)["trend"] not in SOLVED, 10)
     after = wait_until(lambda: settled(page), 240)
-    downstream = {"trend", "curves", "dxf", "ifc", "rhino", "figure"}
+    downstream = descendants(served["doc"], "trend")
     assert {n for n, s in after.items() if s == "executed"} == downstream, after
-    assert {n for n, s in after.items() if s == "cached"} == {"scan", "save_scan", "sections"}
+    assert {n for n, s in after.items() if s == "cached"} == set(after) - downstream
     wait_until(lambda: page.get_attribute(".preview", "data-stamp") not in ("", stamp), 60)
     assert page.locator(".viewport canvas").screenshot() != before
     # undo puts the radius back (and the cache answers at once)
