@@ -13,7 +13,7 @@ import time
 
 import curveflow  # noqa: F401
 from curveflow.nodes.analyze.cloud import analyze_cloud
-from curveflow.nodes.preprocess.polyline import polyline_distance
+from curveflow.nodes.geometry import polyline_distance
 from curveflow.nodes.synth.clouds import KINDS, synth_cloud
 
 
