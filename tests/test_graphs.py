@@ -14,7 +14,7 @@ from curveflow.graph import REGISTRY, Graph
 from curveflow.graph.model import load_graph_document
 
 ROOT = Path(__file__).resolve().parent.parent / "graphs"
-ALL = sorted(ROOT.rglob("*.json"))
+ALL = sorted(p for p in ROOT.rglob("*.json") if "out" not in p.relative_to(ROOT).parts)
 
 
 @pytest.mark.parametrize("path", ALL, ids=[str(p.relative_to(ROOT)) for p in ALL])

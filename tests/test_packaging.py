@@ -8,6 +8,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
 SETUP = PYPROJECT["tool"]["setuptools"]
+# Every graph in the repository (what a run leaves in a graph's out/ folder excluded).
+GRAPHS = sorted(p for p in (ROOT / "graphs").rglob("*.json")
+                if "out" not in p.relative_to(ROOT / "graphs").parts)
 
 
 def test_every_package_folder_is_listed() -> None:
@@ -23,7 +26,7 @@ def test_graphs_py_typed_and_license_ship() -> None:
     assert SETUP["package-dir"]["curveflow.examples"] == "graphs"
     pattern = SETUP["package-data"]["curveflow.examples"]
     shipped = {p for g in pattern for p in (ROOT / "graphs").glob(g)}
-    assert shipped == set((ROOT / "graphs").rglob("*.json"))
+    assert shipped == set(GRAPHS)
     assert "py.typed" in SETUP["package-data"]["curveflow"] and (ROOT / "src/py.typed").exists()
     assert PYPROJECT["project"]["license"] == "MIT"
     assert PYPROJECT["project"]["license-files"] == ["LICENSE"]
@@ -44,7 +47,7 @@ def test_shipped_graph_paths_stay_in_their_folder() -> None:
             for x in v:
                 yield from strings(x)
 
-    for path in (ROOT / "graphs").rglob("*.json"):
+    for path in GRAPHS:
         for node in json.loads(path.read_text())["nodes"].values():
             for s in strings(node.get("params", {})):
                 assert not s.startswith(("/", "~")) and ".." not in Path(s).parts, (path, s)
@@ -56,8 +59,7 @@ def test_examples_command_copies_runnable_graphs(tmp_path, capsys) -> None:
 
     assert main(["examples", str(tmp_path / "ex")]) == 0
     copied = sorted(p.relative_to(tmp_path / "ex") for p in (tmp_path / "ex").rglob("*.json"))
-    assert copied == sorted(p.relative_to(ROOT / "graphs")
-                            for p in (ROOT / "graphs").rglob("*.json"))
+    assert copied == sorted(p.relative_to(ROOT / "graphs") for p in GRAPHS)
     for p in copied:
         Graph.load(tmp_path / "ex" / p)  # validates
     assert main(["examples", str(tmp_path / "ex")]) == 2  # never overwrites silently

@@ -22,10 +22,17 @@ HELP = "copy the shipped example graphs into a folder"
 __all__ = ["copy_examples", "shipped_graphs"]
 
 
+def _graph_files(root: Path) -> list[Path]:
+    """The graphs under ``root``, relative to it: one folder deep (``paper/study.json``),
+    as the wheel's package data ships them — never the ``out/`` files a run leaves
+    beside a graph in a source checkout."""
+    return sorted(p.relative_to(root) for p in root.glob("*/*.json"))
+
+
 def shipped_graphs() -> list[str]:
     """The shipped graphs as paths relative to the examples folder (``paper/study.json``)."""
     with as_file(files("curveflow.examples")) as root:
-        return sorted(str(p.relative_to(root)) for p in Path(root).rglob("*.json"))
+        return [str(p) for p in _graph_files(Path(root))]
 
 
 def copy_examples(target: Path, overwrite: bool = False) -> list[Path]:
@@ -35,7 +42,7 @@ def copy_examples(target: Path, overwrite: bool = False) -> list[Path]:
     """
     written = []
     with as_file(files("curveflow.examples")) as root:
-        rel = [p.relative_to(root) for p in sorted(Path(root).rglob("*.json"))]
+        rel = _graph_files(Path(root))
         clash = [r for r in rel if (target / r).exists()]
         if clash and not overwrite:
             raise UserError(f"{target / clash[0]} exists (and {len(clash) - 1} more); "
