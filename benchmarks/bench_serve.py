@@ -14,7 +14,9 @@ client is httpx2. Targets: median ≤ 150 ms, p95 ≤ 300 ms per edit. Printed b
 the time inside the nodes (Trend's and the spline's seconds from the report), the same
 three requests when both radii are already computed (everything cached: the server's
 own cost), one trivial request (the HTTP floor), and the same edit through the Python
-API (``Graph.run``) with the same disk cache.
+API (``Graph.run``) with the same disk cache. Beside each wall-clock figure: the CPU
+time of this process (``time.process_time``: server and client threads together),
+which depends far less on the load of a shared machine than wall time does.
 
 Run: python benchmarks/bench_serve.py [--edits 30]
 """
@@ -33,6 +35,7 @@ from pathlib import Path
 import httpx2 as httpx
 import numpy as np
 import uvicorn
+from bench_trend import arch_section
 
 from curveflow.graph import Graph
 from curveflow.serve.app import create_app
@@ -41,10 +44,7 @@ TOKEN = "bench"
 
 
 def write_section(path: Path, n: int = 10_000) -> None:
-    rng = np.random.default_rng(0)
-    t = np.sort(rng.uniform(0.15, np.pi - 0.15, n))
-    xy = np.column_stack([0.5 * np.cos(t), 0.35 * np.sin(t)]) + rng.normal(0, 0.005, (n, 2))
-    np.savetxt(path, xy)
+    np.savetxt(path, arch_section(n))
 
 
 def graph(radius: float) -> dict:
@@ -83,18 +83,20 @@ def main() -> None:
         base, server, thread = serve(root, root / "cache")
         phases: dict[str, list[float]] = {"put": [], "run": [], "preview": [], "total": []}
         inside: list[float] = []
+        cpu: list[float] = []
         with httpx.Client(base_url=base, headers={"Authorization": f"Bearer {TOKEN}"},
                           timeout=120) as api:
             api.put("/graph", json=graph(float(radii[0]))).raise_for_status()
             api.post("/run").raise_for_status()  # warm: read the section once
             for r in radii[1:]:
-                t0 = time.perf_counter()
+                c0, t0 = time.process_time(), time.perf_counter()
                 api.put("/graph", json=graph(float(r))).raise_for_status()
                 t1 = time.perf_counter()
                 report = api.post("/run").json()
                 t2 = time.perf_counter()
                 preview = api.get("/value/spline/curves", params={"item": "all"})
                 t3 = time.perf_counter()
+                cpu.append(time.process_time() - c0)
                 preview.raise_for_status()
                 status = {n: v["status"] for n, v in report["nodes"].items()}
                 assert status == {"load": "cached", "trend": "executed",
@@ -107,12 +109,14 @@ def main() -> None:
             size = len(preview.content)
             # the same loop between two radii already computed: the server's own cost
             cached: list[float] = []
+            cached_cpu: list[float] = []
             for r in list(radii[-2:]) * 10:
-                t0 = time.perf_counter()
+                c0, t0 = time.process_time(), time.perf_counter()
                 api.put("/graph", json=graph(float(r))).raise_for_status()
                 report = api.post("/run").json()
                 api.get("/value/spline/curves", params={"item": "all"}).raise_for_status()
                 cached.append(time.perf_counter() - t0)
+                cached_cpu.append(time.process_time() - c0)
                 assert {v["status"] for v in report["nodes"].values()} == {"cached"}
             floor = []
             for _ in range(20):
@@ -121,33 +125,36 @@ def main() -> None:
                 floor.append(time.perf_counter() - t0)
         server.should_exit = True
         thread.join(10)
-        direct = []
+        direct, direct_cpu = [], []
         for r in np.linspace(0.031, 0.061, min(args.edits, 10)):
             g = Graph.from_json(graph(float(r)), base_dir=root)
-            t0 = time.perf_counter()
+            c0, t0 = time.process_time(), time.perf_counter()
             res = g.run(cache_dir=root / "cache")
             [c.sample(400) for c in res["spline.curves"]]
             direct.append(time.perf_counter() - t0)
+            direct_cpu.append(time.process_time() - c0)
     print(f"curveflow serve: {args.edits} edits of Trend's radius on a 10,000-point section "
           f"(Trend → B-spline), preview {size / 1024:.0f} KiB")
-    print(f"{'phase':<26}{'median ms':>11}{'p95 ms':>9}")
+    print(f"{'phase':<26}{'median ms':>11}{'p95 ms':>9}{'cpu median ms':>15}")
     for k, v in phases.items():
-        print(f"{k:<26}{1000 * statistics.median(v):>11.1f}{1000 * pct(v, 95):>9.1f}")
+        c = f"{1000 * statistics.median(cpu):>15.1f}" if k == "total" else ""
+        print(f"{k:<26}{1000 * statistics.median(v):>11.1f}{1000 * pct(v, 95):>9.1f}{c}")
     print(f"{'inside the nodes':<26}{1000 * statistics.median(inside):>11.1f}"
           f"{1000 * pct(inside, 95):>9.1f}")
     overhead = [t - i for t, i in zip(phases["total"], inside)]
     print(f"{'server overhead':<26}{1000 * statistics.median(overhead):>11.1f}"
           f"{1000 * pct(overhead, 95):>9.1f}")
     print(f"{'edit, all cached':<26}{1000 * statistics.median(cached):>11.1f}"
-          f"{1000 * pct(cached, 95):>9.1f}")
+          f"{1000 * pct(cached, 95):>9.1f}{1000 * statistics.median(cached_cpu):>15.1f}")
     print(f"{'GET /api/state':<26}{1000 * statistics.median(floor):>11.1f}"
           f"{1000 * pct(floor, 95):>9.1f}")
     print(f"{'Graph.run (Python API)':<26}{1000 * statistics.median(direct):>11.1f}"
-          f"{1000 * pct(direct, 95):>9.1f}")
+          f"{1000 * pct(direct, 95):>9.1f}{1000 * statistics.median(direct_cpu):>15.1f}")
     ok = statistics.median(phases["total"]) <= 0.150 and pct(phases["total"], 95) <= 0.300
     print("target (median ≤ 150 ms, p95 ≤ 300 ms):", "met" if ok else "NOT met")
     print(json.dumps({"median_ms": round(1000 * statistics.median(phases["total"]), 1),
-                      "p95_ms": round(1000 * pct(phases["total"], 95), 1)}))
+                      "p95_ms": round(1000 * pct(phases["total"], 95), 1),
+                      "cpu_median_ms": round(1000 * statistics.median(cpu), 1)}))
 
 
 if __name__ == "__main__":

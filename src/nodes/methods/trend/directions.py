@@ -7,8 +7,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
 
 from curveflow.nodes.methods.trend.tolerances import _CORE, _EXTRA_SEP_COS, _INNER, _MAX_CLUSTER
 
@@ -50,8 +48,7 @@ def sphere_clusters(
     cos_link = math.cos(link_angle)
     S = u @ u.T
     A = cos_link <= S
-    labels = _core_labels(S, A, core_fraction) if core_fraction > 0 else \
-        connected_components(csr_matrix(A), directed=False)[1]
+    labels = _core_labels(S, A, core_fraction) if core_fraction > 0 else _components(A)
     ok = labels >= 0
     u, labels = u[ok], labels[ok]
     n_comp = int(labels.max()) + 1 if len(labels) else 0
@@ -66,28 +63,54 @@ def sphere_clusters(
     return sums[keep] / norms[:, None], sizes[keep].astype(np.int64)
 
 
+def _components(A: np.ndarray, among: np.ndarray | None = None) -> np.ndarray:
+    """Connected components of a small dense graph: labels 0, 1, … numbered by each
+    component's smallest index, as ``scipy.sparse.csgraph.connected_components`` numbers
+    them (−1 outside ``among``).
+
+    A : (n, n) bool symmetric adjacency. among : (n,) bool, the vertices of the subgraph
+    to label (all when None). Breadth first, one whole frontier per vectorised step: for
+    the few hundred projected points of a group that costs less than building the sparse
+    matrix scipy's search needs.
+    """
+    n = len(A)
+    free = np.ones(n, dtype=bool) if among is None else among.copy()
+    labels = np.full(n, -1, dtype=np.int64)
+    k = 0
+    while free.any():
+        seed = int(np.argmax(free))
+        reached = np.zeros(n, dtype=bool)
+        reached[seed] = True
+        front = reached.copy()
+        while front.any():
+            front = A[front].any(axis=0) & free & ~reached
+            reached |= front
+        labels[reached] = k
+        free &= ~reached
+        k += 1
+    return labels
+
+
 def _core_labels(S: np.ndarray, A: np.ndarray, frac: float) -> np.ndarray:
     """Cluster labels of the projected points (−1: noise), linking dense points only.
 
     A point is *core* when its angular neighbourhood (``A``: within the link angle)
     holds at least ``frac`` × the largest neighbourhood count. Core points are linked by
     single linkage; every other point joins the cluster of its closest core neighbour
-    (by the cosines ``S``), or is noise when it has none. The sparse tails of the noise
-    between two trends (points of the band seen almost sideways, near a junction or on
-    a dense cloud) then no longer chain the trends into one cluster.
+    (by the cosines ``S``; the first such core point on a tie), or is noise when it has
+    none. The sparse tails of the noise between two trends (points of the band seen
+    almost sideways, near a junction or on a dense cloud) then no longer chain the
+    trends into one cluster.
     """
     deg = A.sum(axis=1)
     core = deg >= frac * deg.max()
-    ci = np.flatnonzero(core)
-    labels = np.full(len(S), -1, dtype=np.int64)
-    _, lab = connected_components(csr_matrix(A[np.ix_(ci, ci)]), directed=False)
-    labels[ci] = lab
+    labels = _components(A, core)
     border = np.flatnonzero(~core)
     if len(border):
-        Sb = np.where(A[np.ix_(border, ci)], S[np.ix_(border, ci)], -np.inf)
+        Sb = np.where(A[border] & core, S[border], -np.inf)
         j = np.argmax(Sb, axis=1)
         has = np.isfinite(Sb[np.arange(len(border)), j])
-        labels[border[has]] = lab[j[has]]
+        labels[border[has]] = labels[j[has]]
     return labels
 
 
@@ -134,8 +157,7 @@ def _merge_close(dirs: np.ndarray, sizes: np.ndarray) -> tuple[np.ndarray, np.nd
     sphere); the merged direction is the size-weighted mean. Largest first."""
     if len(dirs) < 2:
         return dirs, sizes
-    close = (dirs @ dirs.T) > _EXTRA_SEP_COS
-    _, lab = connected_components(csr_matrix(close), directed=False)
+    lab = _components((dirs @ dirs.T) > _EXTRA_SEP_COS)
     k = lab.max() + 1
     sums = np.zeros((k, dirs.shape[1]))
     np.add.at(sums, lab, dirs * sizes[:, None])

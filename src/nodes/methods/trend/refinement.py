@@ -26,6 +26,9 @@ from curveflow.nodes.methods.trend.tolerances import (
 
 __all__ = ["refine"]
 
+_CAP = 3000  # a fit window holds at most this many cloud points (evenly thinned beyond)
+_BLOCK_ROWS = 1 << 13  # windows are fitted in blocks of about this many point rows
+
 
 def _resample(P: np.ndarray, spacing: float) -> np.ndarray:
     """Uniform arc-length resampling at ≤ spacing, first and last rows kept."""
@@ -34,17 +37,82 @@ def _resample(P: np.ndarray, spacing: float) -> np.ndarray:
     return resample_polyline(P, max_spacing=spacing)
 
 
-def _local_fit(x: np.ndarray, q: np.ndarray, h: np.ndarray, u: np.ndarray, quad: bool):
-    """Robust local polynomial regression of cloud points on their foot parameter.
+def _by_window(op: np.ufunc, v: np.ndarray, starts: np.ndarray, empty: float) -> np.ndarray:
+    """``op`` reduced over each window's rows v[starts[j]:starts[j + 1]] (``empty`` for a
+    window without rows): (k, …) from (M, …)."""
+    n = np.diff(starts)
+    out = np.full((len(n), *v.shape[1:]), empty)
+    has = n > 0
+    if has.any():  # consecutive non-empty windows bound each other's rows
+        out[has] = op.reduceat(v, starts[:-1][has], axis=0)
+    return out
+
+
+def _masked_median(e: np.ndarray, m: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """(k,) median of e over the rows of each window where m holds (``np.median``'s
+    value: the mean of the two middle values for an even count; 0 without rows)."""
+    n = np.diff(starts)
+    seg = np.repeat(np.arange(len(n)), n)
+    pad = np.full((len(n), max(int(n.max(initial=0)), 1)), np.inf)
+    pad[seg, np.arange(len(e)) - starts[seg]] = np.where(m, e, np.inf)
+    pad.sort(axis=1)
+    c = np.bincount(seg, weights=m, minlength=len(n)).astype(np.int64)
+    rows = np.arange(len(n))
+    lo, hi = pad[rows, np.maximum(c - 1, 0) // 2], pad[rows, c // 2]
+    return np.where(c > 0, (lo + hi) / 2, 0.0)
+
+
+def _moments(rel: np.ndarray, u: np.ndarray, wt: np.ndarray, starts: np.ndarray
+             ) -> np.ndarray:
+    """(k, 5 + 3d) weighted moments of each window's rows: Σ w·uᵖ (p = 0 … 4) and
+    Σ w·uᵖ·rel (p = 0 … 2), the entries of the normal equations of :func:`_solve`."""
+    d = rel.shape[1]
+    f = np.empty((5 + 3 * d, len(u)))
+    f[0] = wt
+    for p in range(1, 5):
+        np.multiply(f[p - 1], u, out=f[p])
+    np.multiply(f[:3, None], rel.T, out=f[5:].reshape(3, d, len(u)))
+    return _by_window(np.add, f.T, starts, 0.0)
+
+
+def _solve(sums: np.ndarray, quad: np.ndarray, rows: np.ndarray
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """Weighted least squares rel ≈ A + B·u (+ C·u² where ``quad``) of every window from
+    its :func:`_moments`, by the normal equations G·c = b with G = Σ w·a·aᵀ, b =
+    Σ w·a·relᵀ, a = (1, u, u²): (k, 3, d) coefficients (C = 0 for a linear fit) and (k,)
+    full rank. A linear fit pads G with G₃₃ = G₁₁ (inside the 2 × 2 block's eigenvalue
+    range, so its conditioning is unchanged). Rank deficient is λ_min(G) ≤ m·ε·λ_max(G)
+    with m the window's ``rows``, i.e. a design whose singular values differ by more than
+    √(m·ε): the resolution of the normal equations (``np.linalg.lstsq`` resolves ε·m, but
+    only designs degenerate to rounding — points on ≤ p distinct feet — come near either).
+    """
+    d = (sums.shape[1] - 5) // 3
+    G = np.stack([sums[:, 0:3], sums[:, 1:4], sums[:, 2:5]], axis=1)  # (k, 3, 3) Hankel
+    rhs = sums[:, 5:].reshape(-1, 3, d).copy()
+    lin = ~quad
+    G[lin, 2, :2] = G[lin, :2, 2] = 0.0
+    G[lin, 2, 2] = G[lin, 0, 0]
+    rhs[lin, 2] = 0.0
+    ev = np.linalg.eigvalsh(G)
+    full = ev[:, 0] > np.maximum(rows, 3) * np.finfo(float).eps * ev[:, -1]
+    G[~full] = np.eye(3)  # solved, then discarded: keeps the batch non-singular
+    return np.linalg.solve(G, rhs), full
+
+
+def _local_fits(rel: np.ndarray, u: np.ndarray, starts: np.ndarray, quad: bool | np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Robust local polynomial regression of cloud points on their foot parameter, for
+    k windows at once.
 
     Parameters
     ----------
-    x : (m, d) float64 cloud points assigned to a piece near q.
-    q : (d,) current vertex; h : (d,) unit tangent there (orients the result).
-    u : (m,) foot parameter of each point (its arc on the skeleton) relative to q, in
+    rel : (M, d) float64 cloud points relative to their window's vertex q (x − q); the
+        rows of window j are ``rel[starts[j]:starts[j + 1]]``.
+    u : (M,) foot parameter of each point (its arc on the skeleton) relative to q, in
         window half widths (the fit uses |u| < 1).
-    quad : allow the quadratic term (used only when the points cover both sides of q,
-        u below −0.4 and above 0.4).
+    starts : (k + 1,) int64 row offsets of the windows.
+    quad : bool or (k,) bool, allow the quadratic term (used only where the points cover
+        both sides of q, u below −0.4 and above 0.4).
 
     Fits x − q ≈ A + B·u (+ C·u²) by weighted least squares with tricube weights
     (1 − |u|³)³, once more without the points whose residual exceeds 3 × the median
@@ -56,33 +124,73 @@ def _local_fit(x: np.ndarray, q: np.ndarray, h: np.ndarray, u: np.ndarray, quad:
 
     Returns
     -------
-    (q + A, unit tangent B/‖B‖ oriented along h), or None with fewer than ``_FIT_MIN``
-    weighted points or a rank-deficient design.
+    coef : (k, 3, d) float64 A, B, C of each window (q + A is the fitted point, B the
+        tangent); ok : (k,) bool, False for a window with fewer than ``_FIT_MIN``
+        weighted points or a rank-deficient design (its coef is meaningless).
     """
-    wt = np.clip(1.0 - np.abs(u) ** 3, 0.0, None) ** 3
+    n = np.diff(starts)
+    seg = np.repeat(np.arange(len(n)), n)
+    a = np.abs(u)
+    wt = np.clip(1.0 - a * a * a, 0.0, None)
+    wt *= wt * wt  # tricube
     m = wt > 0
-    if m.sum() < _FIT_MIN:
-        return None
-    quad = quad and m.sum() >= 2 * _FIT_MIN and u[m].min() < -_QCOV and u[m].max() > _QCOV
-    rel = x - q
-    A = np.column_stack([np.ones_like(u), u, u * u] if quad else [np.ones_like(u), u])
-    coef = None
-    for it in range(2):
-        sw = np.sqrt(wt * m)
-        coef, _, rank, _ = np.linalg.lstsq(A * sw[:, None], rel * sw[:, None], rcond=None)
-        if rank < A.shape[1]:
-            return None
-        if it == 0:
-            e = np.linalg.norm(rel - A @ coef, axis=1)
-            med = float(np.median(e[m]))
-            if med > 0:
-                m = m & (e <= 3.0 * med)
-            if m.sum() < _FIT_MIN:
-                return None
-    tan = coef[1]
-    nt = np.linalg.norm(tan)
-    tan = h if nt == 0 else tan / nt
-    return q + coef[0], (tan if tan @ h >= 0 else -tan)
+    cnt = np.bincount(seg, weights=m, minlength=len(n))
+    ok = cnt >= _FIT_MIN
+    quad = (quad & (cnt >= 2 * _FIT_MIN)
+            & (_by_window(np.minimum, np.where(m, u, np.inf), starts, np.inf) < -_QCOV)
+            & (_by_window(np.maximum, np.where(m, u, -np.inf), starts, -np.inf) > _QCOV))
+    sums = _moments(rel, u, wt, starts)
+    coef, full = _solve(sums, quad, n)
+    ok &= full
+    c = coef.transpose(1, 2, 0)[:, :, seg]  # (3, d, M): each row's window fit
+    res = rel.T - (c[0] + u * c[1] + (u * u) * c[2])
+    e = np.sqrt((res * res).sum(axis=0))
+    med = _masked_median(e, m, starts)[seg]
+    # refit without the outliers: their moments come off the sums (a few rows only)
+    out = np.flatnonzero(m & (med > 0) & (e > 3.0 * med))
+    cut = np.bincount(seg[out], minlength=len(n))
+    sums -= _moments(rel[out], u[out], wt[out], np.concatenate([[0], np.cumsum(cut)]))
+    coef, full = _solve(sums, quad, n)
+    return coef, ok & full & (cnt - cut >= _FIT_MIN)
+
+
+def _window_runs(s: np.ndarray, lo: np.ndarray, hi: np.ndarray, length: float,
+                 cyclic: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where the points of k windows [lo_j, hi_j] lie in a piece's sorted arcs ``s``: up
+    to three runs per window — the window itself, then (cyclic) the wrapped parts below
+    0 (from the end of s, arcs shifted by −length) and above length (from its start,
+    +length). Returns (k, 3) int64 first indices, (k, 3) int64 counts, (k, 3) shifts."""
+    k = len(lo)
+    first = np.searchsorted(s, lo), np.searchsorted(s, hi, side="right")
+    tail = np.where(cyclic & (lo < 0), np.searchsorted(s, lo + length), len(s))
+    head = np.where(cyclic & (hi > length), np.searchsorted(s, hi - length, side="right"), 0)
+    begin = np.column_stack([first[0], tail, np.zeros(k, np.int64)])
+    count = np.maximum(np.column_stack([first[1], np.full(k, len(s)), head]) - begin, 0)
+    return begin, count, np.broadcast_to([0.0, -length, length], (k, 3))
+
+
+def _take_runs(s: np.ndarray, begin: np.ndarray, count: np.ndarray, shift: np.ndarray,
+               cap: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The rows of :func:`_window_runs`' windows, window after window: (M,) indices into
+    s, (M,) their (shifted) arcs and (k + 1,) row offsets of the windows. A window of more
+    than ``cap`` (default ``_CAP``) rows keeps ``cap`` of them evenly spread in arc order,
+    ``np.linspace(0, n − 1, cap)`` as int (deterministic thinning keeps dense scans
+    fast)."""
+    cap = _CAP if cap is None else cap
+    c = count.reshape(-1)
+    n = count.sum(axis=1)
+    rows = np.repeat(begin.reshape(-1) - np.cumsum(c) + c, c) + np.arange(n.sum())
+    arcs = s[rows] + np.repeat(shift.reshape(-1), c)
+    starts = np.concatenate([[0], np.cumsum(n)])
+    over = np.flatnonzero(n > cap)
+    if len(over):
+        keep = np.ones(len(rows), dtype=bool)
+        for j in over:
+            keep[starts[j]:starts[j + 1]] = False
+            keep[starts[j] + np.linspace(0, n[j] - 1, cap).astype(np.int64)] = True
+        rows, arcs = rows[keep], arcs[keep]
+        starts = np.concatenate([[0], np.cumsum(np.minimum(n, cap))])
+    return rows, arcs, starts
 
 
 class _Refiner:
@@ -117,71 +225,69 @@ class _Refiner:
             out.append((s[order], idx[order]))
         return out
 
-    def window(self, P: np.ndarray, arc: np.ndarray, s: np.ndarray, s0: float,
-               cyclic: bool) -> float:
-        """Half width w of the fit window at arc s0: r, widened (≤ max_width) until it
-        holds ``min_count`` points, then narrowed while the polyline turns by more than
-        max_angle between the chords [s0 − w, s0] and [s0, s0 + w] (≈ κ·w)."""
+    def windows(self, P: np.ndarray, arc: np.ndarray, s: np.ndarray, cyclic: bool
+                ) -> np.ndarray:
+        """(m,) half width w of the fit window at every vertex (arc ``arc``): r, widened
+        (≤ max_width) until it holds ``min_count`` points, then narrowed (≤ 3 times) while
+        the polyline turns by more than max_angle between the chords [s0 − w, s0] and
+        [s0, s0 + w] (≈ κ·w)."""
         L = arc[-1]
-        w = self.r
-        n = np.searchsorted(s, s0 + w) - np.searchsorted(s, s0 - w)
+        w = np.full(len(arc), self.r)
+        n = np.searchsorted(s, arc + w) - np.searchsorted(s, arc - w)
         if cyclic:
-            n += np.searchsorted(s, s0 + w - L) + len(s) - np.searchsorted(s, s0 - w + L)
-        if n < self.k:
-            w = min(self.wmax, w * self.k / max(n, 1))
+            n += np.searchsorted(s, arc + w - L) + len(s) - np.searchsorted(s, arc - w + L)
+        few = n < self.k
+        w[few] = np.minimum(self.wmax, w[few] * self.k / np.maximum(n[few], 1))
+        live = np.arange(len(arc))
         for _ in range(3):
-            a, o, b = points_at(P, [s0 - w, s0, s0 + w], arc, cyclic)
+            s0, wl = arc[live], w[live]
+            a, o, b = np.split(points_at(P, np.concatenate([s0 - wl, s0, s0 + wl]), arc,
+                                         cyclic), 3)
             h1, h2 = o - a, b - o
-            n1, n2 = np.linalg.norm(h1), np.linalg.norm(h2)
-            if min(n1, n2) < 0.25 * w:
+            n1, n2 = np.linalg.norm(h1, axis=1), np.linalg.norm(h2, axis=1)
+            live, n1, n2, h1, h2, wl = (v[np.minimum(n1, n2) >= 0.25 * wl]
+                                        for v in (live, n1, n2, h1, h2, wl))
+            turn = np.arccos(np.clip(np.einsum("ij,ij->i", h1, h2) / (n1 * n2), -1.0, 1.0))
+            bend = (turn > self.amax) & (wl > 0.5 * self.r)
+            live, wl, turn = live[bend], wl[bend], turn[bend]
+            w[live] = np.maximum(0.5 * self.r, wl * self.amax / turn)
+            if not len(live):
                 break
-            turn = math.acos(float(np.clip(h1 @ h2 / (n1 * n2), -1.0, 1.0)))
-            if turn <= self.amax or w <= 0.5 * self.r:
-                break
-            w = max(0.5 * self.r, w * self.amax / turn)
         return w
 
     def points(self, s: np.ndarray, idx: np.ndarray, lo: float, hi: float, length: float,
-               cyclic: bool, cap: int = 3000) -> tuple[np.ndarray, np.ndarray]:
+               cyclic: bool) -> tuple[np.ndarray, np.ndarray]:
         """Cloud points of a piece whose arc lies in [lo, hi] (wrapped when cyclic) and
-        their arcs (shifted by ∓length where wrapped, so they lie in [lo, hi])."""
-        i0, i1 = np.searchsorted(s, lo), np.searchsorted(s, hi, side="right")
-        parts, arcs = [idx[i0:i1]], [s[i0:i1]]
-        if cyclic:
-            if lo < 0:
-                k = np.searchsorted(s, lo + length)
-                parts.append(idx[k:])
-                arcs.append(s[k:] - length)
-            if hi > length:
-                k = np.searchsorted(s, hi - length, side="right")
-                parts.append(idx[:k])
-                arcs.append(s[:k] + length)
-        sel, arc = np.concatenate(parts), np.concatenate(arcs)
-        if len(sel) > cap:  # deterministic thinning keeps dense scans fast
-            keep = np.linspace(0, len(sel) - 1, cap).astype(np.int64)
-            sel, arc = sel[keep], arc[keep]
-        return self.x[sel], arc
+        their arcs (shifted by ∓length where wrapped, so they lie in [lo, hi]):
+        (m, d) and (m,)."""
+        runs = _window_runs(s, np.array([lo]), np.array([hi]), length, cyclic)
+        rows, arcs, _ = _take_runs(s, *runs)
+        return self.x[idx[rows]], arcs
 
     # -- one pass
     def fit_piece(self, P: np.ndarray, s: np.ndarray, idx: np.ndarray,
                   cyclic: bool) -> tuple[np.ndarray, np.ndarray]:
         """Moved vertices of one piece and their window half widths (a vertex without
-        enough points, or whose fit would move it by more than r, stays)."""
+        enough points, a zero tangent chord, or whose fit would move it by more than r,
+        stays). The windows are fitted in blocks of about ``_BLOCK_ROWS`` point rows."""
         arc = arc_length(P)
-        L = arc[-1]
-        out, ws = P.copy(), np.zeros(len(P))
-        for j, s0 in enumerate(arc):
-            w = ws[j] = self.window(P, arc, s, s0, cyclic)
-            a, b = points_at(P, [s0 - 0.5 * w, s0 + 0.5 * w], arc, cyclic)
-            h = b - a
-            if np.linalg.norm(h) == 0:
-                continue
-            h /= np.linalg.norm(h)
-            x, xa = self.points(s, idx, s0 - w, s0 + w, L, cyclic)
-            fit = _local_fit(x, P[j], h, (xa - s0) / w, True)
-            if fit is not None and np.linalg.norm(fit[0] - P[j]) <= self.r:
-                out[j] = fit[0]  # a jump > r is a fit on stray points: keep the vertex
-        return out, ws
+        ws = self.windows(P, arc, s, cyclic)
+        a, b = np.split(points_at(P, np.concatenate([arc - 0.5 * ws, arc + 0.5 * ws]), arc,
+                                  cyclic), 2)
+        runs = _window_runs(s, arc - ws, arc + ws, arc[-1], cyclic)
+        size = np.minimum(runs[1].sum(axis=1), _CAP)
+        cut = np.searchsorted(np.cumsum(size), np.arange(1, size.sum() // _BLOCK_ROWS + 1)
+                              * _BLOCK_ROWS)
+        moved, ok = P.copy(), np.zeros(len(P), dtype=bool)
+        for j0, j1 in itertools.pairwise([0, *np.unique(cut[cut < len(P)] + 1), len(P)]):
+            rows, xa, starts = _take_runs(s, *(v[j0:j1] for v in runs))
+            seg = np.repeat(np.arange(j0, j1), np.diff(starts))
+            coef, ok[j0:j1] = _local_fits(self.x[idx[rows]] - P[seg],
+                                          (xa - arc[seg]) / ws[seg], starts, True)
+            moved[j0:j1] += coef[:, 0]
+        ok &= (np.linalg.norm(b - a, axis=1) != 0) & \
+            (np.linalg.norm(moved - P, axis=1) <= self.r)  # a jump > r: a fit on strays
+        return np.where(ok[:, None], moved, P), ws
 
     def end_line(self, P: np.ndarray, s: np.ndarray, idx: np.ndarray, side: int, w: float,
                  skip: float):
@@ -202,10 +308,12 @@ class _Refiner:
             return None
         h /= np.linalg.norm(h)
         wspan = max(span, 1e-12) * 1.5
-        fit = _local_fit(x, q, h, xa / wspan, False)
-        if fit is None:
+        coef, ok = _local_fits(x - q, xa / wspan, np.array([0, len(x)]), False)
+        if not ok[0]:
             return None
-        c, u = fit
+        c, u = q + coef[0, 0], coef[0, 1]
+        nu = np.linalg.norm(u)
+        u = h if nu == 0 else u / nu
         return c, (u if u @ h > 0 else -u)
 
     def extend(self, c: np.ndarray, u: np.ndarray, x: np.ndarray, w: float) -> np.ndarray:
