@@ -13,13 +13,9 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 
 from curveflow.nodes.methods.trend.directions import _components
-from curveflow.nodes.methods.trend.refinement import (
-    _FIT_MIN,
-    _QCOV,
-    _local_fits,
-    _take_runs,
-    _window_runs,
-)
+from curveflow.nodes.methods.trend.refinement import _take_runs, _window_runs
+from curveflow.nodes.methods.trend.regression import local_fits
+from curveflow.nodes.methods.trend.tolerances import _FIT_MIN, _QCOV
 
 
 @pytest.mark.parametrize("seed", range(4))
@@ -83,7 +79,7 @@ def test_batched_local_fits_match_one_lstsq_per_window(d):
         us.append(u)
         quads.append(j % 4 != 1)
     starts = np.concatenate([[0], np.cumsum([len(u) for u in us])])
-    coef, ok = _local_fits(np.vstack(rels), np.concatenate(us), starts, np.array(quads))
+    coef, ok = local_fits(np.vstack(rels), np.concatenate(us), starts, np.array(quads))
     n_ok = 0
     for j, (rel, u, q) in enumerate(zip(rels, us, quads)):
         ref = _reference_fit(rel, u, q)

@@ -63,8 +63,14 @@ def _sampled(pts: np.ndarray, sample: int, rng: np.random.Generator,
     q = pts
     if len(pts) > sample:
         q = pts[rng.choice(len(pts), sample, replace=False)]
-    d, _ = tree.query(q, k=min(len(pts), 8), workers=-1)
-    d = np.where(d > 0, d, np.inf).min(axis=1)  # first positive distance: skips duplicates
+    # the first positive distance among the 8 nearest skips duplicates; the 2 nearest
+    # (the point itself and one more) settle every point without a duplicate
+    d, _ = tree.query(q, k=min(len(pts), 2), workers=-1)
+    d = d[:, -1].copy()
+    dup = np.flatnonzero(d == 0)
+    if len(dup):
+        dd, _ = tree.query(q[dup], k=min(len(pts), 8), workers=-1)
+        d[dup] = np.where(dd > 0, dd, np.inf).min(axis=1)
     d = d[np.isfinite(d)]
     if len(d) == 0:
         raise InputError("resolution needs at least two distinct points (all points coincide)")

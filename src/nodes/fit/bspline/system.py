@@ -98,7 +98,8 @@ class Normal:
 
     def _factor(self, lam: float) -> np.ndarray:
         try:
-            return cholesky_banded(self.ab_a + lam * self.ab_p if lam > 0 else self.ab_a)
+            return cholesky_banded(self.ab_a + lam * self.ab_p if lam > 0 else self.ab_a,
+                                   check_finite=False)  # finite: checked on entry
         except LinAlgError as err:
             raise InputError(
                 "least-squares fit is singular: some control points have no points "
@@ -106,15 +107,16 @@ class Normal:
 
     def solve(self, lam: float) -> np.ndarray:
         """(m, d) coefficients (control points) for λ (0: plain least squares)."""
-        c = cho_solve_banded((self._factor(lam), False), self.r)
+        c = cho_solve_banded((self._factor(lam), False), self.r, check_finite=False)
         out = np.empty_like(c)
         out[self.order] = c
         return out
 
     def _score(self, log_lam: float, sigma: float | None, d: int) -> float:
         cb = (self._factor(10.0**log_lam), False)
-        c = cho_solve_banded(cb, self.r)
-        edf = float(np.trace(cho_solve_banded(cb, self.a_dense)))  # tr((A + λP)⁻¹ A)
+        c = cho_solve_banded(cb, self.r, check_finite=False)
+        # edf = tr((A + λP)⁻¹ A)
+        edf = float(np.trace(cho_solve_banded(cb, self.a_dense, check_finite=False)))
         rss = max(self.xx - 2.0 * float((c * self.r).sum())
                   + float((c * (self.a_dense @ c)).sum()), 0.0)
         if sigma is None:

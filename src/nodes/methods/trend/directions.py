@@ -53,8 +53,7 @@ def sphere_clusters(
     u, labels = u[ok], labels[ok]
     n_comp = int(labels.max()) + 1 if len(labels) else 0
     sizes = np.bincount(labels, minlength=n_comp)
-    sums = np.zeros((n_comp, d))
-    np.add.at(sums, labels, u)
+    sums = _label_sums(labels, u, n_comp)
     keep = np.flatnonzero(sizes >= min_size)
     norms = np.linalg.norm(sums[keep], axis=1)
     keep, norms = keep[norms > 0], norms[norms > 0]
@@ -89,6 +88,12 @@ def _components(A: np.ndarray, among: np.ndarray | None = None) -> np.ndarray:
         free &= ~reached
         k += 1
     return labels
+
+
+def _label_sums(labels: np.ndarray, v: np.ndarray, k: int) -> np.ndarray:
+    """(k, d) sum of the rows of v (n, d) with each label 0 … k − 1, added in row order
+    (as ``np.add.at`` adds them)."""
+    return np.column_stack([np.bincount(labels, weights=c, minlength=k) for c in v.T])
 
 
 def _core_labels(S: np.ndarray, A: np.ndarray, frac: float) -> np.ndarray:
@@ -157,10 +162,10 @@ def _merge_close(dirs: np.ndarray, sizes: np.ndarray) -> tuple[np.ndarray, np.nd
     sphere); the merged direction is the size-weighted mean. Largest first."""
     if len(dirs) < 2:
         return dirs, sizes
-    lab = _components((dirs @ dirs.T) > _EXTRA_SEP_COS)
+    close = (dirs @ dirs.T) > _EXTRA_SEP_COS
+    lab = _components(close) if close.sum() > len(dirs) else np.arange(len(dirs))
     k = lab.max() + 1
-    sums = np.zeros((k, dirs.shape[1]))
-    np.add.at(sums, lab, dirs * sizes[:, None])
+    sums = _label_sums(lab, dirs * sizes[:, None], k)
     tot = np.bincount(lab, weights=sizes, minlength=k).astype(np.int64)
     sums /= np.linalg.norm(sums, axis=1, keepdims=True)
     order = np.argsort(-tot, kind="stable")

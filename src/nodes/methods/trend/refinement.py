@@ -13,6 +13,7 @@ from scipy.spatial import cKDTree
 
 from curveflow.nodes.geometry import arc_length, length, meet_lines, points_at, resample_polyline
 from curveflow.nodes.methods.trend.network import Net
+from curveflow.nodes.methods.trend.regression import local_fits
 from curveflow.nodes.methods.trend.tolerances import (
     _END_SPAN,
     _FIT_ANGLE,
@@ -20,7 +21,6 @@ from curveflow.nodes.methods.trend.tolerances import (
     _FIT_MIN,
     _FIT_WIDTH,
     _MIN_LOOP,
-    _QCOV,
     _SPACING,
 )
 
@@ -35,123 +35,6 @@ def _resample(P: np.ndarray, spacing: float) -> np.ndarray:
     if length(P) <= 0:
         return P[[0, -1]]
     return resample_polyline(P, max_spacing=spacing)
-
-
-def _by_window(op: np.ufunc, v: np.ndarray, starts: np.ndarray, empty: float) -> np.ndarray:
-    """``op`` reduced over each window's rows v[starts[j]:starts[j + 1]] (``empty`` for a
-    window without rows): (k, …) from (M, …)."""
-    n = np.diff(starts)
-    out = np.full((len(n), *v.shape[1:]), empty)
-    has = n > 0
-    if has.any():  # consecutive non-empty windows bound each other's rows
-        out[has] = op.reduceat(v, starts[:-1][has], axis=0)
-    return out
-
-
-def _masked_median(e: np.ndarray, m: np.ndarray, starts: np.ndarray) -> np.ndarray:
-    """(k,) median of e over the rows of each window where m holds (``np.median``'s
-    value: the mean of the two middle values for an even count; 0 without rows)."""
-    n = np.diff(starts)
-    seg = np.repeat(np.arange(len(n)), n)
-    pad = np.full((len(n), max(int(n.max(initial=0)), 1)), np.inf)
-    pad[seg, np.arange(len(e)) - starts[seg]] = np.where(m, e, np.inf)
-    pad.sort(axis=1)
-    c = np.bincount(seg, weights=m, minlength=len(n)).astype(np.int64)
-    rows = np.arange(len(n))
-    lo, hi = pad[rows, np.maximum(c - 1, 0) // 2], pad[rows, c // 2]
-    return np.where(c > 0, (lo + hi) / 2, 0.0)
-
-
-def _moments(rel: np.ndarray, u: np.ndarray, wt: np.ndarray, starts: np.ndarray
-             ) -> np.ndarray:
-    """(k, 5 + 3d) weighted moments of each window's rows: Σ w·uᵖ (p = 0 … 4) and
-    Σ w·uᵖ·rel (p = 0 … 2), the entries of the normal equations of :func:`_solve`."""
-    d = rel.shape[1]
-    f = np.empty((5 + 3 * d, len(u)))
-    f[0] = wt
-    for p in range(1, 5):
-        np.multiply(f[p - 1], u, out=f[p])
-    np.multiply(f[:3, None], rel.T, out=f[5:].reshape(3, d, len(u)))
-    return _by_window(np.add, f.T, starts, 0.0)
-
-
-def _solve(sums: np.ndarray, quad: np.ndarray, rows: np.ndarray
-           ) -> tuple[np.ndarray, np.ndarray]:
-    """Weighted least squares rel ≈ A + B·u (+ C·u² where ``quad``) of every window from
-    its :func:`_moments`, by the normal equations G·c = b with G = Σ w·a·aᵀ, b =
-    Σ w·a·relᵀ, a = (1, u, u²): (k, 3, d) coefficients (C = 0 for a linear fit) and (k,)
-    full rank. A linear fit pads G with G₃₃ = G₁₁ (inside the 2 × 2 block's eigenvalue
-    range, so its conditioning is unchanged). Rank deficient is λ_min(G) ≤ m·ε·λ_max(G)
-    with m the window's ``rows``, i.e. a design whose singular values differ by more than
-    √(m·ε): the resolution of the normal equations (``np.linalg.lstsq`` resolves ε·m, but
-    only designs degenerate to rounding — points on ≤ p distinct feet — come near either).
-    """
-    d = (sums.shape[1] - 5) // 3
-    G = np.stack([sums[:, 0:3], sums[:, 1:4], sums[:, 2:5]], axis=1)  # (k, 3, 3) Hankel
-    rhs = sums[:, 5:].reshape(-1, 3, d).copy()
-    lin = ~quad
-    G[lin, 2, :2] = G[lin, :2, 2] = 0.0
-    G[lin, 2, 2] = G[lin, 0, 0]
-    rhs[lin, 2] = 0.0
-    ev = np.linalg.eigvalsh(G)
-    full = ev[:, 0] > np.maximum(rows, 3) * np.finfo(float).eps * ev[:, -1]
-    G[~full] = np.eye(3)  # solved, then discarded: keeps the batch non-singular
-    return np.linalg.solve(G, rhs), full
-
-
-def _local_fits(rel: np.ndarray, u: np.ndarray, starts: np.ndarray, quad: bool | np.ndarray
-                ) -> tuple[np.ndarray, np.ndarray]:
-    """Robust local polynomial regression of cloud points on their foot parameter, for
-    k windows at once.
-
-    Parameters
-    ----------
-    rel : (M, d) float64 cloud points relative to their window's vertex q (x − q); the
-        rows of window j are ``rel[starts[j]:starts[j + 1]]``.
-    u : (M,) foot parameter of each point (its arc on the skeleton) relative to q, in
-        window half widths (the fit uses |u| < 1).
-    starts : (k + 1,) int64 row offsets of the windows.
-    quad : bool or (k,) bool, allow the quadratic term (used only where the points cover
-        both sides of q, u below −0.4 and above 0.4).
-
-    Fits x − q ≈ A + B·u (+ C·u²) by weighted least squares with tricube weights
-    (1 − |u|³)³, once more without the points whose residual exceeds 3 × the median
-    residual (outliers, a neighbouring part of the cloud). The conditional mean of the
-    points with a given foot is the curve point, so regressing on the foot (not on the
-    along-tangent coordinate, where the inner side of a bend is compressed) has no
-    shrinkage of order κσ² at bends; the quadratic term removes the chord bias of order
-    κw²/6.
-
-    Returns
-    -------
-    coef : (k, 3, d) float64 A, B, C of each window (q + A is the fitted point, B the
-        tangent); ok : (k,) bool, False for a window with fewer than ``_FIT_MIN``
-        weighted points or a rank-deficient design (its coef is meaningless).
-    """
-    n = np.diff(starts)
-    seg = np.repeat(np.arange(len(n)), n)
-    a = np.abs(u)
-    wt = np.clip(1.0 - a * a * a, 0.0, None)
-    wt *= wt * wt  # tricube
-    m = wt > 0
-    cnt = np.bincount(seg, weights=m, minlength=len(n))
-    ok = cnt >= _FIT_MIN
-    quad = (quad & (cnt >= 2 * _FIT_MIN)
-            & (_by_window(np.minimum, np.where(m, u, np.inf), starts, np.inf) < -_QCOV)
-            & (_by_window(np.maximum, np.where(m, u, -np.inf), starts, -np.inf) > _QCOV))
-    sums = _moments(rel, u, wt, starts)
-    coef, full = _solve(sums, quad, n)
-    ok &= full
-    c = coef.transpose(1, 2, 0)[:, :, seg]  # (3, d, M): each row's window fit
-    res = rel.T - (c[0] + u * c[1] + (u * u) * c[2])
-    e = np.sqrt((res * res).sum(axis=0))
-    med = _masked_median(e, m, starts)[seg]
-    # refit without the outliers: their moments come off the sums (a few rows only)
-    out = np.flatnonzero(m & (med > 0) & (e > 3.0 * med))
-    cut = np.bincount(seg[out], minlength=len(n))
-    sums -= _moments(rel[out], u[out], wt[out], np.concatenate([[0], np.cumsum(cut)]))
-    coef, full = _solve(sums, quad, n)
-    return coef, ok & full & (cnt - cut >= _FIT_MIN)
 
 
 def _window_runs(s: np.ndarray, lo: np.ndarray, hi: np.ndarray, length: float,
@@ -279,11 +162,14 @@ class _Refiner:
         cut = np.searchsorted(np.cumsum(size), np.arange(1, size.sum() // _BLOCK_ROWS + 1)
                               * _BLOCK_ROWS)
         moved, ok = P.copy(), np.zeros(len(P), dtype=bool)
+        xs = self.x[idx]
         for j0, j1 in itertools.pairwise([0, *np.unique(cut[cut < len(P)] + 1), len(P)]):
             rows, xa, starts = _take_runs(s, *(v[j0:j1] for v in runs))
-            seg = np.repeat(np.arange(j0, j1), np.diff(starts))
-            coef, ok[j0:j1] = _local_fits(self.x[idx[rows]] - P[seg],
-                                          (xa - arc[seg]) / ws[seg], starts, True)
+            n = np.diff(starts)
+            xa -= np.repeat(arc[j0:j1], n)
+            xa /= np.repeat(ws[j0:j1], n)
+            coef, ok[j0:j1] = local_fits(xs[rows] - np.repeat(P[j0:j1], n, axis=0), xa,
+                                         starts, True)
             moved[j0:j1] += coef[:, 0]
         ok &= (np.linalg.norm(b - a, axis=1) != 0) & \
             (np.linalg.norm(moved - P, axis=1) <= self.r)  # a jump > r: a fit on strays
@@ -308,7 +194,7 @@ class _Refiner:
             return None
         h /= np.linalg.norm(h)
         wspan = max(span, 1e-12) * 1.5
-        coef, ok = _local_fits(x - q, xa / wspan, np.array([0, len(x)]), False)
+        coef, ok = local_fits(x - q, xa / wspan, np.array([0, len(x)]), False)
         if not ok[0]:
             return None
         c, u = q + coef[0, 0], coef[0, 1]

@@ -10,6 +10,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from curveflow.nodes.methods.trend.directions import trend_directions
+from curveflow.nodes.methods.trend.regression import full_rank
 from curveflow.nodes.methods.trend.tolerances import (
     _AHEAD,
     _AHEAD_COUNT,
@@ -37,20 +38,31 @@ def lateral_fit(x: np.ndarray, q: np.ndarray, h: np.ndarray, radius: float) -> n
     evenly sampled trend; b removes the offset of a tilted or one-sided group). When the
     group spans both sides of q (t/r below −0.4 and above 0.4) a quadratic term c·t² is
     added: no curvature shrinkage (plain averaging is offset by ≈ r²κ/6), at 1.5× the
-    noise of the linear intercept."""
+    noise of the linear intercept. Both fits solve their normal equations (power sums
+    Σtᵖ, Σtᵖ·lat); a degenerate design (:func:`full_rank`) falls back to the line, and a
+    degenerate line (every point at one t) to ``np.linalg.lstsq``'s minimum-norm
+    intercept."""
     rel = x - q
     t = rel @ h
     lat = rel - t[:, None] * h
     if len(x) < 4:
         return q + lat.mean(axis=0)
     ts = t / radius
-    A = np.column_stack([np.ones_like(ts), ts])
-    a = np.linalg.lstsq(A, lat, rcond=None)[0][0]
+    t2 = ts * ts
+    s1, s2 = ts.sum(), t2.sum()
+    n = float(len(ts))
+    a = None
     if ts.min() < -0.4 and ts.max() > 0.4 and len(x) >= 8:
-        A2 = np.column_stack([A, ts * ts])
-        coef, _, rank, _ = np.linalg.lstsq(A2, lat, rcond=None)
-        if rank == 3:
-            a = coef[0]
+        s3, s4 = (t2 * ts).sum(), (t2 * t2).sum()
+        G = np.array([[n, s1, s2], [s1, s2, s3], [s2, s3, s4]])
+        if full_rank(G[None], len(ts))[0]:
+            a = np.linalg.solve(G, np.vstack([lat.sum(axis=0), np.stack([ts, t2]) @ lat]))[0]
+    if a is None:
+        G = np.array([[n, s1], [s1, s2]])
+        if full_rank(G[None], len(ts))[0]:
+            a = np.linalg.solve(G, np.vstack([lat.sum(axis=0), ts @ lat]))[0]
+        else:
+            a = np.linalg.lstsq(np.column_stack([np.ones_like(ts), ts]), lat, rcond=None)[0][0]
     if not np.all(np.isfinite(a)) or np.linalg.norm(a) > radius:
         a = lat.mean(axis=0)
     return q + a

@@ -1,0 +1,149 @@
+"""Weighted local polynomial regression of points on a parameter, for many windows at
+once: x − q ≈ A + B·u (+ C·u²) with tricube weights and one robust refit (the
+refinement's local fits), and its kernels — moments by window and their normal
+equations — which the tracer's lateral fit uses too.
+
+A batch of k windows is a stack of M rows (point, window) with (k + 1,) row offsets
+``starts``: the rows of window j are ``starts[j]:starts[j + 1]``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from curveflow.nodes.methods.trend.tolerances import _FIT_MIN, _QCOV
+
+__all__ = ["full_rank", "local_fits", "moments", "solve_moments"]
+
+_HANKEL = np.add.outer(np.arange(3), np.arange(3))  # G[i, j] = Σ w·u^(i + j)
+_PAD = np.array([[0, 0, 1], [0, 0, 1], [1, 1, 1]], dtype=bool)  # a line's unused row/column
+
+
+def _by_window(op: np.ufunc, v: np.ndarray, starts: np.ndarray, empty: float) -> np.ndarray:
+    """``op`` reduced over each window's rows v[starts[j]:starts[j + 1]] (``empty`` for a
+    window without rows): (k, …) from (M, …)."""
+    n = np.diff(starts)
+    out = np.full((len(n), *v.shape[1:]), empty)
+    has = n > 0
+    if has.any():  # consecutive non-empty windows bound each other's rows
+        out[has] = op.reduceat(v, starts[:-1][has], axis=0)
+    return out
+
+
+def _masked_median(e: np.ndarray, m: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """(k,) median of e over the rows of each window where m holds (``np.median``'s
+    value: the mean of the two middle values for an even count; 0 without rows)."""
+    n = np.diff(starts)
+    k, width = len(n), max(int(n.max(initial=0)), 1)
+    pad = np.full(k * width, np.inf)  # row j holds window j's values, then +inf
+    pad[np.arange(len(e)) + np.repeat(np.arange(k) * width - starts[:-1], n)] = \
+        np.where(m, e, np.inf)
+    pad = pad.reshape(k, width)
+    pad.sort(axis=1)
+    rows = np.arange(k)
+    c = np.bincount(np.repeat(rows, n), weights=m, minlength=k).astype(np.int64)
+    lo, hi = pad[rows, np.maximum(c - 1, 0) // 2], pad[rows, c // 2]
+    return np.where(c > 0, (lo + hi) / 2, 0.0)
+
+
+def moments(rel: np.ndarray, u: np.ndarray, wt: np.ndarray, starts: np.ndarray) -> np.ndarray:
+    """(k, 5 + 3d) weighted moments of each window's rows: Σ w·uᵖ (p = 0 … 4) and
+    Σ w·uᵖ·rel (p = 0 … 2), the entries of the normal equations of :func:`solve_moments`."""
+    d = rel.shape[1]
+    f = np.empty((5 + 3 * d, len(u)))
+    f[0] = wt
+    for p in range(1, 5):
+        np.multiply(f[p - 1], u, out=f[p])
+    np.multiply(f[:3, None], rel.T, out=f[5:].reshape(3, d, len(u)))
+    return _by_window(np.add, f.T, starts, 0.0)
+
+
+def full_rank(G: np.ndarray, rows: np.ndarray | int) -> np.ndarray:
+    """(k,) bool: are the (k, p, p) normal matrices G of designs with ``rows`` rows of
+    full rank? Rank deficient is λ_min(G) ≤ m·ε·λ_max(G), m = max(rows, p): a design
+    whose singular values differ by more than √(m·ε), the resolution of the normal
+    equations (``np.linalg.lstsq`` resolves m·ε, but only designs degenerate to rounding
+    — points on ≤ p distinct parameters — come near either bound)."""
+    ev = np.linalg.eigvalsh(G)
+    return ev[:, 0] > np.maximum(rows, G.shape[-1]) * np.finfo(float).eps * ev[:, -1]
+
+
+def solve_moments(sums: np.ndarray, quad: np.ndarray, rows: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Weighted least squares rel ≈ A + B·u (+ C·u² where ``quad``) of every window from
+    its :func:`moments`, by the normal equations G·c = b with G = Σ w·a·aᵀ, b =
+    Σ w·a·relᵀ, a = (1, u, u²): (k, 3, d) coefficients (C = 0 for a linear fit) and (k,)
+    full rank (:func:`full_rank`, on the window's ``rows``). A linear fit pads G with
+    G₃₃ = G₁₁ (inside the 2 × 2 block's eigenvalue range, so its rank test is unchanged)
+    and b₃ = 0.
+    """
+    d = (sums.shape[1] - 5) // 3
+    G = sums[:, _HANKEL]  # (k, 3, 3)
+    rhs = sums[:, 5:].reshape(-1, 3, d).copy()
+    rhs[:, 2] *= quad[:, None]
+    if not quad.all():
+        G = np.where(quad[:, None, None] | ~_PAD, G, 0.0)
+        G[:, 2, 2] = np.where(quad, G[:, 2, 2], G[:, 0, 0])
+    full = full_rank(G, rows)
+    G[~full] = np.eye(3)  # solved, then discarded: keeps the batch non-singular
+    return np.linalg.solve(G, rhs), full
+
+
+def local_fits(rel: np.ndarray, u: np.ndarray, starts: np.ndarray, quad: bool | np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Robust local polynomial regression of cloud points on their foot parameter, for
+    k windows at once.
+
+    Parameters
+    ----------
+    rel : (M, d) float64 cloud points relative to their window's vertex q (x − q); the
+        rows of window j are ``rel[starts[j]:starts[j + 1]]``.
+    u : (M,) foot parameter of each point (its arc on the skeleton) relative to q, in
+        window half widths (the fit uses |u| < 1).
+    starts : (k + 1,) int64 row offsets of the windows.
+    quad : bool or (k,) bool, allow the quadratic term (used only where the points cover
+        both sides of q, u below −0.4 and above 0.4).
+
+    Fits x − q ≈ A + B·u (+ C·u²) by weighted least squares with tricube weights
+    (1 − |u|³)³, once more without the points whose residual exceeds 3 × the median
+    residual (outliers, a neighbouring part of the cloud). The conditional mean of the
+    points with a given foot is the curve point, so regressing on the foot (not on the
+    along-tangent coordinate, where the inner side of a bend is compressed) has no
+    shrinkage of order κσ² at bends; the quadratic term removes the chord bias of order
+    κw²/6.
+
+    Returns
+    -------
+    coef : (k, 3, d) float64 A, B, C of each window (q + A is the fitted point, B the
+        tangent); ok : (k,) bool, False for a window with fewer than ``_FIT_MIN``
+        weighted points or a rank-deficient design (its coef is meaningless).
+    """
+    n = np.diff(starts)
+    seg = np.repeat(np.arange(len(n)), n)
+    a = np.abs(u)
+    wt = np.clip(1.0 - a * a * a, 0.0, None)
+    wt *= wt * wt  # tricube
+    m = wt > 0
+    cnt = np.bincount(seg, weights=m, minlength=len(n))
+    ok = cnt >= _FIT_MIN
+    quad = (quad & (cnt >= 2 * _FIT_MIN)
+            & (_by_window(np.minimum, np.where(m, u, np.inf), starts, np.inf) < -_QCOV)
+            & (_by_window(np.maximum, np.where(m, u, -np.inf), starts, -np.inf) > _QCOV))
+    sums = moments(rel, u, wt, starts)
+    coef, full = solve_moments(sums, quad, n)
+    ok &= full
+    c = np.repeat(coef.transpose(1, 2, 0), n, axis=2)  # (3, d, M): each row's window fit
+    res = c[2] * u
+    res += c[1]
+    res *= u
+    res += c[0]
+    res -= rel.T
+    res *= res
+    e = np.sqrt(res.sum(axis=0))
+    med = _masked_median(e, m, starts)[seg]
+    # refit without the outliers: their moments come off the sums (a few rows only)
+    out = np.flatnonzero(m & (med > 0) & (e > 3.0 * med))
+    cut = np.bincount(seg[out], minlength=len(n))
+    sums -= moments(rel[out], u[out], wt[out], np.concatenate([[0], np.cumsum(cut)]))
+    coef, full = solve_moments(sums, quad, n)
+    return coef, ok & full & (cnt - cut >= _FIT_MIN)
