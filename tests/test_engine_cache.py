@@ -183,5 +183,5 @@ def test_two_processes_share_one_cache_dir(tmp_path) -> None:
     assert r.executed == []
     load = r["load.points"].xyz
     np.testing.assert_allclose(r["scale.points"].xyz, 2 * (load + [1, 0, 0]))
-    leftovers = [p for p in (tmp_path / "shared").rglob("*.tmp")]
+    leftovers = [p for p in (tmp_path / "shared").rglob(".*.tmp-*")]
     assert leftovers == []

@@ -8,7 +8,7 @@ import json
 from pathlib import Path
 
 from curveflow.cli.common import add_cache_dir, cache_dir, last_run_file, load
-from curveflow.graph.store import atomic_write_bytes
+from curveflow.graph.atomic import atomic_write_bytes
 
 NAME = "graph"
 HELP = "draw a graph file"
@@ -21,14 +21,20 @@ def add_arguments(g: argparse.ArgumentParser) -> None:
     add_cache_dir(g)
 
 
+def _last_states(record: Path) -> dict[str, str]:
+    """Node statuses of the graph's last run; none when the record is missing or corrupt."""
+    try:
+        nodes = json.loads(record.read_bytes())["nodes"]
+        return {str(n): str(r["status"]) for n, r in nodes.items()}
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        return {}
+
+
 def run(args: argparse.Namespace) -> int:
     from curveflow.graph.drawing import draw, to_dot, to_mermaid
 
     graph = load(args.graph, [])
-    states: dict[str, str] = {}
-    last = last_run_file(cache_dir(args), args.graph)
-    if last.exists():
-        states = {n: r["status"] for n, r in json.loads(last.read_text())["nodes"].items()}
+    states = _last_states(last_run_file(cache_dir(args), args.graph))
     if args.format in ("mermaid", "dot"):
         text = (to_mermaid if args.format == "mermaid" else to_dot)(graph, states)
         if args.out:

@@ -81,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
     """Run ``curveflow fit``; prints the analysis and the choice. Exit 0, or 2 (1 for an
     internal failure) with a message naming the input file and the failing node."""
     from curveflow.graph import Graph
-    from curveflow.graph.store import atomic_write_bytes
+    from curveflow.graph.atomic import atomic_write_bytes
 
     say = (lambda *a: None) if args.quiet else print
     inp = args.input

@@ -9,11 +9,18 @@ import time
 from pathlib import Path
 from typing import Any
 
-from curveflow.cli.common import add_cache_dir, cache_dir, last_run_file, load
-from curveflow.graph.executors import EXECUTORS
+from curveflow.cli.common import (
+    add_cache_dir,
+    cache_dir,
+    last_run_file,
+    load,
+    positive_int,
+    write_traceback,
+)
+from curveflow.graph.atomic import atomic_write_bytes
+from curveflow.graph.executors import executor_names
 from curveflow.graph.model import RunResult
 from curveflow.graph.scheduler import ProgressEvent
-from curveflow.graph.store import atomic_write_bytes
 
 NAME = "run"
 HELP = "run a graph file"
@@ -25,9 +32,12 @@ def add_arguments(r: argparse.ArgumentParser) -> None:
                    help="override a param (value parsed as JSON, else taken as a string)")
     add_cache_dir(r)
     r.add_argument("--no-cache", action="store_true", help="recompute everything, store nothing")
-    r.add_argument("--executor", choices=EXECUTORS, default="threads")
+    r.add_argument("--verify-inputs", action="store_true",
+                   help="hash every input and output file instead of trusting size, times "
+                        "and inode")
+    r.add_argument("--executor", choices=executor_names(), default="threads")
     r.add_argument("--dask-address", help="scheduler address for --executor dask")
-    r.add_argument("--workers", type=int, help="number of workers")
+    r.add_argument("--workers", type=positive_int, help="number of workers")
     r.add_argument("--report", help="write a JSON run report here")
     r.add_argument("--quiet", action="store_true", help="print nothing but errors")
 
@@ -54,11 +64,14 @@ def _print_table(result: RunResult, seconds: float) -> None:
     from rich.table import Table
 
     t = Table(title=f"{result.graph.name}: {len(result.executed)} executed, "
-                    f"{len(result.cached)} cached, {seconds:.2f} s")
-    for col in ("node", "type", "status", "seconds", "output"):
-        t.add_column(col, justify="right" if col == "seconds" else "left")
+                    f"{len(result.cached)} cached, {seconds:.2f} s",
+              caption="seconds: this run's time on the node (for a cached node, its lookup); "
+                      "computed in: how long computing it took", caption_justify="left")
+    for col in ("node", "type", "status", "seconds", "computed in", "output"):
+        t.add_column(col, justify="right" if col in ("seconds", "computed in") else "left")
     for node_id, rec in result.records.items():
-        t.add_row(node_id, rec.type, rec.status, f"{rec.seconds:.3f}",
+        computed = f"{rec.computed_seconds:.3f}" if rec.status in ("executed", "cached") else ""
+        t.add_row(node_id, rec.type, rec.status, f"{rec.seconds:.3f}", computed,
                   rec.error.splitlines()[0] if rec.error else rec.summary)
     Console(width=160).print(t)
 
@@ -75,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
         result = graph.run(cache_dir=cache, use_cache=not args.no_cache,
                            executor=args.executor, workers=args.workers,
                            dask_address=args.dask_address, progress=update,
-                           raise_on_error=False)
+                           raise_on_error=False, verify_inputs=args.verify_inputs)
     finally:
         if bar is not None:
             bar.stop()
@@ -89,8 +102,16 @@ def run(args: argparse.Namespace) -> int:
     if not args.quiet:
         _print_table(result, seconds)
     failures = [r for r in result.records.values() if r.status == "failed"]
-    if failures:
-        for rec in failures:
+    for rec in failures:
+        if not rec.internal:
             print(f"error: nodes.{rec.id} ({rec.type}) failed: {rec.error}", file=sys.stderr)
+            continue
+        where = write_traceback(rec.traceback or rec.error, f"{rec.id}",
+                                None if args.no_cache else cache)
+        print(f"internal error (a bug, not a problem with your graph or data) in "
+              f"nodes.{rec.id} ({rec.type}): {rec.error.splitlines()[0]}\n"
+              f"  the traceback is in {where} (and in --report); please report it",
+              file=sys.stderr)
+    if failures:
         return 1 if any(r.internal for r in failures) else 2
     return 0

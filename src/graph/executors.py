@@ -1,72 +1,57 @@
-"""Executors: where node tasks run. All share one small interface, ``submit(fn, *args)
--> concurrent.futures.Future`` plus ``close()``, so the scheduler never knows which
-one it drives. Tasks cross process boundaries as (type name, JSON params, input
-values); the worker looks the node type up in its own registry, so nothing but
-registered node types can run.
+"""Executors: where node tasks run, found in the ``curveflow.executors`` entry-point group.
+
+All share one small interface, ``submit(fn, *args) -> concurrent.futures.Future`` plus
+``close()``, so the scheduler never knows which one it drives. In-process executors
+(``serial``, ``threads``) run :func:`~curveflow.graph.worker.execute_task` on values;
+the others run :func:`~curveflow.graph.worker.run_remote` on a task that names its inputs
+by cache entry, so values travel through the shared disk cache, never inside the task.
+Workers look node types up in their own registry, so nothing but registered node types
+can run.
+
+An executor is a class ``cls(workers: int | None, address: str | None)`` registered
+under a name; a package adds one in its own pyproject::
+
+    [project.entry-points."curveflow.executors"]
+    slurm = "mypackage.executors:SlurmExecutor"
+
+The built-ins are declared the same way in curveflow's pyproject; :data:`BUILTIN` lists
+them again only so that a source checkout that was never installed finds them too.
 """
 
 from __future__ import annotations
 
 import multiprocessing
 import os
-import time
-import traceback
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor
-from dataclasses import dataclass
+from functools import cache
+from importlib.metadata import EntryPoint, entry_points
 from typing import Any
 
 from curveflow.graph.errors import UserError
-from curveflow.graph.expansion import body_outputs
-from curveflow.graph.progress import Reporter, reporting
-from curveflow.graph.spec import NodeSpec
 
-__all__ = ["EXECUTORS", "Executor", "TaskOutcome", "execute_task", "make_executor"]
+__all__ = ["BUILTIN", "ENTRY_POINT_GROUP", "Executor", "executor_names", "make_executor"]
 
-EXECUTORS = ("serial", "threads", "processes", "dask")
-USER_ERRORS = (ValueError, OSError, UserError)
-
-
-@dataclass(frozen=True)
-class TaskOutcome:
-    """What a task returned: its outputs, or why it failed."""
-
-    outputs: dict[str, Any] | None
-    seconds: float
-    error: str | None = None
-    user_error: bool = True
-    traceback: str = ""
-
-
-def execute_task(node_type: NodeSpec | str, params: dict[str, Any],
-                 inputs: dict[str, Any], reporter: Reporter | None = None) -> TaskOutcome:
-    """Run one node body. In-process executors pass the spec itself and may pass a
-    ``reporter`` for the body's :func:`~curveflow.graph.progress.report_progress` calls;
-    process and Dask workers get the type name and look it up in their own registry."""
-    from curveflow.graph.registry import REGISTRY
-
-    t0 = time.perf_counter()
-    try:
-        spec = REGISTRY.get(node_type) if isinstance(node_type, str) else node_type
-        if spec is None:
-            raise UserError(f"node type {node_type!r} is not registered in this worker")
-        model = spec.params.model_validate(params)
-        with reporting(reporter):
-            outputs = body_outputs(spec, model, inputs)
-        return TaskOutcome(outputs, time.perf_counter() - t0)
-    except Exception as exc:
-        user = isinstance(exc, USER_ERRORS)
-        reason = str(exc) or type(exc).__name__
-        if not user:
-            reason = f"{type(exc).__name__}: {reason}"
-        return TaskOutcome(None, time.perf_counter() - t0, reason, user,
-                           "" if user else traceback.format_exc())
+ENTRY_POINT_GROUP = "curveflow.executors"
+BUILTIN = {
+    "serial": "curveflow.graph.executors:SerialExecutor",
+    "threads": "curveflow.graph.executors:ThreadExecutor",
+    "processes": "curveflow.graph.executors:ProcessExecutor",
+    "dask": "curveflow.graph.executors:DaskExecutor",
+}
 
 
 class Executor(ABC):
+    """Runs tasks. ``in_process``: tasks share this process's memory (and registry).
+    ``local``: the workers see this machine's files (a remote cluster does not)."""
+
     name: str = ""
-    in_process = True  # tasks share this process's memory (and its registry)
+    in_process = True
+    local = True
+
+    def __init__(self, workers: int | None = None, address: str | None = None) -> None:
+        self.workers = workers
 
     @abstractmethod
     def submit(self, fn: Callable[..., Any], *args: Any) -> Future[Any]: ...
@@ -95,13 +80,10 @@ class SerialExecutor(Executor):
         return fut
 
 
-class PoolExecutor(Executor):
-    """A thread or process pool from ``concurrent.futures``."""
+class _PoolExecutor(Executor):
+    """A pool from ``concurrent.futures``."""
 
-    def __init__(self, name: str, pool: ThreadPoolExecutor | ProcessPoolExecutor) -> None:
-        self.name = name
-        self._pool = pool
-        self.in_process = isinstance(pool, ThreadPoolExecutor)
+    _pool: ThreadPoolExecutor | ProcessPoolExecutor
 
     def submit(self, fn: Callable[..., Any], *args: Any) -> Future[Any]:
         return self._pool.submit(fn, *args)
@@ -110,21 +92,50 @@ class PoolExecutor(Executor):
         self._pool.shutdown(wait=True, cancel_futures=True)
 
 
+class ThreadExecutor(_PoolExecutor):
+    """A thread pool (the default: numpy, SciPy and Open3D release the GIL)."""
+
+    name = "threads"
+
+    def __init__(self, workers: int | None = None, address: str | None = None) -> None:
+        super().__init__(workers)
+        self._pool = ThreadPoolExecutor(max_workers=workers or os.cpu_count())
+
+
+class ProcessExecutor(_PoolExecutor):
+    """A process pool (forkserver, node library preloaded)."""
+
+    name = "processes"
+    in_process = False
+
+    def __init__(self, workers: int | None = None, address: str | None = None) -> None:
+        super().__init__(workers)
+        ctx = multiprocessing.get_context("forkserver")
+        ctx.set_forkserver_preload(["curveflow.nodes", "curveflow.graph.worker"])
+        self._pool = ProcessPoolExecutor(max_workers=workers or os.cpu_count(), mp_context=ctx)
+
+
 class DaskExecutor(Executor):
-    """dask.distributed: connect to ``address`` or start a LocalCluster."""
+    """dask.distributed: connect to ``address`` or start a LocalCluster of ``workers``
+    single-threaded worker processes."""
 
     name = "dask"
     in_process = False
 
-    def __init__(self, address: str | None, workers: int | None) -> None:
+    def __init__(self, workers: int | None = None, address: str | None = None) -> None:
+        super().__init__(workers)
         try:
             from distributed import Client, LocalCluster
         except ImportError as exc:
             raise UserError('the dask executor needs dask.distributed: '
                             'pip install "curveflow[dask]"') from exc
         self._cluster = None
+        self.local = not address
         if address:
-            self._client = Client(address, timeout="10s")
+            try:
+                self._client = Client(address, timeout="10s")
+            except OSError as exc:
+                raise UserError(f"cannot reach the Dask scheduler at {address}: {exc}") from exc
         else:
             self._cluster = LocalCluster(n_workers=workers or min(2, os.cpu_count() or 1),
                                          threads_per_worker=1, processes=True,
@@ -150,18 +161,28 @@ class DaskExecutor(Executor):
             self._cluster.close()
 
 
+@cache
+def _entry_points() -> dict[str, EntryPoint]:
+    found = {name: EntryPoint(name, value, ENTRY_POINT_GROUP) for name, value in BUILTIN.items()}
+    found.update({ep.name: ep for ep in entry_points(group=ENTRY_POINT_GROUP)})
+    return found
+
+
+def executor_names() -> list[str]:
+    """The registered executors, built-ins first."""
+    names = list(_entry_points())
+    return [n for n in BUILTIN if n in names] + sorted(set(names) - set(BUILTIN))
+
+
 def make_executor(name: str = "threads", workers: int | None = None,
                   dask_address: str | None = None) -> Executor:
-    """An executor by name: ``serial``, ``threads`` (default), ``processes`` or ``dask``."""
-    if name == "serial":
-        return SerialExecutor()
-    if name == "threads":
-        return PoolExecutor("threads", ThreadPoolExecutor(max_workers=workers or os.cpu_count()))
-    if name == "processes":
-        ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(["curveflow.nodes"])
-        return PoolExecutor("processes", ProcessPoolExecutor(
-            max_workers=workers or os.cpu_count(), mp_context=ctx))
-    if name == "dask":
-        return DaskExecutor(dask_address, workers)
-    raise UserError(f"unknown executor {name!r} (choose from {', '.join(EXECUTORS)})")
+    """The executor registered as ``name`` (``serial``, ``threads`` — the default —,
+    ``processes``, ``dask``, or one a plugin adds)."""
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int)
+                                or workers < 1):
+        raise UserError(f"workers must be a positive integer (got {workers!r})")
+    ep = _entry_points().get(name)
+    if ep is None:
+        raise UserError(f"unknown executor {name!r} (choose from {', '.join(executor_names())})")
+    cls = ep.load()
+    return cls(workers, dask_address)

@@ -25,6 +25,8 @@ round-trips exactly: params are stored as given, defaults are not filled in.
 from __future__ import annotations
 
 import json
+import os
+import tempfile
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -32,17 +34,14 @@ from typing import Any
 
 import networkx as nx
 
-from curveflow.graph.errors import GraphError, Problem, RunError
-from curveflow.graph.executors import make_executor
+from curveflow.graph.atomic import atomic_write_bytes
+from curveflow.graph.errors import GraphError, Problem, RunError, UserError
+from curveflow.graph.executors import Executor, make_executor
+from curveflow.graph.jsonload import parse_strict
+from curveflow.graph.paths import path_problems, rebase_paths
 from curveflow.graph.registry import REGISTRY, Registry
 from curveflow.graph.scheduler import Handle, NodeRecord, ProgressEvent, Scheduler
-from curveflow.graph.store import (
-    Cache,
-    DiskStore,
-    MemoryStore,
-    atomic_write_bytes,
-    default_cache_dir,
-)
+from curveflow.graph.store import Cache, DiskStore, MemoryStore, default_cache_dir
 from curveflow.graph.validate import FORMAT_VERSION, NODE_ID, Plan, compile_graph
 
 __all__ = ["Graph", "NodeHandle", "OutputRef", "RunResult", "load_graph_document"]
@@ -89,8 +88,10 @@ def _ref_text(v: Any) -> str | list[str] | None:
     return None
 
 
-def load_graph_document(path: str | Path) -> dict[str, Any]:
-    """Parse a graph file; malformed JSON becomes a :class:`GraphError` with line/column."""
+def load_graph_document(path: str | Path) -> Any:
+    """Parse a graph file strictly (:mod:`curveflow.graph.jsonload`): malformed JSON,
+    repeated keys, huge or non-finite numbers and deep nesting become a
+    :class:`GraphError`. The document is not validated here (see :func:`compile_graph`)."""
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -99,10 +100,13 @@ def load_graph_document(path: str | Path) -> dict[str, Any]:
     except (OSError, UnicodeDecodeError) as exc:
         raise GraphError([Problem(str(path), f"cannot read graph file: {exc}")]) from None
     try:
-        return json.loads(text)
+        doc, problems = parse_strict(text)
     except json.JSONDecodeError as exc:
         raise GraphError([Problem(f"{path}:{exc.lineno}:{exc.colno}",
                                   f"invalid JSON: {exc.msg}")]) from None
+    if problems:
+        raise GraphError(problems)
+    return doc
 
 
 class Graph:
@@ -190,8 +194,17 @@ class Graph:
                              registry=registry)
 
     def save(self, path: str | Path) -> None:
-        text = json.dumps(self.to_json(), indent=2, ensure_ascii=False) + "\n"
-        atomic_write_bytes(Path(path), text.encode("utf-8"))
+        """Write the graph as JSON. Relative file paths in params are rewritten to be
+        relative to the saved file's folder (they resolve against ``base_dir``, or the
+        working directory, here), so the saved graph runs from anywhere."""
+        target = Path(os.path.abspath(path))
+        doc = self._document(rebase_paths(self.nodes, self.registry, self._base(),
+                                          target.parent))
+        text = json.dumps(doc, indent=2, ensure_ascii=False) + "\n"
+        atomic_write_bytes(target, text.encode("utf-8"))
+
+    def _base(self) -> Path:
+        return Path(os.path.abspath(self.base_dir if self.base_dir is not None else Path.cwd()))
 
     # -- views ----------------------------------------------------------------------------
 
@@ -203,33 +216,72 @@ class Graph:
 
     # -- running --------------------------------------------------------------------------
 
+    def check(self) -> Plan:
+        """Validate the graph and the files it reads and writes, as :meth:`run` does
+        before running anything; raises :class:`GraphError` listing every problem."""
+        plan = self.plan()
+        problems = path_problems(plan, self._base())
+        if problems:
+            raise GraphError(problems)
+        return plan
+
     def run(self, *, cache_dir: str | Path | None = None, use_cache: bool = True,
             executor: str = "threads", workers: int | None = None,
             dask_address: str | None = None,
             progress: Callable[[ProgressEvent], None] | None = None,
-            raise_on_error: bool = True) -> RunResult:
+            raise_on_error: bool = True, verify_inputs: bool = False) -> RunResult:
         """Run the graph; returns a :class:`RunResult` (values load lazily).
 
         cache_dir : disk cache folder (default :func:`default_cache_dir`); ignored when
             ``use_cache`` is False, which also bypasses the per-process memory cache.
-        executor : ``serial``, ``threads``, ``processes`` or ``dask``.
+        executor : a registered executor: ``serial``, ``threads``, ``processes``, ``dask``.
+        verify_inputs : hash every file read and written instead of trusting the stat
+            fast path (see :class:`~curveflow.graph.keys.FileFingerprints`).
         """
-        plan = self.plan()
-        if use_cache:
-            cache = Cache(_MEMORY, DiskStore(cache_dir or default_cache_dir()))
-        else:
-            cache = Cache(MemoryStore(), None)
-        base = self.base_dir or Path.cwd()
+        plan = self.check()
         with make_executor(executor, workers, dask_address) as ex:
-            sched = Scheduler(plan, cache, ex, base.resolve(), progress, self.registry)
+            cache, transport = _cache(use_cache, cache_dir, ex)
+            sched = Scheduler(plan, cache, ex, self._base(), progress, self.registry,
+                              verify_inputs=verify_inputs)
             try:
                 sched.run()
             except RunError as exc:
-                exc.result = RunResult(self, sched)
+                exc.result = RunResult(self, sched, transport)
                 if raise_on_error:
                     raise
                 return exc.result
-        return RunResult(self, sched)
+        return RunResult(self, sched, transport)
+
+
+def _cache(use_cache: bool, cache_dir: str | Path | None, ex: Executor
+           ) -> tuple[Cache, tempfile.TemporaryDirectory[str] | None]:
+    """The run's cache, and the temporary folder that carries values between processes
+    when there is no disk cache (kept as long as the result that may load from it)."""
+    if use_cache:
+        return Cache(_MEMORY, usable_store(cache_dir or default_cache_dir())), None
+    if ex.in_process:
+        return Cache(MemoryStore(), None), None
+    if not ex.local:
+        raise UserError(f"the {ex.name} executor on a remote cluster passes values through "
+                        "a cache folder every worker sees: give --cache-dir on a shared "
+                        "file system instead of --no-cache")
+    transport = tempfile.TemporaryDirectory(prefix="curveflow-run-")
+    return Cache(MemoryStore(), DiskStore(transport.name)), transport
+
+
+def usable_store(cache_dir: str | Path) -> DiskStore:
+    """The disk store at ``cache_dir``, after checking that it can be written (a
+    :class:`UserError` blaming the folder, not the graph's files, when it cannot)."""
+    store = DiskStore(cache_dir)
+    try:
+        atomic_write_bytes(store.base / "probe", b"curveflow\n")
+    except OSError as exc:
+        raise UserError(f"the cache folder {cache_dir} is not usable: "
+                        f"{exc.strerror or exc} (give another with --cache-dir, or "
+                        "--no-cache)") from exc
+    except UserError as exc:
+        raise UserError(f"the cache folder {cache_dir} is not usable: {exc}") from exc
+    return store
 
 
 def _sources(decl: dict[str, Any]) -> Iterator[str]:
@@ -240,9 +292,10 @@ def _sources(decl: dict[str, Any]) -> Iterator[str]:
 class RunResult:
     """Outputs of a run, loaded on first access; ``records`` says what ran."""
 
-    def __init__(self, graph: Graph, scheduler: Scheduler) -> None:
+    def __init__(self, graph: Graph, scheduler: Scheduler, transport: Any = None) -> None:
         self.graph = graph
         self._sched = scheduler
+        self._transport = transport  # keeps a temporary value folder alive
         self.records: dict[str, NodeRecord] = scheduler.records
 
     def __getitem__(self, key: OutputRef | str) -> Any:

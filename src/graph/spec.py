@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+import re
 import typing
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
@@ -31,7 +32,8 @@ from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict
 
-__all__ = ["Input", "InputPath", "NodeSpec", "Output", "OutputPath", "Params", "node"]
+__all__ = ["Input", "InputPath", "NodeSpec", "Output", "OutputPath", "Params", "first_sentence",
+           "node", "plain_text"]
 
 
 class Params(BaseModel):
@@ -93,6 +95,11 @@ class NodeSpec:
     requires: Mapping[str, str] = field(default_factory=dict)
     expander: Callable[..., Any] | None = None  # see curveflow.graph.expansion
 
+    @property
+    def summary(self) -> str:
+        """The docstring's first sentence, whole, as plain text."""
+        return first_sentence(self.doc)
+
     def path_params(self, role: str) -> list[str]:
         """Names of params annotated as paths with ``role`` ("read" or "write")."""
         return [name for name, info in self.params.model_fields.items()
@@ -109,6 +116,7 @@ class NodeSpec:
         return {
             "type": self.type_name,
             "version": self.version,
+            "summary": self.summary,
             "doc": self.doc,
             "inputs": {n: {"types": port_types(p.classes), "optional": p.optional,
                            "many": p.many, "doc": p.doc} for n, p in self.inputs.items()},
@@ -118,6 +126,41 @@ class NodeSpec:
             "paths": {"read": self.path_params("read"), "write": self.path_params("write")},
             "requires": dict(self.requires),
         }
+
+
+_ROLE = re.compile(r":[a-z]+(?::[a-z]+)?:`(?:([^`<]*?)\s*<[^`>]*>|~?([^`]*))`")
+_LITERAL = re.compile(r"``(.+?)``")
+_EMPHASIS = re.compile(r"(?<![\w*])\*{1,2}([^*\s][^*]*?)\*{1,2}(?![\w*])")
+_LINK = re.compile(r"`([^`<]+?)\s*(?:<[^`>]*>)?`_{1,2}")
+_ABBREVIATIONS = {"e.g", "i.e", "cf", "etc", "vs", "approx", "fig", "eq", "no", "al", "resp"}
+
+
+def _role(m: re.Match[str]) -> str:
+    if m.group(1) is not None:
+        return m.group(1)
+    target = m.group(2)
+    return target.rsplit(".", 1)[-1] if m.group(0).split("`", 1)[1].startswith("~") else target
+
+
+def plain_text(doc: str) -> str:
+    """``doc`` without reStructuredText/Sphinx markup: ``:func:`~a.b.f``` → ``f``,
+    ``:class:`a.B``` → ``a.B``, ````x```` → ``x``, ``*x*`` → ``x``, ```x <url>`_`` → ``x``."""
+    text = _ROLE.sub(_role, doc)
+    text = _LINK.sub(r"\1", text)
+    text = _LITERAL.sub(r"\1", text)
+    return _EMPHASIS.sub(r"\1", text)
+
+
+def first_sentence(doc: str) -> str:
+    """The first sentence of ``doc``'s first paragraph, whole, on one line and without
+    markup (the whole paragraph when it has no sentence end). Abbreviations such as
+    "e.g." do not end a sentence."""
+    paragraph = " ".join(plain_text(doc).strip().split("\n\n", 1)[0].split())
+    for m in re.finditer(r"[.!?](?=\s+[^a-z\s]|$)", paragraph):
+        word = re.search(r"([\w.]+)$", paragraph[: m.start()])
+        if word is None or word.group(1).lower() not in _ABBREVIATIONS:
+            return paragraph[: m.end()]
+    return paragraph
 
 
 def _path_roles(annotation: Any, metadata: list[Any]) -> set[str]:

@@ -7,15 +7,20 @@ only manifests; blobs are read when a value is actually needed.
 
 Disk layout under ``cache_dir``::
 
-    v1/tasks/ab/<task key>.json   manifest, with a checksum of its own content
-    v1/blobs/cd/<blake2b>.npz     arrays of one value, named by their content digest
-    v1/files/<path digest>.json   size + mtime → content digest memo of input files
+    v2/tasks/ab/<task key>.json   manifest, with a checksum of its own content
+    v2/blobs/cd/<blake2b>.npz     arrays of one value, named by their content digest
+    v2/files/<path digest>.json   stat stamp → content digest memo of input files
 
-Every file is written to a temporary name in the same folder and renamed into place
-(atomic on POSIX), so a reader never sees half a file and two processes sharing a cache
-directory can only race to write identical content. A manifest that fails to parse or
-whose checksum is wrong, and a blob whose size or digest is wrong, is reported with a
-warning and treated as a miss, so the value is recomputed.
+Every file is written through :func:`curveflow.graph.atomic.atomic_output` (a temporary
+name in the same folder, renamed into place), so a reader never sees half a file and two
+processes sharing a cache directory can only race to write identical content. A manifest
+that fails to parse, has the wrong shape or whose checksum is wrong, and a blob whose size
+or digest is wrong or that is missing, is reported with a warning and treated as a miss,
+so the value is recomputed. Arrays of dtype ``object`` are refused: storing them would
+need pickle, and nothing read from the cache is ever unpickled.
+
+A manifest records the code fingerprint of the node that made it, so
+:meth:`DiskStore.prune` can remove the entries made by code that no longer exists.
 """
 
 from __future__ import annotations
@@ -26,23 +31,23 @@ import json
 import logging
 import os
 import shutil
-import tempfile
 import threading
 from collections import OrderedDict
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from curveflow.graph.atomic import atomic_write_bytes, remove_stale_temps
 from curveflow.graph.keys import canonical_json, digest
 from curveflow.graph.ports import decode_value, encode_value
 
-__all__ = ["Cache", "CorruptEntry", "DiskStore", "MemoryStore", "atomic_write_bytes",
-           "default_cache_dir"]
+__all__ = ["Cache", "CorruptEntry", "DiskStore", "Manifest", "MemoryStore", "PruneStats",
+           "UnstorableValue", "default_cache_dir"]
 
-FORMAT = 1
+FORMAT = 2
 _log = logging.getLogger("curveflow.cache")
 
 
@@ -56,23 +61,12 @@ def default_cache_dir() -> Path:
     return Path(base) / "curveflow"
 
 
-def atomic_write_bytes(path: Path | str, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder + rename."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
 class CorruptEntry(Exception):
     """A cache entry that exists but cannot be trusted."""
+
+
+class UnstorableValue(TypeError):
+    """A value whose encoding holds arrays that cannot be stored without pickle."""
 
 
 @dataclass(frozen=True)
@@ -88,10 +82,12 @@ class Entry:
 @dataclass(frozen=True)
 class Manifest:
     """What one task produced. ``outputs[port]`` lists its values (one unless the port
-    is a list output); ``files`` maps written paths to content digests."""
+    is a list output); ``files`` maps written paths to content digests; ``seconds`` is
+    how long the computation took; ``code`` the code fingerprint of the node type."""
 
     task: str
     node_type: str
+    code: str
     outputs: dict[str, list[Entry]]
     files: dict[str, str]
     seconds: float
@@ -102,6 +98,7 @@ class Manifest:
             "format": FORMAT,
             "task": self.task,
             "node_type": self.node_type,
+            "code": self.code,
             "outputs": {p: [e.__dict__ for e in es] for p, es in self.outputs.items()},
             "files": self.files,
             "seconds": self.seconds,
@@ -109,10 +106,37 @@ class Manifest:
         }
 
     @classmethod
-    def from_json(cls, d: dict[str, Any]) -> Manifest:
-        outputs = {p: [Entry(**e) for e in es] for p, es in d["outputs"].items()}
-        return cls(d["task"], d["node_type"], outputs, dict(d["files"]), float(d["seconds"]),
-                   dict(d["summary"]))
+    def from_json(cls, d: Any) -> Manifest:
+        """The manifest of a parsed document; ``ValueError`` for any other shape."""
+        try:
+            outputs = {str(p): [_entry(e) for e in es] for p, es in d["outputs"].items()}
+            m = cls(str(d["task"]), str(d["node_type"]), str(d["code"]), outputs,
+                    {str(k): str(v) for k, v in d["files"].items()}, float(d["seconds"]),
+                    {str(k): str(v) for k, v in d["summary"].items()})
+        except (KeyError, TypeError, AttributeError, ValueError) as exc:
+            raise ValueError(f"malformed manifest: {type(exc).__name__}: {exc}") from exc
+        return m
+
+
+def _entry(e: Any) -> Entry:
+    blob = e["blob"]
+    if blob is not None and not (isinstance(blob.get("digest"), str)
+                                 and type(blob.get("size")) is int):
+        raise ValueError("malformed blob reference")
+    if not isinstance(e["meta"], dict):
+        raise ValueError("malformed value metadata")
+    return Entry(str(e["key"]), str(e["type"]), e["meta"], blob)
+
+
+@dataclass
+class PruneStats:
+    """What :meth:`DiskStore.prune` removed."""
+
+    tasks: int = 0
+    blobs: int = 0
+    temps: int = 0
+    old_formats: int = 0
+    bytes: int = 0
 
 
 class MemoryStore:
@@ -181,15 +205,14 @@ class DiskStore:
         path = self._task_path(task)
         try:
             text = path.read_bytes()
-        except FileNotFoundError:
+        except (FileNotFoundError, NotADirectoryError):
             return None
         try:
-            doc = json.loads(text)
-            check = doc.pop("checksum")
-            if digest(canonical_json(doc)) != check or doc.get("format") != FORMAT:
-                raise ValueError("checksum mismatch")
-            return Manifest.from_json(doc)
-        except (ValueError, KeyError, TypeError) as exc:
+            m = _parse_manifest(text)
+            if m.task != task:
+                raise ValueError("manifest of another task")
+            return m
+        except ValueError as exc:
             _log.warning("cache entry %s is corrupt (%s); recomputing", path, exc)
             self.drop(task)
             return None
@@ -200,6 +223,11 @@ class DiskStore:
         atomic_write_bytes(self._task_path(m.task), json.dumps(doc).encode())
 
     def put_arrays(self, arrays: dict[str, np.ndarray]) -> dict[str, Any]:
+        for name, a in arrays.items():
+            if not isinstance(a, np.ndarray) or a.dtype.hasobject:
+                kind = f"dtype {a.dtype}" if isinstance(a, np.ndarray) else type(a).__name__
+                raise UnstorableValue(f"array {name!r} ({kind}) cannot be stored without "
+                                      "pickle; the cache stores numeric and string arrays")
         buf = io.BytesIO()
         np.savez(buf, **arrays)
         data = buf.getvalue()
@@ -213,8 +241,10 @@ class DiskStore:
         path = self._blob_path(blob["digest"])
         try:
             data = path.read_bytes()
-        except FileNotFoundError as exc:
+        except (FileNotFoundError, NotADirectoryError) as exc:
             raise CorruptEntry(f"blob {path} is missing") from exc
+        except OSError as exc:
+            raise CorruptEntry(f"blob {path} cannot be read: {exc}") from exc
         if len(data) != blob["size"] or digest(data) != blob["digest"]:
             raise CorruptEntry(f"blob {path} is truncated or corrupt")
         try:
@@ -227,19 +257,99 @@ class DiskStore:
         with contextlib.suppress(OSError):
             self._task_path(task).unlink()
 
-    def info(self) -> dict[str, Any]:
-        def walk(sub: str) -> Iterator[Path]:
-            d = self.base / sub
-            return (p for p in d.rglob("*") if p.is_file()) if d.exists() else iter(())
+    def _walk(self, sub: str) -> Iterator[Path]:
+        d = self.base / sub
+        return (p for p in d.rglob("*") if p.is_file()) if d.is_dir() else iter(())
 
-        tasks = list(walk("tasks"))
-        blobs = list(walk("blobs"))
-        size = sum(p.stat().st_size for p in [*tasks, *blobs])
-        return {"path": str(self.root), "tasks": len(tasks), "blobs": len(blobs), "bytes": size}
+    def manifests(self) -> Iterator[tuple[Path, Manifest | None]]:
+        """Every manifest file with its content (None when it is corrupt)."""
+        for path in self._walk("tasks"):
+            if path.name.startswith("."):
+                continue
+            try:
+                yield path, _parse_manifest(path.read_bytes())
+            except (OSError, ValueError):
+                yield path, None
+
+    def info(self, current: Callable[[Manifest], bool] | None = None) -> dict[str, Any]:
+        """Counts and size; with ``current`` (is this entry's code still the code of its
+        node type?) also how many entries are stale (made by code that no longer
+        exists, or corrupt) and how many bytes of older cache formats lie beside."""
+        tasks = blobs = size = stale = 0
+        for path, m in self.manifests():
+            tasks += 1
+            size += _size(path)
+            if current is not None and (m is None or not current(m)):
+                stale += 1
+        for path in self._walk("blobs"):
+            if not path.name.startswith("."):
+                blobs += 1
+                size += _size(path)
+        return {"path": str(self.root), "tasks": tasks, "blobs": blobs, "bytes": size,
+                "stale": stale, "old_format_bytes": sum(
+                    _size(p) for d in self._old_formats() for p in d.rglob("*"))}
+
+    def _old_formats(self) -> list[Path]:
+        if not self.root.is_dir():
+            return []
+        return [d for d in self.root.iterdir()
+                if d.is_dir() and d.name[:1] == "v" and d.name[1:].isdigit() and d != self.base]
+
+    def prune(self, current: Callable[[Manifest], bool]) -> PruneStats:
+        """Remove the stale entries (see :meth:`info`), then the blobs no remaining
+        manifest refers to, the temporary files of killed writers, and older cache
+        formats. A run writing into the cache meanwhile loses at worst a blob it just
+        wrote, which its next run sees as missing and recomputes."""
+        stats = PruneStats()
+        keep: set[str] = set()
+        for path, m in self.manifests():
+            if m is not None and current(m):
+                keep.update(e.blob["digest"] for es in m.outputs.values() for e in es
+                            if e.blob is not None)
+            else:
+                stats.bytes += _size(path)
+                with contextlib.suppress(OSError):
+                    path.unlink()
+                    stats.tasks += 1
+        for path in self._walk("blobs"):
+            if not path.name.startswith(".") and path.stem not in keep:
+                stats.bytes += _size(path)
+                with contextlib.suppress(OSError):
+                    path.unlink()
+                    stats.blobs += 1
+        for sub in ("tasks", "blobs", "files"):
+            d = self.base / sub
+            for folder in [d, *(p for p in d.rglob("*") if p.is_dir())] if d.is_dir() else []:
+                stats.temps += remove_stale_temps(folder)
+        for d in self._old_formats():
+            stats.bytes += sum(_size(p) for p in d.rglob("*"))
+            shutil.rmtree(d, ignore_errors=True)
+            stats.old_formats += 1
+        return stats
 
     def clear(self) -> None:
         if self.base.exists():
             shutil.rmtree(self.base)
+
+
+def _size(path: Path) -> int:
+    try:
+        return path.stat().st_size if path.is_file() else 0
+    except OSError:
+        return 0
+
+
+def _parse_manifest(data: bytes) -> Manifest:
+    """A manifest from its file's bytes; ``ValueError`` when it cannot be trusted."""
+    doc = json.loads(data)  # bad UTF-8 and bad JSON are ValueErrors
+    if not isinstance(doc, dict):
+        raise ValueError("not a JSON object")
+    check = doc.pop("checksum", None)
+    if doc.get("format") != FORMAT:
+        raise ValueError(f"format {doc.get('format')!r}, expected {FORMAT}")
+    if not isinstance(check, str) or digest(canonical_json(doc)) != check:
+        raise ValueError("checksum mismatch")
+    return Manifest.from_json(doc)
 
 
 def _nbytes(arrays: dict[str, np.ndarray]) -> int:
@@ -261,24 +371,24 @@ class Cache:
                 self.memory.put_manifest(m)
         return m
 
-    def put(self, task: str, node_type: str, outputs: dict[str, list[Any]],
+    def put(self, task: str, node_type: str, code: str, outputs: dict[str, list[Any]],
             value_keys: dict[str, list[str]], files: dict[str, str], seconds: float,
             summary: dict[str, str]) -> Manifest:
-        entries: dict[str, list[Entry]] = {}
-        for port, values in outputs.items():
-            entries[port] = []
-            for value, key in zip(values, value_keys[port], strict=True):
-                name, meta, arrays = encode_value(value)
-                blob = None
-                if self.disk is not None and arrays:
-                    blob = self.disk.put_arrays(arrays)
-                entries[port].append(Entry(key, name, meta, blob))
-                self.memory.put_value(key, value, _nbytes(arrays))
-        m = Manifest(task, node_type, entries, files, seconds, summary)
+        entries = {port: [self.put_entry(key, value)
+                          for value, key in zip(values, value_keys[port], strict=True)]
+                   for port, values in outputs.items()}
+        m = Manifest(task, node_type, code, entries, files, seconds, summary)
         if self.disk is not None:
             self.disk.put_manifest(m)
         self.memory.put_manifest(m)
         return m
+
+    def put_entry(self, key: str, value: Any) -> Entry:
+        """Store one value (its arrays on disk, itself in memory) and return its entry."""
+        name, meta, arrays = encode_value(value)
+        blob = self.disk.put_arrays(arrays) if self.disk is not None and arrays else None
+        self.memory.put_value(key, value, _nbytes(arrays))
+        return Entry(key, name, meta, blob)
 
     def load(self, entry: Entry) -> Any:
         """The value of ``entry``; raises :class:`CorruptEntry` when it cannot be read."""

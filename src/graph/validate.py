@@ -25,7 +25,7 @@ from curveflow.graph.spec import NodeSpec, Params
 __all__ = ["FORMAT_VERSION", "Plan", "PlannedNode", "Wire", "compile_graph", "param_problems"]
 
 FORMAT_VERSION = 1
-NODE_ID = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*$")
+NODE_ID = re.compile(r"^[A-Za-z_][A-Za-z0-9_\-]*\Z")  # \Z: no trailing newline
 TOP_KEYS = {"curveflow", "name", "description", "nodes"}
 NODE_KEYS = {"type", "params", "inputs", "comment", "ui"}
 
@@ -134,7 +134,7 @@ def _check_top(doc: Any) -> list[Problem]:
         return [Problem("graph", f"must be a JSON object (got {type(doc).__name__})")]
     problems = [Problem(k, "unknown top-level field (allowed: curveflow, name, description, "
                            "nodes)") for k in doc if k not in TOP_KEYS]
-    if doc.get("curveflow") != FORMAT_VERSION:
+    if type(doc.get("curveflow")) is not int or doc["curveflow"] != FORMAT_VERSION:
         problems.append(Problem("curveflow", f"format version must be {FORMAT_VERSION} "
                                              f"(got {_show(doc.get('curveflow'))})"))
     for key in ("name", "description"):

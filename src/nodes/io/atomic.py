@@ -1,49 +1,11 @@
-"""Atomic file output: write to a temporary file in the target folder, then rename.
+"""Atomic file output for node bodies: the engine's one implementation,
+:func:`curveflow.graph.atomic.atomic_output`, under the name node code has always used.
 
-A reader of ``path`` sees either the old file, or the complete new one; never a
-half-written file, also when the writer raises or the process is killed (the temporary
-``.<name>.tmp-*`` file is removed on error).
+A reader of the target sees either the old file or the complete new one; the temporary
+file keeps the target's extension (libraries choose the format from it), is created with
+the user's umask, and a target that is a symbolic link is refused.
 """
 
-from __future__ import annotations
-
-import contextlib
-import os
-import tempfile
-from collections.abc import Iterator
+from curveflow.graph.atomic import atomic_output
 
 __all__ = ["atomic_output"]
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-@contextlib.contextmanager
-def atomic_output(path: str | os.PathLike[str]) -> Iterator[str]:
-    """Yield a temporary path next to ``path``; on success move it onto ``path``.
-
-    The temporary name keeps the extension of ``path`` (libraries such as Open3D and
-    laspy choose the format from it). Missing parent folders are created. On any
-    exception the temporary file is deleted and ``path`` is left untouched.
-
-    Returns (via ``with ... as tmp``) the temporary path, as a ``str``, to write to.
-    """
-    final = os.path.abspath(os.fspath(path))
-    folder, name = os.path.split(final)
-    os.makedirs(folder, exist_ok=True)
-    ext = os.path.splitext(name)[1]
-    fd, tmp = tempfile.mkstemp(prefix=f".{name}.tmp-", suffix=ext, dir=folder)
-    os.close(fd)
-    try:
-        yield tmp
-        if not os.path.exists(tmp):
-            raise OSError(f"{final}: the writer produced no output")
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, final)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
