@@ -25,10 +25,14 @@ Rules, chosen to be conservative where it costs little and precise where it matt
   re-exported by a package ``__init__`` is traced to the module that defines it).
   Parent packages are not dependencies by themselves: their ``__init__`` only registers
   and re-exports.
+- Dynamic imports are followed where they can be seen: a dotted name in a string
+  constant that is an importable module (``importlib.import_module("open3d")``,
+  ``require("laspy")``, ``requires={"ezdxf": "cad"}``, ``"curveflow.nodes.x.y"``), and a
+  module that imports :mod:`pkgutil` depends on every module of each first-party package
+  it imports (the plugin-folder pattern ``for m in pkgutil.iter_modules(formats.__path__):
+  import_module(...)``).
 - Third-party means any other top-level module outside the standard library that the
-  closure imports, or names in a string constant when that name is an importable module
-  (the dynamic imports ``importlib.import_module("open3d")``, ``require("laspy")``,
-  ``requires={"ezdxf": "cad"}``). Its version is that of the distribution(s) that
+  closure imports or names as above. Its version is that of the distribution(s) that
   provide it; ``"absent"`` for an imported module that is not installed (so installing
   it later changes the key).
 - What cannot be read (a node declared in ``__main__`` of an interactive session with no
@@ -46,6 +50,7 @@ import functools
 import importlib.machinery
 import importlib.metadata
 import importlib.util
+import pkgutil
 import re
 import secrets
 import sys
@@ -67,7 +72,8 @@ class _Module:
     is_package: bool
     source_digest: str
     imports: tuple[str, ...]  # absolute dotted names of the modules imported
-    names: tuple[str, ...]  # top-level parts of dotted-name string constants
+    names: tuple[str, ...]  # dotted names quoted in the source (dynamic import candidates)
+    scans_packages: bool  # imports pkgutil: may import every module of a package
 
 
 @dataclass(frozen=True)
@@ -118,7 +124,7 @@ def _is_module(name: str) -> bool:
     return _find(name) is not None
 
 
-_STRING_NAME = re.compile(r"""["']([A-Za-z_]\w*)(?:\.[A-Za-z_]\w*)*["']""")
+_STRING_NAME = re.compile(r"""["']([A-Za-z_]\w*(?:\.[A-Za-z_]\w*)*)["']""")
 _BLOCKS = ("body", "orelse", "finalbody", "handlers", "cases")
 
 
@@ -136,8 +142,8 @@ def _statements(tree: ast.Module) -> Iterator[ast.AST]:
 
 
 def _scan(source: bytes, name: str, is_package: bool) -> tuple[tuple[str, ...], tuple[str, ...]]:
-    """The modules a module imports, and the top-level parts of the dotted names quoted
-    in its source (candidates for dynamic imports)."""
+    """The modules a module imports, and the dotted names quoted in its source
+    (candidates for dynamic imports)."""
     try:
         tree = ast.parse(source)
     except (SyntaxError, ValueError):
@@ -151,9 +157,12 @@ def _scan(source: bytes, name: str, is_package: bool) -> tuple[tuple[str, ...], 
             base = _absolute(package, node.level, node.module)
             if not base:
                 continue
+            # only first-party names need resolving to a submodule (libraries count by
+            # their top-level name; resolving theirs would stat their folders for nothing)
+            ours = base.partition(".")[0] in (_ROOT, name.partition(".")[0])
             for alias in node.names:
                 sub = f"{base}.{alias.name}"
-                found.append(sub if alias.name != "*" and _is_module(sub) else base)
+                found.append(sub if ours and alias.name != "*" and _is_module(sub) else base)
     names = set(_STRING_NAME.findall(source.decode("utf-8", "replace")))
     return tuple(dict.fromkeys(found)), tuple(sorted(names))
 
@@ -177,7 +186,7 @@ def _module(name: str) -> _Module | None:
         return None
     is_package = spec.submodule_search_locations is not None
     imports, names = _scan(source, name, is_package)
-    return _Module(name, is_package, digest(source), imports, names)
+    return _Module(name, is_package, digest(source), imports, names, "pkgutil" in imports)
 
 
 def _first_party(name: str, roots: frozenset[str]) -> bool:
@@ -197,6 +206,17 @@ def _distributions() -> dict[str, list[importlib.metadata.Distribution]]:
     return out
 
 
+def _name_version(dist: importlib.metadata.Distribution) -> tuple[str, str]:
+    """(name, version) of a distribution, from its ``name-version.dist-info`` folder when
+    it has one (reading the metadata file is ten times slower)."""
+    folder = str(getattr(getattr(dist, "_path", None), "name", ""))
+    stem = folder.removesuffix(".dist-info")
+    if stem != folder and stem.count("-") == 1:
+        name, version = stem.split("-")
+        return name.lower().replace("_", "-"), version
+    return dist.metadata["Name"], dist.version
+
+
 @functools.cache
 def _all_distributions() -> dict[str, list[str]]:
     """The same from every distribution's file list (slow; for those without
@@ -213,7 +233,7 @@ def _library_versions(top: str) -> tuple[tuple[str, str], ...]:
         except importlib.metadata.PackageNotFoundError:
             fast = []
     if fast:
-        return tuple(sorted({(d.metadata["Name"], d.version) for d in fast}))
+        return tuple(sorted({_name_version(d) for d in fast}))
     names = sorted(set(_all_distributions().get(top, [])))
     if not names:
         return ((top, "absent" if _find(top) is None else "unversioned"),)
@@ -224,6 +244,13 @@ def _library_versions(top: str) -> tuple[tuple[str, str], ...]:
         except importlib.metadata.PackageNotFoundError:
             out.append((dist, "absent"))
     return tuple(out)
+
+
+def _submodules(package: str) -> list[str]:
+    """The modules directly inside ``package`` (none when it is a plain module)."""
+    spec = _find(package)
+    locations = spec.submodule_search_locations if spec is not None else None
+    return [f"{package}.{m.name}" for m in pkgutil.iter_modules(list(locations or []))]
 
 
 def module_closure(name: str, roots: Iterable[str] = ()) -> tuple[dict[str, str], set[str]]:
@@ -245,11 +272,17 @@ def module_closure(name: str, roots: Iterable[str] = ()) -> tuple[dict[str, str]
         modules[current] = info.source_digest
         for imp in info.imports:
             if _first_party(imp, first):
-                if imp not in modules:
-                    stack.append(imp)
+                stack.append(imp)
+                if info.scans_packages:  # pkgutil.iter_modules(imp.__path__) + import
+                    stack += _submodules(imp)
             elif _third_party(imp, first):
                 third.add(imp.partition(".")[0])
-        third.update(n for n in info.names if _third_party(n, first) and _find(n) is not None)
+        for quoted in info.names:
+            if _first_party(quoted, first):
+                if quoted.count(".") and _find(quoted) is not None:
+                    stack.append(quoted)
+            elif _third_party(quoted, first) and _find(quoted.partition(".")[0]) is not None:
+                third.add(quoted.partition(".")[0])
     return modules, third
 
 
@@ -275,7 +308,7 @@ def code_fingerprint(module_name: str) -> CodeFingerprint:
 
 def spec_fingerprint(spec: object) -> str:
     """The code fingerprint of a node spec: of the module declaring its ``run``."""
-    run = getattr(spec, "run", None)
+    run = getattr(spec, "expander", None) or getattr(spec, "run", None)  # the author's code
     module = getattr(run, "__module__", None) or "__main__"
     return code_fingerprint(module).digest
 

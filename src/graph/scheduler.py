@@ -240,8 +240,8 @@ class Scheduler:
         outputs = outcome.outputs or {}
         m = store_outputs(self.cache, task.node.spec, task.key, task.code, outputs,
                           task.write_paths, self.fingerprints, outcome.seconds)
-        values = {p: list(outputs[p]) if task.node.spec.outputs[p].many else [outputs[p]]
-                  for p in m.outputs}
+        declared = stored_outputs(task.node.spec)
+        values = {p: list(outputs[p]) if declared[p].many else [outputs[p]] for p in m.outputs}
         return self._handles(task, m, values)
 
     def value(self, h: Handle) -> Any:
