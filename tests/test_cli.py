@@ -136,3 +136,86 @@ def test_nodes_schema_graph_cache_commands(simple, tmp_path, capsys) -> None:
     assert "0 task entries" in capsys.readouterr().out
 
 
+
+
+# -- CLI conventions (issue 9, item 5) ------------------------------------------------------
+
+def test_version_and_python_m_curveflow() -> None:
+    from curveflow import __version__
+
+    for cmd in ([sys.executable, "-m", "curveflow", "--version"],
+                [sys.executable, "-m", "curveflow.cli", "--version"]):
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        assert p.returncode == 0 and p.stdout.strip() == f"curveflow {__version__}"
+    p = subprocess.run([sys.executable, "-m", "curveflow", "nodes"], capture_output=True,
+                       text=True, timeout=120)
+    assert p.returncode == 0 and "io.read_points" in p.stdout
+
+
+@pytest.mark.parametrize("command", ["schema", "nodes", "nodes --json"])
+def test_a_closed_pipe_ends_quietly(tmp_path, command) -> None:
+    err = tmp_path / "err.txt"
+    p = subprocess.run(f"{sys.executable} -m curveflow {command} 2>{err} | head -1",
+                       shell=True, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0 and p.stdout.strip()
+    assert err.read_text() == ""
+
+
+def test_nodes_shows_whole_first_sentences_without_markup(capsys) -> None:
+    from curveflow.graph import REGISTRY
+
+    assert main(["nodes"]) == 0
+    out = capsys.readouterr().out
+    lines = {line.split()[0]: line for line in out.splitlines()}
+    for spec in REGISTRY:
+        line = lines[spec.type_name]
+        assert line.endswith(spec.summary)
+        assert spec.summary.endswith((".", "!", "?")) or "." not in spec.summary
+    for markup in (":func:`", ":class:`", ":mod:`", "``", ":meth:`"):
+        assert markup not in out
+    read = lines["io.read_points"]
+    assert "Read a point cloud file" in read and read.rstrip().endswith(".")
+
+
+def test_nodes_type_describes_one_node_in_full(capsys) -> None:
+    assert main(["nodes", "transform.scale"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("transform.scale (version")
+    assert "params:" in out and "factor" in out and "inputs:" in out and "outputs:" in out
+    assert main(["nodes", "transform.scale", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["type"] == "transform.scale" and doc["summary"] and doc["doc"]
+    assert main(["nodes", "transform.scael"]) == 2
+    assert "did you mean transform.scale" in capsys.readouterr().err
+
+
+def test_first_sentence_and_plain_text() -> None:
+    from curveflow.graph.spec import first_sentence, plain_text
+
+    assert first_sentence("Scale it (e.g. mm → m). More here.") == "Scale it (e.g. mm → m)."
+    assert first_sentence("Drop what :func:`~a.b.find` finds\nacross lines. Then more.") == \
+        "Drop what find finds across lines."
+    assert first_sentence("No full stop here") == "No full stop here"
+    assert first_sentence("Uses 0.5 m steps. Next.") == "Uses 0.5 m steps."
+    assert plain_text("``x`` and :class:`Points <curveflow.Points>` and *y*") == \
+        "x and Points and y"
+
+
+def test_summaries_have_no_doubled_labels_and_plain_numbers(tmp_path) -> None:
+    from curveflow.graph import Graph
+    from curveflow.nodes.types import Metrics
+
+    assert "e+" not in Metrics({"n_in": 3000.0, "seconds": 86.192}).summary()
+    assert Metrics({"n_in": 3000.0, "seconds": 86.192}).summary() == "n_in=3000, seconds=86.19"
+    g = Graph("sum", base_dir=tmp_path)
+    s = g.add("synth.cloud", id="c", kind="open", n=200)
+    t = g.add("method.trend", id="t", points=s.points)
+    m = g.add("eval.deviation", id="m", result=t.points, reference=s.reference, input=s.points,
+              stats=t.stats)
+    g.add("eval.table", id="table", metrics=m.metrics)
+    r = g.run(use_cache=False)
+    for rec in r.records.values():
+        for label in ("table", "skeleton", "points", "metrics", "stats"):
+            assert f"{label}: {label}:" not in rec.summary, rec.summary
+        assert "e+0" not in rec.summary, rec.summary
+    assert r.records["table"].summary.startswith("table: 1 rows")

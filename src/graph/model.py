@@ -119,6 +119,7 @@ class Graph:
         self.nodes: dict[str, dict[str, Any]] = {}
         self.base_dir = Path(base_dir) if base_dir is not None else None
         self.registry = registry
+        self._planned: tuple[str, Plan] | None = None
 
     # -- building -----------------------------------------------------------------------
 
@@ -181,10 +182,11 @@ class Graph:
                   registry: Registry = REGISTRY) -> Graph:
         """A graph from a parsed document; raises :class:`GraphError` listing every
         problem."""
-        compile_graph(doc, registry)
+        plan = compile_graph(doc, registry)
         g = cls(doc.get("name", "graph"), doc.get("description", ""), base_dir=base_dir,
                 registry=registry)
         g.nodes = json.loads(json.dumps(doc["nodes"]))
+        g._planned = (g._signature(), plan)
         return g
 
     @classmethod
@@ -209,7 +211,15 @@ class Graph:
     # -- views ----------------------------------------------------------------------------
 
     def plan(self) -> Plan:
-        return compile_graph(self._document(self.nodes), self.registry)
+        """The validated execution plan (compiled again only when the nodes changed)."""
+        signature = self._signature()
+        if self._planned is None or self._planned[0] != signature:
+            self._planned = (signature, compile_graph(self._document(self.nodes),
+                                                      self.registry))
+        return self._planned[1]
+
+    def _signature(self) -> str:
+        return json.dumps(self.nodes, sort_keys=True, default=repr)
 
     def to_networkx(self) -> nx.DiGraph:
         return self.plan().dag

@@ -13,14 +13,15 @@ a stable name; to be stored in the disk cache it provides
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
 import numpy as np
 
-__all__ = ["Files", "PortCodec", "codec_for", "decode_value", "encode_value", "port_type",
-           "type_name"]
+__all__ = ["Files", "PortCodec", "codec_for", "decode_value", "encode_value", "plain_number",
+           "port_type", "type_name"]
 
 T = TypeVar("T", bound=type)
 
@@ -114,6 +115,25 @@ def decode_value(name: str, meta: Mapping[str, Any], arrays: Mapping[str, np.nda
     if codec is None:
         raise TypeError(f"unknown port type {name!r} in cache entry")
     return codec.decode(meta, arrays)
+
+
+def plain_number(value: Any) -> str:
+    """A number as a person writes it in a summary: whole numbers whole (``3000``, not
+    ``3e+03``), others with about four significant digits and no exponent between 0.001
+    and 10¹⁵ (``86.19``, ``0.01234``); anything else as ``str``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return str(value)
+    if isinstance(value, int):
+        return str(value)
+    if not math.isfinite(value):
+        return str(value)
+    if value.is_integer() and abs(value) < 1e15:
+        return str(int(value))
+    size = abs(value)
+    if 1e-3 <= size < 1e15:
+        decimals = max(0, 3 - math.floor(math.log10(size)))
+        return f"{value:.{decimals}f}".rstrip("0").rstrip(".")
+    return f"{value:.3g}"
 
 
 def summarize(value: Any) -> str:

@@ -23,23 +23,48 @@ Relative paths are resolved by the engine against the graph file's folder before
 from __future__ import annotations
 
 import dataclasses
+import functools
 import inspect
 import re
+import types
 import typing
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, ValidationInfo, field_validator
+from pydantic_core import PydanticCustomError
 
 __all__ = ["Input", "InputPath", "NodeSpec", "Output", "OutputPath", "Params", "first_sentence",
            "node", "plain_text"]
 
 
 class Params(BaseModel):
-    """Base of every params model: unknown fields rejected, immutable once validated."""
+    """Base of every params model: unknown fields rejected, immutable once validated, and
+    ``true``/``false`` refused where a number is expected (pydantic would read them as
+    1 and 0)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _no_flag_for_a_number(cls, value: Any, info: ValidationInfo) -> Any:
+        if isinstance(value, bool) and info.field_name is not None \
+                and _numbers_only(cls.model_fields[info.field_name].annotation):
+            raise PydanticCustomError("bool_for_number", "must be a number, not a flag")
+        return value
+
+
+@functools.cache
+def _numbers_only(annotation: Any) -> bool:
+    """Does ``annotation`` take numbers (int, float) but no flags?"""
+    args = typing.get_args(annotation) if typing.get_origin(annotation) in (
+        typing.Union, types.UnionType, Annotated) else (annotation,)
+    if typing.get_origin(annotation) is Annotated:
+        args = args[:1]
+    flat = [a for arg in args for a in (typing.get_args(arg) if typing.get_origin(arg) in (
+        typing.Union, types.UnionType) else (arg,))]
+    return bool(flat) and bool not in flat and any(a in (int, float) for a in flat)
 
 
 @dataclass(frozen=True)
@@ -102,8 +127,7 @@ class NodeSpec:
 
     def path_params(self, role: str) -> list[str]:
         """Names of params annotated as paths with ``role`` ("read" or "write")."""
-        return [name for name, info in self.params.model_fields.items()
-                if role in _path_roles(info.annotation, info.metadata)]
+        return list(_path_params(self.params, role))
 
     def describe(self) -> dict[str, Any]:
         """JSON-able description: ports, params (with defaults, bounds, docs), which params
@@ -161,6 +185,12 @@ def first_sentence(doc: str) -> str:
         if word is None or word.group(1).lower() not in _ABBREVIATIONS:
             return paragraph[: m.end()]
     return paragraph
+
+
+@functools.cache
+def _path_params(model: type[Params], role: str) -> tuple[str, ...]:
+    return tuple(name for name, info in model.model_fields.items()
+                 if role in _path_roles(info.annotation, info.metadata))
 
 
 def _path_roles(annotation: Any, metadata: list[Any]) -> set[str]:

@@ -246,12 +246,21 @@ class DiskStore:
         except OSError as exc:
             raise CorruptEntry(f"blob {path} cannot be read: {exc}") from exc
         if len(data) != blob["size"] or digest(data) != blob["digest"]:
+            self._discard(path)
             raise CorruptEntry(f"blob {path} is truncated or corrupt")
         try:
             with np.load(io.BytesIO(data), allow_pickle=False) as npz:
                 return {k: npz[k] for k in npz.files}
         except (ValueError, OSError) as exc:
+            self._discard(path)
             raise CorruptEntry(f"blob {path} cannot be read: {exc}") from exc
+
+    @staticmethod
+    def _discard(path: Path) -> None:
+        """Remove a corrupt blob, so that the recomputed value is written afresh (a blob
+        that exists with the right size is otherwise not rewritten)."""
+        with contextlib.suppress(OSError):
+            path.unlink()
 
     def drop(self, task: str) -> None:
         with contextlib.suppress(OSError):

@@ -233,12 +233,10 @@ def compile_graph(doc: Any, registry: Registry = REGISTRY) -> Plan:
     for node_id, wires in wiring.items():
         dag.add_edges_from((w.node, node_id) for ws in wires.values() for w in ws
                            if w.node in known)
-    try:
+    if not nx.is_directed_acyclic_graph(dag):  # fast; find_cycle only to name the cycle
         cycle = nx.find_cycle(dag)
         path = " → ".join([*(a for a, _ in cycle), cycle[0][0]])
         problems.append(Problem("nodes", f"the graph has a cycle: {path}"))
-    except nx.NetworkXNoCycle:
-        pass
     if problems:
         raise GraphError(problems)
     return _plan(dag, specs, params, wiring)

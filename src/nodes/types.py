@@ -18,7 +18,7 @@ import networkx as nx
 import numpy as np
 from scipy.interpolate import BSpline
 
-from curveflow.graph.ports import port_type
+from curveflow.graph.ports import plain_number, port_type
 from curveflow.nodes.geometry.checks import check_coords
 from curveflow.nodes.geometry.polyline import length as polyline_length
 
@@ -503,7 +503,7 @@ class Metrics(_JsonRecord):
         return cls(dict(d["values"]), d.get("label", ""), dict(d.get("tags", {})))
 
     def summary(self) -> str:
-        shown = ", ".join(f"{k}={v:.3g}" for k, v in list(self.values.items())[:4])
+        shown = ", ".join(f"{k}={plain_number(v)}" for k, v in list(self.values.items())[:4])
         return f"{self.label + ': ' if self.label else ''}{shown}"
 
 
