@@ -9,11 +9,10 @@ skipped), with a legend of both.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
+from curveflow.graph.atomic import atomic_output
 from curveflow.graph.layout import (
     HEADER,
     STATUS_COLOURS,
@@ -161,14 +160,8 @@ def draw(graph: Any, states: dict[str, str], out: Path) -> None:
     for b in layout.boxes.values():
         _draw_box(ax, b, states.get(b.id, ""))
     _legend(ax, layout, states, layout.height + LEGEND / 2 + 10)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=out.parent, suffix=out.suffix)
-    os.close(fd)
     try:
-        with matplotlib.rc_context({"svg.fonttype": "none"}):  # SVG text stays text
-            fig.savefig(tmp, format=out.suffix.lstrip("."), dpi=DPI)
-        os.replace(tmp, out)
+        with atomic_output(out) as tmp, matplotlib.rc_context({"svg.fonttype": "none"}):
+            fig.savefig(tmp, format=out.suffix.lstrip("."), dpi=DPI)  # SVG text stays text
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)

@@ -27,8 +27,8 @@ import networkx as nx
 
 from curveflow.graph.errors import GraphError, Problem
 from curveflow.graph.keys import canonical_json, digest
+from curveflow.graph.paths import resolve_path
 from curveflow.graph.registry import REGISTRY, Registry
-from curveflow.graph.scheduler import resolve_path
 from curveflow.graph.validate import Plan, compile_graph
 from curveflow.serve.sandbox import Root
 

@@ -16,10 +16,10 @@ from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 from typing import Any
 
+from curveflow.graph.atomic import atomic_write_bytes
 from curveflow.graph.errors import GraphError, Problem
 from curveflow.graph.model import load_graph_document
 from curveflow.graph.registry import REGISTRY, Registry
-from curveflow.graph.store import atomic_write_bytes
 from curveflow.graph.validate import FORMAT_VERSION
 from curveflow.serve.checking import Checked, check
 from curveflow.serve.sandbox import Root
