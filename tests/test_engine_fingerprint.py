@@ -21,7 +21,19 @@ from curveflow.graph.worker import RemoteTask, run_remote
 REPO = Path(__file__).resolve().parents[1]
 TREND = REGISTRY.get("method.trend").run.__module__
 READER = REGISTRY.get("io.read_points").run.__module__
-HELPER = "curveflow.nodes.preprocess.polyline"  # a helper Trend imports, the reader does not
+
+
+def _helper() -> str:
+    """A helper module that Trend's node imports (transitively) and the reader does not:
+    a shared geometry module where there is one."""
+    only_trend = sorted(set(fp.module_closure(TREND)[0]) - set(fp.module_closure(READER)[0])
+                        - {TREND, "curveflow.nodes.methods.trend"})
+    assert only_trend, "Trend's node imports no helper of its own"
+    shared = [m for m in only_trend if m.startswith("curveflow.nodes.geometry.")]
+    return (shared or only_trend)[0]
+
+
+HELPER = _helper()
 
 
 @pytest.fixture(autouse=True)
@@ -107,10 +119,11 @@ def test_the_stale_bridging_reproduction_gets_a_new_key(tmp_path, monkeypatch) -
     shared one key. With the code in the key, the code before d7fda80 gets another."""
     old = {m: _git_show("05a6bd2", f"src/nodes/{p}") for m, p in [
         ("curveflow.nodes.methods.trend", "methods/trend.py"),
-        (HELPER, "preprocess/polyline.py")]}
-    if any(v is None for v in old.values()) or fp._find("curveflow.nodes.methods.trend") \
-            is None:
+        ("curveflow.nodes.preprocess.polyline", "preprocess/polyline.py")]}
+    if any(v is None for v in old.values()):
         pytest.skip("needs the git history of the repository (commit 05a6bd2)")
+    old = {m: v for m, v in old.items() if fp._find(m) is not None}  # modules that remain
+    assert "curveflow.nodes.methods.trend" in old
     g = trend_graph(tmp_path, bridge=1.5)
     now = g.run(cache_dir=tmp_path / "c", executor="serial")
     assert now.records["trend"].status == "executed"

@@ -292,6 +292,8 @@ class Scheduler:
     # -- the run loop -----------------------------------------------------------------
 
     def run(self) -> None:
+        for node in self.plan.nodes.values():  # once per process: not a node's lookup time
+            spec_fingerprint(node.spec)
         dag = self.plan.dag
         waiting = {n: set(dag.predecessors(n)) for n in self.plan.order}
         ready = [n for n in self.plan.order if not waiting[n]]
