@@ -57,3 +57,89 @@ def test_processes_report_node_failures(tmp_path) -> None:
 def test_unknown_executor_is_a_user_error() -> None:
     with pytest.raises(UserError, match="unknown executor 'gpu'"):
         make_executor("gpu")
+
+
+def test_executors_come_from_the_entry_point_group() -> None:
+    from importlib.metadata import entry_points
+
+    from curveflow.graph.executors import BUILTIN, ENTRY_POINT_GROUP, executor_names
+
+    assert executor_names()[:4] == ["serial", "threads", "processes", "dask"]
+    installed = {ep.name: ep.value for ep in entry_points(group=ENTRY_POINT_GROUP)}
+    # the fallback table for source checkouts says what pyproject declares
+    assert {n: installed[n] for n in BUILTIN if n in installed} == \
+        {n: v for n, v in BUILTIN.items() if n in installed}
+
+
+def test_a_plugin_executor_is_registered_and_offered(tmp_path, monkeypatch) -> None:
+    import sys
+    import textwrap
+
+    from curveflow.graph import executors
+
+    (tmp_path / "cf_exec_plugin.py").write_text(textwrap.dedent('''
+        from curveflow.graph.executors import SerialExecutor
+
+        class CountingExecutor(SerialExecutor):
+            name = "counting"
+            submitted = 0
+
+            def submit(self, fn, *args):
+                CountingExecutor.submitted += 1
+                return super().submit(fn, *args)
+    '''))
+    dist = tmp_path / "cf_exec_plugin-1.0.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: cf-exec-plugin\nVersion: 1.0\n")
+    (dist / "entry_points.txt").write_text(
+        "[curveflow.executors]\ncounting = cf_exec_plugin:CountingExecutor\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    executors._entry_points.cache_clear()
+    try:
+        assert "counting" in executors.executor_names()
+        g = graph(tmp_path)
+        r = g.run(use_cache=False, executor="counting")
+        assert set(r.executed) == set(g.nodes)
+        assert sys.modules["cf_exec_plugin"].CountingExecutor.submitted >= len(g.nodes)
+        import argparse
+
+        from curveflow.cli.run import add_arguments
+
+        parser = argparse.ArgumentParser()
+        add_arguments(parser)
+        assert parser.parse_args(["g.json", "--executor", "counting"]).executor == "counting"
+    finally:
+        executors._entry_points.cache_clear()
+        sys.modules.pop("cf_exec_plugin", None)
+
+
+def test_dask_sends_keys_not_values(tmp_path, recwarn) -> None:
+    """A 600,000-point cloud (14 MB) used to travel inside the task graph ("Sending large
+    graph"); now the worker reads it from the shared disk cache."""
+    import logging
+
+    g = Graph("big", base_dir=tmp_path)
+    cloud = g.add("synth.cloud", id="cloud", kind="open", dim=3, n=600_000)
+    sc = g.add("transform.scale", id="scale", points=cloud.points, factor=2.0)
+    g.add("transform.translate", id="move", points=sc.points, offset=[1, 0, 0])
+    records: list[logging.LogRecord] = []
+    handler = logging.Handler()
+    handler.emit = records.append  # type: ignore[method-assign]
+    logging.getLogger("distributed").addHandler(handler)
+    try:
+        r = g.run(cache_dir=tmp_path / "c", executor="dask", workers=2)
+    finally:
+        logging.getLogger("distributed").removeHandler(handler)
+    assert set(r.executed) == {"cloud", "scale", "move"}
+    texts = [str(w.message) for w in recwarn] + [rec.getMessage() for rec in records]
+    assert not [t for t in texts if "large graph" in t], texts
+    xyz = r["cloud.points"].xyz
+    np.testing.assert_allclose(r["move.points"].xyz, 2 * xyz + [1, 0, 0])
+
+
+def test_no_cache_with_process_workers_passes_values_through_a_temporary_folder(
+        tmp_path) -> None:
+    g = graph(tmp_path)
+    r = g.run(use_cache=False, executor="processes", workers=2)
+    assert set(r.executed) == set(g.nodes)
+    np.testing.assert_array_equal(outputs(r)[0], outputs(g.run(use_cache=False))[0])
