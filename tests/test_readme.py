@@ -35,6 +35,11 @@ SKIP = {
     "pip install": "installs curveflow (see above)",
     "python -m pytest": "runs this suite: it would recurse",
 }
+#: commands that start a server: run on a free port, their page fetched, then stopped
+SERVERS = {
+    "curveflow serve": "a server runs until stopped: started on a free port (--port 0), "
+                       "its page fetched, then stopped",
+}
 #: commands run with extra --set overrides, and why
 SMALLER = {
     "curveflow run graphs/paper/study.json": (
@@ -142,6 +147,10 @@ def execute(block: Block, root: Path) -> list[str]:
             actual, why = plan(command)
             if why:
                 notes.append(f"{command!r}: {why}")
+            if any(command.startswith(prefix) for prefix in SERVERS):
+                serve_once(command, root)
+                notes.append(f"{command!r}: {SERVERS['curveflow serve']}")
+                continue
             if actual is not None:
                 run.append(actual.replace("curveflow ", f"{sys.executable} -m curveflow ", 1)
                            if actual.startswith("curveflow ") else actual)
@@ -153,6 +162,32 @@ def execute(block: Block, root: Path) -> list[str]:
     assert p.returncode == 0, f"{block.id} failed ({p.returncode}):\n{p.stdout}\n{p.stderr}"
     assert "Traceback" not in p.stderr, p.stderr
     return notes
+
+
+def serve_once(command: str, root: Path) -> None:
+    """Start a server command on a free port, fetch the page it announces, stop it."""
+    import shlex
+    import urllib.request
+
+    argv = [sys.executable, "-m", "curveflow", *shlex.split(command)[1:], "--port", "0"]
+    p = subprocess.Popen(argv, cwd=root, env=env(root), stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    try:
+        url = ""
+        for line in p.stdout:  # type: ignore[union-attr]
+            if line.startswith("open http"):
+                url = line.split()[1]
+                break
+        assert url, f"{command!r} announced no URL:\n{p.stderr.read()}"  # type: ignore[union-attr]
+        opener = urllib.request.build_opener(urllib.request.HTTPCookieProcessor())
+        with opener.open(url, timeout=60) as page:  # the token becomes a session cookie
+            assert page.status == 200 and b"<html" in page.read(4096).lower()
+    finally:
+        p.terminate()
+        try:
+            p.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            p.kill()
 
 
 @cache
@@ -169,6 +204,8 @@ def test_readme_block_runs(index: int, scratch: Path) -> None:
     block = BLOCKS[index]
     if block.lang == "bash" and all(plan(c)[0] is None for c in commands(block.text)):
         pytest.skip("; ".join(notes))
+    if notes:
+        print("\n".join(notes))
 
 
 def test_the_readme_has_the_blocks_this_file_expects() -> None:
