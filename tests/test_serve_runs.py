@@ -177,8 +177,8 @@ def test_ui_is_kept_by_the_engine_and_ignored_by_runs(tmp_path) -> None:
     path = served / "graphs" / "section.json"
     g = Graph.load(path)
     assert g.nodes["load"]["ui"] == {"x": 10, "y": 20, "collapsed": False}
-    g.save(tmp_path / "again.json")
-    assert json.loads((tmp_path / "again.json").read_text()) == json.loads(path.read_text())
+    g.save(path.parent / "again.json")  # beside it: relative paths stay as written
+    assert json.loads((path.parent / "again.json").read_text()) == json.loads(path.read_text())
     first = g.run(cache_dir=tmp_path / "c")
     doc = json.loads(path.read_text())
     doc["nodes"]["trend"]["ui"] = {"x": 1, "y": 2}
