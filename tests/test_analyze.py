@@ -216,3 +216,59 @@ def test_ordered_synthetic_curves_of_every_kind_are_organised():
             d = analyze_cloud(pts.xyz).data
             assert d["organised"], (kind, dim, sigma, d["consecutive_ratio"],
                                     d["order_crossings"])
+
+
+def _noisy_arc(seed: int, radius: float = 0.5, span: float = 1.5 * np.pi, n: int = 500,
+               sigma: float = 0.01) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    t = rng.uniform(0.0, span, n)
+    xy = radius * np.column_stack([np.cos(t), np.sin(t)])
+    return xy + sigma * rng.standard_normal(xy.shape)
+
+
+@pytest.mark.parametrize("seed", [2001, 2002, 2003, 2004, 2005, 2006])
+def test_topology_goal_keeps_a_plain_noisy_arc_one_curve(seed):
+    # a 270° arc: the trace split it at false corners (and, with a spur, at a false
+    # junction) although the analysis found neither
+    spec = REGISTRY.get("auto.fit")
+    out = spec.run(spec.params(goal="topology"), points=Points(_noisy_arc(seed)))
+    assert out["report"]["n_junctions"] == 0
+    assert len(out["curves"]) == 1
+
+
+def test_prune_removes_noise_spurs_and_joins_the_arc():
+    from curveflow.nodes.analyze.topology import prune_spurs
+    from curveflow.nodes.types import Skeleton
+
+    arc = np.column_stack([np.linspace(0, 2, 41), np.zeros(41)])
+    left, right = arc[:21], arc[20:]
+    spur = np.array([[1.0, 0.0], [1.05, 0.04], [1.1, 0.05]])  # 0.11 long, inside the band
+    branch = np.array([[1.0, 0.0], [1.0, 0.5], [1.0, 1.0]])  # a real arm
+    nodes = np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [1.1, 0.05], [1.0, 1.0]])
+    flags = (np.zeros(20, bool), np.r_[True, np.zeros(19, bool)], np.zeros(2, bool),
+             np.zeros(2, bool))
+    sk = Skeleton(nodes, (left, right, spur, branch), [[0, 1], [1, 2], [1, 3], [1, 4]],
+                  inferred=flags)
+    kept = prune_spurs(sk, band=0.2)
+    assert len(kept.branches) == 3 and len(kept.junctions) == 1  # the arm stays
+    bare = prune_spurs(Skeleton(nodes[:4], (left, right, spur), [[0, 1], [1, 2], [1, 3]],
+                                inferred=flags[:3]), band=0.2)
+    assert len(bare.branches) == 1 and len(bare.junctions) == 0
+    np.testing.assert_allclose(bare.branches[0], arc)  # joined through the old junction
+    assert bare.inferred[0].sum() == 1 and bare.inferred[0][20]
+    # a junction the analysis did not find goes with its shortest arm
+    assert len(prune_spurs(sk, band=0.2, junctions=[]).junctions) == 0
+    assert len(prune_spurs(sk, band=0.2, junctions=[[1.02, 0.01]]).junctions) == 1
+
+
+@pytest.mark.parametrize("seed", [41, 42, 43])
+def test_sketch_of_a_branching_3d_crack_keeps_every_branch(seed):
+    from curveflow.nodes.analyze.compare import topology
+
+    pts, _ = synth_cloud("branching", dim=3, n=2000, noise=0.01, seed=seed)
+    spec = REGISTRY.get("auto.fit")
+    tol = 2.0 * analyze_cloud(pts.xyz).scale.radius
+    sketch = spec.run(spec.params(goal="sketch"), points=pts)
+    accurate = spec.run(spec.params(goal="accurate"), points=pts)
+    assert topology(sketch["curves"], tol) == topology(accurate["curves"], tol) == (1, 3, 0)
+    assert sketch["report"]["chain"].startswith("trend")

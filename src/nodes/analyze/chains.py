@@ -15,6 +15,7 @@ it chosen automatically, a rule in :func:`~curveflow.nodes.analyze.select.choose
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 from curveflow.graph.expansion import Expansion, run_fragment
@@ -57,15 +58,18 @@ CHAINS: dict[str, dict[str, dict[str, Any]]] = {
         "smooth": _step("preprocess.order", {"points": "gravity.points"}),
         "fit": _fit("smooth.points"),
     },
-    # branching, closed and variable-density clouds (§3.1.3); the spline is split at corners
+    # branching, closed and variable-density clouds (§3.1.3), the spurs the analysis does
+    # not support pruned; the spline is split at corners
     "trend": {
-        "smooth": _step("method.trend", {"points": INPUT}),
+        "trend": _step("method.trend", {"points": INPUT}),
+        "smooth": _step("analyze.prune", {"skeleton": "trend.skeleton"}),
         "fit": _fit("smooth.skeleton"),
     },
     # the paper's pair for noisy clouds (Conclusions): Trend skeleton refined by Gravity
     "trend_gravity": {
         "trend": _step("method.trend", {"points": INPUT}),
-        "smooth": _step("method.gravity", {"points": INPUT, "guide": "trend.skeleton"},
+        "prune": _step("analyze.prune", {"skeleton": "trend.skeleton"}),
+        "smooth": _step("method.gravity", {"points": INPUT, "guide": "prune.skeleton"},
                         mode="guided", preset="auto"),
         "fit": _fit("smooth.skeleton"),
     },
@@ -77,10 +81,16 @@ CHAINS: dict[str, dict[str, dict[str, Any]]] = {
 }
 
 
-def chain_nodes(chain: str, *, seed: int = 0, clean: bool = False) -> dict[str, Any]:
-    """The node declarations of ``chain`` (a copy), with ``seed`` given to every node
-    that takes one; ``clean`` puts an ``analyze.inliers`` node (id ``clean``) in front,
-    the cleaning auto.fit applies when the analysis found outliers."""
+def chain_nodes(chain: str, *, seed: int = 0, clean: bool = False,
+                params: Mapping[str, Mapping[str, Any]] | None = None) -> dict[str, Any]:
+    """The node declarations of ``chain`` (a copy).
+
+    seed : given to every node that takes one.
+    clean : put an ``analyze.inliers`` node (id ``clean``) in front, the cleaning
+        auto.fit applies when the analysis found outliers.
+    params : node type → params set on every node of that type (what auto.fit takes
+        from the analysis, :func:`~curveflow.nodes.analyze.select.measured_params`).
+    """
     nodes: dict[str, Any] = {}
     source = INPUT
     if clean:
@@ -91,30 +101,40 @@ def chain_nodes(chain: str, *, seed: int = 0, clean: bool = False) -> dict[str, 
                                              for p, r in decl["inputs"].items()}}
     for node_id, decl in nodes.items():
         spec = REGISTRY.get(decl["type"])
+        extra = dict((params or {}).get(decl["type"], {}))
         if spec is not None and "seed" in spec.params.model_fields:
-            nodes[node_id] = _step(decl["type"], decl["inputs"],
-                                   **{**decl.get("params", {}), "seed": seed})
+            extra["seed"] = seed
+        if extra:
+            nodes[node_id] = _step(decl["type"], decl["inputs"], **{**decl.get("params", {}),
+                                                                     **extra})
     return nodes
 
 
 def chain_expansion(chain: str, *, seed: int = 0, clean: bool = False,
+                    params: Mapping[str, Mapping[str, Any]] | None = None,
                     values: dict[str, Any] | None = None) -> Expansion:
     """``chain`` as the expansion of a node with input ``points`` and outputs
-    :data:`OUTPUTS` (plus ``values`` it computed itself)."""
-    return Expansion(chain_nodes(chain, seed=seed, clean=clean), OUTPUTS, values or {})
+    :data:`OUTPUTS` (plus ``values`` it computed itself); see :func:`chain_nodes`."""
+    return Expansion(chain_nodes(chain, seed=seed, clean=clean, params=params), OUTPUTS,
+                     values or {})
 
 
-def run_chain(points: Points, chain: str, analysis: Any = None, seed: int = 0
-              ) -> tuple[list[Curve], Points]:
+def run_chain(points: Points, chain: str, analysis: Any = None, seed: int = 0,
+              goal: str = "accurate") -> tuple[list[Curve], Points]:
     """Run one chain in memory on ``points`` without the outliers ``analysis`` (a
-    :class:`~curveflow.nodes.analyze.cloud.CloudAnalysis`) found; returns (curves, the
-    refined points). The same nodes as auto.fit's expansion, without the cache."""
+    :class:`~curveflow.nodes.analyze.cloud.CloudAnalysis`) found, with the params
+    auto.fit takes from it for ``goal``; returns (curves, the refined points). The same
+    nodes as auto.fit's expansion, without the cache."""
     if chain not in CHAINS:
         from curveflow.graph.errors import InputError
 
         raise InputError(f"chain must be one of {', '.join(CHAINS)} (got {chain!r})")
-    if analysis is not None and analysis.inliers.shape == (len(points),) \
-            and not analysis.inliers.all():
-        points = points.take(analysis.inliers)
-    out = run_fragment(chain_expansion(chain, seed=seed), {"points": points})
+    params = None
+    if analysis is not None:
+        from curveflow.nodes.analyze.select import measured_params
+
+        params = measured_params(analysis, goal)
+        if analysis.inliers.shape == (len(points),) and not analysis.inliers.all():
+            points = points.take(analysis.inliers)
+    out = run_fragment(chain_expansion(chain, seed=seed, params=params), {"points": points})
     return list(out["curves"]), out["points"]

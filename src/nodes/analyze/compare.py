@@ -13,14 +13,19 @@ from collections.abc import Iterable
 from typing import Any
 
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
 from curveflow.graph.errors import UserError
 from curveflow.nodes.analyze.chains import CHAINS, run_chain
 from curveflow.nodes.analyze.cloud import analyze_cloud
 from curveflow.nodes.analyze.select import choose_chain
 from curveflow.nodes.evaluate.deviation import deviation
+from curveflow.nodes.geometry import length
+from curveflow.nodes.types import Curve
 
-__all__ = ["compare_methods", "score", "summarise"]
+__all__ = ["compare_goals", "compare_methods", "score", "summarise", "topology"]
 
 
 def score(curves: list[Any], cloud: Any) -> tuple[float, float]:
@@ -81,3 +86,45 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
             for k in kinds}
     overall = {ch: float(np.mean([mean[(k, ch)][0] for k in kinds])) for ch in chains}
     return {"kinds": kinds, "chains": chains, "mean": mean, "best": best, "overall": overall}
+
+
+def topology(curves: list[Curve], tol: float) -> tuple[int, int, int]:
+    """(junctions, free ends, closed loops) of fitted curves: the ends of the open curves
+    at least ``tol`` long are grouped when within ``tol``; a group of one is a free end,
+    of three or more a junction (two: a corner or a joint, no topology). Shorter pieces
+    (a spline split at a corner next to its end) carry no topology."""
+    long = [c for c in curves if c.closed or length(c.sample(50)) >= tol]
+    ends = np.array([p for c in long if not c.closed
+                     for p in (c.evaluate(np.array([c.domain[0]]))[0],
+                               c.evaluate(np.array([c.domain[1]]))[0])])
+    loops = sum(bool(c.closed) for c in long)
+    if not len(ends):
+        return 0, 0, loops
+    pairs = cKDTree(ends).query_pairs(tol, output_type="ndarray")
+    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(ends),) * 2)
+    _, label = connected_components(g, directed=False)
+    size = np.bincount(label)
+    return int((size >= 3).sum()), int((size == 1).sum()), loops
+
+
+def compare_goals(clouds: Iterable[Any], goals: Iterable[str] = ("sketch", "accurate")
+                  ) -> list[dict[str, Any]]:
+    """Run auto.fit's choice for every goal on each cloud, as ``curveflow fit`` would.
+
+    Returns one record per (cloud, goal): ``kind``, ``label``, ``goal``, ``chain``,
+    ``d_percent``, ``coverage_percent``, ``seconds`` (analysis and chain) and
+    ``topology`` (:func:`topology` of the curves, ends grouped within 2 R).
+    """
+    rows = []
+    for c in clouds:
+        for goal in goals:
+            t0 = time.perf_counter()
+            a = analyze_cloud(c.points.xyz, stored_ordered=c.points.ordered)
+            chain = choose_chain(a, goal)[0]
+            curves = run_chain(c.points, chain, a, goal=goal)[0]
+            seconds = time.perf_counter() - t0
+            d, cov = score(curves, c)
+            rows.append({"kind": c.kind, "label": c.label, "goal": goal, "chain": chain,
+                         "d_percent": d, "coverage_percent": cov, "seconds": seconds,
+                         "topology": topology(curves, 2.0 * float(a.scale.radius))})
+    return rows

@@ -10,7 +10,8 @@ from curveflow.graph.expansion import Expansion
 from curveflow.graph.spec import Input, Output, Params, node
 from curveflow.nodes.analyze.chains import CHAINS, chain_expansion
 from curveflow.nodes.analyze.cloud import analyze_cloud
-from curveflow.nodes.analyze.select import choose_chain
+from curveflow.nodes.analyze.select import choose_chain, measured_params
+from curveflow.nodes.analyze.topology import prune_spurs
 from curveflow.nodes.types import Curve, Points, Report, Skeleton
 
 Chain = Literal["auto", "normal_vector", "crawling", "gravity", "trend", "trend_gravity",
@@ -51,6 +52,35 @@ def inliers_node(params: AnalyzeParams, points: Points) -> dict[str, Any]:
     return {"points": points if a.inliers.all() else points.take(a.inliers)}
 
 
+class PruneParams(Params):
+    band: float = Field(0.0, ge=0, description="Noise band width, cloud units: spurs "
+                        "shorter than this, or that never leave it, are removed (auto.fit "
+                        "uses the analysis' outlier distance max(6 σ̂, 2 R)); 0 = none.")
+    junctions: list[list[float]] | None = Field(None, description="Junction positions the "
+                                                "analysis found: spurs on a junction farther "
+                                                "than 2 × band from all of them are removed "
+                                                "too ([] = it found none); empty = no check.")
+
+
+@node("analyze.prune", version="1",
+      inputs={"skeleton": Input(Skeleton, "a traced skeleton (method.trend)")},
+      outputs={"skeleton": Output(Skeleton, "the skeleton without its noise spurs, branches "
+                                            "through former junctions joined"),
+               "points": Output(Points, "its vertices; ordered (and closed) when it is a "
+                                        "single branch (or loop)")})
+def prune_node(params: PruneParams, skeleton: Skeleton) -> dict[str, Any]:
+    """Remove the spurs of a traced skeleton that the cloud analysis does not support:
+    end branches on a junction that are shorter than the noise band or stay inside it,
+    or whose junction the analysis did not find; the branches left meeting at a node
+    are joined, so a plain arc stays one curve."""
+    sk = prune_spurs(skeleton, params.band, params.junctions)
+    single = len(sk.branches) == 1
+    loop = single and int(sk.edges[0, 0]) == int(sk.edges[0, 1])
+    xyz = sk.branches[0][:-1] if loop and len(sk.branches[0]) > 1 else sk.points()
+    return {"skeleton": sk, "points": Points(xyz, ordered=single, closed=loop,
+                                             frame=sk.frame)}
+
+
 class AutoFitParams(Params):
     goal: Literal["sketch", "accurate", "topology"] = Field(
         "accurate", description="'sketch': fastest interactive result; 'accurate': best "
@@ -79,6 +109,6 @@ def auto_fit_node(params: AutoFitParams, points: Points) -> Expansion:
     data = {**analysis.data, "goal": params.goal, "chain": chain, "reasons": why}
     text = (f"Chain: {chain} (goal {params.goal}).\n" + "\n".join(f"- {w}" for w in why)
             + "\n" + analysis.text)
-    return chain_expansion(chain, seed=params.seed,
-                           clean=bool(analysis.outlier_fraction),
+    return chain_expansion(chain, seed=params.seed, clean=bool(analysis.outlier_fraction),
+                           params=measured_params(analysis, params.goal),
                            values={"report": Report(data, text)})

@@ -5,7 +5,12 @@ The paper's recommendations, as rules over the measured attributes of
 
 - Normal Vector for ordered planar sections with little noise (§3.1.1, Conclusions:
   "computationally simple and highly interactive");
-- Crawling for quick 3D sketches (§3.1.2);
+- for the goal ``sketch``, the topology ``accurate`` finds at a lower cost: Trend with
+  two refinement passes instead of three (and no Gravity pass) where there are
+  junctions or corners, Normal Vector for ordered planar sections with little noise,
+  else the points ordered and fitted with the spline. Crawling, the paper's quick 3D
+  sketch (§3.1.2), measured slower and less faithful than that (docs/analysis.md) and
+  stays a fixed chain;
 - Trend for branching, closed and variable-density clouds (§3.1.3, §4: "consistently
   high-quality smoothing for both simple and topologically complex point sets"), alone
   for variable density (Gravity "needs a stable density") and for the goal
@@ -25,14 +30,19 @@ wider than a few point spacings); "high noise" is σ̂ > 0.01 × the skeleton le
 
 from __future__ import annotations
 
+from typing import Any
+
+import numpy as np
+
 from curveflow.graph.errors import InputError
 from curveflow.nodes.analyze.cloud import CloudAnalysis
 
-__all__ = ["GOALS", "choose_chain"]
+__all__ = ["GOALS", "choose_chain", "measured_params"]
 
 GOALS = ("sketch", "accurate", "topology")
 _LOW_NOISE = 2.0  # σ̂ / resolution
 _HIGH_NOISE = 0.01  # σ̂ / skeleton length
+_SKETCH_REFINE = 2  # Trend refinement passes for the goal sketch (3 by default)
 
 
 def choose_chain(analysis: CloudAnalysis, goal: str = "accurate") -> tuple[str, list[str]]:
@@ -46,7 +56,7 @@ def choose_chain(analysis: CloudAnalysis, goal: str = "accurate") -> tuple[str, 
     if goal not in GOALS:
         raise InputError(f"goal must be one of {', '.join(GOALS)} (got {goal!r})")
     if not analysis.is_curve:
-        raise InputError(f"this cloud is not a curve ({analysis.reason}); no curve "
+        raise InputError(f"points: this cloud is not a curve ({analysis.reason}); no curve "
                          "fitting method applies — crop it to one feature or slice it first")
     dist = analysis.distribution
     sig, res, length = analysis.noise, analysis.resolution, analysis.length
@@ -57,19 +67,28 @@ def choose_chain(analysis: CloudAnalysis, goal: str = "accurate") -> tuple[str, 
     noise_txt = (f"noise σ ≈ {sig:.3g} is {'high' if high else 'low' if low else 'moderate'} "
                  f"({sig / res:.1f} × resolution, {100 * sig / length:.2f} % of the length)")
     why: list[str] = []
+    junctions = analysis.skeleton is not None and analysis.skeleton.n_junctions > 0
     if goal == "topology":
         chain = "trend"
         why.append("goal 'topology': the Trend skeleton first, with its branches and "
-                   "junctions (§3.1.3)")
+                   "junctions (§3.1.3); spurs inside the noise band and junctions the "
+                   "analysis did not find are pruned")
+    elif goal == "sketch" and (junctions or dist == "angular"):
+        chain = "trend"
+        why.append("goal 'sketch' keeps the topology of 'accurate': Trend traces the "
+                   + ("branches and junctions" if junctions else "corners")
+                   + " (§3.1.3), with two refinement passes instead of three and no Gravity "
+                   "pass, which is what makes it faster")
+    elif goal == "sketch" and organised_planar and low:
+        chain = "normal_vector"
+        why.append("ordered planar section with little noise: Normal Vector, the fast "
+                   "interactive method (§3.1.1)")
     elif goal == "sketch":
-        if organised_planar and low:
-            chain = "normal_vector"
-            why.append("ordered planar section with little noise: Normal Vector, the "
-                       "fast interactive method (§3.1.1)")
-        else:
-            chain = "crawling"
-            why.append("goal 'sketch': Crawling gives a quick sketch of unordered or 3D "
-                       "clouds (§3.1.2)")
+        chain = "spline"
+        why.append(f"goal 'sketch' on one {'closed' if analysis.closed else 'open'} curve: "
+                   "the points are put in curve order and fitted with the smoothing "
+                   "B-spline directly, the fastest chain (Crawling, the paper's quick "
+                   "sketch, measured slower and less faithful: docs/analysis.md)")
     elif organised_planar and low and dist in ("open", "closed", "smooth_joints"):
         chain = "normal_vector"
         why.append("ordered planar section with little noise: Normal Vector (§3.1.1)")
@@ -102,3 +121,27 @@ def choose_chain(analysis: CloudAnalysis, goal: str = "accurate") -> tuple[str, 
     why.append(noise_txt)
     why.append("a smoothing B-spline fit turns the points into curves (§3.1)")
     return chain, why
+
+
+def measured_params(analysis: CloudAnalysis, goal: str = "accurate"
+                    ) -> dict[str, dict[str, Any]]:
+    """Node type → the params auto.fit sets from the analysis (and the goal) on every
+    node of that type in the chain it runs:
+
+    - ``analyze.prune``: ``band`` = the outlier distance T = max(6 σ̂, 2 R) (a spur that
+      does not leave the noise band is noise) and ``junctions`` = the junctions the
+      analysis found (the traced skeleton keeps no other);
+    - ``fit.bspline``: no split at corners (``corner_angle`` empty) when the analysis
+      looked for corners (a cloud without junctions) and found none;
+    - goal ``sketch``: ``method.trend`` with two refinement passes instead of three.
+    """
+    if not analysis.is_curve or analysis.skeleton is None or analysis.profile is None:
+        return {}
+    out: dict[str, dict[str, Any]] = {
+        "analyze.prune": {"band": analysis.outlier_distance,
+                          "junctions": np.asarray(analysis.skeleton.junctions).tolist()}}
+    if not analysis.skeleton.n_junctions and not analysis.profile.corners:
+        out["fit.bspline"] = {"corner_angle": None}
+    if goal == "sketch":
+        out["method.trend"] = {"refine_iterations": _SKETCH_REFINE}
+    return out
