@@ -14,9 +14,7 @@ from curveflow.nodes.analyze.select import choose_chain, measured_params
 from curveflow.nodes.analyze.topology import prune_spurs
 from curveflow.nodes.types import Curve, Points, Report, Skeleton
 
-Chain = Literal["auto", "normal_vector", "crawling", "gravity", "trend", "trend_gravity",
-                "spline"]
-assert set(CHAINS) | {"auto"} == set(Chain.__args__), "Chain lists every entry of CHAINS"
+Chain = Literal[("auto", *CHAINS)]  # type: ignore[valid-type]  # every entry of the table
 
 
 class AnalyzeParams(Params):
