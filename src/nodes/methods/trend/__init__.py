@@ -16,6 +16,8 @@ One module per step, in the order :func:`trend_skeleton` runs them:
 - :mod:`.network` — the traced graph: branches, clean-up, pieces between nodes;
 - :mod:`.junctions` — junctions and corners placed where the branches' lines meet;
 - :mod:`.refinement` — the refinement on the cloud (local fits, ends, joins);
+- :mod:`.regression` — batched weighted local regressions (the refinement's fits, the
+  rank test of the tracer's lateral fit);
 - :mod:`.bridges` — optional gap bridging (inferred stretches);
 - :mod:`.skeleton` — the entry point and its result;
 - :mod:`.tolerances` — every tolerance, relative to r or the step s.

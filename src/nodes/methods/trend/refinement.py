@@ -27,7 +27,7 @@ from curveflow.nodes.methods.trend.tolerances import (
 __all__ = ["refine"]
 
 _CAP = 3000  # a fit window holds at most this many cloud points (evenly thinned beyond)
-_BLOCK_ROWS = 1 << 13  # windows are fitted in blocks of about this many point rows
+_BLOCK_ROWS = 1 << 16  # windows are fitted in blocks of about this many point rows
 
 
 def _resample(P: np.ndarray, spacing: float) -> np.ndarray:

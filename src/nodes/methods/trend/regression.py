@@ -120,9 +120,11 @@ def local_fits(rel: np.ndarray, u: np.ndarray, starts: np.ndarray, quad: bool | 
     """
     n = np.diff(starts)
     seg = np.repeat(np.arange(len(n)), n)
-    a = np.abs(u)
-    wt = np.clip(1.0 - a * a * a, 0.0, None)
-    wt *= wt * wt  # tricube
+    wt = np.abs(u)
+    wt *= wt * wt
+    np.subtract(1.0, wt, out=wt)
+    np.maximum(wt, 0.0, out=wt)
+    wt *= wt * wt  # tricube (1 − |u|³)³ on |u| < 1
     m = wt > 0
     cnt = np.bincount(seg, weights=m, minlength=len(n))
     ok = cnt >= _FIT_MIN

@@ -48,21 +48,16 @@ def lateral_fit(x: np.ndarray, q: np.ndarray, h: np.ndarray, radius: float) -> n
     if len(x) < 4:
         return q + lat.mean(axis=0)
     ts = t / radius
-    t2 = ts * ts
-    s1, s2 = ts.sum(), t2.sum()
-    n = float(len(ts))
+    V = np.stack([np.ones_like(ts), ts, ts * ts])
+    G, b = V @ V.T, V @ lat  # Σtⁱ⁺ʲ and Σtⁱ·lat
     a = None
-    if ts.min() < -0.4 and ts.max() > 0.4 and len(x) >= 8:
-        s3, s4 = (t2 * ts).sum(), (t2 * t2).sum()
-        G = np.array([[n, s1, s2], [s1, s2, s3], [s2, s3, s4]])
-        if full_rank(G[None], len(ts))[0]:
-            a = np.linalg.solve(G, np.vstack([lat.sum(axis=0), np.stack([ts, t2]) @ lat]))[0]
+    if ts.min() < -0.4 and ts.max() > 0.4 and len(x) >= 8 and full_rank(G[None], len(ts))[0]:
+        a = np.linalg.solve(G, b)[0]
     if a is None:
-        G = np.array([[n, s1], [s1, s2]])
-        if full_rank(G[None], len(ts))[0]:
-            a = np.linalg.solve(G, np.vstack([lat.sum(axis=0), ts @ lat]))[0]
+        if full_rank(G[None, :2, :2], len(ts))[0]:
+            a = np.linalg.solve(G[:2, :2], b[:2])[0]
         else:
-            a = np.linalg.lstsq(np.column_stack([np.ones_like(ts), ts]), lat, rcond=None)[0][0]
+            a = np.linalg.lstsq(V[:2].T, lat, rcond=None)[0][0]
     if not np.all(np.isfinite(a)) or np.linalg.norm(a) > radius:
         a = lat.mean(axis=0)
     return q + a
