@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.interpolate import BSpline
-from scipy.linalg import LinAlgError, cho_solve_banded, cholesky_banded
+from scipy.linalg import get_lapack_funcs
 from scipy.sparse import csr_matrix, diags
 
 from curveflow.graph.errors import InputError
@@ -17,6 +17,10 @@ __all__ = ["Normal", "design", "penalty"]
 
 _LOG_LAMBDA = np.arange(-9.0, 9.5, 1.0)  # coarse grid of log10(λ) (λ relative, see _Normal)
 _PENALTY_ORDER = 2  # difference order of the penalty (3 measured no better)
+# LAPACK's banded Cholesky factor and solve, called directly: the λ search runs them ~30
+# times per fit, where scipy.linalg's cholesky_banded/cho_solve_banded wrappers cost more
+# than the routines (their inputs here are finite by construction: checked on entry)
+_PBTRF, _PBTRS = get_lapack_funcs(("pbtrf", "pbtrs"), (np.empty((1, 1)),))
 
 
 def design(u: np.ndarray, t: np.ndarray, p: int, m: int, closed: bool) -> csr_matrix:
@@ -97,26 +101,36 @@ class Normal:
                    np.asarray(b.T @ x)[order], float((x * x).sum()), order, len(x))
 
     def _factor(self, lam: float) -> np.ndarray:
-        try:
-            return cholesky_banded(self.ab_a + lam * self.ab_p if lam > 0 else self.ab_a,
-                                   check_finite=False)  # finite: checked on entry
-        except LinAlgError as err:
+        """Upper banded Cholesky factor of A + λP (LAPACK ``pbtrf``)."""
+        c, info = _PBTRF(self.ab_a + lam * self.ab_p if lam > 0 else self.ab_a, lower=0)
+        if info > 0:
             raise InputError(
                 "least-squares fit is singular: some control points have no points "
-                "under them; use fewer control points or smoothing='auto'") from err
+                "under them; use fewer control points or smoothing='auto'")
+        if info < 0:
+            raise RuntimeError(f"pbtrf: illegal argument {-info} (internal error)")
+        return c
+
+    @staticmethod
+    def _solve(c: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """(A + λP)⁻¹ b from its :meth:`_factor` (LAPACK ``pbtrs``)."""
+        x, info = _PBTRS(c, b, lower=0)
+        if info != 0:
+            raise RuntimeError(f"pbtrs: illegal argument {-info} (internal error)")
+        return x
 
     def solve(self, lam: float) -> np.ndarray:
         """(m, d) coefficients (control points) for λ (0: plain least squares)."""
-        c = cho_solve_banded((self._factor(lam), False), self.r, check_finite=False)
+        c = self._solve(self._factor(lam), self.r)
         out = np.empty_like(c)
         out[self.order] = c
         return out
 
     def _score(self, log_lam: float, sigma: float | None, d: int) -> float:
-        cb = (self._factor(10.0**log_lam), False)
-        c = cho_solve_banded(cb, self.r, check_finite=False)
+        cb = self._factor(10.0**log_lam)
+        c = self._solve(cb, self.r)
         # edf = tr((A + λP)⁻¹ A)
-        edf = float(np.trace(cho_solve_banded(cb, self.a_dense, check_finite=False)))
+        edf = float(np.trace(self._solve(cb, self.a_dense)))
         rss = max(self.xx - 2.0 * float((c * self.r).sum())
                   + float((c * (self.a_dense @ c)).sum()), 0.0)
         if sigma is None:
