@@ -77,15 +77,13 @@ def _components(A: np.ndarray, among: np.ndarray | None = None) -> np.ndarray:
     labels = np.full(n, -1, dtype=np.int64)
     k = 0
     while free.any():
-        seed = int(np.argmax(free))
-        reached = np.zeros(n, dtype=bool)
-        reached[seed] = True
-        front = reached.copy()
+        front = np.zeros(n, dtype=bool)
+        front[np.argmax(free)] = True  # the smallest free index seeds component k
         while front.any():
-            front = A[front].any(axis=0) & free & ~reached
-            reached |= front
-        labels[reached] = k
-        free &= ~reached
+            free ^= front  # front ⊆ free
+            labels[front] = k
+            front = A[front].any(axis=0)
+            front &= free
         k += 1
     return labels
 
@@ -163,10 +161,13 @@ def _merge_close(dirs: np.ndarray, sizes: np.ndarray) -> tuple[np.ndarray, np.nd
     if len(dirs) < 2:
         return dirs, sizes
     close = (dirs @ dirs.T) > _EXTRA_SEP_COS
-    lab = _components(close) if close.sum() > len(dirs) else np.arange(len(dirs))
-    k = lab.max() + 1
-    sums = _label_sums(lab, dirs * sizes[:, None], k)
-    tot = np.bincount(lab, weights=sizes, minlength=k).astype(np.int64)
+    sums = dirs * sizes[:, None]
+    tot = sizes.astype(np.int64)
+    if close.sum() > len(dirs):  # some pair within 45° (else every trend is its own)
+        lab = _components(close)
+        k = lab.max() + 1
+        sums = _label_sums(lab, sums, k)
+        tot = np.bincount(lab, weights=sizes, minlength=k).astype(np.int64)
     sums /= np.linalg.norm(sums, axis=1, keepdims=True)
     order = np.argsort(-tot, kind="stable")
     return sums[order], tot[order]
