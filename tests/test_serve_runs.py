@@ -145,6 +145,33 @@ def test_a_superseded_run_is_dropped_and_never_reported(tmp_path) -> None:
     assert all(e["report"]["revision"] == second["revision"] for e in ends)
 
 
+def test_a_superseded_run_leaves_no_node_solved_without_a_value(tmp_path) -> None:
+    """A node that finished inside a run an edit then superseded has no value to
+    show (the run's results are dropped): it is stale, never executed-but-409."""
+    def doc(seconds: float) -> dict[str, Any]:
+        return {"curveflow": 1, "name": "two", "nodes": {
+            "fast": {"type": "test.slow", "params": {"value": 1.0}},
+            "slow": {"type": "test.slow", "params": {"value": 2.0, "seconds": seconds}}}}
+
+    with slow_client(tmp_path) as c:
+        c.put("/api/graph", json=doc(3.0))
+        deadline = time.monotonic() + 10
+        while True:
+            nodes = c.get("/api/state").json()["nodes"]
+            if nodes["fast"]["status"] == "executed" and nodes["slow"]["status"] == "running":
+                break
+            assert time.monotonic() < deadline, nodes
+            time.sleep(0.02)
+        c.put("/api/graph", json=doc(0.0))
+        fast = c.get("/api/state").json()["nodes"]["fast"]
+        early = c.get("/api/value/fast/value")
+        report = c.post("/api/run").json()
+        value = c.get("/api/value/fast/value")
+    assert fast["status"] == "stale" and early.status_code == 409
+    assert report["nodes"]["fast"]["status"] == "cached"
+    assert value.json()["value"]["value"] == 1.0
+
+
 def test_progress_and_node_events_carry_the_revision(tmp_path) -> None:
     with slow_client(tmp_path) as c, c.stream("GET", "/api/events?until=run-end") as r:
         put = c.put("/api/graph", json=slow_doc(5.0, 0.3)).json()

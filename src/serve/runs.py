@@ -129,6 +129,12 @@ class Runner:
         its results are dropped."""
         if not run.cancelled:
             run.cancelled = True
+            # what it reported finished (or running) has no value to show: stale again
+            for node_id, st in self._states.items():
+                held = self._results.get(node_id)
+                if st.status in (*SOLVED, "running") and (held is None or
+                                                          held[0] != st.signature):
+                    self._states[node_id] = NodeState("stale", signature=st.signature)
             self.hub.publish("run-cancelled", {"revision": run.snap.revision, "run": run.id,
                                                "seconds": round(time.perf_counter() - run.t0,
                                                                 6)})
