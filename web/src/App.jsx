@@ -12,6 +12,7 @@ import * as G from "./graphdoc.js";
 import FilePicker from "./FilePicker.jsx";
 import NodeBox from "./NodeBox.jsx";
 import Palette, { DRAG_TYPE } from "./Palette.jsx";
+import { folderOf, relative, resolve } from "./paths.js";
 import ParamPanel from "./ParamPanel.jsx";
 import Preview from "./Preview.jsx";
 
@@ -20,6 +21,23 @@ const UI_DELAY = 800; // ms after the last move: positions are only saved, never
 const HISTORY = 200;
 const nodeTypes = { curveflow: NodeBox };
 const EMPTY = { curveflow: 1, name: "untitled", nodes: {} };
+
+/** How far a run is, from the engine's progress events: finished nodes out of the
+ * plan's, plus the share of the tasks done since the last node finished, of those
+ * known by now (a node's tasks are only counted once it starts, so the engine's own
+ * tasks_done/tasks_total can fall when a mapped node starts). Never goes back. */
+export class RunMeter {
+  next(m) {
+    if (this.run !== m.run) Object.assign(this, { run: m.run, nodes: -1, base: 0, best: 0 });
+    if (m.nodes_done !== this.nodes) Object.assign(this, { nodes: m.nodes_done, base: m.tasks_done });
+    const open = m.tasks_total - this.base;
+    const inner = open > 0 ? Math.min(1, (m.tasks_done - this.base + (m.task_fraction ?? 0)) / open) : 0;
+    const total = Math.max(m.nodes_total, 1);
+    const now = Math.min(1, (m.nodes_done + (m.nodes_done < total ? inner : 0)) / total);
+    this.best = Math.max(this.best, now);
+    return this.best;
+  }
+}
 
 function edgesOf(doc, catalogue) {
   const out = [];
@@ -59,10 +77,12 @@ function Editor() {
   const latest = useRef(0); // the server's revision of the document on screen
   const editSeq = useRef(0); // edits made so far
   const unsent = useRef(false); // edits not yet accepted by the server
+  const placed = useRef(false); // positions the layout gave, not on the server yet
   const shiftHeld = useRef(false);
   const dragFrom = useRef(null); // the document when the current drag began
   const timer = useRef(null);
   const clipboard = useRef(null);
+  const meter = useRef(new RunMeter());
 
   docRef.current = doc;
   const say = useCallback((text, kind = "info") => setToast({ text, kind, at: Date.now() }), []);
@@ -82,10 +102,13 @@ function Editor() {
       }
     }
     history.current = { past: [], future: [], key: null, at: 0 };
+    // they go with the next edit, or a save (so the file gets what is on screen)
+    placed.current = next !== view.graph;
     docRef.current = next;
     setDoc(next);
     setFile(view.path ?? null);
-    setSaved(JSON.stringify(view.graph));
+    // positions the layout gave are not an edit: the graph opens clean
+    setSaved(JSON.stringify(next));
     latest.current = view.revision;
     setProblems(problemsOf(view));
     setLoaded(true);
@@ -137,8 +160,7 @@ function Editor() {
     es.addEventListener("progress", (e) => {
       const m = parse(e);
       if (!mine(m)) return;
-      const total = Math.max(m.tasks_total, 1);
-      const fraction = Math.min(1, (m.tasks_done + (m.task_fraction ?? 0)) / total);
+      const fraction = meter.current.next(m);
       setRunning(true);
       setProgress({ fraction, node: m.node, message: m.message, done: m.nodes_done, total: m.nodes_total });
       if (m.task_fraction != null) setStates((s) => (s[m.node] ? { ...s, [m.node]: { ...s[m.node], status: "running", progress: m.task_fraction } } : s));
@@ -158,6 +180,7 @@ function Editor() {
   /** PUT the document as it is now; the answer's revision is the one shown from then on. */
   const send = useCallback(async () => {
     const seq = editSeq.current;
+    placed.current = false;
     try {
       const view = await api.putGraph(docRef.current);
       if (seq !== editSeq.current) return; // a newer edit is on its way
@@ -180,7 +203,7 @@ function Editor() {
 
   /** Send what is pending now (before a save, a run or a download). */
   const flush = useCallback(async () => {
-    if (!unsent.current) return;
+    if (!unsent.current && !placed.current) return;
     clearTimeout(timer.current);
     await send();
   }, [send]);
@@ -352,7 +375,8 @@ function Editor() {
       try {
         await adopt(await api.open(p));
       } catch (err) {
-        say(`cannot open ${p}: ${err.message}${err.status === 422 ? `: ${problemsOf(err).map((x) => `${x.where}: ${x.message}`).join("; ")}` : ""}`, "error");
+        const why = err.status === 422 && problemsOf(err).length ? problemsOf(err).map((x) => `${x.where}: ${x.message}`).join("; ") : err.message;
+        say(`cannot open ${p}: ${why}`, "error");
       }
     },
   }), [adopt, say]);
@@ -375,13 +399,27 @@ function Editor() {
       say(`run: ${err.message}`, "error");
     }
   }, [flush, refreshState, say]);
-  const browse = useCallback((role, done) => setPicker({ mode: role === "write" ? "save" : "open", done }), []);
+  /** The file picker for a path param: it lists --root, the param is relative to the
+   * graph file's folder (the root for a graph never saved), as on the command line. */
+  const browse = useCallback((role, current, done) => {
+    const base = folderOf(file);
+    setPicker({
+      mode: role === "write" ? "save" : "open",
+      start: (current && resolve(base, current)) || (base ? `${base}/` : ""),
+      done: (p) => done(relative(base, p)),
+    });
+  }, [file]);
 
   // ---- keyboard ---------------------------------------------------------------------
   useEffect(() => {
     const onKey = (e) => {
       shiftHeld.current = e.shiftKey;
-      const typing = /^(INPUT|TEXTAREA|SELECT)$/.test(document.activeElement?.tagName);
+      const el = document.activeElement;
+      // typing: the browser's own undo, copy, paste and delete work inside the field
+      const typing = el?.isContentEditable || el?.tagName === "TEXTAREA" ||
+        (el?.tagName === "INPUT" && !/^(checkbox|radio|range|button|submit|reset|color|file)$/.test(el.type));
+      // a focused slider, toggle or drop-down: Delete and the clipboard keys are not for the graph
+      const control = /^(INPUT|SELECT)$/.test(el?.tagName);
       const mod = e.ctrlKey || e.metaKey;
       if (mod && e.key.toLowerCase() === "s") {
         e.preventDefault();
@@ -395,6 +433,8 @@ function Editor() {
       } else if (mod && e.key.toLowerCase() === "y") {
         e.preventDefault();
         undoRedo(false);
+      } else if (control) {
+        // nothing else for the graph while a form control has the focus
       } else if (mod && e.key.toLowerCase() === "c") {
         const ids = rfNodes.filter((n) => n.selected).map((n) => n.id);
         if (ids.length) {
@@ -503,7 +543,7 @@ function Editor() {
       </main>
       <aside className="side">
         <div className="side-params">
-          <ParamPanel id={one} decl={decl} spec={spec} state={one ? states[one] : null} problems={one ? problems.filter((p) => p.where.startsWith(`nodes.${one}.`) || p.where === `nodes.${one}`) : []} onParam={(id, name, v) => edit(G.setParam(docRef.current, id, name, v), { key: `param:${id}.${name}` })} onBrowse={browse} />
+          <ParamPanel id={one} decl={decl} spec={spec} state={one ? states[one] : null} problems={one ? problems.filter((p) => p.where.startsWith(`nodes.${one}.`) || p.where === `nodes.${one}`) : []} onParam={(id, name, v, { merge = false } = {}) => edit(G.setParam(docRef.current, id, name, v), { key: merge ? `param:${id}.${name}` : null })} onBrowse={browse} />
         </div>
         <Preview id={one} decl={decl} spec={spec} state={one ? states[one] : null} />
       </aside>

@@ -2,14 +2,19 @@
 // file to open, or type a name to save to. Paths are relative to --root.
 import { useEffect, useState } from "react";
 import { api } from "./api.js";
+import { folderOf } from "./paths.js";
 
 export default function FilePicker({ mode, start = "", filter, done, onClose }) {
-  const [dir, setDir] = useState(start.includes("/") ? start.slice(0, start.lastIndexOf("/")) : "");
+  const [dir, setDir] = useState(folderOf(start));
   const [name, setName] = useState(start.split("/").pop());
   const [listing, setListing] = useState(null);
   const [error, setError] = useState("");
   useEffect(() => {
-    api.files(dir, filter).then((l) => { setListing(l); setError(""); }, (err) => setError(err.message));
+    api.files(dir, filter).then((l) => { setListing(l); setError(""); }, (err) => {
+      // a folder not made yet (a writer's out/): start in the nearest one that exists
+      if (err.status === 404 && dir) setDir(folderOf(dir));
+      else setError(err.message);
+    });
   }, [dir, filter]);
   const entries = (listing?.entries || []).map((e) => ({ ...e, dir: e.kind === "folder" }));
   const choose = (path) => {

@@ -2,7 +2,10 @@
 // outputs on the right (coloured by port type; the type is in the tooltip and the
 // legend), its run state and seconds, and its problems or error. Its size follows the
 // rules of the server's layout (curveflow.graph.layout: a 40 px header, 20 px per port
-// row), so the canvas and `curveflow graph --format png` draw the same picture.
+// row), so the canvas and `curveflow graph --format png` draw the same picture; an
+// error never changes that size: it is a one-line badge hung in the gap below the box
+// (the layout leaves 28 px between boxes), its full text in the tooltip and in the
+// parameter panel.
 import { Handle, Position } from "@xyflow/react";
 import { memo } from "react";
 import { statusColour, typeColour } from "./colours.js";
@@ -29,6 +32,13 @@ export function formatSeconds(s) {
   if (s < 0.001) return "<1 ms";
   if (s < 1) return `${Math.round(s * 1000)} ms`;
   return `${s.toFixed(s < 10 ? 2 : 1)} s`;
+}
+
+/** The badge's words: the first line of the error, without the node's own
+ * "nodes.<id>." in front of a problem (the tooltip has all of it). */
+export function badgeText(id, text) {
+  const own = `nodes.${id}.`;
+  return text.split("\n")[0].split("; ").map((p) => (p.startsWith(own) ? p.slice(own.length) : p)).join("; ");
 }
 
 function NodeBox({ id, data, selected }) {
@@ -67,7 +77,7 @@ function NodeBox({ id, data, selected }) {
           </div>
         ))}
       </div>
-      {message ? <div className="node-error" title={message}>{message}</div> : null}
+      {message ? <div className="node-error" role="alert" title={message}>⚠ {badgeText(id, message)}</div> : null}
     </div>
   );
 }

@@ -80,7 +80,7 @@ function NumberField({ name, s, value, onChange }) {
         step={range.step}
         value={disabled ? range.min : Math.min(Math.max(value, range.min), range.max)}
         disabled={disabled}
-        onChange={(e) => onChange(Number(e.target.value))}
+        onChange={(e) => onChange(Number(e.target.value), { merge: true })}
         onPointerUp={(e) => {
           const v = Number(e.target.value);
           if (v >= range.max - range.step || v <= range.min + range.step) setRange(sliderRange(s, v));
@@ -140,9 +140,20 @@ function TextField({ name, value, onChange, path, onBrowse }) {
   return (
     <div className="text-field">
       <input type="text" aria-label={`${name} text`} value={text} onChange={(e) => setText(e.target.value)} onBlur={commit} onKeyDown={(e) => e.key === "Enter" && commit()} />
-      {path ? <button type="button" onClick={() => onBrowse(path, (p) => onChange(p))} title={`Choose a file inside the served folder (${path === "write" ? "to write" : "to read"})`}>Browse…</button> : null}
+      {path ? <button type="button" onClick={() => onBrowse(path, value, (p) => onChange(p))} title={`Choose a file inside the served folder (${path === "write" ? "to write" : "to read"})`}>Browse…</button> : null}
     </div>
   );
+}
+
+/** What unticking "auto" puts in a nullable field without a default: a value of the
+ * field's own type (false for a flag, the lower bound for a number). */
+export function firstValue(s) {
+  if (s.type === "boolean") return false;
+  if (s.type === "string") return "";
+  if (s.type === "array") return [];
+  if (s.type === "object") return {};
+  const lo = s.minimum ?? (s.exclusiveMinimum != null ? s.exclusiveMinimum + 1 : 1);
+  return s.type === "integer" ? Math.ceil(lo) : lo;
 }
 
 function Field({ name, schema, root, value, set, problems, path, onBrowse }) {
@@ -173,7 +184,7 @@ function Field({ name, schema, root, value, set, problems, path, onBrowse }) {
   } else {
     widget = <JsonField name={name} value={current} onChange={set} />;
   }
-  const autoDefault = s.default ?? (s.type === "integer" ? (s.minimum ?? 1) : s.minimum ?? s.exclusiveMinimum ?? 1);
+  const autoDefault = s.default ?? firstValue(s);
   return (
     <div className={`field${mine.length ? " invalid" : ""}${value !== undefined ? " set" : ""}`} data-param={name}>
       <div className="field-head">
@@ -223,7 +234,7 @@ export default function ParamPanel({ id, decl, spec, state, problems, onParam, o
           schema={schema}
           root={root}
           value={(decl.params || {})[name]}
-          set={(v) => onParam(id, name, v)}
+          set={(v, opts) => onParam(id, name, v, opts)}
           problems={fieldProblems}
           path={pathRole(name)}
           onBrowse={onBrowse}

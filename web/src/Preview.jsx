@@ -101,6 +101,11 @@ export default function Preview({ id, decl, spec, state }) {
     fetchPreview(main, under).then((res) => {
       if (!live || res.superseded) return;
       setBusy(false);
+      if (res.pending) {
+        setShown({ pending: true });
+        viewer.current.show([], 2);
+        return;
+      }
       if (res.error) {
         setShown({ error: res.error });
         viewer.current.show([], 2);
@@ -142,7 +147,7 @@ export default function Preview({ id, decl, spec, state }) {
         <button type="button" className="fit" onClick={() => viewer.current.fit()} title="Zoom to fit">⤢</button>
       </div>
       <div className="preview-info">
-        {!id ? "Select a node to preview its output." : !ready ? (state?.status === "failed" ? "The node failed: see its error above." : `No result for the current parameters yet${state?.status ? ` (${state.status})` : ""}.`) : shown?.error ? <span className="field-error">{shown.error}</span> : info ? describe(info) : null}
+        {!id ? "Select a node to preview its output." : !ready || shown?.pending ? (state?.status === "failed" ? "The node failed: see its error above." : `No result for the current parameters yet${shown?.pending ? " (solving)" : state?.status ? ` (${state.status})` : ""}.`) : shown?.error ? <span className="field-error">{shown.error}</span> : info ? describe(info) : null}
       </div>
       <div className={`viewport${geometric && ready ? "" : " hidden"}`} ref={box} />
       {ready && shown?.table ? <Table table={shown.table} /> : null}

@@ -252,7 +252,7 @@ export function splitFlagged(polylines, closed, flags) {
 async function get(url, signal) {
   const r = await fetch(url, { credentials: "same-origin", signal });
   const body = await r.json().catch(() => ({}));
-  if (!r.ok) throw new Error(body.message || body.detail || `${r.status} ${r.statusText}`);
+  if (!r.ok) throw Object.assign(new Error(body.message || body.detail || `${r.status} ${r.statusText}`), { code: body.error });
   return body;
 }
 
@@ -282,7 +282,10 @@ async function answer(e) {
     const transfer = layers.flatMap((l) => (l.colours ? [l.xyz.buffer, l.colours.buffer] : [l.xyz.buffer]));
     self.postMessage({ job, dim, layers, info, table: tableOf(value) }, transfer);
   } catch (err) {
-    if (err.name !== "AbortError") self.postMessage({ job, error: String(err.message || err) });
+    // not_solved: the node finished in a run still going (its value comes with the
+    // run's end, and so does a new state that asks again)
+    if (err.code === "not_solved") self.postMessage({ job, pending: true });
+    else if (err.name !== "AbortError") self.postMessage({ job, error: String(err.message || err) });
   } finally {
     controllers.delete(job);
   }
@@ -290,6 +293,18 @@ async function answer(e) {
 
 // a worker answers messages; imported elsewhere (the unit tests) this file only exports
 if (typeof WorkerGlobalScope !== "undefined") self.onmessage = answer;
+
+/** A report's data as [dotted.key, value] rows: nested objects opened (three levels
+ * deep), numbers in lists shortened to six significant digits. */
+export function flatRows(data, prefix = "", depth = 0) {
+  const rows = [];
+  for (const [k, x] of Object.entries(data)) {
+    const key = prefix ? `${prefix}.${k}` : k;
+    if (x && typeof x === "object" && !Array.isArray(x) && depth < 2) rows.push(...flatRows(x, key, depth + 1));
+    else rows.push([key, x && typeof x === "object" ? JSON.stringify(x, (_, y) => (typeof y === "number" ? +y.toPrecision(6) : y)) : x]);
+  }
+  return rows;
+}
 
 /** Metrics, Reports and Tables as {columns, rows} (plus a report's text); numbers,
  * text and file lists as one-column tables. */
@@ -299,11 +314,12 @@ export function tableOf(v) {
     for (const [k, x] of Object.entries(v.tags || {})) rows.push([k, x]);
     return { title: v.label, columns: ["name", "value"], rows };
   }
-  if (v.kind === "table") return { columns: v.columns, rows: v.rows };
-  if (v.kind === "report") {
-    const rows = Object.entries(v.data || {}).map(([k, x]) => [k, typeof x === "object" ? JSON.stringify(x) : x]);
-    return { text: v.text, columns: ["field", "value"], rows };
+  if (v.kind === "table") {
+    // one row of many columns reads better down the narrow panel: column | value
+    if (v.rows.length === 1 && v.columns.length > 3) return { columns: ["column", "value"], rows: v.columns.map((c, j) => [c, v.rows[0][j]]) };
+    return { columns: v.columns, rows: v.rows };
   }
+  if (v.kind === "report") return { text: v.text, columns: ["field", "value"], rows: flatRows(v.data || {}) };
   if (v.kind === "files") return { columns: ["file"], rows: v.paths.map((p) => [p]) };
   if (["points", "curve", "skeleton"].includes(v.kind)) return null;
   return { columns: [v.type || "value"], rows: [[v.value !== undefined ? (typeof v.value === "object" ? JSON.stringify(v.value) : v.value) : v.summary ?? ""]] };

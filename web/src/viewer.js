@@ -212,6 +212,7 @@ export class Viewer {
     if (!big.length) {
       this.renderer.autoClear = true;
       this.renderer.render(this.scene, this.camera);
+      this._drawn();
       return;
     }
     const passes = Math.ceil(Math.max(...big.map((o) => o.geometry.attributes.position.count)) / CHUNK);
@@ -228,8 +229,15 @@ export class Viewer {
       this.renderer.render(this.scene, this.camera);
       for (const o of objects) o.visible = true;
       if (!last) this.pending = requestAnimationFrame(() => draw(pass + 1));
+      else this._drawn();
     };
     draw(0);
+  }
+
+  /** Count complete pictures on the container (data-drawn), so a script can tell a
+   * finished picture from one still being drawn chunk by chunk. */
+  _drawn() {
+    this.container.dataset.drawn = String(Number(this.container.dataset.drawn || 0) + 1);
   }
 
   dispose() {

@@ -49,5 +49,12 @@ test("metrics and reports become tables", () => {
   const t = tableOf({ kind: "metrics", values: { d_percent: 41.5 }, label: "trend", tags: { case: "open" } });
   assert.deepEqual(t.rows, [["d_percent", 41.5], ["case", "open"]]);
   assert.equal(tableOf({ kind: "report", data: { a: 1 }, text: "hi" }).text, "hi");
+  // nested report data opened into dotted keys, lists' numbers shortened
+  assert.deepEqual(tableOf({ kind: "report", data: { n: 3, s: { a: { len: 1.23456789 }, b: [0.123456789, 2] } } }).rows,
+    [["n", 3], ["s.a.len", 1.23456789], ["s.b", "[0.123457,2]"]]);
+  // a one-row table is read down the panel
+  assert.deepEqual(tableOf({ kind: "table", columns: ["a", "b", "c", "d"], rows: [[1, 2, 3, 4]] }).rows,
+    [["a", 1], ["b", 2], ["c", 3], ["d", 4]]);
+  assert.deepEqual(tableOf({ kind: "table", columns: ["a", "b"], rows: [[1, 2], [3, 4]] }).rows, [[1, 2], [3, 4]]);
   assert.equal(splitFlagged([new Float32Array([0, 0, 0, 1, 0, 0])], false, [[true]]).dashed.length, 6);
 });
