@@ -1,15 +1,16 @@
 """Drive the canvas of ``curveflow serve`` in a real headless browser.
 
 :func:`serve` starts ``curveflow serve`` as a user would (a subprocess on a free
-localhost port) and yields the URL it prints, token included. :func:`chromium` starts
-Debian's Chromium (``/usr/bin/chromium``) through Playwright's Python package, never a
-browser Playwright downloads. Used by tests/test_serve_browser.py and
-benchmarks/bench_canvas.py.
+localhost port) and yields the URL it prints, token included; :class:`Api` calls its
+HTTP API as a script would. :func:`chromium` starts Debian's Chromium
+(``/usr/bin/chromium``) through Playwright's Python package, never a browser Playwright
+downloads. Used by tests/test_serve_browser.py and benchmarks/bench_canvas.py.
 """
 
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import re
 import socket
@@ -18,6 +19,8 @@ import sys
 import tempfile
 import threading
 import time
+import urllib.parse
+import urllib.request
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -69,6 +72,24 @@ def serve(graph: Path | None, root: Path, cache_dir: Path, *extra: str,
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
+
+
+class Api:
+    """``curveflow serve``'s HTTP API from its printed URL (the token as a Bearer
+    header, as docs/serve-api.md tells a script to)."""
+
+    def __init__(self, url: str) -> None:
+        parts = urllib.parse.urlsplit(url)
+        self.base = f"{parts.scheme}://{parts.netloc}/api/"
+        self.token = urllib.parse.parse_qs(parts.query)["token"][0]
+
+    def __call__(self, method: str, path: str, body: Any = None, timeout: float = 300.0
+                 ) -> Any:
+        data = None if body is None else json.dumps(body).encode()
+        req = urllib.request.Request(self.base + path, data=data, method=method, headers={
+            "Authorization": f"Bearer {self.token}", "Content-Type": "application/json"})
+        with urllib.request.urlopen(req, timeout=timeout) as answer:
+            return json.loads(answer.read())
 
 
 @contextlib.contextmanager
