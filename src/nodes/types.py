@@ -10,8 +10,10 @@ Coordinates are in the units of the input cloud (usually metres).
 
 from __future__ import annotations
 
+import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
+from math import comb
 from typing import Any
 
 import networkx as nx
@@ -234,7 +236,8 @@ class Points:
 @port_type("Curve")
 @dataclass(frozen=True, eq=False)
 class Curve:
-    """A non-rational B-spline curve C(u) = Σ_j N_{j,p}(u) P_j, evaluated exactly.
+    """A B-spline curve C(u) = Σ_j N_{j,p}(u) P_j, or with ``weights`` the rational
+    (NURBS) curve C(u) = Σ_j N_{j,p}(u) w_j P_j / Σ_j N_{j,p}(u) w_j, evaluated exactly.
 
     knots : (m,) float64 non-decreasing knot vector t (scipy ``BSpline`` convention,
         m = len(control) + degree + 1).
@@ -247,6 +250,16 @@ class Curve:
         inferred (bridged across a gap or extrapolated), not measured; the exporters cut
         the curve there exactly (knot insertion), so continuity is kept.
     meta : provenance (see :func:`_meta`).
+    weights : (len(control),) float64 > 0 for a rational curve (circles and ellipses
+        are exact only so); None for a plain B-spline. A closed rational curve is
+        clamped, its last control point equal to its first.
+    pieces : the exact primitives the curve is made of, in order, as JSON mappings
+        (``kind`` line | arc | ellipse, their parameters, ``stderr`` and ``domain``
+        [u0, u1], the parameter interval they occupy; written by
+        :mod:`curveflow.nodes.primitives`, which documents the fields); () for a
+        free-form curve. Exporters write them as CAD primitives. In 2D they are in the
+        curve's plane coordinates; :meth:`to_3d` maps their points through the frame
+        and adds the plane (``plane``: u, v, in which their angles are measured).
 
     The parameter domain is [t[p], t[m−p−1]].
     """
@@ -258,6 +271,8 @@ class Curve:
     frame: Frame | None = None
     inferred: np.ndarray = field(default_factory=lambda: np.empty((0, 2)))
     meta: Mapping[str, Any] = field(default_factory=dict)
+    weights: np.ndarray | None = None
+    pieces: tuple[Mapping[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
         t = _frozen(self.knots).reshape(-1)
@@ -279,6 +294,17 @@ class Curve:
         object.__setattr__(self, "degree", p)
         object.__setattr__(self, "inferred", iv)
         object.__setattr__(self, "meta", _meta(self.meta))
+        if self.weights is not None:
+            w = _frozen(self.weights).reshape(-1)
+            if len(w) != len(c) or not (np.isfinite(w).all() and (w > 0).all()):
+                raise ValueError(f"curve weights must be {len(c)} finite values > 0 (one "
+                                 f"per control point; got {len(w)})")
+            object.__setattr__(self, "weights", w)
+        object.__setattr__(self, "pieces", tuple(json.loads(json.dumps(list(self.pieces)))))
+
+    @property
+    def rational(self) -> bool:
+        return self.weights is not None
 
     @property
     def dim(self) -> int:
@@ -293,13 +319,30 @@ class Curve:
         return float(self.knots[p]), float(self.knots[len(self.knots) - p - 1])
 
     def _spline(self) -> BSpline:
-        return BSpline(self.knots, self.control, self.degree, extrapolate=False)
+        """The B-spline; for a rational curve the homogeneous one, (w P, w)."""
+        c = self.control if self.weights is None else np.column_stack(
+            [self.control * self.weights[:, None], self.weights])
+        return BSpline(self.knots, c, self.degree, extrapolate=False)
 
     def evaluate(self, u: np.ndarray, nu: int = 0) -> np.ndarray:
-        """Points (or the ``nu``-th derivative) at parameters u (clipped to the domain)."""
+        """Points (or the ``nu``-th derivative) at parameters u (clipped to the domain).
+
+        Rational curves: with A(u) = Σ N w P and w(u) = Σ N w (the homogeneous spline),
+        C = A / w and, by Leibniz, C⁽ᵏ⁾ = (A⁽ᵏ⁾ − Σ_{i=1..k} C(k, i) w⁽ⁱ⁾ C⁽ᵏ⁻ⁱ⁾) / w."""
         a, b = self.domain
         u = np.clip(np.asarray(u, dtype=np.float64), a, b)
-        return self._spline()(u, nu)
+        spl = self._spline()
+        if self.weights is None:
+            return spl(u, nu)
+        d = self.dim
+        hom = [spl(u, k) for k in range(nu + 1)]
+        out: list[np.ndarray] = []
+        for k in range(nu + 1):
+            acc = hom[k][..., :d]
+            for i in range(1, k + 1):
+                acc = acc - comb(k, i) * hom[i][..., d:] * out[k - i]
+            out.append(acc / hom[0][..., d:])
+        return out[nu]
 
     def is_inferred(self, u: np.ndarray) -> np.ndarray:
         """(n,) bool: parameter u lies strictly inside an inferred interval."""
@@ -331,10 +374,15 @@ class Curve:
         return polyline_length(self.sample(n), self.closed)
 
     def to_3d(self) -> Curve:
+        """World coordinates through the frame (an affine map: exact for rational curves
+        too, whose weights it keeps); the pieces' points are mapped and their plane
+        recorded."""
         if self.dim == 3 or self.frame is None:
             return self
-        return Curve(self.knots, self.frame.to_3d(self.control), self.degree, self.closed,
-                     inferred=self.inferred, meta=self.meta)
+        f = self.frame
+        return Curve(self.knots, f.to_3d(self.control), self.degree, self.closed,
+                     inferred=self.inferred, meta=self.meta, weights=self.weights,
+                     pieces=tuple(_piece_to_3d(p, f) for p in self.pieces))
 
     def encode(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         meta = {
@@ -342,19 +390,41 @@ class Curve:
             "closed": self.closed,
             "frame": self.frame.to_json() if self.frame else None,
             "meta": self.meta,
+            "pieces": list(self.pieces),
         }
-        return meta, {"knots": self.knots, "control": self.control, "inferred": self.inferred}
+        arrays = {"knots": self.knots, "control": self.control, "inferred": self.inferred}
+        if self.weights is not None:
+            arrays["weights"] = self.weights
+        return meta, arrays
 
     @classmethod
     def decode(cls, meta: Mapping[str, Any], arrays: Mapping[str, np.ndarray]) -> Curve:
         frame = Frame.from_json(meta["frame"]) if meta.get("frame") else None
         return cls(arrays["knots"], arrays["control"], int(meta["degree"]),
                    bool(meta["closed"]), frame, arrays.get("inferred", np.empty((0, 2))),
-                   meta.get("meta", {}))
+                   meta.get("meta", {}), arrays.get("weights"), tuple(meta.get("pieces", ())))
 
     def summary(self) -> str:
         kind = "closed" if self.closed else "open"
-        return f"{kind} {self.dim}D B-spline, degree {self.degree}, {len(self.control)} control pts"
+        if self.pieces:
+            names = [p.get("kind", "?") for p in self.pieces]
+            counts = ", ".join(f"{names.count(k)} {k}{'s' if names.count(k) > 1 else ''}"
+                               for k in dict.fromkeys(names))
+            return f"{kind} {self.dim}D curve of {len(names)} primitives ({counts})"
+        what = "NURBS" if self.weights is not None else "B-spline"
+        return f"{kind} {self.dim}D {what}, degree {self.degree}, {len(self.control)} control pts"
+
+
+def _piece_to_3d(piece: Mapping[str, Any], frame: Frame) -> dict[str, Any]:
+    """A 2D primitive (see ``Curve.pieces``) in world coordinates: its points
+    (``centre``, ``start``, ``end``) mapped through the frame; angles keep their meaning
+    in ``plane`` (the frame's u, v); standard errors stay in plane coordinates."""
+    out = dict(piece)
+    for key in ("centre", "start", "end"):
+        if key in out:
+            out[key] = frame.to_3d(np.asarray(out[key], dtype=np.float64)[None, :2])[0].tolist()
+    out["plane"] = {"u": frame.u.tolist(), "v": frame.v.tolist()}
+    return out
 
 
 @port_type("Skeleton")

@@ -1,0 +1,445 @@
+"""Lines, arcs and ellipses fitted to one ordered branch, their number and kind chosen
+by a criterion against the measured noise.
+
+Pipeline (each model's score is BIC = RSS/σ̂² + p·ln n, σ̂ measured from the points,
+p the chain's free parameters, n the points fitted):
+
+1. :func:`~curveflow.nodes.primitives.segment.segment_sequence` — the BIC-optimal
+   partition into independent lines and arcs (dynamic programming);
+2. each segment fitted robustly (:mod:`~curveflow.nodes.primitives.models`: RANSAC
+   start, orthogonal-distance refinement), then all of them as one connected chain with
+   a corner at every joint (:func:`~curveflow.nodes.primitives.chain.fit_chain`);
+   points farther than 4σ̂ from it are left out from then on;
+3. joints: a corner is made smooth (tangent-continuous), or an arc a line, when the
+   nested chain's BIC is lower — a likelihood-ratio test whose price is ln n per
+   parameter; tried in the order of the Wald statistics (Δh / se)² or (κ / se)²,
+   least significant first, and only below 10 ln n (the quadratic approximation is
+   poor near joints, measured off by up to 4×, but not by 10);
+4. merges: two neighbouring pieces become one line or arc, and a run of up to four
+   curved pieces joined smoothly becomes one elliptical arc, when the chain's BIC falls
+   (a move is tried only when an unconstrained fit of the new piece to its points
+   could lower the BIC at all); a short inner piece (a fillet rounding a corner) is
+   dropped, a line bent into an arc, or a piece whose points it misfits split in two,
+   when that lowers the BIC;
+   moves are screened on at most 1500 points spread along the branch and decided on
+   all of them;
+5. steps 3–4 repeat until no move lowers the BIC; the final chain is refitted on the
+   points within 4σ̂ of it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from curveflow.graph.errors import InputError
+from curveflow.nodes.geometry import as_coords
+from curveflow.nodes.primitives.chain import (
+    SIZE,
+    ChainFit,
+    ChainSpec,
+    chain_distances,
+    fit_chain,
+    initial_beta,
+    piece_stderr,
+)
+from curveflow.nodes.primitives.models import fit_piece
+from curveflow.nodes.primitives.pieces import Arc, EllipseArc, Line, Piece
+from curveflow.nodes.primitives.segment import (
+    MIN_PIECE_SIGMAS,
+    segment_sequence,
+    sequence_length,
+)
+
+__all__ = ["KINDS", "PrimitiveFit", "fit_primitives"]
+
+KINDS = ("line", "arc", "ellipse")
+MIN_POINTS = 8  # the fewest points of a piece
+_TRIM = 4.0  # points farther than this many σ̂ from the chain are left out
+_MAX_ELLIPSE_RUN = 4
+_WALD_SCREEN = 10.0  # nested moves are tried while the Wald z² < this × ln n
+_TRIAL_NFEV = 60  # evaluations allowed to a trial fit (a good move converges in ≈ 10)
+_MIN_RADIUS_SIGMAS = 3.0
+_MAX_LENGTH_RATIO = 1.3  # a piece longer than this × its points' stretch folds back
+
+
+@dataclass(frozen=True)
+class PrimitiveFit:
+    """The chosen chain.
+
+    pieces : the primitives in order, each with its standard errors (``stderr``).
+    corners : one flag per joint (True: corner, False: tangent-continuous).
+    fit : the chain fit (parameters, covariance, RSS, n, BIC).
+    inliers : (n,) bool mask of the input points fitted (within 4σ̂ of the chain).
+    sigma : the σ̂ the criterion used.
+    log : the model-selection decisions in plain language.
+    """
+
+    pieces: list[Piece]
+    corners: tuple[bool, ...]
+    fit: ChainFit
+    inliers: np.ndarray
+    sigma: float
+    log: list[str] = field(default_factory=list)
+
+    @property
+    def bic(self) -> float:
+        return self.fit.bic
+
+    @property
+    def rms(self) -> float:
+        return self.fit.rms
+
+    @property
+    def n_params(self) -> int:
+        return self.fit.spec.n_params
+
+
+def _oriented(piece: Piece, forward: np.ndarray) -> Piece:
+    """``piece`` travelled along ``forward`` (the data's direction)."""
+    d = piece.end - piece.start
+    return piece if d @ forward >= 0 else piece.reversed()
+
+
+def _refit(pts: np.ndarray, kinds: Sequence[str], corners: Sequence[bool],
+           pieces: Sequence[Piece], sigma: float, max_nfev: int | None = None) -> ChainFit:
+    spec = ChainSpec(tuple(kinds), tuple(corners))
+    return fit_chain(pts, spec, initial_beta(spec, pieces), sigma, max_nfev=max_nfev)
+
+
+def _assignment(fit: ChainFit, pts: np.ndarray) -> np.ndarray:
+    return np.argmin(np.stack([p.foot(pts)[1] for p in fit.pieces]), axis=0)
+
+
+def _corner_index(spec: ChainSpec, joint: int) -> int:
+    """Index in beta of the turn at corner ``joint``."""
+    i = 3
+    for k in range(joint + 1):
+        if k > 0 and spec.corners[k - 1]:
+            i += 1
+        i += SIZE[spec.kinds[k]]
+    return i
+
+
+def _kappa_index(spec: ChainSpec, piece: int) -> int:
+    i = 3
+    for k in range(piece):
+        if k > 0 and spec.corners[k - 1]:
+            i += 1
+        i += SIZE[spec.kinds[k]]
+    if piece > 0 and spec.corners[piece - 1]:
+        i += 1
+    return i
+
+
+class _Search:
+    """State of the model search on one branch."""
+
+    def __init__(self, pts: np.ndarray, sigma: float, kinds: Sequence[str], seed: int,
+                 all_points: np.ndarray | None = None):
+        self.pts, self.sigma, self.kinds, self.seed = pts, sigma, tuple(kinds), seed
+        self.all = all_points
+        self._full: dict = {}
+        self.log: list[str] = []
+        self.trials: list[tuple[str, float, float]] = []
+        self.ln = float(np.log(len(pts)))
+
+    def plausible(self, fit: ChainFit) -> bool:
+        """A chain that folds back over the points (a piece sweeping a full turn, an
+        arc of radius below 3σ̂ or an ellipse thinner than 2σ̂, a piece longer than the
+        stretch of points it is nearest to) can lower the RSS by covering the noise
+        band twice or looping round a cluster; such chains are not models of the
+        curve (an arc that tight cannot be told from a corner)."""
+        lab = _assignment(fit, self.pts)
+        for k, p in enumerate(fit.pieces):
+            if isinstance(p, Arc | EllipseArc) and abs(p.sweep) >= 2 * np.pi:
+                return False
+            if isinstance(p, Arc) and p.radius < _MIN_RADIUS_SIGMAS * self.sigma:
+                return False
+            if isinstance(p, EllipseArc) and min(p.a, p.b) < 2 * self.sigma:
+                return False
+            own = self.pts[lab == k]
+            covered = sequence_length(own, self.sigma) if len(own) >= 2 else 0.0
+            if p.length > _MAX_LENGTH_RATIO * covered + 4 * self.sigma:
+                return False
+        return True
+
+    def on_all(self, fit: ChainFit) -> ChainFit:
+        """The chain refitted to all the points (warm start; cached)."""
+        key = (fit.spec, fit.beta.tobytes())
+        if key not in self._full:
+            self._full[key] = fit_chain(self.all, fit.spec, fit.beta, self.sigma)
+        return self._full[key]
+
+    def accept(self, cur: ChainFit, new: ChainFit, what: str) -> bool:
+        """Take ``new`` if it is plausible and lowers the BIC on the search points and
+        then on all the points (the search points screen, all the points decide)."""
+        self.trials.append((what, cur.bic, new.bic))
+        if not (new.bic < cur.bic - 1e-9 and self.plausible(new)):
+            return False
+        if self.all is not None:
+            full_cur, full_new = self.on_all(cur), self.on_all(new)
+            if not full_new.bic < full_cur.bic - 1e-9:
+                self.trials.append((f"{what}: rejected on all points", full_cur.bic,
+                                    full_new.bic))
+                return False
+            self.log.append(f"{what}: BIC {full_cur.bic:.1f} → {full_new.bic:.1f}")
+        else:
+            self.log.append(f"{what}: BIC {cur.bic:.1f} → {new.bic:.1f}")
+        return True
+
+    def smooth_joints(self, cur: ChainFit) -> tuple[ChainFit, bool]:
+        """Make a corner smooth, or an arc a line, when that lowers the BIC (the
+        likelihood-ratio test of the nested model; tried in order of their Wald
+        statistics, the least significant first)."""
+        spec = cur.spec
+        se = np.sqrt(np.clip(np.diag(cur.cov), 1e-300, None))
+        tests = []
+        for j, c in enumerate(spec.corners):
+            if c:
+                i = _corner_index(spec, j)
+                tests.append(((cur.beta[i] / se[i]) ** 2, "joint", j))
+        if "line" in self.kinds:
+            for k, kind in enumerate(spec.kinds):
+                if kind == "arc":
+                    i = _kappa_index(spec, k)
+                    tests.append(((cur.beta[i] / se[i]) ** 2, "flat", k))
+        for wald, what, j in sorted(tests):
+            if wald > _WALD_SCREEN * self.ln:
+                break  # far beyond what the nested model could match
+            pieces = list(cur.pieces)
+            if what == "joint":
+                kinds, corners = spec.kinds, spec.with_corner(j, False).corners
+                label = f"joint {j + 1} made smooth (turn z² = {wald:.1f})"
+            else:
+                pieces[j] = Line(pieces[j].start, pieces[j].end)
+                kinds, corners = (*spec.kinds[:j], "line", *spec.kinds[j + 1:]), spec.corners
+                label = f"piece {j + 1} made straight (curvature z² = {wald:.1f})"
+            new = _refit(self.pts, kinds, corners, pieces, self.sigma, _TRIAL_NFEV)
+            if self.accept(cur, new, label):
+                return new, True
+        return cur, False
+
+    def _piece_on(self, kind: str, sel: np.ndarray) -> tuple[Piece, float] | None:
+        pts = self.pts[sel]
+        if len(pts) < 8:
+            return None
+        try:
+            f = fit_piece(kind, pts, self.sigma, self.seed)
+        except (ValueError, np.linalg.LinAlgError):
+            return None
+        d = f.piece.foot(pts)[1]  # all the points, not only the piece fit's inliers
+        return _oriented(f.piece, pts[-1] - pts[0]), float(d @ d)
+
+    def _try(self, cur: ChainFit, kinds: Sequence[str], corners: Sequence[bool],
+             pieces: Sequence[Piece], label: str, force: bool = False) -> ChainFit | None:
+        """The refitted chain if it is plausible and (unless ``force``) lowers the BIC."""
+        try:
+            new = _refit(self.pts, kinds, corners, pieces, self.sigma, _TRIAL_NFEV)
+        except (ValueError, np.linalg.LinAlgError):
+            return None
+        if force and self.plausible(new):
+            self.log.append(f"{label} (the chain looped on itself): BIC {cur.bic:.1f} → "
+                            f"{new.bic:.1f}")
+            return new
+        return new if self.accept(cur, new, label) else None
+
+    def merges(self, cur: ChainFit) -> tuple[ChainFit, bool]:
+        """Replace neighbouring pieces by one line, arc or elliptical arc when BIC falls.
+        The joints around the new piece keep their kind, or, failing that, become
+        corners (the pieces replaced may have held a corner inside)."""
+        spec = cur.spec
+        lab = _assignment(cur, self.pts)
+        d = chain_distances(cur.pieces, self.pts)
+        k_n = len(spec.kinds)
+        trials = [(a, a + 2, kind) for a in range(k_n - 1) for kind in ("line", "arc")
+                  if kind in self.kinds]
+        if "ellipse" in self.kinds:
+            for a in range(k_n):
+                for b in range(a + 1, min(k_n, a + _MAX_ELLIPSE_RUN) + 1):
+                    run = spec.kinds[a:b]
+                    if "line" in run or any(spec.corners[a:b - 1]):
+                        break
+                    if run != ("ellipse",):
+                        trials.append((a, b, "ellipse"))
+        for a, b, kind in trials:
+            sel = (lab >= a) & (lab < b)
+            got = self._piece_on(kind, sel)
+            if got is None:
+                continue
+            piece, rss_local = got
+            removed = sum(SIZE[spec.kinds[k]] for k in range(a, b)) + sum(
+                spec.corners[k] for k in range(a, b - 1))
+            gain = (float(d[sel] @ d[sel]) - rss_local) / self.sigma**2
+            if gain + (removed - SIZE[kind]) * self.ln <= 0:
+                continue  # not even the unconstrained new piece lowers the BIC
+            kinds = [*spec.kinds[:a], kind, *spec.kinds[b:]]
+            before, after = list(spec.corners[:a]), list(spec.corners[b - 1:])
+            pieces = [*cur.pieces[:a], piece, *cur.pieces[b:]]
+            label = f"pieces {a + 1}–{b} ({'+'.join(spec.kinds[a:b])}) merged into one {kind}"
+            variants = [(before, after)]
+            sharp = ([*before[:-1], True] if before else [], [True, *after[1:]] if after else [])
+            if sharp != (before, after):
+                variants.append(sharp)
+            for bf, af in variants:
+                new = self._try(cur, kinds, [*bf, *af], pieces, label)
+                if new is not None:
+                    return new, True
+        return cur, False
+
+    def bends_and_splits(self, cur: ChainFit) -> tuple[ChainFit, bool]:
+        """Make a line an arc, or split a piece that misfits its points (reduced χ²
+        beyond 1 + 4√(2/m)) into two pieces of the kinds that fit each half best,
+        meeting at a corner, when the BIC falls (the segmentation may have cut a short
+        arc as a line, or missed a joint)."""
+        spec = cur.spec
+        lab = _assignment(cur, self.pts)
+        d = chain_distances(cur.pieces, self.pts)
+        if "arc" in self.kinds:
+            for k, kind in enumerate(spec.kinds):
+                if kind != "line":
+                    continue
+                sel = lab == k
+                got = self._piece_on("arc", sel)
+                if got is None or (float(d[sel] @ d[sel]) - got[1]) / self.sigma**2 <= self.ln:
+                    continue  # not even the unconstrained arc pays for its curvature
+                kinds = (*spec.kinds[:k], "arc", *spec.kinds[k + 1:])
+                pieces = [*cur.pieces[:k], got[0], *cur.pieces[k + 1:]]
+                new = self._try(cur, kinds, spec.corners, pieces, f"piece {k + 1} bent into an arc")
+                if new is not None:
+                    return new, True
+        for k in range(len(spec.kinds)):
+            own = np.flatnonzero(lab == k)
+            m = len(own)
+            if m < 4 * MIN_POINTS:
+                continue
+            chi = float(d[own] @ d[own]) / (m * self.sigma**2)
+            if chi <= 1.0 + 4.0 * np.sqrt(2.0 / m):
+                continue
+            halves, kinds_k, rss_halves = [], [], 0.0
+            for part in (own[: m // 2], own[m // 2:]):
+                sel = np.zeros(len(self.pts), dtype=bool)
+                sel[part] = True
+                best = None
+                for kind in ("line", "arc"):
+                    if kind in self.kinds:
+                        got = self._piece_on(kind, sel)
+                        if got is not None and (best is None or got[1] < best[1][1]):
+                            best = (kind, got)
+                if best is None:
+                    break
+                kinds_k.append(best[0])
+                halves.append(best[1][0])
+                rss_halves += best[1][1]
+            added = sum(SIZE[kk] for kk in kinds_k) + 1 - SIZE[spec.kinds[k]]
+            if len(halves) != 2 or (float(d[own] @ d[own]) - rss_halves) / self.sigma**2 \
+                    <= added * self.ln:
+                continue  # not even two unconstrained pieces pay for themselves
+            kinds = (*spec.kinds[:k], *kinds_k, *spec.kinds[k + 1:])
+            corners = (*spec.corners[:k], True, *spec.corners[k:])
+            pieces = [*cur.pieces[:k], *halves, *cur.pieces[k + 1:]]
+            new = self._try(cur, kinds, corners, pieces,
+                            f"piece {k + 1} ({spec.kinds[k]}, χ²/m = {chi:.2f}) split in two")
+            if new is not None:
+                return new, True
+        return cur, False
+
+    def drops(self, cur: ChainFit, force: bool = False) -> tuple[ChainFit, bool]:
+        """Remove an inner piece shorter than 3 × the shortest piece the segmentation
+        allows; its neighbours then meet at a corner. With ``force`` (an implausible
+        chain), the first plausible result is kept whatever its BIC."""
+        spec = cur.spec
+        short = 3 * MIN_PIECE_SIGMAS * self.sigma
+        for k in range(1, len(spec.kinds) - 1):
+            if cur.pieces[k].length > short and not force:
+                continue
+            kinds = [*spec.kinds[:k], *spec.kinds[k + 1:]]
+            corners = [*spec.corners[:k - 1], True, *spec.corners[k + 1:]]
+            pieces = [*cur.pieces[:k], *cur.pieces[k + 1:]]
+            new = self._try(cur, kinds, corners, pieces,
+                            f"piece {k + 1} ({spec.kinds[k]}) dropped", force)
+            if new is not None:
+                return new, True
+        return cur, False
+
+
+def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
+                   seed: int = 0, max_rounds: int = 30, search_points: int = 1500
+                   ) -> PrimitiveFit:
+    """Lines, arcs and elliptical arcs through ordered 2D points, chosen by BIC.
+
+    Parameters
+    ----------
+    xy : (n, 2) float64 points in order along one open branch (outliers may remain:
+        points farther than 4σ̂ from the first chain are left out).
+    sigma : σ̂ > 0, the noise across the curve (units of xy), measured beforehand
+        (e.g. :func:`curveflow.nodes.fit.bspline.estimate_noise`).
+    kinds : the piece kinds allowed, a subset of ``("line", "arc", "ellipse")``.
+    seed : seed of the RANSAC starts.
+    search_points : the model search runs on at most this many points, evenly spread
+        along the sequence (the criterion's power grows with n, its cost too); the
+        chosen model is then fitted to all of them.
+
+    Returns
+    -------
+    PrimitiveFit (see the module docstring for the selection).
+    """
+    kinds = tuple(kinds)
+    if not kinds or any(k not in KINDS for k in kinds):
+        raise InputError(f"kinds must be a non-empty subset of {KINDS} (got {kinds})")
+    if not sigma > 0:
+        raise InputError(f"sigma must be > 0 (got {sigma})")
+    x = as_coords(xy, "points to fit with primitives", 2 * MIN_POINTS, spread=True, dim=2)
+    seg_kinds = tuple(k for k in ("line", "arc") if k in kinds) or ("arc",)
+    segs = segment_sequence(x, sigma, kinds=seg_kinds)
+    pieces, kk = [], []
+    for s in segs:
+        part = x[s.start:s.stop]
+        f = fit_piece(s.kind, part, sigma, seed)
+        pieces.append(_oriented(f.piece, part[-1] - part[0]))
+        kk.append(s.kind)
+    sub = x if len(x) <= search_points else x[_spread(len(x), search_points)]
+    first = _refit(sub, kk, [True] * (len(kk) - 1), pieces, sigma)
+    keep = chain_distances(first.pieces, x) <= _TRIM * sigma
+    pts = x[keep]
+    full = None
+    if len(pts) > search_points:
+        full, pts = pts, pts[_spread(len(pts), search_points)]
+    search = _Search(pts, sigma, kinds, seed, full)
+    search.log.append(f"{len(segs)} pieces from the segmentation "
+                      f"({', '.join(s.kind for s in segs)}); σ̂ = {sigma:.4g}, "
+                      f"{int((~keep).sum())} points beyond {_TRIM:g}σ̂ left out")
+    cur = _refit(pts, kk, [True] * (len(kk) - 1), first.pieces, sigma)
+    for _ in range(max_rounds):
+        if not search.plausible(cur):
+            cur, moved = search.drops(cur, force=True)
+            if moved:
+                continue
+        for step in (search.smooth_joints, search.merges, search.drops,
+                     search.bends_and_splits):
+            cur, moved = step(cur)
+            if moved:
+                break
+        if not moved:
+            break
+    start = cur if full is None else search.on_all(cur)
+    keep = chain_distances(start.pieces, x) <= _TRIM * sigma
+    final = fit_chain(x[keep], start.spec, start.beta, sigma)
+    errs = piece_stderr(final)
+    pieces = [_with_stderr(p, e) for p, e in zip(final.pieces, errs)]
+    out = PrimitiveFit(pieces, final.spec.corners, final, keep, sigma, search.log)
+    object.__setattr__(out, "_trials", search.trials)
+    return out
+
+
+def _spread(n: int, m: int) -> np.ndarray:
+    """Indices of m points evenly spread over a sequence of n (first and last kept)."""
+    return np.unique(np.linspace(0, n - 1, m).round().astype(np.int64))
+
+
+def _with_stderr(piece: Piece, se: dict) -> Piece:
+    from dataclasses import replace
+
+    return replace(piece, stderr=se)

@@ -1,0 +1,78 @@
+"""Model selection of fit.primitives: the number and kind of pieces and the joints come
+out of the BIC against the measured noise, and match the truth."""
+
+from __future__ import annotations
+
+from itertools import pairwise
+
+import numpy as np
+import pytest
+
+from curveflow.graph.errors import InputError
+from curveflow.nodes.arch.synth import arch_sample
+from curveflow.nodes.primitives.select import fit_primitives
+
+
+def _structure(pieces) -> tuple[tuple[str, ...], tuple[bool, ...]]:
+    kinds = tuple(p.kind for p in pieces)
+    corners = tuple(bool(a.tangent([1])[0] @ b.tangent([0])[0] < 1 - 1e-9)
+                    for a, b in pairwise(pieces))
+    return kinds, corners
+
+
+@pytest.mark.parametrize(("kind", "extra"), [
+    ("semicircular", {}),
+    ("segmental", {}),
+    ("pointed_equilateral", {}),
+    ("horseshoe", {}),
+    ("semicircular", {"outliers": 0.03}),
+    ("segmental", {"jamb": 0.0}),
+])
+def test_structure_and_parameters_of_arches(kind, extra) -> None:
+    sigma = 0.005
+    s = arch_sample(kind, n=2500, sigma=sigma, seed=11, **extra)
+    fit = fit_primitives(s.xyz, sigma)
+    kinds, corners = _structure(s.pieces)
+    assert tuple(p.kind for p in fit.pieces) == kinds
+    assert fit.corners == corners
+    assert fit.rms == pytest.approx(sigma, rel=0.05)
+    for got, true in zip(fit.pieces, s.pieces):
+        if true.kind == "arc":
+            se = got.stderr
+            assert abs(got.radius - true.radius) < 5 * se["radius"]
+            assert np.all(np.abs(got.centre - true.centre) < 5 * np.array(se["centre"]))
+    assert fit.log and "segmentation" in fit.log[0]
+    if extra.get("outliers"):
+        assert not fit.inliers[s.outlier].any() or fit.inliers[s.outlier].mean() < 0.2
+
+
+def test_an_ellipse_is_one_piece_not_arcs() -> None:
+    s = arch_sample("elliptical", n=2500, sigma=0.005, seed=11)
+    fit = fit_primitives(s.xyz, 0.005)
+    assert [p.kind for p in fit.pieces] == ["line", "ellipse", "line"]
+    e = fit.pieces[1]
+    axes = sorted([e.a, e.b])
+    assert axes == pytest.approx([0.35, 0.5], abs=5e-3)
+    assert any("ellipse" in line for line in fit.log)
+
+
+def test_a_line_stays_a_line_and_kinds_are_respected() -> None:
+    rng = np.random.default_rng(0)
+    t = np.sort(rng.uniform(0.0, 2.0, 1500))
+    line = np.column_stack([t, 0.3 * t]) + rng.normal(0.0, 0.01, (1500, 2))
+    fit = fit_primitives(line, 0.01)
+    assert [p.kind for p in fit.pieces] == ["line"]
+    s = arch_sample("semicircular", n=1500, sigma=0.005, seed=2)
+    lines_only = fit_primitives(s.xyz, 0.005, kinds=("line",))
+    assert {p.kind for p in lines_only.pieces} == {"line"}
+    assert len(lines_only.pieces) > 5  # a polygon follows the arch within the noise
+
+
+def test_bad_params_are_input_errors() -> None:
+    xy = np.column_stack([np.linspace(0, 1, 100), np.zeros(100)])
+    with pytest.raises(InputError, match="kinds"):
+        fit_primitives(xy, 0.01, kinds=("spline",))
+    with pytest.raises(InputError, match="sigma"):
+        fit_primitives(xy, 0.0)
+    with pytest.raises(InputError, match="points"):
+        fit_primitives(xy[:3], 0.01)
