@@ -4,7 +4,7 @@
 
 Without files, runs graphs/hbim/vault_synthetic.json (through the engine and its cache;
 ``--scan-points`` / ``--sections`` make a smaller run for a quick check) into a
-temporary folder and checks the DXF, IFC and 3DM it writes:
+temporary folder and checks the DXF, IFC, 3DM and SVG it writes:
 
 - DXF: ezdxf and dxfgrabber (entities per type), CloudCompare (``CloudCompare -SILENT
   -O FILE``: the polylines it loaded, from its log), LibreCAD (``librecad dxf2pdf
@@ -13,6 +13,11 @@ temporary folder and checks the DXF, IFC and 3DM it writes:
 - IFC: ``ifcopenshell.validate`` and the annotations IfcOpenShell's geometry iterator
   draws.
 - 3DM: rhino3dm (layers, objects, named objects).
+- SVG: the dashed ``…_inferred`` groups (ElementTree) and a headless Chromium
+  screenshot.
+
+Every reader must see the same number of inferred pieces (the stretches Trend's
+bridges inferred across occlusion gaps), each on a dashed ``…_inferred`` layer.
 
 Prints one Markdown table (docs/interop.md records a run). Exit 1 when a reader that is
 installed fails to load what the file holds.
@@ -62,7 +67,11 @@ def run_demo(scan_points: int | None, sections: int | None, out: Path) -> list[P
     if sections:
         doc["nodes"]["sections"]["params"]["count"] = sections
     Graph.from_json(doc, base_dir=path.parent).run()
-    return [out / f"vault_sections.{ext}" for ext in ("dxf", "ifc", "3dm")]
+    return [out / f"vault_sections.{ext}" for ext in ("dxf", "ifc", "3dm", "svg")]
+
+
+def _inferred_layer(name: str) -> bool:
+    return name.endswith("_inferred")
 
 
 def dxf_python(path: Path) -> dict:
@@ -77,9 +86,17 @@ def dxf_python(path: Path) -> dict:
     vertices = sum(len(e) if e.dxftype() == "LWPOLYLINE" else len(e.vertices)
                    for e in polylines)
     layers = [ly.dxf.name for ly in doc.layers]
+    dashed = {ly.dxf.name: ly.dxf.linetype for ly in doc.layers if _inferred_layer(ly.dxf.name)}
+    grabbed = dxfgrabber.readfile(str(path))
     return {"ezdxf": dict(ez), "dxfgrabber": dict(grab), "polylines": len(polylines),
             "vertices": vertices, "layers": len(layers),
-            "inferred_layers": sum(n.endswith("_inferred") for n in layers),
+            "inferred_layers": len(dashed),
+            "inferred_linetypes": sorted(set(dashed.values())),
+            "inferred_splines": len(msp.query("SPLINE").filter(
+                lambda e: _inferred_layer(e.dxf.layer))),
+            "inferred_splines_dxfgrabber": sum(e.dxftype == "SPLINE" and
+                                               _inferred_layer(e.layer)
+                                               for e in grabbed.entities),
             "extmin": list(doc.header["$EXTMIN"]), "extmax": list(doc.header["$EXTMAX"])}
 
 
@@ -130,6 +147,7 @@ def librecad(path: Path, work: Path, png_dir: Path | None) -> dict:
 def ifc_check(path: Path) -> dict:
     import ifcopenshell
     import ifcopenshell.geom
+    import ifcopenshell.util.element
     import ifcopenshell.validate
 
     f = ifcopenshell.open(str(path))
@@ -148,6 +166,11 @@ def ifc_check(path: Path) -> dict:
             "annotations": len(f.by_type("IfcAnnotation")), "drawn": shown,
             "layers": len(f.by_type("IfcPresentationLayerAssignment")),
             "psets": len(f.by_type("IfcPropertySet")),
+            "inferred": sum(bool(ifcopenshell.util.element.get_pset(a, "CF_Provenance",
+                                                                    "Inferred"))
+                            for a in f.by_type("IfcAnnotation")),
+            "inferred_layers": sum(_inferred_layer(la.Name) for la in
+                                   f.by_type("IfcPresentationLayerAssignment")),
             "map_conversion": len(f.by_type("IfcMapConversion"))}
 
 
@@ -157,9 +180,61 @@ def rhino_check(path: Path) -> dict:
     m = rhino3dm.File3dm.Read(str(path))
     layers = [m.Layers[i] for i in range(len(m.Layers))]
     objs = list(m.Objects)
+    dashed = [ly for ly in layers if _inferred_layer(ly.Name)]
+    # rhino3dm 8 crashes when a linetype of a read model is inspected: the index of the
+    # inferred layers' linetype, and its name found in the file's bytes, say it
+    indices = sorted({ly.LinetypeIndex for ly in dashed})
     return {"layers": len(layers), "sublayers": sum("::" in ly.FullPath for ly in layers),
             "objects": len(objs), "named": sum(bool(o.Attributes.Name) for o in objs),
-            "with_user_strings": sum(o.Attributes.UserStringCount > 0 for o in objs)}
+            "with_user_strings": sum(o.Attributes.UserStringCount > 0 for o in objs),
+            "inferred": sum(o.Attributes.GetUserString("inferred") == "true" for o in objs),
+            "inferred_layers": len(dashed),
+            "inferred_linetype_index": indices, "linetypes": len(m.Linetypes),
+            "dashed_in_file": "Dashed".encode("utf-16-le") in path.read_bytes()}
+
+
+def svg_check(path: Path, work: Path, png_dir: Path | None) -> dict:
+    """The SVG's dashed ``…_inferred`` groups and their paths (ElementTree), and what
+    headless Chromium draws of it (a screenshot: the share of the page with ink)."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(path).getroot()
+    groups = [g for g in root.iter("{http://www.w3.org/2000/svg}g")
+              if _inferred_layer(g.get("id", ""))]
+    out = {"inferred_groups": len(groups),
+           "dashed": sum(bool(g.get("stroke-dasharray")) for g in groups),
+           "inferred_paths": sum(1 for g in groups
+                                 for _ in g.iter("{http://www.w3.org/2000/svg}path"))}
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    if not exe:
+        return {**out, "chromium": False}
+    shot = work / "svg.png"
+    subprocess.run([exe, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+                    "--no-first-run", "--disable-background-networking",
+                    "--disable-component-update", "--disable-sync",
+                    f"--user-data-dir={work / 'chrome'}", "--window-size=1000,1100",
+                    f"--screenshot={shot}", path.resolve().as_uri()],
+                   capture_output=True, timeout=300)
+    if not shot.exists():
+        return {**out, "chromium": True, "screenshot": False}
+    from matplotlib.image import imread
+
+    ink = imread(str(shot))[..., :3].mean(axis=2) < 0.6
+    if png_dir is not None:
+        png_dir.mkdir(parents=True, exist_ok=True)
+        shutil.copy(shot, png_dir / f"{path.stem}_chromium.png")
+    return {**out, "chromium": True, "screenshot": True, "ink_pixels": int(ink.sum())}
+
+
+def _inferred_count(name: str, res: dict) -> int | None:
+    """The number of inferred pieces a reader saw in one file (None: not counted)."""
+    if name.endswith(".dxf"):
+        return res["python"]["inferred_splines"]
+    if name.endswith((".ifc", ".3dm")):
+        return res["inferred"]
+    if name.endswith(".svg"):
+        return res["inferred_paths"]
+    return None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -167,7 +242,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("files", nargs="*", type=Path)
     ap.add_argument("--scan-points", type=int, default=None)
     ap.add_argument("--sections", type=int, default=None)
-    ap.add_argument("--png", type=Path, default=None, help="keep LibreCAD's page here")
+    ap.add_argument("--png", type=Path, default=None, help="keep LibreCAD's page and "
+                    "Chromium's picture of the SVG here")
     ap.add_argument("--json", type=Path, default=None, help="write the results here")
     args = ap.parse_args(argv)
     results: dict[str, dict] = {}
@@ -190,10 +266,19 @@ def main(argv: list[str] | None = None) -> int:
             elif path.suffix == ".ifc":
                 res = ifc_check(path)
                 ok &= res["valid"] and res["drawn"] == res["annotations"]
+            elif path.suffix == ".svg":
+                res = svg_check(path, work, args.png)
+                if res.get("screenshot") is not None:
+                    ok &= res.get("screenshot", False) and res["ink_pixels"] > 0
+                ok &= res["dashed"] == res["inferred_groups"]
             else:
                 res = rhino_check(path)
                 ok &= res["objects"] > 0
             results[path.name] = res
+        inferred = {name: _inferred_count(name, res) for name, res in results.items()}
+        if len(set(inferred.values()) - {None}) > 1:  # every format has the same pieces
+            ok = False
+            print(f"inferred pieces differ between the files: {inferred}", file=sys.stderr)
     print("| file | reader | result |\n|---|---|---|")
     for name, res in results.items():
         for reader, value in res.items():

@@ -31,11 +31,14 @@ from scipy.interpolate import BSpline, make_lsq_spline
 from curveflow.graph.errors import InputError
 from curveflow.nodes.types import Curve, Points, Skeleton
 
-__all__ = ["INFERRED", "Item", "clamp", "export_items", "layer_levels", "polyline_of",
-           "restrict", "size_of", "split_curve"]
+__all__ = ["INFERRED", "INFERRED_COLOUR", "Item", "clamp", "export_items", "layer_levels",
+           "polyline_of", "restrict", "size_of", "split_curve"]
 
 #: suffix of the layer holding the inferred pieces of a layer
 INFERRED = "_inferred"
+#: colour of inferred pieces where a format or picture has colours (SVG, plots): blue,
+#: dashed, against measured black / red
+INFERRED_COLOUR = "#1f77b4"
 SEP = "::"
 
 

@@ -129,7 +129,7 @@ def export_3dm(params: CadExportParams, curves: list, layers: list | None = None
     return _files(write_3dm(items, params.path, params.units))
 
 
-@node("export.svg", version="3", inputs=_INPUTS, outputs=_OUTPUTS)
+@node("export.svg", version="4", inputs=_INPUTS, outputs=_OUTPUTS)
 def export_svg(params: SvgParams, curves: list, layers: list | None = None
                ) -> dict[str, Any]:
     """2D SVG drawing (y up, as in the data), grouped per layer: B-splines of degree ≤ 3

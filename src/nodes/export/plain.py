@@ -12,7 +12,7 @@ import numpy as np
 from scipy.interpolate import BSpline
 
 from curveflow.graph.errors import InputError
-from curveflow.nodes.export.geometry import SEP, Item, clamp
+from curveflow.nodes.export.geometry import INFERRED_COLOUR, SEP, Item, clamp
 from curveflow.nodes.io.atomic import atomic_output
 from curveflow.nodes.types import Curve, Points, Skeleton
 
@@ -105,7 +105,7 @@ def write_svg(items: list[Item], path: str, per_span: int = 32, stroke: float = 
     at (x, −y)); the viewBox is the bounding box of the (sampled) drawing in those
     flipped coordinates, padded by 2 % of its size. ``stroke`` 0 → 0.2 % of the size.
     Groups nest as the layer paths do (``id`` = the path); inferred pieces are in a
-    ``…_inferred`` group drawn dashed. 3D items are refused (InputError).
+    ``…_inferred`` group drawn dashed and blue. 3D items are refused (InputError).
     """
     if per_span < 1:
         raise InputError(f"per_span must be ≥ 1 (got {per_span})")
@@ -134,14 +134,15 @@ def write_svg(items: list[Item], path: str, per_span: int = 32, stroke: float = 
 
 
 def _groups(polys: list[tuple[Item, np.ndarray]], stroke: float) -> list[str]:
-    """Nested ``<g>`` per layer path level; inferred leaves get a dash pattern."""
+    """Nested ``<g>`` per layer path level; inferred leaves are dashed, in
+    :data:`INFERRED_COLOUR`."""
     tree: dict = {}
     for it, p in polys:
         node = tree
         for level in it.levels:
             node = node.setdefault(level, {})
         node.setdefault("", []).append(_element(it, p))
-    dash = f' stroke-dasharray="{6 * stroke:.6g} {4 * stroke:.6g}"'
+    dash = f' stroke-dasharray="{6 * stroke:.6g} {4 * stroke:.6g}" stroke="{INFERRED_COLOUR}"'
 
     def emit(node: dict, path: list[str]) -> list[str]:
         lines: list[str] = list(node.get("", []))

@@ -23,6 +23,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from curveflow.graph.errors import InputError
+from curveflow.nodes.export.geometry import INFERRED_COLOUR as INFERRED
 from curveflow.nodes.geometry import polyline_distance
 from curveflow.nodes.io.atomic import atomic_output
 from curveflow.nodes.preprocess.scan import plane_frame
@@ -36,7 +37,6 @@ Geometry = Points | Curve | Skeleton
 
 CLOUD = "0.72"  # light grey
 RESULT = "#d62728"  # red
-INFERRED = "#1f77b4"  # blue, dashed: stands out from the measured red even when small
 REFERENCE = "black"
 _DASH = (0, (2.5, 1.5))
 _CURVE_SAMPLES = 2000
