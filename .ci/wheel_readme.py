@@ -16,6 +16,7 @@ import csv
 import json
 import os
 import re
+import resource
 import subprocess
 import sys
 import time
@@ -28,13 +29,22 @@ CACHE = WORK / "cache"
 ENV = {**os.environ, "MPLBACKEND": "Agg"}
 
 
+def _cpu() -> float:
+    """CPU seconds (user + system) of the finished child processes so far."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
+
+
 def sh(*args: str, timeout: float = 1800) -> str:
-    """Run a command of the wheel in WORK; its stdout (stop on a failure)."""
-    t0 = time.perf_counter()
+    """Run a command of the wheel in WORK; its stdout (stop on a failure). Prints its
+    wall time and its CPU time (on a busy machine the first is mostly waiting)."""
+    t0, c0 = time.perf_counter(), _cpu()
     cmd = [str(BIN / args[0]) if (BIN / args[0]).exists() else args[0], *args[1:]]
     r = subprocess.run(cmd, cwd=WORK, env=ENV, capture_output=True, text=True,
                        timeout=timeout)
-    print(f"  {time.perf_counter() - t0:6.1f} s  {' '.join(args)}", flush=True)
+    shown = " ".join(args).replace("\n", "; ")
+    print(f"  {time.perf_counter() - t0:6.1f} s ({_cpu() - c0:5.1f} s CPU)  {shown}",
+          flush=True)
     if r.returncode:
         sys.exit(f"FAILED ({r.returncode}): {' '.join(args)}\n{r.stdout[-3000:]}\n"
                  f"{r.stderr[-3000:]}")
@@ -42,15 +52,21 @@ def sh(*args: str, timeout: float = 1800) -> str:
 
 
 def main() -> None:
+    t0, c0 = time.perf_counter(), _cpu()
     cache = ["--cache-dir", str(CACHE)]
     ex = WORK / "examples"
     sh("curveflow", "examples", "examples")
     graphs = sorted(ex.rglob("*.json"))
     assert {g.relative_to(ex).as_posix() for g in graphs} >= {
         "paper/study.json", "hbim/vault_synthetic.json", "hbim/vault_from_file.json"}
-    for g in graphs:
-        sh("curveflow", "validate", str(g.relative_to(WORK)))
+    # `curveflow validate` on every shipped graph: the README's command once, the rest
+    # through the same entry point in one process (each command pays ~3 s of imports);
+    # demo (b) reads the scan demo (a) saves: it is validated once (a) has run
+    sh("curveflow", "validate", "examples/paper/study.json")
+    reads_a_demo = {ex / "hbim" / "vault_from_file.json"}
+    _validate(g for g in graphs if g not in reads_a_demo and g.name != "study.json")
     assert "fit.bspline" in sh("curveflow", "nodes")
+    assert "transform.scale" in sh("curveflow", "nodes", "transform.scale")
     assert {n["type"] for n in json.loads(sh("curveflow", "nodes", "--json"))} >= {
         "method.trend", "export.lengths", "plot.grid"}
     assert json.loads(sh("curveflow", "schema"))["type"] == "object"
@@ -79,6 +95,7 @@ def main() -> None:
     assert _png(hbim / "vault_sections.png")
     report = json.loads((WORK / "hbim.json").read_text())
     assert report["nodes"]["lengths"]["summary"].count("inferred") >= 1, summary
+    _validate(reads_a_demo)
     sh("curveflow", "run", "examples/hbim/vault_from_file.json", *cache,
        "--set", "sections.count=1", "--set", "sections.origin=[6,0,0]")
     assert (hbim / "from_file" / "vault_sections.ifc").stat().st_size
@@ -88,7 +105,7 @@ def main() -> None:
        "used.json", *cache)
     assert (WORK / "curves.dxf").stat().st_size and _png(WORK / "result.png")
     again = sh("curveflow", "run", "used.json", *cache)
-    assert re.search(r"0 executed", again), again[-2000:]
+    assert re.search(r"\b0 executed", again), again[-2000:]
     sh("python", "-c", "from curveflow.nodes.synth.clouds import synth_cloud\n"
        "from curveflow.nodes.io.points_io import write_points\n"
        "write_points(synth_cloud('closed', dim=3, n=3000, noise=0.01, seed=1)[0], "
@@ -97,17 +114,32 @@ def main() -> None:
        "--plot", "scan.png", "--graph", "scan_used.json", *cache)
     assert (WORK / "curves.ifc").stat().st_size and _png(WORK / "scan.png")
     sh("curveflow", "cache", "info", *cache)
+    sh("curveflow", "cache", "prune", *cache)
 
     # the Python API example
     sh("python", "-c", "from curveflow.nodes.synth.clouds import synth_cloud\n"
        "from curveflow.nodes.io.points_io import write_points\n"
-       "write_points(synth_cloud('open', dim=2, n=800, seed=2)[0], 'cloud.xyz')")
+       "write_points(synth_cloud('open', dim=3, n=800, seed=2)[0], 'cloud.xyz')")
     sh("python", "-c", _readme_block("from curveflow import Graph"))
     assert (WORK / "graphs" / "demo.json").exists()
+    # the saved graph runs from the same cache and recomputes nothing
+    again = sh("curveflow", "run", "graphs/demo.json", *cache)
+    assert re.search(r"\b0 executed", again), again[-2000:]
     sh("python", "-c", _readme_block("from pydantic import Field"))  # a node of one's own
 
     _serve()
-    print("wheel check: every README command ran from the wheel")
+    print(f"wheel check: every README command ran from the wheel "
+          f"({time.perf_counter() - t0:.0f} s, {_cpu() - c0:.0f} s CPU)")
+
+
+def _validate(graphs) -> None:
+    """``curveflow validate G`` for each graph, in one process (its exit code each)."""
+    names = [str(g.relative_to(WORK)) for g in sorted(graphs)]
+    sh("python", "-c", "import sys\nfrom curveflow.cli import main\n"
+       f"for g in {names!r}:\n"
+       "    rc = main(['validate', g])\n"
+       "    assert rc == 0, (g, rc)\n"
+       "    print('valid', g)")
 
 
 def _png(path: Path) -> bool:
