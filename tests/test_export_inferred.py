@@ -177,3 +177,34 @@ def test_export_lengths_table_and_summary(tmp_path):
                      "inferred pieces |")
     assert md[2].startswith("| sec_a | ") and md[3].startswith("| sec_b | ")
     assert (tmp_path / "l.csv").read_text().startswith("section,measured (m),")
+
+
+def test_run_report_json_gives_the_length_per_section(tmp_path, capsys):
+    """``curveflow run --report``: a node's Report output (export.lengths' measured and
+    inferred length per section) is in its entry of the JSON report, in full; the run
+    table shows its first line."""
+    import json
+
+    from curveflow.cli import main
+
+    graph = {"curveflow": 1, "name": "lengths", "nodes": {
+        "cloud": {"type": "synth.cloud", "params": {"kind": "closed", "n": 1500,
+                                                    "noise": 0.005}},
+        "trend": {"type": "method.trend", "params": {"bridge": 0.5},
+                  "inputs": {"points": "cloud.points"}},
+        "curves": {"type": "fit.bspline", "inputs": {"points": "trend.skeleton"}},
+        "lengths": {"type": "export.lengths", "params": {"path": "lengths.md"},
+                    "inputs": {"curves": "curves.curves", "layers": "curves.layers"}}}}
+    (tmp_path / "g.json").write_text(json.dumps(graph))
+    rc = main(["run", str(tmp_path / "g.json"), "--no-cache", "--report",
+               str(tmp_path / "r.json")])
+    assert rc == 0
+    assert "inferred 0.00 m of " in capsys.readouterr().out
+    nodes = json.loads((tmp_path / "r.json").read_text())["nodes"]
+    report = nodes["lengths"]["reports"]["report"]
+    sections = report["data"]["sections"]
+    assert list(sections) == ["curve"]
+    assert sections["curve"]["measured_length"] == pytest.approx(
+        report["data"]["measured_length"]) and sections["curve"]["inferred_length"] == 0
+    assert report["text"].splitlines()[1].startswith("curve: measured ")
+    assert "reports" not in nodes["trend"]

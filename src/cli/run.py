@@ -76,6 +76,28 @@ def _print_table(result: RunResult, seconds: float) -> None:
     Console(width=160).print(t)
 
 
+def _add_reports(report: dict[str, Any], result: RunResult) -> None:
+    """Put the data of every ``Report`` output (``export.lengths``' measured and
+    inferred length per section, ``analyze.cloud``'s analysis, …) into the node's entry
+    of the JSON report, ``reports[port]`` (a list for a node run once per item): the
+    run table shows only their first line."""
+    from curveflow.nodes.types import Report
+
+    plan = result.graph.plan()
+    for node_id, rec in result.records.items():
+        if rec.status not in ("executed", "cached") or node_id not in plan.nodes:
+            continue
+        spec = plan.nodes[node_id].spec
+        ports = [p for p, out in spec.outputs.items() if out.type is Report]
+        found = {}
+        for port in ports:
+            value = result.value(node_id, port)
+            found[port] = ([v.to_json() for v in value] if isinstance(value, list)
+                           else value.to_json())
+        if found:
+            report["nodes"][node_id]["reports"] = found
+
+
 def run(args: argparse.Namespace) -> int:
     graph = load(args.graph, args.set)
     cache = cache_dir(args)
@@ -95,6 +117,7 @@ def run(args: argparse.Namespace) -> int:
     seconds = time.perf_counter() - t0
     report = result.report()
     report["seconds"] = round(seconds, 6)
+    _add_reports(report, result)
     if args.report:
         atomic_write_bytes(Path(args.report), json.dumps(report, indent=2).encode())
     if not args.no_cache:
