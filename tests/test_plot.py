@@ -126,6 +126,9 @@ def test_flat_3d_cloud_is_drawn_in_its_plane_only():
     np.testing.assert_allclose(np.abs(view.frame.normal), [1, 0, 0], atol=1e-3)
     np.testing.assert_allclose(view.frame.v, [0, 0, 1], atol=1e-3)  # up stays up
     assert view.labels == ("y", "z")
+    # axes named y and z read the world's y and z, not distances from the centroid
+    # (to within the plane's tilt from x = const: 1e-3 rad at x = 5)
+    np.testing.assert_allclose(view.project(xyz + [0, 0, 2.0]), xy + [0, 2.0], atol=0.01)
     fig = overlay_figure(Points(xyz), _arc_curve(Frame([5, 0, 0], [0, 1, 0], [0, 0, 1])))
     plots = [ax for ax in fig.axes if ax.get_label() != "<colorbar>"]
     assert len(plots) == 1

@@ -169,6 +169,18 @@ class View:
         return (xyz - self.frame.origin) @ self.frame.normal
 
 
+def _world_origin(c: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """The plane's origin, moved within the plane (from the centroid ``c``) so that a
+    drawing axis that is a world axis reads that world coordinate: o·u = 0 when u is
+    ±x, ±y or ±z (an axis labelled ``z`` shows z, not z − z̄); an oblique axis keeps
+    its distance from the centroid."""
+    o = np.asarray(c, dtype=float).copy()
+    for axis in (u, v):
+        if np.abs(axis).max() > 1 - 1e-6:
+            o -= (o @ axis) * axis
+    return o
+
+
 def view_of(xyz: np.ndarray, frame: Frame | None = None, units: str = "") -> View:
     """The view to draw (n, d) points in.
 
@@ -191,6 +203,7 @@ def view_of(xyz: np.ndarray, frame: Frame | None = None, units: str = "") -> Vie
     else:
         u = _positive(vt[0])
         f = Frame(c, u, np.cross(n, u))
+    f = Frame(_world_origin(c, f.u, f.v), f.u, f.v)
     spread = sv / math.sqrt(len(xyz))
     flat = bool(spread[2] <= FLAT * max(spread[1], 1e-300))
     labels = (_axis_name(f.u), _axis_name(f.v))
