@@ -404,6 +404,35 @@ def test_3dm_sublayers_names_user_strings_and_inferred(tmp_path):
     assert pytest.approx((s1.X, s1.Y), abs=1e-12) == (e0.X, e0.Y)
 
 
+def test_quality_of_each_curve_goes_into_ifc_and_3dm_provenance(tmp_path):
+    """d% (and coverage, Hausdorff) "when known": a Metrics per curve, or one for all,
+    on the metrics input of export.ifc / export.3dm."""
+    import ifcopenshell
+    import ifcopenshell.util.element as util
+    import rhino3dm
+
+    from curveflow.nodes.types import Metrics
+
+    per = [Metrics({"d_percent": 81.5, "coverage_percent": 90.0, "hausdorff": 0.01,
+                    "seconds": 2.0}), Metrics({"d_percent": 64.0})]
+    out = ex.export_ifc.run(ex.export_ifc.params(path=str(tmp_path / "q.ifc")),
+                            curves=[_open2d(), _periodic2d()], metrics=per)
+    f = ifcopenshell.open(out["files"].paths[0])
+    psets = [util.get_psets(a)["CF_Provenance"] for a in f.by_type("IfcAnnotation")]
+    assert [p["DPercent"] for p in psets] == [81.5, 64.0]
+    assert psets[0]["CoveragePercent"] == 90.0 and psets[0]["Hausdorff"] == 0.01
+    assert "CoveragePercent" not in psets[1] and "seconds" not in str(psets[0])
+    out = ex.export_3dm.run(ex.export_3dm.params(path=str(tmp_path / "q.3dm")),
+                            curves=[_open2d(), _helix3d()], metrics=per[:1])
+    model = rhino3dm.File3dm.Read(out["files"].paths[0])
+    assert [o.Attributes.GetUserString("d_percent") for o in model.Objects] == \
+        ["81.5", "81.5"]
+    with pytest.raises(InputError, match="metrics has 2 values for 3 curves"):
+        ex.export_ifc.run(ex.export_ifc.params(path=str(tmp_path / "x.ifc")),
+                          curves=_curves(), metrics=per)
+    assert not (tmp_path / "x.ifc").exists()
+
+
 def test_split_curve_is_exact():
     c = _periodic2d()
     a, b = c.domain

@@ -21,7 +21,8 @@ polyline, the iterator yields every annotation (tests/test_export.py checks it).
 
 Also written: one ``IfcPresentationLayerAssignment`` per section layer (and per
 ``…_inferred`` layer of bridged stretches), a property set ``CF_Provenance`` on every
-annotation (source file, section, method chain, σ̂, d% when known, measured/inferred
+annotation (source file, section, method chain, σ̂, d%, coverage and Hausdorff when a
+reference gave them — the export node's ``metrics`` input —, measured/inferred
 length, whether the piece is inferred), georeferencing (``IfcMapConversion`` to an
 ``IfcProjectedCRS``) when the curves carry a survey offset or CRS — the coordinates are
 then written relative to the offset, which the map conversion adds back — and a
@@ -122,7 +123,8 @@ def _crs_name(crs: str | None) -> tuple[str, str | None]:
 
 def _properties(it: Item) -> dict[str, Any]:
     keep = {"source": "SourceFile", "section": "Section", "chain": "MethodChain",
-            "noise": "SigmaHat", "d_percent": "DPercent", "measured_length": "MeasuredLength",
+            "noise": "SigmaHat", "d_percent": "DPercent", "coverage_percent": "CoveragePercent",
+            "hausdorff": "Hausdorff", "measured_length": "MeasuredLength",
             "inferred_length": "InferredLength", "length": "PieceLength",
             "inferred": "Inferred", "layer": "Layer"}
     out: dict[str, Any] = {}

@@ -13,10 +13,11 @@ from typing import Any, Literal
 
 from pydantic import Field
 
+from curveflow.graph.errors import InputError
 from curveflow.graph.ports import Files
 from curveflow.graph.spec import Input, Output, OutputPath, Params, node
 from curveflow.nodes.export.geometry import export_items
-from curveflow.nodes.types import Curve, Points, Report, Skeleton, Table
+from curveflow.nodes.types import Curve, Metrics, Points, Report, Skeleton, Table
 
 _INPUTS = {
     "curves": Input((Curve, Points, Skeleton), "Curves, ordered point sequences or "
@@ -25,6 +26,13 @@ _INPUTS = {
                     many=True),
 }
 _OUTPUTS = {"files": Output(Files, "The absolute path written.")}
+#: the formats that hold properties also take the quality of each curve
+_WITH_METRICS = {**_INPUTS, "metrics": Input(
+    Metrics, "Quality of each curve against a reference (eval.deviation), one per curve "
+    "or one for all: its d% and coverage go into the provenance.", optional=True,
+    many=True)}
+#: the figures of a Metrics value that become provenance, under the same names
+_QUALITY = ("d_percent", "coverage_percent", "hausdorff")
 
 
 Units = Literal["m", "mm", "cm", "km", "in", "ft", "unitless"]
@@ -78,9 +86,24 @@ def _values(curves: Any) -> list:
     return list(curves) if isinstance(curves, list | tuple) else [curves]
 
 
-def _items(curves: Any, layers: list | None, world: bool):
-    """The export items of ``curves``, each with its value's provenance."""
-    return export_items(_values(curves), layers, world)
+def _items(curves: Any, layers: list | None, world: bool, metrics: Any = None):
+    """The export items of ``curves``, each with its value's provenance (and the
+    quality figures of its ``metrics``)."""
+    values = _values(curves)
+    return export_items(values, layers, world, _quality(metrics, len(values)))
+
+
+def _quality(metrics: Any, n: int) -> list[dict[str, float]] | None:
+    """Per curve, the figures of its Metrics that are provenance (d%, coverage,
+    Hausdorff): one Metrics per curve, or one for all of them."""
+    if metrics is None:
+        return None
+    ms = _values(metrics)
+    if len(ms) not in (1, n):
+        raise InputError(f"metrics has {len(ms)} values for {n} curves; give one per "
+                         "curve or one for all")
+    figures = [{k: float(m.values[k]) for k in _QUALITY if k in m.values} for m in ms]
+    return figures * n if len(ms) == 1 else figures
 
 
 @node("export.dxf", version="2", inputs=_INPUTS, outputs=_OUTPUTS, requires={"ezdxf": "cad"})
@@ -100,10 +123,10 @@ def export_dxf(params: DxfParams, curves: list, layers: list | None = None
                             params.units))
 
 
-@node("export.ifc", version="2", inputs=_INPUTS, outputs=_OUTPUTS,
+@node("export.ifc", version="2", inputs=_WITH_METRICS, outputs=_OUTPUTS,
       requires={"ifcopenshell": "ifc"})
-def export_ifc(params: IfcParams, curves: list, layers: list | None = None
-               ) -> dict[str, Any]:
+def export_ifc(params: IfcParams, curves: list, layers: list | None = None,
+               metrics: list | None = None) -> dict[str, Any]:
     """IFC4: each curve piece an IfcAnnotation with a drawn polyline (Annotation) and the
     exact IfcBSplineCurveWithKnots (Axis), in Project/Site/Building/Storey; a
     presentation layer per section (and per ``…_inferred`` layer), a CF_Provenance
@@ -111,21 +134,21 @@ def export_ifc(params: IfcParams, curves: list, layers: list | None = None
     carries an offset or CRS; passes ifcopenshell.validate."""
     from curveflow.nodes.export.ifc import write_ifc
 
-    items = _items(curves, layers, params.world)
+    items = _items(curves, layers, params.world, metrics)
     return _files(write_ifc(items, params.path, params.units, params.tolerance))
 
 
-@node("export.3dm", version="2", inputs=_INPUTS, outputs=_OUTPUTS,
+@node("export.3dm", version="2", inputs=_WITH_METRICS, outputs=_OUTPUTS,
       requires={"rhino3dm": "rhino"})
-def export_3dm(params: CadExportParams, curves: list, layers: list | None = None
-               ) -> dict[str, Any]:
+def export_3dm(params: CadExportParams, curves: list, layers: list | None = None,
+               metrics: list | None = None) -> dict[str, Any]:
     """Rhino 8 .3dm: NurbsCurves with our exact knots (periodic curves stay periodic),
     polylines for point sequences; a parent layer per section with a sublayer per
     branch (``…_inferred`` sublayers dashed), named objects with the provenance as user
     strings."""
     from curveflow.nodes.export.rhino import write_3dm
 
-    items = _items(curves, layers, params.world)
+    items = _items(curves, layers, params.world, metrics)
     return _files(write_3dm(items, params.path, params.units))
 
 

@@ -4,9 +4,10 @@ Layers nest as the layer paths do (``section::branch_0`` → a parent layer per 
 with a sublayer per branch); an inferred piece goes on the sibling sublayer
 ``…_inferred``, whose linetype is Rhino's ``Dashed``. Every object is named (its layer
 path with ``/``) and carries the provenance as user strings (``source``, ``section``,
-``chain``, ``noise``, ``d_percent``, ``measured_length``, ``inferred_length``,
-``length``, ``inferred``). NurbsCurves keep our exact knots (periodic curves stay
-periodic); point sequences are PolylineCurves. Model units from ``units``.
+``chain``, ``noise``, ``measured_length``, ``inferred_length``, ``length``,
+``inferred``, and ``d_percent``, ``coverage_percent``, ``hausdorff`` from the node's
+``metrics`` input). NurbsCurves keep our exact knots (periodic curves stay periodic);
+point sequences are PolylineCurves. Model units from ``units``.
 """
 
 from __future__ import annotations
