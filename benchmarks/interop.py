@@ -2,9 +2,10 @@
 
     python benchmarks/interop.py [--scan-points N] [--sections N] [--png DIR] [FILE ...]
 
-Without files, runs graphs/hbim/vault_synthetic.json (through the engine and its cache;
+Without files, runs both HBIM demos (through the engine and its cache;
 ``--scan-points`` / ``--sections`` make a smaller run for a quick check) into a
-temporary folder and checks the DXF, IFC, 3DM and SVG it writes:
+temporary folder — graphs/hbim/vault_synthetic.json, then vault_from_file.json on the
+scan the first saved — and checks every drawing and point cloud they write:
 
 - DXF: ezdxf and dxfgrabber (entities per type), CloudCompare (``CloudCompare -SILENT
   -O FILE``: the polylines it loaded, from its log), LibreCAD (``librecad dxf2pdf
@@ -15,9 +16,12 @@ temporary folder and checks the DXF, IFC, 3DM and SVG it writes:
 - 3DM: rhino3dm (layers, objects, named objects).
 - SVG: the dashed ``…_inferred`` groups (ElementTree) and a headless Chromium
   screenshot.
+- PLY (the scan demo (a) saves): plyfile's vertex count, and the points CloudCompare
+  loaded.
 
-Every reader must see the same number of inferred pieces (the stretches Trend's
-bridges inferred across occlusion gaps), each on a dashed ``…_inferred`` layer.
+In each run's folder, every reader must see the same number of inferred pieces (the
+stretches Trend's bridges inferred across occlusion gaps), each on a dashed
+``…_inferred`` layer.
 
 Prints one Markdown table (docs/interop.md records a run). Exit 1 when a reader that is
 installed fails to load what the file holds.
@@ -51,23 +55,36 @@ def _headless(cmd: list[str]) -> tuple[list[str], dict]:
     return cmd, env
 
 
-def run_demo(scan_points: int | None, sections: int | None, out: Path) -> list[Path]:
+def _demo(name: str, out: Path, params: dict[str, dict]) -> None:
+    """Run graphs/hbim/NAME.json with every file it writes moved into ``out`` and
+    ``params`` (node → params) set."""
     from curveflow.graph import REGISTRY, Graph
     from curveflow.graph.model import load_graph_document
 
-    path = ROOT / "graphs" / "hbim" / "vault_synthetic.json"
+    path = ROOT / "graphs" / "hbim" / f"{name}.json"
     doc = load_graph_document(path)
     for decl in doc["nodes"].values():
         spec = REGISTRY.get(decl["type"])
-        for name in spec.path_params("write"):
-            if decl.get("params", {}).get(name):
-                decl["params"][name] = str(out / Path(decl["params"][name]).name)
-    if scan_points:
-        doc["nodes"]["scan"]["params"]["n"] = scan_points
-    if sections:
-        doc["nodes"]["sections"]["params"]["count"] = sections
+        for key in spec.path_params("write"):
+            if decl.get("params", {}).get(key):
+                decl["params"][key] = str(out / Path(decl["params"][key]).name)
+    for node, values in params.items():
+        doc["nodes"][node].setdefault("params", {}).update(values)
     Graph.from_json(doc, base_dir=path.parent).run()
-    return [out / f"vault_sections.{ext}" for ext in ("dxf", "ifc", "3dm", "svg")]
+
+
+def run_demo(scan_points: int | None, sections: int | None, out: Path) -> list[Path]:
+    """Both HBIM demos: (a) vault_synthetic into ``out`` (the drawings and the scan it
+    saves, vault_scan.ply), then (b) vault_from_file on that scan into
+    ``out/from_file``; the files to check."""
+    cut = {"count": sections} if sections else {}
+    _demo("vault_synthetic", out, {"scan": {"n": scan_points} if scan_points else {},
+                                   "sections": cut})
+    scan = out / "vault_scan.ply"
+    _demo("vault_from_file", out / "from_file", {"load": {"path": str(scan)},
+                                                 "sections": cut})
+    drawings = [f"vault_sections.{ext}" for ext in ("dxf", "ifc", "3dm", "svg")]
+    return [*(out / f for f in drawings), scan, *(out / "from_file" / f for f in drawings)]
 
 
 def _inferred_layer(name: str) -> bool:
@@ -98,6 +115,15 @@ def dxf_python(path: Path) -> dict:
                                                _inferred_layer(e.layer)
                                                for e in grabbed.entities),
             "extmin": list(doc.header["$EXTMIN"]), "extmax": list(doc.header["$EXTMAX"])}
+
+
+def ply_check(path: Path, work: Path) -> dict:
+    """A point cloud we wrote: its vertex count by plyfile, and what CloudCompare
+    loaded."""
+    import plyfile
+
+    return {"plyfile": {"points": len(plyfile.PlyData.read(str(path))["vertex"])},
+            "cloudcompare": cloudcompare(path, work)}
 
 
 def cloudcompare(path: Path, work: Path) -> dict:
@@ -237,6 +263,12 @@ def _inferred_count(name: str, res: dict) -> int | None:
     return None
 
 
+def _shown(path: Path, files: list[Path]) -> str:
+    """``path`` relative to the files' common folder (``from_file/vault_sections.dxf``)."""
+    base = Path(os.path.commonpath([f.resolve().parent for f in files]))
+    return path.resolve().relative_to(base).as_posix()
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("files", nargs="*", type=Path)
@@ -251,12 +283,13 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         files = args.files or run_demo(args.scan_points, args.sections, tmp / "out")
-        for path in files:
-            work = tmp / f"w_{path.name}"
+        for i, path in enumerate(files):
+            work = tmp / f"w{i}_{path.name}"
             work.mkdir()
+            png = args.png if path.parent == files[0].parent else None  # one of each
             if path.suffix == ".dxf":
                 res = {"python": dxf_python(path), "cloudcompare": cloudcompare(path, work),
-                       "librecad": librecad(path, work, args.png)}
+                       "librecad": librecad(path, work, png)}
                 cc, lc = res["cloudcompare"], res["librecad"]
                 if cc["installed"]:
                     ok &= cc["loaded"] and cc["polylines"] == res["python"]["polylines"]
@@ -266,19 +299,28 @@ def main(argv: list[str] | None = None) -> int:
             elif path.suffix == ".ifc":
                 res = ifc_check(path)
                 ok &= res["valid"] and res["drawn"] == res["annotations"]
+            elif path.suffix == ".ply":
+                res = ply_check(path, work)
+                cc = res["cloudcompare"]
+                if cc["installed"]:
+                    ok &= cc["loaded"] and cc["vertices"] == res["plyfile"]["points"]
             elif path.suffix == ".svg":
-                res = svg_check(path, work, args.png)
+                res = svg_check(path, work, png)
                 if res.get("screenshot") is not None:
                     ok &= res.get("screenshot", False) and res["ink_pixels"] > 0
                 ok &= res["dashed"] == res["inferred_groups"]
             else:
                 res = rhino_check(path)
                 ok &= res["objects"] > 0
-            results[path.name] = res
-        inferred = {name: _inferred_count(name, res) for name, res in results.items()}
-        if len(set(inferred.values()) - {None}) > 1:  # every format has the same pieces
-            ok = False
-            print(f"inferred pieces differ between the files: {inferred}", file=sys.stderr)
+            results[_shown(path, files)] = res
+        # the drawings of one folder (one run) have the same inferred pieces
+        for folder in {Path(name).parent for name in results}:
+            inferred = {name: _inferred_count(name, res) for name, res in results.items()
+                        if Path(name).parent == folder}
+            if len(set(inferred.values()) - {None}) > 1:
+                ok = False
+                print(f"inferred pieces differ between the files: {inferred}",
+                      file=sys.stderr)
     print("| file | reader | result |\n|---|---|---|")
     for name, res in results.items():
         for reader, value in res.items():

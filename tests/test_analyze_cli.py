@@ -37,7 +37,9 @@ def test_fit_input_file(tmp_path, capsys):
     assert "closed loop" in capsys.readouterr().out
     doc = json.loads(g.read_text())
     assert doc["nodes"]["load"]["type"] == "io.read_points"
-    assert (tmp_path / "c.dxf").stat().st_size > 0
+    from dxf_readback import read_dxf  # ezdxf and dxfgrabber see the same drawing
+
+    assert read_dxf(tmp_path / "c.dxf").modelspace().query("SPLINE")
     Graph.from_json(doc, base_dir=tmp_path).run(cache_dir=tmp_path / "c2")
 
 
