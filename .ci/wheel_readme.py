@@ -122,8 +122,9 @@ def main() -> None:
        "write_points(synth_cloud('open', dim=3, n=800, seed=2)[0], 'cloud.xyz')")
     sh("python", "-c", _readme_block("from curveflow import Graph"))
     assert (WORK / "graphs" / "demo.json").exists()
-    # the saved graph runs from the same cache and recomputes nothing
-    again = sh("curveflow", "run", "graphs/demo.json", *cache)
+    # the saved graph runs from the same cache (the README's .curveflow-cache) and
+    # recomputes nothing
+    again = sh("curveflow", "run", "graphs/demo.json", "--cache-dir", ".curveflow-cache")
     assert re.search(r"\b0 executed", again), again[-2000:]
     sh("python", "-c", _readme_block("from pydantic import Field"))  # a node of one's own
 
