@@ -16,8 +16,8 @@ scan the first saved — and checks every drawing and point cloud they write:
 - 3DM: rhino3dm (layers, objects, named objects).
 - SVG: the dashed ``…_inferred`` groups (ElementTree) and a headless Chromium
   screenshot.
-- PLY (the scan demo (a) saves): plyfile's vertex count, and the points CloudCompare
-  loaded.
+- Point clouds (the PLY scan demo (a) saves; any PLY/LAS/LAZ/E57/text file given):
+  the point count by the format's own library, and the points CloudCompare loaded.
 
 In each run's folder, every reader must see the same number of inferred pieces (the
 stretches Trend's bridges inferred across occlusion gaps), each on a dashed
@@ -117,13 +117,32 @@ def dxf_python(path: Path) -> dict:
             "extmin": list(doc.header["$EXTMIN"]), "extmax": list(doc.header["$EXTMAX"])}
 
 
-def ply_check(path: Path, work: Path) -> dict:
-    """A point cloud we wrote: its vertex count by plyfile, and what CloudCompare
-    loaded."""
-    import plyfile
+CLOUDS = (".ply", ".las", ".laz", ".xyz", ".pts", ".pcd", ".e57")
 
-    return {"plyfile": {"points": len(plyfile.PlyData.read(str(path))["vertex"])},
-            "cloudcompare": cloudcompare(path, work)}
+
+def cloud_check(path: Path, work: Path) -> dict:
+    """A point cloud we wrote: its point count by the format's own library (plyfile,
+    laspy, pye57; curveflow's reader for the text formats), and what CloudCompare
+    loaded (Debian's CloudCompare 2.11 reads PLY, text, PCD and E57, not LAS/LAZ)."""
+    ext = path.suffix.lower()
+    if ext == ".ply":
+        import plyfile
+
+        reader, n = "plyfile", len(plyfile.PlyData.read(str(path))["vertex"])
+    elif ext in (".las", ".laz"):
+        import laspy
+
+        reader, n = "laspy", int(laspy.read(str(path)).header.point_count)
+    elif ext == ".e57":
+        import pye57
+
+        e57 = pye57.E57(str(path))
+        reader, n = "pye57", sum(e57.get_header(i).point_count for i in range(e57.scan_count))
+    else:
+        from curveflow.nodes.io.points_io import read_points
+
+        reader, n = "curveflow", len(read_points(str(path)))
+    return {reader: {"points": n}, "cloudcompare": cloudcompare(path, work)}
 
 
 def cloudcompare(path: Path, work: Path) -> dict:
@@ -299,19 +318,22 @@ def main(argv: list[str] | None = None) -> int:
             elif path.suffix == ".ifc":
                 res = ifc_check(path)
                 ok &= res["valid"] and res["drawn"] == res["annotations"]
-            elif path.suffix == ".ply":
-                res = ply_check(path, work)
+            elif path.suffix.lower() in CLOUDS:
+                res = cloud_check(path, work)
                 cc = res["cloudcompare"]
-                if cc["installed"]:
-                    ok &= cc["loaded"] and cc["vertices"] == res["plyfile"]["points"]
+                (count,) = (v["points"] for k, v in res.items() if k != "cloudcompare")
+                if cc["installed"] and path.suffix.lower() not in (".las", ".laz"):
+                    ok &= cc["loaded"] and cc["vertices"] == count
             elif path.suffix == ".svg":
                 res = svg_check(path, work, png)
                 if res.get("screenshot") is not None:
                     ok &= res.get("screenshot", False) and res["ink_pixels"] > 0
                 ok &= res["dashed"] == res["inferred_groups"]
-            else:
+            elif path.suffix == ".3dm":
                 res = rhino_check(path)
                 ok &= res["objects"] > 0
+            else:
+                sys.exit(f"{path}: not a drawing or point cloud this check reads")
             results[_shown(path, files)] = res
         # the drawings of one folder (one run) have the same inferred pieces
         for folder in {Path(name).parent for name in results}:
