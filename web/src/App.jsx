@@ -4,6 +4,7 @@
 // to the latest edit.
 import {
   Background, Controls, MiniMap, ReactFlow, ReactFlowProvider, applyNodeChanges, useReactFlow,
+  useUpdateNodeInternals,
 } from "@xyflow/react";
 import { useCallback, useEffect, useMemo, useRef, useState } from "react";
 import { api, problemsOf } from "./api.js";
@@ -209,6 +210,23 @@ function Editor() {
   }, [send]);
 
   // ---- editing ----------------------------------------------------------------------
+  /** Show at once what going from `prev` to `next` made stale (the nodes it changed and
+   * their descendants: their results belong to parameters no longer on screen); the
+   * server's states follow. Returns the changed nodes. */
+  const markStale = useCallback((prev, next) => {
+    const changed = G.changedNodes(prev, next);
+    if (changed.length) {
+      const stale = G.downstream(next, changed.filter((id) => next.nodes[id]));
+      setStates((s) => {
+        const out = {};
+        for (const [id, st] of Object.entries(s)) if (next.nodes[id]) out[id] = stale.has(id) ? { status: "stale" } : st;
+        for (const id of stale) if (!out[id]) out[id] = { status: "stale" };
+        return out;
+      });
+    }
+    return changed;
+  }, []);
+
   /** Make `next` the document; `key` merges a burst of the same edit (a slider drag)
    * into one undo step; engine edits mark what they touch stale and re-solve. */
   const edit = useCallback((next, { key = null, engine = true, from = null } = {}) => {
@@ -227,19 +245,9 @@ function Editor() {
     setDoc(next);
     editSeq.current += 1;
     unsent.current = true;
-    const changed = engine ? G.changedNodes(prev, next) : [];
-    if (changed.length) {
-      // show at once what the edit made stale; the server's states follow
-      const stale = G.downstream(next, changed.filter((id) => next.nodes[id]));
-      setStates((s) => {
-        const out = {};
-        for (const [id, st] of Object.entries(s)) if (next.nodes[id]) out[id] = stale.has(id) ? { status: "stale" } : st;
-        for (const id of stale) if (!out[id]) out[id] = { status: "stale" };
-        return out;
-      });
-    }
+    const changed = engine ? markStale(prev, next) : [];
     schedule(changed.length ? SEND_DELAY : UI_DELAY);
-  }, [schedule]);
+  }, [markStale, schedule]);
 
   const undoRedo = useCallback((back) => {
     const h = history.current;
@@ -253,15 +261,26 @@ function Editor() {
     setDoc(next);
     editSeq.current += 1;
     unsent.current = true;
-    schedule(G.changedNodes(prev, next).length ? SEND_DELAY : UI_DELAY);
-  }, [schedule]);
+    schedule(markStale(prev, next).length ? SEND_DELAY : UI_DELAY);
+  }, [markStale, schedule]);
 
+  /** Add a node of `type` where it was dropped, or (double-click in the palette) in
+   * the middle of the canvas, moved to where it covers no other box. */
   const addType = useCallback((type, position) => {
-    const where = position || flow.screenToFlowPosition({ x: window.innerWidth / 2, y: window.innerHeight / 2 });
+    let where = position;
+    if (!where) {
+      const r = document.querySelector(".canvas").getBoundingClientRect();
+      const spec = catalogue.get(type);
+      const rows = Math.max(Object.keys(spec?.inputs || {}).length, Object.keys(spec?.outputs || {}).length);
+      const size = { width: 190, height: 40 + 20 * rows + 8 };
+      const centre = flow.screenToFlowPosition({ x: r.left + r.width / 2, y: r.top + r.height / 2 });
+      const boxes = flow.getNodes().map((n) => ({ ...n.position, width: n.measured?.width ?? 190, height: n.measured?.height ?? 80 }));
+      where = G.freeSpot(boxes, { x: centre.x - size.width / 2, y: centre.y - size.height / 2 }, size);
+    }
     const { doc: next, id } = G.addNode(docRef.current, type, where);
     edit(next);
     setSelected([id]);
-  }, [edit, flow]);
+  }, [catalogue, edit, flow]);
 
   const removeSelected = useCallback(() => {
     const ids = rfNodes.filter((n) => n.selected).map((n) => n.id);
@@ -337,6 +356,17 @@ function Editor() {
       });
     });
   }, [doc, catalogue, states, problems]); // eslint-disable-line react-hooks/exhaustive-deps
+
+  // a wire is drawn between measured handles: when boxes come or go (a graph opened,
+  // a paste, the catalogue arriving), have React Flow measure them again once drawn,
+  // so that no wire is left undrawn for want of its handles
+  const updateNodeInternals = useUpdateNodeInternals();
+  const boxKey = `${catalogue.size}|${Object.keys(doc.nodes).join(",")}`;
+  useEffect(() => {
+    const ids = Object.keys(docRef.current.nodes);
+    const frame = requestAnimationFrame(() => updateNodeInternals(ids));
+    return () => cancelAnimationFrame(frame);
+  }, [boxKey, updateNodeInternals]);
 
   const edges = useMemo(() => edgesOf(doc, catalogue), [doc, catalogue]);
   const [rfEdges, setRfEdges] = useState([]);

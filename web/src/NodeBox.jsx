@@ -9,6 +9,7 @@
 import { Handle, Position } from "@xyflow/react";
 import { memo } from "react";
 import { statusColour, typeColour } from "./colours.js";
+import { baseNames } from "./paths.js";
 
 function Port({ side, name, types, many, optional }) {
   const colour = typeColour(types[0]);
@@ -35,10 +36,11 @@ export function formatSeconds(s) {
 }
 
 /** The badge's words: the first line of the error, without the node's own
- * "nodes.<id>." in front of a problem (the tooltip has all of it). */
+ * "nodes.<id>." in front of a problem and with file names for absolute paths (the
+ * tooltip has all of it). */
 export function badgeText(id, text) {
   const own = `nodes.${id}.`;
-  return text.split("\n")[0].split("; ").map((p) => (p.startsWith(own) ? p.slice(own.length) : p)).join("; ");
+  return baseNames(text.split("\n")[0].split("; ").map((p) => (p.startsWith(own) ? p.slice(own.length) : p)).join("; "));
 }
 
 function NodeBox({ id, data, selected }) {

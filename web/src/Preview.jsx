@@ -3,6 +3,7 @@
 // Reports and Tables as tables; list outputs item by item with a chooser.
 import { useEffect, useRef, useState } from "react";
 import { api } from "./api.js";
+import { END, JUNCTION } from "./colours.js";
 import { Viewer } from "./viewer.js";
 
 export const MAX_POINTS = 200000;
@@ -159,8 +160,8 @@ function describe(info) {
   const parts = [];
   if (info.count != null && info.kind === "points") parts.push(info.shown != null && info.shown < info.count ? `${info.count.toLocaleString()} points (${info.shown.toLocaleString()} shown)` : `${info.count.toLocaleString()} points`);
   if (info.kind === "curve") parts.push(`${info.closed ? "closed" : "open"} B-spline, degree ${info.degree}, length ${+info.length.toPrecision(4)}`);
-  if (info.kind === "skeleton") parts.push(`skeleton: ${info.count?.toLocaleString()} vertices; ■ junctions, ● ends`);
+  if (info.kind === "skeleton") parts.push(<>skeleton: {info.count?.toLocaleString()} vertices; <b style={{ color: JUNCTION }}>■</b> junctions, <b style={{ color: END }}>●</b> ends</>);
   if (info.under) parts.push(`input cloud greyed: ${info.under.count?.toLocaleString() ?? "?"} points${info.under.shown != null && info.under.shown < info.under.count ? ` (${info.under.shown.toLocaleString()} shown)` : ""}`);
   if (info.bridged) parts.push(info.flagged ? `dashed: ${info.bridged} inferred segments (bridged, not measured)` : `dashed: ${info.bridged} segments with no input point within 5× its spacing`);
-  return parts.join(" · ");
+  return parts.flatMap((p, i) => (i ? [" · ", p] : [p])).map((p, i) => <span key={i}>{p}</span>);
 }

@@ -13,3 +13,7 @@ export function typeColour(name) {
 export function statusColour(status) {
   return style.status[status || ""] || style.status[""] || "#f1f3f5";
 }
+
+/** The preview's marks of a skeleton: junction squares and end dots. */
+export const JUNCTION = "#d62828";
+export const END = "#2a9d8f";

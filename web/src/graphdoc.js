@@ -34,6 +34,19 @@ export function addNode(doc, typeName, position) {
   return { doc: withNodes(doc, { ...doc.nodes, [id]: decl }), id };
 }
 
+/** Where to put a new box of `size` ({width, height}) wanted at `at` ({x, y}, its
+ * top-left corner) so that it overlaps none of `boxes` ({x, y, width, height}) with
+ * `gap` to spare: `at` itself when free, else the nearest free place straight below or
+ * above it, in steps of `gap`. */
+export function freeSpot(boxes, at, size, gap = 28) {
+  const clear = (y) => boxes.every((b) => at.x + size.width + gap <= b.x || b.x + b.width + gap <= at.x ||
+    y + size.height + gap <= b.y || b.y + b.height + gap <= y);
+  for (let k = 0; k <= 400; k++) {
+    for (const y of k ? [at.y + k * gap, at.y - k * gap] : [at.y]) if (clear(y)) return { x: at.x, y };
+  }
+  return at;
+}
+
 function roundPos(p) {
   return { x: Math.round(p.x), y: Math.round(p.y) };
 }

@@ -31,3 +31,9 @@ export function relative(base, path) {
   while (i < from.length && i < to.length - 1 && from[i] === to[i]) i++;
   return [...from.slice(i).map(() => ".."), ...to.slice(i)].join("/");
 }
+
+/** `text` with every absolute file path in it cut to its file name (a badge has room
+ * for "bad.csv: cannot parse…", not for the folders above it). */
+export function baseNames(text) {
+  return text.replace(/(?<=^|[\s("'])(?:\/|[A-Za-z]:[\\/])(?:[^\s:/\\]+[/\\])+([^\s:/\\]+)/g, "$1");
+}

@@ -8,6 +8,7 @@
 // points sent, list length).
 
 import { CHUNK } from "./chunk.js";
+import { END, JUNCTION } from "./colours.js";
 
 const RESULT = { Points: "#1f5fd1", Curve: "#d1145a", Skeleton: "#7b2cbf" };
 
@@ -210,8 +211,8 @@ export function layersOf(v, cloud, origin) {
   if (v.kind === "skeleton") {
     const out = lines(v.branches.map((b) => flat(b, origin)), false, cloud, colour, v.inferred || null);
     const j = flat(v.junctions, origin), e = flat(v.ends, origin);
-    if (j.length) out.push({ kind: "markers", xyz: j, colour: "#d62828", size: 11, shape: "square" });
-    if (e.length) out.push({ kind: "markers", xyz: e, colour: "#2a9d8f", size: 10, shape: "circle" });
+    if (j.length) out.push({ kind: "markers", xyz: j, colour: JUNCTION, size: 11, shape: "square" });
+    if (e.length) out.push({ kind: "markers", xyz: e, colour: END, size: 10, shape: "circle" });
     return out;
   }
   return [];
@@ -315,8 +316,11 @@ export function tableOf(v) {
     return { title: v.label, columns: ["name", "value"], rows };
   }
   if (v.kind === "table") {
-    // one row of many columns reads better down the narrow panel: column | value
-    if (v.rows.length === 1 && v.columns.length > 3) return { columns: ["column", "value"], rows: v.columns.map((c, j) => [c, v.rows[0][j]]) };
+    // a few rows of many columns read better down the narrow panel: column | value(s)
+    if (v.rows.length && v.rows.length <= 4 && v.columns.length > 3) {
+      const heads = v.rows.length === 1 ? ["value"] : v.rows.map((_, i) => `row ${i + 1}`);
+      return { columns: ["column", ...heads], rows: v.columns.map((c, j) => [c, ...v.rows.map((r) => r[j])]) };
+    }
     return { columns: v.columns, rows: v.rows };
   }
   if (v.kind === "report") return { text: v.text, columns: ["field", "value"], rows: flatRows(v.data || {}) };

@@ -65,3 +65,17 @@ test("downstream and fresh ids", () => {
   assert.equal(G.freshId(doc(), "method.trend"), "trend_2");
   assert.equal(G.freshId(doc(), "fit.bspline"), "bspline");
 });
+
+test("a new box goes where it overlaps no other", () => {
+  const boxes = [{ x: 0, y: 0, width: 200, height: 100 }, { x: 0, y: 128, width: 200, height: 60 }];
+  const size = { width: 190, height: 68 };
+  assert.deepEqual(G.freeSpot(boxes, { x: 500, y: 0 }, size), { x: 500, y: 0 }, "free: kept");
+  // wanted on the first box: the nearest free place is below the second (or above the first)
+  const at = G.freeSpot(boxes, { x: 50, y: 20 }, size);
+  assert.equal(at.x, 50);
+  assert.ok(at.y >= 188 + 28 || at.y + 68 + 28 <= 0, JSON.stringify(at));
+  assert.ok(Math.abs(at.y - 20) <= 28 * 8);
+  for (const b of boxes) {
+    assert.ok(at.y + size.height <= b.y || b.y + b.height <= at.y);
+  }
+});

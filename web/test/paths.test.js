@@ -1,6 +1,6 @@
 import assert from "node:assert/strict";
 import { test } from "node:test";
-import { folderOf, relative, resolve } from "../src/paths.js";
+import { baseNames, folderOf, relative, resolve } from "../src/paths.js";
 
 test("folderOf", () => {
   assert.equal(folderOf("graphs/hbim/vault.json"), "graphs/hbim");
@@ -27,4 +27,11 @@ test("relative is the inverse of resolve", () => {
   for (const [base, p] of [["graphs/hbim", "data/x/y.csv"], ["a", "a/b"], ["", "q"], ["a/b/c", "a/d"]]) {
     assert.equal(resolve(base, relative(base, p)), p);
   }
+});
+
+test("baseNames cuts absolute paths to their file names", () => {
+  assert.equal(baseNames("/tmp/x/data/bad.csv: cannot parse the numbers: line 3"), "bad.csv: cannot parse the numbers: line 3");
+  assert.equal(baseNames("file not found: /a/b.ply (see C:\\scans\\c.e57)"), "file not found: b.ply (see c.e57)");
+  assert.equal(baseNames("radius: must be > 0 (got -1)"), "radius: must be > 0 (got -1)");
+  assert.equal(baseNames("../data/a.csv: bad"), "../data/a.csv: bad", "relative paths stay");
 });

@@ -55,6 +55,9 @@ test("metrics and reports become tables", () => {
   // a one-row table is read down the panel
   assert.deepEqual(tableOf({ kind: "table", columns: ["a", "b", "c", "d"], rows: [[1, 2, 3, 4]] }).rows,
     [["a", 1], ["b", 2], ["c", 3], ["d", 4]]);
+  const two = tableOf({ kind: "table", columns: ["a", "b", "c", "d"], rows: [[1, 2, 3, 4], [5, 6, 7, 8]] });
+  assert.deepEqual(two.columns, ["column", "row 1", "row 2"]);
+  assert.deepEqual(two.rows, [["a", 1, 5], ["b", 2, 6], ["c", 3, 7], ["d", 4, 8]]);
   assert.deepEqual(tableOf({ kind: "table", columns: ["a", "b"], rows: [[1, 2], [3, 4]] }).rows, [[1, 2], [3, 4]]);
   assert.equal(splitFlagged([new Float32Array([0, 0, 0, 1, 0, 0])], false, [[true]]).dashed.length, 6);
 });
