@@ -40,14 +40,15 @@ def free_port() -> int:
 
 @contextlib.contextmanager
 def serve(graph: Path | None, root: Path, cache_dir: Path, *extra: str,
-          timeout: float = 60.0) -> Iterator[str]:
-    """Run ``curveflow serve [graph] --root root --cache-dir cache_dir``; yield its URL."""
+          timeout: float = 60.0, env: dict[str, str] | None = None) -> Iterator[str]:
+    """Run ``curveflow serve [graph] --root root --cache-dir cache_dir`` (with ``env``
+    added to the environment); yield its URL."""
     cmd = [sys.executable, "-m", "curveflow.cli", "serve", *([str(graph)] if graph else []),
            "--root", str(root), "--cache-dir", str(cache_dir), "--port", str(free_port()),
            *extra]
     with tempfile.TemporaryFile(mode="w+") as log:
         proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=log, text=True,
-                                env={**os.environ, "PYTHONUNBUFFERED": "1"})
+                                env={**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})})
         lines: list[str] = []
         found = threading.Event()
 

@@ -13,6 +13,15 @@ opens its graph afresh through the API, as a script would, and loads the page.
   a B-spline into metrics, a table and a report, plus a node whose file does not parse
   (it fails) and a reader of ``data/arc.csv`` for the file picker; it solves in a
   second or two.
+- ``graphs/shapes.json`` (:data:`SHAPES`): what the preview marks: a branching
+  skeleton (junctions, ends) over its greyed input, a bridged gap (dashed), a circle
+  (equal axes).
+
+The server also loads a node plugin (:data:`PLUGIN`, through the ``curveflow.nodes``
+entry-point group, as an installed package would), so the palette must list it.
+
+With ``CURVEFLOW_SHOTS=DIR`` each test keeps screenshots of what it checked in DIR,
+to look at.
 """
 
 from __future__ import annotations
@@ -51,6 +60,23 @@ SMALL = {"curveflow": 1, "name": "canvas-test", "nodes": {
     "bad": {"type": "io.read_points", "params": {"path": "../data/bad.csv"}},
     "load": {"type": "io.read_points", "params": {"path": "../data/arc.csv"}},
 }}
+SHAPES = {"curveflow": 1, "name": "shapes", "nodes": {
+    "tree": {"type": "synth.cloud", "params": {"kind": "branching", "dim": 2, "n": 600,
+                                               "noise": 0.01, "seed": 2}},
+    "skel": {"type": "method.trend", "inputs": {"points": "tree.points"}},
+    "gap": {"type": "io.read_points", "params": {"path": "../data/gap.csv"}},
+    "bridged": {"type": "method.trend", "params": {"bridge": 0.8},
+                "inputs": {"points": "gap.points"}},
+    "ring": {"type": "io.read_points", "params": {"path": "../data/circle.csv"}},
+}}
+PLUGIN = '''
+from curveflow.graph import Output, Params, node
+
+@node("demo.answer", version="1", outputs={"value": Output(float, "42")})
+def answer(params: Params) -> dict:
+    """The answer to everything, from a plugin package."""
+    return {"value": 42.0}
+'''
 OTHER = {"curveflow": 1, "name": "other", "nodes": {
     "number": {"type": "value.number", "params": {"value": 2}},
     "add": {"type": "value.add", "params": {"amount": 1}, "inputs": {"value": "number.value"}},
@@ -102,7 +128,8 @@ def served(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
     vault = json.loads(DEMO.read_text())
     for node, params in SMALLER.items():
         vault["nodes"][node]["params"].update(params)
-    files = {VAULT: vault, "graphs/small.json": SMALL, "graphs/other.json": OTHER}
+    files = {VAULT: vault, "graphs/small.json": SMALL, "graphs/other.json": OTHER,
+             "graphs/shapes.json": SHAPES}
     (root / "graphs" / "hbim").mkdir(parents=True)
     for rel, doc in files.items():
         (root / rel).write_text(json.dumps(doc, indent=2) + "\n")
@@ -113,8 +140,24 @@ def served(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Served]:
         t = np.linspace(0, np.pi, 300)
         xy = np.c_[a * np.cos(t), b * np.sin(t)] + rng.normal(0, 0.01, (300, 2))
         np.savetxt(root / "data" / name, xy, delimiter=",", header="x,y", comments="")
+    t = np.linspace(0, np.pi, 400)
+    t = t[(t < 1.3) | (t > 1.85)]  # a gap of 0.55 rad (0.55 units) in the arc
+    np.savetxt(root / "data" / "gap.csv", np.c_[np.cos(t), np.sin(t)] +
+               rng.normal(0, 0.01, (len(t), 2)), delimiter=",", header="x,y", comments="")
+    t = np.linspace(0, 2 * np.pi, 500, endpoint=False)
+    np.savetxt(root / "data" / "circle.csv", np.c_[np.cos(t), np.sin(t)], delimiter=",",
+               header="x,y", comments="")
     (root / "data" / "bad.csv").write_text("x,y\n1,2\nfoo,bar\n")
-    with serve(root / VAULT, root, tmp_path_factory.mktemp("cache")) as url:
+    plugins = tmp_path_factory.mktemp("plugins")
+    (plugins / "cf_canvas_plugin.py").write_text(PLUGIN)
+    (plugins / "cf_canvas_plugin-1.0.dist-info").mkdir()
+    (plugins / "cf_canvas_plugin-1.0.dist-info" / "METADATA").write_text(
+        "Metadata-Version: 2.1\nName: cf-canvas-plugin\nVersion: 1.0\n")
+    (plugins / "cf_canvas_plugin-1.0.dist-info" / "entry_points.txt").write_text(
+        "[curveflow.nodes]\ndemo = cf_canvas_plugin\n")
+    path = os.pathsep.join([str(plugins), *filter(None, [os.environ.get("PYTHONPATH")])])
+    with serve(root / VAULT, root, tmp_path_factory.mktemp("cache"),
+               env={"PYTHONPATH": path}) as url:
         yield Served(url, root, files)
 
 
@@ -150,11 +193,22 @@ def small(served: Served, browser: dict[str, Any]) -> Iterator[Any]:
     """The page showing graphs/small.json, solved (its ``bad`` node failed)."""
     p = load(served, browser, "graphs/small.json", "load")
     wait_until(lambda: small_solved(p), 120)
+    wait_until(lambda: p.locator(".react-flow__edge").count() == wire_count(SMALL), 10)
     yield p
     assert not browser["errors"], browser["errors"]
 
 
 # -- reading the page --------------------------------------------------------------------
+
+SHOTS = os.environ.get("CURVEFLOW_SHOTS")
+
+
+def shot(page: Any, name: str) -> None:
+    """Keep a screenshot of the page in ``$CURVEFLOW_SHOTS`` (when set), to look at."""
+    if SHOTS:
+        Path(SHOTS).mkdir(parents=True, exist_ok=True)
+        page.screenshot(path=str(Path(SHOTS) / f"{name}.png"))
+
 
 def statuses(page: Any) -> dict[str, str]:
     return page.eval_on_selector_all(
@@ -233,6 +287,20 @@ def preview_ready(page: Any, node_id: str, old: str | None = None) -> str:
     return wait_until(stamp, 60)
 
 
+def wire_count(doc: dict[str, Any]) -> int:
+    return sum(len(v if isinstance(v, list) else [v]) for d in doc["nodes"].values()
+               for v in (d.get("inputs") or {}).values())
+
+
+def seconds_text(s: float) -> str:
+    """Seconds as a box shows them (NodeBox.formatSeconds)."""
+    if s < 0.001:
+        return "<1 ms"
+    if s < 1:
+        return f"{round(s * 1000)} ms"
+    return f"{s:.{2 if s < 10 else 1}f} s"
+
+
 def descendants(doc: dict[str, Any], node_id: str) -> set[str]:
     """``node_id`` and every node wired (transitively) from it."""
     out, grew = {node_id}, True
@@ -265,9 +333,7 @@ def test_the_vault_demo_is_drawn_laid_out_and_solved(page: Any, served: Served) 
     assert sorted(ids) == sorted(doc["nodes"])
     for node_id, decl in doc["nodes"].items():
         assert node(page, node_id).locator(".node-type").inner_text() == decl["type"]
-    wires = sum(len(v if isinstance(v, list) else [v]) for d in doc["nodes"].values()
-                for v in (d.get("inputs") or {}).values())
-    assert page.locator(".react-flow__edge").count() == wires
+    assert page.locator(".react-flow__edge").count() == wire_count(doc)
     # laid out left to right: no two boxes overlap, every wire runs rightwards, and each
     # box has the size of the server's layout (the picture `curveflow graph` draws)
     boxes = {i: node(page, i).bounding_box() for i in ids}
@@ -284,6 +350,7 @@ def test_the_vault_demo_is_drawn_laid_out_and_solved(page: Any, served: Served) 
         assert boxes[i]["height"] == pytest.approx(layout[i]["height"] * z, abs=0.5), i
     assert wait_until(lambda: settled(page), 240)
     assert node(page, "trend").locator(".seconds").inner_text()
+    shot(page, "vault-solved")
     assert page.title() == f"{VAULT} · curveflow", "a graph opens clean (not ● modified)"
 
 
@@ -307,6 +374,7 @@ def test_a_slider_re_solves_only_downstream_and_the_preview_follows(page: Any,
     assert {n for n, s in after.items() if s == "cached"} == set(after) - downstream
     preview_ready(page, "trend", stamp)
     assert drawn(page) != before
+    shot(page, "slider-moved")
     # the 25 steps are one undo step, even with the focus still on the slider; the cache
     # answers at once
     page.keyboard.press("Control+z")
@@ -319,6 +387,7 @@ def test_an_incompatible_wire_is_refused_with_the_engines_words(page: Any,
     edges = page.locator(".react-flow__edge").count()
     drag(page, handle(page, "sections", "labels", "out"), handle(page, "trend", "points", "in"))
     toast = page.wait_for_selector(".toast-refused", timeout=15000)
+    shot(page, "wire-refused")
     assert toast.inner_text() == ("nodes.trend.inputs.points: type mismatch: expects Points, "
                                   "got Text from sections.labels")
     assert page.locator(".react-flow__edge").count() == edges
@@ -342,6 +411,7 @@ def test_save_and_reload_give_the_same_graph_file(page: Any, served: Served) -> 
     text = path.read_text()
     page.reload()
     page.wait_for_selector(".react-flow__node[data-id='figure']")
+    shot(page, "saved-reloaded")
     page.click("button:has-text('Save')")
     page.wait_for_selector(".toast:has-text('saved')", timeout=15000)
     assert path.read_text() == text
@@ -364,6 +434,7 @@ def test_a_list_output_is_previewed_item_by_item(page: Any, served: Served) -> N
         assert chooser.locator("option:checked").inner_text() == f"item {i + 1} / {items}"
         assert page.locator(".preview-info").inner_text() == f"{counts[i]:,} points"
         pictures.append(drawn(page))
+        shot(page, f"list-item-{i + 1}")
     assert len(set(pictures)) == items, "each section looks different"
     assert page.locator("button[aria-label='next item']").is_disabled()
     chooser.select_option("0")
@@ -384,6 +455,7 @@ def test_a_large_cloud_is_decimated_with_its_true_count_and_orbits_pans_zooms_in
     view = page.locator(".viewport").bounding_box()
     cx, cy = view["x"] + view["width"] / 2, view["y"] + view["height"] / 2
     first = picture = drawn(page)
+    shot(page, "decimated-3d")
     for button in ("left", "right"):  # orbit, then pan
         page.mouse.move(cx, cy)
         page.mouse.down(button=button)
@@ -391,6 +463,7 @@ def test_a_large_cloud_is_decimated_with_its_true_count_and_orbits_pans_zooms_in
         page.mouse.up(button=button)
         moved = drawn(page)
         assert moved != picture, button
+        shot(page, f"3d-{button}-drag")
         picture = moved
     page.mouse.move(cx, cy)
     page.mouse.wheel(0, -400)  # zoom in
@@ -409,13 +482,36 @@ def test_the_progress_bar_follows_the_engines_progress_events(page: Any,
       new MutationObserver(() => window.seen.push([+bar.getAttribute('aria-valuenow'),
                                                    bar.textContent]))
         .observe(bar, {attributes: true, childList: true, subtree: true, characterData: true});
+      // and every state each box shows, in order
+      window.states = {};
+      for (const el of document.querySelectorAll('.react-flow__node .node')) {
+        const id = el.dataset.node, seq = window.states[id] = [el.dataset.status];
+        new MutationObserver(() => seq[seq.length - 1] !== el.dataset.status &&
+                                   seq.push(el.dataset.status))
+          .observe(el, {attributes: true, attributeFilter: ['data-status']});
+      }
     }""")
     select(page, "sections")
     box = field(page, "thickness").locator(".number-box")
     box.fill("0.16")
     box.press("Enter")
     wait_until(lambda: statuses(page)["sections"] not in SOLVED, 10)
+    wait_until(lambda: statuses(page)["trend"] == "running", 120)
+    shot(page, "running")
     wait_until(lambda: settled(page), 240)
+    # each box showed its state: the edited node and those below it went stale at once
+    # and executed (trend, seconds long, was seen running between); the ones above
+    # stayed cached; each shows its seconds
+    seqs = page.evaluate("window.states")
+    for n in descendants(served.files[VAULT], "sections"):
+        assert seqs[n][0] in SOLVED and seqs[n][1] == "stale" and seqs[n][-1] == "executed", \
+            (n, seqs[n])
+    assert "running" in seqs["trend"], seqs["trend"]
+    assert len(seqs["scan"]) == 1, seqs["scan"]
+    state = served.state()
+    for n in ("sections", "trend", "curves"):
+        assert node(page, n).locator(".seconds").inner_text() == \
+            seconds_text(state[n]["seconds"]), n
     seen = page.evaluate("window.seen")
     total = len(served.files[VAULT]["nodes"])  # the plan: every node, cached ones too
     mid = [(v, t) for v, t in seen if 0 < v < 100]
@@ -447,6 +543,7 @@ def test_the_palette_finds_types_and_adds_them_by_double_click_and_by_drag(
         assert all(all(w in f"{t} {catalogue[t]['doc']}".lower() for w in words.split())
                    for t in shown), (words, shown)
     assert shown == ["export.3dm"]
+    shot(page, "palette-search")
     search.fill("zzz no such node")
     assert page.locator(".palette-item").count() == 0
     assert page.locator(".palette-list").inner_text().startswith("No node type matches")
@@ -455,6 +552,9 @@ def test_the_palette_finds_types_and_adds_them_by_double_click_and_by_drag(
     page.dblclick(".palette-item[data-type='value.number']")
     wait_until(lambda: served.graph()["nodes"].get("number", {}).get("type") == "value.number", 10)
     wait_until(lambda: statuses(page).get("number") == "executed", 30)
+    added = node(page, "number").bounding_box()
+    assert not any(overlap(added, node(page, i).bounding_box()) for i in SMALL["nodes"]), \
+        "it lands where it covers no other box"
     # drag from the palette onto the canvas: the box lands where it was dropped
     search.fill("series")
     pane = page.locator(".react-flow__pane").bounding_box()
@@ -464,6 +564,15 @@ def test_the_palette_finds_types_and_adds_them_by_double_click_and_by_drag(
     assert box["x"] == pytest.approx(pane["x"] + 120, abs=2)
     assert box["y"] == pytest.approx(pane["y"] + pane["height"] - 120, abs=2)
     wait_until(lambda: "series" in served.graph()["nodes"], 10)
+    shot(page, "palette-added")
+    # a plugin's node type is there like any other, with its doc, and runs
+    search.fill("plugin")
+    item = page.locator(".palette-item[data-type='demo.answer']")
+    assert item.inner_text().splitlines() == ["demo.answer",
+                                              "The answer to everything, from a plugin package."]
+    item.dblclick()
+    wait_until(lambda: statuses(page).get("answer") == "executed", 30)
+    assert served.api("GET", "value/answer/value")["value"]["value"] == 42.0
 
 
 def test_select_copy_paste_delete_undo_and_redo(small: Any, served: Served) -> None:
@@ -486,6 +595,7 @@ def test_select_copy_paste_delete_undo_and_redo(small: Any, served: Served) -> N
     assert sorted(page.eval_on_selector_all(".node.selected", "els => els.map(e => "
                                             "e.dataset.node)")) == ["curves_2", "trend_2"]
     assert page.locator(".react-flow__edge").count() == edges + 1
+    shot(page, "pasted")
     # Delete removes what is selected; undo and redo walk the history both ways
     page.keyboard.press("Delete")
     wait_until(lambda: "trend_2" not in served.graph()["nodes"], 10)
@@ -524,6 +634,7 @@ def test_select_copy_paste_delete_undo_and_redo(small: Any, served: Served) -> N
     page.keyboard.up("Shift")
     picked = page.eval_on_selector_all(".node.selected", "els => els.map(e => e.dataset.node)")
     assert sorted(picked) == ["dev", "table"]
+    shot(page, "box-selected")
 
 
 def test_ctrl_z_in_a_text_field_is_the_browsers_and_a_commit_is_one_graph_step(
@@ -571,6 +682,7 @@ def test_drop_downs_and_toggles_set_typed_params(small: Any, served: Served) -> 
     assert toggle.locator(".toggle").inner_text() == "off"
     toggle.locator("input[type=checkbox]").click()
     assert toggle.locator(".toggle").inner_text() == "on"
+    shot(page, "enum-and-toggle")
     wait_until(lambda: served.graph()["nodes"]["cloud"]["params"] == {
         "kind": "closed", "dim": 3, "n": 400, "noise": 0.01, "ordered": True, "seed": 3}, 10)
     # a nullable flag: "auto" (null) until unticked, then a real false, then true
@@ -581,6 +693,7 @@ def test_drop_downs_and_toggles_set_typed_params(small: Any, served: Served) -> 
     wait_until(lambda: served.graph()["nodes"]["curves"].get("params") == {"closed": False}, 10)
     closed.locator(".toggle input").click()
     wait_until(lambda: served.graph()["nodes"]["curves"].get("params") == {"closed": True}, 10)
+    shot(page, "nullable-flag")
     assert served.api("GET", "graph")["problems"] == []
     # and the engine took them: a closed 3D cloud
     wait_until(lambda: not (st := served.api("GET", "state"))["running"] and
@@ -629,6 +742,7 @@ def test_json_fields_are_checked_and_problems_show_on_field_and_node(small: Any,
     assert badge.inner_text() == f"⚠ params.min.1: {message}"
     assert f"nodes.crop.params.min.1: {message}" in page.locator(".problems").inner_text()
     assert statuses(page)["crop"] == "invalid"
+    shot(page, "json-invalid")
     # a dict field: a valid mapping is sent as an object, a bad one is refused on the field
     select(page, "load")
     cols = field(page, "columns").locator("textarea")
@@ -661,7 +775,10 @@ def test_a_failed_node_shows_its_error_without_growing_over_its_neighbours(
     assert "cannot parse" in error
     badge = node(page, "bad").locator(".node-error")
     assert badge.get_attribute("title") == error
-    assert badge.inner_text() == f"⚠ {error.splitlines()[0]}"[:len(badge.inner_text())]
+    # its first line, the folders of the file's path left to the tooltip
+    assert error.startswith(str(served.root / "data" / "bad.csv") + ": ")
+    assert badge.inner_text() == "⚠ " + error.splitlines()[0].replace(
+        str(served.root / "data") + os.sep, "")
     z = zoom(page)
     lay = served.api("POST", "layout", served.graph())["nodes"]
     boxes = {i: node(page, i).bounding_box() for i in lay}
@@ -674,6 +791,7 @@ def test_a_failed_node_shows_its_error_without_growing_over_its_neighbours(
     select(page, "bad")
     assert page.locator(".params .node-failure").inner_text() == error
     assert page.locator(".preview-info").inner_text() == "The node failed: see its error above."
+    shot(page, "failed-node")
 
 
 def test_the_file_picker_chooses_inside_the_root_relative_to_the_graph(
@@ -688,6 +806,7 @@ def test_the_file_picker_chooses_inside_the_root_relative_to_the_graph(
     dialog.locator(".crumbs button:has-text('root')").click()
     wait_until(lambda: "graphs" in dialog.locator(".files").inner_text(), 10)
     assert dialog.locator(".files button").all_inner_texts() == ["📁 data", "📁 graphs"]
+    shot(page, "file-picker")
     dialog.locator("button:has-text('data')").click()
     dialog.locator("button.file:has-text('ellipse.csv')").click()
     assert page.locator("[role=dialog]").count() == 0
@@ -700,6 +819,7 @@ def test_the_file_picker_chooses_inside_the_root_relative_to_the_graph(
     value = served.api("GET", "value/load/points")["value"]
     assert value["count"] == 300 and value["bounds"]["max"][0] > 1.9
     assert "x -2" in page.locator(".viewer-scale").inner_text()
+    shot(page, "file-picked")
 
 
 def test_save_as_download_and_open(small: Any, served: Served, tmp_path: Path) -> None:
@@ -709,6 +829,7 @@ def test_save_as_download_and_open(small: Any, served: Served, tmp_path: Path) -
     name = dialog.locator("input[aria-label='file name']")
     assert name.input_value() == "small.json"
     assert dialog.locator(".crumbs").inner_text().split() == ["root", "/", "graphs"]
+    shot(page, "save-as")
     name.fill("copy.json")
     name.press("Enter")
     page.wait_for_selector(".toast:has-text('saved graphs/copy.json')", timeout=15000)
@@ -738,6 +859,7 @@ def test_save_as_download_and_open(small: Any, served: Served, tmp_path: Path) -
     toast = page.wait_for_selector(".toast-error", timeout=15000).inner_text()
     assert toast.startswith("cannot open graphs/broken.json: ") and "::" not in toast, toast
     assert "broken.json:2:13: invalid JSON" in toast, "line and column"
+    shot(page, "open-broken")
     page.click("button:has-text('Open')")
     dialog.locator("button:has-text('graphs')").click()
     dialog.locator("button.file:has-text('other.json')").click()
@@ -745,6 +867,7 @@ def test_save_as_download_and_open(small: Any, served: Served, tmp_path: Path) -
     assert sorted(statuses(page)) == ["add", "number"]
     assert page.locator(".toolbar .file").inner_text() == "graphs/other.json"
     wait_until(lambda: settled(page), 30)
+    shot(page, "opened")
 
 
 def rows(page: Any) -> dict[str, str]:
@@ -760,12 +883,14 @@ def test_metrics_tables_and_reports_are_tables(small: Any, served: Served) -> No
     got = rows(page)
     assert set(got) >= set(metrics["values"])
     assert float(got["d_percent"]) == pytest.approx(metrics["values"]["d_percent"], rel=1e-5)
+    shot(page, "metrics-table")
     select(page, "table")
     preview_ready(page, "table")
     table = served.api("GET", "value/table/table")["value"]
     got = rows(page)  # one row: read down the panel, column by column
     assert list(got) == table["columns"]
     assert got["method"] == "trend"
+    shot(page, "table-table")
     assert float(got["d_percent"]) == pytest.approx(
         table["rows"][0][table["columns"].index("d_percent")], rel=1e-5)
     select(page, "info")
@@ -775,8 +900,196 @@ def test_metrics_tables_and_reports_are_tables(small: Any, served: Served) -> No
     got = rows(page)
     assert got["n_points"] == "400" and got["input_dim"] == "2"
     assert any(k.startswith("scale.") for k in got), "nested data opened into rows"
+    shot(page, "report-table")
     # nothing is cut off: every cell fits the panel
     panel = page.locator(".preview").bounding_box()
     for cell in page.locator(".preview-table td").all():
         b = cell.bounding_box()
         assert b["x"] + b["width"] <= panel["x"] + panel["width"] + 0.5
+
+
+def rgb(hex_colour: str) -> str:
+    """``#rrggbb`` as the browser's computed ``rgb(r, g, b)``."""
+    r, g, b = (int(hex_colour[i:i + 2], 16) for i in (1, 3, 5))
+    return f"rgb({r}, {g}, {b})"
+
+
+def test_ports_and_wires_are_coloured_by_their_type(small: Any, served: Served) -> None:
+    from curveflow.graph.layout import port_colour
+
+    page = small
+    catalogue = {s["type"]: s for s in served.api("GET", "nodes")}
+    doc = served.graph()["nodes"]
+    ports = page.eval_on_selector_all(".react-flow__node .port", """els => els.map(e => [
+        e.closest('.node').dataset.node, e.classList.contains('port-in') ? 'in' : 'out',
+        e.dataset.port, getComputedStyle(e.querySelector('.react-flow__handle')).backgroundColor,
+        e.querySelector('.port-name').innerText])""")
+    expected = [(n, side, p) for n, d in doc.items() for side, group in
+                (("in", "inputs"), ("out", "outputs")) for p in catalogue[d["type"]][group]]
+    assert sorted((n, side, p) for n, side, p, _, _ in ports) == sorted(expected)
+    for n, side, p, colour, name in ports:
+        spec = catalogue[doc[n]["type"]]
+        t = spec["inputs"][p]["types"][0] if side == "in" else spec["outputs"][p]["type"]
+        assert colour == rgb(port_colour(t)), (n, p, t)
+        assert name == p
+    assert len({c for *_, c, _ in ports}) >= 4, "several types, several colours"
+    # a wire has the colour of its source port's type
+    wires = page.eval_on_selector_all(".react-flow__edge", """els => els.map(e => [e.dataset.id,
+        getComputedStyle(e.querySelector('.react-flow__edge-path')).stroke])""")
+    assert wires
+    for wire_id, stroke in wires:
+        src, port = wire_id.split("->")[0].split(".", 1)
+        assert stroke == rgb(port_colour(catalogue[doc[src]["type"]]["outputs"][port]["type"]))
+    shot(page, "port-colours")
+
+
+def test_a_list_port_takes_several_wires(small: Any, served: Served) -> None:
+    page = small
+    edges = page.locator(".react-flow__edge").count()
+    assert "list" in handle(page, "table", "metrics", "in").locator("..").get_attribute("title")
+    drag(page, handle(page, "trend", "stats", "out"), handle(page, "table", "metrics", "in"))
+    wait_until(lambda: served.graph()["nodes"]["table"]["inputs"]["metrics"] ==
+               ["dev.metrics", "trend.stats"], 10)
+    assert page.locator(".react-flow__edge").count() == edges + 1
+    assert page.locator(".react-flow__edge[data-id^='trend.stats->table.metrics']").count() == 1
+    # the table re-solves with both wires: two rows, one per metrics record
+    wait_until(lambda: statuses(page)["table"] == "executed", 60)
+    select(page, "table")
+    preview_ready(page, "table")
+    table = served.api("GET", "value/table/table")["value"]
+    assert len(table["rows"]) == 2
+    # two rows of many columns: read down the narrow panel, a column per row
+    assert page.locator(".preview-table th").all_inner_texts() == ["column", "row 1", "row 2"]
+    assert page.locator(".preview-table tbody tr").count() == len(table["columns"])
+    shot(page, "list-port-two-wires")
+    # a single port takes one wire: a second one replaces the first
+    drag(page, handle(page, "crop", "points", "out"), handle(page, "trend", "points", "in"))
+    wait_until(lambda: served.graph()["nodes"]["trend"]["inputs"] == {"points": "crop.points"},
+               10)
+    assert page.locator(".react-flow__edge[data-id^='cloud.points->trend.points']").count() == 0
+
+
+def test_the_page_never_shows_a_result_for_parameters_it_no_longer_has(
+        small: Any, served: Served) -> None:
+    page = small
+    select(page, "cloud")
+    page.select_option("select[aria-label='output port']", "points")
+    preview_ready(page, "cloud")
+    info = page.locator(".preview-info")
+    assert info.inner_text() == "400 points"
+    n = field(page, "n").locator(".number-box")
+    n.fill("500")
+    n.press("Enter")
+    # at once, before the server has even been told
+    assert info.inner_text() == "No result for the current parameters yet (stale)."
+    assert statuses(page)["cloud"] == "stale" and statuses(page)["trend"] == "stale"
+    wait_until(lambda: info.inner_text() == "500 points", 60)
+    # undo and redo change parameters too (keys pressed on the selected box, so the
+    # preview stays)
+    for keys, before, after in (("Control+z", "500", "400"), ("Control+Shift+z", "400", "500")):
+        node(page, "cloud").locator(".node-head").click()
+        page.keyboard.press(keys)
+        assert info.inner_text() != f"{before} points", keys
+        assert statuses(page)["trend"] == "stale", keys
+        wait_until(lambda a=after: info.inner_text() == f"{a} points", 60)
+        assert served.graph()["nodes"]["cloud"]["params"]["n"] == int(after)
+
+
+def test_the_run_button_solves_again_from_the_cache(small: Any, served: Served) -> None:
+    page = small
+    with page.expect_response(lambda r: r.url.split("?")[0].endswith("/api/run")) as answer:
+        page.click("button:has-text('Run')")
+    report = answer.value.json()["nodes"]
+    assert set(report) == set(SMALL["nodes"])
+    assert {n: r["status"] for n, r in report.items()} == {
+        n: "failed" if n == "bad" else "cached" for n in SMALL["nodes"]}
+    wait_until(lambda: statuses(page) == {n: r["status"] for n, r in report.items()}, 10)
+    assert node(page, "trend").locator(".seconds").inner_text().endswith("saved")
+    shot(page, "run-button")
+
+
+# -- what the preview marks -------------------------------------------------------------------
+
+@pytest.fixture
+def shapes(served: Served, browser: dict[str, Any]) -> Iterator[Any]:
+    """The page showing graphs/shapes.json, solved."""
+    p = load(served, browser, "graphs/shapes.json", "tree")
+    wait_until(lambda: settled(p), 120)
+    yield p
+    assert not browser["errors"], browser["errors"]
+
+
+def pixels(png: bytes, colour: str, tol: int = 40) -> np.ndarray:
+    """Mask of the picture's pixels within ``tol`` (per channel) of ``colour``."""
+    import io
+
+    from PIL import Image
+
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).astype(int)
+    want = np.array([int(colour[i:i + 2], 16) for i in (1, 3, 5)])
+    return np.all(np.abs(img - want) <= tol, axis=2)
+
+
+def blobs(mask: np.ndarray, least: int = 20) -> int:
+    """Connected patches of at least ``least`` pixels."""
+    from scipy import ndimage
+
+    labels, _ = ndimage.label(mask)
+    return int(np.sum(np.bincount(labels.ravel())[1:] >= least))
+
+
+def test_a_skeleton_marks_junctions_and_ends_over_its_greyed_input(shapes: Any,
+                                                                   served: Served) -> None:
+    page = shapes
+    select(page, "skel")
+    preview_ready(page, "skel")
+    value = served.api("GET", "value/skel/skeleton?max_points=200000")["value"]
+    cloud = served.api("GET", "value/tree/points?max_points=1")["value"]
+    assert len(value["junctions"]) == 1 and len(value["ends"]) == 3
+    assert page.locator(".preview-info").inner_text() == (
+        f"skeleton: {value['count']:,} vertices; ■ junctions, ● ends · input cloud greyed: "
+        f"{cloud['count']:,} points")
+    png = drawn(page)
+    shot(page, "skeleton-marked")
+    # as many red squares as junctions, teal dots as ends, the cloud grey under it all
+    assert blobs(pixels(png, "#d62828")) == len(value["junctions"])
+    assert blobs(pixels(png, "#2a9d8f")) == len(value["ends"])
+    assert pixels(png, "#a9a9a9", 12).sum() > 300
+    assert pixels(png, "#7b2cbf").sum() > 300, "the skeleton itself"
+
+
+def test_a_bridged_stretch_is_dashed(shapes: Any, served: Served) -> None:
+    page = shapes
+    select(page, "bridged")
+    preview_ready(page, "bridged")
+    value = served.api("GET", "value/bridged/skeleton?max_points=200000")["value"]
+    inferred = sum(sum(f) for f in value["inferred"])
+    assert inferred > 0
+    assert page.locator(".preview-info").inner_text().endswith(
+        f"dashed: {inferred} inferred segments (bridged, not measured)")
+    png = drawn(page)
+    shot(page, "bridge-dashed")
+    # the bridge crosses the gap of the arc (x = cos t for t in 1.3…1.85: about −0.28…0.27)
+    # in dashes: along it the line's pixels come and go
+    line = pixels(png, "#7b2cbf")
+    top = np.argwhere(line)
+    rows = top[:, 0].min() + np.arange(6)  # the top of the arc: the bridge
+    cols = np.flatnonzero(line[rows].any(axis=0))
+    span = np.arange(cols.min(), cols.max() + 1)
+    runs = np.flatnonzero(np.diff(np.isin(span, cols).astype(int)) == 1)
+    assert len(runs) >= 3, "gaps along the bridge: it is dashed"
+
+
+def test_2d_previews_have_equal_axes(shapes: Any, served: Served) -> None:
+    page = shapes
+    select(page, "ring")
+    preview_ready(page, "ring")
+    view = page.locator(".viewport").bounding_box()
+    assert not 0.85 < view["width"] / view["height"] < 1.18, "a square viewport proves nothing"
+    png = drawn(page)
+    shot(page, "circle-equal-axes")
+    ys, xs = np.nonzero(pixels(png, "#1f5fd1"))
+    width, height = xs.max() - xs.min(), ys.max() - ys.min()
+    assert height > 100
+    assert width / height == pytest.approx(1.0, abs=0.03), "a circle stays round"
+    assert "equal axes" in page.locator(".viewer-scale").inner_text()
