@@ -185,3 +185,36 @@ def test_two_processes_share_one_cache_dir(tmp_path) -> None:
     np.testing.assert_allclose(r["scale.points"].xyz, 2 * (load + [1, 0, 0]))
     leftovers = [p for p in (tmp_path / "shared").rglob(".*.tmp-*")]
     assert leftovers == []
+
+
+def test_seconds_are_this_runs_and_computed_seconds_the_computations(tmp_path) -> None:
+    import time as _time
+
+    reg = Registry()
+
+    @node("test.slow", version="1", outputs={"value": Output(float)}, registry=reg)
+    def slow(params: Params) -> dict:
+        """Takes half a second."""
+        _time.sleep(0.5)
+        return {"value": 1.0}
+
+    g = Graph("timing", registry=reg)
+    g.add("test.slow", id="s")
+    first = g.run(cache_dir=tmp_path / "c", executor="serial").records["s"]
+    assert first.status == "executed"
+    assert first.seconds >= 0.5 and first.computed_seconds >= 0.5
+    _MEMORY.clear()
+    again = g.run(cache_dir=tmp_path / "c", executor="serial")
+    rec = again.records["s"]
+    assert rec.status == "cached"
+    assert rec.computed_seconds == pytest.approx(first.computed_seconds, abs=1e-6)
+    assert rec.seconds < 0.5 <= rec.computed_seconds  # a lookup, not the old compute time
+    report = again.report()["nodes"]["s"]
+    assert report["seconds"] < report["computed_seconds"]
+
+
+def test_the_canvas_state_carries_both_times() -> None:
+    from curveflow.serve.runs import NodeState
+
+    d = NodeState("cached", seconds=0.002, computed_seconds=86.2).to_json()
+    assert d["seconds"] == 0.002 and d["computed_seconds"] == 86.2

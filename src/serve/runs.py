@@ -46,15 +46,17 @@ class Superseded(Exception):
 @dataclass(frozen=True)
 class NodeState:
     status: str
-    seconds: float = 0.0
+    seconds: float = 0.0  # this run's time on the node (a cached node: its lookup)
     summary: str = ""
     error: str = ""
     tasks: int = 0
     executed_tasks: int = 0
     signature: str = ""  # of the parameters this state belongs to
+    computed_seconds: float = 0.0  # how long computing it took (when it was computed)
 
     def to_json(self) -> dict[str, Any]:
         d: dict[str, Any] = {"status": self.status, "seconds": round(self.seconds, 6),
+                             "computed_seconds": round(self.computed_seconds, 6),
                              "summary": self.summary, "tasks": self.tasks,
                              "executed_tasks": self.executed_tasks}
         if self.error:
@@ -243,7 +245,7 @@ class Runner:
                         continue
                     self._states[node_id] = NodeState(
                         rec.status, rec.seconds, rec.summary, rec.error, rec.tasks,
-                        rec.executed, sigs[node_id])
+                        rec.executed, sigs[node_id], rec.computed_seconds)
                     if rec.status in SOLVED:
                         self._results[node_id] = (sigs[node_id], result)  # type: ignore
                     else:

@@ -61,8 +61,8 @@ function NodeBox({ id, data, selected }) {
           <span className="node-id">{id}</span>
           {timed ? (
             // a cached node reports what computing it cost: the time the cache saved
-            <span className="seconds" title={status === "cached" ? `read from the cache; computing it took ${formatSeconds(state.seconds)}` : "seconds to compute"}>
-              {status === "cached" ? `${formatSeconds(state.seconds)} saved` : formatSeconds(state.seconds)}
+            <span className="seconds" title={status === "cached" ? `read from the cache in ${formatSeconds(state.seconds)}; computing it took ${formatSeconds(state.computed_seconds ?? state.seconds)}` : "seconds to compute"}>
+              {status === "cached" ? `${formatSeconds(state.computed_seconds ?? state.seconds)} saved` : formatSeconds(state.seconds)}
             </span>
           ) : null}
         </div>
