@@ -12,10 +12,11 @@ import sys
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from curveflow.graph import Graph, InputError, Output, Params, Registry, RunError, node
-from curveflow.graph.errors import TRANSITIONAL_USER_ERRORS, is_user_error
+from curveflow.graph.errors import is_user_error
 
 PLUGIN = '''
 import numpy as np
@@ -87,8 +88,6 @@ def test_a_bug_that_is_no_value_error_exits_1_and_says_it_is_internal(plugin_sit
     assert_internal(p, tmp_path, "IndexError")
 
 
-@pytest.mark.xfail(bool(TRANSITIONAL_USER_ERRORS), strict=True,
-                   reason="ValueError still treated as user error until the nodes sweep lands")
 def test_a_numpy_broadcast_bug_exits_1_and_says_it_is_internal(plugin_site,
                                                                tmp_path) -> None:
     p = run_cli(plugin_site, tmp_path, "bugdemo.broadcast", {"size": 3},
@@ -140,6 +139,8 @@ def test_the_original_exception_stays_chained_in_the_api() -> None:
     (OSError("Not a gzipped file"), False),  # a library's format complaint: no errno
     (OSError(errno.EBADF, "Bad file descriptor"), False),  # a bug
     (ZeroDivisionError(), False),
+    (ValueError("operands could not be broadcast together"), False),  # numpy: a bug
+    (np.linalg.LinAlgError("Singular matrix"), False),
     (TypeError("bad"), False),
     (KeyError("k"), False),
 ])

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from curveflow.graph.atomic import atomic_output
+from curveflow.graph.errors import UserError
 from curveflow.graph.layout import (
     HEADER,
     STATUS_COLOURS,
@@ -143,7 +144,7 @@ def draw(graph: Any, states: dict[str, str], out: Path) -> None:
         import matplotlib.pyplot as plt
         from matplotlib.patches import PathPatch
     except ImportError as exc:
-        raise ValueError('drawing graphs needs matplotlib: pip install "curveflow[plot]"') \
+        raise UserError('drawing graphs needs matplotlib: pip install "curveflow[plot]"') \
             from exc
     layout = layered_layout(graph.nodes, graph.registry)
     width = max(layout.width, 480.0) + 2 * MARGIN

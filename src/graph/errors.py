@@ -2,7 +2,9 @@
 
 User errors carry a readable message and never need a traceback: the CLI prints them and
 exits 2. Anything else escaping a node is an internal error (a bug): the CLI says so,
-keeps the traceback and exits 1. :func:`is_user_error` is the rule.
+keeps the traceback and exits 1. :func:`is_user_error` is the rule. A bare ``ValueError``
+is not a user error — numpy's broadcast errors and ``LinAlgError`` are ValueErrors — so
+every message meant for the user raises :class:`InputError`.
 """
 
 from __future__ import annotations
@@ -10,8 +12,8 @@ from __future__ import annotations
 import errno
 from dataclasses import dataclass
 
-__all__ = ["ENVIRONMENT_ERRORS", "TRANSITIONAL_USER_ERRORS", "GraphError", "InputError",
-           "NodeFailure", "Problem", "RunError", "UserError", "is_user_error"]
+__all__ = ["ENVIRONMENT_ERRORS", "GraphError", "InputError", "NodeFailure", "Problem",
+           "RunError", "UserError", "is_user_error"]
 
 
 class UserError(Exception):
@@ -94,15 +96,9 @@ ENVIRONMENT_ERRORS: tuple[type[OSError], ...] = (
 ENVIRONMENT_ERRNOS = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.ENAMETOOLONG,
                                 errno.ELOOP})
 
-#: Transitional: a bare ``ValueError`` still counts as a user error until every node
-#: raises :class:`InputError` for bad input and params (the nodes sweep of issue 9).
-#: Once the sweep has landed this becomes ``()``, and a bare ``ValueError`` — numpy's
-#: broadcast errors and ``LinAlgError`` among them — is reported as the bug it is.
-TRANSITIONAL_USER_ERRORS: tuple[type[Exception], ...] = (ValueError,)
-
 
 def is_user_error(exc: BaseException) -> bool:
     """Is ``exc`` the user's doing (bad graph, params, input data or environment)?"""
-    if isinstance(exc, (UserError, *ENVIRONMENT_ERRORS, *TRANSITIONAL_USER_ERRORS)):
+    if isinstance(exc, (UserError, *ENVIRONMENT_ERRORS)):
         return True
     return isinstance(exc, OSError) and exc.errno in ENVIRONMENT_ERRNOS

@@ -23,6 +23,7 @@ from starlette.exceptions import HTTPException
 from starlette.requests import Request
 from starlette.responses import JSONResponse, Response
 
+from curveflow.graph.errors import InputError
 from curveflow.graph.registry import REGISTRY, Registry
 from curveflow.graph.store import default_cache_dir
 from curveflow.serve.auth import ASGIApp, Guard, Receive, Scope, Send, new_token
@@ -178,7 +179,7 @@ def create_app(*, root: str | Path | None = None, graph: str | Path | None = Non
     if graph is not None:
         path = Path(graph).absolute()
         if not served.contains(path):
-            raise ValueError(f"{graph} lies outside the served folder {served.path}")
+            raise InputError(f"{graph} lies outside the served folder {served.path}")
         snap = session.open(path) if path.exists() else session.new(path)
     else:
         snap = session.snapshot

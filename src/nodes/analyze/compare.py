@@ -59,7 +59,7 @@ def compare_methods(clouds: Iterable[Any], goal: str = "accurate",
             error = ""
             try:
                 d, cov = score(run_chain(c.points, ch, a)[0], c)
-            except (UserError, ValueError) as exc:  # ValueError: methods not yet swept
+            except UserError as exc:
                 d, cov, error = 0.0, 0.0, str(exc)
             got[ch] = (d, cov, time.perf_counter() - t)
             if ch in chains:
