@@ -219,3 +219,55 @@ def test_summaries_have_no_doubled_labels_and_plain_numbers(tmp_path) -> None:
             assert f"{label}: {label}:" not in rec.summary, rec.summary
         assert "e+0" not in rec.summary, rec.summary
     assert r.records["table"].summary.startswith("table: 1 rows")
+
+
+def test_a_cached_rerun_shows_its_lookup_and_the_computed_time(simple, tmp_path,
+                                                                capsys) -> None:
+    """Issue 9, item 3: the table of a fully cached re-run shows this run's seconds (the
+    lookup) and, in its own column, how long computing each node took."""
+    cache = str(tmp_path / "c")
+    assert main(["run", str(simple), "--cache-dir", cache, "--report",
+                 str(tmp_path / "r1.json")]) == 0
+    capsys.readouterr()
+    assert main(["run", str(simple), "--cache-dir", cache, "--report",
+                 str(tmp_path / "r2.json")]) == 0
+    out = capsys.readouterr().out
+    assert "computed in" in out and "0 executed, 3 cached" in out
+    first = json.loads((tmp_path / "r1.json").read_text())["nodes"]
+    again = json.loads((tmp_path / "r2.json").read_text())["nodes"]
+    row = next(line for line in out.splitlines() if " scale " in line)
+    cells = row.replace("│", " ").split()
+    assert cells[:3] == ["scale", "transform.scale", "cached"]
+    assert float(cells[3]) == pytest.approx(again["scale"]["seconds"], abs=1e-3)
+    assert float(cells[4]) == pytest.approx(first["scale"]["computed_seconds"], abs=1e-3)
+    for node_id, rec in again.items():
+        assert rec["computed_seconds"] == pytest.approx(first[node_id]["computed_seconds"],
+                                                        abs=1e-6), node_id
+
+
+def test_verify_inputs_from_the_command_line(simple, tmp_path, monkeypatch) -> None:
+    """``--verify-inputs`` re-hashes every file read and written, where a plain re-run
+    trusts the fast path (nothing re-read)."""
+    from curveflow.graph import keys as keys_mod
+    from curveflow.graph.model import _MEMORY
+
+    cache = str(tmp_path / "c")
+    assert main(["run", str(simple), "--cache-dir", cache, "--quiet"]) == 0
+    hashed: list[str] = []
+    real = keys_mod.file_digest
+
+    def spy(path):
+        hashed.append(Path(path).name)
+        return real(path)
+
+    monkeypatch.setattr(keys_mod, "file_digest", spy)
+    _MEMORY.clear()
+    assert main(["run", str(simple), "--cache-dir", cache, "--quiet", "--report",
+                 str(tmp_path / "plain.json")]) == 0
+    assert hashed == []
+    _MEMORY.clear()
+    assert main(["run", str(simple), "--cache-dir", cache, "--quiet", "--verify-inputs",
+                 "--report", str(tmp_path / "verified.json")]) == 0
+    assert sorted(hashed) == ["cloud.xyz", "scaled.xyz"]
+    report = json.loads((tmp_path / "verified.json").read_text())
+    assert {n["status"] for n in report["nodes"].values()} == {"cached"}

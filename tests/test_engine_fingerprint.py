@@ -274,3 +274,27 @@ def test_a_package_copy_with_an_edited_module_gets_new_keys(tmp_path) -> None:
     path = tmp_path / "pkg" / Path(*module.split(".")).with_suffix(".py")
     path.write_text(path.read_text() + "\n# edited: one more statement\n_EDITED = 1\n")
     assert run() == {"load": "cached", "scale": "executed", "move": "executed"}
+
+
+def test_a_library_upgrade_invalidates_the_nodes_whose_code_imports_it(tmp_path,
+                                                                       monkeypatch) -> None:
+    """The versions of the third-party libraries a node's code imports are in its key:
+    a new Open3D (which the reader imports, for PLY/PCD) re-runs the reader and its
+    descendants, not a node whose code does not import Open3D."""
+    g = trend_graph(tmp_path)
+    g.add("value.number", id="n", value=1.0)
+    assert "open3d" not in fp.module_closure(REGISTRY.get("value.number").run.__module__)[1]
+    assert sorted(g.run(cache_dir=tmp_path / "c", executor="serial").executed) == [
+        "fit", "load", "n", "trend"]
+    real = fp._library_versions
+
+    def upgraded(top: str) -> tuple[tuple[str, str], ...]:
+        found = real(top)
+        return tuple((name, f"{v}.post1") for name, v in found) if top == "open3d" else found
+
+    fp.clear()
+    monkeypatch.setattr(fp, "_library_versions", upgraded)
+    _MEMORY.clear()
+    again = g.run(cache_dir=tmp_path / "c", executor="serial")
+    assert sorted(again.executed) == ["fit", "load", "trend"]
+    assert again.cached == ["n"]

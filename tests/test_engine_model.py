@@ -106,3 +106,33 @@ def test_failure_names_node_and_keeps_other_outputs(tmp_path) -> None:
     r = g.run(cache_dir=tmp_path / "c", raise_on_error=False)
     assert r.records["ok"].status == "cached"
     assert r[ok.value] == 3.0
+
+
+def test_save_rebases_relative_paths_onto_the_saved_file(tmp_path, monkeypatch) -> None:
+    """Issue 9, item 4: a graph built with paths relative to the working directory and
+    saved into a subfolder names the same files from there, keeps absolute paths as
+    written, and runs from any other working directory."""
+    import numpy as np
+
+    np.savetxt(tmp_path / "cloud.xyz", np.random.default_rng(0).random((20, 3)))
+    np.savetxt(tmp_path / "other.xyz", np.random.default_rng(1).random((20, 3)))
+    monkeypatch.chdir(tmp_path)
+    g = Graph("rebased")
+    a = g.add("io.read_points", id="a", path="cloud.xyz")
+    b = g.add("io.read_points", id="b", path=str(tmp_path / "other.xyz"))
+    g.add("io.write_points", id="save", points=a.points, path="out/a.xyz")
+    g.add("io.write_points", id="save_b", points=b.points, path="out/b.xyz")
+    g.save(tmp_path / "graphs" / "demo.json")
+    doc = json.loads((tmp_path / "graphs" / "demo.json").read_text())
+    assert doc["nodes"]["a"]["params"]["path"] == "../cloud.xyz"
+    assert doc["nodes"]["b"]["params"]["path"] == str(tmp_path / "other.xyz")
+    assert doc["nodes"]["save"]["params"]["path"] == "../out/a.xyz"
+    assert g.nodes["a"]["params"]["path"] == "cloud.xyz"  # the graph itself is unchanged
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    r = Graph.load(tmp_path / "graphs" / "demo.json").run(use_cache=False)
+    np.testing.assert_allclose(r["a.points"].xyz, np.loadtxt(tmp_path / "cloud.xyz"))
+    np.testing.assert_allclose(np.loadtxt(tmp_path / "out" / "b.xyz"),
+                               np.loadtxt(tmp_path / "other.xyz"))
+    assert not (elsewhere / "out").exists()
