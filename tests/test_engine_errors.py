@@ -88,10 +88,13 @@ def test_a_bug_that_is_no_value_error_exits_1_and_says_it_is_internal(plugin_sit
     assert_internal(p, tmp_path, "IndexError")
 
 
-def test_a_numpy_broadcast_bug_exits_1_and_says_it_is_internal(plugin_site,
-                                                               tmp_path) -> None:
+@pytest.mark.parametrize("executor", ["threads", "processes"])
+def test_a_numpy_broadcast_bug_exits_1_and_says_it_is_internal(plugin_site, tmp_path,
+                                                               executor) -> None:
+    """A bare ValueError is a bug, also when it is raised in a worker process."""
     p = run_cli(plugin_site, tmp_path, "bugdemo.broadcast", {"size": 3},
-                "--report", str(tmp_path / "r.json"))
+                "--report", str(tmp_path / "r.json"), "--executor", executor,
+                "--workers", "1")
     assert_internal(p, tmp_path, "could not be broadcast")
 
 
