@@ -425,3 +425,32 @@ def test_sigkill_while_writing_2m_points_leaves_no_partial_file(tmp_path) -> Non
     assert np.loadtxt(out / "big.xyz").shape == (10, 3)
     assert list(out.glob(".big.xyz.tmp-*")) == []  # cleaned by the later run
     shutil.rmtree(out)
+
+
+def test_a_write_that_cannot_be_made_names_the_target_not_a_temp_file(tmp_path) -> None:
+    from curveflow.graph.errors import is_user_error
+
+    target = "/proc/curveflow-nope.svg"  # a folder where no file can be created
+    with pytest.raises(OSError) as info:
+        atomic_write_bytes(target, b"x")
+    assert target in str(info.value) and ".tmp-" not in str(info.value)
+    assert is_user_error(info.value)
+    g = chain(tmp_path)
+    g.save(tmp_path / "g.json")
+    p = subprocess.run([sys.executable, "-m", "curveflow", "graph", str(tmp_path / "g.json"),
+                        "--format", "svg", "--out", "/proc/curveflow-nope.svg"],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and "Traceback" not in p.stderr
+    assert "/proc/curveflow-nope.svg" in p.stderr and ".tmp-" not in p.stderr
+
+
+@pytest.mark.parametrize("action", ["info", "prune", "clear"])
+def test_cache_commands_refuse_a_file_as_the_cache_folder(tmp_path, capsys, action) -> None:
+    from curveflow.cli import main
+
+    victim = tmp_path / "cloud.xyz"
+    victim.write_text("1 2 3\n")
+    assert main(["cache", action, "--cache-dir", str(victim)]) == 2
+    err = capsys.readouterr().err
+    assert "is not a folder" in err and str(victim) in err
+    assert victim.read_text() == "1 2 3\n"

@@ -13,6 +13,7 @@ import argparse
 from functools import cache
 
 from curveflow.cli.common import add_cache_dir, cache_dir
+from curveflow.graph.errors import UserError
 from curveflow.graph.fingerprint import spec_fingerprint
 from curveflow.graph.registry import REGISTRY
 from curveflow.graph.store import DiskStore, Manifest
@@ -40,7 +41,11 @@ def current(m: Manifest) -> bool:
 
 
 def run(args: argparse.Namespace) -> int:
-    store = DiskStore(cache_dir(args))
+    folder = cache_dir(args)
+    if folder.exists() and not folder.is_dir():
+        raise UserError(f"--cache-dir {folder} is not a folder (a cache folder is a "
+                        "directory curveflow made, or none yet)")
+    store = DiskStore(folder)
     if args.action == "info":
         info = store.info(current)
         old = (f"; {info['old_format_bytes'] / 1e6:.1f} MB in older cache formats"

@@ -109,11 +109,16 @@ def atomic_output(path: str | os.PathLike[str]) -> Iterator[str]:
     if problem:
         raise InputError(problem)
     folder, name = os.path.split(final)
-    os.makedirs(folder, exist_ok=True)
-    remove_stale_temps(folder, name)
     tmp = os.path.join(folder, f".{name}.tmp-{_HOST}-{os.getpid()}-{secrets.token_hex(4)}"
                                f"{os.path.splitext(name)[1]}")
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # the umask applies
+    try:
+        os.makedirs(folder, exist_ok=True)
+        remove_stale_temps(folder, name)
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)  # the umask applies
+    except OSError as exc:  # name the file the user asked for, not our temporary one
+        if exc.errno is None:
+            raise
+        raise type(exc)(exc.errno, f"cannot write {final}: {exc.strerror}") from exc
     mode = os.fstat(fd).st_mode & 0o777
     os.close(fd)
     try:
