@@ -1,0 +1,105 @@
+"""Node declaration of ``analyze.arch``: the arch report of each section."""
+
+from __future__ import annotations
+
+import json
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import Field
+
+from curveflow.graph.ports import Files
+from curveflow.graph.spec import Input, Output, OutputPath, Params, node
+from curveflow.nodes.arch.classify import analyze_arch
+from curveflow.nodes.arch.measure import chains_of
+from curveflow.nodes.primitives.pieces import Line
+from curveflow.nodes.types import Curve, Frame, Points, Report
+
+_UP = {"+y": (0.0, 1.0), "-y": (0.0, -1.0), "+x": (1.0, 0.0), "-x": (-1.0, 0.0)}
+
+
+class ArchParams(Params):
+    up: Literal["auto", "+y", "-y", "+x", "-x", "curvature"] = Field(
+        "auto", description="Which way is up in the section plane. 'auto': world +Z "
+        "projected onto the section's frame when the plane is within 60° of vertical "
+        "(preprocess.section's frames: +y), else from the arch's curvature (it bulges away "
+        "from its centres); 'curvature': always the latter.")
+    z: float = Field(3.0, gt=0, le=10, description="Significance of every test, in "
+                     "standard errors (3: a difference beyond 3 se is real).")
+    seed: int = Field(0, description="Seed of the outlier analysis and RANSAC starts.")
+    path: OutputPath | None = Field(None, description="Also write the reports as JSON "
+                                    "(one entry per section) here.")
+
+
+def frame_up(frame: Frame | None) -> np.ndarray | None:
+    """World +Z in a section's plane coordinates, when the plane is within 60° of
+    vertical (|projection| ≥ 0.5); None otherwise."""
+    if frame is None:
+        return None
+    d = np.array([frame.u[2], frame.v[2]])
+    n = float(np.linalg.norm(d))
+    return d / n if n >= 0.5 else None
+
+
+def _section(value: Any, layer: str | None) -> str:
+    if layer:
+        return str(layer).split("::")[0]
+    return str(getattr(value, "meta", {}).get("section", "arch"))
+
+
+def _report(values: list, params: ArchParams) -> Report:
+    chains = chains_of(values, params.seed)
+    curved = [sum(p.length for p in c.pieces if not isinstance(p, Line)) for c in chains]
+    k = int(np.argmax(curved))
+    chain = chains[k]
+    up = _UP.get(params.up)
+    how = f"given ({params.up})" if up is not None else None
+    if params.up == "auto":
+        up = frame_up(values[k].frame)
+        how = "world +Z projected onto the section plane" if up is not None else None
+    a = analyze_arch(chain.pieces, chain.sigma, up, chain.rms, params.z)
+    data = dict(a.data)
+    if how is not None:
+        data["up_from"] = how
+    if len(values) > 1:
+        data["curves"] = len(values)
+        data["arch_curve"] = k
+    return Report(data, a.text)
+
+
+@node("analyze.arch", version="1",
+      inputs={"curves": Input((Curve, Points), "Sections: 2D points (ordered or not) or "
+                              "curves (with primitives, or free-form)", many=True),
+              "layers": Input(str, "One layer path per curve: curves whose first level "
+                                   "(the section) is equal form one report",
+                              optional=True, many=True)},
+      outputs={"reports": Output(Report, "one arch report per section", many=True),
+               "report": Output(Report, "all sections: the run summary's line lists each "
+                                        "section's type"),
+               "files": Output(Files, "the JSON written (path), else nothing")})
+def analyze_arch_node(params: ArchParams, curves: list, layers: list | None = None
+                      ) -> dict[str, Any]:
+    """Classify the arch of each section — semicircular, segmental, horseshoe, pointed
+    (equilateral, lancet, drop), three-centred, four-centred, elliptical, ogee, or
+    unknown with the reason — and report span, rise, springings, apex, every piece with
+    its centre, radius and standard errors, the residual RMS and σ̂. Points are fitted
+    with primitives first (outliers dropped, unordered points ordered, σ̂ measured);
+    curves with primitives are read as they are. Jambs (lines running down from a
+    springing) are recognised and not counted in the arch. Every test compares a
+    difference with ``z`` standard errors (rules: docs/arch.md)."""
+    from curveflow.nodes.export.table import write_text
+
+    groups: dict[str, list] = {}
+    for i, v in enumerate(curves):
+        groups.setdefault(_section(v, layers[i] if layers else None), []).append(v)
+    reports = {name: _report(vals, params) for name, vals in groups.items()}
+    head = "; ".join(f"{name}: {r['type'].replace('_', ' ')}"
+                     + (f" r = {r['radii'][0]:.4g}" if len(r.data.get("radii", [])) == 1
+                        else "") for name, r in reports.items())
+    body = "\n".join(f"{name}: {r.text}" for name, r in reports.items())
+    data = {"sections": {name: r.data for name, r in reports.items()}}
+    files = ()
+    if params.path:
+        files = (write_text(params.path, json.dumps(data, indent=1) + "\n"),)
+    return {"reports": list(reports.values()), "report": Report(data, f"arches: {head}\n{body}"),
+            "files": Files(files)}
