@@ -166,7 +166,8 @@ def _unknown(reason: str, base: dict[str, Any]) -> ArchAnalysis:
 
 
 def analyze_arch(pieces: Sequence[Piece], sigma: float, up: np.ndarray | None = None,
-                 residual_rms: float | None = None, z: float = 3.0) -> ArchAnalysis:
+                 residual_rms: float | None = None, z: float = 3.0,
+                 up_from: str = "given") -> ArchAnalysis:
     """Classify the arch a chain of primitives draws (rules in the module docstring).
 
     Parameters
@@ -176,6 +177,7 @@ def analyze_arch(pieces: Sequence[Piece], sigma: float, up: np.ndarray | None = 
     up : (2,) direction of "up" in the plane; None: :func:`geometric_up`.
     residual_rms : RMS distance of the points to the chain (None: taken as σ̂).
     z : significance of every test, in standard errors.
+    up_from : where ``up`` came from, for the explanation.
 
     Returns
     -------
@@ -192,7 +194,7 @@ def analyze_arch(pieces: Sequence[Piece], sigma: float, up: np.ndarray | None = 
     rms = float(sigma if residual_rms is None else residual_rms)
     base: dict[str, Any] = {"sigma": float(sigma), "residual_rms": rms,
                             "pieces": [{**p.to_json(), "role": "other"} for p in pieces]}
-    how = "given"
+    how = up_from
     if up is None:
         up, how = geometric_up(pieces), "from the arch's curvature"
     if up is None:

@@ -57,10 +57,9 @@ def _report(values: list, params: ArchParams) -> Report:
     if params.up == "auto":
         up = frame_up(values[k].frame)
         how = "world +Z projected onto the section plane" if up is not None else None
-    a = analyze_arch(chain.pieces, chain.sigma, up, chain.rms, params.z)
+    a = analyze_arch(chain.pieces, chain.sigma, up, chain.rms, params.z,
+                     up_from=how or "given")
     data = dict(a.data)
-    if how is not None:
-        data["up_from"] = how
     if len(values) > 1:
         data["curves"] = len(values)
         data["arch_curve"] = k

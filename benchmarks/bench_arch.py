@@ -1,0 +1,140 @@
+"""Arch reports on synthetic arches of every type: is the type right, and are every
+radius within 1 % and every centre within 1 % of the span?
+
+Grid: every type of :data:`~curveflow.nodes.arch.shapes.ARCH_TYPES` × ordered and
+unordered × σ = 0.5 % and 1 % of the span × 0 and 3 % outliers × seeds, jambs of half
+the span on both sides. Each seed draws the shape parameters too (rise, radius ratio,
+haunch radius and angles, from the ranges in ``SHAPES``), so the suite is not the
+defaults only. Each case runs the path a user's points take: ``analyze.arch`` on
+Points (outliers dropped, unordered points ordered, σ̂ measured, fit_primitives,
+classification).
+
+Pieces are matched to the truth one to one in order along the arch (left to right);
+a case whose arch has a different number of pieces than the truth fails the radius and
+centre criteria. Ellipses: both semi-axes within 1 %.
+
+    python benchmarks/bench_arch.py --seeds 3 --out docs/arch_bench.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import time
+
+import numpy as np
+
+from curveflow.graph import REGISTRY
+from curveflow.nodes.arch.shapes import ARCH_TYPES
+from curveflow.nodes.arch.synth import arch_sample
+from curveflow.nodes.primitives.pieces import Arc, EllipseArc, piece_from_json
+from curveflow.nodes.types import Points
+
+SHAPES = {  # uniform ranges of the shape parameters (lengths × span; angles in degrees)
+    "semicircular": {},
+    "segmental": {"rise": (0.2, 0.4)},
+    "horseshoe": {"rise": (0.62, 0.75)},
+    "pointed_equilateral": {},
+    "pointed_lancet": {"ratio": (1.2, 1.8)},
+    "pointed_drop": {"ratio": (0.6, 0.85)},
+    "three_centred": {"rise": (0.3, 0.4), "r1": (0.14, 0.2)},
+    "four_centred": {"rise": (0.25, 0.33), "r1": (0.12, 0.18), "phi": (50.0, 65.0)},
+    "elliptical": {"rise": (0.25, 0.42)},
+    "ogee": {"phi": (50.0, 65.0), "psi": (10.0, 25.0)},
+}
+
+
+def shape_of(kind: str, rng: np.random.Generator) -> dict[str, float]:
+    return {k: float(rng.uniform(*r)) for k, r in SHAPES[kind].items()}
+
+
+def _left_to_right(pieces: list) -> list:
+    if pieces and pieces[0].start[0] > pieces[-1].end[0]:
+        return [p.reversed() for p in reversed(pieces)]
+    return pieces
+
+
+def errors(truth: list, got: list) -> tuple[float, float]:
+    """(largest relative radius or axis error, largest centre error) over the pieces
+    matched in order; (inf, inf) when the counts or kinds differ."""
+    truth, got = _left_to_right(list(truth)), _left_to_right(list(got))
+    if len(truth) != len(got) or any(t.kind != g.kind for t, g in zip(truth, got)):
+        return float("inf"), float("inf")
+    rad, cen = 0.0, 0.0
+    for t, g in zip(truth, got):
+        if isinstance(t, Arc):
+            rad = max(rad, abs(g.radius / t.radius - 1))
+        elif isinstance(t, EllipseArc):
+            ta, tb = sorted([t.a, t.b])
+            ga, gb = sorted([g.a, g.b])
+            rad = max(rad, abs(ga / ta - 1), abs(gb / tb - 1))
+        cen = max(cen, float(np.linalg.norm(g.centre - t.centre)))
+    return rad, cen
+
+
+def run_case(kind: str, ordered: bool, sigma: float, outliers: float, seed: int, n: int
+             ) -> dict:
+    rng = np.random.default_rng([seed, ARCH_TYPES.index(kind)])
+    shape = shape_of(kind, rng)
+    s = arch_sample(kind, n=n, sigma=sigma, outliers=outliers, jamb=0.5, ordered=ordered,
+                    seed=seed, **shape)
+    spec = REGISTRY.get("analyze.arch")
+    t0 = time.perf_counter()
+    r = spec.run(spec.params(seed=seed), curves=[Points(s.xyz, ordered=ordered)])["reports"][0]
+    dt = time.perf_counter() - t0
+    got = [piece_from_json(p) for p in r.data.get("arch_pieces", [])]
+    rad, cen = errors(s.arch, got)
+    return {"kind": kind, "ordered": ordered, "sigma": sigma, "outliers": outliers,
+            "seed": seed, "shape": shape, "type": r["type"], "type_ok": r["type"] == kind,
+            "radius_err": rad, "centre_err": cen, "seconds": dt}
+
+
+def table(rows: list[dict]) -> str:
+    head = ("| type | cases | type right % | radii within 1 % | centres within 1 % of span | "
+            "median radius err % | median centre err % span | median s |\n"
+            "|---|---|---|---|---|---|---|---|\n")
+    lines = []
+    for kind in [*ARCH_TYPES, "all"]:
+        sel = [r for r in rows if kind in ("all", r["kind"])]
+        if not sel:
+            continue
+        def pct(f, sel=sel) -> float:
+            return 100.0 * float(np.mean([f(r) for r in sel]))
+
+        rad = [r["radius_err"] for r in sel]
+        cen = [r["centre_err"] for r in sel]
+        lines.append(f"| {kind} | {len(sel)} | {pct(lambda r: r['type_ok']):.1f} | "
+                     f"{pct(lambda r: r['radius_err'] <= 0.01):.1f} | "
+                     f"{pct(lambda r: r['centre_err'] <= 0.01):.1f} | "
+                     f"{100 * np.median(rad):.2f} | {100 * np.median(cen):.2f} | "
+                     f"{np.median([r['seconds'] for r in sel]):.1f} |")
+    return head + "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--first-seed", type=int, default=0)
+    ap.add_argument("--n", type=int, default=1500, help="points per section")
+    ap.add_argument("--types", nargs="*", default=list(ARCH_TYPES))
+    ap.add_argument("--out", help="also write the table (Markdown) here")
+    a = ap.parse_args()
+    rows = []
+    # seeds outermost: a run cut short still covers every type and condition
+    grid = itertools.product(range(a.first_seed, a.first_seed + a.seeds), (0.005, 0.01),
+                             (0.0, 0.03), (True, False), a.types)
+    for seed, sigma, out, ordered, kind in grid:
+        r = run_case(kind, ordered, sigma, out, seed, a.n)
+        rows.append(r)
+        print(f"{kind:20s} ordered={ordered!s:5s} σ={sigma:.3f} out={out:.2f} seed={seed} → "
+              f"{r['type']:20s} radius {100 * r['radius_err']:.2f} % centre "
+              f"{100 * r['centre_err']:.2f} % {r['seconds']:.1f}s", flush=True)
+    text = table(rows)
+    print(text)
+    if a.out:
+        with open(a.out, "w", encoding="utf-8") as fh:
+            fh.write(text)
+
+
+if __name__ == "__main__":
+    main()
