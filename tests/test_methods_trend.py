@@ -53,6 +53,35 @@ def test_sphere_clusters_y_junction_with_noise_tails(seed):
     assert (dirs @ t.T).max(axis=0).min() > np.cos(np.radians(8.0))
 
 
+@pytest.mark.parametrize("seed", range(40))
+def test_sphere_clusters_2d_sorted_angles_match_the_angle_matrix(seed):
+    # 2D groups are clustered from their sorted polar angles; the labels must be those
+    # of the O(m²) cosine matrix: trends on both sides of ±π, duplicates, strays,
+    # several link angles
+    import math
+
+    from curveflow.nodes.methods.trend.directions import (
+        _CORE,
+        _core_labels,
+        _core_labels_circle,
+    )
+
+    rng = np.random.default_rng(seed)
+    m = int(rng.integers(5, 400))
+    centres = rng.uniform(-np.pi, np.pi, int(rng.integers(1, 5)))
+    if seed % 4 == 0:
+        centres[0] = np.pi - 0.05  # a trend across ±π
+    ang = centres[rng.integers(0, len(centres), m)] + rng.normal(0, rng.uniform(0.02, 0.4), m)
+    ang[: m // 10] = rng.uniform(-np.pi, np.pi, m // 10)  # strays
+    if seed % 3 == 0:
+        ang[m // 2: m // 2 + 5] = ang[m // 2]  # duplicate points
+    u = np.column_stack([np.cos(ang), np.sin(ang)])
+    for link in (0.08, 0.2, 0.45, 0.6):
+        S = u @ u.T
+        want = _core_labels(S, math.cos(link) <= S, _CORE)
+        assert np.array_equal(_core_labels_circle(u, link, _CORE), want)
+
+
 def test_trend_directions_interior_two_opposite_end_one_dominant():
     rng = np.random.default_rng(1)
     t = rng.uniform(0, 1, 2000)

@@ -45,10 +45,12 @@ def sphere_clusters(
     d = u.shape[1] if u.ndim == 2 else 3
     if len(u) < max(min_size, 1):
         return np.empty((0, d)), np.empty(0, dtype=np.int64)
-    cos_link = math.cos(link_angle)
-    S = u @ u.T
-    A = cos_link <= S
-    labels = _core_labels(S, A, core_fraction) if core_fraction > 0 else _components(A)
+    if d == 2 and core_fraction > 0 and link_angle < math.pi / 2:
+        labels = _core_labels_circle(u, link_angle, core_fraction)
+    else:
+        S = u @ u.T
+        A = math.cos(link_angle) <= S
+        labels = _core_labels(S, A, core_fraction) if core_fraction > 0 else _components(A)
     ok = labels >= 0
     u, labels = u[ok], labels[ok]
     n_comp = int(labels.max()) + 1 if len(labels) else 0
@@ -114,6 +116,53 @@ def _core_labels(S: np.ndarray, A: np.ndarray, frac: float) -> np.ndarray:
         j = np.argmax(Sb, axis=1)
         has = np.isfinite(Sb[np.arange(len(border)), j])
         labels[border[has]] = labels[j[has]]
+    return labels
+
+
+def _core_labels_circle(u: np.ndarray, link: float, frac: float) -> np.ndarray:
+    """:func:`_core_labels` of 2D unit vectors from their sorted polar angles, in
+    O(m log m) instead of the O(m²) angle matrix (the same labels; ``link`` < π/2).
+
+    On the circle two vectors are linked when their angular distance is ≤ ``link``, so
+    a point's neighbours are the sorted angles within ±link of its own (wrapped by 2π),
+    the components of the core points are the runs of sorted core angles without a gap
+    > link (the last run joins the first across ±π when that gap is ≤ link), and a
+    border point's closest core neighbour is the nearer of the core angles just below
+    and just above its own (the lower original index on a tie, as ``argmax`` of the
+    cosines picks the first). Labels are numbered by each component's smallest index.
+    """
+    m = len(u)
+    theta = np.arctan2(u[:, 1], u[:, 0])
+    order = np.argsort(theta, kind="stable")
+    t = theta[order]
+    wrapped = np.concatenate([t - 2 * math.pi, t, t + 2 * math.pi])
+    deg = np.empty(m, dtype=np.int64)
+    deg[order] = (np.searchsorted(wrapped, t + link, side="right")
+                  - np.searchsorted(wrapped, t - link, side="left"))
+    core = deg >= frac * deg.max()
+    in_core = core[order]
+    ct, ci = t[in_core], order[in_core]  # core angles (sorted) and their indices
+    run = np.concatenate([[0], np.cumsum(np.diff(ct) > link)])
+    first = np.full(int(run[-1]) + 1, m)  # smallest index of each run (m: none)
+    if run[-1] > 0 and ct[0] + 2 * math.pi - ct[-1] <= link:
+        run[run == run[-1]] = 0  # the last run continues across ±π into the first
+    np.minimum.at(first, run, ci)
+    rank = np.empty(len(first), dtype=np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(len(first))
+    labels = np.full(m, -1, dtype=np.int64)
+    labels[ci] = rank[run]
+    bt, bi = t[~in_core], order[~in_core]
+    if len(bi):
+        k = len(ct)
+        above = np.searchsorted(ct, bt, side="left")  # first core angle ≥ the border's
+        below = above - 1
+        d_below = bt - (ct[below % k] - np.where(below < 0, 2 * math.pi, 0.0))
+        d_above = np.where(above < k, ct[above % k], ct[0] + 2 * math.pi) - bt
+        j_below, j_above = ci[below % k], ci[above % k]
+        pick_below = (d_below < d_above) | ((d_below == d_above) & (j_below < j_above))
+        j = np.where(pick_below, j_below, j_above)
+        has = np.minimum(d_below, d_above) <= link
+        labels[bi[has]] = labels[j[has]]
     return labels
 
 
