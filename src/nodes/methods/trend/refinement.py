@@ -13,6 +13,7 @@ from scipy.spatial import cKDTree
 
 from curveflow.nodes.geometry import arc_length, length, meet_lines, points_at, resample_polyline
 from curveflow.nodes.methods.trend.network import Net
+from curveflow.nodes.methods.trend.prepared import prepared
 from curveflow.nodes.methods.trend.regression import local_fits
 from curveflow.nodes.methods.trend.tolerances import (
     _END_SPAN,
@@ -84,7 +85,7 @@ class _Refiner:
                  max_width: float, max_angle: float) -> None:
         self.x, self.r, self.h = cloud, r, spacing
         self.k, self.wmax, self.amax = min_count, max_width, max_angle
-        self.tree = cKDTree(cloud)
+        self.tree = prepared("tree", cloud, lambda: cKDTree(cloud))
 
     # -- assignment of cloud points to pieces
     def assign(self, net: Net) -> list[tuple[np.ndarray, np.ndarray]]:
