@@ -16,7 +16,9 @@ three requests when both radii are already computed (everything cached: the serv
 own cost), one trivial request (the HTTP floor), and the same edit through the Python
 API (``Graph.run``) with the same disk cache. Beside each wall-clock figure: the CPU
 time of this process (``time.process_time``: server and client threads together),
-which depends far less on the load of a shared machine than wall time does.
+which depends far less on the load of a shared machine than wall time does, and the
+machine's load average (1-minute, ``os.getloadavg``) before and after the 30 edits:
+quote it beside every figure.
 
 Run: python benchmarks/bench_serve.py [--edits 30]
 """
@@ -25,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import socket
 import statistics
 import tempfile
@@ -88,6 +91,7 @@ def main() -> None:
                           timeout=120) as api:
             api.put("/graph", json=graph(float(radii[0]))).raise_for_status()
             api.post("/run").raise_for_status()  # warm: read the section once
+            load = [os.getloadavg()[0]]
             for r in radii[1:]:
                 c0, t0 = time.process_time(), time.perf_counter()
                 api.put("/graph", json=graph(float(r))).raise_for_status()
@@ -106,6 +110,7 @@ def main() -> None:
                     phases[k].append(v)
                 inside.append(report["nodes"]["trend"]["seconds"] +
                               report["nodes"]["spline"]["seconds"])
+            load.append(os.getloadavg()[0])
             size = len(preview.content)
             # the same loop between two radii already computed: the server's own cost
             cached: list[float] = []
@@ -134,7 +139,8 @@ def main() -> None:
             direct.append(time.perf_counter() - t0)
             direct_cpu.append(time.process_time() - c0)
     print(f"curveflow serve: {args.edits} edits of Trend's radius on a 10,000-point section "
-          f"(Trend → B-spline), preview {size / 1024:.0f} KiB")
+          f"(Trend → B-spline), preview {size / 1024:.0f} KiB; load average "
+          f"{load[0]:.1f} → {load[1]:.1f} on {os.cpu_count()} cores")
     print(f"{'phase':<26}{'median ms':>11}{'p95 ms':>9}{'cpu median ms':>15}")
     for k, v in phases.items():
         c = f"{1000 * statistics.median(cpu):>15.1f}" if k == "total" else ""
@@ -154,7 +160,8 @@ def main() -> None:
     print("target (median ≤ 150 ms, p95 ≤ 300 ms):", "met" if ok else "NOT met")
     print(json.dumps({"median_ms": round(1000 * statistics.median(phases["total"]), 1),
                       "p95_ms": round(1000 * pct(phases["total"], 95), 1),
-                      "cpu_median_ms": round(1000 * statistics.median(cpu), 1)}))
+                      "cpu_median_ms": round(1000 * statistics.median(cpu), 1),
+                      "load_average": [round(v, 2) for v in load]}))
 
 
 if __name__ == "__main__":
