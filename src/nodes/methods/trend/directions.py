@@ -10,7 +10,7 @@ import numpy as np
 
 from curveflow.nodes.methods.trend.tolerances import _CORE, _EXTRA_SEP_COS, _INNER, _MAX_CLUSTER
 
-__all__ = ["sphere_clusters", "trend_directions"]
+__all__ = ["group_trends", "sphere_clusters", "trend_directions"]
 
 
 def sphere_clusters(
@@ -192,6 +192,17 @@ def trend_directions(
     sizes : (c,) cluster sizes.
     centre : (d,) the projection centre (group mean).
     """
+    dirs, sizes, centre, _, _ = group_trends(group, radius, link_angle, min_cluster,
+                                             min_cluster_fraction)
+    return dirs, sizes, centre
+
+
+def group_trends(
+    group: np.ndarray, radius: float, link_angle: float, min_cluster: int,
+    min_cluster_fraction: float = 0.05,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`trend_directions`, plus the offsets of the group from its mean, (m, d),
+    and their lengths, (m,), which the tracer's step uses again."""
     centre = group.mean(axis=0)
     vec = group - centre
     dist = np.linalg.norm(vec, axis=1)
@@ -201,7 +212,7 @@ def trend_directions(
         u = u[np.linspace(0, len(u) - 1, _MAX_CLUSTER).astype(np.int64)]
     n_min = max(int(min_cluster), math.ceil(min_cluster_fraction * len(u)))
     dirs, sizes = sphere_clusters(u, link_angle, n_min)
-    return (*_merge_close(dirs, sizes), centre)
+    return (*_merge_close(dirs, sizes), centre, vec, dist)
 
 
 def _merge_close(dirs: np.ndarray, sizes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -9,7 +9,7 @@ import math
 import numpy as np
 from scipy.spatial import cKDTree
 
-from curveflow.nodes.methods.trend.directions import trend_directions
+from curveflow.nodes.methods.trend.directions import group_trends, trend_directions
 from curveflow.nodes.methods.trend.regression import full_rank
 from curveflow.nodes.methods.trend.tolerances import (
     _AHEAD,
@@ -185,7 +185,7 @@ class Tracer:
             return None
         x = self.pts[idx]
         n_min, link = self._sparse_n(len(x))
-        dirs, sizes, c = trend_directions(x, r, link, n_min, self.frac)
+        dirs, sizes, c, rel, dist = group_trends(x, r, link, n_min, self.frac)
         if len(dirs) == 0:
             return None
         dots = dirs @ h
@@ -209,8 +209,6 @@ class Tracer:
                   and dirs[j] @ bwd < _EXTRA_SEP_COS and sizes[j] >= _EXTRA_SIZE * sizes[f]]
         # centre across the trend on the points of the through trends (side branches and
         # outliers outside both cones are left out)
-        rel = x - c
-        dist = np.linalg.norm(rel, axis=1)
         cone = math.cos(math.radians(50.0))
         u = rel / np.maximum(dist, 1e-300)[:, None]
         keep = (dist <= _INNER * r) | (u @ fwd > cone) | (u @ bwd > cone)
