@@ -30,9 +30,11 @@ def _by_window(op: np.ufunc, v: np.ndarray, starts: np.ndarray, empty: float) ->
     return out
 
 
-def _masked_median(e: np.ndarray, m: np.ndarray, starts: np.ndarray) -> np.ndarray:
+def _masked_median(e: np.ndarray, m: np.ndarray, starts: np.ndarray,
+                   count: np.ndarray | None = None) -> np.ndarray:
     """(k,) median of e over the rows of each window where m holds (``np.median``'s
-    value: the mean of the two middle values for an even count; 0 without rows)."""
+    value: the mean of the two middle values for an even count; 0 without rows).
+    ``count``: (k,) the number of rows where m holds in each window, when known."""
     n = np.diff(starts)
     k, width = len(n), max(int(n.max(initial=0)), 1)
     pad = np.full(k * width, np.inf)  # row j holds window j's values, then +inf
@@ -41,7 +43,9 @@ def _masked_median(e: np.ndarray, m: np.ndarray, starts: np.ndarray) -> np.ndarr
     pad = pad.reshape(k, width)
     pad.sort(axis=1)
     rows = np.arange(k)
-    c = np.bincount(np.repeat(rows, n), weights=m, minlength=k).astype(np.int64)
+    if count is None:
+        count = np.bincount(np.repeat(rows, n), weights=m, minlength=k)
+    c = count.astype(np.int64)
     lo, hi = pad[rows, np.maximum(c - 1, 0) // 2], pad[rows, c // 2]
     return np.where(c > 0, (lo + hi) / 2, 0.0)
 
@@ -142,7 +146,7 @@ def local_fits(rel: np.ndarray, u: np.ndarray, starts: np.ndarray, quad: bool | 
     res -= rel.T
     res *= res
     e = np.sqrt(res.sum(axis=0))
-    med = _masked_median(e, m, starts)[seg]
+    med = _masked_median(e, m, starts, cnt)[seg]
     # refit without the outliers: their moments come off the sums (a few rows only)
     out = np.flatnonzero(m & (med > 0) & (e > 3.0 * med))
     cut = np.bincount(seg[out], minlength=len(n))
