@@ -390,3 +390,29 @@ def test_bridge_across_a_corner_keeps_it_sharp():
     assert len(res.branches) == 1
     b = res.branches[0]
     assert np.linalg.norm(b, axis=1).min() <= 0.01  # a vertex on the corner (0, 0)
+
+
+def test_prepared_keeps_a_value_per_cloud_content():
+    # an edit of the radius re-runs Trend on the same cloud: its KD-trees and resolution
+    # are reused; a cloud whose content changed (even in place) never hits
+    import curveflow.nodes.methods.trend.prepared as memo
+
+    x = np.random.default_rng(0).random((100, 2))
+    built = []
+
+    def make():
+        built.append(1)
+        return cKDTree(x)
+
+    a = memo.prepared("test-tree", x, make)
+    assert memo.prepared("test-tree", x.copy(), make) is a and len(built) == 1
+    assert memo.prepared("test-tree", x, make, 7) is not a  # another key part
+    x[0, 0] += 1e-12
+    assert memo.prepared("test-tree", x, make) is not a and len(built) == 3
+    for i in range(memo._KEEP + 1):  # least recently used entries are dropped
+        memo.prepared("test-other", np.full((3, 2), float(i)), lambda v=i: v)
+    assert len(memo._MEMO) == memo._KEEP
+    rng = np.random.default_rng(1)
+    xy = np.column_stack([np.linspace(0, 1, 2000), rng.normal(0, 0.005, 2000)])
+    first, again = trend_skeleton(xy, radius=0.05), trend_skeleton(xy.copy(), radius=0.05)
+    assert all(np.array_equal(p, q) for p, q in zip(first.branches, again.branches))
