@@ -112,3 +112,41 @@ def test_curveflow_graph_draws_the_layout_with_port_names(tmp_path, fmt) -> None
         img = mpimg.imread(out)
         lay = layered_layout(Graph.load(REPO / "graphs/hbim/vault_synthetic.json").nodes)
         assert img.shape[1] >= lay.width and img.shape[0] >= lay.height
+
+
+def test_curveflow_graph_colours_each_header_by_its_last_run(tmp_path) -> None:
+    """After ``curveflow run``, the picture's headers have the run's status colours
+    (a failed node red), as the canvas shows them; before any run, none."""
+    import matplotlib.image as mpimg
+
+    from curveflow.graph.layout import HEADER, STATUS_COLOURS
+
+    (tmp_path / "bad.csv").write_text("x,y\n1,2\nfoo,bar\n")
+    doc = {"curveflow": 1, "name": "g", "nodes": {
+        "cloud": {"type": "synth.cloud", "params": {"n": 200}},
+        "trend": {"type": "method.trend", "inputs": {"points": "cloud.points"}},
+        "bad": {"type": "io.read_points", "params": {"path": "bad.csv"}}}}
+    graph = tmp_path / "g.json"
+    graph.write_text(json.dumps(doc))
+    cache = ["--cache-dir", str(tmp_path / "cache")]
+
+    def area(colour: str) -> int:
+        out = tmp_path / "g.png"
+        subprocess.run([sys.executable, "-m", "curveflow.cli", "graph", "--format", "png",
+                        "--out", str(out), *cache, str(graph)], check=True, capture_output=True)
+        img = (mpimg.imread(out)[..., :3] * 255).round()
+        want = [int(colour[i:i + 2], 16) for i in (1, 3, 5)]
+        return int((abs(img - want) <= 3).all(axis=2).sum())
+
+    assert area(STATUS_COLOURS["executed"]) == area(STATUS_COLOURS["failed"]) == 0
+    run = subprocess.run([sys.executable, "-m", "curveflow.cli", "run", *cache, str(graph)],
+                         capture_output=True, text=True)
+    assert run.returncode == 2, run.stderr
+    boxes = layered_layout(Graph.load(graph).nodes).boxes
+    header = {n: (b.width - 1.2) * (HEADER - 1.2) for n, b in boxes.items()}
+    legend = 22 * 14
+    # the header less its two lines of text, plus the legend's swatch
+    executed = header["cloud"] + header["trend"] + legend
+    assert 0.8 * executed < area(STATUS_COLOURS["executed"]) <= executed
+    failed = header["bad"] + legend
+    assert 0.8 * failed < area(STATUS_COLOURS["failed"]) <= failed

@@ -99,11 +99,12 @@ def _draw_box(ax: Any, b: Box, state: str) -> None:
                            zorder=3.1))
     ax.plot([b.x, b.x + b.width], [b.y + HEADER, b.y + HEADER], color="#adb5bd", lw=0.8,
             zorder=3.2)
+    on_red = state == "failed"  # dark grey on the failed red is unreadable: white
     ax.text(b.x + 10, b.y + 15, b.id, fontsize=10, fontweight="bold", va="center",
-            ha="left", color="#212529", zorder=4)
+            ha="left", color="#ffffff" if on_red else "#212529", zorder=4)
     kind = b.type + (f"  ·  {state}" if state else "")
     ax.text(b.x + 10, b.y + 31, kind, fontsize=7.5, va="center", ha="left",
-            color="#495057", zorder=4)
+            color="#ffffff" if on_red else "#495057", zorder=4)
     for side, ports in (("in", b.inputs), ("out", b.outputs)):
         for name, (dy, typ) in ports.items():
             x = b.x if side == "in" else b.x + b.width
