@@ -4,6 +4,8 @@ superseded, every answer and event names its revision, progress comes through.""
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 import threading
 import time
 from typing import Any
@@ -78,6 +80,32 @@ def test_an_edit_executes_only_that_node_and_its_descendants(tmp_path) -> None:
                                          "spline": "executed"}
             assert report["revision"] == put["revision"]
             assert report["nodes"]["trend"]["seconds"] > 0
+
+
+def test_the_canvas_and_the_command_line_share_one_disk_cache(tmp_path) -> None:
+    """What the server solved, ``curveflow run`` on the same cache folder finds cached,
+    and what the command line computed after an edit the server finds cached too."""
+    served = make_served(tmp_path)
+    graph, cache = served / "graphs" / "section.json", tmp_path / "cache"
+
+    def cli(path: Any) -> dict[str, str]:
+        out = tmp_path / "report.json"
+        subprocess.run([sys.executable, "-m", "curveflow.cli", "run", "--quiet", "--report",
+                        str(out), "--cache-dir", str(cache), str(path)], check=True)
+        return {n: r["status"] for n, r in json.loads(out.read_text())["nodes"].items()}
+
+    with client(served) as c:  # its cache folder: tmp_path / "cache"
+        first = c.post("/api/run").json()["nodes"]
+        assert {r["status"] for r in first.values()} == {"executed"}
+        assert cli(graph) == dict.fromkeys(first, "cached")
+        edited = c.get("/api/graph").json()["graph"]
+        edited["nodes"]["spline"]["params"] = {"smoothing": "lsq"}
+        other = graph.with_name("edited.json")
+        other.write_text(json.dumps(edited))
+        assert cli(other) == {"load": "cached", "trend": "cached", "spline": "executed"}
+        c.put("/api/graph", json=edited)
+        again = c.post("/api/run").json()["nodes"]
+    assert {n: r["status"] for n, r in again.items()} == dict.fromkeys(first, "cached")
 
 
 def test_a_layout_edit_changes_no_state_and_starts_no_run(tmp_path) -> None:
