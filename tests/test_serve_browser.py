@@ -361,6 +361,11 @@ def test_a_slider_re_solves_only_downstream_and_the_preview_follows(page: Any,
     page.select_option("select[aria-label='output port']", "points")
     stamp = preview_ready(page, "trend")
     before = drawn(page)
+    # sliders span the schema's bounds: step_factor is 0 < f ≤ 1, min_cluster an integer ≥ 1
+    step = field(page, "step_factor").locator("input[type=range]")
+    assert step.get_attribute("max") == "1" and 0 < float(step.get_attribute("min")) < 0.01
+    count = field(page, "min_cluster").locator("input[type=range]")
+    assert count.get_attribute("min") == "1" and count.get_attribute("step") == "1"
     radius = field(page, "radius").locator(".number-box")
     old = float(radius.input_value())
     field(page, "radius").locator("input[type=range]").focus()
@@ -875,6 +880,25 @@ def rows(page: Any) -> dict[str, str]:
         ".preview-table tbody tr", "rs => rs.map(r => [...r.cells].map(c => c.innerText))"))
 
 
+def test_a_curve_preview_says_what_it_is(small: Any, served: Served) -> None:
+    page = small
+    select(page, "curves")
+    page.select_option("select[aria-label='output port']", "curves")
+    preview_ready(page, "curves")
+    answer = served.api("GET", "value/curves/curves?item=0")
+    curve = answer["value"]
+    assert curve["kind"] == "curve"
+    length = format(float(f"{curve['length']:.4g}"), "g")
+    assert page.locator(".preview-info").inner_text().startswith(
+        f"{'closed' if curve['closed'] else 'open'} B-spline, degree {curve['degree']}, "
+        f"length {length}")
+    if answer.get("list"):
+        assert page.locator("select[aria-label='list item'] option:checked").inner_text() == \
+            f"item 1 / {answer['items']}"
+    assert pixels(drawn(page), "#d1145a").sum() > 200, "the curve is drawn"
+    shot(page, "curve-preview")
+
+
 def test_metrics_tables_and_reports_are_tables(small: Any, served: Served) -> None:
     page = small
     select(page, "dev")
@@ -927,11 +951,12 @@ def test_ports_and_wires_are_coloured_by_their_type(small: Any, served: Served) 
     expected = [(n, side, p) for n, d in doc.items() for side, group in
                 (("in", "inputs"), ("out", "outputs")) for p in catalogue[d["type"]][group]]
     assert sorted((n, side, p) for n, side, p, _, _ in ports) == sorted(expected)
-    for n, side, p, colour, name in ports:
+    titles = page.eval_on_selector_all(".react-flow__node .port", "els => els.map(e => e.title)")
+    for (n, side, p, colour, name), title in zip(ports, titles):
         spec = catalogue[doc[n]["type"]]
         t = spec["inputs"][p]["types"][0] if side == "in" else spec["outputs"][p]["type"]
         assert colour == rgb(port_colour(t)), (n, p, t)
-        assert name == p
+        assert name == p and title.startswith(f"{p}: {t}"), (name, title)
     assert len({c for *_, c, _ in ports}) >= 4, "several types, several colours"
     # a wire has the colour of its source port's type
     wires = page.eval_on_selector_all(".react-flow__edge", """els => els.map(e => [e.dataset.id,
