@@ -895,7 +895,13 @@ def test_a_curve_preview_says_what_it_is(small: Any, served: Served) -> None:
     if answer.get("list"):
         assert page.locator("select[aria-label='list item'] option:checked").inner_text() == \
             f"item 1 / {answer['items']}"
-    assert pixels(drawn(page), "#d1145a").sum() > 200, "the curve is drawn"
+    # the cloud greyed under it is the one upstream (fit.bspline's own input is Trend's
+    # skeleton, whose input is the cloud)
+    assert page.locator(".preview-info").inner_text().split(" · ")[1] == \
+        f"input cloud greyed: {SMALL['nodes']['cloud']['params']['n']} points"
+    png = drawn(page)
+    assert pixels(png, "#d1145a").sum() > 200, "the curve is drawn"
+    assert pixels(png, "#a9a9a9", 12).sum() > 200, "over the grey cloud"
     shot(page, "curve-preview")
 
 

@@ -575,7 +575,7 @@ function Editor() {
         <div className="side-params">
           <ParamPanel id={one} decl={decl} spec={spec} state={one ? states[one] : null} problems={one ? problems.filter((p) => p.where.startsWith(`nodes.${one}.`) || p.where === `nodes.${one}`) : []} onParam={(id, name, v, { merge = false } = {}) => edit(G.setParam(docRef.current, id, name, v), { key: merge ? `param:${id}.${name}` : null })} onBrowse={browse} />
         </div>
-        <Preview id={one} decl={decl} spec={spec} state={one ? states[one] : null} />
+        <Preview id={one} doc={doc} catalogue={catalogue} spec={spec} state={one ? states[one] : null} />
       </aside>
       {picker ? <FilePicker {...picker} onClose={() => setPicker(null)} /> : null}
     </div>

@@ -3,6 +3,7 @@
 // Reports and Tables as tables; list outputs item by item with a chooser.
 import { useEffect, useRef, useState } from "react";
 import { api } from "./api.js";
+import { cloudUpstream } from "./graphdoc.js";
 import { END, JUNCTION } from "./colours.js";
 import { Viewer } from "./viewer.js";
 
@@ -34,17 +35,6 @@ function fetchPreview(main, under) {
   });
 }
 
-/** The first wire into `decl` that carries Points: the cloud to grey under the result. */
-function underlay(decl, spec) {
-  for (const [port, inp] of Object.entries(spec?.inputs || {})) {
-    if (!inp.types.includes("Points")) continue;
-    const ref = (decl?.inputs || {})[port];
-    const first = Array.isArray(ref) ? ref[0] : ref;
-    if (first) return { node: first.split(".")[0], port: first.slice(first.indexOf(".") + 1) };
-  }
-  return null;
-}
-
 function Table({ table }) {
   return (
     <div className="preview-table">
@@ -62,7 +52,7 @@ function Table({ table }) {
   );
 }
 
-export default function Preview({ id, decl, spec, state }) {
+export default function Preview({ id, doc, catalogue, spec, state }) {
   const box = useRef(null);
   const viewer = useRef(null);
   const shownKey = useRef("");
@@ -96,7 +86,7 @@ export default function Preview({ id, decl, spec, state }) {
     let live = true;
     const asked = `${id}|${stateKey}`;
     const main = api.valueUrl(id, current, item, MAX_POINTS);
-    const src = GEOMETRY.has(spec.outputs[current].type) ? underlay(decl, spec) : null;
+    const src = GEOMETRY.has(spec.outputs[current].type) ? cloudUpstream(doc, catalogue, id) : null;
     const under = src ? api.valueUrl(src.node, src.port, item, MAX_POINTS) : null;
     setBusy(true);
     fetchPreview(main, under).then((res) => {

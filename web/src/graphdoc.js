@@ -185,3 +185,29 @@ export function engineView(doc) {
   }
   return JSON.stringify({ ...doc, nodes });
 }
+
+/** The cloud to grey under node `id`'s result in the preview: the nearest Points
+ * output upstream ({node, port}, or null), its own input when that is a cloud, else
+ * through the nodes before it (a B-spline's skeleton comes from Trend, whose input is
+ * the cloud); inputs in their spec order, a list input by its first wire.
+ * `catalogue` maps type names to node specs (GET /api/nodes). */
+export function cloudUpstream(doc, catalogue, id) {
+  const seen = new Set([id]);
+  let layer = [id];
+  for (let depth = 0; depth < 8 && layer.length; depth++) {
+    const next = [];
+    for (const n of layer) {
+      const decl = doc.nodes[n];
+      for (const port of Object.keys(catalogue.get(decl?.type)?.inputs || {})) {
+        const ref = (decl.inputs || {})[port];
+        const first = Array.isArray(ref) ? ref[0] : ref;
+        if (!first) continue;
+        const [src, out] = [first.split(".")[0], first.slice(first.indexOf(".") + 1)];
+        if (catalogue.get(doc.nodes[src]?.type)?.outputs?.[out]?.type === "Points") return { node: src, port: out };
+        if (!seen.has(src)) { seen.add(src); next.push(src); }
+      }
+    }
+    layer = next;
+  }
+  return null;
+}

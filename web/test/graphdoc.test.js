@@ -79,3 +79,24 @@ test("a new box goes where it overlaps no other", () => {
     assert.ok(at.y + size.height <= b.y || b.y + b.height <= at.y);
   }
 });
+
+test("the cloud under a result is the nearest Points output upstream", () => {
+  const specs = new Map([
+    ["synth.cloud", { inputs: {}, outputs: { points: { type: "Points" }, reference: { type: "Skeleton" } } }],
+    ["method.trend", { inputs: { points: {} }, outputs: { skeleton: { type: "Skeleton" }, points: { type: "Points" } } }],
+    ["fit.bspline", { inputs: { points: {} }, outputs: { curves: { type: "Curve" } } }],
+    ["eval.deviation", { inputs: { result: {}, reference: {}, input: {} }, outputs: { metrics: { type: "Metrics" } } }],
+  ]);
+  const d = { curveflow: 1, nodes: {
+    cloud: { type: "synth.cloud" },
+    trend: { type: "method.trend", inputs: { points: "cloud.points" } },
+    curves: { type: "fit.bspline", inputs: { points: "trend.skeleton" } },
+    again: { type: "fit.bspline", inputs: { points: "trend.points" } },
+    dev: { type: "eval.deviation", inputs: { result: "curves.curves", reference: "cloud.reference", input: "cloud.points" } },
+  } };
+  assert.deepEqual(G.cloudUpstream(d, specs, "trend"), { node: "cloud", port: "points" });
+  assert.deepEqual(G.cloudUpstream(d, specs, "curves"), { node: "cloud", port: "points" }, "through Trend");
+  assert.deepEqual(G.cloudUpstream(d, specs, "again"), { node: "trend", port: "points" }, "the nearest");
+  assert.deepEqual(G.cloudUpstream(d, specs, "dev"), { node: "cloud", port: "points" }, "a later input first if it is a cloud");
+  assert.equal(G.cloudUpstream(d, specs, "cloud"), null);
+});
