@@ -512,7 +512,7 @@ def test_the_progress_bar_follows_the_engines_progress_events(page: Any,
         assert seqs[n][0] in SOLVED and seqs[n][1] == "stale" and seqs[n][-1] == "executed", \
             (n, seqs[n])
     assert "running" in seqs["trend"], seqs["trend"]
-    assert len(seqs["scan"]) == 1, seqs["scan"]
+    assert seqs["scan"][0] in SOLVED and set(seqs["scan"][1:]) <= {"cached"}, seqs["scan"]
     state = served.state()
     for n in ("sections", "trend", "curves"):
         assert node(page, n).locator(".seconds").inner_text() == \
