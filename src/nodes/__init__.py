@@ -11,6 +11,7 @@ from curveflow.nodes import (  # noqa: F401
     methods,
     plot,
     preprocess,
+    primitives,
     synth,
     transform,
 )

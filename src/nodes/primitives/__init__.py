@@ -7,4 +7,7 @@
 - :mod:`.segment` — the first partition of a sequence into lines and arcs.
 - :mod:`.chain` — a connected chain of primitives fitted as one (exact joints).
 - :mod:`.select` — the number and kind of pieces, and the joints, chosen by BIC.
+- :mod:`.nodes` — the ``fit.primitives`` node.
 """
+
+from . import nodes  # noqa: F401

@@ -1,0 +1,201 @@
+"""The ``fit.primitives`` node: lines, circular arcs and elliptical arcs fitted to each
+branch of a section, as exact rational B-splines that carry the primitives.
+
+Choices (the paper leaves them open):
+
+- **Order.** Unordered points are put in curve order by the existing
+  :func:`~curveflow.nodes.preprocess.order.order_points` (what ``preprocess.order``
+  runs); a Skeleton's branches are fitted each as it is.
+- **Noise.** σ̂ per branch from :func:`~curveflow.nodes.fit.bspline.estimate_noise` (the
+  estimate ``fit.bspline`` uses) unless ``noise`` is given. A Skeleton's branches are
+  already smoothed, so their own scatter underestimates the cloud's: give ``noise`` (the
+  cloud's σ̂, e.g. ``analyze.cloud``'s ``noise``) when fitting a skeleton.
+- **Plane.** 2D points are fitted in their plane and keep their frame (as
+  ``fit.bspline`` does). 3D points are fitted in their best plane (PCA) when they lie in
+  it within the noise — RMS distance to it ≤ 2 σ̂, the test ``analyze.cloud`` uses —
+  and the curves are returned in world coordinates (3D control points, the pieces'
+  points mapped and their ``plane`` recorded, :meth:`~curveflow.nodes.types.Curve.
+  to_3d`); otherwise InputError: a line, arc or ellipse is a planar curve.
+- **Closed** sequences are fitted as one open chain from the seam (the chain's two ends
+  meet within the noise but are not tied); the report says so.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Literal
+
+import numpy as np
+from pydantic import Field, field_validator
+
+from curveflow.graph.errors import InputError
+from curveflow.graph.spec import Input, Output, Params, node
+from curveflow.nodes.evaluate.stats import run_stats
+from curveflow.nodes.fit.bspline import estimate_noise
+from curveflow.nodes.fit.nodes import _as_skeleton
+from curveflow.nodes.geometry import pca
+from curveflow.nodes.preprocess.order import order_points
+from curveflow.nodes.preprocess.scan import plane_frame
+from curveflow.nodes.primitives.nurbs import chain_curve
+from curveflow.nodes.primitives.select import KINDS, MIN_POINTS, PrimitiveFit, fit_primitives
+from curveflow.nodes.types import Curve, Frame, Metrics, Points, Report, Skeleton
+
+__all__ = ["FitPrimitivesParams", "fit_branch", "planar_frame"]
+
+PLANAR_SIGMAS = 2.0  # 3D points are planar when their RMS distance to the plane ≤ this × σ̂
+Kind = Literal["line", "arc", "ellipse"]
+
+
+class FitPrimitivesParams(Params):
+    kinds: list[Kind] = Field(list(KINDS), description=(
+        "Piece kinds allowed: any of line, arc, ellipse (a CAD drawing of lines and arcs "
+        "only: [line, arc])."))
+    noise: float | None = Field(None, gt=0, description=(
+        "σ of the scatter across the curve (cloud units); unset: measured per branch. "
+        "Give the cloud's σ̂ when fitting a (smoothed) skeleton."))
+    seed: int = Field(0, description="Seed of the RANSAC starts (equal seeds, equal fits).")
+    search_points: int = Field(1500, ge=100, le=100_000, description=(
+        "The model search runs on at most this many points spread along each branch; "
+        "the chosen chain is then fitted to all of them."))
+
+    @field_validator("kinds")
+    @classmethod
+    def _kinds(cls, v: list[str]) -> list[str]:
+        if not v:
+            raise ValueError("kinds must name at least one of line, arc, ellipse (got [])")
+        return list(dict.fromkeys(v))
+
+
+def planar_frame(xyz: np.ndarray, sigma: float) -> tuple[Frame, float]:
+    """The best plane of 3D points (PCA: centroid, normal = least-variance axis) as a
+    deterministic :func:`~curveflow.nodes.preprocess.scan.plane_frame`, and the RMS
+    distance of the points to it. InputError when that exceeds 2 σ̂."""
+    mu, w, v = pca(np.asarray(xyz, dtype=np.float64)[None])
+    rms = float(np.sqrt(max(w[0, 2], 0.0)))
+    if rms > PLANAR_SIGMAS * sigma:
+        raise InputError(f"fit.primitives: points: lines, arcs and ellipses are planar, but "
+                         f"these points lie {rms:.3g} (RMS) from their best plane, more than "
+                         f"{PLANAR_SIGMAS:g} × the noise σ̂ = {sigma:.3g}; fit a planar "
+                         "section (preprocess.section) or use fit.bspline")
+    return plane_frame(mu[0], v[0, :, 2]), rms
+
+
+def fit_branch(xy: np.ndarray, sigma: float | None, kinds: tuple[str, ...], seed: int = 0,
+               search_points: int = 1500) -> tuple[PrimitiveFit, float]:
+    """The primitive chain of one ordered 2D branch and the σ̂ it was chosen with."""
+    sig = float(sigma) if sigma is not None else estimate_noise(xy)
+    if not sig > 0:
+        raise InputError("fit.primitives: the points have no measurable scatter "
+                         "(σ̂ = 0); give noise (cloud units)")
+    return fit_primitives(xy, sig, kinds, seed=seed, search_points=search_points), sig
+
+
+def _branch_report(i: int, fit: PrimitiveFit, sigma: float, closed: bool) -> dict[str, Any]:
+    return {"branch": i, "pieces": [p.to_json() for p in fit.pieces],
+            "corners": list(fit.corners), "bic": fit.bic, "rms": fit.rms, "sigma": sigma,
+            "n_params": fit.n_params, "n_points": len(fit.inliers),
+            "n_inliers": int(fit.inliers.sum()), "closed_input": closed,
+            "log": list(fit.log)}
+
+
+def _branches(points: Points | Skeleton) -> list[tuple[np.ndarray, bool]]:
+    if isinstance(points, Skeleton):
+        return [(b, bool(e[0] == e[1])) for b, e in zip(points.branches, points.edges)]
+    if points.ordered:
+        return [(points.xyz, points.closed)]
+    idx, closed = order_points(points.xyz)
+    return [(points.xyz[idx], closed)]
+
+
+@node("fit.primitives", version="1",
+      inputs={"points": Input((Points, Skeleton), "a section's points (ordered or not: "
+                              "one curve) or a skeleton (one curve per branch)"),
+              "label": Input(str, "a name for these curves (e.g. the section label)",
+                             optional=True)},
+      outputs={"curves": Output(Curve, "exact rational B-splines of lines, arcs and "
+                                "ellipses, one per branch (Curve.pieces: the primitives)",
+                                many=True),
+               "skeleton": Output(Skeleton, "the same curves densely sampled, as one "
+                                  "skeleton (one item per input, for evaluation)"),
+               "layers": Output(str, "a layer path per curve: the label (or 'curve'), "
+                                "with ::<i> when there are several", many=True),
+               "report": Output(Report, "per branch: the pieces with their standard "
+                                "errors, BIC, σ̂, RMS and the selection log"),
+               "stats": Output(Metrics, "run statistics: seconds, n_in, n_out")})
+def fit_primitives_node(params: FitPrimitivesParams, points: Points | Skeleton,
+                        label: str | None = None) -> dict[str, Any]:
+    """Fit each branch with straight lines, circular arcs and elliptical arcs (Table 3's
+    output forms an architect reads): their number and kind, and whether each joint is
+    a corner or tangent-continuous, chosen by BIC against the measured noise σ̂; robust
+    starts (RANSAC) and an orthogonal-distance least-squares chain fit; points beyond
+    4σ̂ are left out as outliers. Each curve is the exact NURBS of its chain, with every
+    piece's parameters (centre, radius, angles; ends; ellipse axes and rotation) and
+    standard errors in ``Curve.pieces``. Unordered points are put in curve order first;
+    3D points must lie in a plane within the noise (see the module notes)."""
+    t0 = time.perf_counter()
+    kinds = tuple(params.kinds)
+    frame = points.frame
+    world = points.dim == 3 if isinstance(points, Points) else points.nodes.shape[1] == 3
+    curves, branches, skipped = [], [], []
+    for i, (xyz, closed) in enumerate(_branches(points)):
+        if len(xyz) < 2 * MIN_POINTS:
+            skipped.append(f"branch {i}: {len(xyz)} points (a primitive fit needs "
+                           f"≥ {2 * MIN_POINTS})")
+            continue
+        xy = xyz
+        if world:
+            sig0 = params.noise if params.noise is not None else estimate_noise(xyz)
+            frame, _ = planar_frame(xyz, sig0)
+            xy = frame.to_2d(xyz)
+        try:
+            fit, sigma = fit_branch(xy, params.noise, kinds, params.seed,
+                                    params.search_points)
+        except InputError as err:
+            raise InputError(f"fit.primitives: points: {err}") from err
+        curve = chain_curve(fit.pieces, frame=frame, meta={"noise": sigma})
+        curves.append(curve.to_3d() if world else curve)
+        branches.append(_branch_report(i, fit, sigma, closed))
+    if not curves:
+        raise InputError("fit.primitives: points: no branch has enough points to fit ("
+                         + "; ".join(skipped) + ")")
+    name = label or "curve"
+    layers = [name] if len(curves) == 1 else [f"{name}::{i}" for i in range(len(curves))]
+    data = {"kinds": list(kinds), "branches": branches, "skipped": skipped}
+    n_in = len(points) if isinstance(points, Points) else len(points.points())
+    return {"curves": curves, "skeleton": _as_skeleton(curves), "layers": layers,
+            "report": Report(data, _text(branches, skipped)),
+            "stats": run_stats(t0, n_in, sum(len(b["pieces"]) for b in branches))}
+
+
+def _text(branches: list[dict[str, Any]], skipped: list[str]) -> str:
+    lines = []
+    for b in branches:
+        kinds = [p["kind"] for p in b["pieces"]]
+        lines.append(f"Branch {b['branch']}: {len(kinds)} primitives ({', '.join(kinds)}), "
+                     f"RMS {b['rms']:.3g} against σ̂ {b['sigma']:.3g}, BIC {b['bic']:.1f}, "
+                     f"{b['n_points'] - b['n_inliers']} outliers left out"
+                     + ("; closed input fitted as an open chain from the seam"
+                        if b["closed_input"] else "") + ".")
+        for p in b["pieces"]:
+            lines.append("  - " + _describe(p))
+        lines += [f"  · {entry}" for entry in b["log"]]
+    lines += [f"Skipped {s}." for s in skipped]
+    return "\n".join(lines)
+
+
+def _describe(p: dict[str, Any]) -> str:
+    se = p.get("stderr", {})
+
+    def pm(key: str) -> str:
+        v = se.get(key)
+        return f" ± {v:.2g}" if isinstance(v, int | float) else ""
+
+    if p["kind"] == "line":
+        return (f"line from ({p['start'][0]:.4g}, {p['start'][1]:.4g}) to "
+                f"({p['end'][0]:.4g}, {p['end'][1]:.4g}), length {p['length']:.4g}")
+    c = p["centre"]
+    if p["kind"] == "arc":
+        return (f"arc centre ({c[0]:.4g}, {c[1]:.4g}), radius {p['radius']:.4g}"
+                f"{pm('radius')}, sweep {p['sweep']:.1f}°")
+    return (f"ellipse centre ({c[0]:.4g}, {c[1]:.4g}), semi-axes {p['axes'][0]:.4g}, "
+            f"{p['axes'][1]:.4g}, rotation {p['rotation']:.1f}°, sweep {p['sweep']:.1f}°")

@@ -1,0 +1,224 @@
+"""The fit.primitives node: ordered, unordered, framed, 3D and skeleton inputs, its
+parameters, and its curves flowing through every node that takes a Curve."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+import curveflow.nodes  # noqa: F401  (registers the nodes)
+from curveflow.graph import Graph
+from curveflow.graph.errors import InputError
+from curveflow.graph.ports import decode_value, encode_value
+from curveflow.graph.registry import REGISTRY
+from curveflow.nodes.arch.synth import arch_sample
+from curveflow.nodes.geometry import polyline_distance
+from curveflow.nodes.preprocess.scan import plane_frame
+from curveflow.nodes.primitives.pieces import piece_from_json
+from curveflow.nodes.types import Curve, Frame, Points, Skeleton
+
+SIGMA = 0.005
+SPEC = REGISTRY.get("fit.primitives")
+
+
+def _run(points, **params):
+    return SPEC.run(SPEC.params(**params), points=points)
+
+
+@pytest.fixture(scope="module")
+def section():
+    return arch_sample("segmental", n=700, sigma=SIGMA, seed=101)
+
+
+@pytest.fixture(scope="module")
+def fitted(section):
+    return _run(Points(section.xyz, ordered=True))
+
+
+def _close_to_truth(curve: Curve, s, tol: float = 2 * SIGMA) -> None:
+    d = polyline_distance(curve.sample(2000)[:, :2], [s.reference])
+    assert d.max() < tol
+
+
+def test_ordered_section_gives_an_exact_rational_chain(section, fitted) -> None:
+    (curve,) = fitted["curves"]
+    assert curve.rational and [p["kind"] for p in curve.pieces] == ["line", "arc", "line"]
+    arc = curve.pieces[1]
+    true = section.pieces[1]
+    assert abs(arc["radius"] - true.radius) < 5 * arc["stderr"]["radius"]
+    _close_to_truth(curve, section)
+    # the NURBS is the primitive: its points lie on the arc to round-off
+    u0, u1 = arc["domain"]
+    pts = curve.evaluate(np.linspace(u0, u1, 50))
+    assert np.abs(np.linalg.norm(pts - arc["centre"], axis=1) - arc["radius"]).max() < 1e-9
+    (b,) = fitted["report"]["branches"]
+    assert b["sigma"] == pytest.approx(SIGMA, rel=0.2) and b["bic"] == pytest.approx(
+        b["bic"]) and b["log"] and len(b["pieces"]) == 3
+    assert "radius" in fitted["report"].text and fitted["layers"] == ["curve"]
+    assert curve.meta["noise"] == b["sigma"]
+
+
+def test_unordered_points_are_ordered_first(section) -> None:
+    rng = np.random.default_rng(7)
+    out = _run(Points(section.xyz[rng.permutation(len(section.xyz))]))
+    (curve,) = out["curves"]
+    assert [p["kind"] for p in curve.pieces] == ["line", "arc", "line"]
+    _close_to_truth(curve, section)
+
+
+def test_a_framed_section_keeps_its_frame(section) -> None:
+    frame = plane_frame(np.array([10.0, 5.0, 2.0]), np.array([1.0, 1.0, 0.0]))
+    (curve,) = _run(Points(section.xyz, ordered=True, frame=frame))["curves"]
+    assert curve.frame is frame and curve.dim == 2
+
+
+def test_3d_points_are_fitted_in_their_plane_and_returned_in_world(section) -> None:
+    frame = plane_frame(np.array([10.0, 5.0, 2.0]), np.array([1.0, 2.0, 0.3]))
+    rng = np.random.default_rng(3)
+    xyz = frame.to_3d(section.xyz) + SIGMA * 0.5 * rng.standard_normal((len(section.xyz), 1)) \
+        * frame.normal
+    (curve,) = _run(Points(xyz, ordered=True))["curves"]
+    assert curve.dim == 3 and curve.rational
+    arc = curve.pieces[1]
+    assert "plane" in arc and np.isclose(abs(np.dot(arc["plane"]["u"], frame.normal)), 0,
+                                         atol=1e-3)
+    ref3 = frame.to_3d(section.reference)
+    assert polyline_distance(curve.sample(2000), [ref3]).max() < 3 * SIGMA
+
+
+def test_3d_points_off_a_plane_are_refused(section) -> None:
+    xyz = np.column_stack([section.xyz, 0.3 * section.xyz[:, 0] ** 2])
+    with pytest.raises(InputError, match="planar"):
+        _run(Points(xyz, ordered=True))
+
+
+def test_skeleton_branches_are_each_fitted(section) -> None:
+    a = section.xyz
+    b = a[::-1] + np.array([3.0, 0.0])
+    sk = Skeleton(np.array([a[0], a[-1], b[0], b[-1]]), (a, b), np.array([[0, 1], [2, 3]]))
+    out = _run(sk, noise=SIGMA)
+    assert len(out["curves"]) == 2 and out["layers"] == ["curve::0", "curve::1"]
+    assert [len(c.pieces) for c in out["curves"]] == [3, 3]
+
+
+def test_kinds_are_respected_and_validated(section) -> None:
+    (curve,) = _run(Points(section.xyz, ordered=True), kinds=["line"])["curves"]
+    assert {p["kind"] for p in curve.pieces} == {"line"}
+    for bad in ([], ["circle"]):
+        with pytest.raises(ValidationError, match="kinds"):
+            SPEC.params(kinds=bad)
+    with pytest.raises(ValidationError, match="noise"):
+        SPEC.params(noise=-1.0)
+
+
+def test_too_few_points_is_a_clear_error() -> None:
+    with pytest.raises(InputError, match=r"fit\.primitives"):
+        _run(Points(np.random.default_rng(0).random((10, 2)), ordered=True))
+
+
+# -- the curves flow into every node that takes a Curve ------------------------------------
+
+def _node(name: str, **inputs):
+    spec = REGISTRY.get(name)
+    return spec, inputs
+
+
+def test_every_curve_node_accepts_a_primitives_curve(section, fitted, tmp_path) -> None:
+    (curve,) = fitted["curves"]
+    taking = sorted(name for name in REGISTRY.names() if any(
+        Curve in i.classes for i in REGISTRY.get(name).inputs.values()))
+    pts = Points(section.xyz, ordered=True)
+    ref = Points(section.reference, ordered=True)
+    framed = Curve(curve.knots, curve.control, 2, frame=Frame(
+        np.zeros(3), np.array([1.0, 0, 0]), np.array([0, 0, 1.0])),
+        weights=curve.weights, pieces=curve.pieces)
+    calls = {
+        "curve.sample": ({"count": 300}, {"curve": curve}),
+        "curve.to_3d": ({}, {"curve": framed}),
+        "preprocess.resample": ({"count": 300}, {"points": curve}),
+        "eval.deviation": ({}, {"result": curve, "reference": ref, "input": pts}),
+        "plot.overlay": ({"path": str(tmp_path / "o.png")},
+                         {"input": pts, "result": curve, "reference": curve}),
+        "plot.grid": ({"path": str(tmp_path / "g.png")},
+                      {"inputs": [pts], "results": [curve], "references": [curve]}),
+        "export.dxf": ({"path": str(tmp_path / "c.dxf")}, {"curves": [curve]}),
+        "export.ifc": ({"path": str(tmp_path / "c.ifc")}, {"curves": [curve]}),
+        "export.3dm": ({"path": str(tmp_path / "c.3dm")}, {"curves": [curve]}),
+        "export.svg": ({"path": str(tmp_path / "c.svg")}, {"curves": [curve]}),
+        "export.json": ({"path": str(tmp_path / "c.json")}, {"curves": [curve]}),
+        "export.lengths": ({"path": str(tmp_path / "l.md")}, {"curves": [curve]}),
+    }
+    missing = [n for n in taking if n not in calls]
+    assert not missing, f"nodes taking a Curve not covered here: {missing}"
+    out = {}
+    for name in taking:
+        spec = REGISTRY.get(name)
+        kw, inputs = calls[name]
+        try:
+            spec.params(**kw)
+        except ValidationError:
+            pytest.skip(f"{name}: params changed")
+        out[name] = spec.run(spec.params(**kw), **inputs)
+    # sampled points lie on the true section
+    samp = out["curve.sample"]["points"].xyz
+    assert polyline_distance(samp, [section.reference]).max() < 2 * SIGMA
+    assert np.allclose(out["preprocess.resample"]["points"].xyz, samp, atol=1e-9)
+    # to_3d keeps the weights and maps the pieces
+    c3 = out["curve.to_3d"]["curve"]
+    assert c3.dim == 3 and np.array_equal(c3.weights, curve.weights)
+    assert np.allclose(c3.evaluate(np.linspace(*c3.domain, 40)),
+                       framed.frame.to_3d(curve.evaluate(np.linspace(*curve.domain, 40))))
+    assert c3.pieces[1]["centre"][1] == 0.0 and "plane" in c3.pieces[1]
+    m = out["eval.deviation"]["metrics"].values
+    assert m["d_percent"] > 80 and m["coverage_percent"] > 80
+    assert out["export.lengths"]["report"]["measured_length"] == pytest.approx(
+        curve.length(), rel=1e-4)
+    # what the DXF draws lies on the curve (a reader that ignored the weights would not)
+    drawn = _dxf_points(tmp_path / "c.dxf")
+    exact = [piece_from_json(p) for p in curve.pieces]
+    assert np.min([p.foot(drawn)[1] for p in exact], axis=0).max() < 1e-3 * SIGMA
+
+
+def _dxf_points(path) -> np.ndarray:
+    """Points on every curve entity of a DXF, as ezdxf constructs them (SPLINE with its
+    weights, ARC, LINE, ELLIPSE, polylines with bulges)."""
+    import ezdxf
+    from ezdxf import path as dxfpath
+
+    pts = []
+    for e in ezdxf.readfile(str(path)).modelspace():
+        try:
+            p = dxfpath.make_path(e)
+        except TypeError:
+            continue
+        pts.append(np.array([(v.x, v.y) for v in p.flattening(1e-7)]))
+    assert pts, "the DXF holds no curve"
+    return np.vstack(pts)
+
+
+def test_cache_round_trip_and_preview_keep_a_primitives_curve(fitted) -> None:
+    (curve,) = fitted["curves"]
+    name, meta, arrays = encode_value(curve)
+    back = decode_value(name, json.loads(json.dumps(meta)), arrays)
+    assert np.array_equal(back.weights, curve.weights) and back.pieces == curve.pieces
+    u = np.linspace(*curve.domain, 100)
+    assert np.array_equal(back.evaluate(u), curve.evaluate(u))
+    from curveflow.serve.preview import encode_value as preview
+
+    v = preview(curve, samples=50)
+    assert np.allclose(np.asarray(v["points"]), curve.sample(50))
+
+
+def test_a_graph_runs_and_caches_fit_primitives(section, tmp_path) -> None:
+    np.savetxt(tmp_path / "arch.xyz", section.xyz)
+    g = Graph("prim", base_dir=tmp_path)
+    load = g.add("io.read_points", id="load", path="arch.xyz")
+    fit = g.add("fit.primitives", id="fit", points=load.points)
+    g.add("curve.sample", id="sample", curve=fit.curves)
+    first = g.run(cache_dir=tmp_path / "cache")
+    second = g.run(cache_dir=tmp_path / "cache")
+    c1, c2 = first["fit"]["curves"][0], second["fit"]["curves"][0]
+    assert c1.pieces == c2.pieces and np.array_equal(c1.weights, c2.weights)
