@@ -35,6 +35,9 @@ SAMPLE = {"kind": "smooth_joints", "dim": 2, "n": 1500, "noise": 0.01, "seed": 0
 def add_arguments(f: argparse.ArgumentParser) -> None:
     f.add_argument("input", nargs="?", help="point-cloud file (a built-in sample if omitted)")
     f.add_argument("--goal", choices=["sketch", "accurate", "topology"], default="accurate")
+    f.add_argument("--form", choices=["auto", "primitives", "free_form"], default="auto",
+                   help="primitives: lines and arcs only (a CAD drawing); free_form: "
+                        "splines only; auto: primitives when they explain the section")
     f.add_argument("--out", help="curves file (" + ", ".join(EXPORTERS) + ")")
     f.add_argument("--plot", help="PNG picture of the result")
     f.add_argument("--graph", dest="graph_out", help="write the explicit graph that ran here")
@@ -43,7 +46,7 @@ def add_arguments(f: argparse.ArgumentParser) -> None:
 
 
 def fit_graph(input_path: str | None, goal: str = "accurate", out_path: str | None = None,
-              plot_path: str | None = None) -> dict[str, Any]:
+              plot_path: str | None = None, form: str = "auto") -> dict[str, Any]:
     """The graph document ``curveflow fit`` runs.
 
     input_path : the point file (node ``load``: io.read_points); None = the built-in
@@ -51,13 +54,15 @@ def fit_graph(input_path: str | None, goal: str = "accurate", out_path: str | No
     goal : ``sketch``, ``accurate`` or ``topology`` (auto.fit's goal).
     out_path : curves file; its extension picks the exporter (:data:`EXPORTERS`).
     plot_path : PNG of the fitted curves over the input (plot.overlay).
+    form : auto.fit's ``form`` (``auto``, ``primitives``, ``free_form``).
     """
     nodes: dict[str, Any] = {}
     if input_path is None:
         nodes["load"] = {"type": "synth.cloud", "params": dict(SAMPLE)}
     else:
         nodes["load"] = {"type": "io.read_points", "params": {"path": str(input_path)}}
-    nodes["auto"] = {"type": "auto.fit", "params": {"goal": goal},
+    nodes["auto"] = {"type": "auto.fit",
+                     "params": {"goal": goal, **({"form": form} if form != "auto" else {})},
                      "inputs": {"points": "load.points"}}
     if out_path:
         ext = Path(out_path).suffix.lower()
@@ -88,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
     what = inp if inp else "the built-in sample"
     if inp is None:
         say(f"no input given: fitting the built-in sample (synth.cloud {SAMPLE})")
-    doc = fit_graph(_abs(inp), args.goal, _abs(args.out), _abs(args.plot))
+    doc = fit_graph(_abs(inp), args.goal, _abs(args.out), _abs(args.plot), args.form)
     result = Graph.from_json(doc).run(cache_dir=cache_dir(args), raise_on_error=False)
     failed = [r for r in result.records.values() if r.status == "failed"]
     if failed:

@@ -4,7 +4,7 @@ A chain is data: the nodes it runs (type, params, wiring), written as graph-docu
 declarations. Settings come from the node declarations' own presets (``preset:
 "improved"``, ``preset: "auto"``), never repeated here. ``"@points"`` is the cloud the
 chain receives; every chain ends in a node ``smooth`` (its refined point result) and
-``fit`` (fit.bspline), so :data:`OUTPUTS` is shared.
+``fit`` (fit.bspline, or fit.primitives), so :data:`OUTPUTS` is shared.
 
 Everything that runs a chain reads this table: ``auto.fit`` expands into it at run time
 (:mod:`curveflow.graph.expansion`), so the scheduler runs and caches each step;
@@ -22,7 +22,8 @@ from curveflow.graph.expansion import Expansion, run_fragment
 from curveflow.graph.registry import REGISTRY
 from curveflow.nodes.types import Curve, Points
 
-__all__ = ["CHAINS", "INPUT", "OUTPUTS", "chain_expansion", "chain_nodes", "run_chain"]
+__all__ = ["CHAINS", "INPUT", "OUTPUTS", "PRIMITIVES", "chain_expansion", "chain_nodes",
+           "form_expansion", "run_chain"]
 
 INPUT = "@points"
 OUTPUTS = {"curves": "fit.curves", "points": "smooth.points", "skeleton": "fit.skeleton"}
@@ -78,7 +79,16 @@ CHAINS: dict[str, dict[str, dict[str, Any]]] = {
         "smooth": _step("preprocess.order", {"points": INPUT}),
         "fit": _fit("smooth.points"),
     },
+    # a section drawn as lines, circular and elliptical arcs (exact NURBS with the pieces);
+    # fit.primitives orders unordered points itself and keeps an ordered input's order
+    "primitives": {
+        "fit": _step("fit.primitives", {"points": INPUT}),
+    },
 }
+CHAIN_OUTPUTS = {"primitives": {**OUTPUTS, "points": "fit.points"}}  # else OUTPUTS
+PRIMITIVES = "primitives"
+FORM_MAX_PIECES = 12  # an arch, rib or moulding drawn by hand has fewer pieces
+_PRIM = "prim_"  # prefix of the primitives chain's nodes in a comparison fragment
 
 
 def chain_nodes(chain: str, *, seed: int = 0, clean: bool = False,
@@ -115,8 +125,38 @@ def chain_expansion(chain: str, *, seed: int = 0, clean: bool = False,
                     values: dict[str, Any] | None = None) -> Expansion:
     """``chain`` as the expansion of a node with input ``points`` and outputs
     :data:`OUTPUTS` (plus ``values`` it computed itself); see :func:`chain_nodes`."""
-    return Expansion(chain_nodes(chain, seed=seed, clean=clean, params=params), OUTPUTS,
-                     values or {})
+    return Expansion(chain_nodes(chain, seed=seed, clean=clean, params=params),
+                     CHAIN_OUTPUTS.get(chain, OUTPUTS), values or {})
+
+
+def form_expansion(chain: str, report: Any, *, seed: int = 0, clean: bool = False,
+                   params: Mapping[str, Mapping[str, Any]] | None = None,
+                   max_pieces: int = FORM_MAX_PIECES) -> Expansion:
+    """``chain`` and the :data:`PRIMITIVES` chain side by side on the same (cleaned)
+    points, and ``fit.choose_form`` between them (primitives when they explain the
+    section within the noise as well as the spline does): the expansion auto.fit's goal
+    ``accurate`` uses on planar single-branch sections. ``report`` (a Report) gets the
+    decision added; its outputs are those of :func:`chain_expansion` plus ``report``.
+    ``max_pieces``: fit.primitives gives up on a section whose first segmentation needs
+    more pieces (a free-form curve; the search would cost seconds to find a chain no
+    simpler than the spline)."""
+    nodes = chain_nodes(chain, seed=seed, clean=clean, params=params)
+    prim = chain_nodes(PRIMITIVES, seed=seed, clean=clean, params={
+        **(params or {}), "fit.primitives": {"max_pieces": max_pieces}})
+    for node_id, decl in prim.items():
+        if node_id == "clean":
+            continue
+        nodes[_PRIM + node_id] = {**decl, "inputs": {
+            p: r if r.startswith("@") or r.startswith("clean.") else _PRIM + r
+            for p, r in decl["inputs"].items()}}
+    nodes["choose"] = _step("fit.choose_form", {
+        "points": f"{_PRIM}fit.points", "primitives": f"{_PRIM}fit.curves",
+        "primitives_report": f"{_PRIM}fit.report",
+        "primitives_skeleton": f"{_PRIM}fit.skeleton", "splines": OUTPUTS["curves"],
+        "splines_skeleton": OUTPUTS["skeleton"], "splines_points": OUTPUTS["points"]},
+        report=report.to_json())
+    outputs = {port: f"choose.{port}" for port in (*OUTPUTS, "report")}
+    return Expansion(nodes, outputs, {})
 
 
 def run_chain(points: Points, chain: str, analysis: Any = None, seed: int = 0,

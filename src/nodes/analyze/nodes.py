@@ -8,7 +8,7 @@ from pydantic import Field
 
 from curveflow.graph.expansion import Expansion
 from curveflow.graph.spec import Input, Output, Params, node
-from curveflow.nodes.analyze.chains import CHAINS, chain_expansion
+from curveflow.nodes.analyze.chains import CHAINS, PRIMITIVES, chain_expansion, form_expansion
 from curveflow.nodes.analyze.cloud import analyze_cloud
 from curveflow.nodes.analyze.select import choose_chain, measured_params
 from curveflow.nodes.analyze.topology import prune_spurs
@@ -85,28 +85,57 @@ class AutoFitParams(Params):
         "fidelity; 'topology': skeleton and branches first.")
     chain: Chain = Field("auto", description="'auto' chooses from the analysis; a chain "
                          "name fixes it (what `curveflow fit --graph` writes).")
+    form: Literal["auto", "primitives", "free_form"] = Field("auto", description=(
+        "'auto': with goal 'accurate', a planar single-branch section gets lines, arcs "
+        "and ellipses when they explain it within the noise as well as the best spline "
+        "(else the spline); 'primitives': lines, arcs and ellipses only (a CAD "
+        "drawing); 'free_form': splines only."))
     seed: int = Field(0, description="Seed of the analysis and the stochastic methods.")
 
 
-@node("auto.fit", version="5", expands=True,
+def _primitives_apply(analysis: Any) -> bool:
+    """A primitive chain describes one planar branch: planar (2D, or 3D in a plane
+    within the noise) and not branching."""
+    return analysis.dimension == 2 and analysis.distribution != "branching"
+
+
+@node("auto.fit", version="6", expands=True,
       inputs={"points": Input(Points, "the cloud to fit")},
-      outputs={"curves": Output(Curve, "fitted B-splines, one per branch", many=True),
+      outputs={"curves": Output(Curve, "fitted curves, one per branch: B-splines, or exact "
+                                "NURBS of lines and arcs (Curve.pieces)", many=True),
                "points": Output(Points, "the refined point result of the chosen method"),
                "skeleton": Output(Skeleton, "the curves densely sampled, as one skeleton"),
                "report": Output(Report, "analysis, chain chosen and why")})
 def auto_fit_node(params: AutoFitParams, points: Points) -> Expansion:
     """Targeted method selection (paper §4, Conclusions): analyse the cloud, choose the
     method chain for the goal (Normal Vector, Crawling, Trend, Trend → Gravity, or the
-    spline alone), run it and finish with a smoothing B-spline. The chain's nodes run as
-    nodes of the graph (each step cached; `curveflow fit --graph` writes them). Refuses a
-    cloud that is no curve."""
+    spline alone), run it and finish with a smoothing B-spline. With goal ``accurate``
+    (``form`` 'auto') a planar single-branch section is also fitted with lines, arcs and
+    ellipses (fit.primitives), and those are kept when they explain it within the noise
+    as well as the spline (fit.choose_form says why); ``form`` 'primitives' /
+    'free_form' fixes the form. The chain's nodes run as nodes of the graph (each step
+    cached; `curveflow fit --graph` writes them). Refuses a cloud that is no curve."""
     analysis = analyze_cloud(points.xyz, stored_ordered=points.ordered, seed=params.seed)
     chain, why = choose_chain(analysis, params.goal)  # refuses non-curves
+    compare = False
     if params.chain != "auto":
         chain, why = params.chain, [f"chain {params.chain!r} fixed by the graph"]
-    data = {**analysis.data, "goal": params.goal, "chain": chain, "reasons": why}
+    elif params.form == "primitives":
+        chain, why = PRIMITIVES, ["form 'primitives': the section as lines, circular and "
+                                  "elliptical arcs (a CAD drawing), their number and kind "
+                                  "chosen by BIC against the noise"]
+    elif params.form == "auto" and params.goal == "accurate" and _primitives_apply(analysis):
+        compare = True
+        why = [*why, "the section is planar with one branch: it is also fitted with "
+               "lines, arcs and ellipses, kept if they explain it within the noise"]
+    data = {**analysis.data, "goal": params.goal, "form": params.form, "chain": chain,
+            "reasons": why}
     text = (f"Chain: {chain} (goal {params.goal}).\n" + "\n".join(f"- {w}" for w in why)
             + "\n" + analysis.text)
-    return chain_expansion(chain, seed=params.seed, clean=bool(analysis.outlier_fraction),
-                           params=measured_params(analysis, params.goal),
+    clean = bool(analysis.outlier_fraction)
+    measured = measured_params(analysis, params.goal)
+    if compare:
+        return form_expansion(chain, Report(data, text), seed=params.seed, clean=clean,
+                              params=measured)
+    return chain_expansion(chain, seed=params.seed, clean=clean, params=measured,
                            values={"report": Report(data, text)})

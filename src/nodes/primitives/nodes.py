@@ -37,7 +37,13 @@ from curveflow.nodes.geometry import pca
 from curveflow.nodes.preprocess.order import order_points
 from curveflow.nodes.preprocess.scan import plane_frame
 from curveflow.nodes.primitives.nurbs import chain_curve
-from curveflow.nodes.primitives.select import KINDS, MIN_POINTS, PrimitiveFit, fit_primitives
+from curveflow.nodes.primitives.select import (
+    KINDS,
+    MIN_POINTS,
+    PrimitiveFit,
+    TooManyPieces,
+    fit_primitives,
+)
 from curveflow.nodes.types import Curve, Frame, Metrics, Points, Report, Skeleton
 
 __all__ = ["FitPrimitivesParams", "fit_branch", "planar_frame"]
@@ -57,6 +63,9 @@ class FitPrimitivesParams(Params):
     search_points: int = Field(1500, ge=100, le=100_000, description=(
         "The model search runs on at most this many points spread along each branch; "
         "the chosen chain is then fitted to all of them."))
+    max_pieces: int | None = Field(None, ge=1, le=10_000, description=(
+        "Give up on a branch whose first segmentation needs more pieces than this (a "
+        "free-form curve: no curve for it, the report says why); empty = no limit."))
 
     @field_validator("kinds")
     @classmethod
@@ -81,13 +90,15 @@ def planar_frame(xyz: np.ndarray, sigma: float) -> tuple[Frame, float]:
 
 
 def fit_branch(xy: np.ndarray, sigma: float | None, kinds: tuple[str, ...], seed: int = 0,
-               search_points: int = 1500) -> tuple[PrimitiveFit, float]:
+               search_points: int = 1500, max_pieces: int | None = None
+               ) -> tuple[PrimitiveFit, float]:
     """The primitive chain of one ordered 2D branch and the σ̂ it was chosen with."""
     sig = float(sigma) if sigma is not None else estimate_noise(xy)
     if not sig > 0:
         raise InputError("fit.primitives: the points have no measurable scatter "
                          "(σ̂ = 0); give noise (cloud units)")
-    return fit_primitives(xy, sig, kinds, seed=seed, search_points=search_points), sig
+    return fit_primitives(xy, sig, kinds, seed=seed, search_points=search_points,
+                          max_pieces=max_pieces), sig
 
 
 def _branch_report(i: int, fit: PrimitiveFit, sigma: float, closed: bool) -> dict[str, Any]:
@@ -98,13 +109,15 @@ def _branch_report(i: int, fit: PrimitiveFit, sigma: float, closed: bool) -> dic
             "log": list(fit.log)}
 
 
-def _branches(points: Points | Skeleton) -> list[tuple[np.ndarray, bool]]:
+def _branches(points: Points | Skeleton) -> tuple[list[tuple[np.ndarray, bool]], Points]:
+    """The branches to fit (ordered coordinates, closed) and the points in that order."""
     if isinstance(points, Skeleton):
-        return [(b, bool(e[0] == e[1])) for b, e in zip(points.branches, points.edges)]
+        return ([(b, bool(e[0] == e[1])) for b, e in zip(points.branches, points.edges)],
+                Points(points.points(), frame=points.frame))
     if points.ordered:
-        return [(points.xyz, points.closed)]
+        return [(points.xyz, points.closed)], points
     idx, closed = order_points(points.xyz)
-    return [(points.xyz[idx], closed)]
+    return [(points.xyz[idx], closed)], points.take(idx, ordered=True, closed=closed)
 
 
 @node("fit.primitives", version="1",
@@ -117,6 +130,8 @@ def _branches(points: Points | Skeleton) -> list[tuple[np.ndarray, bool]]:
                                 many=True),
                "skeleton": Output(Skeleton, "the same curves densely sampled, as one "
                                   "skeleton (one item per input, for evaluation)"),
+               "points": Output(Points, "the points in the order fitted (Points input; a "
+                                "skeleton's vertices)"),
                "layers": Output(str, "a layer path per curve: the label (or 'curve'), "
                                 "with ::<i> when there are several", many=True),
                "report": Output(Report, "per branch: the pieces with their standard "
@@ -137,7 +152,8 @@ def fit_primitives_node(params: FitPrimitivesParams, points: Points | Skeleton,
     frame = points.frame
     world = points.dim == 3 if isinstance(points, Points) else points.nodes.shape[1] == 3
     curves, branches, skipped = [], [], []
-    for i, (xyz, closed) in enumerate(_branches(points)):
+    todo, ordered = _branches(points)
+    for i, (xyz, closed) in enumerate(todo):
         if len(xyz) < 2 * MIN_POINTS:
             skipped.append(f"branch {i}: {len(xyz)} points (a primitive fit needs "
                            f"≥ {2 * MIN_POINTS})")
@@ -149,20 +165,25 @@ def fit_primitives_node(params: FitPrimitivesParams, points: Points | Skeleton,
             xy = frame.to_2d(xyz)
         try:
             fit, sigma = fit_branch(xy, params.noise, kinds, params.seed,
-                                    params.search_points)
+                                    params.search_points, params.max_pieces)
+        except TooManyPieces as err:
+            skipped.append(f"branch {i}: {err}")
+            continue
         except InputError as err:
             raise InputError(f"fit.primitives: points: {err}") from err
         curve = chain_curve(fit.pieces, frame=frame, meta={"noise": sigma})
         curves.append(curve.to_3d() if world else curve)
         branches.append(_branch_report(i, fit, sigma, closed))
-    if not curves:
+    if not curves and (params.max_pieces is None or len(skipped) < len(todo)):
         raise InputError("fit.primitives: points: no branch has enough points to fit ("
                          + "; ".join(skipped) + ")")
     name = label or "curve"
     layers = [name] if len(curves) == 1 else [f"{name}::{i}" for i in range(len(curves))]
     data = {"kinds": list(kinds), "branches": branches, "skipped": skipped}
     n_in = len(points) if isinstance(points, Points) else len(points.points())
-    return {"curves": curves, "skeleton": _as_skeleton(curves), "layers": layers,
+    empty = Skeleton(np.empty((0, ordered.dim)), (), np.empty((0, 2), np.int64), frame)
+    return {"curves": curves, "skeleton": _as_skeleton(curves) if curves else empty,
+            "points": ordered, "layers": layers,
             "report": Report(data, _text(branches, skipped)),
             "stats": run_stats(t0, n_in, sum(len(b["pieces"]) for b in branches))}
 
@@ -199,3 +220,56 @@ def _describe(p: dict[str, Any]) -> str:
                 f"{pm('radius')}, sweep {p['sweep']:.1f}°")
     return (f"ellipse centre ({c[0]:.4g}, {c[1]:.4g}), semi-axes {p['axes'][0]:.4g}, "
             f"{p['axes'][1]:.4g}, rotation {p['rotation']:.1f}°, sweep {p['sweep']:.1f}°")
+
+
+class ChooseFormParams(Params):
+    report: dict[str, Any] = Field(default_factory=dict, description=(
+        "A report (``data``, ``text``) the decision is added to (auto.fit passes its "
+        "analysis and chain choice)."))
+
+
+@node("fit.choose_form", version="1",
+      inputs={"points": Input(Points, "the section's ordered points both forms were "
+                              "fitted to"),
+              "primitives": Input(Curve, "the fit.primitives curves", many=True),
+              "primitives_report": Input(Report, "fit.primitives' report (σ̂)"),
+              "splines": Input(Curve, "the best spline chain's curves", many=True),
+              "primitives_skeleton": Input(Skeleton, "fit.primitives' skeleton"),
+              "splines_skeleton": Input(Skeleton, "the spline chain's skeleton"),
+              "splines_points": Input(Points, "the spline chain's refined points")},
+      outputs={"curves": Output(Curve, "the chosen curves", many=True),
+               "points": Output(Points, "the chosen form's points"),
+               "skeleton": Output(Skeleton, "the chosen curves densely sampled"),
+               "report": Output(Report, "the given report with the decision and why")})
+def choose_form_node(params: ChooseFormParams, points: Points, primitives: list[Curve],
+                     primitives_report: Report, splines: list[Curve],
+                     primitives_skeleton: Skeleton, splines_skeleton: Skeleton,
+                     splines_points: Points) -> dict[str, Any]:
+    """Primitives or free form (auto.fit, goal ``accurate``): the exact lines, arcs and
+    ellipses when they explain the section as well as the best spline within the noise
+    (RSS on the same points within 1 + 3√(2/m) of the spline's; see
+    :mod:`curveflow.nodes.primitives.choose`), else the spline."""
+    from curveflow.nodes.primitives.choose import compare_forms
+
+    data = dict(params.report.get("data", {}))
+    text = params.report.get("text", "")
+    if not primitives:  # fit.primitives gave up (max_pieces): a free-form curve
+        why = ("no primitives: " + "; ".join(primitives_report["skipped"])
+               + ": the free-form spline is used")
+        data.update({"form": "spline", "reasons": [*data.get("reasons", []), why]})
+        return {"curves": splines, "points": splines_points, "skeleton": splines_skeleton,
+                "report": Report(data, f"Form: spline.\n- {why}\n" + text)}
+    sigma = float(np.median([b["sigma"] for b in primitives_report["branches"]]))
+    choice = compare_forms(points.xyz, primitives, splines, sigma)
+    reasons = [*data.get("reasons", []), choice.reason()]
+    form = "primitives" if choice.primitives else "spline"
+    data.update({"form": form, "form_test": choice.to_json(), "reasons": reasons})
+    if choice.primitives:
+        data["primitives"] = primitives_report["branches"]
+    text = (f"Form: {form}.\n- {choice.reason()}\n" + text) if text else choice.reason()
+    if choice.primitives:
+        text += "\n" + primitives_report.text
+        return {"curves": primitives, "points": points, "skeleton": primitives_skeleton,
+                "report": Report(data, text)}
+    return {"curves": splines, "points": splines_points, "skeleton": splines_skeleton,
+            "report": Report(data, text)}

@@ -53,7 +53,7 @@ from curveflow.nodes.primitives.segment import (
     sequence_length,
 )
 
-__all__ = ["KINDS", "PrimitiveFit", "fit_primitives"]
+__all__ = ["KINDS", "PrimitiveFit", "TooManyPieces", "fit_primitives"]
 
 KINDS = ("line", "arc", "ellipse")
 MIN_POINTS = 8  # the fewest points of a piece
@@ -63,6 +63,15 @@ _WALD_SCREEN = 10.0  # nested moves are tried while the Wald z² < this × ln n
 _TRIAL_NFEV = 60  # evaluations allowed to a trial fit (a good move converges in ≈ 10)
 _MIN_RADIUS_SIGMAS = 3.0
 _MAX_LENGTH_RATIO = 1.3  # a piece longer than this × its points' stretch folds back
+
+
+class TooManyPieces(InputError):
+    """The first segmentation needs more pieces than allowed (a free-form curve)."""
+
+    def __init__(self, count: int, limit: int):
+        super().__init__(f"the segmentation needs {count} pieces, more than max_pieces = "
+                         f"{limit}: a free-form curve, not a drawing of primitives")
+        self.count, self.limit = count, limit
 
 
 @dataclass(frozen=True)
@@ -366,8 +375,8 @@ class _Search:
 
 
 def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
-                   seed: int = 0, max_rounds: int = 30, search_points: int = 1500
-                   ) -> PrimitiveFit:
+                   seed: int = 0, max_rounds: int = 30, search_points: int = 1500,
+                   max_pieces: int | None = None) -> PrimitiveFit:
     """Lines, arcs and elliptical arcs through ordered 2D points, chosen by BIC.
 
     Parameters
@@ -381,6 +390,8 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
     search_points : the model search runs on at most this many points, evenly spread
         along the sequence (the criterion's power grows with n, its cost too); the
         chosen model is then fitted to all of them.
+    max_pieces : raise :class:`TooManyPieces` (before the costly search) when the first
+        segmentation needs more pieces than this; None: no limit.
 
     Returns
     -------
@@ -394,6 +405,8 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
     x = as_coords(xy, "points to fit with primitives", 2 * MIN_POINTS, spread=True, dim=2)
     seg_kinds = tuple(k for k in ("line", "arc") if k in kinds) or ("arc",)
     segs = segment_sequence(x, sigma, kinds=seg_kinds)
+    if max_pieces is not None and len(segs) > max_pieces:
+        raise TooManyPieces(len(segs), max_pieces)
     pieces, kk = [], []
     for s in segs:
         part = x[s.start:s.stop]

@@ -1,0 +1,69 @@
+"""auto.fit with primitives: goal 'accurate' keeps lines and arcs when they explain a
+section within the noise, the spline otherwise; form 'primitives' / 'free_form' fix it;
+the decision runs as graph nodes, so the explicit graph re-runs from the cache."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from curveflow.cli import main
+from curveflow.graph import Graph
+from curveflow.graph.registry import REGISTRY
+from curveflow.nodes.arch.synth import arch_sample
+from curveflow.nodes.types import Points
+
+SPEC = REGISTRY.get("auto.fit")
+
+
+@pytest.fixture(scope="module")
+def arch():
+    return Points(arch_sample("pointed_equilateral", n=700, sigma=0.005, seed=202).xyz,
+                  ordered=True)
+
+
+def test_accurate_uses_primitives_on_an_arch_and_says_why(arch) -> None:
+    out = SPEC.run(SPEC.params(), points=arch)
+    rep = out["report"]
+    assert rep["form"] == "primitives" and rep["form_test"]["primitives"]
+    assert all(c.pieces for c in out["curves"])
+    assert "explain the section within the noise" in rep.text
+    assert rep["primitives"][0]["pieces"]
+
+
+def test_free_form_and_primitives_forms_are_fixed_by_the_param(arch) -> None:
+    free = SPEC.run(SPEC.params(form="free_form"), points=arch)
+    assert not any(c.pieces for c in free["curves"]) and "form_test" not in free["report"].data
+    prim = SPEC.run(SPEC.params(form="primitives"), points=arch)
+    assert prim["report"]["chain"] == "primitives" and prim["curves"][0].pieces
+
+
+def test_a_free_form_section_keeps_the_spline() -> None:
+    # a moulding of three waves: no handful of lines and arcs draws it
+    rng = np.random.default_rng(31)
+    x = np.sort(rng.uniform(0.0, 1.0, 800))
+    xy = np.column_stack([x, 0.08 * np.sin(6 * np.pi * x) * (1 + x)])
+    pts = Points(xy + 0.003 * rng.standard_normal(xy.shape), ordered=True)
+    out = SPEC.run(SPEC.params(), points=pts)
+    assert out["report"]["form"] == "spline"
+    assert not any(c.pieces for c in out["curves"])
+    assert "free-form spline" in out["report"].text
+
+
+def test_fit_cli_graph_reruns_from_the_cache(tmp_path, capsys) -> None:
+    f = tmp_path / "arch.xyz"
+    np.savetxt(f, arch_sample("semicircular", n=600, sigma=0.005, seed=203).xyz,
+               fmt="%.17g")
+    g = tmp_path / "used.json"
+    cache = tmp_path / "cache"
+    assert main(["fit", str(f), "--goal", "accurate", "--graph", str(g), "--out",
+                 str(tmp_path / "a.dxf"), "--cache-dir", str(cache)]) == 0
+    assert "Form: primitives" in capsys.readouterr().out
+    doc = json.loads(g.read_text())
+    assert {d["type"] for d in doc["nodes"].values()} >= {"fit.primitives",
+                                                          "fit.choose_form"}
+    again = Graph.from_json(doc, base_dir=tmp_path).run(cache_dir=cache)
+    assert again.executed == []
+    assert main(["fit", str(f), "--form", "free_form", "--cache-dir", str(cache)]) == 0
