@@ -18,14 +18,17 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from curveflow.graph.errors import UserError
-from curveflow.nodes.analyze.chains import CHAINS, run_chain
+from curveflow.nodes.analyze.chains import CHAINS, PRIMITIVES, run_chain
 from curveflow.nodes.analyze.cloud import analyze_cloud
 from curveflow.nodes.analyze.select import choose_chain
 from curveflow.nodes.evaluate.deviation import deviation
 from curveflow.nodes.geometry import length
 from curveflow.nodes.types import Curve
 
-__all__ = ["compare_goals", "compare_methods", "score", "summarise", "topology"]
+__all__ = ["SPLINE_CHAINS", "compare_goals", "compare_methods", "score", "summarise",
+           "topology"]
+
+SPLINE_CHAINS = tuple(c for c in CHAINS if c != PRIMITIVES)  # the paper's method chains
 
 
 def score(curves: list[Any], cloud: Any) -> tuple[float, float]:
@@ -36,7 +39,7 @@ def score(curves: list[Any], cloud: Any) -> tuple[float, float]:
 
 
 def compare_methods(clouds: Iterable[Any], goal: str = "accurate",
-                    chains: Iterable[str] = tuple(CHAINS)) -> list[dict[str, Any]]:
+                    chains: Iterable[str] = SPLINE_CHAINS) -> list[dict[str, Any]]:
     """Run every chain and the automatic choice on each cloud.
 
     Returns one record per (cloud, chain) with ``kind``, ``label``, ``chain`` (a chain

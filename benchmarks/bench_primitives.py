@@ -1,0 +1,153 @@
+"""Primitives and the automatic fit against SciPy's automatic smoothing spline.
+
+Run: ``python benchmarks/bench_primitives.py [--seeds 3] [--n 600] [--part arch|free|both]``
+
+(a) **Arch sections** (truth made of primitives; :func:`curveflow.nodes.arch.synth.
+    arch_sample`): every arch type, jambs included, σ = 0.5 % and 1 % of the span, 0 and
+    3 % outliers, ordered, seeds 9000 + k. Each cloud is fitted by ``fit.primitives``,
+    by ``auto.fit`` (goal accurate) and by SciPy's ``make_smoothing_spline`` (GCV,
+    automatic) on the chord length of the same ordered points.
+(b) **Free-form ordered sections** that no primitive fits: the clouds of
+    :mod:`curveflow.nodes.synth.suites` (comparison and hard suites) whose true curve is
+    neither planar primitives nor branching — the 2D worn cornice (variable density)
+    and every 3D (non-planar) open, closed, smooth-joints and cornice curve — put in
+    curve order by :func:`~curveflow.nodes.preprocess.order.order_points`; ``auto.fit``
+    (accurate) against ``make_smoothing_spline`` on the same ordered points.
+
+Scores: d% and coverage% of :func:`curveflow.nodes.evaluate.deviation.deviation`
+(curves sampled at 4000 points), seconds per cloud (wall clock, same process).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Iterator
+from typing import Any
+
+import numpy as np
+from scipy.interpolate import make_smoothing_spline
+
+import curveflow.nodes  # noqa: F401
+from curveflow.graph.registry import REGISTRY
+from curveflow.nodes.arch.shapes import ARCH_TYPES
+from curveflow.nodes.arch.synth import arch_sample
+from curveflow.nodes.evaluate.deviation import deviation
+from curveflow.nodes.preprocess.order import order_points
+from curveflow.nodes.synth.suites import comparison_suite, hard_suite
+from curveflow.nodes.types import Points
+
+SAMPLES = 4000
+
+
+def smoothing_spline(xyz: np.ndarray) -> np.ndarray:
+    """SciPy's ``make_smoothing_spline`` (λ by GCV) of ordered points against their
+    chord length, sampled at 4000 parameters: (4000, d)."""
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(xyz, axis=0), axis=1))])
+    keep = np.concatenate([[True], np.diff(s) > 1e-12 * s[-1]])
+    spl = make_smoothing_spline(s[keep], xyz[keep])
+    return spl(np.linspace(s[keep][0], s[keep][-1], SAMPLES))
+
+
+def score(lines: list[np.ndarray], reference: list[np.ndarray], xyz: np.ndarray
+          ) -> tuple[float, float]:
+    d = deviation(np.vstack(lines), reference, xyz, lines)
+    return float(d["d_percent"]), float(d["coverage_percent"])
+
+
+def _curve_lines(curves: list) -> list[np.ndarray]:
+    out = []
+    for c in curves:
+        s = c.sample(SAMPLES)
+        out.append(np.vstack([s, s[:1]]) if c.closed else s)
+    return out
+
+
+def _timed(f: Any) -> tuple[Any, float]:
+    t = time.perf_counter()
+    out = f()
+    return out, time.perf_counter() - t
+
+
+def arch_cases(seeds: int, n: int, seed0: int = 9000) -> Iterator[dict[str, Any]]:
+    k = 0
+    for kind in ARCH_TYPES:
+        for rel in (0.005, 0.01):
+            for out in (0.0, 0.03):
+                for _ in range(seeds):
+                    s = arch_sample(kind, n=n, sigma=rel, outliers=out, seed=seed0 + k)
+                    k += 1
+                    yield {"label": f"{kind}/σ={rel:.1%}/out={out:.0%}/seed={seed0 + k - 1}",
+                           "kind": kind, "xyz": s.xyz, "reference": [s.reference]}
+
+
+def free_cases(seeds: int | None = None) -> Iterator[dict[str, Any]]:
+    for c in (*comparison_suite(), *hard_suite()):
+        if c.kind == "branching" or (c.dim == 2 and c.kind != "variable_density") \
+                or c.kind == "angular":
+            continue
+        idx, _ = order_points(c.points.xyz)
+        yield {"label": c.label, "kind": f"{c.kind}/{c.dim}D", "xyz": c.points.xyz[idx],
+               "reference": list(c.reference.branches)}
+
+
+def run_case(case: dict[str, Any], primitives: bool) -> dict[str, Any]:
+    xyz, ref = case["xyz"], case["reference"]
+    pts = Points(xyz, ordered=True)
+    row: dict[str, Any] = {"label": case["label"], "kind": case["kind"]}
+    auto = REGISTRY.get("auto.fit")
+    out, row["t_auto"] = _timed(lambda: auto.run(auto.params(), points=pts))
+    row["d_auto"], row["c_auto"] = score(_curve_lines(out["curves"]), ref, xyz)
+    row["form"] = out["report"].data.get("form", "spline")
+    mss, row["t_mss"] = _timed(lambda: smoothing_spline(xyz))
+    row["d_mss"], row["c_mss"] = score([mss], ref, xyz)
+    if primitives:
+        prim = REGISTRY.get("fit.primitives")
+        out, row["t_prim"] = _timed(lambda: prim.run(prim.params(), points=pts))
+        row["d_prim"], row["c_prim"] = score(_curve_lines(out["curves"]), ref, xyz)
+    return row
+
+
+def _table(rows: list[dict[str, Any]], methods: list[tuple[str, str]]) -> str:
+    kinds = list(dict.fromkeys(r["kind"] for r in rows))
+    head = "| case | " + " | ".join(f"{name} d% / cov% / s" for name, _ in methods) + " |"
+    lines = [head, "|---|" + "---|" * len(methods)]
+    for k in [*kinds, "**all**"]:
+        sel = [r for r in rows if k == "**all**" or r["kind"] == k]
+        cells = [f"{np.mean([r['d_' + m] for r in sel]):.1f} / "
+                 f"{np.mean([r['c_' + m] for r in sel]):.1f} / "
+                 f"{np.mean([r['t_' + m] for r in sel]):.2f}" for _, m in methods]
+        lines.append(f"| {k} ({len(sel)}) | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--n", type=int, default=600)
+    ap.add_argument("--part", choices=["arch", "free", "both"], default="both")
+    args = ap.parse_args()
+    if args.part in ("arch", "both"):
+        rows = [run_case(c, True) for c in arch_cases(args.seeds, args.n)]
+        print("### (a) arch sections (truth: primitives)\n")
+        print(_table(rows, [("fit.primitives", "prim"), ("auto.fit accurate", "auto"),
+                            ("make_smoothing_spline", "mss")]))
+        low = [r["label"] for r in rows if min(r["d_prim"], r["c_prim"]) < 95]
+        print(f"\nfit.primitives below 95 on {len(low)} of {len(rows)}: {low}")
+        print(f"auto.fit chose primitives on "
+              f"{sum(r['form'] == 'primitives' for r in rows)} of {len(rows)}\n")
+    if args.part in ("free", "both"):
+        rows = [run_case(c, False) for c in free_cases()]
+        print("### (b) free-form ordered sections\n")
+        print(_table(rows, [("auto.fit accurate", "auto"), ("make_smoothing_spline", "mss")]))
+        dd = np.array([r["d_auto"] - r["d_mss"] for r in rows])
+        dc = np.array([r["c_auto"] - r["c_mss"] for r in rows])
+        speed = np.array([r["t_mss"] / r["t_auto"] for r in rows])
+        print(f"\nauto − mss: d% mean {dd.mean():+.2f} (worst {dd.min():+.2f}), coverage "
+              f"mean {dc.mean():+.2f} (worst {dc.min():+.2f}); speed-up median "
+              f"{np.median(speed):.1f}× (min {speed.min():.1f}×); primitives chosen on "
+              f"{sum(r['form'] == 'primitives' for r in rows)} of {len(rows)}")
+
+
+if __name__ == "__main__":
+    main()
