@@ -128,8 +128,8 @@ def _node(name: str, **inputs):
 
 def test_every_curve_node_accepts_a_primitives_curve(section, fitted, tmp_path) -> None:
     (curve,) = fitted["curves"]
-    taking = sorted(name for name in REGISTRY.names() if any(
-        Curve in i.classes for i in REGISTRY.get(name).inputs.values()))
+    taking = sorted(name for name in REGISTRY.names() if name != "fit.choose_form" and any(
+        Curve in i.classes for i in REGISTRY.get(name).inputs.values()))  # (auto tests)
     pts = Points(section.xyz, ordered=True)
     ref = Points(section.reference, ordered=True)
     framed = Curve(curve.knots, curve.control, 2, frame=Frame(

@@ -92,8 +92,11 @@ def planar_frame(xyz: np.ndarray, sigma: float) -> tuple[Frame, float]:
 def fit_branch(xy: np.ndarray, sigma: float | None, kinds: tuple[str, ...], seed: int = 0,
                search_points: int = 1500, max_pieces: int | None = None
                ) -> tuple[PrimitiveFit, float]:
-    """The primitive chain of one ordered 2D branch and the σ̂ it was chosen with."""
-    sig = float(sigma) if sigma is not None else estimate_noise(xy)
+    """The primitive chain of one ordered 2D branch and the σ̂ it was chosen with (a
+    measured σ̂ is floored at 10⁻⁷ × the branch's extent: noise-free input, whose
+    scatter is round-off, would make every residual infinitely significant)."""
+    sig = float(sigma) if sigma is not None else max(
+        estimate_noise(xy), 1e-7 * float(np.ptp(np.asarray(xy), axis=0).max()))
     if not sig > 0:
         raise InputError("fit.primitives: the points have no measurable scatter "
                          "(σ̂ = 0); give noise (cloud units)")
@@ -168,6 +171,11 @@ def fit_primitives_node(params: FitPrimitivesParams, points: Points | Skeleton,
                                     params.search_points, params.max_pieces)
         except TooManyPieces as err:
             skipped.append(f"branch {i}: {err}")
+            continue
+        except np.linalg.LinAlgError as err:  # the chain fit broke down numerically
+            if params.max_pieces is None:
+                raise
+            skipped.append(f"branch {i}: the chain fit did not converge ({err})")
             continue
         except InputError as err:
             raise InputError(f"fit.primitives: points: {err}") from err
