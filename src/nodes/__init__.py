@@ -4,6 +4,7 @@ type; each subpackage holds plain functions plus the node declarations over them
 from curveflow.nodes import (  # noqa: F401
     analyze,
     arch,
+    curve,
     evaluate,
     export,
     fit,
