@@ -3,13 +3,16 @@
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import replace
+from typing import Any, Literal
 
 import numpy as np
 from pydantic import Field, model_validator
 
+from curveflow.graph.errors import InputError
 from curveflow.graph.spec import Input, Output, Params, node
 from curveflow.nodes.curve.differential import CurveAttributes, curve_attributes, sample_count
+from curveflow.nodes.curve.extend import extend_curve
 from curveflow.nodes.fit.bspline import sample_parameters
 from curveflow.nodes.types import Curve, Points, Table, provenance
 
@@ -98,3 +101,38 @@ def attributes(params: AttributesParams, curves: list[Curve] | Curve) -> dict[st
         points.append(_points(c, at))
         rows += _rows(i, at, dim)
     return {"points": points, "table": Table(_columns(dim), tuple(rows))}
+
+
+class ExtendParams(Params):
+    length: float | None = Field(None, gt=0, description=(
+        "Length added at each chosen end (curve units, m). Empty: `fraction` of the "
+        "curve's length."))
+    fraction: float = Field(0.1, gt=0, le=10, description=(
+        "Length added at each chosen end as a fraction of the curve's length (used when "
+        "`length` is empty)."))
+    ends: Literal["both", "start", "end"] = Field("both", description=(
+        "Which ends to prolong: the curve's start (its lowest parameter), its end, or "
+        "both."))
+
+
+@node("curve.extend", version="1",
+      inputs={"curve": Input(Curve, "an open curve")},
+      outputs={"curve": Output(Curve, "the curve prolonged, the added parts marked "
+                               "inferred")})
+def extend(params: ExtendParams, curve: Curve) -> dict[str, Any]:
+    """Prolong an open curve past its ends (paper Table 3 e: extrapolated shape; an arch
+    whose springing is hidden behind a wall, a crack running on under plaster) by
+    ``length`` (or ``fraction`` of its length), each end along its osculating helix —
+    the circle (2D), helix (3D) or line with the end's point, tangent, curvature and
+    torsion — joined G2 (C² for degree ≥ 3) as one B-spline that is unchanged where it
+    was measured. The added parameter intervals are marked inferred, so plots dash them
+    and the exporters put them on the ``…_inferred`` layers. A closed curve is
+    refused."""
+    if curve.closed:
+        raise InputError("curve.extend: the curve is closed; only an open curve has ends "
+                         "to prolong")
+    add = params.length if params.length is not None else params.fraction * curve.length()
+    start = add if params.ends in ("both", "start") else 0.0
+    end = add if params.ends in ("both", "end") else 0.0
+    out = extend_curve(curve, start=start, end=end)
+    return {"curve": replace(out, meta=provenance(curve.meta, "curve.extend"))}

@@ -24,9 +24,13 @@ class OverlayParams(Params):
     dpi: int = Field(100, ge=50, le=600, description="Resolution (dots per inch).")
     cmap: str = Field("viridis", description="Matplotlib colour map of the distances.")
     units: str = _UNITS
+    comb: bool = Field(False, description=(
+        "Draw the result curve's curvature comb: teeth along the normal, on the convex "
+        "side, length ∝ curvature, the longest 12 % of the drawing (a Curve result "
+        "only)."))
 
 
-@node("plot.overlay", version="2",
+@node("plot.overlay", version="3",
       inputs={"input": Input(Points, "the (noisy) input cloud"),
               "result": Input(_GEOMETRY, "the fitted curve / smoothed points / skeleton"),
               "reference": Input(_GEOMETRY, "ground truth, drawn dashed", optional=True),
@@ -39,11 +43,13 @@ def overlay(params: OverlayParams, input: Points, result: Any, reference: Any = 
     point's distance to the result (colour bar in ``units``), the result red (dashed
     where inferred), the reference dashed black, a legend. 2D data in its plane; 3D
     data in the cloud's best-fit plane, with a side view when the cloud is not flat.
+    With ``comb``, the curve's curvature comb (κ from the spline's exact derivatives).
     Written atomically."""
     from curveflow.nodes.plot.overlay import save_overlay
 
     path = save_overlay(params.path, input, result, reference, metrics, params.title,
-                        params.width, params.height, params.dpi, params.cmap, params.units)
+                        params.width, params.height, params.dpi, params.cmap, params.units,
+                        params.comb)
     return {"files": Files((path,))}
 
 

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from curveflow.graph.errors import InputError
+from curveflow.nodes.plot.comb import COMB, Comb, comb_scale, curvature_comb
 from curveflow.nodes.plot.draw import (
     CLOUD,
     Drawable,
@@ -33,7 +35,7 @@ from curveflow.nodes.plot.draw import (
     with_units,
 )
 from curveflow.nodes.plot.text import metrics_text
-from curveflow.nodes.types import Metrics, Points
+from curveflow.nodes.types import Curve, Metrics, Points
 
 __all__ = ["overlay_figure", "save_overlay"]
 
@@ -69,16 +71,17 @@ def _layout(width_in: float, height_in: float | None, boxes: list) -> tuple[floa
 def save_overlay(path: str, input: Points, result, reference=None,
                  metrics: Metrics | None = None, title: str = "", width: int = 1200,
                  height: int | None = None, dpi: int = 100, cmap: str = "viridis",
-                 units: str = "m") -> str:
+                 units: str = "m", comb: bool = False) -> str:
     """Write :func:`overlay_figure` as a PNG (atomically); returns its absolute path."""
     fig = overlay_figure(input, result, reference, metrics, title, width, height, dpi, cmap,
-                         units)
+                         units, comb)
     return save(fig, path, dpi)
 
 
 def overlay_figure(input: Points, result, reference=None, metrics: Metrics | None = None,
                    title: str = "", width: int = 1200, height: int | None = None,
-                   dpi: int = 100, cmap: str = "viridis", units: str = "m"):
+                   dpi: int = 100, cmap: str = "viridis", units: str = "m",
+                   comb: bool = False):
     """The figure of ``result`` over ``input`` (and ``reference``).
 
     The view: 2D data in its plane; 3D data in the cloud's best-fit plane
@@ -88,7 +91,10 @@ def overlay_figure(input: Points, result, reference=None, metrics: Metrics | Non
     its distance to the result in ``units``; the result is drawn red, dashed where it
     was inferred; the reference dashed black; the metrics go in the title.
     ``width`` × ``height`` pixels; ``height`` None: from the drawing's aspect (no blank
-    bands).
+    bands). ``comb``: the result's curvature comb (:mod:`~curveflow.nodes.plot.comb`;
+    a Curve result only), scaled so its longest tooth is
+    :data:`~curveflow.nodes.plot.comb.TOOTH` of the drawing's larger side; the legend
+    gives the scale and the largest curvature.
     """
     check_cmap(cmap)
     dim = common_dim([input, result, reference])
@@ -98,6 +104,9 @@ def overlay_figure(input: Points, result, reference=None, metrics: Metrics | Non
     view = view_of(cloud, input.frame if dim == 2 else None, units)
     views = [(view, False)] if dim == 2 or view.flat else [(view, False), (view, True)]
     parts = [cloud, res.vertices(), ref.vertices() if ref is not None else np.empty((0, dim))]
+    teeth = _comb(result, dim, view, parts) if comb else None
+    if teeth is not None:
+        parts.append(teeth.tips)
     boxes = [_extent(view, parts, side) for _, side in views]
     fig_h, ratios = _layout(width / dpi, None if height is None else height / dpi, boxes)
     fig = new_figure(width / dpi, fig_h, dpi)
@@ -117,6 +126,8 @@ def overlay_figure(input: Points, result, reference=None, metrics: Metrics | Non
         if ref is not None:
             draw_reference(ax, ref, project, width=0.8, on_top=True)
         draw_result(ax, res, project, halo=True)
+        if teeth is not None:
+            _draw_comb(ax, teeth, project)
         ax.margins(_PAD)
         ax.set_aspect("equal", adjustable="datalim")  # the limits grow to fill the axes
         ax.set_ylabel(with_units("across the plane" if side else v.labels[1], units))
@@ -134,9 +145,57 @@ def overlay_figure(input: Points, result, reference=None, metrics: Metrics | Non
                              f"distance", cloud_colour=_mid(cmap) if mappable else None,
                              result=bool(res.lines), dots=bool(len(res.dots)),
                              inferred=res.has_inferred, reference=ref is not None)
-    fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=9,
-               frameon=False)
+    if teeth is not None:
+        handles.append(_comb_handle(teeth, units))
+    ncols = len(handles) if teeth is None else 2  # the comb's label is long
+    fig.legend(handles=handles, loc="outside lower center", ncols=ncols,
+               fontsize=9, frameon=False)
     return fig
+
+
+def _comb(result, dim: int, view: View, parts: list[np.ndarray]) -> Comb | None:
+    """The result's comb in ``dim`` dimensions, teeth scaled to the drawing
+    (:func:`~curveflow.nodes.plot.comb.comb_scale`; None for a straight curve)."""
+    if not isinstance(result, Curve):
+        raise InputError(f"plot.overlay: comb draws a Curve's curvature; the result is "
+                         f"{type(result).__name__} (fit.bspline gives curves)")
+    unit = curvature_comb(result)
+    lo, hi = _extent(view, parts, False)
+    size = float(np.max(hi - lo)) / (1 + 2 * _PAD)  # the data's larger side, unpadded
+    scale, clip = comb_scale(unit.curvature, size)
+    if scale == 0.0:
+        return None
+    base, tips = (_lift(a, result.frame, dim) for a in (unit.base, unit.tips))
+    length = unit.curvature * scale
+    clipped = length > clip * (1 + 1e-12)
+    shrink = np.where(clipped, clip / np.maximum(length, 1e-300), 1.0)
+    return Comb(base, base + (scale * shrink)[:, None] * (tips - base), unit.curvature,
+                clipped, unit.closed)
+
+
+def _draw_comb(ax, teeth: Comb, project) -> None:
+    """Teeth as thin lines, their tips joined by the envelope."""
+    from matplotlib.collections import LineCollection
+
+    base, tips = project(teeth.base), project(teeth.tips)
+    ax.add_collection(LineCollection(np.stack([base, tips], axis=1), colors=COMB,
+                                     linewidths=0.6, zorder=4.5, gid="curvature-comb"))
+    if teeth.closed:
+        tips = np.vstack([tips, tips[:1]])
+    ax.plot(tips[:, 0], tips[:, 1], color=COMB, lw=1.0, zorder=4.5)
+
+
+def _comb_handle(teeth: Comb, units: str):
+    """Legend entry: the largest curvature (and its radius); clipped spikes counted."""
+    from matplotlib.lines import Line2D
+
+    k = float(teeth.curvature.max())
+    per = f"1/{units}" if units else "1/unit"
+    n = int(np.sum(teeth.clipped)) if teeth.clipped is not None else 0
+    spikes = f", {n} spike{'s' if n > 1 else ''} clipped" if n else ""
+    label = (f"curvature comb, teeth ∝ κ (max κ {k:.3g} {per}, radius "
+             f"{fmt_length(1 / k, units)}{spikes})")
+    return Line2D([], [], color=COMB, lw=1.0, label=label)
 
 
 def _readable(dist: np.ndarray, units: str) -> tuple[np.ndarray, str]:

@@ -1,0 +1,271 @@
+"""Prolonging an open curve past its ends (the paper's Table 3 e, "attributes outside the
+domain": extrapolated shape) — an arch whose springing is hidden behind a wall, a crack
+that runs on under plaster.
+
+What is continued: at the end the curve's point P, unit tangent T, principal normal N,
+curvature κ and torsion τ (3D; exact, from the spline's derivatives,
+:func:`~curveflow.nodes.curve.differential.curve_attributes`) define the *osculating
+helix*: the one curve of constant κ and τ that has P, T, N (and so the binormal B) at
+s = 0. Its arc-length form, with ω = √(κ² + τ²), a = κ/ω² (radius), c = τ/ω² (pitch
+/ 2π), θ = ω s and e₂ = ω (a T − c B), e₃ = ω (c T + a B):
+
+    H(s) = P + a (1 − cos θ) N + a sin θ e₂ + c θ e₃
+
+In 2D (τ = 0) it is the osculating circle, radius 1/κ, centre P + N/κ; where the end is
+straight (κ·L ≤ 1e-9) the tangent line. Why this: it is the simplest shape that agrees
+with the curve to second order (point, tangent and curvature: G2) and, in 3D, also
+keeps the end's rate of twist; an arc of a circle goes on as the same circle, a helical
+stair rail as the same helix. It extrapolates what the curve does at its very end, so
+a noisy end (a fit's end wiggle) is continued too: extend a curve fitted with enough
+smoothing.
+
+How it is joined (one B-spline, the original untouched): the knot vector keeps every
+original knot below the end b, puts b at multiplicity max(1, p − 2) and appends new
+spans over the added parameter range [b, b + L/|C'(b)|] (the parameter runs on at the
+end's speed), ending clamped. The control points whose B-splines reach into the old
+domain are solved so the new spline equals the old one there (exactly: the spline
+space restricted to the old domain is the old one; the collocation residual is checked
+at round-off level), the last one is H(L) (the end is clamped, so exactly L is added
+along H), the others by least squares to H sampled at the parameters, then re-fitted
+twice at the parameters of the spline's foot points on H (a geometric fit).
+With multiplicity p − 2 the join is C² in the parameter for p ≥ 3 (so G2: tangent and
+curvature continuous); a quadratic is C¹ there, a polyline C⁰ (straight
+continuation). Rational curves are joined the same way in homogeneous coordinates
+(w·C, w), the added part at the end's weight, so an exact NURBS stays exact where it
+was measured. New spans: one per 10° that H turns (at least one), doubled until the
+added part lies within :data:`TOLERANCE` × (L + the curve's length) of H.
+
+The added parameter intervals are appended to ``Curve.inferred`` (the exporters put
+them on the dashed ``…_inferred`` layers). A start is extended by reversing the curve,
+extending its end and reversing back, so the original parameter values are kept.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+from scipy.interpolate import BSpline
+
+from curveflow.graph.errors import InputError
+from curveflow.nodes.curve.differential import curve_attributes
+from curveflow.nodes.geometry import polyline_distance
+from curveflow.nodes.types import Curve
+
+__all__ = ["TOLERANCE", "extend_curve", "osculating_helix"]
+
+#: largest distance of the added part from H, relative to L + the curve's length
+TOLERANCE = 1e-9
+_STEP = np.radians(10.0)
+_MAX_SPANS = 512
+
+
+def osculating_helix(curve: Curve, at_end: bool = True):
+    """H(s) at the end (``at_end``) or start of ``curve``, running outwards: a function
+    of (k,) arc lengths s ≥ 0 returning (k, d) points, and the turn ω (radians per
+    unit length: κ in 2D, √(κ² + τ²) in 3D)."""
+    a, b = curve.domain
+    at = curve_attributes(curve, np.array([b if at_end else a]))
+    p, t, n, k = at.points[0], at.tangent[0], at.normal[0], float(at.curvature[0])
+    if not np.isfinite(k):
+        raise InputError("curve.extend: the curve's derivative vanishes at its "
+                         f"{'end' if at_end else 'start'}; its direction there is unknown")
+    if not at_end:
+        t = -t  # outwards; N, κ and τ do not depend on the direction of travel
+    tau = float(at.torsion[0]) if at.torsion is not None else 0.0
+    if k == 0.0:
+        return (lambda s: p + np.outer(s, t)), 0.0
+    w = np.hypot(k, tau)
+    r, c = k / w**2, tau / w**2
+    bn = np.cross(t, n) if curve.dim == 3 else np.zeros(2)
+    e2, e3 = w * (r * t - c * bn), w * (c * t + r * bn)
+
+    def helix(s: np.ndarray) -> np.ndarray:
+        th = w * np.asarray(s, dtype=np.float64)[:, None]
+        return p + r * (1 - np.cos(th)) * n + r * np.sin(th) * e2 + c * th * e3
+
+    return helix, float(w)
+
+
+def _homogeneous(curve: Curve) -> tuple[np.ndarray, np.ndarray | None]:
+    """(control in homogeneous coordinates (w P, w), weights) — (P, None) if not
+    rational."""
+    w = getattr(curve, "weights", None)
+    if w is None:
+        return np.asarray(curve.control), None
+    return np.column_stack([curve.control * w[:, None], w]), np.asarray(w)
+
+
+def _from_homogeneous(curve: Curve, knots: np.ndarray, hom: np.ndarray,
+                      rational: bool, inferred: np.ndarray) -> Curve:
+    extra = {}
+    if rational:
+        w = hom[:, -1]
+        extra["weights"] = w
+        control = hom[:, :-1] / w[:, None]
+    else:
+        control = hom
+    out = Curve(knots, control, curve.degree, False, curve.frame, inferred, curve.meta,
+                **extra)
+    return replace(out, pieces=()) if getattr(curve, "pieces", ()) else out
+
+
+def _reversed(curve: Curve, pivot: float) -> Curve:
+    """The same curve run backwards: parameter u ↦ pivot − u."""
+    hom, w = _homogeneous(curve)
+    iv = pivot - np.asarray(curve.inferred)[:, ::-1]
+    return _from_homogeneous(curve, pivot - curve.knots[::-1], hom[::-1], w is not None, iv)
+
+
+def _extend_end(curve: Curve, length: float) -> Curve:
+    """``curve`` with its end prolonged by ``length`` along the osculating helix."""
+    p, (a, b) = curve.degree, curve.domain
+    helix, turn = osculating_helix(curve, at_end=True)
+    speed = float(np.linalg.norm(curve.evaluate(np.array([b]), 1)[0]))
+    du = length / speed
+    hom, w = _homogeneous(curve)
+    w_end = float(BSpline(curve.knots, hom, p)(np.array([b]))[0, -1]) if w is not None else 1.0
+    tol = TOLERANCE * (length + curve.length())
+    spans = max(1, int(np.ceil(turn * length / _STEP)))
+    inferred = np.vstack([curve.inferred, [[b, b + du]]])
+    while True:
+        knots = _joined_knots(curve.knots, p, b, du, spans)
+        fixed = _kept_control(curve.knots, hom, knots, p, a, b)
+        ctrl = _fit_added(knots, fixed, p, b, du, helix, speed, w_end, w is not None)
+        out = _from_homogeneous(curve, knots, ctrl, w is not None, inferred)
+        if _deviation(out, b, b + du, helix, length) <= tol or spans >= _MAX_SPANS:
+            return out
+        spans *= 2
+
+
+def _joined_knots(t_old: np.ndarray, p: int, b: float, du: float, spans: int) -> np.ndarray:
+    """The old knots below b, b at multiplicity max(1, p − 2), ``spans`` equal new
+    spans over [b, b + du], clamped there."""
+    new = b + du * np.arange(1, spans) / spans
+    return np.concatenate([t_old[t_old < b], np.full(max(1, p - 2), b), new,
+                           np.full(p + 1, b + du)])
+
+
+def _kept_control(t_old: np.ndarray, hom: np.ndarray, knots: np.ndarray, p: int, a: float,
+                  b: float) -> np.ndarray:
+    """The control points (homogeneous) of the B-splines that reach into [a, b], such
+    that the joined spline equals the old one there: a B-spline whose knots all lie
+    below b is unchanged, and so is its control point; the last p + 1 are solved by
+    collocation on the spans they cover (p + 2 points each)."""
+    n_fixed = int(np.sum(t_old < b))
+    first = max(0, n_fixed - p - 1)
+    fixed = np.array(hom[:n_fixed], dtype=np.float64)
+    br = np.unique(np.clip(t_old[first: n_fixed + p + 1], a, b))
+    x = (np.arange(p + 2) + 0.5) / (p + 2)
+    pts = (br[:-1, None] + np.diff(br)[:, None] * x[None, :]).ravel()
+    goal = BSpline(t_old, hom, p)(pts)
+    design = BSpline.design_matrix(pts, knots, p).toarray()
+    rhs = goal - design[:, :first] @ fixed[:first]
+    fixed[first:] = np.linalg.lstsq(design[:, first:n_fixed], rhs, rcond=None)[0]
+    err = np.abs(design[:, :n_fixed] @ fixed - goal).max()
+    if err > 1e-8 * max(float(np.abs(goal).max()), 1e-300):
+        raise RuntimeError(f"curve.extend: the joined spline does not reproduce the curve "
+                           f"(collocation residual {err:.3g})")
+    return fixed
+
+
+def _fit_added(knots: np.ndarray, fixed: np.ndarray, p: int, b: float, du: float, helix,
+               speed: float, w_end: float, rational: bool) -> np.ndarray:
+    """All control points: ``fixed``, then the rest — the last one is H(L) itself (the
+    spline is clamped there, so the added part is exactly L long along H) — fitted to
+    H by least squares at 8 (p + 1) samples per new span, the samples' parameters moved
+    to the spline's foot points twice."""
+    n_fixed, n = len(fixed), len(knots) - p - 1
+    k = 8 * (p + 1) * (n - n_fixed)
+    u = b + du * np.arange(1, k + 1) / k
+    goal = helix((u - b) * speed)
+    hom_goal = np.column_stack([goal * w_end, np.full(k, w_end)]) if rational else goal
+    last = hom_goal[-1:]
+    ctrl = np.vstack([fixed, np.repeat(last, n - n_fixed, axis=0)])
+    for _ in range(3 if n - n_fixed > 1 else 0):
+        design = BSpline.design_matrix(u, knots, p).tocsc()
+        rhs = hom_goal - design[:, :n_fixed] @ fixed - design[:, n - 1:] @ last
+        free = _least_squares(design[:, n_fixed:n - 1], rhs)
+        ctrl = np.vstack([fixed, free, last])
+        u = _foot_parameters(BSpline(knots, ctrl, p), goal, u, b, b + du, rational)
+    return ctrl
+
+
+def _least_squares(a, rhs: np.ndarray) -> np.ndarray:
+    """argmin ‖a x − rhs‖ for a sparse banded B-spline design matrix, by the normal
+    equations' Cholesky factor (well conditioned at 8 (p + 1) samples per span)."""
+    from scipy.linalg import cho_factor, cho_solve
+
+    return cho_solve(cho_factor((a.T @ a).toarray()), a.T @ rhs)
+
+
+def _foot_parameters(spl: BSpline, goal: np.ndarray, u: np.ndarray, lo: float, hi: float,
+                     rational: bool) -> np.ndarray:
+    """Parameters of the points of ``spl`` nearest ``goal`` (three Newton steps on
+    (S(u) − g)·S'(u) = 0 from ``u``), clipped to [lo, hi]."""
+    for _ in range(3):
+        s0, s1, s2 = (_point(spl, u, k, rational) for k in range(3))
+        r = s0 - goal
+        den = np.sum(s1 * s1, axis=1) + np.sum(r * s2, axis=1)
+        u = np.clip(u - np.sum(r * s1, axis=1) / np.where(den > 0, den, np.inf), lo, hi)
+    return u
+
+
+def _point(spl: BSpline, u: np.ndarray, nu: int, rational: bool) -> np.ndarray:
+    """S⁽ⁿᵘ⁾(u) of the spline, projected when homogeneous (nu ≤ 2)."""
+    if not rational:
+        return spl(u, nu)
+    h = [spl(u, k) for k in range(nu + 1)]
+    d = h[0].shape[1] - 1
+    c = [h[0][:, :d] / h[0][:, d:]]
+    if nu >= 1:
+        c.append((h[1][:, :d] - h[1][:, d:] * c[0]) / h[0][:, d:])
+    if nu >= 2:
+        c.append((h[2][:, :d] - 2 * h[1][:, d:] * c[1] - h[2][:, d:] * c[0]) / h[0][:, d:])
+    return c[nu]
+
+
+def _deviation(curve: Curve, lo: float, hi: float, helix, length: float) -> float:
+    """Largest distance of the curve on [lo, hi] (2,001 points) from H (a polyline of
+    20,001 points over [0, 1.05 L])."""
+    pts = curve.evaluate(np.linspace(lo, hi, 2001))
+    ref = helix(np.linspace(0, 1.05 * length, 20_001))
+    return float(polyline_distance(pts, [ref]).max())
+
+
+def extend_curve(curve: Curve, start: float = 0.0, end: float = 0.0) -> Curve:
+    """``curve`` prolonged by ``start`` before its start and ``end`` past its end (curve
+    units, ≥ 0), each along the osculating helix (circle, line) of that end, the added
+    parameter intervals marked inferred (see the module docstring).
+
+    Raises InputError for a closed curve or negative / non-finite lengths.
+    """
+    if curve.closed:
+        raise InputError("curve.extend: the curve is closed; only an open curve has ends "
+                         "to prolong")
+    for name, v in (("start", start), ("end", end)):
+        if not (np.isfinite(v) and v >= 0):
+            raise InputError(f"curve.extend: {name} length must be ≥ 0 (got {v})")
+    out = curve
+    if end > 0:
+        out = _extend_end(out, end)
+    if start > 0:
+        pivot = sum(out.domain)  # reversing twice about it keeps the parameters
+        out = _snapped(_reversed(_extend_end(_reversed(out, pivot), start), pivot), out)
+    return out
+
+
+def _snapped(out: Curve, old: Curve) -> Curve:
+    """``out`` (``old`` extended at its start through two reversals) with the knots it
+    kept from ``old`` and the joint set back to their exact values (the reversals
+    u ↦ pivot − u round them by an ulp)."""
+    a = old.domain[0]
+    keep = old.knots[old.knots > a]
+    m = max(1, old.degree - 2)
+    knots = np.array(out.knots)
+    knots[len(knots) - len(keep):] = keep
+    knots[len(knots) - len(keep) - m: len(knots) - len(keep)] = a
+    inferred = np.array(out.inferred)
+    inferred[-1, 1] = a
+    hom, w = _homogeneous(out)
+    return _from_homogeneous(out, knots, hom, w is not None, inferred)

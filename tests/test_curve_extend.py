@@ -1,0 +1,183 @@
+"""curve.extend (src/nodes/curve/extend.py): an open curve prolonged along the osculating
+circle / helix / line of each end, joined G2, the added part marked inferred and
+exported on the `_inferred` layer."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+from scipy.interpolate import make_interp_spline
+
+from curveflow.graph.errors import InputError
+from curveflow.nodes.curve import nodes as curve_nodes
+from curveflow.nodes.curve.differential import curve_attributes
+from curveflow.nodes.curve.extend import extend_curve
+from curveflow.nodes.types import Curve
+
+R, CENTRE = 1.7, np.array([0.3, -0.2])
+
+
+def _clean(f, d2, t: np.ndarray) -> Curve:
+    """The cubic spline interpolating f at t with the exact second derivative d2 at
+    both ends, so the end curvature is the analytic one (to ~1e-10)."""
+    b = make_interp_spline(t, f(t), k=3, bc_type=([(2, d2(t[0]))], [(2, d2(t[-1]))]))
+    return Curve(b.t, b.c, 3)
+
+
+def _arc(t0: float = 0.2, t1: float = 1.4) -> Curve:
+    def f(t):
+        return CENTRE + R * np.column_stack([np.cos(t), np.sin(t)])
+
+    def d2(t):
+        return -R * np.array([np.cos(t), np.sin(t)])
+
+    return _clean(f, d2, np.linspace(t0, t1, 400))
+
+
+def _helix(r: float = 1.2, c: float = 0.3) -> Curve:
+    def f(t):
+        return np.column_stack([r * np.cos(t), r * np.sin(t), c * t])
+
+    def d2(t):
+        return np.array([-r * np.cos(t), -r * np.sin(t), 0.0])
+
+    return _clean(f, d2, np.linspace(0, 3, 600))
+
+
+def _fit_circle(xy: np.ndarray) -> tuple[np.ndarray, float]:
+    """Algebraic (Kåsa) circle through points: exact for points on a circle."""
+    a = np.column_stack([2 * xy, np.ones(len(xy))])
+    sol = np.linalg.lstsq(a, np.sum(xy**2, axis=1), rcond=None)[0]
+    return sol[:2], float(np.sqrt(sol[2] + sol[:2] @ sol[:2]))
+
+
+def test_arc_goes_on_as_the_same_circle() -> None:
+    arc = _arc()
+    out = extend_curve(arc, start=0.8, end=1.5)
+    a, b = arc.domain
+    # the original parameters are kept and the curve is unchanged there
+    old = np.linspace(a, b, 777)
+    np.testing.assert_allclose(out.evaluate(old), arc.evaluate(old), atol=1e-13)
+    assert out.domain[0] < a and out.domain[1] > b and not out.closed
+    for lo, hi in out.inferred:  # each added part: on the same circle
+        xy = out.evaluate(np.linspace(lo, hi, 3000))
+        centre, radius = _fit_circle(xy)
+        assert radius == pytest.approx(R, abs=1e-6)
+        np.testing.assert_allclose(centre, CENTRE, atol=1e-6)
+        assert np.abs(np.linalg.norm(xy - CENTRE, axis=1) - R).max() < 1e-7
+
+
+def test_inferred_intervals_cover_exactly_the_added_part() -> None:
+    arc = _arc()
+    a, b = arc.domain
+    out = extend_curve(arc, start=0.8, end=1.5)
+    (e0, e1), (s0, s1) = out.inferred
+    assert (e0, e1) == (b, out.domain[1])
+    assert (s0, s1) == (out.domain[0], a)
+    assert out.inferred_length() == pytest.approx(0.8 + 1.5, rel=1e-8)
+    mid = np.linspace(a, b, 101)[1:-1]
+    assert not out.is_inferred(mid).any()
+    assert out.is_inferred(np.array([b + 1e-6, a - 1e-6])).all()
+    # a curve already carrying inferred intervals keeps them
+    marked = Curve(arc.knots, arc.control, 3, inferred=[[0.5, 0.6]])
+    assert extend_curve(marked, end=0.1).inferred[0].tolist() == [0.5, 0.6]
+
+
+def test_join_is_g2() -> None:
+    """Tangent and curvature continuous at both joints; C² in the parameter."""
+    arc = _arc()
+    out = extend_curve(arc, start=0.5, end=0.5)
+    for u in arc.domain:
+        eps = 1e-7
+        left, right = np.array([u - eps]), np.array([u + eps])
+        for nu in (1, 2):
+            jump = np.abs(out.evaluate(left, nu) - out.evaluate(right, nu)).max()
+            assert jump < 1e-5
+        at = curve_attributes(out, np.array([u - eps, u + eps]))
+        np.testing.assert_allclose(at.curvature, 1 / R, rtol=1e-6)
+
+
+def test_helix_goes_on_as_the_same_helix() -> None:
+    r, c = 1.2, 0.3
+    curve = _helix(r, c)
+    out = extend_curve(curve, start=1.0, end=2.0)
+    for lo, hi in out.inferred:
+        u = np.linspace(lo, hi, 500)[1:-1]
+        p = out.evaluate(u)
+        # the end torsion of the interpolant is good to ~3e-5, so the helix to ~1e-7
+        np.testing.assert_allclose(np.hypot(p[:, 0], p[:, 1]), r, atol=1e-6)
+        at = curve_attributes(out, u)
+        np.testing.assert_allclose(at.curvature, r / (r * r + c * c), rtol=1e-4)
+        np.testing.assert_allclose(at.torsion, c / (r * r + c * c), rtol=1e-3)
+    assert out.inferred_length() == pytest.approx(3.0, rel=1e-7)
+
+
+@pytest.mark.parametrize("degree", [1, 2, 3])
+def test_straight_end_goes_on_straight(degree: int) -> None:
+    d = np.array([2.0, 1.0])
+    ctrl = np.linspace(0, 1, 5)[:, None] * d
+    knots = np.r_[np.zeros(degree + 1), np.linspace(0, 1, 6 - degree)[1:-1],
+                  np.ones(degree + 1)]
+    line = Curve(knots, ctrl, degree)
+    out = extend_curve(line, start=0.3, end=0.7)
+    ends = out.evaluate(np.array(out.domain))
+    unit = d / np.linalg.norm(d)
+    np.testing.assert_allclose(ends, [-0.3 * unit, d + 0.7 * unit], atol=1e-9)
+
+
+def test_closed_curves_and_bad_lengths_are_refused() -> None:
+    from curveflow.nodes.fit.bspline import fit_bspline
+
+    th = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    ring = fit_bspline(np.column_stack([np.cos(th), np.sin(th)]), closed=True)
+    with pytest.raises(InputError, match="closed"):
+        extend_curve(ring, end=0.1)
+    with pytest.raises(InputError, match="closed"):
+        curve_nodes.extend.run(curve_nodes.extend.params(), curve=ring)
+    with pytest.raises(InputError, match="end length"):
+        extend_curve(_arc(), end=-1.0)
+    with pytest.raises(InputError, match="start length"):
+        extend_curve(_arc(), start=float("nan"))
+    for bad in ({"length": 0.0}, {"length": -1.0}, {"fraction": 0.0}):
+        with pytest.raises(ValidationError, match=next(iter(bad))):
+            curve_nodes.extend.params(**bad)
+
+
+def test_node_ends_and_fraction() -> None:
+    arc = _arc()
+    run = curve_nodes.extend.run
+    p = curve_nodes.extend.params
+    length = arc.length()
+    both = run(p(), curve=arc)["curve"]
+    assert both.inferred_length() == pytest.approx(0.2 * length, rel=1e-6)
+    assert both.meta["chain"][-1] == "curve.extend"
+    only_end = run(p(length=0.25, ends="end"), curve=arc)["curve"]
+    assert only_end.domain[0] == arc.domain[0] and len(only_end.inferred) == 1
+    assert only_end.inferred_length() == pytest.approx(0.25, rel=1e-7)
+    only_start = run(p(length=0.25, ends="start"), curve=arc)["curve"]
+    assert only_start.domain[1] == arc.domain[1]
+
+
+def test_export_puts_the_added_part_on_the_inferred_layer(tmp_path) -> None:
+    ezdxf = pytest.importorskip("ezdxf")
+    from curveflow.nodes.export.nodes import export_dxf
+
+    arc = _arc()
+    out = extend_curve(arc, end=1.0)
+    path = str(tmp_path / "arc.dxf")
+    export_dxf.run(export_dxf.params(path=path, entities="spline"), curves=[out],
+                   layers=["arch"])
+    doc = ezdxf.readfile(path)
+    splines = list(doc.modelspace().query("SPLINE"))
+    layers = [s.dxf.layer for s in splines]
+    assert sorted(layers) == ["arch", "arch_inferred"]
+    added = splines[layers.index("arch_inferred")]
+    pts = np.array(list(added.flattening(1e-6)))[:, :2]
+    # the dashed piece is the continuation: on the circle, starting at the arc's end
+    assert np.abs(np.linalg.norm(pts - CENTRE, axis=1) - R).max() < 1e-5
+    end = arc.evaluate(np.array([arc.domain[1]]))[0]
+    assert min(np.linalg.norm(pts[0] - end), np.linalg.norm(pts[-1] - end)) < 1e-9
+    length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+    assert length == pytest.approx(1.0, rel=1e-5)
+    assert doc.layers.get("arch_inferred").dxf.linetype == "CF_INFERRED"
