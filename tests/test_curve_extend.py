@@ -181,3 +181,29 @@ def test_export_puts_the_added_part_on_the_inferred_layer(tmp_path) -> None:
     length = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
     assert length == pytest.approx(1.0, rel=1e-5)
     assert doc.layers.get("arch_inferred").dxf.linetype == "CF_INFERRED"
+
+
+def test_shipped_graph_writes_table_drawing_and_dxf(tmp_path) -> None:
+    """graphs/paper/attributes_extend.json end to end (files redirected to tmp_path)."""
+    ezdxf = pytest.importorskip("ezdxf")
+    pytest.importorskip("matplotlib")
+    from pathlib import Path
+
+    from curveflow.graph import REGISTRY, Graph
+    from curveflow.graph.model import load_graph_document
+
+    root = Path(__file__).resolve().parent.parent / "graphs" / "paper"
+    doc = load_graph_document(root / "attributes_extend.json")
+    for decl in doc["nodes"].values():
+        for name in REGISTRY.get(decl["type"]).path_params("write"):
+            if decl.get("params", {}).get(name):
+                decl["params"][name] = str(tmp_path / Path(decl["params"][name]).name)
+    doc["nodes"]["cloud"]["params"]["n"] = 800
+    Graph.from_json(doc, base_dir=root).run(use_cache=False)
+    header = (tmp_path / "arch_attributes.csv").read_text().splitlines()[0].split(",")
+    assert header == ["curve", "u", "s", "x", "y", "tx", "ty", "nx", "ny", "curvature",
+                      "signed_curvature"]
+    assert (tmp_path / "arch_extended.png").read_bytes()[:4] == b"\x89PNG"
+    layers = {e.dxf.layer for e in ezdxf.readfile(tmp_path / "arch_extended.dxf")
+              .modelspace().query("SPLINE")}
+    assert layers == {"curve_0", "curve_0_inferred"}

@@ -169,7 +169,7 @@ def test_inferred_stretches_are_dashed_with_a_legend():
     assert draw.inferred_length() == pytest.approx(truth, rel=1e-4)
     fig = overlay_figure(cloud, bridged)
     assert len(_dashed_lines(fig)) == 1
-    assert "result, inferred (bridged, not measured)" in _legend_labels(fig)
+    assert "result, inferred (bridged or extrapolated, not measured)" in _legend_labels(fig)
     assert f"inferred {truth:.3g} m" in fig.get_suptitle()
     branch = np.column_stack([np.linspace(-1, 1, 11), np.zeros(11)])
     flags = np.zeros(10, bool)
@@ -263,7 +263,7 @@ def test_grid_of_panels_with_labels(tmp_path):
     titles = [ax.get_title() for ax in fig.axes if ax.get_visible()]
     assert titles[0].startswith("open / normals\nd% 50.0 · inferred 0.")
     assert titles[4] == "noisy / gravity\nd% 54.0"
-    assert "result, inferred (bridged, not measured)" in _legend_labels(fig)
+    assert "result, inferred (bridged or extrapolated, not measured)" in _legend_labels(fig)
 
 
 def test_plot_input_errors_name_the_field(tmp_path):

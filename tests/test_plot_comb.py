@@ -79,3 +79,19 @@ def test_straight_curve_has_no_comb_and_non_curves_are_refused() -> None:
     skel = Skeleton(np.array([[0.0, 0], [1, 0]]), (np.array([[0.0, 0], [1, 0]]),), [[0, 1]])
     with pytest.raises(InputError, match="comb"):
         overlay_figure(Points(line.sample(50)), skel, comb=True)
+
+
+def test_a_list_of_curves_is_drawn_together_with_one_comb_scale(tmp_path) -> None:
+    big, small = _circle_arc(), Curve(_circle_arc().knots, _circle_arc().control / 2, 3)
+    cloud = Points(np.vstack([big.sample(300), small.sample(300)]))
+    fig = overlay_figure(cloud, [big, small], comb=True)
+    first, second = _comb_lines(fig)
+    length = [np.linalg.norm(np.diff(c.get_segments()[50], axis=0)) for c in (first, second)]
+    assert length[1] == pytest.approx(2 * length[0], rel=1e-4)  # κ doubles, one scale
+    labels = [t.get_text() for leg in fig.legends for t in leg.get_texts()]
+    assert any("radius 1 m" in s for s in labels), labels  # the largest κ: the small arc
+    out = overlay.run(overlay.params(path=str(tmp_path / "two.png"), comb=True),
+                      input=cloud, result=[big, small])
+    assert (tmp_path / "two.png").stat().st_size > 10_000 and out["files"].paths
+    with pytest.raises(InputError, match="empty"):
+        overlay_figure(cloud, [])

@@ -32,8 +32,9 @@ With multiplicity p − 2 the join is C² in the parameter for p ≥ 3 (so G2: t
 curvature continuous); a quadratic is C¹ there, a polyline C⁰ (straight
 continuation). Rational curves are joined the same way in homogeneous coordinates
 (w·C, w), the added part at the end's weight, so an exact NURBS stays exact where it
-was measured. New spans: one per 10° that H turns (at least one), doubled until the
-added part lies within :data:`TOLERANCE` × (L + the curve's length) of H.
+was measured. New spans: one per 10° that H turns (at least one), then as many as
+the error's fall with spans^-p predicts (at least twice as many) until the added part
+lies within :data:`TOLERANCE` × (L + the curve's length) of H.
 
 The added parameter intervals are appended to ``Curve.inferred`` (the exporters put
 them on the dashed ``…_inferred`` layers). A start is extended by reversing the curve,
@@ -55,7 +56,7 @@ from curveflow.nodes.types import Curve
 __all__ = ["TOLERANCE", "extend_curve", "osculating_helix"]
 
 #: largest distance of the added part from H, relative to L + the curve's length
-TOLERANCE = 1e-9
+TOLERANCE = 1e-8
 _STEP = np.radians(10.0)
 _MAX_SPANS = 512
 
@@ -133,9 +134,13 @@ def _extend_end(curve: Curve, length: float) -> Curve:
         fixed = _kept_control(curve.knots, hom, knots, p, a, b)
         ctrl = _fit_added(knots, fixed, p, b, du, helix, speed, w_end, w is not None)
         out = _from_homogeneous(curve, knots, ctrl, w is not None, inferred)
-        if _deviation(out, b, b + du, helix, length) <= tol or spans >= _MAX_SPANS:
+        dev = _deviation(out, b, b + du, helix, length)
+        if dev <= tol or spans >= _MAX_SPANS:
             return out
-        spans *= 2
+        # the error falls as spans^-p (the first new span absorbs the jump in the first
+        # derivative the joint does not match) or faster: aim there, at least doubling
+        spans = min(_MAX_SPANS, max(2 * spans, int(np.ceil(1.2 * spans * (dev / tol)
+                                                            ** (1 / max(p, 1))))))
 
 
 def _joined_knots(t_old: np.ndarray, p: int, b: float, du: float, spans: int) -> np.ndarray:

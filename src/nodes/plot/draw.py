@@ -282,7 +282,7 @@ def legend_handles(cloud: str | None, result: bool = True, dots: bool = False,
                           label="result points"))
     if inferred:
         out.append(Line2D([], [], color=INFERRED, lw=2.6, ls=_DASH,
-                          label="result, inferred (bridged, not measured)"))
+                          label="result, inferred (bridged or extrapolated, not measured)"))
     if reference:
         out.append(Line2D([], [], color=REFERENCE, lw=1, ls=(0, (4, 3)),
                           label="reference (ground truth)"))

@@ -32,7 +32,8 @@ class OverlayParams(Params):
 
 @node("plot.overlay", version="3",
       inputs={"input": Input(Points, "the (noisy) input cloud"),
-              "result": Input(_GEOMETRY, "the fitted curve / smoothed points / skeleton"),
+              "result": Input(_GEOMETRY, "the fitted curve / smoothed points / skeleton, or a "
+                              "list of them (drawn together)", many=True),
               "reference": Input(_GEOMETRY, "ground truth, drawn dashed", optional=True),
               "metrics": Input(Metrics, "quality figures shown in the title", optional=True)},
       outputs={"files": Output(Files, "the PNG written")},
@@ -41,8 +42,9 @@ def overlay(params: OverlayParams, input: Points, result: Any, reference: Any = 
             metrics: Metrics | None = None) -> dict[str, Any]:
     """Draw the result over its input cloud as a PNG: the cloud coloured by each
     point's distance to the result (colour bar in ``units``), the result red (dashed
-    where inferred), the reference dashed black, a legend. 2D data in its plane; 3D
-    data in the cloud's best-fit plane, with a side view when the cloud is not flat.
+    where inferred; a list of results is drawn together), the reference dashed black, a
+    legend. 2D data in its plane; 3D data in the cloud's best-fit plane, with a side
+    view when the cloud is not flat.
     With ``comb``, the curve's curvature comb (κ from the spline's exact derivatives).
     Written atomically."""
     from curveflow.nodes.plot.overlay import save_overlay

@@ -91,22 +91,25 @@ def overlay_figure(input: Points, result, reference=None, metrics: Metrics | Non
     its distance to the result in ``units``; the result is drawn red, dashed where it
     was inferred; the reference dashed black; the metrics go in the title.
     ``width`` × ``height`` pixels; ``height`` None: from the drawing's aspect (no blank
-    bands). ``comb``: the result's curvature comb (:mod:`~curveflow.nodes.plot.comb`;
-    a Curve result only), scaled so its longest tooth is
+    bands). ``result`` may be a list (drawn together). ``comb``: the curvature comb of
+    each result curve (:mod:`~curveflow.nodes.plot.comb`; Curve results only), scaled
+    together so the longest tooth is
     :data:`~curveflow.nodes.plot.comb.TOOTH` of the drawing's larger side; the legend
     gives the scale and the largest curvature.
     """
     check_cmap(cmap)
-    dim = common_dim([input, result, reference])
+    results = list(result) if isinstance(result, list | tuple) else [result]
+    if not results:
+        raise InputError("plot.overlay: result: the list is empty, nothing to draw")
+    dim = common_dim([input, *results, reference])
     cloud = subsample(_lift(input.xyz, input.frame, dim), _MAX_CLOUD)
-    res = drawable(result, dim)
+    res = _merged([drawable(r, dim) for r in results], dim)
     ref = drawable(reference, dim) if reference is not None else None
     view = view_of(cloud, input.frame if dim == 2 else None, units)
     views = [(view, False)] if dim == 2 or view.flat else [(view, False), (view, True)]
     parts = [cloud, res.vertices(), ref.vertices() if ref is not None else np.empty((0, dim))]
-    teeth = _comb(result, dim, view, parts) if comb else None
-    if teeth is not None:
-        parts.append(teeth.tips)
+    teeth = _combs(results, dim, view, parts) if comb else []
+    parts += [t.tips for t in teeth]
     boxes = [_extent(view, parts, side) for _, side in views]
     fig_h, ratios = _layout(width / dpi, None if height is None else height / dpi, boxes)
     fig = new_figure(width / dpi, fig_h, dpi)
@@ -126,8 +129,8 @@ def overlay_figure(input: Points, result, reference=None, metrics: Metrics | Non
         if ref is not None:
             draw_reference(ax, ref, project, width=0.8, on_top=True)
         draw_result(ax, res, project, halo=True)
-        if teeth is not None:
-            _draw_comb(ax, teeth, project)
+        for t in teeth:
+            _draw_comb(ax, t, project)
         ax.margins(_PAD)
         ax.set_aspect("equal", adjustable="datalim")  # the limits grow to fill the axes
         ax.set_ylabel(with_units("across the plane" if side else v.labels[1], units))
@@ -145,32 +148,44 @@ def overlay_figure(input: Points, result, reference=None, metrics: Metrics | Non
                              f"distance", cloud_colour=_mid(cmap) if mappable else None,
                              result=bool(res.lines), dots=bool(len(res.dots)),
                              inferred=res.has_inferred, reference=ref is not None)
-    if teeth is not None:
+    if teeth:
         handles.append(_comb_handle(teeth, units))
-    ncols = len(handles) if teeth is None else 2  # the comb's label is long
+    ncols = 2 if teeth else len(handles)  # the comb's label is long
     fig.legend(handles=handles, loc="outside lower center", ncols=ncols,
                fontsize=9, frameon=False)
     return fig
 
 
-def _comb(result, dim: int, view: View, parts: list[np.ndarray]) -> Comb | None:
-    """The result's comb in ``dim`` dimensions, teeth scaled to the drawing
-    (:func:`~curveflow.nodes.plot.comb.comb_scale`; None for a straight curve)."""
-    if not isinstance(result, Curve):
-        raise InputError(f"plot.overlay: comb draws a Curve's curvature; the result is "
-                         f"{type(result).__name__} (fit.bspline gives curves)")
-    unit = curvature_comb(result)
+def _merged(parts: list[Drawable], dim: int) -> Drawable:
+    """Several results drawn as one."""
+    dots = [d.dots for d in parts if len(d.dots)]
+    return Drawable([x for d in parts for x in d.lines], [f for d in parts for f in d.inferred],
+                    np.vstack(dots) if dots else np.empty((0, dim)), dim)
+
+
+def _combs(results: list, dim: int, view: View, parts: list[np.ndarray]) -> list[Comb]:
+    """The combs of the result curves in ``dim`` dimensions, teeth scaled together to
+    the drawing (:func:`~curveflow.nodes.plot.comb.comb_scale`; none for straight
+    curves)."""
+    for r in results:
+        if not isinstance(r, Curve):
+            raise InputError(f"plot.overlay: comb draws a Curve's curvature; the result is "
+                             f"{type(r).__name__} (fit.bspline gives curves)")
+    units = [curvature_comb(r) for r in results]
     lo, hi = _extent(view, parts, False)
     size = float(np.max(hi - lo)) / (1 + 2 * _PAD)  # the data's larger side, unpadded
-    scale, clip = comb_scale(unit.curvature, size)
+    scale, clip = comb_scale(np.concatenate([u.curvature for u in units]), size)
     if scale == 0.0:
-        return None
-    base, tips = (_lift(a, result.frame, dim) for a in (unit.base, unit.tips))
-    length = unit.curvature * scale
-    clipped = length > clip * (1 + 1e-12)
-    shrink = np.where(clipped, clip / np.maximum(length, 1e-300), 1.0)
-    return Comb(base, base + (scale * shrink)[:, None] * (tips - base), unit.curvature,
-                clipped, unit.closed)
+        return []
+    out = []
+    for r, unit in zip(results, units):
+        base, tips = (_lift(a, r.frame, dim) for a in (unit.base, unit.tips))
+        length = unit.curvature * scale
+        clipped = length > clip * (1 + 1e-12)
+        shrink = np.where(clipped, clip / np.maximum(length, 1e-300), 1.0)
+        out.append(Comb(base, base + (scale * shrink)[:, None] * (tips - base),
+                        unit.curvature, clipped, unit.closed))
+    return out
 
 
 def _draw_comb(ax, teeth: Comb, project) -> None:
@@ -185,13 +200,13 @@ def _draw_comb(ax, teeth: Comb, project) -> None:
     ax.plot(tips[:, 0], tips[:, 1], color=COMB, lw=1.0, zorder=4.5)
 
 
-def _comb_handle(teeth: Comb, units: str):
+def _comb_handle(teeth: list[Comb], units: str):
     """Legend entry: the largest curvature (and its radius); clipped spikes counted."""
     from matplotlib.lines import Line2D
 
-    k = float(teeth.curvature.max())
+    k = max(float(t.curvature.max()) for t in teeth)
     per = f"1/{units}" if units else "1/unit"
-    n = int(np.sum(teeth.clipped)) if teeth.clipped is not None else 0
+    n = sum(int(np.sum(t.clipped)) for t in teeth if t.clipped is not None)
     spikes = f", {n} spike{'s' if n > 1 else ''} clipped" if n else ""
     label = (f"curvature comb, teeth ∝ κ (max κ {k:.3g} {per}, radius "
              f"{fmt_length(1 / k, units)}{spikes})")
