@@ -153,3 +153,21 @@ def test_closed_curve_samples_the_seam_once() -> None:
     pts = _run(curve_nodes.attributes, {"curves": [c]}, count=40)["points"][0]
     assert isinstance(pts, Points) and pts.closed and len(pts) == 40
     assert np.isfinite(pts.attributes["curvature"]).all()
+
+
+def test_rational_arc_is_exact() -> None:
+    """The exact NURBS of a circular arc (primitives): κ = 1/R, s = R θ to round-off."""
+    from curveflow.nodes.primitives.nurbs import chain_curve
+    from curveflow.nodes.primitives.pieces import Arc
+
+    R, centre = 1.3, np.array([0.4, -0.1])
+    arc = chain_curve([Arc(centre, R, 0.3, -2.5)])
+    assert arc.weights is not None
+    u = np.linspace(*arc.domain, 60)
+    at = curve_attributes(arc, u)
+    np.testing.assert_allclose(at.curvature, 1 / R, rtol=1e-12)
+    np.testing.assert_allclose(at.signed_curvature, -1 / R, rtol=1e-12)  # clockwise
+    np.testing.assert_allclose(at.points + at.normal * R, np.broadcast_to(centre, (60, 2)),
+                               atol=1e-12)
+    assert arc_length_at(arc, np.array([arc.domain[1]]))[0] == pytest.approx(2.5 * R,
+                                                                             rel=1e-13)

@@ -207,3 +207,24 @@ def test_shipped_graph_writes_table_drawing_and_dxf(tmp_path) -> None:
     layers = {e.dxf.layer for e in ezdxf.readfile(tmp_path / "arch_extended.dxf")
               .modelspace().query("SPLINE")}
     assert layers == {"curve_0", "curve_0_inferred"}
+
+
+def test_exact_nurbs_arc_goes_on_exactly() -> None:
+    """A primitives arc (rational quadratic) is continued by an exact rational arc of
+    the same circle: radius to round-off, a handful of control points, the measured
+    part and its parameters untouched; the primitive pieces are dropped."""
+    from curveflow.nodes.primitives.nurbs import chain_curve
+    from curveflow.nodes.primitives.pieces import Arc
+
+    arc = chain_curve([Arc(CENTRE, R, 0.3, 2.0)])
+    out = extend_curve(arc, start=0.5, end=0.8)
+    assert out.weights is not None and out.pieces == () and len(out.control) < 20
+    old = np.linspace(*arc.domain, 333)
+    np.testing.assert_allclose(out.evaluate(old), arc.evaluate(old), atol=1e-14)
+    for lo, hi in out.inferred:
+        xy = out.evaluate(np.linspace(lo, hi, 500))
+        assert np.abs(np.linalg.norm(xy - CENTRE, axis=1) - R).max() < 1e-12
+    at = curve_attributes(out, np.array([arc.domain[1] - 1e-7, arc.domain[1] + 1e-7]))
+    np.testing.assert_allclose(at.curvature, 1 / R, rtol=1e-9)  # G2 at the joint
+    assert out.inferred_length() == pytest.approx(1.3, rel=1e-6)
+    assert out.domain[0] < arc.domain[0] and out.inferred[-1][1] == arc.domain[0]

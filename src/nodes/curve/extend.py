@@ -20,7 +20,8 @@ a noisy end (a fit's end wiggle) is continued too: extend a curve fitted with en
 smoothing.
 
 How it is joined (one B-spline, the original untouched): the knot vector keeps every
-original knot below the end b, puts b at multiplicity max(1, p − 2) and appends new
+original knot below the end b, puts b at multiplicity :func:`joint_multiplicity` and
+appends new
 spans over the added parameter range [b, b + L/|C'(b)|] (the parameter runs on at the
 end's speed), ending clamped. The control points whose B-splines reach into the old
 domain are solved so the new spline equals the old one there (exactly: the spline
@@ -29,12 +30,21 @@ at round-off level), the last one is H(L) (the end is clamped, so exactly L is a
 along H), the others by least squares to H sampled at the parameters, then re-fitted
 twice at the parameters of the spline's foot points on H (a geometric fit).
 With multiplicity p − 2 the join is C² in the parameter for p ≥ 3 (so G2: tangent and
-curvature continuous); a quadratic is C¹ there, a polyline C⁰ (straight
-continuation). Rational curves are joined the same way in homogeneous coordinates
-(w·C, w), the added part at the end's weight, so an exact NURBS stays exact where it
-was measured. New spans: one per 10° that H turns (at least one), then as many as
-the error's fall with spans^-p predicts (at least twice as many) until the added part
-lies within :data:`TOLERANCE` × (L + the curve's length) of H.
+curvature continuous); for p ≤ 2 b is no knot at all, so the first new span goes on
+with the old last polynomial piece (C^∞ at b; on an exact rational arc, the same
+circle) and the later spans bend towards H. Rational curves are joined the same way in
+homogeneous coordinates (w·C, w), the added part at the end's weight, so an exact NURBS
+stays exact where it was measured. New spans: one per 10° that H turns (at least one),
+then as many as the error's fall with spans^-p predicts (at least twice as many) until
+the added part lies within :data:`TOLERANCE` × (L + the curve's length) of H.
+
+A 2D quadratic curve (the exact NURBS of :mod:`curveflow.nodes.primitives`, or any
+clamped degree-2 curve) gets its circle exactly instead: the rational arc of
+:func:`~curveflow.nodes.primitives.nurbs.chain_to_nurbs` appended at a knot of
+multiplicity 2 (the shared end point, its homogeneous weight matched), G2 geometrically
+since the arc has the end's tangent and curvature; the result is rational. Primitive
+``pieces`` are dropped (the extended curve is no longer the chain they describe), so
+the exporters write it as a spline.
 
 The added parameter intervals are appended to ``Curve.inferred`` (the exporters put
 them on the dashed ``…_inferred`` layers). A start is extended by reversing the curve,
@@ -53,7 +63,7 @@ from curveflow.nodes.curve.differential import curve_attributes
 from curveflow.nodes.geometry import polyline_distance
 from curveflow.nodes.types import Curve
 
-__all__ = ["TOLERANCE", "extend_curve", "osculating_helix"]
+__all__ = ["TOLERANCE", "extend_curve", "joint_multiplicity", "osculating_helix"]
 
 #: largest distance of the added part from H, relative to L + the curve's length
 TOLERANCE = 1e-8
@@ -118,8 +128,43 @@ def _reversed(curve: Curve, pivot: float) -> Curve:
     return _from_homogeneous(curve, pivot - curve.knots[::-1], hom[::-1], w is not None, iv)
 
 
+def _exact_arc(curve: Curve, length: float) -> Curve | None:
+    """For a 2D quadratic curve clamped at its end with κ > 0 there: the curve with an
+    exact rational arc of the osculating circle appended (b at multiplicity 2, the
+    shared control point; G2 geometrically, since the arc has the end's tangent and
+    curvature); None otherwise (the fitted continuation is used)."""
+    from curveflow.nodes.primitives.nurbs import chain_to_nurbs
+    from curveflow.nodes.primitives.pieces import Arc
+
+    p, (_, b) = curve.degree, curve.domain
+    if curve.dim != 2 or p != 2 or not np.all(curve.knots[-3:] == b):
+        return None
+    at = curve_attributes(curve, np.array([b]))
+    k = float(at.signed_curvature[0])
+    if not (np.isfinite(k) and k != 0.0):
+        return None
+    end, r = at.points[0], 1.0 / abs(k)
+    centre = end + at.normal[0] * r
+    start = float(np.arctan2(*(end - centre)[::-1]))
+    t_arc, c_arc, w_arc, _ = chain_to_nurbs([Arc(centre, r, start, np.sign(k) * length / r)])
+    hom, w = _homogeneous(curve)
+    w_end = float(hom[-1, -1]) if w is not None else 1.0
+    speed = float(np.linalg.norm(curve.evaluate(np.array([b]), 1)[0]))
+    scale = w_end / w_arc[0]  # homogeneous weights scale freely: match the shared point
+    added = np.column_stack([c_arc[1:] * (scale * w_arc[1:])[:, None], scale * w_arc[1:]])
+    hom_all = np.vstack([hom if w is not None else np.column_stack([hom, np.ones(len(hom))]),
+                         added])
+    du = t_arc[-1] / speed
+    knots = np.concatenate([curve.knots[:-1], b + t_arc[3:] / speed])
+    inferred = np.vstack([curve.inferred, [[b, b + du]]])
+    return _from_homogeneous(curve, knots, hom_all, True, inferred)
+
+
 def _extend_end(curve: Curve, length: float) -> Curve:
     """``curve`` with its end prolonged by ``length`` along the osculating helix."""
+    exact = _exact_arc(curve, length)
+    if exact is not None:
+        return exact
     p, (a, b) = curve.degree, curve.domain
     helix, turn = osculating_helix(curve, at_end=True)
     speed = float(np.linalg.norm(curve.evaluate(np.array([b]), 1)[0]))
@@ -143,11 +188,17 @@ def _extend_end(curve: Curve, length: float) -> Curve:
                                                             ** (1 / max(p, 1))))))
 
 
+def joint_multiplicity(p: int) -> int:
+    """Multiplicity of the old end b in the joined knot vector: p − 2 for p ≥ 3 (C²,
+    hence G2), 0 for p ≤ 2 (no knot: C^∞, the last piece goes on)."""
+    return p - 2 if p >= 3 else 0
+
+
 def _joined_knots(t_old: np.ndarray, p: int, b: float, du: float, spans: int) -> np.ndarray:
-    """The old knots below b, b at multiplicity max(1, p − 2), ``spans`` equal new
+    """The old knots below b, b at :func:`joint_multiplicity`, ``spans`` equal new
     spans over [b, b + du], clamped there."""
     new = b + du * np.arange(1, spans) / spans
-    return np.concatenate([t_old[t_old < b], np.full(max(1, p - 2), b), new,
+    return np.concatenate([t_old[t_old < b], np.full(joint_multiplicity(p), b), new,
                            np.full(p + 1, b + du)])
 
 
@@ -266,10 +317,13 @@ def _snapped(out: Curve, old: Curve) -> Curve:
     u ↦ pivot − u round them by an ulp)."""
     a = old.domain[0]
     keep = old.knots[old.knots > a]
-    m = max(1, old.degree - 2)
     knots = np.array(out.knots)
-    knots[len(knots) - len(keep):] = keep
-    knots[len(knots) - len(keep) - m: len(knots) - len(keep)] = a
+    j = len(knots) - len(keep)
+    knots[j:] = keep
+    near = 1e-9 * max(abs(a), float(np.ptp(knots)), 1e-300)
+    while j > 0 and abs(knots[j - 1] - a) <= near:
+        knots[j - 1] = a
+        j -= 1
     inferred = np.array(out.inferred)
     inferred[-1, 1] = a
     hom, w = _homogeneous(out)
