@@ -36,8 +36,8 @@ def read_dxf(path: str | Path):
     grab = dxfgrabber.readfile(str(path))
     ours = [e for e in doc.modelspace() if e.dxftype() in ("SPLINE", "LWPOLYLINE", "POLYLINE")]
     theirs = [e for e in grab.entities if e.dxftype in ("SPLINE", "LWPOLYLINE", "POLYLINE")]
-    assert Counter((e.dxftype(), e.dxf.layer) for e in ours) == \
-        Counter((e.dxftype, e.layer) for e in theirs)
+    assert Counter((e.dxftype(), e.dxf.layer) for e in doc.modelspace()) == \
+        Counter((e.dxftype, e.layer) for e in grab.entities)
     for a, b in zip(ours, theirs):
         np.testing.assert_allclose(_ezdxf_xyz(a), _grabber_xyz(b), rtol=0, atol=1e-9)
         if a.dxftype() == "SPLINE":

@@ -70,7 +70,8 @@ def _run(spec, path, curves, **kw):
 
 def test_clamp_keeps_geometry_of_periodic_curve():
     c = _periodic2d()
-    t, ctrl, p = clamp(c)
+    cc = clamp(c)
+    t, ctrl, p = cc.knots, cc.control, cc.degree
     assert np.all(t[:4] == t[0]) and np.all(t[-4:] == t[-1])
     u = np.linspace(*c.domain, 1000)
     assert np.abs(BSpline(t, ctrl, p)(u) - c.evaluate(u)).max() < 1e-12
@@ -470,7 +471,7 @@ def test_json_lossless(tmp_path):
     path = _run(ex.export_json, tmp_path / "c.json", [framed, _helix3d(), seq],
                 layers=["a", "b", "c"])
     doc = json.loads(open(path).read())  # noqa: SIM115
-    assert doc["format"] == "curveflow.curves" and doc["version"] == 2
+    assert doc["format"] == "curveflow.curves" and doc["version"] == 3
     a = doc["items"][0]
     back = Curve(np.array(a["knots"]), np.array(a["control"]), a["degree"], a["closed"],
                  Frame.from_json(a["frame"]))

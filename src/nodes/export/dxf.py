@@ -12,11 +12,20 @@ docs/interop.md):
 - **CloudCompare 2.11**: no SPLINE at all ("Spline not supported"); it loads
   POLYLINE / LWPOLYLINE vertices and ignores layer on/off states.
 
-Hence ``entities``: ``"spline"`` writes our exact splines only (CloudCompare loads
-nothing), ``"polyline"`` writes polylines within ``tolerance`` of the curves only (every
-reader, but the exact curve is lost), ``"both"`` (default) writes the exact SPLINEs and,
-on a companion layer ``<layer>_polyline`` that is switched off, a polyline copy of each:
-CAD users see the exact splines, CloudCompare loads the polylines, nothing is lost.
+Curves made of exact primitives (``Curve.pieces``, from ``fit.primitives``) are written
+as LINE, ARC, CIRCLE (a full circle) and ELLIPSE entities, one per piece — every DXF
+reader draws these (ARC/CIRCLE in the OCS of the section plane, so a vertical section
+is drawn in its own plane); free-form curves as SPLINE (rational ones with their
+weights).
+
+Hence ``entities``: ``"spline"`` writes the exact entities only — SPLINEs, and the
+LINE/ARC/CIRCLE/ELLIPSE of primitive curves (CloudCompare loads no SPLINE);
+``"polyline"`` writes polylines within ``tolerance`` of the curves only (every reader,
+but the exact curve is lost); ``"both"`` (default) writes the exact entities and, on a
+companion layer ``<layer>_polyline`` that is switched off, a polyline copy of every
+curve, primitives included (one polyline per exported piece of the curve, so a reader
+that loads polylines only sees each curve once): CAD users see the exact geometry,
+CloudCompare loads the polylines, nothing is lost.
 
 Layers: the first level of each item's layer path (one layer per section; the
 branches of a section share it); inferred pieces on ``<layer>_inferred`` drawn with
@@ -44,6 +53,7 @@ from curveflow.nodes.export.geometry import (
     size_of,
     with_z,
 )
+from curveflow.nodes.export.pieces import TAU, Segment, placed
 from curveflow.nodes.io.atomic import atomic_output
 from curveflow.nodes.io.common import require
 
@@ -58,14 +68,19 @@ DASHED = "CF_INFERRED"
 
 def _spline(msp, it: Item, attribs: dict) -> None:
     """SPLINE with the exact knots/control points/degree, clamped (periodic curves by
-    knot insertion, same geometry); CLOSED flag for closed curves, PLANAR (+ normal)
-    when the control points are coplanar."""
-    knots, ctrl, p = clamp(it.curve)
+    knot insertion, same geometry), the weights of a rational curve (RATIONAL flag);
+    CLOSED flag for closed curves, PLANAR (+ normal) when the control points are
+    coplanar."""
+    c = clamp(it.curve)
+    ctrl = c.control
     spline = msp.add_spline(dxfattribs=attribs)
-    spline.dxf.degree = p
+    spline.dxf.degree = c.degree
     spline.control_points = with_z(ctrl)
-    spline.knots = knots
+    spline.knots = c.knots
     flags = spline.CLOSED if it.closed else 0
+    if c.weights is not None:
+        spline.weights = c.weights
+        flags |= spline.RATIONAL
     normal = plane_normal(ctrl) if it.dim == 3 else np.array([0.0, 0.0, 1.0])
     if normal is not None:
         flags |= spline.PLANAR
@@ -88,8 +103,50 @@ def _sampled(it: Item, tolerance: float) -> tuple[np.ndarray, bool]:
     return (pts[:-1], True) if it.closed else (pts, False)
 
 
+def _primitives(msp, it: Item, attribs: dict) -> None:
+    """LINE, ARC, CIRCLE (a full arc) and ELLIPSE entities, one per piece.
+
+    LINE and ELLIPSE are in world coordinates (ELLIPSE: centre, major-axis vector,
+    ratio ≤ 1, parameters counter-clockwise about its extrusion, the plane normal);
+    ARC and CIRCLE in the object coordinate system (OCS) of their plane normal
+    (ezdxf's arbitrary-axis algorithm): centre and angles are converted to it, so an
+    arc in a vertical section plane is drawn in that plane. Arcs turning clockwise
+    in their plane are written from their end to their start (DXF arcs run
+    counter-clockwise)."""
+    from ezdxf.math import OCS
+
+    for piece in it.pieces:
+        g = placed(piece, it.dim)
+        if isinstance(g, Segment):
+            msp.add_line(tuple(with_z(g.start[None])[0]), tuple(with_z(g.end[None])[0]),
+                         dxfattribs=attribs)
+            continue
+        n = g.normal
+        sweep, t0 = abs(g.sweep), g.t0 if g.sweep >= 0 else g.t0 + g.sweep
+        ext = {**attribs, "extrusion": tuple(float(x) for x in n)}
+        if g.kind == "arc":
+            ocs = OCS(n)
+            c = ocs.from_wcs(tuple(with_z(g.centre[None])[0]))
+            if g.full:
+                msp.add_circle(c, g.a, dxfattribs=ext)
+                continue
+            ends = [ocs.from_wcs(tuple(with_z(g.point(t))[0])) for t in (t0, t0 + sweep)]
+            ang = [float(np.degrees(np.arctan2(q[1] - c[1], q[0] - c[0]))) for q in ends]
+            msp.add_arc(c, g.a, ang[0], ang[1], dxfattribs=ext)
+            continue
+        # ELLIPSE wants the major axis: when b > a, V is it and the parameter shifts
+        # by −90° (p = c + b cos t' V − a sin t' U with t' = t − π/2)
+        major, ratio, shift = (g.U, g.b / g.a, 0.0) if g.a >= g.b else \
+            (g.V, g.a / g.b, -np.pi / 2)
+        start, end = (0.0, TAU) if g.full else (t0 + shift, t0 + sweep + shift)
+        msp.add_ellipse(tuple(with_z(g.centre[None])[0]),
+                        tuple(with_z((max(g.a, g.b) * major)[None])[0]), ratio,
+                        start, end, dxfattribs=ext)
+
+
 #: exact writers per geometry kind (Item.kind); a new curve kind adds one entry
 WRITERS: dict[str, Callable[..., None]] = {
+    "primitives": _primitives,
     "bspline": _spline,
     "polyline": lambda msp, it, attribs: _polyline(msp, it.points, it.closed, attribs),
 }

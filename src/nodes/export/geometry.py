@@ -13,8 +13,14 @@ e.g. ``section_000_at_0.50m::branch_1``. DXF and IFC use the first level (one la
 per section), Rhino nests the levels, SVG nests groups. An inferred piece goes on the
 sibling layer ``<layer>_inferred``.
 
-Adding a curve kind (arcs, lines, …) is one geometry class here and one writer
-function per format, registered in that format's ``WRITERS`` table.
+Rational curves (``Curve.weights``: NURBS, exact circles and ellipses) are cut in
+homogeneous coordinates, so every piece keeps its weights. A curve made of exact
+primitives (``Curve.pieces``) keeps them on each item, trimmed to the item's interval
+(:mod:`.pieces`); such an item's kind is ``primitives`` and the formats write it as
+their own lines, arcs and ellipses, its rational B-spline kept for the polyline copies.
+
+Adding a curve kind is one geometry class here and one writer function per format,
+registered in that format's ``WRITERS`` table.
 """
 
 from __future__ import annotations
@@ -29,10 +35,11 @@ import numpy as np
 from scipy.interpolate import BSpline, make_lsq_spline
 
 from curveflow.graph.errors import InputError
+from curveflow.nodes.export.pieces import trim_pieces
 from curveflow.nodes.types import Curve, Points, Skeleton
 
-__all__ = ["INFERRED", "INFERRED_COLOUR", "Item", "clamp", "export_items", "layer_levels",
-           "polyline_of", "restrict", "size_of", "split_curve"]
+__all__ = ["INFERRED", "INFERRED_COLOUR", "Item", "clamp", "export_items", "homogeneous",
+           "layer_levels", "polyline_of", "restrict", "size_of", "split_curve"]
 
 #: suffix of the layer holding the inferred pieces of a layer
 INFERRED = "_inferred"
@@ -53,6 +60,8 @@ class Item:
     closed : the piece is a closed loop.
     inferred : the piece was inferred (bridged across a gap), not measured.
     props : provenance written as properties / user strings (JSON scalars).
+    pieces : the exact primitives ``curve`` is made of over this item's interval
+        (``Curve.pieces`` JSON trimmed by :func:`.pieces.trim_pieces`), or ().
     """
 
     layer: str
@@ -61,6 +70,7 @@ class Item:
     closed: bool = False
     inferred: bool = False
     props: Mapping[str, Any] = field(default_factory=dict)
+    pieces: tuple[Mapping[str, Any], ...] = ()
 
     @property
     def dim(self) -> int:
@@ -68,7 +78,10 @@ class Item:
 
     @property
     def kind(self) -> str:
-        """The geometry kind, the key of each format's ``WRITERS`` table."""
+        """The geometry kind, the key of each format's ``WRITERS`` table: ``primitives``
+        (lines and arcs, ``pieces``), ``bspline`` (also rational), ``polyline``."""
+        if self.pieces:
+            return "primitives"
         return "bspline" if self.curve is not None else "polyline"
 
     @property
@@ -121,23 +134,46 @@ def _count(t: np.ndarray, x: float) -> int:
     return int(np.sum(t == x))
 
 
-def restrict(curve: Curve, a: float, b: float) -> tuple[np.ndarray, np.ndarray, int]:
-    """The curve on [a, b] ⊆ domain with a clamped knot vector: (knots, control, degree).
+def homogeneous(curve: Curve) -> np.ndarray:
+    """The control points a B-spline algorithm works on: P for a plain curve, the
+    homogeneous (w·P, w) for a rational one ((n, d) or (n, d + 1))."""
+    c = np.asarray(curve.control)
+    w = curve.weights
+    return c if w is None else np.column_stack([c * w[:, None], w])
+
+
+def _curve_from(knots: np.ndarray, hom: np.ndarray, curve: Curve, closed: bool) -> Curve:
+    """The Curve of homogeneous control points ``hom`` (inverse of :func:`homogeneous`)."""
+    if curve.weights is None:
+        return Curve(knots, np.ascontiguousarray(hom), curve.degree, closed, curve.frame)
+    w = hom[:, -1]
+    return Curve(knots, np.ascontiguousarray(hom[:, :-1] / w[:, None]), curve.degree, closed,
+                 curve.frame, weights=w)
+
+
+def restrict(curve: Curve, a: float, b: float, closed: bool = False) -> Curve:
+    """The curve on [a, b] ⊆ domain with a clamped knot vector (same frame, same degree,
+    rational when ``curve`` is; no pieces, inferred intervals or meta).
 
     Knot insertion (Boehm, ``scipy.interpolate.BSpline.insert_knot``) raises the
     multiplicity of a and b to p; the control points outside [a, b] are then dropped
-    and the end knots set to multiplicity p + 1. The geometry over [a, b] is unchanged
-    (checked against the curve at 20 points per control point; if round-off were to
-    exceed 1e-9·size, the control points are re-fitted by least squares on the same
-    knots, which is exact up to round-off because the spline space is the same).
+    and the end knots set to multiplicity p + 1. A rational curve is cut in
+    homogeneous coordinates (w·P, w), where it is a plain B-spline, so its weights are
+    kept exactly. The geometry over [a, b] is unchanged (checked against the
+    homogeneous curve at 20 points per control point; if round-off were to exceed
+    1e-9·size, the control points are re-fitted by least squares on the same knots,
+    which is exact up to round-off because the spline space is the same).
+    ``closed`` marks the result closed (the whole domain of a closed curve).
     """
-    t, c, p = np.asarray(curve.knots), np.asarray(curve.control), curve.degree
+    t, p = np.asarray(curve.knots), curve.degree
+    c = homogeneous(curve)
     lo, hi = curve.domain
     if not lo <= a < b <= hi:
         raise ValueError(f"restrict: [{a}, {b}] is not inside the domain [{lo}, {hi}]")
     if a == lo and b == hi and np.all(t[: p + 1] == a) and np.all(t[-p - 1:] == b):
-        return t.copy(), c.copy(), p
-    spl = BSpline(t, c, p, extrapolate=False)
+        return _curve_from(t.copy(), c.copy(), curve, closed)
+    whole = BSpline(t, c, p, extrapolate=False)
+    spl = whole
     for x in (a, b):
         m = _count(spl.t, x)
         if m < p:
@@ -149,32 +185,35 @@ def restrict(curve: Curve, a: float, b: float) -> tuple[np.ndarray, np.ndarray, 
     n = len(knots) - p - 1
     ctrl = c2[max(ia - 1, 0): max(ia - 1, 0) + n]
     u = np.linspace(a, b, 20 * n + 1)
-    ref = curve.evaluate(u)
+    ref = whole(u)
     if len(ctrl) == n and ia >= 1:
         err = np.abs(BSpline(knots, ctrl, p)(u) - ref).max()
         if err <= 1e-9 * size_of(ref):
-            return knots, np.ascontiguousarray(ctrl), p
+            return _curve_from(knots, ctrl, curve, closed)
     ctrl = make_lsq_spline(u, ref, knots, p).c
-    return knots, np.ascontiguousarray(ctrl), p
+    return _curve_from(knots, ctrl, curve, closed)
 
 
-def clamp(curve: Curve) -> tuple[np.ndarray, np.ndarray, int]:
-    """The whole curve with a clamped knot vector (:func:`restrict` on its domain).
+def clamp(curve: Curve) -> Curve:
+    """The whole curve with a clamped knot vector (:func:`restrict` on its domain; closed
+    stays closed).
 
     CAD readers (ezdxf, LibreCAD, IFC tools) assume clamped ("open") knots; a periodic
     curve from scipy has knots running past the domain. A clamped closed curve starts
     and ends on the same control point; its C^{p-1} continuity across the seam is
     kept by the geometry (the knot insertion changes the basis, not the curve).
     """
-    return restrict(curve, *curve.domain)
+    return restrict(curve, *curve.domain, closed=curve.closed)
 
 
 def split_curve(curve: Curve, intervals: np.ndarray) -> list[tuple[Curve, bool]]:
     """Cut ``curve`` at the ends of its inferred parameter ``intervals`` ((k, 2)).
 
     Returns (piece, inferred) in parameter order; every piece is an open clamped
-    B-spline that coincides exactly with the curve on its interval (:func:`restrict`),
-    so measured and inferred pieces meet end to end with the curve's continuity.
+    B-spline (rational when the curve is) that coincides exactly with the curve on its
+    interval (:func:`restrict`) and keeps its parameter (``piece.domain`` is the
+    interval), so measured and inferred pieces meet end to end with the curve's
+    continuity.
     """
     a, b = curve.domain
     iv = np.asarray(intervals, dtype=np.float64).reshape(-1, 2)
@@ -199,13 +238,8 @@ def split_curve(curve: Curve, intervals: np.ndarray) -> list[tuple[Curve, bool]]
     if u < b:
         cuts.append((u, b, False))
     span = b - a
-    pieces = []
-    for lo, hi, inf in cuts:
-        if hi - lo <= 1e-12 * span:
-            continue
-        t, c, p = restrict(curve, lo, hi)
-        pieces.append((Curve(t, c, p, False, curve.frame), inf))
-    return pieces
+    return [(restrict(curve, lo, hi), inf) for lo, hi, inf in cuts
+            if hi - lo > 1e-12 * span]
 
 
 def polyline_of(curve: Curve, tolerance: float) -> np.ndarray:
@@ -259,8 +293,9 @@ def _curve_items(c: Curve, layer: str, props: Mapping[str, Any]) -> list[Item]:
     out = []
     for (piece, inf), n in zip(pieces, lengths):
         closed = c.closed and len(pieces) == 1
-        out.append(Item(layer, curve=piece, closed=closed,
-                        inferred=inf, props={**whole, "inferred": inf, "length": n}))
+        prims = trim_pieces(c.pieces, c, *piece.domain) if c.pieces else ()
+        out.append(Item(layer, curve=piece, closed=closed, inferred=inf,
+                        props={**whole, "inferred": inf, "length": n}, pieces=prims))
     return out
 
 

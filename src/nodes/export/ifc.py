@@ -6,7 +6,18 @@ IfcBuildingStorey) with two shape representations:
 - ``Annotation``/``Curve3D`` in a Model ``Annotation`` sub-context: an
   ``IfcIndexedPolyCurve`` within ``tolerance`` of the curve — what viewers draw;
 - ``Axis``/``Curve3D`` in a Model ``Axis`` sub-context: the exact
-  ``IfcBSplineCurveWithKnots`` (our knots, control points and degree, clamped).
+  ``IfcBSplineCurveWithKnots`` (our knots, control points and degree, clamped;
+  ``IfcRationalBSplineCurveWithKnots`` with the weights for a rational curve).
+
+A curve made of primitives (``Curve.pieces``) has one representation instead,
+``Annotation``/``Curve3D``: an ``IfcCompositeCurve`` of ``IfcTrimmedCurve``s over
+``IfcLine``, ``IfcCircle`` and ``IfcEllipse``, each conic placed by an
+``IfcAxis2Placement3D`` in the section plane (Axis its normal, RefDirection the axis its
+angles start from), trimmed by point and parameter (radians: the file declares the
+plane-angle unit), a clockwise piece flagged by its segment's ``SameSense``. It is exact
+and IfcOpenShell's iterator draws it, so no polyline is needed beside it. The pieces'
+parameters and standard errors join the property set (``PieceCount``, ``Piece1Kind``,
+``Piece1Radius``, ``Piece1StderrRadius`` …).
 
 Point sequences and skeleton branches have the first only (they are polylines).
 
@@ -49,6 +60,7 @@ from curveflow.nodes.export.geometry import (
     size_of,
     with_z,
 )
+from curveflow.nodes.export.pieces import Segment, piece_props, placed
 from curveflow.nodes.io.atomic import atomic_output
 from curveflow.nodes.io.common import require
 
@@ -64,11 +76,60 @@ def _point_list(xyz: np.ndarray) -> list[list[float]]:
 
 
 def _bspline(f, it: Item, shift: np.ndarray):
-    knots, ctrl, p = clamp(it.curve)
-    vals, mult = knot_multiplicities(knots)
-    pts = [f.createIfcCartesianPoint(q) for q in _point_list(with_z(ctrl) - shift)]
-    return f.createIfcBSplineCurveWithKnots(
-        p, pts, "UNSPECIFIED", bool(it.closed), False, mult, vals, "UNSPECIFIED")
+    """IfcBSplineCurveWithKnots, or IfcRationalBSplineCurveWithKnots with the weights
+    of a rational curve (clamped knots either way)."""
+    c = clamp(it.curve)
+    vals, mult = knot_multiplicities(c.knots)
+    pts = [f.createIfcCartesianPoint(q) for q in _point_list(with_z(c.control) - shift)]
+    args = (c.degree, pts, "UNSPECIFIED", bool(it.closed), False, mult, vals, "UNSPECIFIED")
+    if c.weights is None:
+        return f.createIfcBSplineCurveWithKnots(*args)
+    return f.createIfcRationalBSplineCurveWithKnots(*args, [float(w) for w in c.weights])
+
+
+def _direction(f, v: np.ndarray):
+    v = with_z(np.asarray(v)[None])[0]
+    return f.createIfcDirection([float(x) for x in v / np.linalg.norm(v)])
+
+
+def _trim(f, xyz: np.ndarray, t: float) -> list:
+    return [f.createIfcCartesianPoint([float(x) for x in xyz]), f.createIfcParameterValue(t)]
+
+
+def _primitive(f, g, shift: np.ndarray):
+    """(IfcTrimmedCurve, same sense?) of one placed piece: over an IfcLine (parameter 0
+    → 1 along a vector of the line's length), an IfcCircle or an IfcEllipse placed by
+    an IfcAxis2Placement3D in the piece's plane (Axis the normal, RefDirection the
+    axis U its angles start from); trimmed counter-clockwise from the smaller angle
+    (radians: the file's plane-angle unit), a clockwise piece marked by SameSense =
+    False on its composite segment. Trims give both the point and the parameter."""
+    if isinstance(g, Segment):
+        a, b = with_z(g.start[None])[0] - shift, with_z(g.end[None])[0] - shift
+        length = float(np.linalg.norm(b - a))
+        line = f.createIfcLine(f.createIfcCartesianPoint([float(x) for x in a]),
+                               f.createIfcVector(_direction(f, b - a), length))
+        return f.createIfcTrimmedCurve(line, _trim(f, a, 0.0), _trim(f, b, 1.0), True,
+                                       "PARAMETER"), True
+    centre = with_z(g.centre[None])[0] - shift
+    place = f.createIfcAxis2Placement3D(f.createIfcCartesianPoint([float(x) for x in centre]),
+                                        _direction(f, g.normal), _direction(f, g.U))
+    basis = f.createIfcCircle(place, g.a) if g.kind == "arc" else \
+        f.createIfcEllipse(place, g.a, g.b)
+    t0 = g.t0 if g.sweep >= 0 else g.t0 + g.sweep
+    t1 = t0 + abs(g.sweep)
+    p0, p1 = (with_z(g.point(t))[0] - shift for t in (t0, t1))
+    return f.createIfcTrimmedCurve(basis, _trim(f, p0, t0), _trim(f, p1, t1), True,
+                                   "PARAMETER"), bool(g.sweep >= 0)
+
+
+def _composite(f, it: Item, shift: np.ndarray):
+    """IfcCompositeCurve of the item's primitives (:func:`_primitive`), joints
+    CONTINUOUS (the pieces meet end to start)."""
+    segs = []
+    for piece in it.pieces:
+        trimmed, sense = _primitive(f, placed(piece, it.dim), shift)
+        segs.append(f.createIfcCompositeCurveSegment("CONTINUOUS", sense, trimmed))
+    return f.createIfcCompositeCurve(segs, False)
 
 
 def _indexed(f, xyz: np.ndarray, closed: bool):
@@ -88,7 +149,7 @@ def _drawn_bspline(f, it: Item, shift: np.ndarray, tolerance: float):
 
 
 #: exact curve entity per geometry kind (Item.kind); a new curve kind adds one entry
-WRITERS = {"bspline": _bspline, "polyline": _polyline}
+WRITERS = {"primitives": _composite, "bspline": _bspline, "polyline": _polyline}
 #: the polyline a viewer draws, for kinds whose exact entity viewers may not draw
 DRAWN = {"bspline": _drawn_bspline}
 
@@ -136,6 +197,8 @@ def _properties(it: Item) -> dict[str, Any]:
             v = " → ".join(str(x) for x in v)
         out[name] = bool(v) if isinstance(v, bool | np.bool_) else \
             float(v) if isinstance(v, int | float | np.number) else str(v)
+    for key, v in piece_props(it.pieces).items() if it.pieces else ():
+        out["".join(w.capitalize() for w in key.split("_"))] = v
     return out
 
 
@@ -168,7 +231,8 @@ def build_ifc(items: list[Item], name: str = "curveflow", units: str = "m",
     f = run("project.create_file", version="IFC4")
     project = run("root.create_entity", f, ifc_class="IfcProject", name=name)
     unit = run("unit.add_si_unit", f, unit_type="LENGTHUNIT", prefix=_PREFIX[units])
-    run("unit.assign_unit", f, units=[unit])
+    angle = run("unit.add_si_unit", f, unit_type="PLANEANGLEUNIT")
+    run("unit.assign_unit", f, units=[unit, angle])
     model = run("context.add_context", f, context_type="Model")
     notes = run("context.add_context", f, context_type="Model",
                 context_identifier="Annotation", target_view="MODEL_VIEW", parent=model)

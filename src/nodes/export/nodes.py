@@ -57,9 +57,11 @@ class IfcParams(CadExportParams):
 
 class DxfParams(CadExportParams):
     entities: Literal["both", "spline", "polyline"] = Field("both", description=(
-        "'both': exact SPLINEs plus a polyline copy on a '<layer>_polyline' layer that "
-        "is switched off (CAD tools show the splines, CloudCompare, which reads no "
-        "SPLINE, the polylines); 'spline': SPLINEs only; 'polyline': polylines only."))
+        "'both': the exact entities (SPLINE; LINE/ARC/CIRCLE/ELLIPSE for curves made "
+        "of primitives) plus a polyline copy of every curve on a '<layer>_polyline' "
+        "layer that is switched off (CAD tools show the exact geometry, CloudCompare, "
+        "which reads no SPLINE, the polylines); 'spline': the exact entities only; "
+        "'polyline': polylines only."))
     tolerance: float | None = Field(None, gt=0, description=(
         "Largest distance of a polyline from its curve (units); empty = 1e-5 × the "
         "drawing's size."))
@@ -106,16 +108,18 @@ def _quality(metrics: Any, n: int) -> list[dict[str, float]] | None:
     return figures * n if len(ms) == 1 else figures
 
 
-@node("export.dxf", version="2", inputs=_INPUTS, outputs=_OUTPUTS, requires={"ezdxf": "cad"})
+@node("export.dxf", version="3", inputs=_INPUTS, outputs=_OUTPUTS, requires={"ezdxf": "cad"})
 def export_dxf(params: DxfParams, curves: list, layers: list | None = None
                ) -> dict[str, Any]:
     """DXF (R2018) that CAD tools, LibreCAD, CloudCompare, ezdxf and dxfgrabber open:
     SPLINEs with our exact knots/control points/degree (periodic curves clamped by knot
-    insertion, same geometry, CLOSED flag) plus, by default, polyline copies for
-    readers without SPLINE (``entities``); LWPOLYLINE/POLYLINE for point sequences; one
-    layer per section (the first level of a ``section::branch`` layer path), inferred
-    stretches on ``<layer>_inferred`` with a dashed linetype; units, extents and limits
-    set so viewers frame the drawing. Reader support: see curveflow.nodes.export.dxf."""
+    insertion, same geometry, CLOSED flag; rational curves with their weights), curves
+    made of primitives as LINE/ARC/CIRCLE/ELLIPSE (in the section plane's OCS), plus,
+    by default, polyline copies for readers without SPLINE (``entities``);
+    LWPOLYLINE/POLYLINE for point sequences; one layer per section (the first level of
+    a ``section::branch`` layer path), inferred stretches on ``<layer>_inferred`` with
+    a dashed linetype; units, extents and limits set so viewers frame the drawing.
+    Reader support: see curveflow.nodes.export.dxf."""
     from curveflow.nodes.export.dxf import write_dxf
 
     items = _items(curves, layers, params.world)
@@ -123,12 +127,15 @@ def export_dxf(params: DxfParams, curves: list, layers: list | None = None
                             params.units))
 
 
-@node("export.ifc", version="2", inputs=_WITH_METRICS, outputs=_OUTPUTS,
+@node("export.ifc", version="3", inputs=_WITH_METRICS, outputs=_OUTPUTS,
       requires={"ifcopenshell": "ifc"})
 def export_ifc(params: IfcParams, curves: list, layers: list | None = None,
                metrics: list | None = None) -> dict[str, Any]:
     """IFC4: each curve piece an IfcAnnotation with a drawn polyline (Annotation) and the
-    exact IfcBSplineCurveWithKnots (Axis), in Project/Site/Building/Storey; a
+    exact IfcBSplineCurveWithKnots (IfcRationalBSplineCurveWithKnots for a rational
+    curve; Axis) — a curve made of primitives is one exact IfcCompositeCurve of
+    IfcTrimmedCurves over IfcLine/IfcCircle/IfcEllipse instead, which viewers draw —
+    in Project/Site/Building/Storey; a
     presentation layer per section (and per ``…_inferred`` layer), a CF_Provenance
     property set, georeferencing (IfcMapConversion + IfcProjectedCRS) when the scan
     carries an offset or CRS; passes ifcopenshell.validate."""
@@ -138,27 +145,30 @@ def export_ifc(params: IfcParams, curves: list, layers: list | None = None,
     return _files(write_ifc(items, params.path, params.units, params.tolerance))
 
 
-@node("export.3dm", version="2", inputs=_WITH_METRICS, outputs=_OUTPUTS,
+@node("export.3dm", version="3", inputs=_WITH_METRICS, outputs=_OUTPUTS,
       requires={"rhino3dm": "rhino"})
 def export_3dm(params: CadExportParams, curves: list, layers: list | None = None,
                metrics: list | None = None) -> dict[str, Any]:
-    """Rhino 8 .3dm: NurbsCurves with our exact knots (periodic curves stay periodic),
-    polylines for point sequences; a parent layer per section with a sublayer per
+    """Rhino 8 .3dm: NurbsCurves with our exact knots (periodic curves stay periodic,
+    rational ones keep their weights), curves made of primitives as LineCurve/ArcCurve
+    (elliptical arcs as exact rational NurbsCurves) in a PolyCurve, polylines for point
+    sequences; a parent layer per section with a sublayer per
     branch (``…_inferred`` sublayers dashed), named objects with the provenance as user
-    strings."""
+    strings (the primitives' parameters and standard errors too)."""
     from curveflow.nodes.export.rhino import write_3dm
 
     items = _items(curves, layers, params.world, metrics)
     return _files(write_3dm(items, params.path, params.units))
 
 
-@node("export.svg", version="4", inputs=_INPUTS, outputs=_OUTPUTS)
+@node("export.svg", version="5", inputs=_INPUTS, outputs=_OUTPUTS)
 def export_svg(params: SvgParams, curves: list, layers: list | None = None
                ) -> dict[str, Any]:
-    """2D SVG drawing (y up, as in the data), grouped per layer: B-splines of degree ≤ 3
-    exactly as <path> Bézier segments (C/Q/L, Z when closed; periodic curves clamped by
-    knot insertion), point sequences as polylines/polygons, higher degrees sampled
-    per_span times per knot span; inferred stretches in a dashed ``…_inferred`` group.
+    """2D SVG drawing (y up, as in the data), grouped per layer: curves made of
+    primitives exactly as <path> A/L commands, B-splines of degree ≤ 3 exactly as <path>
+    Bézier segments (C/Q/L, Z when closed; periodic curves clamped by knot insertion),
+    point sequences as polylines/polygons, higher degrees and rational free-form curves
+    sampled per_span times per knot span; inferred stretches in a dashed ``…_inferred`` group.
     3D curves are refused: export.dxf keeps them."""
     from curveflow.nodes.export.plain import write_svg
 
@@ -166,11 +176,12 @@ def export_svg(params: SvgParams, curves: list, layers: list | None = None
     return _files(write_svg(items, params.path, params.per_span, params.stroke))
 
 
-@node("export.json", version="2", inputs=_INPUTS, outputs=_OUTPUTS)
+@node("export.json", version="3", inputs=_INPUTS, outputs=_OUTPUTS)
 def export_json(params: JsonParams, curves: list, layers: list | None = None
                 ) -> dict[str, Any]:
-    """curveflow curve JSON (lossless): knots, control points, degree, closed and frame
-    of each curve, point sequences and skeletons, with their inferred stretches and
+    """curveflow curve JSON (lossless): knots, control points, weights, degree, closed,
+    frame and primitives (kind, parameters, standard errors) of each curve, point
+    sequences and skeletons, with their inferred stretches and
     provenance."""
     from curveflow.nodes.export.plain import write_json
 

@@ -1,5 +1,6 @@
-"""Exports written by us: SVG (2D drawing, B-splines as exact Bézier paths) and curveflow
-curve JSON (lossless)."""
+"""Exports written by us: SVG (2D drawing: B-splines as exact Bézier paths, primitives as
+exact arc and line commands) and curveflow curve JSON (lossless, weights and primitives
+included)."""
 
 from __future__ import annotations
 
@@ -13,10 +14,12 @@ from scipy.interpolate import BSpline
 
 from curveflow.graph.errors import InputError
 from curveflow.nodes.export.geometry import INFERRED_COLOUR, SEP, Item, clamp
+from curveflow.nodes.export.pieces import Segment, placed
 from curveflow.nodes.io.atomic import atomic_output
 from curveflow.nodes.types import Curve, Points, Skeleton
 
-__all__ = ["bezier_segments", "curve_json", "svg_path_data", "write_json", "write_svg"]
+__all__ = ["bezier_segments", "curve_json", "primitive_path_data", "svg_path_data",
+           "write_json", "write_svg"]
 
 JSON_FORMAT = "curveflow.curves"
 
@@ -44,8 +47,11 @@ def bezier_segments(curve: Curve) -> list[np.ndarray]:
     p = curve.degree
     if p > 3:
         raise InputError(f"bezier_segments handles degree ≤ 3 (got {p})")
-    t, c, _ = clamp(curve)
-    spl = BSpline(t, c, p)
+    if curve.weights is not None:
+        raise InputError("bezier_segments handles plain B-splines (got a rational curve)")
+    cc = clamp(curve)
+    t = cc.knots
+    spl = BSpline(t, cc.control, p)
     for x in np.unique(t[p + 1: len(t) - p - 1]):
         m = int(np.sum(spl.t == x))
         if m < p:
@@ -77,6 +83,44 @@ def svg_path_data(curve: Curve) -> str:
     return " ".join(parts)
 
 
+#: largest sweep of one SVG arc command (radians): see :func:`primitive_path_data`
+_ARC_PART = 2 * np.pi / 3
+
+
+def primitive_path_data(pieces, dim: int = 2) -> str:
+    """SVG path data drawing 2D primitives exactly: ``M`` to the first start, then per
+    piece ``L x,y`` (a line) or ``A rx ry rotation large-arc sweep x,y`` (an arc: rx =
+    ry = radius; an elliptical arc: its semi-axes and the direction of its axis a in
+    degrees), a new ``M`` where a piece does not start where the last ended (beyond
+    1e-9 of its size). The sweep flag is 1 for a counter-clockwise piece: in the
+    curve's own coordinates (the caller's transform flips y) SVG's positive-angle
+    direction runs from +x towards +y, as ours does.
+
+    An SVG arc is given by its end points, from which a reader recovers the centre;
+    with the ends nearly opposite (a half circle) that is ill-conditioned (the centre
+    moves by ≈ √ε·r ≈ 1e-8·r), and with them equal (a full circle) nothing is drawn.
+    So an arc of more than 120° is written as equal parts of at most 120°, each
+    exactly on the piece (a full circle is three)."""
+    parts: list[str] = []
+    prev: np.ndarray | None = None
+    for piece in pieces:
+        g = placed(piece, dim)
+        if prev is None or np.linalg.norm(g.start - prev) > 1e-9 * max(
+                float(np.abs(g.start).max()), 1.0):
+            parts.append(f"M {_fmt(g.start)}")
+        if isinstance(g, Segment):
+            parts.append(f"L {_fmt(g.end)}")
+        else:
+            rot = float(np.degrees(np.arctan2(g.U[1], g.U[0])))
+            sweep = 1 if g.sweep >= 0 else 0
+            m = max(1, int(np.ceil(abs(g.sweep) / _ARC_PART - 1e-9)))
+            for k in range(1, m + 1):
+                end = g.end if k == m else g.point(g.t0 + k / m * g.sweep)[0]
+                parts.append(f"A {g.a:.17g} {g.b:.17g} {rot:.17g} 0 {sweep} {_fmt(end)}")
+        prev = g.end
+    return " ".join(parts)
+
+
 def _sample(it: Item, per_span: int) -> np.ndarray:
     if it.curve is None:
         return it.points
@@ -85,9 +129,14 @@ def _sample(it: Item, per_span: int) -> np.ndarray:
 
 
 def _element(it: Item, sampled: np.ndarray) -> str:
-    """``<path>`` for a B-spline of degree ≤ 3 (exact), else ``<polyline>``/``<polygon>``
-    (point sequences as given; higher-degree curves sampled)."""
-    if it.curve is not None and it.curve.degree <= 3:
+    """``<path>`` of ``A``/``L`` commands for primitives, ``<path>`` of Bézier segments
+    for a plain B-spline of degree ≤ 3 (exact), else ``<polyline>``/``<polygon>``
+    (point sequences as given; rational free-form curves, which SVG's Béziers cannot
+    hold, and higher-degree curves sampled)."""
+    if it.pieces:
+        close = " Z" if it.closed else ""
+        return f'<path d="{primitive_path_data(it.pieces)}{close}"/>'
+    if it.curve is not None and it.curve.degree <= 3 and it.curve.weights is None:
         return f'<path d="{svg_path_data(it.curve)}"/>'
     tag = "polygon" if it.closed else "polyline"
     return f'<{tag} points="{_fmt(sampled)}"/>'
@@ -96,9 +145,12 @@ def _element(it: Item, sampled: np.ndarray) -> str:
 def write_svg(items: list[Item], path: str, per_span: int = 32, stroke: float = 0.0) -> str:
     """2D SVG drawing, one element per item, grouped per layer (``<g id=layer>``).
 
-    B-splines of degree ≤ 3 are written exactly as ``<path>`` Bézier segments (``C``
+    Curves made of primitives are written exactly as ``<path>`` ``A`` (arcs,
+    elliptical arcs) and ``L`` (lines) commands (:func:`primitive_path_data`);
+    plain B-splines of degree ≤ 3 exactly as ``<path>`` Bézier segments (``C``
     cubic, ``Q`` quadratic, ``L`` linear; ``Z`` closes a closed curve), see
-    :func:`svg_path_data`; point sequences as ``<polyline>``/``<polygon>``; curves of
+    :func:`svg_path_data`; rational free-form curves sampled like degree > 3; point
+    sequences as ``<polyline>``/``<polygon>``; curves of
     degree > 3 (no SVG primitive) as polylines sampled ``per_span`` times per knot
     span. Coordinates are the data's own, 17 significant digits, inside
     ``<g transform="scale(1,-1)">`` (SVG's y axis points down, so user (x, y) is drawn
@@ -163,6 +215,8 @@ def curve_json(value: Curve | Points | Skeleton, layer: str) -> dict:
         return {"type": "bspline", "layer": layer, "degree": value.degree,
                 "closed": value.closed, "knots": value.knots.tolist(),
                 "control": value.control.tolist(),
+                "weights": None if value.weights is None else value.weights.tolist(),
+                "pieces": [dict(p) for p in value.pieces],
                 "frame": value.frame.to_json() if value.frame else None,
                 "inferred": value.inferred.tolist(), "meta": dict(value.meta)}
     if isinstance(value, Points):
@@ -179,18 +233,20 @@ def curve_json(value: Curve | Points | Skeleton, layer: str) -> dict:
 
 def write_json(values: Sequence[Curve | Points | Skeleton], layers: Sequence[str], path: str
                ) -> str:
-    """Our own curve JSON: ``{"format": "curveflow.curves", "version": 2, "items": [...]}``
+    """Our own curve JSON: ``{"format": "curveflow.curves", "version": 3, "items": [...]}``
     with knots, control points, degree, closed and frame of every curve (in its own
-    coordinates: 2D section curves stay 2D with their frame), point sequences and
-    skeletons. ``inferred`` flags what was inferred, not measured: a curve's parameter
-    intervals [[u0, u1], …], a skeleton's per-branch segment flags. ``meta`` is the
-    provenance (source file, CRS, offset, section, method chain, σ̂)."""
+    coordinates: 2D section curves stay 2D with their frame), ``weights`` (a rational
+    curve's, else null) and ``pieces`` (a curve's exact primitives, ``Curve.pieces``:
+    kind, parameters, standard errors, parameter domain; [] for a free-form curve),
+    point sequences and skeletons. ``inferred`` flags what was inferred, not measured:
+    a curve's parameter intervals [[u0, u1], …], a skeleton's per-branch segment flags.
+    ``meta`` is the provenance (source file, CRS, offset, section, method chain, σ̂)."""
     for v in values:
         arr = v.control if isinstance(v, Curve) else v.xyz if isinstance(v, Points) else \
             v.nodes
         if not np.isfinite(arr).all():
             raise InputError("export.json: non-finite coordinates; nothing was written")
-    doc = {"format": JSON_FORMAT, "version": 2,
+    doc = {"format": JSON_FORMAT, "version": 3,
            "items": [curve_json(v, ly) for v, ly in zip(values, layers)]}
     text = json.dumps(doc, allow_nan=False)
     final = os.path.abspath(path)
