@@ -1,6 +1,7 @@
 """Open the HBIM demo's drawings in independent readers and report what each saw.
 
-    python benchmarks/interop.py [--scan-points N] [--sections N] [--png DIR] [FILE ...]
+    python benchmarks/interop.py [--scan-points N] [--sections N] [--png DIR]
+                                 [--case all|demos|primitives] [FILE ...]
 
 Without files, runs both HBIM demos (through the engine and its cache;
 ``--scan-points`` / ``--sections`` make a smaller run for a quick check) into a
@@ -18,6 +19,12 @@ scan the first saved — and checks every drawing and point cloud they write:
   screenshot.
 - Point clouds (the PLY scan demo (a) saves; any PLY/LAS/LAZ/E57/text file given):
   the point count by the format's own library, and the points CloudCompare loaded.
+
+Then (``--case primitives`` alone) the primitives case (:func:`write_primitives`): arch
+sections made of exact lines, arcs and ellipses, written as DXF LINE/ARC/CIRCLE/ELLIPSE,
+IFC composite curves of trimmed conics, 3DM arc/line curves and SVG arc commands, in
+3D section planes and in plan. CloudCompare loads DXF polylines, LINEs and ARCs (each
+as a polyline; CIRCLE, ELLIPSE and SPLINE it does not read), which the check expects.
 
 In each run's folder, every reader must see the same number of inferred pieces (the
 stretches Trend's bridges inferred across occlusion gaps), each on a dashed
@@ -87,6 +94,70 @@ def run_demo(scan_points: int | None, sections: int | None, out: Path) -> list[P
     return [*(out / f for f in drawings), scan, *(out / "from_file" / f for f in drawings)]
 
 
+def _shifted(piece, dx: float):
+    """A primitive moved by dx along x (plane coordinates)."""
+    from dataclasses import replace
+
+    move = np.array([dx, 0.0])
+    if piece.kind == "line":
+        return replace(piece, start=piece.start + move, end=piece.end + move)
+    return replace(piece, centre=piece.centre + move)
+
+
+def write_primitives(out: Path) -> list[Path]:
+    """The primitives case: five sections made of exact lines, arcs and elliptical arcs
+    (curveflow.nodes.arch's semicircular, pointed, three-centred and elliptical arches
+    with their jambs, and a full-circle column section), the pointed arch with an
+    inferred stretch across its crown, written through the export nodes into
+    ``out/primitives``:
+
+    - ``arches.dxf`` (``both``), ``.ifc``, ``.3dm``: each section in its own vertical
+      plane at 30° to the x axis, 6 apart, in world coordinates (so the DXF arcs need
+      their OCS; LibreCAD, which is 2D, draws them in plan);
+    - ``arches_plan.dxf`` and ``.svg``: the same sections side by side in one plane
+      (2D), which LibreCAD and Chromium draw as arcs.
+    """
+    from curveflow.nodes.arch.shapes import arch_pieces, with_jambs
+    from curveflow.nodes.export import nodes as ex
+    from curveflow.nodes.primitives.nurbs import chain_curve
+    from curveflow.nodes.primitives.pieces import Arc
+    from curveflow.nodes.types import Curve, Frame
+
+    out = out / "primitives"
+    out.mkdir(parents=True, exist_ok=True)
+    u = np.array([np.cos(np.pi / 6), np.sin(np.pi / 6), 0.0])
+    chains = {"semicircular": with_jambs(arch_pieces("semicircular", 4.0), 1.5),
+              "pointed": with_jambs(arch_pieces("pointed_equilateral", 4.0), 1.5),
+              "three_centred": with_jambs(arch_pieces("three_centred", 4.0), 1.5),
+              "elliptical": with_jambs(arch_pieces("elliptical", 4.0), 1.5),
+              "column": [Arc([0.0, 1.0], 0.6, 0.0, 2 * np.pi)]}
+
+    def curve(pieces, name, frame):
+        c = chain_curve(pieces, closed=name == "column", frame=frame)
+        if name != "pointed":
+            return c
+        a, b = c.domain
+        return Curve(c.knots, c.control, 2, False, frame, weights=c.weights,
+                     pieces=c.pieces, inferred=np.array([[a + 0.45 * (b - a),
+                                                          a + 0.55 * (b - a)]]))
+
+    layers = [f"section_{i:03d}_{name}" for i, name in enumerate(chains)]
+    world = [curve(pieces, name, Frame(6.0 * i * np.array([-u[1], u[0], 0.0]), u,
+                                       np.array([0.0, 0.0, 1.0])))
+             for i, (name, pieces) in enumerate(chains.items())]
+    plan = [curve([_shifted(p, 6.0 * i) for p in pieces], name, None)
+            for i, (name, pieces) in enumerate(chains.items())]
+    files = []
+    for spec, name, curves in ((ex.export_dxf, "arches.dxf", world),
+                               (ex.export_ifc, "arches.ifc", world),
+                               (ex.export_3dm, "arches.3dm", world),
+                               (ex.export_dxf, "arches_plan.dxf", plan),
+                               (ex.export_svg, "arches_plan.svg", plan)):
+        spec.run(spec.params(path=str(out / name)), curves=curves, layers=layers)
+        files.append(out / name)
+    return files
+
+
 def _inferred_layer(name: str) -> bool:
     return name.endswith("_inferred")
 
@@ -114,6 +185,10 @@ def dxf_python(path: Path) -> dict:
             "inferred_splines_dxfgrabber": sum(e.dxftype == "SPLINE" and
                                                _inferred_layer(e.layer)
                                                for e in grabbed.entities),
+            "inferred_primitives": len(msp.query("LINE ARC CIRCLE ELLIPSE").filter(
+                lambda e: _inferred_layer(e.dxf.layer))),
+            "inferred_copies": sum(e.dxf.layer.endswith("_inferred_polyline")
+                                   for e in polylines),
             "extmin": list(doc.header["$EXTMIN"]), "extmax": list(doc.header["$EXTMAX"])}
 
 
@@ -274,7 +349,10 @@ def svg_check(path: Path, work: Path, png_dir: Path | None) -> dict:
 def _inferred_count(name: str, res: dict) -> int | None:
     """The number of inferred pieces a reader saw in one file (None: not counted)."""
     if name.endswith(".dxf"):
-        return res["python"]["inferred_splines"]
+        # a primitive curve's inferred piece may be several entities (LINE, ARC, …):
+        # count the polyline copies (one per piece) where the file has them
+        py = res["python"]
+        return py["inferred_copies"] or py["inferred_splines"]
     if name.endswith((".ifc", ".3dm")):
         return res["inferred"]
     if name.endswith(".svg"):
@@ -296,22 +374,33 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--png", type=Path, default=None, help="keep LibreCAD's page and "
                     "Chromium's picture of the SVG here")
     ap.add_argument("--json", type=Path, default=None, help="write the results here")
+    ap.add_argument("--case", choices=("all", "demos", "primitives"), default="all",
+                    help="without files: the HBIM demos, the primitives case, or both")
     args = ap.parse_args(argv)
     results: dict[str, dict] = {}
     ok = True
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        files = args.files or run_demo(args.scan_points, args.sections, tmp / "out")
+        files = list(args.files)
+        if not files:
+            if args.case in ("all", "demos"):
+                files += run_demo(args.scan_points, args.sections, tmp / "out")
+            if args.case in ("all", "primitives"):
+                files += write_primitives(tmp / "out")
         for i, path in enumerate(files):
             work = tmp / f"w{i}_{path.name}"
             work.mkdir()
-            png = args.png if path.parent == files[0].parent else None  # one of each
+            # one of each: demo (a)'s pictures, and the primitives case's
+            png = args.png if path.parent in (files[0].parent, tmp / "out" / "primitives") \
+                else None
             if path.suffix == ".dxf":
                 res = {"python": dxf_python(path), "cloudcompare": cloudcompare(path, work),
                        "librecad": librecad(path, work, png)}
                 cc, lc = res["cloudcompare"], res["librecad"]
-                if cc["installed"]:
-                    ok &= cc["loaded"] and cc["polylines"] == res["python"]["polylines"]
+                if cc["installed"]:  # it loads polylines, LINEs and ARCs, as polylines
+                    ez = res["python"]["ezdxf"]
+                    ok &= cc["loaded"] and cc["polylines"] == res["python"]["polylines"] + \
+                        ez.get("LINE", 0) + ez.get("ARC", 0)
                 if lc["installed"]:
                     ok &= lc.get("pdf", False) and lc["ink_pixels"] > 0 and \
                         max(lc["covers_width"], lc["covers_height"]) > 0.5
