@@ -536,3 +536,38 @@ def test_primitive_items_carry_trimmed_pieces():
     assert [it.kind for it in items] == ["primitives"] * 3
     assert [len(it.pieces) for it in items] == [5, 1, 1]
     assert all("plane" in p for it in items for p in it.pieces)
+
+
+def test_clockwise_wide_ellipse_in_dxf_ifc_3dm(tmp_path):
+    """An elliptical arch (a > b, turning clockwise) lands on its ellipse in every
+    reader: DXF ELLIPSE (major axis a, no parameter shift), IFC IfcEllipse (SameSense
+    false), 3DM rational NurbsCurve."""
+    import ifcopenshell
+    import rhino3dm
+
+    (piece,) = arch_pieces("elliptical", span=3.0, rise=1.0)
+    assert piece.a > piece.b and piece.sweep < 0
+    c = chain_curve([piece], frame=FRAME)
+
+    def on_ellipse(xyz):
+        xyz = np.asarray(xyz, dtype=np.float64)
+        assert np.abs((xyz - FRAME.origin) @ NORMAL).max() < 1e-9
+        assert piece.foot(FRAME.to_2d(xyz))[1].max() < 1e-9
+
+    doc = read_dxf(_run(ex.export_dxf, tmp_path / "e.dxf", [c], entities="spline"))
+    (e,) = doc.modelspace()
+    assert e.dxftype() == "ELLIPSE" and e.dxf.ratio == pytest.approx(piece.b / piece.a)
+    tool = e.construction_tool()
+    pts = np.array(list(tool.vertices(np.linspace(tool.start_param, tool.end_param, 40))))
+    on_ellipse(pts)
+    _same_ends((pts[0], pts[-1]), piece)
+    f = ifcopenshell.open(_run(ex.export_ifc, tmp_path / "e.ifc", [c]))
+    _validate(f)
+    (seg,) = f.by_type("IfcCompositeCurveSegment")
+    assert seg.SameSense is False and seg.ParentCurve.BasisCurve.is_a("IfcEllipse")
+    (shown,) = _shown(f).values()
+    on_ellipse(shown)
+    m = rhino3dm.File3dm.Read(_run(ex.export_3dm, tmp_path / "e.3dm", [c]))
+    g = next(iter(m.Objects)).Geometry
+    d = g.Domain
+    on_ellipse([[p.X, p.Y, p.Z] for p in (g.PointAt(t) for t in np.linspace(d.T0, d.T1, 40))])
