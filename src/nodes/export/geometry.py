@@ -279,10 +279,6 @@ def _finite(arr: np.ndarray, what: str) -> None:
 
 
 def _curve_items(c: Curve, layer: str, props: Mapping[str, Any]) -> list[Item]:
-    if c.rational:  # the writers know plain B-splines only: a polyline within 1e-6 × size
-        pts = polyline_of(c, 1e-6 * size_of(c.control))
-        return [Item(layer, points=pts[:-1] if c.closed else pts, closed=c.closed,
-                     props=_polyline_props(pts[:-1] if c.closed else pts, c.closed, props))]
     inferred = getattr(c, "inferred", None)
     pieces = split_curve(c, inferred) if inferred is not None and len(inferred) else \
         [(c, False)]
