@@ -150,6 +150,7 @@ def test_every_curve_node_accepts_a_primitives_curve(section, fitted, tmp_path) 
         "export.svg": ({"path": str(tmp_path / "c.svg")}, {"curves": [curve]}),
         "export.json": ({"path": str(tmp_path / "c.json")}, {"curves": [curve]}),
         "export.lengths": ({"path": str(tmp_path / "l.md")}, {"curves": [curve]}),
+        "analyze.arch": ({}, {"curves": [curve]}),
     }
     missing = [n for n in taking if n not in calls]
     assert not missing, f"nodes taking a Curve not covered here: {missing}"
