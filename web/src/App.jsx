@@ -362,13 +362,15 @@ function Editor() {
   // so that no wire is left undrawn for want of its handles
   const updateNodeInternals = useUpdateNodeInternals();
   const boxKey = `${catalogue.size}|${Object.keys(doc.nodes).join(",")}`;
+  const edges = useMemo(() => edgesOf(doc, catalogue), [doc, catalogue]);
+  // measured on the next frame and once more after the boxes settled (a box's handles
+  // can appear after its first paint, when its spec or state arrives)
   useEffect(() => {
     const ids = Object.keys(docRef.current.nodes);
     const frame = requestAnimationFrame(() => updateNodeInternals(ids));
-    return () => cancelAnimationFrame(frame);
-  }, [boxKey, updateNodeInternals]);
-
-  const edges = useMemo(() => edgesOf(doc, catalogue), [doc, catalogue]);
+    const settled = setTimeout(() => updateNodeInternals(ids), 300);
+    return () => { cancelAnimationFrame(frame); clearTimeout(settled); };
+  }, [boxKey, edges, updateNodeInternals]);
   const [rfEdges, setRfEdges] = useState([]);
   useEffect(() => setRfEdges((prev) => {
     const sel = new Set(prev.filter((e) => e.selected).map((e) => e.id));
