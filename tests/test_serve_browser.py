@@ -33,8 +33,10 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
+from urllib.parse import urlparse
 
 import numpy as np
 import pytest
@@ -1000,6 +1002,30 @@ def test_a_list_port_takes_several_wires(small: Any, served: Served) -> None:
     assert page.locator(".react-flow__edge[data-id^='cloud.points->trend.points']").count() == 0
 
 
+@contextmanager
+def edits_held(page: Any) -> Iterator[None]:
+    """The page's graph edits (PUT /api/graph) held back until the block ends, so what
+    the page shows inside it is what it shows before the server has been told."""
+    held: list[Any] = []
+
+    def hold(route: Any) -> None:
+        if route.request.method == "PUT":
+            held.append(route)
+        else:
+            route.continue_()
+
+    def is_graph(url: str) -> bool:
+        return urlparse(url).path == "/api/graph"
+
+    page.route(is_graph, hold)
+    try:
+        yield
+    finally:
+        page.unroute(is_graph, hold)
+        for route in held:
+            route.continue_()
+
+
 def test_the_page_never_shows_a_result_for_parameters_it_no_longer_has(
         small: Any, served: Served) -> None:
     page = small
@@ -1009,19 +1035,20 @@ def test_the_page_never_shows_a_result_for_parameters_it_no_longer_has(
     info = page.locator(".preview-info")
     assert info.inner_text() == "400 points"
     n = field(page, "n").locator(".number-box")
-    n.fill("500")
-    n.press("Enter")
-    # at once, before the server has even been told
-    assert info.inner_text() == "No result for the current parameters yet (stale)."
-    assert statuses(page)["cloud"] == "stale" and statuses(page)["trend"] == "stale"
+    with edits_held(page):  # at once, before the server has even been told
+        n.fill("500")
+        n.press("Enter")
+        assert info.inner_text() == "No result for the current parameters yet (stale)."
+        assert statuses(page)["cloud"] == "stale" and statuses(page)["trend"] == "stale"
     wait_until(lambda: info.inner_text() == "500 points", 60)
     # undo and redo change parameters too (keys pressed on the selected box, so the
     # preview stays)
     for keys, before, after in (("Control+z", "500", "400"), ("Control+Shift+z", "400", "500")):
         node(page, "cloud").locator(".node-head").click()
-        page.keyboard.press(keys)
-        assert info.inner_text() != f"{before} points", keys
-        assert statuses(page)["trend"] == "stale", keys
+        with edits_held(page):
+            page.keyboard.press(keys)
+            assert info.inner_text() != f"{before} points", keys
+            assert statuses(page)["trend"] == "stale", keys
         wait_until(lambda a=after: info.inner_text() == f"{a} points", 60)
         assert served.graph()["nodes"]["cloud"]["params"]["n"] == int(after)
 
