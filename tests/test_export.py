@@ -10,6 +10,8 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 from dxf_readback import read_dxf
+from ifc_readback import shown_curves as _shown
+from ifc_readback import validate_ifc as _validate
 from scipy.interpolate import BSpline, make_interp_spline
 from scipy.spatial import cKDTree
 
@@ -224,30 +226,8 @@ def _eval_ifc_bspline(e) -> BSpline:
     return BSpline(knots, ctrl, e.Degree)
 
 
-def _validate(f) -> None:
-    import ifcopenshell.validate
-
-    logger = ifcopenshell.validate.json_logger()
-    ifcopenshell.validate.validate(f, logger, express_rules=True)
-    assert logger.statements == []
 
 
-def _shown(f) -> dict[int, np.ndarray]:
-    """What IfcOpenShell's geometry iterator (curves on) draws: product id → vertices."""
-    import ifcopenshell.geom
-
-    st = ifcopenshell.geom.settings()
-    st.set("dimensionality", ifcopenshell.ifcopenshell_wrapper.CURVES)
-    st.set("use-world-coords", True)
-    it = ifcopenshell.geom.iterator(st, f, 1)
-    out = {}
-    if it.initialize():
-        while True:
-            sh = it.get()
-            out[sh.id] = np.array(sh.geometry.verts).reshape(-1, 3)
-            if not it.next():
-                break
-    return out
 
 
 def test_ifc_round_trip_and_validates(tmp_path):

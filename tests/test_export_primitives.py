@@ -12,6 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from dxf_readback import read_dxf
+from ifc_readback import shown_curves as _shown
+from ifc_readback import validate_ifc as _validate
 from scipy.interpolate import BSpline
 
 from curveflow.nodes.arch.shapes import arch_pieces, with_jambs
@@ -330,29 +332,8 @@ def test_trim_pieces_cut_on_the_curve():
 
 # ----------------------------------------------------------------- primitives: IFC
 
-def _validate(f) -> None:
-    import ifcopenshell.validate
-
-    logger = ifcopenshell.validate.json_logger()
-    ifcopenshell.validate.validate(f, logger, express_rules=True)
-    assert logger.statements == []
 
 
-def _shown(f) -> dict[int, np.ndarray]:
-    import ifcopenshell.geom
-
-    st = ifcopenshell.geom.settings()
-    st.set("dimensionality", ifcopenshell.ifcopenshell_wrapper.CURVES)
-    st.set("use-world-coords", True)
-    it = ifcopenshell.geom.iterator(st, f, 1)
-    out = {}
-    if it.initialize():
-        while True:
-            sh = it.get()
-            out[sh.id] = np.array(sh.geometry.verts).reshape(-1, 3)
-            if not it.next():
-                break
-    return out
 
 
 def test_ifc_composite_of_trimmed_conics_and_lines(tmp_path):
