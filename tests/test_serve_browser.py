@@ -1026,10 +1026,23 @@ def edits_held(page: Any) -> Iterator[None]:
             route.continue_()
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "measured 2026-12-16: on fresh clones the edited box read 'executed', not 'stale', "
-    "right after the edit in 3 of 4 runs, even with the edit held back: the page does "
-    "not always mark the edited node stale at once (a bug, not yet found)"))
+def press_and_read(target: Any, key: str, ctrl: bool = False, shift: bool = False,
+                   ) -> dict[str, Any]:
+    """Press ``key`` on ``target`` and read the preview's text and the boxes' states in
+    the same task, once the microtasks the key queued have run: what the page shows
+    before the browser runs anything else (a frame, a timer, a message). A state that
+    reached the boxes only in a later task would be missed here, as a user would see
+    it late."""
+    return target.evaluate("""async (el, [key, ctrl, shift]) => {
+        el.dispatchEvent(new KeyboardEvent("keydown",
+            {key, ctrlKey: ctrl, shiftKey: shift, bubbles: true}));
+        for (let i = 0; i < 5; i++) await Promise.resolve();
+        const statuses = Object.fromEntries([...document.querySelectorAll(
+            ".react-flow__node .node")].map((e) => [e.dataset.node, e.dataset.status]));
+        return {info: document.querySelector(".preview-info").innerText, statuses};
+    }""", [key, ctrl, shift])
+
+
 def test_the_page_never_shows_a_result_for_parameters_it_no_longer_has(
         small: Any, served: Served) -> None:
     page = small
@@ -1041,18 +1054,19 @@ def test_the_page_never_shows_a_result_for_parameters_it_no_longer_has(
     n = field(page, "n").locator(".number-box")
     with edits_held(page):  # at once, before the server has even been told
         n.fill("500")
-        n.press("Enter")
-        assert info.inner_text() == "No result for the current parameters yet (stale)."
-        assert statuses(page)["cloud"] == "stale" and statuses(page)["trend"] == "stale"
+        seen = press_and_read(n, "Enter")
+        assert seen["info"] == "No result for the current parameters yet (stale)."
+        assert seen["statuses"]["cloud"] == "stale" and seen["statuses"]["trend"] == "stale"
     wait_until(lambda: info.inner_text() == "500 points", 60)
     # undo and redo change parameters too (keys pressed on the selected box, so the
     # preview stays)
-    for keys, before, after in (("Control+z", "500", "400"), ("Control+Shift+z", "400", "500")):
-        node(page, "cloud").locator(".node-head").click()
+    for shift, before, after in ((False, "500", "400"), (True, "400", "500")):
+        head = node(page, "cloud").locator(".node-head")
+        head.click()
         with edits_held(page):
-            page.keyboard.press(keys)
-            assert info.inner_text() != f"{before} points", keys
-            assert statuses(page)["trend"] == "stale", keys
+            seen = press_and_read(head, "z", ctrl=True, shift=shift)
+            assert seen["info"] != f"{before} points", shift
+            assert seen["statuses"]["trend"] == "stale", shift
         wait_until(lambda a=after: info.inner_text() == f"{a} points", 60)
         assert served.graph()["nodes"]["cloud"]["params"]["n"] == int(after)
 

@@ -6,7 +6,7 @@ import {
   Background, Controls, MiniMap, ReactFlow, ReactFlowProvider, applyNodeChanges, useReactFlow,
   useUpdateNodeInternals,
 } from "@xyflow/react";
-import { useCallback, useEffect, useMemo, useRef, useState } from "react";
+import { useCallback, useEffect, useLayoutEffect, useMemo, useRef, useState } from "react";
 import { api, problemsOf } from "./api.js";
 import { setStyle, statusColour, typeColour } from "./colours.js";
 import * as G from "./graphdoc.js";
@@ -333,8 +333,10 @@ function Editor() {
 
   // React Flow's nodes follow the document; their measured sizes and selection stay,
   // and a node whose declaration, state and problems did not change keeps its data
-  // object, so its box does not re-render.
-  useEffect(() => {
+  // object, so its box does not re-render. A layout effect: its update is rendered before
+  // the browser does anything else, so a box never shows a state the page has left (an
+  // edit's "stale" reaches the boxes with the edit, not a task later).
+  useLayoutEffect(() => {
     setRfNodes((prev) => {
       const old = new Map(prev.map((n) => [n.id, n]));
       return Object.entries(doc.nodes).map(([id, decl]) => {
