@@ -212,13 +212,16 @@ def test_shipped_graph_writes_table_drawing_and_dxf(tmp_path) -> None:
 def test_exact_nurbs_arc_goes_on_exactly() -> None:
     """A primitives arc (rational quadratic) is continued by an exact rational arc of
     the same circle: radius to round-off, a handful of control points, the measured
-    part and its parameters untouched; the primitive pieces are dropped."""
+    part and its parameters untouched; the primitive piece is kept and each added arc
+    is a piece of its own, marked inferred."""
     from curveflow.nodes.primitives.nurbs import chain_curve
     from curveflow.nodes.primitives.pieces import Arc
 
     arc = chain_curve([Arc(CENTRE, R, 0.3, 2.0)])
     out = extend_curve(arc, start=0.5, end=0.8)
-    assert out.weights is not None and out.pieces == () and len(out.control) < 20
+    assert out.weights is not None and len(out.control) < 20
+    assert [p.get("inferred", False) for p in out.pieces] == [True, False, True]
+    assert out.pieces[1] == arc.pieces[0]
     old = np.linspace(*arc.domain, 333)
     np.testing.assert_allclose(out.evaluate(old), arc.evaluate(old), atol=1e-14)
     for lo, hi in out.inferred:
@@ -228,3 +231,86 @@ def test_exact_nurbs_arc_goes_on_exactly() -> None:
     np.testing.assert_allclose(at.curvature, 1 / R, rtol=1e-9)  # G2 at the joint
     assert out.inferred_length() == pytest.approx(1.3, rel=1e-6)
     assert out.domain[0] < arc.domain[0] and out.inferred[-1][1] == arc.domain[0]
+
+
+def _fitted(kind: str, jamb: float, seed: int, exact: bool = False) -> Curve:
+    """A fit.primitives curve of a synthetic arch section (``exact``: the chain of the
+    true pieces)."""
+    from curveflow.nodes.arch.synth import arch_sample
+    from curveflow.nodes.primitives.nodes import fit_primitives_node
+    from curveflow.nodes.primitives.nurbs import chain_curve
+    from curveflow.nodes.types import Points
+
+    s = arch_sample(kind, n=700, sigma=0.005, seed=seed, jamb=jamb)
+    if exact:
+        return chain_curve(s.pieces)
+    spec = fit_primitives_node
+    (curve,) = spec.run(spec.params(), points=Points(s.xyz, ordered=True))["curves"]
+    return curve
+
+
+@pytest.mark.parametrize(("kind", "jamb", "seed", "exact", "ends"), [
+    ("segmental", 0.5, 41, False, ("line", "line")),  # jambs: the end lines go on
+    ("segmental", 0.0, 42, False, ("arc", "arc")),  # springings: the end arcs' circles
+    ("elliptical", 0.0, 43, True, ("ellipse", "ellipse")),  # osculating circles
+])
+def test_pieces_are_kept_and_the_extension_is_an_inferred_piece(kind, jamb, seed, exact,
+                                                                ends):
+    from curveflow.nodes.primitives.pieces import Arc, Line, piece_from_json
+
+    curve = _fitted(kind, jamb, seed, exact)
+    assert (curve.pieces[0]["kind"], curve.pieces[-1]["kind"]) == ends
+    out = extend_curve(curve, start=0.1, end=0.2)
+    # the fitted pieces are kept as they were, one inferred piece added at each end
+    assert out.pieces[1:-1] == curve.pieces
+    assert [p.get("inferred", False) for p in out.pieces] == [
+        True, *[False] * len(curve.pieces), True]
+    (e0, e1), (s0, s1) = out.inferred[-2:]
+    assert out.pieces[0]["domain"] == [s0, s1] and out.pieces[-1]["domain"] == [e0, e1]
+    u = np.linspace(*curve.domain, 500)
+    np.testing.assert_allclose(out.evaluate(u), curve.evaluate(u), atol=1e-14)
+    for j, want, length, at_end in ((-1, 0.2, -1, True), (0, 0.1, 0, False)):
+        new, old = piece_from_json(out.pieces[j]), piece_from_json(curve.pieces[length])
+        assert new.length == pytest.approx(want, rel=1e-12)
+        # the NURBS is the new piece: its points lie on it, its ends are the piece's
+        lo, hi = out.pieces[j]["domain"]
+        assert new.foot(out.evaluate(np.linspace(lo, hi, 300)))[1].max() < 1e-12
+        joint = old.end if at_end else old.start
+        assert np.linalg.norm((new.start if at_end else new.end) - joint) < 1e-12
+        # what it continues: the same line, the same circle, the osculating circle
+        if isinstance(old, Line):
+            assert isinstance(new, Line)
+            d_old = (old.end - old.start) / old.length
+            d_new = (new.end - new.start) / new.length
+            assert d_old @ d_new == pytest.approx(1.0, abs=1e-12)
+        elif isinstance(old, Arc):
+            assert isinstance(new, Arc) and new.radius == pytest.approx(old.radius, rel=1e-12)
+            np.testing.assert_allclose(new.centre, old.centre, atol=1e-12)
+            assert np.sign(new.sweep) == np.sign(old.sweep)
+        else:
+            f = np.array([1.0 if at_end else 0.0])
+            assert isinstance(new, Arc)
+            assert 1 / new.radius == pytest.approx(abs(old.curvature(f)[0]), rel=1e-9)
+        t_old = old.tangent(np.array([1.0 if at_end else 0.0]))[0]
+        t_new = new.tangent(np.array([0.0 if at_end else 1.0]))[0]
+        assert t_old @ t_new == pytest.approx(1.0, abs=1e-12)  # G1 at the joint
+
+
+def test_extended_primitives_export_as_exact_lines_and_arcs(tmp_path) -> None:
+    """The DXF of an extended primitives curve holds LINE/ARC entities only, the added
+    ones on the inferred layer, on the same circle as the end arc."""
+    ezdxf = pytest.importorskip("ezdxf")
+    from curveflow.nodes.export.nodes import export_dxf
+
+    curve = _fitted("segmental", 0.0, 44)
+    out = extend_curve(curve, start=0.1, end=0.1)
+    path = str(tmp_path / "ext.dxf")
+    export_dxf.run(export_dxf.params(path=path, entities="spline"), curves=[out],
+                   layers=["arch"])
+    msp = ezdxf.readfile(path).modelspace()
+    kinds = sorted((e.dxftype(), e.dxf.layer) for e in msp)
+    assert kinds == [("ARC", "arch"), ("ARC", "arch_inferred"), ("ARC", "arch_inferred")]
+    (arc,) = [e for e in msp if e.dxf.layer == "arch"]
+    for e in msp:
+        np.testing.assert_allclose(tuple(e.dxf.center), tuple(arc.dxf.center), atol=1e-12)
+        assert e.dxf.radius == pytest.approx(arc.dxf.radius, rel=1e-12)

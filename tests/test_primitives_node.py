@@ -185,8 +185,6 @@ def test_every_curve_node_accepts_a_primitives_curve(section, fitted, tmp_path) 
         curve.length(), rel=1e-4)
 
 
-@pytest.mark.xfail(strict=True, reason="measured 2026-12-16: the DXF's exact entities lie up "
-                   "to 1.6e-5 from the fitted primitives (target 1e-3 σ = 5e-6)")
 def test_the_dxf_draws_the_exact_primitives(fitted, tmp_path) -> None:
     """What the DXF draws lies on the curve (a reader that ignored the weights would not)."""
     (curve,) = fitted["curves"]
@@ -197,21 +195,47 @@ def test_the_dxf_draws_the_exact_primitives(fitted, tmp_path) -> None:
     assert np.min([p.foot(drawn)[1] for p in exact], axis=0).max() < 1e-3 * SIGMA
 
 
+def _entity_points(e, count: int = 2000) -> np.ndarray | None:
+    """(count, 2) points on one DXF curve entity, evaluated exactly as ezdxf constructs
+    it: ARC, CIRCLE and ELLIPSE at their own angles or parameters, SPLINE by its NURBS
+    (weights included), LINE between its ends, a polyline through its virtual LINE and
+    ARC entities (bulges). Not ezdxf's ``path`` module: it turns arcs into cubic
+    Béziers (a 62° arc of radius 0.6 is off by 1.6e-5), which would measure the
+    approximation, not the file."""
+    kind = e.dxftype()
+    if kind == "LINE":
+        f = np.linspace(0.0, 1.0, count)[:, None]
+        a, b = np.array(e.dxf.start)[:2], np.array(e.dxf.end)[:2]
+        return a + f * (b - a)
+    if kind == "ARC":
+        vs = e.vertices(e.angles(count))
+    elif kind == "CIRCLE":
+        vs = e.vertices(np.linspace(0.0, 360.0, count))
+    elif kind == "ELLIPSE":
+        vs = e.vertices(e.params(count))
+    elif kind == "SPLINE":
+        tool = e.construction_tool()
+        vs = tool.points(np.linspace(0.0, tool.max_t, count))
+    elif kind in ("LWPOLYLINE", "POLYLINE"):
+        parts = [_entity_points(v, count) for v in e.virtual_entities()]
+        parts = [p for p in parts if p is not None]
+        return np.vstack(parts) if parts else None
+    else:
+        return None
+    return np.array([(v.x, v.y) for v in vs])
+
+
 def _dxf_points(path) -> np.ndarray:
-    """Points on every exact curve entity of a DXF (not the hidden polyline copies), as
-    ezdxf constructs them (SPLINE with its weights, ARC, LINE, ELLIPSE, bulges)."""
+    """Points on every exact curve entity of a DXF (not the hidden polyline copies)."""
     import ezdxf
-    from ezdxf import path as dxfpath
 
     pts = []
     for e in ezdxf.readfile(str(path)).modelspace():
         if e.dxf.layer.endswith("_polyline"):
             continue  # the hidden fallback copies, within export.dxf's documented tolerance
-        try:
-            p = dxfpath.make_path(e)
-        except TypeError:
-            continue
-        pts.append(np.array([(v.x, v.y) for v in p.flattening(1e-7)]))
+        got = _entity_points(e)
+        if got is not None:
+            pts.append(got)
     assert pts, "the DXF holds no curve"
     return np.vstack(pts)
 

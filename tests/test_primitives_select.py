@@ -25,11 +25,7 @@ def _structure(pieces) -> tuple[tuple[str, ...], tuple[bool, ...]]:
     ("segmental", {}),
     ("pointed_equilateral", {}),
     ("horseshoe", {}),
-    pytest.param("semicircular", {"outliers": 0.03}, marks=pytest.mark.xfail(
-        run=False, strict=True,
-        reason="measured 2026-12-16: with 3 % spike outliers fit_primitives does not finish "
-               "(> 25 min on one 2,500-point case, stuck in the final chain fit of ~50 "
-               "pieces; 734 s in bench_arch); not run until the outlier path is fixed")),
+    ("semicircular", {"outliers": 0.03}),
     ("segmental", {"jamb": 0.0}),
 ])
 def test_structure_and_parameters_of_arches(kind, extra) -> None:
@@ -80,3 +76,26 @@ def test_bad_params_are_input_errors() -> None:
         fit_primitives(xy, 0.0)
     with pytest.raises(InputError, match="points"):
         fit_primitives(xy[:3], 0.01)
+
+
+@pytest.mark.parametrize(("kind", "seed", "rel", "outliers"), [
+    ("segmental", 5, 0.005, 0.05),
+    ("pointed_drop", 6, 0.01, 0.03),
+    ("horseshoe", 7, 0.005, 0.1),
+])
+def test_outliers_are_found_before_the_segmentation(kind, seed, rel, outliers) -> None:
+    """Spikes do not make pieces: the robust segmentation finds the pieces the clean
+    points give, keeps no outlier farther than 4σ from the true curve and drops almost
+    no clean point."""
+    from curveflow.nodes.geometry import polyline_distance
+    from curveflow.nodes.primitives.robust import robust_segmentation
+    from curveflow.nodes.primitives.segment import segment_sequence
+
+    s = arch_sample(kind, n=1500, sigma=rel, seed=seed, outliers=outliers)
+    got = robust_segmentation(s.xyz, rel)
+    clean = segment_sequence(s.xyz[~s.outlier], rel)
+    assert [g.kind for g in got.segments] == [c.kind for c in clean]
+    assert got.first > len(got.segments)  # on all the points, the outliers made pieces
+    near = polyline_distance(s.xyz, [s.reference]) <= 4 * rel
+    assert not (got.inliers & s.outlier & ~near).any()
+    assert (~got.inliers[~s.outlier]).mean() < 0.005

@@ -42,9 +42,18 @@ A 2D quadratic curve (the exact NURBS of :mod:`curveflow.nodes.primitives`, or a
 clamped degree-2 curve) gets its circle exactly instead: the rational arc of
 :func:`~curveflow.nodes.primitives.nurbs.chain_to_nurbs` appended at a knot of
 multiplicity 2 (the shared end point, its homogeneous weight matched), G2 geometrically
-since the arc has the end's tangent and curvature; the result is rational. Primitive
-``pieces`` are dropped (the extended curve is no longer the chain they describe), so
-the exporters write it as a spline.
+since the arc has the end's tangent and curvature; the result is rational.
+
+A 2D curve made of primitives (``Curve.pieces``, from ``fit.primitives``) keeps them
+all, untouched, and gains one piece per extended end, marked ``"inferred": true``, whose
+exact NURBS is appended the same way: past an end line, the same line produced; past an
+end arc, an arc of the same circle (its centre and radius as fitted, not re-derived
+from the spline); past an elliptical arc, its osculating circle (the ellipse's own
+curvature changes along it: continuing the end curvature, as above). The new piece's
+parameter interval is its arc length, as in :func:`~curveflow.nodes.primitives.nurbs.
+chain_to_nurbs`, so exporters still draw exact LINE/ARC entities (the extension on the
+inferred layer). A 3D curve's pieces (after ``curve.to_3d``) are dropped: it is
+extended as a spline.
 
 The added parameter intervals are appended to ``Curve.inferred`` (the exporters put
 them on the dashed ``…_inferred`` layers). A start is extended by reversing the curve,
@@ -54,6 +63,7 @@ extending its end and reversing back, so the original parameter values are kept.
 from __future__ import annotations
 
 from dataclasses import replace
+from typing import Any
 
 import numpy as np
 from scipy.interpolate import BSpline
@@ -128,40 +138,83 @@ def _reversed(curve: Curve, pivot: float) -> Curve:
     return _from_homogeneous(curve, pivot - curve.knots[::-1], hom[::-1], w is not None, iv)
 
 
+def _quadratic_end(curve: Curve) -> bool:
+    """A 2D degree-2 curve clamped at its end (an exact piece can be appended)."""
+    b = curve.domain[1]
+    return curve.dim == 2 and curve.degree == 2 and bool(np.all(curve.knots[-3:] == b))
+
+
+def _osculating_arc(end: np.ndarray, tangent: np.ndarray, kappa: float, length: float):
+    """The arc of signed curvature κ ≠ 0 that leaves ``end`` along the unit ``tangent``
+    and runs ``length``."""
+    from curveflow.nodes.primitives.pieces import Arc
+
+    r = 1.0 / abs(kappa)
+    centre = end + np.sign(kappa) * r * np.array([-tangent[1], tangent[0]])
+    start = float(np.arctan2(*(end - centre)[::-1]))
+    return Arc(centre, r, start, np.sign(kappa) * length / r)
+
+
+def _append_piece(curve: Curve, piece, speed: float) -> Curve:
+    """``curve`` (see :func:`_quadratic_end`) with the exact rational quadratic segments
+    of ``piece`` (which starts at the curve's end) appended at a knot of multiplicity
+    2: the shared end point is the curve's last control point, the homogeneous weights
+    of the new segments scaled to match it; the new parameters are the piece's
+    :func:`~curveflow.nodes.primitives.nurbs.chain_to_nurbs` parameters / ``speed``."""
+    from curveflow.nodes.primitives.nurbs import chain_to_nurbs
+
+    b = curve.domain[1]
+    t_new, c_new, w_new, _ = chain_to_nurbs([piece])
+    hom, w = _homogeneous(curve)
+    w_end = float(hom[-1, -1]) if w is not None else 1.0
+    scale = w_end / w_new[0]  # homogeneous weights scale freely: match the shared point
+    added = np.column_stack([c_new[1:] * (scale * w_new[1:])[:, None], scale * w_new[1:]])
+    hom_all = np.vstack([hom if w is not None else np.column_stack([hom, np.ones(len(hom))]),
+                         added])
+    du = t_new[-1] / speed
+    knots = np.concatenate([curve.knots[:-1], b + t_new[3:] / speed])
+    inferred = np.vstack([curve.inferred, [[b, b + du]]])
+    return _from_homogeneous(curve, knots, hom_all, True, inferred)
+
+
 def _exact_arc(curve: Curve, length: float) -> Curve | None:
     """For a 2D quadratic curve clamped at its end with κ > 0 there: the curve with an
     exact rational arc of the osculating circle appended (b at multiplicity 2, the
     shared control point; G2 geometrically, since the arc has the end's tangent and
     curvature); None otherwise (the fitted continuation is used)."""
-    from curveflow.nodes.primitives.nurbs import chain_to_nurbs
-    from curveflow.nodes.primitives.pieces import Arc
-
-    p, (_, b) = curve.degree, curve.domain
-    if curve.dim != 2 or p != 2 or not np.all(curve.knots[-3:] == b):
+    b = curve.domain[1]
+    if not _quadratic_end(curve):
         return None
     at = curve_attributes(curve, np.array([b]))
     k = float(at.signed_curvature[0])
     if not (np.isfinite(k) and k != 0.0):
         return None
-    end, r = at.points[0], 1.0 / abs(k)
-    centre = end + at.normal[0] * r
-    start = float(np.arctan2(*(end - centre)[::-1]))
-    t_arc, c_arc, w_arc, _ = chain_to_nurbs([Arc(centre, r, start, np.sign(k) * length / r)])
-    hom, w = _homogeneous(curve)
-    w_end = float(hom[-1, -1]) if w is not None else 1.0
+    arc = _osculating_arc(at.points[0], at.tangent[0], k, length)
     speed = float(np.linalg.norm(curve.evaluate(np.array([b]), 1)[0]))
-    scale = w_end / w_arc[0]  # homogeneous weights scale freely: match the shared point
-    added = np.column_stack([c_arc[1:] * (scale * w_arc[1:])[:, None], scale * w_arc[1:]])
-    hom_all = np.vstack([hom if w is not None else np.column_stack([hom, np.ones(len(hom))]),
-                         added])
-    du = t_arc[-1] / speed
-    knots = np.concatenate([curve.knots[:-1], b + t_arc[3:] / speed])
-    inferred = np.vstack([curve.inferred, [[b, b + du]]])
-    return _from_homogeneous(curve, knots, hom_all, True, inferred)
+    return _append_piece(curve, arc, speed)
 
 
-def _extend_end(curve: Curve, length: float) -> Curve:
-    """``curve`` with its end prolonged by ``length`` along the osculating helix."""
+def _continuation(piece, length: float):
+    """The piece that goes on ``length`` past the end of ``piece`` (a Line, Arc or
+    EllipseArc): the line produced, the arc's own circle, the ellipse's osculating
+    circle at its end."""
+    from curveflow.nodes.primitives.pieces import Arc, Line
+
+    end = piece.end
+    t = piece.tangent(np.array([1.0]))[0]
+    if isinstance(piece, Line):
+        return Line(end, end + length * t)
+    if isinstance(piece, Arc):
+        return Arc(piece.centre, piece.radius, piece.end_angle,
+                   np.sign(piece.sweep or 1.0) * length / piece.radius)
+    return _osculating_arc(end, t, float(piece.curvature(np.array([1.0]))[0]), length)
+
+
+def _extend_end(curve: Curve, length: float, piece=None) -> Curve:
+    """``curve`` with its end prolonged by ``length`` along the osculating helix, or by
+    the exact ``piece`` (a primitive starting at the end) when given."""
+    if piece is not None and _quadratic_end(curve):
+        return _append_piece(curve, piece, 1.0)
     exact = _exact_arc(curve, length)
     if exact is not None:
         return exact
@@ -302,13 +355,33 @@ def extend_curve(curve: Curve, start: float = 0.0, end: float = 0.0) -> Curve:
     for name, v in (("start", start), ("end", end)):
         if not (np.isfinite(v) and v >= 0):
             raise InputError(f"curve.extend: {name} length must be ≥ 0 (got {v})")
+    from curveflow.nodes.primitives.pieces import piece_from_json
+
+    pieces = tuple(curve.pieces) if curve.dim == 2 and _quadratic_end(curve) else ()
+    added: dict[str, Any] = {}
+    if pieces and end > 0:
+        added["end"] = _continuation(piece_from_json(pieces[-1]), end)
+    if pieces and start > 0:  # built outwards from the reversed first piece
+        added["start"] = _continuation(piece_from_json(pieces[0]).reversed(), start)
     out = curve
     if end > 0:
-        out = _extend_end(out, end)
+        out = _extend_end(out, end, added.get("end"))
     if start > 0:
         pivot = sum(out.domain)  # reversing twice about it keeps the parameters
-        out = _snapped(_reversed(_extend_end(_reversed(out, pivot), start), pivot), out)
-    return out
+        out = _snapped(_reversed(_extend_end(_reversed(out, pivot), start,
+                                             added.get("start")), pivot), out)
+    if not pieces:
+        return out
+    n_old = len(curve.inferred)
+    tagged = {"inferred": True}
+    new = list(pieces)
+    if "end" in added:
+        lo, hi = (float(x) for x in out.inferred[n_old])
+        new.append({**added["end"].to_json(), **tagged, "domain": [lo, hi]})
+    if "start" in added:
+        lo, hi = (float(x) for x in out.inferred[-1])
+        new.insert(0, {**added["start"].reversed().to_json(), **tagged, "domain": [lo, hi]})
+    return replace(out, pieces=tuple(new))
 
 
 def _snapped(out: Curve, old: Curve) -> Curve:

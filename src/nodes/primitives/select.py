@@ -2,10 +2,13 @@
 by a criterion against the measured noise.
 
 Pipeline (each model's score is BIC = RSS/σ̂² + p·ln n, σ̂ measured from the points,
-p the chain's free parameters, n the points fitted):
+p the chain's free parameters, n the points fitted — the inliers only):
 
-1. :func:`~curveflow.nodes.primitives.segment.segment_sequence` — the BIC-optimal
-   partition into independent lines and arcs (dynamic programming);
+1. :func:`~curveflow.nodes.primitives.robust.robust_segmentation` — outliers found
+   first (a running-median test against each point's neighbours in the sequence, then
+   RANSAC-started fits of the segments, repeated), so they cannot create pieces; then
+   :func:`~curveflow.nodes.primitives.segment.segment_sequence` on the inliers — the
+   BIC-optimal partition into independent lines and arcs (dynamic programming);
 2. each segment fitted robustly (:mod:`~curveflow.nodes.primitives.models`: RANSAC
    start, orthogonal-distance refinement), then all of them as one connected chain with
    a corner at every joint (:func:`~curveflow.nodes.primitives.chain.fit_chain`);
@@ -47,11 +50,8 @@ from curveflow.nodes.primitives.chain import (
 )
 from curveflow.nodes.primitives.models import fit_piece
 from curveflow.nodes.primitives.pieces import Arc, EllipseArc, Line, Piece
-from curveflow.nodes.primitives.segment import (
-    MIN_PIECE_SIGMAS,
-    segment_sequence,
-    sequence_length,
-)
+from curveflow.nodes.primitives.robust import robust_segmentation
+from curveflow.nodes.primitives.segment import MIN_PIECE_SIGMAS, sequence_length
 
 __all__ = ["KINDS", "PrimitiveFit", "TooManyPieces", "fit_primitives"]
 
@@ -382,7 +382,9 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
     Parameters
     ----------
     xy : (n, 2) float64 points in order along one open branch (outliers may remain:
-        points farther than 4σ̂ from the first chain are left out).
+        points farther than 4σ̂ from their neighbours' running median or from the
+        robust pieces are left out before the segmentation, and points farther than
+        4σ̂ from the chain after it).
     sigma : σ̂ > 0, the noise across the curve (units of xy), measured beforehand
         (e.g. :func:`curveflow.nodes.fit.bspline.estimate_noise`).
     kinds : the piece kinds allowed, a subset of ``("line", "arc", "ellipse")``.
@@ -404,16 +406,18 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
         raise InputError(f"sigma must be > 0 (got {sigma})")
     x = as_coords(xy, "points to fit with primitives", 2 * MIN_POINTS, spread=True, dim=2)
     seg_kinds = tuple(k for k in ("line", "arc") if k in kinds) or ("arc",)
-    segs = segment_sequence(x, sigma, kinds=seg_kinds)
+    robust = robust_segmentation(x, sigma, seg_kinds, seed, trim=_TRIM)
+    segs = robust.segments
+    x_in = x[robust.inliers]
     if max_pieces is not None and len(segs) > max_pieces:
         raise TooManyPieces(len(segs), max_pieces)
     pieces, kk = [], []
     for s in segs:
-        part = x[s.start:s.stop]
+        part = x_in[s.start:s.stop]
         f = fit_piece(s.kind, part, sigma, seed)
         pieces.append(_oriented(f.piece, part[-1] - part[0]))
         kk.append(s.kind)
-    sub = x if len(x) <= search_points else x[_spread(len(x), search_points)]
+    sub = x_in if len(x_in) <= search_points else x_in[_spread(len(x_in), search_points)]
     first = _refit(sub, kk, [True] * (len(kk) - 1), pieces, sigma)
     keep = chain_distances(first.pieces, x) <= _TRIM * sigma
     pts = x[keep]
@@ -423,7 +427,10 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
     search = _Search(pts, sigma, kinds, seed, full)
     search.log.append(f"{len(segs)} pieces from the segmentation "
                       f"({', '.join(s.kind for s in segs)}); σ̂ = {sigma:.4g}, "
-                      f"{int((~keep).sum())} points beyond {_TRIM:g}σ̂ left out")
+                      f"{int((~robust.inliers).sum())} points beyond {_TRIM:g}σ̂ of the "
+                      f"robust pieces left out first ({robust.rounds} segmentations, the "
+                      f"first of all the points: {robust.first} pieces), "
+                      f"{int((~keep).sum())} beyond {_TRIM:g}σ̂ of the first chain")
     cur = _refit(pts, kk, [True] * (len(kk) - 1), first.pieces, sigma)
     for _ in range(max_rounds):
         if not search.plausible(cur):
