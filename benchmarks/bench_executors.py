@@ -4,17 +4,22 @@ local workers, all with the same cache setting, on graphs/hbim/vault_synthetic.j
 
 Each executor runs the graph as a fresh ``curveflow run`` process with a fresh, empty
 disk cache (``--cache`` cold, the default) or with ``--no-cache`` (``--cache none``), so
-every node computes. Printed per executor: wall seconds of the whole command, and
-whether Dask warned about sending a large graph (values inside the task graph).
+every node computes. Printed per executor: wall seconds of the whole command (median and
+minimum of ``--repeat`` runs; the executors take turns, so a change in the machine's load
+falls on all of them alike), the 1-minute load average before each run, and whether Dask
+warned about sending a large graph (values inside the task graph).
 
-Run: python benchmarks/bench_executors.py [--cache cold|none] [--executors threads,processes,dask]
+Run: python benchmarks/bench_executors.py [--cache cold|none] [--repeat N]
+         [--executors threads,processes,dask]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -45,18 +50,32 @@ def main() -> None:
     ap.add_argument("--cache", choices=["cold", "none"], default="cold")
     ap.add_argument("--executors", default="threads,processes,dask")
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--repeat", type=int, default=1, help="runs per executor")
     args = ap.parse_args()
-    rows = []
-    for executor in args.executors.split(","):
-        with tempfile.TemporaryDirectory() as tmp:
-            seconds, warned, report = run(executor, args.workers, args.cache, Path(tmp))
-        slowest = max(report["nodes"].items(), key=lambda kv: kv[1]["seconds"])
-        rows.append((executor, seconds, warned, f"{slowest[0]} {slowest[1]['seconds']:.1f} s"))
-        print(f"{executor:<10} {seconds:8.1f} s", flush=True)
-    print(f"\nHBIM demo, {args.workers} workers, cache: {args.cache}")
-    print(f"{'executor':<10} {'seconds':>8}  {'large-graph warning':<20} slowest node")
-    for executor, seconds, warned, slowest in rows:
-        print(f"{executor:<10} {seconds:8.1f}  {'yes' if warned else 'no':<20} {slowest}")
+    executors = args.executors.split(",")
+    seconds: dict[str, list[float]] = {e: [] for e in executors}
+    loads: dict[str, list[float]] = {e: [] for e in executors}
+    warned = dict.fromkeys(executors, False)
+    slowest: dict[str, str] = {}
+    for i in range(args.repeat):
+        for executor in executors:
+            load = os.getloadavg()[0]
+            with tempfile.TemporaryDirectory() as tmp:
+                s, w, report = run(executor, args.workers, args.cache, Path(tmp))
+            seconds[executor].append(s)
+            loads[executor].append(load)
+            warned[executor] |= w
+            node, rec = max(report["nodes"].items(), key=lambda kv: kv[1]["seconds"])
+            slowest[executor] = f"{node} {rec['seconds']:.1f} s"
+            print(f"run {i + 1}/{args.repeat} {executor:<10} {s:8.1f} s  (load {load:.2f})",
+                  flush=True)
+    print(f"\nHBIM demo, {args.workers} workers, cache: {args.cache}, {args.repeat} run(s) each")
+    print(f"{'executor':<10} {'median s':>8} {'min s':>7}  {'load (1 min)':<14} "
+          f"{'large-graph warning':<20} slowest node (last run)")
+    for e in executors:
+        span = f"{min(loads[e]):.2f}-{max(loads[e]):.2f}"
+        print(f"{e:<10} {statistics.median(seconds[e]):8.1f} {min(seconds[e]):7.1f}  "
+              f"{span:<14} {'yes' if warned[e] else 'no':<20} {slowest[e]}")
 
 
 if __name__ == "__main__":
