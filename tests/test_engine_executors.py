@@ -143,3 +143,29 @@ def test_no_cache_with_process_workers_passes_values_through_a_temporary_folder(
     r = g.run(use_cache=False, executor="processes", workers=2)
     assert set(r.executed) == set(g.nodes)
     np.testing.assert_array_equal(outputs(r)[0], outputs(g.run(use_cache=False))[0])
+
+
+def _worker_state() -> tuple[bool, bool, str | None, str | None]:
+    import os
+    import sys
+
+    return ("curveflow.nodes" in sys.modules, "curveflow.graph.worker" in sys.modules,
+            os.environ.get("MALLOC_TRIM_THRESHOLD_"), os.environ.get("OMP_NUM_THREADS"))
+
+
+def test_dask_workers_start_like_process_workers() -> None:
+    """Local Dask workers are forked from the forkserver with the node library already
+    imported (their first task pays no imports) and run in this process's environment:
+    not the nanny's pre-spawn one, whose MALLOC_TRIM_THRESHOLD_=65536 cost the Trend
+    method 37 % more CPU (measured: 3.45 s against 2.5 s on 20 HBIM sections)."""
+    import os
+
+    before = dict(os.environ)
+    with make_executor("dask", workers=2) as ex:
+        states = ex._client.run(_worker_state)  # type: ignore[attr-defined]
+    assert len(states) == 2
+    expected = (True, True, before.get("MALLOC_TRIM_THRESHOLD_"), before.get("OMP_NUM_THREADS"))
+    assert all(s == expected for s in states.values()), states
+    # and this process's environment is left as it was
+    for name in ("MALLOC_TRIM_THRESHOLD_", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        assert os.environ.get(name) == before.get(name), name

@@ -102,6 +102,10 @@ class ThreadExecutor(_PoolExecutor):
         self._pool = ThreadPoolExecutor(max_workers=workers or os.cpu_count())
 
 
+#: what a worker process imports before its first task (the forkserver imports it once)
+PRELOAD = ["curveflow.nodes", "curveflow.graph.worker"]
+
+
 class ProcessExecutor(_PoolExecutor):
     """A process pool (forkserver, node library preloaded)."""
 
@@ -111,13 +115,21 @@ class ProcessExecutor(_PoolExecutor):
     def __init__(self, workers: int | None = None, address: str | None = None) -> None:
         super().__init__(workers)
         ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(["curveflow.nodes", "curveflow.graph.worker"])
+        ctx.set_forkserver_preload(PRELOAD)
         self._pool = ProcessPoolExecutor(max_workers=workers or os.cpu_count(), mp_context=ctx)
 
 
 class DaskExecutor(Executor):
     """dask.distributed: connect to ``address`` or start a LocalCluster of ``workers``
-    single-threaded worker processes."""
+    single-threaded worker processes.
+
+    The local workers start as the ``processes`` executor's do: forked from the one
+    forkserver, which has imported the node library (:data:`PRELOAD`) and
+    ``distributed`` once, so that neither worker pays those imports again, before or in
+    its first task, and both see this process's environment (not the nanny's
+    ``pre-spawn-environ`` of one-thread BLAS and OpenMP, which would also be written
+    into this process's ``os.environ``).
+    """
 
     name = "dask"
     in_process = False
@@ -125,7 +137,7 @@ class DaskExecutor(Executor):
     def __init__(self, workers: int | None = None, address: str | None = None) -> None:
         super().__init__(workers)
         try:
-            from distributed import Client, LocalCluster
+            from distributed import Client
         except ImportError as exc:
             raise UserError('the dask executor needs dask.distributed: '
                             'pip install "curveflow[dask]"') from exc
@@ -137,9 +149,7 @@ class DaskExecutor(Executor):
             except OSError as exc:
                 raise UserError(f"cannot reach the Dask scheduler at {address}: {exc}") from exc
         else:
-            self._cluster = LocalCluster(n_workers=workers or min(2, os.cpu_count() or 1),
-                                         threads_per_worker=1, processes=True,
-                                         dashboard_address=None, silence_logs=40)
+            self._cluster = _local_cluster(workers or min(2, os.cpu_count() or 1))
             self._client = Client(self._cluster)
 
     def submit(self, fn: Callable[..., Any], *args: Any) -> Future[Any]:
@@ -159,6 +169,24 @@ class DaskExecutor(Executor):
         self._client.close()
         if self._cluster is not None:
             self._cluster.close()
+
+
+def _local_cluster(workers: int) -> Any:
+    """A LocalCluster of ``workers`` single-threaded worker processes forked from the
+    forkserver (started here with :data:`PRELOAD` and ``distributed`` imported, unless
+    a ``processes`` run in this process started it already)."""
+    import multiprocessing.forkserver
+
+    import dask
+    from distributed import LocalCluster
+
+    multiprocessing.get_context("forkserver").set_forkserver_preload([*PRELOAD, "distributed"])
+    # now, before distributed sets a preload of its own and the nanny edits os.environ
+    multiprocessing.forkserver.ensure_running()
+    with dask.config.set({"distributed.worker.multiprocessing-method": "forkserver",
+                          "distributed.nanny.pre-spawn-environ": {}}):
+        return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                            dashboard_address=None, silence_logs=40)
 
 
 @cache
