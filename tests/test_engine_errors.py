@@ -10,12 +10,13 @@ import json
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from curveflow.graph import Graph, InputError, Output, Params, Registry, RunError, node
+from curveflow.graph import Graph, Input, InputError, Output, Params, Registry, RunError, node
 from curveflow.graph.errors import is_user_error
 
 PLUGIN = '''
@@ -168,3 +169,33 @@ def test_the_cli_applies_the_same_rule_at_top_level(tmp_path, capsys, monkeypatc
     assert "internal error (a bug" in err and "KeyError" in err
     where = err.split("the traceback is in ", 1)[1].split(";", 1)[0]
     assert "a bug in a command" in Path(where).read_text()
+
+
+
+def test_a_failing_list_item_fails_its_node_while_its_siblings_still_run(tmp_path) -> None:
+    """One item of a mapped node fails while its siblings are running or queued: the
+    node fails with that item's message and the run reports it; the siblings are
+    cancelled or ignored when they end (the scheduler once crashed with a KeyError)."""
+    reg = Registry()
+
+    @node("t.items", version="1", outputs={"values": Output(float, many=True)}, registry=reg)
+    def items(params: Params) -> dict:
+        """Six numbers, 0 first."""
+        return {"values": [float(i) for i in range(6)]}
+
+    @node("t.fail_first", version="1", inputs={"value": Input(float)},
+          outputs={"value": Output(float)}, registry=reg)
+    def fail_first(params: Params, value: float) -> dict:
+        """Refuses item 0 at once; the others take a while."""
+        if value == 0:
+            raise InputError(f"value: item refused (got {value})")
+        time.sleep(0.2)
+        return {"value": value}
+
+    g = Graph("siblings", registry=reg)
+    s = g.add("t.items", id="s")
+    g.add("t.fail_first", id="f", value=s.values)
+    r = g.run(cache_dir=tmp_path / "c", executor="threads", workers=2, raise_on_error=False)
+    assert r.records["f"].status == "failed"
+    assert "list item 0 of 6" in r.records["f"].error, r.records["f"].error
+    assert "item refused" in r.records["f"].error

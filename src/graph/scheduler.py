@@ -341,7 +341,9 @@ class Scheduler:
                 break
             done, _ = wait(list(futures), return_when=FIRST_COMPLETED)
             for fut in done:
-                node_id = futures.pop(fut)
+                node_id = futures.pop(fut, None)
+                if node_id not in running:
+                    continue  # a sibling of a task that failed: its node is settled
                 pending = running[node_id]
                 failure = self._collect(node_id, pending, fut)
                 if failure is not None:
@@ -349,8 +351,9 @@ class Scheduler:
                     for other in [f for f, n in futures.items() if n == node_id]:
                         other.cancel()
                         futures.pop(other)
-                futures.update(dict.fromkeys(
-                    (f for f in pending.futures if f not in futures), node_id))
+                else:  # a retry may have submitted a task again
+                    futures.update(dict.fromkeys(
+                        (f for f in pending.futures if f not in futures), node_id))
                 if self.records[node_id].status == "failed" or not pending.futures:
                     del running[node_id]
                     if self.records[node_id].status != "failed":
