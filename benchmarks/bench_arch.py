@@ -13,7 +13,7 @@ Pieces are matched to the truth one to one in order along the arch (left to righ
 a case whose arch has a different number of pieces than the truth fails the radius and
 centre criteria. Ellipses: both semi-axes within 1 %.
 
-    python benchmarks/bench_arch.py --seeds 3 --out docs/arch_bench.md
+    python benchmarks/bench_arch.py --seeds 3 --first-seed 3 --jobs 2
 """
 
 from __future__ import annotations
@@ -21,12 +21,14 @@ from __future__ import annotations
 import argparse
 import itertools
 import time
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
 from curveflow.graph import REGISTRY
 from curveflow.nodes.arch.shapes import ARCH_TYPES
 from curveflow.nodes.arch.synth import arch_sample
+from curveflow.nodes.evaluate.deviation import deviation
 from curveflow.nodes.primitives.pieces import Arc, EllipseArc, piece_from_json
 from curveflow.nodes.types import Points
 
@@ -72,27 +74,34 @@ def errors(truth: list, got: list) -> tuple[float, float]:
     return rad, cen
 
 
-def run_case(kind: str, ordered: bool, sigma: float, outliers: float, seed: int, n: int
-             ) -> dict:
+def run_case(kind: str, ordered: bool, sigma: float, outliers: float, seed: int, n: int,
+             span: float = 1.0) -> dict:
+    """One section: σ as a fraction of the span; errors as fractions (centres of the
+    span)."""
     rng = np.random.default_rng([seed, ARCH_TYPES.index(kind)])
-    shape = shape_of(kind, rng)
-    s = arch_sample(kind, n=n, sigma=sigma, outliers=outliers, jamb=0.5, ordered=ordered,
-                    seed=seed, **shape)
+    shape = {k: v * span if k in ("rise", "r1") else v for k, v in shape_of(kind, rng).items()}
+    s = arch_sample(kind, n=n, sigma=sigma * span, outliers=outliers, jamb=0.5,
+                    ordered=ordered, seed=seed, span=span, **shape)
     spec = REGISTRY.get("analyze.arch")
     t0 = time.perf_counter()
     r = spec.run(spec.params(seed=seed), curves=[Points(s.xyz, ordered=ordered)])["reports"][0]
     dt = time.perf_counter() - t0
     got = [piece_from_json(p) for p in r.data.get("arch_pieces", [])]
     rad, cen = errors(s.arch, got)
+    cen /= span
+    drawn = [piece_from_json(p).point(np.linspace(0.0, 1.0, 400)) for p in r["pieces"]]
+    dev = deviation(np.vstack(drawn), [s.reference], s.xyz, drawn)
     return {"kind": kind, "ordered": ordered, "sigma": sigma, "outliers": outliers,
             "seed": seed, "shape": shape, "type": r["type"], "type_ok": r["type"] == kind,
-            "radius_err": rad, "centre_err": cen, "seconds": dt}
+            "radius_err": rad, "centre_err": cen, "d": dev["d_percent"],
+            "coverage": dev["coverage_percent"], "seconds": dt}
 
 
 def table(rows: list[dict]) -> str:
     head = ("| type | cases | type right % | radii within 1 % | centres within 1 % of span | "
-            "median radius err % | median centre err % span | median s |\n"
-            "|---|---|---|---|---|---|---|---|\n")
+            "median radius err % | median centre err % span | median d% | median coverage % "
+            "| d% ≥ 95 and coverage ≥ 95 % | median s |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|\n")
     lines = []
     for kind in [*ARCH_TYPES, "all"]:
         sel = [r for r in rows if kind in ("all", r["kind"])]
@@ -107,6 +116,9 @@ def table(rows: list[dict]) -> str:
                      f"{pct(lambda r: r['radius_err'] <= 0.01):.1f} | "
                      f"{pct(lambda r: r['centre_err'] <= 0.01):.1f} | "
                      f"{100 * np.median(rad):.2f} | {100 * np.median(cen):.2f} | "
+                     f"{np.median([r['d'] for r in sel]):.1f} | "
+                     f"{np.median([r['coverage'] for r in sel]):.1f} | "
+                     f"{pct(lambda r: r['d'] >= 95 and r['coverage'] >= 95):.1f} | "
                      f"{np.median([r['seconds'] for r in sel]):.1f} |")
     return head + "\n".join(lines) + "\n"
 
@@ -116,21 +128,30 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--n", type=int, default=1500, help="points per section")
+    ap.add_argument("--span", type=float, default=1.0, help="opening width (units)")
+    ap.add_argument("--jobs", type=int, default=1, help="processes")
     ap.add_argument("--types", nargs="*", default=list(ARCH_TYPES))
     ap.add_argument("--out", help="also write the table (Markdown) here")
     a = ap.parse_args()
     rows = []
     # seeds outermost: a run cut short still covers every type and condition
-    grid = itertools.product(range(a.first_seed, a.first_seed + a.seeds), (0.005, 0.01),
-                             (0.0, 0.03), (True, False), a.types)
-    for seed, sigma, out, ordered, kind in grid:
-        r = run_case(kind, ordered, sigma, out, seed, a.n)
-        rows.append(r)
-        print(f"{kind:20s} ordered={ordered!s:5s} σ={sigma:.3f} out={out:.2f} seed={seed} → "
-              f"{r['type']:20s} radius {100 * r['radius_err']:.2f} % centre "
-              f"{100 * r['centre_err']:.2f} % {r['seconds']:.1f}s", flush=True)
+    grid = [(kind, ordered, sigma, out, seed, a.n, a.span) for seed, sigma, out, ordered, kind
+            in itertools.product(range(a.first_seed, a.first_seed + a.seeds), (0.005, 0.01),
+                                 (0.0, 0.03), (True, False), a.types)]
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(a.jobs) as pool:
+        results = pool.map(run_case, *zip(*grid))
+        for r in results:
+            rows.append(r)
+            kind, ordered, sigma, out, seed = (r[k] for k in ("kind", "ordered", "sigma",
+                                                               "outliers", "seed"))
+            print(f"{kind:20s} ordered={ordered!s:5s} σ={sigma:.3f} out={out:.2f} seed={seed} "
+                  f"→ {r['type']:20s} radius {100 * r['radius_err']:.2f} % centre "
+                  f"{100 * r['centre_err']:.2f} % d% {r['d']:.1f} cov {r['coverage']:.1f} "
+                  f"{r['seconds']:.1f}s", flush=True)
     text = table(rows)
     print(text)
+    print(f"{len(rows)} cases in {time.perf_counter() - t0:.0f} s wall ({a.jobs} processes)")
     if a.out:
         with open(a.out, "w", encoding="utf-8") as fh:
             fh.write(text)

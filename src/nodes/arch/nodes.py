@@ -11,8 +11,8 @@ from pydantic import Field
 from curveflow.graph.ports import Files
 from curveflow.graph.spec import Input, Output, OutputPath, Params, node
 from curveflow.nodes.arch.classify import analyze_arch
-from curveflow.nodes.arch.measure import chains_of
-from curveflow.nodes.primitives.pieces import Line
+from curveflow.nodes.arch.measure import Chain, section_of
+from curveflow.nodes.arch.report import arch_report
 from curveflow.nodes.types import Curve, Frame, Points, Report
 
 _UP = {"+y": (0.0, 1.0), "-y": (0.0, -1.0), "+x": (1.0, 0.0), "-x": (-1.0, 0.0)}
@@ -22,11 +22,16 @@ class ArchParams(Params):
     up: Literal["auto", "+y", "-y", "+x", "-x", "curvature"] = Field(
         "auto", description="Which way is up in the section plane. 'auto': world +Z "
         "projected onto the section's frame when the plane is within 60° of vertical "
-        "(preprocess.section's frames: +y), else from the arch's curvature (it bulges away "
-        "from its centres); 'curvature': always the latter.")
+        "(preprocess.section's frames: +y), else from the section itself (points: "
+        "perpendicular to the chord between its ends, the tilt then fitted; a chain of "
+        "pieces: from its curvature, as it bulges away from its centres); 'curvature': "
+        "always the latter.")
     z: float = Field(3.0, gt=0, le=10, description="Significance of every test, in "
-                     "standard errors (3: a difference beyond 3 se is real).")
-    seed: int = Field(0, description="Seed of the outlier analysis and RANSAC starts.")
+                     "standard errors (3: a difference beyond 3 se is real): the rules "
+                     "on a chain of pieces, and equilateral against lancet/drop on points "
+                     "(the type itself is chosen by BIC).")
+    seed: int = Field(0, description="Seed of the outlier analysis and of the subsample "
+                      "the models' starts are tried on.")
     path: OutputPath | None = Field(None, description="Also write the reports as JSON "
                                     "(one entry per section) here.")
 
@@ -48,17 +53,19 @@ def _section(value: Any, layer: str | None) -> str:
 
 
 def _report(values: list, params: ArchParams) -> Report:
-    chains = chains_of(values, params.seed)
-    curved = [sum(p.length for p in c.pieces if not isinstance(p, Line)) for c in chains]
-    k = int(np.argmax(curved))
-    chain = chains[k]
+    sections = section_of(values, params.seed)
+    k = int(np.argmax([s.size for s in sections]))
+    section = sections[k]
     up = _UP.get(params.up)
     how = f"given ({params.up})" if up is not None else None
     if params.up == "auto":
         up = frame_up(values[k].frame)
         how = "world +Z projected onto the section plane" if up is not None else None
-    a = analyze_arch(chain.pieces, chain.sigma, up, chain.rms, params.z,
-                     up_from=how or "given")
+    if isinstance(section, Chain):
+        a = analyze_arch(section.pieces, section.sigma, up, None, params.z,
+                         up_from=how or "given")
+    else:
+        a = arch_report(section.xy, section.sigma, up, how, params.z, params.seed)
     data = dict(a.data)
     if len(values) > 1:
         data["curves"] = len(values)
@@ -66,7 +73,7 @@ def _report(values: list, params: ArchParams) -> Report:
     return Report(data, a.text)
 
 
-@node("analyze.arch", version="1",
+@node("analyze.arch", version="2",
       inputs={"curves": Input((Curve, Points), "Sections: 2D points (ordered or not) or "
                               "curves (with primitives, or free-form)", many=True),
               "layers": Input(str, "One layer path per curve: curves whose first level "
@@ -81,11 +88,12 @@ def analyze_arch_node(params: ArchParams, curves: list, layers: list | None = No
     """Classify the arch of each section — semicircular, segmental, horseshoe, pointed
     (equilateral, lancet, drop), three-centred, four-centred, elliptical, ogee, or
     unknown with the reason — and report span, rise, springings, apex, every piece with
-    its centre, radius and standard errors, the residual RMS and σ̂. Points are fitted
-    with primitives first (outliers dropped, unordered points ordered, σ̂ measured);
-    curves with primitives are read as they are. Jambs (lines running down from a
-    springing) are recognised and not counted in the arch. Every test compares a
-    difference with ``z`` standard errors (rules: docs/arch.md)."""
+    its centre, radius and standard errors, the residual RMS and σ̂. Points (and
+    samples of free-form curves) get every type's own constrained model fitted by
+    orthogonal distance (outliers dropped, unordered points ordered, σ̂ measured) and
+    the type of the best by BIC; curves with primitives are read as they are, by
+    rules. Jambs (lines running down from a springing) are recognised and not counted
+    in the arch (docs/arch.md)."""
     from curveflow.nodes.export.table import write_text
 
     groups: dict[str, list] = {}

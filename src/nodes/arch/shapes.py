@@ -32,7 +32,8 @@ import numpy as np
 from curveflow.graph.errors import InputError
 from curveflow.nodes.primitives.pieces import Arc, EllipseArc, Line, Piece
 
-__all__ = ["ARCH_TYPES", "arch_pieces", "with_jambs"]
+__all__ = ["ARCH_TYPES", "arch_pieces", "four_centred_arcs", "ogee_arcs", "pointed_arcs",
+           "single_arc", "three_centred_arcs", "with_jambs"]
 
 ARCH_TYPES = ("semicircular", "segmental", "horseshoe", "pointed_equilateral",
               "pointed_lancet", "pointed_drop", "three_centred", "four_centred",
@@ -55,21 +56,24 @@ def _symmetric(left: list[Piece]) -> list[Piece]:
     return left + [_mirror(p) for p in reversed(left)]
 
 
-def _single_arc(span: float, rise: float) -> list[Piece]:
+def single_arc(span: float, rise: float) -> list[Piece]:
+    """Segmental (rise < span/2) or horseshoe (rise > span/2) arc; no checks."""
     r = ((span / 2) ** 2 + rise**2) / (2 * rise)
     cy = rise - r
     alpha = np.arctan2(-cy, span / 2)
     return [Arc([0.0, cy], r, np.pi - alpha, 2 * alpha - np.pi)]
 
 
-def _pointed(span: float, ratio: float) -> list[Piece]:
+def pointed_arcs(span: float, ratio: float) -> list[Piece]:
+    """Two-centred arch of radius ratio × span (ratio > 1/2); no checks."""
     r = ratio * span
     cx = r - span / 2
     beta = np.arccos(-cx / r)
     return _symmetric([Arc([cx, 0.0], r, np.pi, beta - np.pi)])
 
 
-def _three_centred(span: float, rise: float, r1: float) -> list[Piece]:
+def three_centred_arcs(span: float, rise: float, r1: float) -> list[Piece]:
+    """Three-centred arch, haunch radius r1 (0 < r1 < rise < span/2); no checks."""
     w = span / 2
     r2 = ((w - r1) ** 2 + rise**2 - r1**2) / (2 * (rise - r1))
     c1, c2 = np.array([-w + r1, 0.0]), np.array([0.0, rise - r2])
@@ -79,7 +83,9 @@ def _three_centred(span: float, rise: float, r1: float) -> list[Piece]:
     return [side, crown, _mirror(side)]
 
 
-def _four_centred(span: float, rise: float, r1: float, phi: float) -> list[Piece]:
+def four_centred_arcs(span: float, rise: float, r1: float, phi: float) -> list[Piece]:
+    """Four-centred arch, haunch radius r1 turning through φ (radians); no checks:
+    the caller ensures the upper radius exceeds r1."""
     w = span / 2
     c1 = np.array([-w + r1, 0.0])
     e = np.array([np.cos(phi), -np.sin(phi)])
@@ -91,7 +97,8 @@ def _four_centred(span: float, rise: float, r1: float, phi: float) -> list[Piece
                        Arc(c2, r2, np.pi - phi, a_apex - (np.pi - phi))])
 
 
-def _ogee(span: float, phi: float, psi: float) -> list[Piece]:
+def ogee_arcs(span: float, phi: float, psi: float) -> list[Piece]:
+    """Ogee arch, haunch turn φ and crown angle ψ < φ (radians); no checks."""
     r = span / (2 * (1 - 2 * np.cos(phi) + np.cos(psi)))
     c1 = np.array([-span / 2 + r, 0.0])
     u = np.array([-np.cos(phi), np.sin(phi)])
@@ -123,12 +130,12 @@ def arch_pieces(kind: str, span: float = 1.0, rise: float | None = None,
         h = w * 0.3 if rise is None else rise
         if not 0 < h < w / 2:
             raise InputError(f"a segmental arch needs 0 < rise < span/2 (got {h})")
-        return _single_arc(w, h)
+        return single_arc(w, h)
     if kind == "horseshoe":
         h = w * 0.7 if rise is None else rise
         if not h > w / 2:
             raise InputError(f"a horseshoe arch needs rise > span/2 (got {h})")
-        return _single_arc(w, h)
+        return single_arc(w, h)
     if kind.startswith("pointed_"):
         default = {"pointed_equilateral": 1.0, "pointed_lancet": 1.5, "pointed_drop": 0.7}
         if kind not in default:
@@ -136,18 +143,18 @@ def arch_pieces(kind: str, span: float = 1.0, rise: float | None = None,
         q = default[kind] if ratio is None else ratio
         if not q > 0.5:
             raise InputError(f"a pointed arch needs radius/span > 0.5 (got {q})")
-        return _pointed(w, q)
+        return pointed_arcs(w, q)
     if kind == "three_centred":
         h = w * 0.33 if rise is None else rise
         a = w * 0.2 if r1 is None else r1
         if not 0 < a < h < w / 2:
             raise InputError(f"a three-centred arch needs 0 < r1 < rise < span/2 "
                              f"(got r1 {a}, rise {h})")
-        return _three_centred(w, h, a)
+        return three_centred_arcs(w, h, a)
     if kind == "four_centred":
         h = w * 0.3 if rise is None else rise
         a = w * 0.15 if r1 is None else r1
-        return _four_centred(w, h, a, np.radians(60.0 if phi is None else phi))
+        return four_centred_arcs(w, h, a, np.radians(60.0 if phi is None else phi))
     if kind == "elliptical":
         h = w * 0.35 if rise is None else rise
         return [EllipseArc([0.0, 0.0], w / 2, h, 0.0, np.pi, -np.pi)]
@@ -155,7 +162,7 @@ def arch_pieces(kind: str, span: float = 1.0, rise: float | None = None,
         f, g = (60.0 if phi is None else phi), (20.0 if psi is None else psi)
         if not 0 < g < f < 90:
             raise InputError(f"an ogee arch needs 0 < psi < phi < 90° (got phi {f}, psi {g})")
-        return _ogee(w, np.radians(f), np.radians(g))
+        return ogee_arcs(w, np.radians(f), np.radians(g))
     raise InputError(f"unknown arch type {kind!r} (expected one of {', '.join(ARCH_TYPES)})")
 
 

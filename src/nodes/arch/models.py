@@ -1,0 +1,314 @@
+"""Each arch type's own constrained geometric model, fitted to section points by
+orthogonal distance, and the choice among them by BIC against the measured noise σ̂.
+
+**Models.** Every model is an arch in its own frame (springings at (∓w, 0), crown on
+x = 0, the constructions of :mod:`~curveflow.nodes.arch.shapes`) plus a *jamb ray*
+running straight down from each springing, placed in the plane by a pose: the
+springing line's midpoint t and the tilt θ (world = R(θ)·local + t, so "up" is
+(−sin θ, cos θ)). The parameters are p = (t_x, t_y, θ, w, shape…):
+
+================ ===================================== ================ ====
+model            shape parameters                      types            k
+================ ===================================== ================ ====
+semicircular     —                                     semicircular     4
+circle           rise/w                                segmental (< 1), 5
+                                                       horseshoe (> 1)
+pointed          ρ/span                                pointed_*        5
+three_centred    rise/w, haunch radius/rise            three_centred    6
+elliptical       rise/w (axis-aligned half ellipse)    elliptical       5
+four_centred     rise/w, haunch radius/w, haunch turn  four_centred     7
+ogee             haunch turn φ, crown angle ψ/φ        ogee             6
+================ ===================================== ================ ====
+
+Symmetry is built in (the left half mirrored), as are tangency and the corners
+(pointed, four-centred and ogee crowns; the corner where an arch other than the
+semicircle meets its jambs). A pointed arch is *equilateral* when |ρ/span − 1| ≤ z·se,
+else lancet (> 1) or drop (< 1).
+
+**Fit** (:func:`fit_model`): ``scipy.optimize.least_squares`` (trust region, bounds
+on the shape parameters) on the orthogonal distance of each point to the nearest
+piece (the clamped distances of :meth:`Piece.foot`). A first pass on a subsample
+(≤ 600 points) from the best two of a few starts (the data's own frame, span and rise;
+see :func:`data_frame`) uses the soft-L1 loss scaled by 2σ̂ so that outliers barely
+pull; then points farther than 4σ̂ from that fit are dropped and the model is refitted
+by plain least squares on all the others. Standard errors: cov = (JᵀJ)⁻¹ s² with
+s² = RSS/(n − k) on the kept points; the report's numbers (centres, radii, axes,
+springings, apex) get theirs by the delta method.
+
+**Choice** (:func:`fit_arch`): BIC with the noise known, on *all* n points and with
+the residuals truncated at 4σ̂ (a point no model explains costs every model the same
+16): BIC = Σ min(rᵢ², (4σ̂)²)/σ̂² + k·ln n. The smallest wins; a model with one more
+parameter must lower the χ² by ln n ≈ 7 (about 2.7 standard errors on that
+parameter). The arch is ``unknown`` when even the best model does not explain the
+points within the noise: the kept points' RMS above 1.5σ̂, or more than 10 % of the
+points farther than 4σ̂.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.ndimage import median_filter
+from scipy.optimize import least_squares
+
+from curveflow.graph.errors import InputError
+from curveflow.nodes.arch.shapes import (
+    four_centred_arcs,
+    ogee_arcs,
+    pointed_arcs,
+    single_arc,
+    three_centred_arcs,
+)
+from curveflow.nodes.primitives.pieces import Arc, EllipseArc, Line, Piece
+
+__all__ = ["ARCH_MODELS", "ArchModel", "FittedModel", "data_frame", "derived_stderr",
+           "fit_arch", "fit_model", "jamb_rays", "placed", "residuals", "to_local"]
+
+TRUNCATE = 4.0  # residuals beyond 4 σ̂ are outliers (trimmed in the fit, truncated in BIC)
+MISFIT_RMS = 1.5  # best model's RMS / σ̂ above this: no model explains the points
+MISFIT_SHARE = 0.10  # share of points beyond 4 σ̂ above this: likewise
+_SUBSAMPLE = 300  # points of the start search
+_TRIED = 3  # starts optimised on the subsample (the best by truncated χ² are tried)
+
+
+@dataclass(frozen=True)
+class ArchModel:
+    """One arch type's construction: ``build(w, shape)`` gives its pieces in the local
+    frame (or None where the shape parameters draw no valid arch); ``starts(w, h)``
+    the shape parameters to start from for half-span w and rise h."""
+
+    name: str
+    shape: tuple[str, ...]
+    lower: tuple[float, ...]
+    upper: tuple[float, ...]
+    build: Callable[[float, np.ndarray], list[Piece] | None]
+    starts: Callable[[float, float], list[tuple[float, ...]]]
+
+    @property
+    def k(self) -> int:
+        """Free parameters: pose (t_x, t_y, θ), half-span w, shape."""
+        return 4 + len(self.shape)
+
+
+def _four(w: float, s: np.ndarray) -> list[Piece] | None:
+    h, r1, phi = s[0] * w, s[1] * w, s[2]
+    try:
+        pieces = four_centred_arcs(2 * w, h, r1, phi)
+    except (FloatingPointError, ValueError):
+        return None
+    upper = pieces[1]
+    if not (upper.radius > pieces[0].radius and -np.pi < upper.sweep < 0
+            and np.isfinite(upper.radius)):
+        return None
+    return pieces
+
+
+def _ogee_starts(w: float, h: float) -> list[tuple[float, float]]:
+    grid = [(np.radians(f), g) for f in (45.0, 55.0, 65.0, 75.0) for g in (0.2, 0.35, 0.5)]
+    rise = [ogee_arcs(2 * w, f, g * f)[1].end[1] for f, g in grid]
+    best = np.argsort(np.abs(np.array(rise) - h))[:3]
+    return [grid[i] for i in best]
+
+
+ARCH_MODELS: tuple[ArchModel, ...] = (
+    ArchModel("semicircular", (), (), (),
+              lambda w, s: [Arc([0.0, 0.0], w, np.pi, -np.pi)], lambda w, h: [()]),
+    ArchModel("circle", ("rise/w",), (0.02,), (2.5,),
+              lambda w, s: single_arc(2 * w, s[0] * w), lambda w, h: [(h / w,)]),
+    ArchModel("pointed", ("radius/span",), (0.5005,), (5.0,),
+              lambda w, s: pointed_arcs(2 * w, s[0]),
+              lambda w, h: [((h * h + w * w) / (4 * w * w),)]),
+    ArchModel("three_centred", ("rise/w", "haunch radius/rise"), (0.1, 0.05), (0.995, 0.97),
+              lambda w, s: three_centred_arcs(2 * w, s[0] * w, s[1] * s[0] * w),
+              lambda w, h: [(h / w, v) for v in (0.35, 0.55, 0.75)]),
+    ArchModel("elliptical", ("rise/w",), (0.1,), (3.0,),
+              lambda w, s: [EllipseArc([0.0, 0.0], w, s[0] * w, 0.0, np.pi, -np.pi)],
+              lambda w, h: [(h / w,)]),
+    ArchModel("four_centred", ("rise/w", "haunch radius/w", "haunch turn"),
+              (0.1, 0.05, np.radians(15.0)), (1.5, 0.95, np.radians(85.0)), _four,
+              lambda w, h: [(h / w, v, np.radians(f)) for v in (0.25, 0.4) for f in (45, 60)]),
+    ArchModel("ogee", ("haunch turn", "crown angle/turn"), (np.radians(20.0), 0.02),
+              (np.radians(88.0), 0.98), lambda w, s: ogee_arcs(2 * w, s[0], s[1] * s[0]),
+              _ogee_starts),
+)
+
+
+@dataclass(frozen=True)
+class FittedModel:
+    """A model fitted to points: parameters p, their covariance, the kept points'
+    RMS, the share of points beyond 4σ̂, and BIC (module docstring)."""
+
+    model: ArchModel
+    p: np.ndarray
+    cov: np.ndarray
+    rms: float
+    outside: float
+    bic: float
+    n: int
+
+    def local(self, p: np.ndarray | None = None) -> list[Piece]:
+        """The arch pieces in the local frame."""
+        q = self.p if p is None else p
+        return self.model.build(float(q[3]), q[4:]) or []
+
+    def world(self, p: np.ndarray | None = None) -> list[Piece]:
+        """The arch pieces in the plane (left springing to right springing)."""
+        q = self.p if p is None else p
+        return [placed(pc, q[:2], float(q[2])) for pc in self.local(q)]
+
+
+def _rot(theta: float) -> np.ndarray:
+    c, s = np.cos(theta), np.sin(theta)
+    return np.array([[c, -s], [s, c]])
+
+
+def placed(piece: Piece, t: np.ndarray, theta: float) -> Piece:
+    """A local piece moved into the plane: R(θ)·x + t."""
+    rot = _rot(theta)
+    if isinstance(piece, Line):
+        return Line(rot @ piece.start + t, rot @ piece.end + t)
+    if isinstance(piece, Arc):
+        return Arc(rot @ piece.centre + t, piece.radius, piece.start_angle + theta,
+                   piece.sweep)
+    return EllipseArc(rot @ piece.centre + t, piece.a, piece.b, piece.rotation + theta,
+                      piece.start_param, piece.sweep)
+
+
+def to_local(x: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """(n, 2) plane points in the frame of pose p: R(−θ)(x − t)."""
+    return (x - p[:2]) @ _rot(float(p[2]))
+
+
+def jamb_rays(w: float, length: float) -> list[Line]:
+    """The two jamb rays (long segments) down from the springings, local frame."""
+    return [Line([-w, 0.0], [-w, -length]), Line([w, 0.0], [w, -length])]
+
+
+def residuals(p: np.ndarray, model: ArchModel, x: np.ndarray, length: float) -> np.ndarray:
+    """(n,) orthogonal distance of each point to the nearest piece of the model (arch
+    or jamb ray); 10 × w everywhere where the shape draws no valid arch."""
+    w = float(p[3])
+    arch = model.build(w, p[4:])
+    if arch is None:
+        return np.full(len(x), 10.0 * w)
+    q = to_local(x, p)
+    return np.min([pc.foot(q)[1] for pc in [*arch, *jamb_rays(w, length)]], axis=0)
+
+
+def _truncated(r: np.ndarray, sigma: float) -> float:
+    return float(np.minimum(r * r, (TRUNCATE * sigma) ** 2).sum() / sigma**2)
+
+
+def data_frame(x: np.ndarray, sigma: float, up: np.ndarray | None
+               ) -> tuple[float, np.ndarray, float, float]:
+    """The frame read off ordered points: tilt θ, springing-line midpoint t (2,),
+    half-span w, rise h.
+
+    Up, when not given, is perpendicular to the chord between the two ends of the
+    section (the medians of its first and last 2 %), on the side the points bulge to.
+    In that frame a jamb is the run from an end over which the x coordinate (running
+    median of 9) stays within 4σ̂ of the end's; the springing is where the run stops
+    (the end itself without a jamb). Span from the two springings' x, the springing
+    line at their mean height, rise to the highest point (99.5th percentile).
+    """
+    n = len(x)
+    m = max(3, n // 50)
+    e0, e1 = np.median(x[:m], axis=0), np.median(x[-m:], axis=0)
+    if up is None:
+        chord = e1 - e0
+        normal = np.array([-chord[1], chord[0]]) / max(np.linalg.norm(chord), 1e-300)
+        up = normal if float(((x - e0) @ normal).mean()) >= 0 else -normal
+    up = np.asarray(up, dtype=np.float64) / np.linalg.norm(up)
+    theta = float(np.arctan2(-up[0], up[1]))
+    q = x @ _rot(theta)
+    xs = median_filter(q[:, 0], size=9, mode="nearest")
+    ends = []
+    for idx in (np.arange(n), np.arange(n)[::-1]):
+        ref = np.median(xs[idx[:m]])
+        away = np.abs(xs[idx] - ref) > TRUNCATE * sigma
+        i = int(np.argmax(away)) if away.any() else 0
+        ends.append(q[idx[max(i - 1, 0)]])
+    left, right = sorted(ends, key=lambda e: e[0])
+    w = max(0.5 * float(right[0] - left[0]), 10 * sigma)
+    mid = 0.5 * (left + right)
+    h = max(float(np.percentile(q[:, 1], 99.5) - mid[1]), 0.05 * w)
+    return theta, _rot(theta) @ mid, w, h
+
+
+def _pose_starts(theta: float, mid: np.ndarray, w: float, h: float
+                 ) -> list[tuple[np.ndarray, float]]:
+    """(pose, rise) starts: the springing line where the jambs end, and lower ones with
+    the crown kept (a tangent haunch leaves its jamb unseen: the springing read off the
+    data is too high), as rises of 1.25 and 1.5 × h and 0.5, 1 and 1.35 × w."""
+    up = np.array([-np.sin(theta), np.cos(theta)])
+    rises = [h, 1.25 * h, 1.5 * h, *(f * w for f in (0.5, 1.0, 1.35) if f * w > h)]
+    return [(np.r_[mid - (r - h) * up, theta], r) for r in rises]
+
+
+def fit_model(model: ArchModel, x: np.ndarray, sigma: float, theta: float,
+              mid: np.ndarray, w: float, h: float, rng: np.random.Generator) -> FittedModel:
+    """``model`` fitted to points x from the frame (θ, t, w, h) of :func:`data_frame`
+    (module docstring: two passes, stderr)."""
+    length = 10.0 * float(np.ptp(x, axis=0).max())
+    lo = np.r_[-np.inf, -np.inf, theta - np.pi / 3, 0.2 * w, model.lower]
+    hi = np.r_[np.inf, np.inf, theta + np.pi / 3, 5.0 * w, model.upper]
+    inner = 1e-6 * np.where(np.isfinite(hi - lo), hi - lo, 0.0)
+    sub = x if len(x) <= _SUBSAMPLE else x[rng.choice(len(x), _SUBSAMPLE, replace=False)]
+    starts = [np.clip(np.r_[pose, w, s], lo + inner, hi - inner)
+              for pose, rise in _pose_starts(theta, mid, w, h) for s in model.starts(w, rise)]
+    cost = [_truncated(residuals(s, model, sub, length), sigma) for s in starts]
+    tried = [least_squares(residuals, starts[k], bounds=(lo, hi), loss="soft_l1",
+                           f_scale=2 * sigma, args=(model, sub, length),
+                           max_nfev=15 * model.k, x_scale="jac")
+             for k in np.argsort(cost)[:_TRIED]]
+    p = min(tried, key=lambda r: _truncated(r.fun, sigma)).x
+    jac, kept = np.zeros((0, len(p))), np.zeros(0)
+    keep = np.zeros(len(x), dtype=bool)
+    for _ in range(3):  # trim at 4 σ̂ and refit until the kept points stay the same
+        now = residuals(p, model, x, length) <= TRUNCATE * sigma
+        if now.sum() <= model.k + 2 or np.array_equal(now, keep):
+            break
+        keep = now
+        fit = least_squares(residuals, p, bounds=(lo, hi), args=(model, x[keep], length),
+                            max_nfev=20 * model.k, x_scale="jac")
+        p, jac, kept = fit.x, fit.jac, fit.fun
+    r_all = residuals(p, model, x, length)
+    dof = max(len(kept) - model.k, 1)
+    s2 = float(kept @ kept) / dof
+    cov = np.linalg.pinv(jac.T @ jac) * s2 if len(kept) else np.full((len(p),) * 2, np.inf)
+    rms = float(np.sqrt(np.mean(kept**2))) if len(kept) else np.inf
+    outside = float(np.mean(r_all > TRUNCATE * sigma))
+    bic = _truncated(r_all, sigma) + model.k * np.log(len(x))
+    return FittedModel(model, p, cov, rms, outside, float(bic), len(x))
+
+
+def fit_arch(x: np.ndarray, sigma: float, up: np.ndarray | None = None, seed: int = 0,
+             models: Sequence[ArchModel] = ARCH_MODELS) -> list[FittedModel]:
+    """Every model fitted to the ordered section points x (n, 2), best BIC first."""
+    x = np.asarray(x, dtype=np.float64)
+    if len(x) < 20:
+        raise InputError(f"analyze.arch: a section needs at least 20 points to fit an "
+                         f"arch (got {len(x)})")
+    if not sigma > 0:
+        raise InputError(f"analyze.arch: sigma must be > 0 (got {sigma})")
+    frame = data_frame(x, sigma, up)
+    rng = np.random.default_rng(seed)
+    fits = [fit_model(m, x, sigma, *frame, rng) for m in models]
+    return sorted(fits, key=lambda f: f.bic)
+
+
+def derived_stderr(fit: FittedModel, value: Callable[[np.ndarray], np.ndarray]
+                   ) -> np.ndarray:
+    """Standard errors of value(p) by the delta method (central differences)."""
+    p = fit.p
+    base = np.asarray(value(p), dtype=np.float64)
+    grad = np.empty((base.size, len(p)))
+    for j in range(len(p)):
+        step = 1e-6 * max(abs(p[j]), float(p[3]))
+        dp = np.zeros_like(p)
+        dp[j] = step
+        grad[:, j] = (np.ravel(value(p + dp)) - np.ravel(value(p - dp))) / (2 * step)
+    var = np.einsum("ij,jk,ik->i", grad, fit.cov, grad)
+    return np.sqrt(np.clip(var, 0.0, None)).reshape(base.shape)
