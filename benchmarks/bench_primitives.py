@@ -1,6 +1,6 @@
 """Primitives and the automatic fit against SciPy's automatic smoothing spline.
 
-Run: ``python benchmarks/bench_primitives.py [--seeds 3] [--n 600] [--part arch|free|both]``
+Run: ``python benchmarks/bench_primitives.py [--seeds 3] [--n 600] [--part arch|free|both|timing]``
 
 (a) **Arch sections** (truth made of primitives; :func:`curveflow.nodes.arch.synth.
     arch_sample`): every arch type, jambs included, σ = 0.5 % and 1 % of the span, 0 and
@@ -13,6 +13,12 @@ Run: ``python benchmarks/bench_primitives.py [--seeds 3] [--n 600] [--part arch|
     and every 3D (non-planar) open, closed, smooth-joints and cornice curve — put in
     curve order by :func:`~curveflow.nodes.preprocess.order.order_points`; ``auto.fit``
     (accurate) against ``make_smoothing_spline`` on the same ordered points.
+
+(c) **Timing** (``--part timing``): ``fit_primitives`` alone (σ̂ given, so only the fit
+    is timed) on ordered sections of every arch type per size n ∈ ``--sizes``
+    (default 500, 1000, 2500, 5000 points), σ = 0.5 % of the span, 0 and 3 %
+    outliers, ``--seeds`` seeds per type (7000 + k, the same at every size); median
+    and largest seconds per size and outlier fraction, and the slowest case.
 
 Scores: d% and coverage% of :func:`curveflow.nodes.evaluate.deviation.deviation`
 (curves sampled at 4000 points), seconds per cloud (wall clock, same process).
@@ -121,12 +127,58 @@ def _table(rows: list[dict[str, Any]], methods: list[tuple[str, str]]) -> str:
     return "\n".join(lines)
 
 
+def timing_rows(seeds: int, sizes: list[int], outliers: list[float], seed0: int = 7000
+                ) -> list[dict[str, Any]]:
+    """Seconds of ``fit_primitives`` per arch section (see (c) in the module docstring)."""
+    from curveflow.nodes.primitives.select import fit_primitives
+
+    rows = []
+    for n in sizes:
+        for out in outliers:
+            for i, kind in enumerate(ARCH_TYPES):
+                for j in range(seeds):
+                    seed = seed0 + i * seeds + j  # the same seeds at every n and fraction
+                    s = arch_sample(kind, n=n, sigma=0.005, outliers=out, seed=seed)
+                    fit, t = _timed(lambda s=s: fit_primitives(s.xyz, 0.005))
+                    rows.append({"n": n, "out": out, "kind": kind, "seed": seed, "t": t,
+                                 "pieces": len(fit.pieces)})
+                    print(f"  {kind} n={n} out={out:.0%} seed={seed}: {t:.2f} s, "
+                          f"{len(fit.pieces)} pieces", flush=True)
+    return rows
+
+
+def _timing_table(rows: list[dict[str, Any]]) -> str:
+    lines = ["| n | outliers | cases | median s | max s | slowest |", "|---|---|---|---|---|---|"]
+    for n in dict.fromkeys(r["n"] for r in rows):
+        for out in dict.fromkeys(r["out"] for r in rows):
+            sel = [r for r in rows if r["n"] == n and r["out"] == out]
+            if not sel:
+                continue
+            t = np.array([r["t"] for r in sel])
+            worst = sel[int(np.argmax(t))]
+            lines.append(f"| {n} | {out:.0%} | {len(sel)} | {np.median(t):.2f} | {t.max():.2f} "
+                         f"| {worst['kind']} (seed {worst['seed']}) |")
+    return "\n".join(lines)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--n", type=int, default=600)
-    ap.add_argument("--part", choices=["arch", "free", "both"], default="both")
+    ap.add_argument("--part", choices=["arch", "free", "both", "timing"], default="both")
+    ap.add_argument("--sizes", default="500,1000,2500,5000")
+    ap.add_argument("--outliers", default="0,0.03")
     args = ap.parse_args()
+    if args.part == "timing":
+        import os
+
+        print(f"load average before: {os.getloadavg()}")
+        rows = timing_rows(args.seeds, [int(v) for v in args.sizes.split(",")],
+                           [float(v) for v in args.outliers.split(",")])
+        print("### (c) fit_primitives seconds per section\n")
+        print(_timing_table(rows))
+        print(f"\nload average after: {os.getloadavg()}")
+        return
     if args.part in ("arch", "both"):
         rows = [run_case(c, True) for c in arch_cases(args.seeds, args.n)]
         print("### (a) arch sections (truth: primitives)\n")

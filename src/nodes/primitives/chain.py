@@ -262,7 +262,7 @@ class _Problem:
         _, states, _ = _pen_states(spec, beta)
         q0 = self._points(pieces, which, frac)
         nrm = (self.pts - q0) / np.maximum(d, 1e-300)[:, None]
-        dq = np.zeros((m, n, 2))
+        jac = np.zeros((n + (4 if spec.closed else 2) - (spec.closed and spec.seam_corner), m))
         # each parameter moves the pieces after some piece rigidly:
         # δq = shift + turn·R90(q − pivot); the chain's end E moves the same way
         motion: list[tuple[int, np.ndarray, float, np.ndarray]] = [
@@ -273,24 +273,32 @@ class _Problem:
             p, h = states[k]
             if turn is not None:
                 motion[turn] = (k, np.zeros(2), 1.0, p)
-            own = which == k
+            own = np.flatnonzero(which == k)
+            f_own, n_own = frac[own], nrm[own]
             base, h0 = _draw(kind, p, h, beta[at:at + SIZE[kind]])
+            q_base = base.point(f_own)
             for j in range(at, at + SIZE[kind]):
                 step = 1e-7 * (abs(beta[j]) + self.size[j])
                 prm = np.array(beta[at:at + SIZE[kind]], dtype=np.float64)
                 prm[j - at] += step
                 moved, h1 = _draw(kind, p, h, prm)
-                dq[j, own] = (moved.point(frac[own]) - base.point(frac[own])) / step
+                dq = (moved.point(f_own) - q_base) / step
+                jac[own, j] = -np.einsum("ij,ij->i", n_own, dq)
                 motion[j] = (k + 1, (moved.end - base.end) / step, (h1 - h0) / step, base.end)
+        # the rigid motions at once: −n̂·(shift + turn·R90(q − pivot)) is linear in
+        # (n̂x, n̂y, n̂·R90 q) with coefficients (sx + turn·py, sy − turn·px, turn)
+        feats = np.column_stack([nrm, nrm[:, 1] * q0[:, 0] - nrm[:, 0] * q0[:, 1]])
+        first = np.array([mo[0] for mo in motion])
+        shift = np.array([mo[1] for mo in motion])
+        turn_by = np.array([mo[2] for mo in motion])
+        pivot = np.array([mo[3] for mo in motion])
+        coef = np.column_stack([shift[:, 0] + turn_by * pivot[:, 1],
+                                shift[:, 1] - turn_by * pivot[:, 0], turn_by])
+        later = which[:, None] >= first[None, :]
+        jac[:n] -= np.where(later, feats @ coef.T, 0.0)
         end = pieces[-1].end
-        d_end, t_end = np.zeros((m, 2)), np.zeros(m)
-        for j, (first, shift, turn_by, pivot) in enumerate(motion):
-            later = which >= first
-            dq[j, later] += shift + turn_by * _r90(q0[later] - pivot)
-            d_end[j] = shift + turn_by * _r90(end - pivot)[0]
-            t_end[j] = turn_by
-        jac = np.empty((n + (4 if spec.closed else 2) - (spec.closed and spec.seam_corner), m))
-        jac[:n] = -np.einsum("ik,jik->ij", nrm, dq)
+        d_end = shift + turn_by[:, None] * _r90(end[None, :] - pivot)
+        t_end = turn_by
         jac[n:] = self._extras_jacobian(beta, pieces, h_end, d_end, t_end)
         return jac
 
@@ -323,14 +331,16 @@ def _r90(v: np.ndarray) -> np.ndarray:
 
 
 def fit_chain(pts: np.ndarray, spec: ChainSpec, beta0: np.ndarray, sigma: float,
-              max_nfev: int | None = None) -> ChainFit:
+              max_nfev: int | None = None, ftol: float = 1e-8) -> ChainFit:
     """Least-squares fit of the chain ``spec`` to ordered points (n, 2) from ``beta0``
-    (see :class:`_Problem` for the residuals). RSS and n count the points only."""
+    (see :class:`_Problem` for the residuals). RSS and n count the points only.
+    ``ftol``: stop when a step lowers the RSS by less than this fraction (SciPy's
+    default 1e-8; a model search needs the RSS to a fraction of σ̂², ≈ 0.01/n)."""
     scale = float(np.linalg.norm(np.ptp(pts, axis=0))) or 1.0
     x0 = np.asarray(beta0, dtype=np.float64)
     prob = _Problem(pts, spec, scale, _sizes(spec, scale))
     sol = least_squares(prob.residuals, x0, jac=prob.jacobian, method="lm", x_scale="jac",
-                        max_nfev=max_nfev)
+                        max_nfev=max_nfev, ftol=ftol)
     beta = _canonical(spec, sol.x)
     pieces, _ = build_pieces(spec, beta)
     if spec.closed:  # snap the last end onto the first start (≈ 1e-4·σ away)

@@ -69,14 +69,15 @@ def _cov(jac: np.ndarray, rss: float, n: int) -> np.ndarray:
 
 
 def _refine(dist, beta: np.ndarray, pts: np.ndarray, inl: np.ndarray, sigma: float,
-            jac=None, method: str = "lm"):
+            jac=None, method: str = "lm", max_nfev: int | None = None):
     """Geometric least squares of signed distances ``dist(beta, q)`` on the inliers,
     which are then re-selected from the refined model (|d| ≤ 4σ̂) and refitted once
-    (the RANSAC model is fitted to a few points and misses good ones at its edges)."""
+    (the RANSAC model is fitted to a few points and misses good ones at its edges);
+    ``max_nfev``: at most this many evaluations per fit (None: SciPy's default)."""
     for _ in range(2):
         q = pts[inl]
         sol = least_squares(dist, beta, jac=jac or "2-point", args=(q,), method=method,
-                            x_scale="jac")
+                            x_scale="jac", max_nfev=max_nfev)
         beta = sol.x
         if sigma <= 0:
             break
@@ -229,11 +230,17 @@ def _fast_ellipse_model():
     return FastEllipseModel
 
 
-def fit_ellipse(pts: np.ndarray, sigma: float = 0.0, seed: int = 0) -> PieceFit:
+def fit_ellipse(pts: np.ndarray, sigma: float = 0.0, seed: int = 0,
+                max_nfev: int | None = None) -> PieceFit:
     """Elliptical arc through ordered points (n ≥ 5): RANSAC start (Halir–Flusser
     direct fit), then geometric least squares on the signed orthogonal distances to the
     ellipse (Eberly's foot points, :func:`~curveflow.nodes.primitives.pieces.ellipse_foot`).
-    Raises ValueError when no ellipse fits (e.g. collinear points)."""
+    Raises ValueError when no ellipse fits (e.g. collinear points).
+
+    ``max_nfev`` caps the evaluations of each refinement: on a short or nearly circular
+    run the ellipse is ill-determined and Levenberg–Marquardt crawls along a valley
+    (measured: 500 evaluations, 9 s on 1,000 points, where a well-posed fit converges in
+    10–40); a model search that only screens a candidate passes a cap."""
     model = _fast_ellipse_model()
     inl = _ransac(pts, model, 5, sigma, seed)
     start = model.from_estimate(pts[inl])
@@ -241,7 +248,8 @@ def fit_ellipse(pts: np.ndarray, sigma: float = 0.0, seed: int = 0) -> PieceFit:
         raise ValueError("no ellipse fits these points")
     (a, b), th = start.axis_lengths, start.theta
     beta = np.array([*start.center, a, b, th], dtype=np.float64)
-    sol, inl = _refine(_ellipse_distances, beta, pts, inl, sigma, jac=_ellipse_jac)
+    sol, inl = _refine(_ellipse_distances, beta, pts, inl, sigma, jac=_ellipse_jac,
+                       max_nfev=max_nfev)
     q = pts[inl]
     cx, cy, a, b, th = sol.x
     a, b = abs(a), abs(b)
@@ -251,9 +259,14 @@ def fit_ellipse(pts: np.ndarray, sigma: float = 0.0, seed: int = 0) -> PieceFit:
                     _cov(sol.jac, rss, len(q)))
 
 
-def fit_piece(kind: str, pts: np.ndarray, sigma: float = 0.0, seed: int = 0) -> PieceFit:
-    """:func:`fit_line`, :func:`fit_arc` or :func:`fit_ellipse` by ``kind``."""
+def fit_piece(kind: str, pts: np.ndarray, sigma: float = 0.0, seed: int = 0,
+              max_nfev: int | None = None) -> PieceFit:
+    """:func:`fit_line`, :func:`fit_arc` or :func:`fit_ellipse` by ``kind``
+    (``max_nfev``: the ellipse's evaluation cap; lines and arcs converge at once)."""
     fits = {"line": fit_line, "arc": fit_arc, "ellipse": fit_ellipse}
     if kind not in fits:
         raise InputError(f"kind must be one of {', '.join(fits)} (got {kind!r})")
-    return fits[kind](np.asarray(pts, dtype=np.float64), sigma, seed)
+    x = np.asarray(pts, dtype=np.float64)
+    if kind == "ellipse":
+        return fit_ellipse(x, sigma, seed, max_nfev)
+    return fits[kind](x, sigma, seed)

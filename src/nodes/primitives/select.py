@@ -61,6 +61,10 @@ _TRIM = 4.0  # points farther than this many σ̂ from the chain are left out
 _MAX_ELLIPSE_RUN = 4
 _WALD_SCREEN = 10.0  # nested moves are tried while the Wald z² < this × ln n
 _TRIAL_NFEV = 60  # evaluations allowed to a trial fit (a good move converges in ≈ 10)
+# the search's fits stop when a step lowers the RSS by less than this many σ̂²: the
+# BICs it compares differ by ≥ ln n per parameter, and LM creeping on at SciPy's
+# default ftol (1e-8 of the RSS) took up to 140 evaluations per refit
+_BIC_PRECISION = 0.01
 _MIN_RADIUS_SIGMAS = 3.0
 _MAX_LENGTH_RATIO = 1.3  # a piece longer than this × its points' stretch folds back
 
@@ -112,10 +116,16 @@ def _oriented(piece: Piece, forward: np.ndarray) -> Piece:
     return piece if d @ forward >= 0 else piece.reversed()
 
 
+def _search_ftol(n: int) -> float:
+    """Relative RSS precision of the search's fits: _BIC_PRECISION σ̂² of RSS ≈ n σ̂²."""
+    return _BIC_PRECISION / max(n, 1)
+
+
 def _refit(pts: np.ndarray, kinds: Sequence[str], corners: Sequence[bool],
            pieces: Sequence[Piece], sigma: float, max_nfev: int | None = None) -> ChainFit:
     spec = ChainSpec(tuple(kinds), tuple(corners))
-    return fit_chain(pts, spec, initial_beta(spec, pieces), sigma, max_nfev=max_nfev)
+    return fit_chain(pts, spec, initial_beta(spec, pieces), sigma, max_nfev=max_nfev,
+                     ftol=_search_ftol(len(pts)))
 
 
 def _assignment(fit: ChainFit, pts: np.ndarray) -> np.ndarray:
@@ -179,7 +189,8 @@ class _Search:
         """The chain refitted to all the points (warm start; cached)."""
         key = (fit.spec, fit.beta.tobytes())
         if key not in self._full:
-            self._full[key] = fit_chain(self.all, fit.spec, fit.beta, self.sigma)
+            self._full[key] = fit_chain(self.all, fit.spec, fit.beta, self.sigma,
+                                        ftol=_search_ftol(len(self.all)))
         return self._full[key]
 
     def accept(self, cur: ChainFit, new: ChainFit, what: str) -> bool:
@@ -236,7 +247,9 @@ class _Search:
         if len(pts) < 8:
             return None
         try:
-            f = fit_piece(kind, pts, self.sigma, self.seed)
+            # σ̂ = 0: no RANSAC start and no re-selection of inliers — the search's
+            # points are the inliers already (within 4σ̂ of the chain)
+            f = fit_piece(kind, pts, 0.0, self.seed, max_nfev=_TRIAL_NFEV)
         except (ValueError, np.linalg.LinAlgError):
             return None
         d = f.piece.foot(pts)[1]  # all the points, not only the piece fit's inliers
