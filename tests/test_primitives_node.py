@@ -69,6 +69,18 @@ def test_unordered_points_are_ordered_first(section) -> None:
     _close_to_truth(curve, section)
 
 
+@pytest.mark.parametrize(("kind", "seed"), [("segmental", 311), ("semicircular", 312),
+                                          ("pointed_drop", 313)])
+def test_unordered_points_with_outliers(kind, seed) -> None:
+    """Put in order, 3 % uniform outliers land among the points and at both ends of the
+    sequence: the chain still has the true pieces and stays on the true section (no
+    end piece drawn on to a stray point)."""
+    s = arch_sample(kind, n=1500, sigma=SIGMA, seed=seed, outliers=0.03, ordered=False)
+    (curve,) = _run(Points(s.xyz))["curves"]
+    assert [p["kind"] for p in curve.pieces] == [p.kind for p in s.pieces]
+    _close_to_truth(curve, s)
+
+
 def test_a_framed_section_keeps_its_frame(section) -> None:
     frame = plane_frame(np.array([10.0, 5.0, 2.0]), np.array([1.0, 1.0, 0.0]))
     (curve,) = _run(Points(section.xyz, ordered=True, frame=frame))["curves"]

@@ -18,7 +18,13 @@ inliers only, so the inliers are found first, by alternating
    the next piece would cut the sequence there): a point farther than ``trim``·σ̂
    (4σ̂) is an outlier, one within it an inlier again;
 
-until the inliers stop changing (at most ``rounds`` times). With Gaussian noise a
+until the inliers stop changing (at most ``rounds`` times). After steps 0 and 3, an end
+of the sequence cut off from the other inliers by a gap wider than MIN_PIECE_SIGMAS σ̂
+and 10 × the median step between inliers, with fewer than ``min_points`` points beyond
+it (too few to carry a piece of their own), is left out too: otherwise the end piece
+is drawn on across the gap to a stray point that happens to lie near its extension
+(unordered clouds put in order end with such strays: measured, a jamb drawn 16σ̂ too
+long). With Gaussian noise a
 point beyond 4σ̂ is a 6 × 10⁻⁵ event, so the clean points are kept; the next
 segmentation, of the inliers alone, finds the pieces the curve is made of. Each round
 costs one segmentation (vectorised, O(M²) candidate segments) and one RANSAC fit per
@@ -102,6 +108,24 @@ def _piece_distances(x: np.ndarray, idx: np.ndarray, segs: list[Segment], sigma:
     return np.where(np.isfinite(d), d, 0.0)  # no piece fitted near it: kept
 
 
+def _trim_ends(x: np.ndarray, keep: np.ndarray, sigma: float, min_points: int
+               ) -> np.ndarray:
+    """``keep`` without the short end runs cut off by a gap (see the module docstring)."""
+    idx = np.flatnonzero(keep)
+    if len(idx) < 4 * min_points:
+        return keep
+    steps = np.linalg.norm(np.diff(x[idx], axis=0), axis=1)
+    wide = steps > max(10.0 * float(np.median(steps)), MIN_PIECE_SIGMAS * sigma)
+    out = keep.copy()
+    head = np.flatnonzero(wide[:min_points - 1])
+    if len(head):
+        out[idx[: head[-1] + 1]] = False
+    tail = np.flatnonzero(wide[len(steps) - (min_points - 1):])
+    if len(tail):
+        out[idx[len(steps) - (min_points - 1) + tail[0] + 1:]] = False
+    return out
+
+
 def robust_segmentation(x: np.ndarray, sigma: float, kinds: tuple[str, ...] = ("line", "arc"),
                         seed: int = 0, trim: float = 4.0, rounds: int = 4,
                         min_points: int = 8) -> RobustSegmentation:
@@ -119,7 +143,7 @@ def robust_segmentation(x: np.ndarray, sigma: float, kinds: tuple[str, ...] = ("
     min_points : the fewest inliers kept (fewer: every point is kept).
     """
     n = len(x)
-    keep = local_distances(x, sigma) <= trim * sigma
+    keep = _trim_ends(x, local_distances(x, sigma) <= trim * sigma, sigma, min_points)
     if keep.sum() < max(min_points, 16):
         keep = np.ones(n, dtype=bool)
     first = None
@@ -128,7 +152,8 @@ def robust_segmentation(x: np.ndarray, sigma: float, kinds: tuple[str, ...] = ("
         segs = segment_sequence(x[idx], sigma, kinds=kinds)
         if first is None:
             first = len(segs)
-        new = _piece_distances(x, idx, segs, sigma, kinds, seed) <= trim * sigma
+        new = _trim_ends(x, _piece_distances(x, idx, segs, sigma, kinds, seed)
+                         <= trim * sigma, sigma, min_points)
         if new.sum() < max(min_points, 2 * 8) or np.array_equal(new, keep):
             return RobustSegmentation(keep, segs, r, first)
         keep = new
