@@ -18,11 +18,13 @@ inliers only, so the inliers are found first, by alternating
    the next piece would cut the sequence there): a point farther than ``trim``·σ̂
    (4σ̂) is an outlier, one within it an inlier again;
 
-until the inliers stop changing (at most ``rounds`` times). After steps 0 and 3, an end
-of the sequence cut off from the other inliers by a gap wider than MIN_PIECE_SIGMAS σ̂
-and 10 × the median step between inliers, with fewer than ``min_points`` points beyond
-it (too few to carry a piece of their own), is left out too: otherwise the end piece
-is drawn on across the gap to a stray point that happens to lie near its extension
+until the inliers stop changing (at most ``rounds`` times; a point at a cut may go out
+and back in as the cut moves: on such a cycle the union of the two is kept). After
+steps 0 and 3, an end of the sequence cut off from the other inliers by a gap wider
+than MIN_PIECE_SIGMAS σ̂ and 10 × the median step between inliers, with fewer than
+``min_points`` points beyond it (too few to carry a piece of their own), is left out
+too: otherwise the end piece is drawn on across the gap to a stray point that happens
+to lie near its extension
 (unordered clouds put in order end with such strays: measured, a jamb drawn 16σ̂ too
 long). With Gaussian noise a
 point beyond 4σ̂ is a 6 × 10⁻⁵ event, so the clean points are kept; the next
@@ -82,8 +84,9 @@ def local_distances(x: np.ndarray, sigma: float) -> np.ndarray:
     w = int(np.clip(np.ceil(MIN_PIECE_SIGMAS * sigma * per_length), _MIN_WINDOW,
                     max(_MIN_WINDOW, n // 4))) | 1
     med = median_filter(x, size=(w, 1), mode="mirror")
-    i, a = np.arange(n), max(w // 4, 1)
-    return _line_distance(x, med[np.clip(i - a, 0, n - 1)], med[np.clip(i + a, 0, n - 1)])
+    a = min(max(w // 4, 1), (n - 1) // 2)
+    lo = np.clip(np.arange(n) - a, 0, n - 1 - 2 * a)  # near an end: the nearest full chord
+    return _line_distance(x, med[lo], med[lo + 2 * a])
 
 
 def _piece_distances(x: np.ndarray, idx: np.ndarray, segs: list[Segment], sigma: float,
@@ -147,6 +150,8 @@ def robust_segmentation(x: np.ndarray, sigma: float, kinds: tuple[str, ...] = ("
     if keep.sum() < max(min_points, 16):
         keep = np.ones(n, dtype=bool)
     first = None
+    seen = {keep.tobytes()}
+    made = rounds
     for r in range(1, rounds + 1):
         idx = np.flatnonzero(keep)
         segs = segment_sequence(x[idx], sigma, kinds=kinds)
@@ -156,7 +161,11 @@ def robust_segmentation(x: np.ndarray, sigma: float, kinds: tuple[str, ...] = ("
                          <= trim * sigma, sigma, min_points)
         if new.sum() < max(min_points, 2 * 8) or np.array_equal(new, keep):
             return RobustSegmentation(keep, segs, r, first)
+        if new.tobytes() in seen:  # a cycle: a point at a cut goes out and back in
+            keep, made = keep | new, r
+            break
+        seen.add(new.tobytes())
         keep = new
     idx = np.flatnonzero(keep)
     segs = segment_sequence(x[idx], sigma, kinds=kinds)
-    return RobustSegmentation(keep, segs, rounds + 1, int(first or len(segs)))
+    return RobustSegmentation(keep, segs, made + 1, int(first or len(segs)))
