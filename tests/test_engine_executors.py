@@ -162,10 +162,41 @@ def test_dask_workers_start_like_process_workers() -> None:
 
     before = dict(os.environ)
     with make_executor("dask", workers=2) as ex:
-        states = ex._client.run(_worker_state)  # type: ignore[attr-defined]
+        states = ex.client.run(_worker_state)  # type: ignore[attr-defined]
     assert len(states) == 2
     expected = (True, True, before.get("MALLOC_TRIM_THRESHOLD_"), before.get("OMP_NUM_THREADS"))
     assert all(s == expected for s in states.values()), states
     # and this process's environment is left as it was
     for name in ("MALLOC_TRIM_THRESHOLD_", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         assert os.environ.get(name) == before.get(name), name
+
+
+def test_the_local_dask_cluster_starts_while_the_run_is_planned(monkeypatch) -> None:
+    """Making the executor does not wait for the cluster: the first submit does (and
+    raises what stopped it), so the scheduler fingerprints and plans meanwhile."""
+    import threading
+
+    from curveflow.graph import executors
+
+    release = threading.Event()
+    started: list[int] = []
+
+    def slow_cluster(workers: int) -> object:
+        started.append(workers)
+        release.wait(30)
+        raise RuntimeError("no cluster today")
+
+    monkeypatch.setattr(executors, "_local_cluster", slow_cluster)
+    made = threading.Event()
+    holder: list[executors.Executor] = []
+    maker = threading.Thread(target=lambda: (holder.append(make_executor("dask", 2)),
+                                             made.set()), daemon=True)
+    maker.start()
+    returned = made.wait(10)
+    release.set()
+    assert returned, "make_executor waited for the cluster"
+    ex = holder[0]
+    with pytest.raises(RuntimeError, match="no cluster today"):
+        ex.submit(sum, [1, 2])
+    ex.close()  # nothing to close, and no hang
+    assert started == [2]

@@ -27,6 +27,7 @@ from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor
 from functools import cache
 from importlib.metadata import EntryPoint, entry_points
+from importlib.util import find_spec
 from typing import Any
 
 from curveflow.graph.errors import UserError
@@ -123,12 +124,15 @@ class DaskExecutor(Executor):
     """dask.distributed: connect to ``address`` or start a LocalCluster of ``workers``
     single-threaded worker processes.
 
-    The local workers start as the ``processes`` executor's do: forked from the one
-    forkserver, which has imported the node library (:data:`PRELOAD`) and
-    ``distributed`` once, so that neither worker pays those imports again, before or in
-    its first task, and both see this process's environment (not the nanny's
-    ``pre-spawn-environ`` of one-thread BLAS and OpenMP, which would also be written
-    into this process's ``os.environ``).
+    The local cluster starts in a background thread, so that it comes up while the
+    scheduler fingerprints the node code and plans the first tasks; the first
+    :meth:`submit` waits for it (and raises what stopped it). Its workers start as the
+    ``processes`` executor's do: forked from the one forkserver, which has imported the
+    node library (:data:`PRELOAD`) and ``distributed`` once, so that neither worker pays
+    those imports again, before or in its first task, and both see this process's
+    environment (not the nanny's ``pre-spawn-environ`` of one-thread BLAS and OpenMP and
+    ``MALLOC_TRIM_THRESHOLD_=65536``, which cost Trend 37 % more CPU, and which the
+    nanny would also write into this process's ``os.environ``).
     """
 
     name = "dask"
@@ -136,25 +140,35 @@ class DaskExecutor(Executor):
 
     def __init__(self, workers: int | None = None, address: str | None = None) -> None:
         super().__init__(workers)
-        try:
-            from distributed import Client
-        except ImportError as exc:
-            raise UserError('the dask executor needs dask.distributed: '
-                            'pip install "curveflow[dask]"') from exc
-        self._cluster = None
+        if find_spec("distributed") is None:
+            raise UserError(_NO_DASK)
+        self._cluster: Any = None
+        self._starter: ThreadPoolExecutor | None = None
         self.local = not address
+        self._ready: Future[Any] = Future()
         if address:
+            Client = _client_class()
             try:
-                self._client = Client(address, timeout="10s")
+                self._ready.set_result(Client(address, timeout="10s"))
             except OSError as exc:
                 raise UserError(f"cannot reach the Dask scheduler at {address}: {exc}") from exc
-        else:
-            self._cluster = _local_cluster(workers or min(2, os.cpu_count() or 1))
-            self._client = Client(self._cluster)
+        else:  # importing distributed (0.5 s) is part of the start
+            self._starter = ThreadPoolExecutor(1, thread_name_prefix="curveflow-dask-start")
+            self._ready = self._starter.submit(self._start, workers or min(2, os.cpu_count() or 1))
+
+    def _start(self, workers: int) -> Any:
+        Client = _client_class()
+        self._cluster = _local_cluster(workers)
+        return Client(self._cluster)
+
+    @property
+    def client(self) -> Any:
+        """The ``distributed.Client`` (waits for a local cluster to be up)."""
+        return self._ready.result()
 
     def submit(self, fn: Callable[..., Any], *args: Any) -> Future[Any]:
         bridge: Future[Any] = Future()
-        dfut = self._client.submit(fn, *args, pure=False)
+        dfut = self.client.submit(fn, *args, pure=False)
 
         def done(f: Any) -> None:
             try:
@@ -166,9 +180,25 @@ class DaskExecutor(Executor):
         return bridge
 
     def close(self) -> None:
-        self._client.close()
+        # a cluster that failed to start raised in submit(); a run that submitted
+        # nothing did not need it
+        if self._ready.exception() is None:
+            self._ready.result().close()
         if self._cluster is not None:
             self._cluster.close()
+        if self._starter is not None:
+            self._starter.shutdown()
+
+
+_NO_DASK = 'the dask executor needs dask.distributed: pip install "curveflow[dask]"'
+
+
+def _client_class() -> Any:
+    try:
+        from distributed import Client
+    except ImportError as exc:
+        raise UserError(_NO_DASK) from exc
+    return Client
 
 
 def _local_cluster(workers: int) -> Any:
