@@ -21,6 +21,7 @@ them again only so that a source checkout that was never installed finds them to
 from __future__ import annotations
 
 import multiprocessing
+import multiprocessing.forkserver
 import os
 from abc import ABC, abstractmethod
 from collections.abc import Callable
@@ -152,7 +153,8 @@ class DaskExecutor(Executor):
                 self._ready.set_result(Client(address, timeout="10s"))
             except OSError as exc:
                 raise UserError(f"cannot reach the Dask scheduler at {address}: {exc}") from exc
-        else:  # importing distributed (0.5 s) is part of the start
+        else:  # the forkserver's imports run in their own process from now on
+            _start_forkserver()
             self._starter = ThreadPoolExecutor(1, thread_name_prefix="curveflow-dask-start")
             self._ready = self._starter.submit(self._start, workers or min(2, os.cpu_count() or 1))
 
@@ -201,18 +203,20 @@ def _client_class() -> Any:
     return Client
 
 
+def _start_forkserver() -> None:
+    """Start the forkserver with :data:`PRELOAD` and ``distributed`` imported (unless a
+    ``processes`` run in this process started it already): now, before distributed
+    sets a preload of its own and the nanny edits ``os.environ``."""
+    multiprocessing.get_context("forkserver").set_forkserver_preload([*PRELOAD, "distributed"])
+    multiprocessing.forkserver.ensure_running()
+
+
 def _local_cluster(workers: int) -> Any:
     """A LocalCluster of ``workers`` single-threaded worker processes forked from the
-    forkserver (started here with :data:`PRELOAD` and ``distributed`` imported, unless
-    a ``processes`` run in this process started it already)."""
-    import multiprocessing.forkserver
-
+    forkserver, in this process's environment."""
     import dask
     from distributed import LocalCluster
 
-    multiprocessing.get_context("forkserver").set_forkserver_preload([*PRELOAD, "distributed"])
-    # now, before distributed sets a preload of its own and the nanny edits os.environ
-    multiprocessing.forkserver.ensure_running()
     with dask.config.set({"distributed.worker.multiprocessing-method": "forkserver",
                           "distributed.nanny.pre-spawn-environ": {}}):
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
