@@ -186,10 +186,13 @@ class _Search:
         return True
 
     def on_all(self, fit: ChainFit) -> ChainFit:
-        """The chain refitted to all the points (warm start; cached)."""
+        """The chain refitted to all the points (warm start, at most _TRIAL_NFEV
+        evaluations like every trial: where LM creeps on, along a joint the data barely
+        fix, the RSS is flat and the BIC already as good as final; cached)."""
         key = (fit.spec, fit.beta.tobytes())
         if key not in self._full:
             self._full[key] = fit_chain(self.all, fit.spec, fit.beta, self.sigma,
+                                        max_nfev=_TRIAL_NFEV,
                                         ftol=_search_ftol(len(self.all)))
         return self._full[key]
 
