@@ -18,6 +18,18 @@ number and kind of pieces was already chosen by BIC against σ̂
 (:func:`~curveflow.nodes.primitives.select.fit_primitives`), so it is as parsimonious
 as the noise allows; the comparison needs no effective-parameter count of the
 penalised spline. The spline wins ties of the test on degenerate input (m < 20).
+
+The RSS sees only where the points are, not where a curve goes without them: a chain
+whose pieces run out past the data and back (two lines meeting far off) fits every
+point and draws a spike. So each form's *stray length* is measured too — the length of
+curve farther than T = 4σ̂ + 2·res from every point (res: the mean nearest-neighbour
+spacing) — and the primitives are used only when
+
+    stray_prim ≤ stray_spline + 2T
+
+Where the data have a gap both forms cross it, and their stray lengths there differ
+by little more than the stretch at each end of the gap within which "farther than T"
+flips (≤ T per end): the 2T allowance.
 """
 
 from __future__ import annotations
@@ -26,8 +38,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from curveflow.nodes.geometry import polyline_distance
+from curveflow.nodes.geometry.neighbourhood import resolution
 from curveflow.nodes.types import Curve
 
 __all__ = ["FormChoice", "compare_forms"]
@@ -48,12 +62,23 @@ class FormChoice:
     rms_primitives: float
     rms_spline: float
     sigma: float
+    stray_primitives: float = 0.0
+    stray_spline: float = 0.0
+    stray_threshold: float = 0.0
 
     def reason(self) -> str:
         ratio = self.rss_primitives / max(self.rss_spline, 1e-300)
         nums = (f"on {self.m} points: RMS {self.rms_primitives:.3g} (primitives) vs "
                 f"{self.rms_spline:.3g} (spline), σ̂ {self.sigma:.3g}; RSS ratio "
                 f"{ratio:.3f}, bound 1 + 3√(2/m) = {self.bound:.3f}")
+        if self.rss_primitives <= self.rss_spline * self.bound and self.m >= 20 \
+                and not self.primitives:
+            return ("the primitives fit the points but draw "
+                    f"{self.stray_primitives:.3g} of curve farther than "
+                    f"{self.stray_threshold:.3g} from every point (the spline "
+                    f"{self.stray_spline:.3g}; allowed: 2 × that distance more), a piece "
+                    "running out where there are no data (" + nums + "): the free-form "
+                    "spline is used")
         if self.primitives:
             return ("lines, arcs and ellipses explain the section within the noise, as "
                     "well as the best spline does (" + nums + "): the exact primitives "
@@ -65,15 +90,27 @@ class FormChoice:
         return {"primitives": self.primitives, "rss_primitives": self.rss_primitives,
                 "rss_spline": self.rss_spline, "bound": self.bound, "m": self.m,
                 "rms_primitives": self.rms_primitives, "rms_spline": self.rms_spline,
-                "sigma": self.sigma}
+                "sigma": self.sigma, "stray_primitives": self.stray_primitives,
+                "stray_spline": self.stray_spline, "stray_threshold": self.stray_threshold}
 
 
-def _distance(pts: np.ndarray, curves: Sequence[Curve]) -> np.ndarray:
-    lines = []
+def _lines(curves: Sequence[Curve]) -> list[np.ndarray]:
+    out = []
     for c in curves:
         s = c.sample(max(4000, 20 * len(c.control)))
-        lines.append(np.vstack([s, s[:1]]) if c.closed else s)
-    return polyline_distance(pts, lines)
+        out.append(np.vstack([s, s[:1]]) if c.closed else s)
+    return out
+
+
+def stray_length(lines: Sequence[np.ndarray], tree: cKDTree, threshold: float) -> float:
+    """Length of the polylines ``lines`` ((m_i, d) each) whose both ends lie farther
+    than ``threshold`` from every point of ``tree``."""
+    total = 0.0
+    for v in lines:
+        far = tree.query(v, workers=-1)[0] > threshold
+        seg = np.linalg.norm(np.diff(v, axis=0), axis=1)
+        total += float(seg[far[1:] & far[:-1]].sum())
+    return total
 
 
 def compare_forms(xyz: np.ndarray, primitives: Sequence[Curve], splines: Sequence[Curve],
@@ -83,11 +120,15 @@ def compare_forms(xyz: np.ndarray, primitives: Sequence[Curve], splines: Sequenc
     pts = np.asarray(xyz, dtype=np.float64)
     if not primitives or not splines:
         raise ValueError("compare_forms needs curves of both forms")
-    dp, ds = _distance(pts, primitives), _distance(pts, splines)
+    lp, ls = _lines(primitives), _lines(splines)
+    dp, ds = polyline_distance(pts, lp), polyline_distance(pts, ls)
     keep = np.minimum(dp, ds) <= TRIM_SIGMAS * sigma  # outliers to both models
     m = int(keep.sum())
     rp, rs = float(dp[keep] @ dp[keep]), float(ds[keep] @ ds[keep])
     bound = 1.0 + Z * np.sqrt(2.0 / max(m, 1))
-    ok = m >= 20 and rp <= rs * bound
+    tree = cKDTree(pts)
+    t = TRIM_SIGMAS * sigma + 2.0 * resolution(pts, sample=2000, tree=tree)
+    sp, ss = stray_length(lp, tree, t), stray_length(ls, tree, t)
+    ok = m >= 20 and rp <= rs * bound and sp <= ss + 2.0 * t
     return FormChoice(bool(ok), rp, rs, float(bound), m, float(np.sqrt(rp / max(m, 1))),
-                      float(np.sqrt(rs / max(m, 1))), float(sigma))
+                      float(np.sqrt(rs / max(m, 1))), float(sigma), sp, ss, float(t))

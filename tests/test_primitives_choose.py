@@ -1,0 +1,49 @@
+"""fit.choose_form's test (curveflow.nodes.primitives.choose): the residual test on the
+points, and the stray length, which catches a chain that fits every point but runs out
+where there are no data."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from curveflow.nodes.primitives.choose import compare_forms
+from curveflow.nodes.primitives.nurbs import chain_curve
+from curveflow.nodes.primitives.pieces import Arc, Line
+
+SIGMA = 0.01
+
+
+def half_circle(n: int = 800, gap: tuple[float, float] | None = None, seed: int = 5
+                ) -> np.ndarray:
+    """Noisy points on the unit upper half circle (angles in a gap left out)."""
+    rng = np.random.default_rng(seed)
+    a = np.sort(rng.uniform(0, np.pi, n))
+    if gap:
+        a = a[(a < gap[0]) | (a > gap[1])]
+    r = 1 + rng.normal(0, SIGMA, len(a))
+    return np.c_[r * np.cos(a), r * np.sin(a)]
+
+
+ARC = chain_curve([Arc(np.zeros(2), 1.0, 0.0, np.pi)])
+
+
+def test_the_same_curve_as_the_spline_is_kept() -> None:
+    c = compare_forms(half_circle(), [ARC], [ARC], SIGMA)
+    assert c.primitives and c.stray_primitives == c.stray_spline == 0.0
+
+
+def test_a_chain_that_spikes_out_where_there_are_no_points_is_turned_down() -> None:
+    spike = chain_curve([Arc(np.zeros(2), 1.0, 0.0, np.pi), Line([-1, 0], [-1, 1.5]),
+                         Line([-1, 1.5], [-1.0, 0.02])])
+    c = compare_forms(half_circle(), [spike], [ARC], SIGMA)
+    # it fits every point as well as the arc does: only the stray length tells
+    assert c.rss_primitives <= c.rss_spline * c.bound
+    assert not c.primitives
+    assert c.stray_primitives > 2 and c.stray_spline == 0.0  # 2 × (1.5 − the 0.3 near the arc)
+    assert "farther than" in c.reason()
+
+
+def test_a_gap_both_forms_cross_is_no_reason_to_turn_the_primitives_down() -> None:
+    pts = half_circle(gap=(1.2, 1.9))
+    c = compare_forms(pts, [ARC], [ARC], SIGMA)
+    assert c.primitives and c.stray_primitives > 0.4  # the gap, crossed by both
