@@ -19,8 +19,9 @@ _spec.loader.exec_module(bench)
 
 @pytest.mark.xfail(strict=True, reason=(
     "target d% ≥ 95 and coverage% ≥ 95 not reached: measured on these fresh seeds "
-    "fit.primitives d%/coverage 91/70 (semicircular, 1 %, 3 % outliers), 88/88 "
-    "(lancet), 79/79 (three-centred); make_smoothing_spline 62–76 on the same"))
+    "(2026-12-16, after the robust pre-pass) fit.primitives d%/coverage 91/91 "
+    "(semicircular, 1 %, 3 % outliers; 91/70 before), 88/88 (lancet), 79/79 "
+    "(three-centred); make_smoothing_spline d% −813/63/50, coverage 76/62/59"))
 @pytest.mark.parametrize(("kind", "rel", "out", "seed"), [
     ("semicircular", 0.01, 0.03, 61001),
     ("pointed_lancet", 0.005, 0.0, 61002),
