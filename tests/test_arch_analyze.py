@@ -88,9 +88,10 @@ def test_report_of_an_exact_curve_with_pieces_in_a_section_frame() -> None:
 
 NOISY = [("semicircular", True),
          pytest.param("pointed_lancet", False, marks=pytest.mark.xfail(
-             strict=True, reason="measured: radius 1.008 % and centre 1.94 % of the "
-             "span off (radius/span 1.8, arcs of 33°, 600 points): a flat arc's centre is "
-             "poorly determined"))]
+             strict=True, reason="measured (pointed model, BIC): radius 1.26 % and "
+             "centre 2.39 % of the span off (radius/span 1.8, arcs of 33°, 600 points; the "
+             "radius's own standard error is 0.48 %): a flat arc's centre is poorly "
+             "determined"))]
 
 
 def _noisy_report(kind: str, ordered: bool, tmp_path):

@@ -25,15 +25,17 @@ Symmetry is built in (the left half mirrored), as are tangency and the corners
 semicircle meets its jambs). A pointed arch is *equilateral* when |ρ/span − 1| ≤ z·se,
 else lancet (> 1) or drop (< 1).
 
-**Fit** (:func:`fit_model`): ``scipy.optimize.least_squares`` (trust region, bounds
+**Fit** (:func:`fit_arch`): ``scipy.optimize.least_squares`` (trust region, bounds
 on the shape parameters) on the orthogonal distance of each point to the nearest
-piece (the clamped distances of :meth:`Piece.foot`). A first pass on a subsample
-(≤ 600 points) from the best two of a few starts (the data's own frame, span and rise;
-see :func:`data_frame`) uses the soft-L1 loss scaled by 2σ̂ so that outliers barely
-pull; then points farther than 4σ̂ from that fit are dropped and the model is refitted
-by plain least squares on all the others. Standard errors: cov = (JᵀJ)⁻¹ s² with
-s² = RSS/(n − k) on the kept points; the report's numbers (centres, radii, axes,
-springings, apex) get theirs by the delta method.
+piece (the clamped distances of :meth:`Piece.foot`). Starts: the data's own frame,
+span and rise (:func:`data_frame`) and lower springing lines (:func:`_pose_starts`),
+× each model's own shape starts; the best three by truncated χ² on a subsample of
+300 points are optimised there with the soft-L1 loss scaled by 2σ̂, so that outliers
+barely pull. The models within ΔBIC 100 of the best after that pass (the others
+cannot win) are refitted by plain least squares on all points within 4σ̂, re-trimmed
+until the kept set is stable. Standard errors: cov = (JᵀJ)⁻¹ s² with s² = RSS/(n − k)
+on the kept points; the report's numbers (centres, radii, axes, springings, apex) get
+theirs by the delta method.
 
 **Choice** (:func:`fit_arch`): BIC with the noise known, on *all* n points and with
 the residuals truncated at 4σ̂ (a point no model explains costs every model the same
@@ -64,13 +66,14 @@ from curveflow.nodes.arch.shapes import (
 from curveflow.nodes.primitives.pieces import Arc, EllipseArc, Line, Piece
 
 __all__ = ["ARCH_MODELS", "ArchModel", "FittedModel", "data_frame", "derived_stderr",
-           "fit_arch", "fit_model", "jamb_rays", "placed", "residuals", "to_local"]
+           "fit_arch", "jamb_rays", "placed", "residuals", "to_local"]
 
 TRUNCATE = 4.0  # residuals beyond 4 σ̂ are outliers (trimmed in the fit, truncated in BIC)
 MISFIT_RMS = 1.5  # best model's RMS / σ̂ above this: no model explains the points
 MISFIT_SHARE = 0.10  # share of points beyond 4 σ̂ above this: likewise
 _SUBSAMPLE = 300  # points of the start search
 _TRIED = 3  # starts optimised on the subsample (the best by truncated χ² are tried)
+_REFINE_WITHIN = 100.0  # models searched this far behind the best BIC are not refined
 
 
 @dataclass(frozen=True)
@@ -247,15 +250,21 @@ def _pose_starts(theta: float, mid: np.ndarray, w: float, h: float
     return [(np.r_[mid - (r - h) * up, theta], r) for r in rises]
 
 
-def fit_model(model: ArchModel, x: np.ndarray, sigma: float, theta: float,
-              mid: np.ndarray, w: float, h: float, rng: np.random.Generator) -> FittedModel:
-    """``model`` fitted to points x from the frame (θ, t, w, h) of :func:`data_frame`
-    (module docstring: two passes, stderr)."""
-    length = 10.0 * float(np.ptp(x, axis=0).max())
+def _bounds(model: ArchModel, theta: float, w: float) -> tuple[np.ndarray, np.ndarray]:
     lo = np.r_[-np.inf, -np.inf, theta - np.pi / 3, 0.2 * w, model.lower]
     hi = np.r_[np.inf, np.inf, theta + np.pi / 3, 5.0 * w, model.upper]
+    return lo, hi
+
+
+def _search(model: ArchModel, x: np.ndarray, sigma: float, theta: float, mid: np.ndarray,
+            w: float, h: float, rng: np.random.Generator) -> np.ndarray:
+    """Parameters of ``model`` near its best fit: the starts of :func:`_pose_starts`
+    × the model's own, the best three by truncated χ² on a subsample optimised there
+    with the soft-L1 loss (f_scale 2σ̂)."""
+    lo, hi = _bounds(model, theta, w)
     inner = 1e-6 * np.where(np.isfinite(hi - lo), hi - lo, 0.0)
     sub = x if len(x) <= _SUBSAMPLE else x[rng.choice(len(x), _SUBSAMPLE, replace=False)]
+    length = 10.0 * float(np.ptp(x, axis=0).max())
     starts = [np.clip(np.r_[pose, w, s], lo + inner, hi - inner)
               for pose, rise in _pose_starts(theta, mid, w, h) for s in model.starts(w, rise)]
     cost = [_truncated(residuals(s, model, sub, length), sigma) for s in starts]
@@ -263,39 +272,67 @@ def fit_model(model: ArchModel, x: np.ndarray, sigma: float, theta: float,
                            f_scale=2 * sigma, args=(model, sub, length),
                            max_nfev=15 * model.k, x_scale="jac")
              for k in np.argsort(cost)[:_TRIED]]
-    p = min(tried, key=lambda r: _truncated(r.fun, sigma)).x
-    jac, kept = np.zeros((0, len(p))), np.zeros(0)
+    return min(tried, key=lambda r: _truncated(r.fun, sigma)).x
+
+
+def _scored(model: ArchModel, x: np.ndarray, sigma: float, p: np.ndarray,
+            jac: np.ndarray | None = None, kept: np.ndarray | None = None) -> FittedModel:
+    """A fit at parameters p: BIC, RMS and share beyond 4σ̂ on all points; the
+    covariance from the Jacobian of the kept points' residuals (NaN without one)."""
+    r_all = residuals(p, model, x, 10.0 * float(np.ptp(x, axis=0).max()))
+    if kept is None:
+        kept = r_all[r_all <= TRUNCATE * sigma]
+    if jac is None or not len(kept):
+        cov = np.full((len(p),) * 2, np.nan)
+    else:
+        cov = np.linalg.pinv(jac.T @ jac) * float(kept @ kept) / max(len(kept) - model.k, 1)
+    rms = float(np.sqrt(np.mean(kept**2))) if len(kept) else np.inf
+    bic = _truncated(r_all, sigma) + model.k * np.log(len(x))
+    return FittedModel(model, p, cov, rms, float(np.mean(r_all > TRUNCATE * sigma)),
+                       float(bic), len(x))
+
+
+def _refined(fit: FittedModel, x: np.ndarray, sigma: float, theta: float, w: float
+             ) -> FittedModel:
+    """Plain least squares on all points within 4σ̂, re-trimmed until the kept set is
+    stable (at most three times), with the covariance."""
+    model, p = fit.model, fit.p
+    lo, hi = _bounds(model, theta, w)
+    length = 10.0 * float(np.ptp(x, axis=0).max())
+    jac, kept = None, None
     keep = np.zeros(len(x), dtype=bool)
-    for _ in range(3):  # trim at 4 σ̂ and refit until the kept points stay the same
+    for _ in range(3):
         now = residuals(p, model, x, length) <= TRUNCATE * sigma
         if now.sum() <= model.k + 2 or np.array_equal(now, keep):
             break
         keep = now
-        fit = least_squares(residuals, p, bounds=(lo, hi), args=(model, x[keep], length),
-                            max_nfev=20 * model.k, x_scale="jac")
-        p, jac, kept = fit.x, fit.jac, fit.fun
-    r_all = residuals(p, model, x, length)
-    dof = max(len(kept) - model.k, 1)
-    s2 = float(kept @ kept) / dof
-    cov = np.linalg.pinv(jac.T @ jac) * s2 if len(kept) else np.full((len(p),) * 2, np.inf)
-    rms = float(np.sqrt(np.mean(kept**2))) if len(kept) else np.inf
-    outside = float(np.mean(r_all > TRUNCATE * sigma))
-    bic = _truncated(r_all, sigma) + model.k * np.log(len(x))
-    return FittedModel(model, p, cov, rms, outside, float(bic), len(x))
+        r = least_squares(residuals, p, bounds=(lo, hi), args=(model, x[keep], length),
+                          max_nfev=20 * model.k, x_scale="jac")
+        p, jac, kept = r.x, r.jac, r.fun
+    return _scored(model, x, sigma, p, jac, kept)
 
 
 def fit_arch(x: np.ndarray, sigma: float, up: np.ndarray | None = None, seed: int = 0,
              models: Sequence[ArchModel] = ARCH_MODELS) -> list[FittedModel]:
-    """Every model fitted to the ordered section points x (n, 2), best BIC first."""
+    """Every model fitted to the ordered section points x (n, 2), best BIC first.
+
+    Each model is searched on a subsample (:func:`_search`); those within
+    ``_REFINE_WITHIN`` of the best BIC are then refined on all points
+    (:func:`_refined`, with their covariance); the others, far behind, keep their
+    searched parameters (no covariance: ``cov`` is NaN)."""
     x = np.asarray(x, dtype=np.float64)
     if len(x) < 20:
         raise InputError(f"analyze.arch: a section needs at least 20 points to fit an "
                          f"arch (got {len(x)})")
     if not sigma > 0:
         raise InputError(f"analyze.arch: sigma must be > 0 (got {sigma})")
-    frame = data_frame(x, sigma, up)
+    theta, mid, w, h = data_frame(x, sigma, up)
     rng = np.random.default_rng(seed)
-    fits = [fit_model(m, x, sigma, *frame, rng) for m in models]
+    rough = [_scored(m, x, sigma, _search(m, x, sigma, theta, mid, w, h, rng))
+             for m in models]
+    best = min(f.bic for f in rough)
+    fits = [_refined(f, x, sigma, theta, w) if f.bic - best <= _REFINE_WITHIN else f
+            for f in rough]
     return sorted(fits, key=lambda f: f.bic)
 
 

@@ -117,6 +117,7 @@ def _models_table(fits: list[FittedModel]) -> list[dict[str, Any]]:
     best = fits[0].bic
     return [{"model": f.model.name, "bic": f.bic, "delta_bic": f.bic - best, "rms": f.rms,
              "beyond_4_sigma": f.outside, "k": f.model.k,
+             "refined": bool(np.isfinite(f.cov).all()),
              "parameters": dict(zip(("t_x", "t_y", "tilt", "half_span", *f.model.shape),
                                     f.p.tolist()))} for f in fits]
 
@@ -138,10 +139,16 @@ def arch_report(x: np.ndarray, sigma: float, up: np.ndarray | None = None,
     nums = _numbers(best, p)
     se = derived_stderr(best, lambda q: _numbers(best, q))
     arch = _with_stderr(best)
-    jambs = _jambs(best, x, sigma)
-    pieces = ([{**jambs[0].to_json(), "role": "jamb"}] if jambs[0] else []) \
+    left, right = _jambs(best, x, sigma)
+    # a jamb's top is its springing (the bottom is where the points stop, not a parameter)
+    if left:
+        left = Line(left.start, left.end, {"end": se[0:2].tolist()})
+    if right:
+        right = Line(right.start, right.end, {"start": se[2:4].tolist()})
+    jambs = (left, right)
+    pieces = ([{**left.to_json(), "role": "jamb"}] if left else []) \
         + [{**pc.to_json(), "role": "arch"} for pc in arch] \
-        + ([{**jambs[1].to_json(), "role": "jamb"}] if jambs[1] else [])
+        + ([{**right.to_json(), "role": "jamb"}] if right else [])
     local = best.local()
     data: dict[str, Any] = {
         "span": float(nums[6]), "rise": float(nums[7]),

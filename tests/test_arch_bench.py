@@ -1,0 +1,49 @@
+"""The accuracy targets of benchmarks/bench_arch.py (issue 12, item 6) on one section
+of every arch type, on fresh seeds (not those of the published table): σ = 1 % of the
+span, 3 % outliers, unordered, jambs."""
+
+from __future__ import annotations
+
+import functools
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+from curveflow.nodes.arch.shapes import ARCH_TYPES
+
+_spec = importlib.util.spec_from_file_location(
+    "bench_arch", Path(__file__).parents[1] / "benchmarks" / "bench_arch.py")
+bench = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(bench)
+
+
+@functools.cache
+def _rows() -> tuple[dict, ...]:
+    return tuple(bench.run_case(kind, False, 0.01, 0.03, 9001, 1500) for kind in ARCH_TYPES)
+
+
+@pytest.mark.slow
+def test_type_right_on_every_arch_type() -> None:
+    wrong = [(r["kind"], r["type"]) for r in _rows() if not r["type_ok"]]
+    assert len(wrong) <= 0.05 * len(ARCH_TYPES), wrong
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="measured on this seed: radius/centre off by "
+                   "12.4 %/1.95 % (three-centred haunch), 2.78 %/3.09 % (four-centred upper "
+                   "arc), 1.44 %/0.78 % (ogee); all others within 0.2 %/0.3 %")
+def test_every_radius_and_centre_within_one_percent() -> None:
+    off = [(r["kind"], round(100 * r["radius_err"], 2), round(100 * r["centre_err"], 2))
+           for r in _rows() if r["radius_err"] > 0.01 or r["centre_err"] > 0.01]
+    assert not off, off
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="measured on this seed: d%/coverage 93.6–95.9 / "
+                   "94.2–95.6, below 95 on 8 of 10 types (at 1500 points the fit's own "
+                   "uncertainty, e.g. a jamb's position ≈ σ/√330, is ≈ 5 % of the noise B)")
+def test_d_percent_and_coverage_reach_95() -> None:
+    low = [(r["kind"], round(r["d"], 1), round(r["coverage"], 1)) for r in _rows()
+           if r["d"] < 95 or r["coverage"] < 95]
+    assert not low, low
