@@ -9,6 +9,14 @@ defaults only. Each case runs the path a user's points take: ``analyze.arch`` on
 Points (outliers dropped, unordered points ordered, σ̂ measured, fit_primitives,
 classification).
 
+With ``--free`` the same cleaned, ordered points also go through the in-house peer
+route (a free chain of fit_primitives read by analyze_arch's rules), side by side.
+
+"truth beats other types %": the share of cases where the true model at the true
+parameters has a lower BIC than every fitted model of another type — the ceiling of
+"type right" for any criterion of this kind; below it the types are not separable at
+that noise and point count.
+
 Pieces are matched to the truth one to one in order along the arch (left to right);
 a case whose arch has a different number of pieces than the truth fails the radius and
 centre criteria. Ellipses: both semi-axes within 1 %.
@@ -26,10 +34,14 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from curveflow.graph import REGISTRY
+from curveflow.nodes.arch.classify import analyze_arch
+from curveflow.nodes.arch.measure import section_of_points
+from curveflow.nodes.arch.models import ARCH_MODELS, TRUNCATE, residuals
 from curveflow.nodes.arch.shapes import ARCH_TYPES
 from curveflow.nodes.arch.synth import arch_sample
 from curveflow.nodes.evaluate.deviation import deviation
 from curveflow.nodes.primitives.pieces import Arc, EllipseArc, piece_from_json
+from curveflow.nodes.primitives.select import fit_primitives
 from curveflow.nodes.types import Points
 
 SHAPES = {  # uniform ranges of the shape parameters (lengths × span; angles in degrees)
@@ -74,10 +86,56 @@ def errors(truth: list, got: list) -> tuple[float, float]:
     return rad, cen
 
 
+def free_chain(xyz: np.ndarray, ordered: bool, seed: int) -> tuple[str, list]:
+    """The peer in-house route: the same cleaned, ordered points fitted with a free
+    chain of primitives (fit_primitives, BIC over lines/arcs/ellipses) and read by the
+    rules of analyze_arch — (type, arch pieces)."""
+    sec = section_of_points(xyz, ordered, seed)
+    fit = fit_primitives(sec.xy, sec.sigma, seed=seed)
+    a = analyze_arch(fit.pieces, fit.sigma, None, fit.rms)
+    return a.data["type"], [piece_from_json(p) for p in a.data.get("arch_pieces", [])]
+
+
+def truth_parameters(kind: str, shape: dict, span: float) -> tuple[str, np.ndarray]:
+    """The true arch as (model name, parameters) of nodes/arch/models.py (the samples'
+    frame: springing-line midpoint at the origin, no tilt)."""
+    w = span / 2
+    pose = [0.0, 0.0, 0.0, w]
+    if kind == "semicircular":
+        return kind, np.array(pose)
+    if kind in ("segmental", "horseshoe"):
+        return "circle", np.r_[pose, shape["rise"] / w]
+    if kind.startswith("pointed_"):
+        ratio = {"pointed_equilateral": 1.0}.get(kind, shape.get("ratio"))
+        return "pointed", np.r_[pose, ratio]
+    if kind == "three_centred":
+        return kind, np.r_[pose, shape["rise"] / w, shape["r1"] / shape["rise"]]
+    if kind == "four_centred":
+        return kind, np.r_[pose, shape["rise"] / w, shape["r1"] / w, np.radians(shape["phi"])]
+    if kind == "elliptical":
+        return kind, np.r_[pose, shape["rise"] / w]
+    return "ogee", np.r_[pose, np.radians(shape["phi"]), shape["psi"] / shape["phi"]]
+
+
+def oracle_right(kind: str, shape: dict, span: float, xyz: np.ndarray, ordered: bool,
+                 seed: int, models: list[dict]) -> bool:
+    """Would the true model *at the true parameters* beat every model of another type
+    that was fitted (BIC as in nodes/arch/models.py, on the same cleaned points)? When
+    not, the points cannot tell the types apart at this noise: no fit of the true
+    model can do better than its truth by more than its k."""
+    name, p = truth_parameters(kind, shape, span)
+    model = next(m for m in ARCH_MODELS if m.name == name)
+    sec = section_of_points(xyz, ordered, seed)
+    r = residuals(p, model, sec.xy, 10.0 * span)
+    bic = float(np.minimum(r * r, (TRUNCATE * sec.sigma) ** 2).sum() / sec.sigma**2
+                + model.k * np.log(len(r)))
+    return bic < min(m["bic"] for m in models if m["model"] != name)
+
+
 def run_case(kind: str, ordered: bool, sigma: float, outliers: float, seed: int, n: int,
-             span: float = 1.0) -> dict:
+             span: float = 1.0, free: bool = False) -> dict:
     """One section: σ as a fraction of the span; errors as fractions (centres of the
-    span)."""
+    span). ``free``: also the free chain + rules (:func:`free_chain`)."""
     rng = np.random.default_rng([seed, ARCH_TYPES.index(kind)])
     shape = {k: v * span if k in ("rise", "r1") else v for k, v in shape_of(kind, rng).items()}
     s = arch_sample(kind, n=n, sigma=sigma * span, outliers=outliers, jamb=0.5,
@@ -91,17 +149,28 @@ def run_case(kind: str, ordered: bool, sigma: float, outliers: float, seed: int,
     cen /= span
     drawn = [piece_from_json(p).point(np.linspace(0.0, 1.0, 400)) for p in r["pieces"]]
     dev = deviation(np.vstack(drawn), [s.reference], s.xyz, drawn)
-    return {"kind": kind, "ordered": ordered, "sigma": sigma, "outliers": outliers,
-            "seed": seed, "shape": shape, "type": r["type"], "type_ok": r["type"] == kind,
-            "radius_err": rad, "centre_err": cen, "d": dev["d_percent"],
-            "coverage": dev["coverage_percent"], "seconds": dt}
+    row = {"kind": kind, "ordered": ordered, "sigma": sigma, "outliers": outliers,
+           "seed": seed, "shape": shape, "type": r["type"], "type_ok": r["type"] == kind,
+           "radius_err": rad, "centre_err": cen, "d": dev["d_percent"],
+           "coverage": dev["coverage_percent"], "seconds": dt,
+           "oracle_ok": oracle_right(kind, shape, span, s.xyz, ordered, seed, r["models"])}
+    if free:
+        t0 = time.perf_counter()
+        kind_free, pieces = free_chain(s.xyz, ordered, seed)
+        rad_f, cen_f = errors(s.arch, pieces)
+        row.update(free_type_ok=kind_free == kind, free_radius_err=rad_f,
+                   free_centre_err=cen_f / span, free_seconds=time.perf_counter() - t0)
+    return row
 
 
 def table(rows: list[dict]) -> str:
+    free = all("free_type_ok" in r for r in rows)
     head = ("| type | cases | type right % | radii within 1 % | centres within 1 % of span | "
             "median radius err % | median centre err % span | median d% | median coverage % "
-            "| d% ≥ 95 and coverage ≥ 95 % | median s |\n"
-            "|---|---|---|---|---|---|---|---|---|---|---|\n")
+            "| d% ≥ 95 and coverage ≥ 95 % | truth beats other types % | median s |"
+            + (" free chain: type right % / radii / centres within 1 % / median s |"
+               if free else "") + "\n|---|---|---|---|---|---|---|---|---|---|---|"
+            + "---|" + ("---|" if free else "") + "\n")
     lines = []
     for kind in [*ARCH_TYPES, "all"]:
         sel = [r for r in rows if kind in ("all", r["kind"])]
@@ -119,7 +188,12 @@ def table(rows: list[dict]) -> str:
                      f"{np.median([r['d'] for r in sel]):.1f} | "
                      f"{np.median([r['coverage'] for r in sel]):.1f} | "
                      f"{pct(lambda r: r['d'] >= 95 and r['coverage'] >= 95):.1f} | "
-                     f"{np.median([r['seconds'] for r in sel]):.1f} |")
+                     f"{pct(lambda r: r['oracle_ok']):.1f} | "
+                     f"{np.median([r['seconds'] for r in sel]):.1f} |"
+                     + (f" {pct(lambda r: r['free_type_ok']):.1f} / "
+                        f"{pct(lambda r: r['free_radius_err'] <= 0.01):.1f} / "
+                        f"{pct(lambda r: r['free_centre_err'] <= 0.01):.1f} / "
+                        f"{np.median([r['free_seconds'] for r in sel]):.1f} |" if free else ""))
     return head + "\n".join(lines) + "\n"
 
 
@@ -130,14 +204,17 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=1500, help="points per section")
     ap.add_argument("--span", type=float, default=1.0, help="opening width (units)")
     ap.add_argument("--jobs", type=int, default=1, help="processes")
+    ap.add_argument("--free", action="store_true", help="also the free chain of "
+                    "fit_primitives read by the rules, side by side")
     ap.add_argument("--types", nargs="*", default=list(ARCH_TYPES))
     ap.add_argument("--out", help="also write the table (Markdown) here")
     a = ap.parse_args()
     rows = []
     # seeds outermost: a run cut short still covers every type and condition
-    grid = [(kind, ordered, sigma, out, seed, a.n, a.span) for seed, sigma, out, ordered, kind
-            in itertools.product(range(a.first_seed, a.first_seed + a.seeds), (0.005, 0.01),
-                                 (0.0, 0.03), (True, False), a.types)]
+    grid = [(kind, ordered, sigma, out, seed, a.n, a.span, a.free)
+            for seed, sigma, out, ordered, kind in itertools.product(
+                range(a.first_seed, a.first_seed + a.seeds), (0.005, 0.01), (0.0, 0.03),
+                (True, False), a.types)]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(a.jobs) as pool:
         results = pool.map(run_case, *zip(*grid))
