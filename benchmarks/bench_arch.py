@@ -13,9 +13,11 @@ With ``--free`` the same cleaned, ordered points also go through the in-house pe
 route (a free chain of fit_primitives read by analyze_arch's rules), side by side.
 
 "truth beats other types %": the share of cases where the true model at the true
-parameters has a lower BIC than every fitted model of another type — the ceiling of
-"type right" for any criterion of this kind; below it the types are not separable at
-that noise and point count.
+parameters has a lower BIC than every fitted model of another type. Low together with
+"type right" (the three-centred arch), it shows the points cannot separate the types at
+that noise and point count. It stays below 100 for pointed arches even where the choice
+is right: the ogee and four-centred models contain the pointed one, and their fits
+beat the exact truth by what their extra parameters fit of the noise.
 
 Pieces are matched to the truth one to one in order along the arch (left to right);
 a case whose arch has a different number of pieces than the truth fails the radius and
