@@ -56,7 +56,10 @@ def _run(tmp: Path, src: Path, capsys: pytest.CaptureFixture[str], **params: obj
 def _refused(code: int, err: str, out: Path, src: Path, *words: str) -> None:
     """Exit 2, one message naming the node and the file (and ``words``), no output."""
     assert code == 2, err
-    assert "Traceback" not in err and "internal" not in err.lower(), err
+    # the CLI's own words for a bug; a library's message may say "internal" (pye57 on a
+    # cut E57: "inconsistent internal state ... (ErrorInternal)") and still be ours to
+    # refuse as a user error
+    assert "Traceback" not in err and "internal error" not in err.lower(), err
     assert "read" in err and str(src) in err, err
     for w in words:
         assert w in err, (w, err)
