@@ -90,7 +90,7 @@ def main() -> None:
     hbim = ex / "hbim" / "out"
     for name in ("vault_sections.dxf", "vault_sections.ifc", "vault_sections.3dm",
                  "vault_sections.svg", "vault_lengths.md", "vault_lengths.csv",
-                 "vault_scan.ply"):
+                 "vault_arches.json", "vault_scan.ply"):
         assert (hbim / name).stat().st_size, name
     assert _png(hbim / "vault_sections.png")
     report = json.loads((WORK / "hbim.json").read_text())

@@ -120,6 +120,17 @@ def test_hbim_vault_graph_exports_cad_bim_and_picture(tmp_path) -> None:
     assert 'stroke-dasharray' in (tmp_path / "vault_sections.svg").read_text()
     assert r["lengths.report"]["inferred_length"] == pytest.approx(bridged, rel=0.05)
     assert "inferred" in (tmp_path / "vault_lengths.md").read_text()
+    # an arch report per section: the barrel is semicircular, of radius half the 4 m span;
+    # a section through a transverse rib (0.4 m wide, 0.15 m deep) measures the rib's
+    # intrados, of radius 1.85 m
+    arches = json.loads((tmp_path / "vault_arches.json").read_text())["sections"]
+    assert set(arches) == sections
+    ribs = np.asarray(r["scan.rib_x"], dtype=float)
+    for name, rep in arches.items():
+        x = float(name.split("_at_")[1].removesuffix("m"))
+        radius = 2.0 - 0.15 * bool(np.any(np.abs(ribs - x) < 0.2))
+        assert rep["type"] == "semicircular", (name, rep["explanation"])
+        assert rep["radii"] == [pytest.approx(radius, rel=0.01)], name
 
 
 @pytest.mark.parametrize("ext", ["laz", "e57"])

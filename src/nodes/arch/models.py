@@ -257,16 +257,21 @@ def _bounds(model: ArchModel, theta: float, w: float) -> tuple[np.ndarray, np.nd
 
 
 def _search(model: ArchModel, x: np.ndarray, sigma: float, theta: float, mid: np.ndarray,
-            w: float, h: float, rng: np.random.Generator) -> np.ndarray:
+            w: float, h: float, rng: np.random.Generator,
+            fitted: np.ndarray | None = None) -> np.ndarray:
     """Parameters of ``model`` near its best fit: the starts of :func:`_pose_starts`
     × the model's own, the best three by truncated χ² on a subsample optimised there
-    with the soft-L1 loss (f_scale 2σ̂)."""
+    with the soft-L1 loss (f_scale 2σ̂). ``fitted``: another model's fitted pose and
+    half span (t_x, t_y, tilt, w), tried with this model's shape starts too."""
     lo, hi = _bounds(model, theta, w)
     inner = 1e-6 * np.where(np.isfinite(hi - lo), hi - lo, 0.0)
     sub = x if len(x) <= _SUBSAMPLE else x[rng.choice(len(x), _SUBSAMPLE, replace=False)]
     length = 10.0 * float(np.ptp(x, axis=0).max())
-    starts = [np.clip(np.r_[pose, w, s], lo + inner, hi - inner)
-              for pose, rise in _pose_starts(theta, mid, w, h) for s in model.starts(w, rise)]
+    poses = [(np.r_[pose, w], rise) for pose, rise in _pose_starts(theta, mid, w, h)]
+    if fitted is not None:
+        poses.append((np.asarray(fitted, dtype=np.float64), h))
+    starts = [np.clip(np.r_[pose, s], lo + inner, hi - inner)
+              for pose, rise in poses for s in model.starts(pose[3], rise)]
     cost = [_truncated(residuals(s, model, sub, length), sigma) for s in starts]
     tried = [least_squares(residuals, starts[k], bounds=(lo, hi), loss="soft_l1",
                            f_scale=2 * sigma, args=(model, sub, length),
@@ -316,8 +321,10 @@ def fit_arch(x: np.ndarray, sigma: float, up: np.ndarray | None = None, seed: in
              models: Sequence[ArchModel] = ARCH_MODELS) -> list[FittedModel]:
     """Every model fitted to the ordered section points x (n, 2), best BIC first.
 
-    Each model is searched on a subsample (:func:`_search`); those within
-    ``_REFINE_WITHIN`` of the best BIC are then refined on all points
+    Each model is searched on a subsample (:func:`_search`); one left more than
+    ``_REFINE_WITHIN`` behind the best BIC searches again from the best model's pose and
+    half span (kept if better); those within ``_REFINE_WITHIN`` of the best BIC are then
+    refined on all points
     (:func:`_refined`, with their covariance); the others, far behind, keep their
     searched parameters (no covariance: ``cov`` is NaN)."""
     x = np.asarray(x, dtype=np.float64)
@@ -330,6 +337,14 @@ def fit_arch(x: np.ndarray, sigma: float, up: np.ndarray | None = None, seed: in
     rng = np.random.default_rng(seed)
     rough = [_scored(m, x, sigma, _search(m, x, sigma, theta, mid, w, h, rng))
              for m in models]
+    # a model far behind may have lost its search, not the data (the semicircular model
+    # once stopped at a springing 31 m up while the circle fitted rise/w = 1.0000006):
+    # it searches again from the best model's pose and half span, which every model shares
+    lead = min(rough, key=lambda f: f.bic)
+    rough = [f if f.bic - lead.bic <= _REFINE_WITHIN else min(
+        f, _scored(f.model, x, sigma, _search(f.model, x, sigma, theta, mid, w, h, rng,
+                                              lead.p[:4])), key=lambda g: g.bic)
+        for f in rough]
     best = min(f.bic for f in rough)
     fits = [_refined(f, x, sigma, theta, w) if f.bic - best <= _REFINE_WITHIN else f
             for f in rough]
