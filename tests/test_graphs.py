@@ -97,11 +97,21 @@ def test_hbim_vault_graph_exports_cad_bim_and_picture(tmp_path) -> None:
     xs = [p[0] for e in splines if e.dxf.layer.startswith("section_000")
           for p in e.control_points]
     assert abs(np.mean(xs) - 0.5) < 0.1
+    # each section's arch report drawn exactly: its jambs as LINEs, its barrel as an ARC
+    # of radius 2 m (a rib's intrados: 1.85 m), in the section's 3D plane
+    arch_layers = r["arches.layers"]
+    assert {lay.split("::")[0] for lay in arch_layers} == sections
+    arcs = dxf.modelspace().query("ARC")
+    assert {e.dxf.layer for e in arcs} == sections
+    assert all(e.dxf.radius == pytest.approx(2.0, rel=0.01)
+               or e.dxf.radius == pytest.approx(1.85, rel=0.01) for e in arcs)
+    assert len(dxf.modelspace().query("LINE")) == 2 * len(arcs)
     ifc = ifcopenshell.open(str(tmp_path / "vault_sections.ifc"))
-    assert len(ifc.by_type("IfcAnnotation")) == len(splines)
+    assert len(ifc.by_type("IfcAnnotation")) == len(splines) + len(arch_layers)
     assert len(ifc.by_type("IfcBSplineCurveWithKnots")) == len(splines)
+    assert len(ifc.by_type("IfcCircle")) == len(arcs)
     model = rhino3dm.File3dm.Read(str(tmp_path / "vault_sections.3dm"))
-    assert len(model.Objects) == len(splines)
+    assert len(model.Objects) == len(splines) + len(arch_layers)
     assert (tmp_path / "vault_sections.png").read_bytes()[:4] == b"\x89PNG"
     assert (tmp_path / "vault_scan.ply").exists()
     # the occlusion gaps the bridges closed are inferred pieces in every drawing, and

@@ -13,6 +13,8 @@ from curveflow.graph.spec import Input, Output, OutputPath, Params, node
 from curveflow.nodes.arch.classify import analyze_arch
 from curveflow.nodes.arch.measure import Chain, section_of
 from curveflow.nodes.arch.report import arch_report
+from curveflow.nodes.primitives.nurbs import chain_curve
+from curveflow.nodes.primitives.pieces import piece_from_json
 from curveflow.nodes.types import Curve, Frame, Points, Report
 
 _UP = {"+y": (0.0, 1.0), "-y": (0.0, -1.0), "+x": (1.0, 0.0), "-x": (-1.0, 0.0)}
@@ -73,7 +75,19 @@ def _report(values: list, params: ArchParams) -> Report:
     return Report(data, a.text)
 
 
-@node("analyze.arch", version="2",
+def _drawn(name: str, values: list, report: Report) -> Curve | None:
+    """The report's pieces (jambs and arch, in order) as one exact curve of lines and
+    arcs in the section's plane (its frame, when the section has one); None when the
+    report has no pieces (unknown)."""
+    pieces = report.data.get("pieces") or []
+    if not pieces:
+        return None
+    value = values[int(report.data.get("arch_curve", 0))]
+    return chain_curve([piece_from_json(p) for p in pieces],
+                       frame=getattr(value, "frame", None), meta={"section": name})
+
+
+@node("analyze.arch", version="3",
       inputs={"curves": Input((Curve, Points), "Sections: 2D points (ordered or not) or "
                               "curves (with primitives, or free-form)", many=True),
               "layers": Input(str, "One layer path per curve: curves whose first level "
@@ -82,7 +96,12 @@ def _report(values: list, params: ArchParams) -> Report:
       outputs={"reports": Output(Report, "one arch report per section", many=True),
                "report": Output(Report, "all sections: the run summary's line lists each "
                                         "section's type"),
-               "files": Output(Files, "the JSON written (path), else nothing")})
+               "files": Output(Files, "the JSON written (path), else nothing"),
+               "curves": Output(Curve, "each classified section's jambs and arch as one "
+                                "exact curve of lines and arcs (Curve.pieces), in the "
+                                "section's frame: for export", many=True),
+               "layers": Output(str, "a layer path per curve: '<section>::arch'",
+                                many=True)})
 def analyze_arch_node(params: ArchParams, curves: list, layers: list | None = None
                       ) -> dict[str, Any]:
     """Classify the arch of each section — semicircular, segmental, horseshoe, pointed
@@ -108,5 +127,8 @@ def analyze_arch_node(params: ArchParams, curves: list, layers: list | None = No
     files = ()
     if params.path:
         files = (write_text(params.path, json.dumps(data, indent=1) + "\n"),)
+    drawn = {name: _drawn(name, groups[name], r) for name, r in reports.items()}
+    drawn = {name: c for name, c in drawn.items() if c is not None}
     return {"reports": list(reports.values()), "report": Report(data, f"arches: {head}\n{body}"),
-            "files": Files(files)}
+            "files": Files(files), "curves": list(drawn.values()),
+            "layers": [f"{name}::arch" for name in drawn]}
