@@ -24,7 +24,7 @@ from curveflow.nodes.types import Points
 def main(path: str) -> None:
     s = arch_sample("segmental", n=1000, sigma=0.005, outliers=0.03, seed=7, span=1.0)
     spec = REGISTRY.get("analyze.arch")
-    r = spec.run(spec.params(), curves=[Points(s.xyz, ordered=True)])["reports"][0]
+    r = spec.run(spec.params(), section=Points(s.xyz, ordered=True))["report"]
     keep = ("type", "span", "rise", "springings", "apex", "residual_rms", "sigma")
     short = {k: r[k] for k in keep}
     short["pieces"] = [{k: p[k] for k in ("kind", "role", "centre", "radius", "stderr")

@@ -144,7 +144,7 @@ def run_case(kind: str, ordered: bool, sigma: float, outliers: float, seed: int,
                     ordered=ordered, seed=seed, span=span, **shape)
     spec = REGISTRY.get("analyze.arch")
     t0 = time.perf_counter()
-    r = spec.run(spec.params(seed=seed), curves=[Points(s.xyz, ordered=ordered)])["reports"][0]
+    r = spec.run(spec.params(seed=seed), section=Points(s.xyz, ordered=ordered))["report"]
     dt = time.perf_counter() - t0
     got = [piece_from_json(p) for p in r.data.get("arch_pieces", [])]
     rad, cen = errors(s.arch, got)

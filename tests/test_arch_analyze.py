@@ -71,19 +71,23 @@ def test_not_an_arch_is_unknown_with_the_reason() -> None:
     assert a.data["type"] == "unknown" and "level" in a.data["reason"]
 
 
-def test_report_of_an_exact_curve_with_pieces_in_a_section_frame() -> None:
+def test_report_of_an_exact_curve_with_pieces_in_a_section_frame(tmp_path) -> None:
     """A primitives curve in a vertical section frame (u = ŷ, v = ẑ): 'up' is world Z."""
     frame = Frame(np.array([0.5, 0, 0]), np.array([0, 1.0, 0]), np.array([0, 0, 1.0]))
     pieces = _moved(with_jambs(arch_pieces("segmental", 4.0, rise=1.0), 2.0), 0.0,
                     np.array([0.0, 3.0]))
     curve = chain_curve(pieces, frame=frame)
     spec = REGISTRY.get("analyze.arch")
-    out = spec.run(spec.params(), curves=[curve], layers=["section_000::vault"])
-    r = out["reports"][0]
+    out = spec.run(spec.params(), section=curve, layer="section_000::vault")
+    r = out["report"]
     assert r["type"] == "segmental" and r["up_from"].startswith("world +Z")
     assert r["span"] == pytest.approx(4.0) and r["rise"] == pytest.approx(1.0)
     assert r["springings"][0][1] == pytest.approx(3.0)
-    assert out["report"].summary().startswith("arches: section_000: segmental")
+    assert out["layers"] == ["section_000::arch"]
+    export = REGISTRY.get("export.reports")
+    written = export.run(export.params(path=str(tmp_path / "a.json")), reports=[r],
+                         layers=["section_000::vault"])
+    assert written["report"].summary().startswith("1 reports: section_000: segmental")
 
 
 NOISY = [("semicircular", True),
@@ -98,9 +102,10 @@ def _noisy_report(kind: str, ordered: bool, tmp_path):
     s = arch_sample(kind, n=600, sigma=0.005, outliers=0.03, ordered=ordered, seed=101,
                     **SHAPES[kind])
     spec = REGISTRY.get("analyze.arch")
-    out = spec.run(spec.params(path=str(tmp_path / "arch.json")),
-                   curves=[Points(s.xyz, ordered=ordered)])
-    return s, out["reports"][0]
+    r = spec.run(spec.params(), section=Points(s.xyz, ordered=ordered))["report"]
+    export = REGISTRY.get("export.reports")
+    export.run(export.params(path=str(tmp_path / "arch.json")), reports=[r], layers=["arch"])
+    return s, r
 
 
 @pytest.mark.parametrize("kind,ordered", [("semicircular", True), ("pointed_lancet", False)])

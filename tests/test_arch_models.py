@@ -39,8 +39,8 @@ def _section(kind: str, seed: int, ordered: bool = True, n: int = 800, sigma: fl
 
 def _report(xy: np.ndarray, ordered: bool, frame: Frame | None = None):
     spec = REGISTRY.get("analyze.arch")
-    return spec.run(spec.params(), curves=[Points(xy, ordered=ordered, frame=frame)]
-                    )["reports"][0]
+    return spec.run(spec.params(), section=Points(xy, ordered=ordered, frame=frame)
+                    )["report"]
 
 
 def _check_numbers(r, truth) -> None:

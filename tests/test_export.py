@@ -546,3 +546,23 @@ def test_requires_metadata():
     assert ex.export_dxf.requires == {"ezdxf": "cad"}
     assert ex.export_ifc.requires == {"ifcopenshell": "ifc"}
     assert ex.export_3dm.requires == {"rhino3dm": "rhino"}
+
+
+def test_reports_export_one_entry_per_section_and_refuses_ambiguous_names(tmp_path):
+    from curveflow.graph.registry import REGISTRY
+    from curveflow.nodes.types import Report
+
+    spec = REGISTRY.get("export.reports")
+    reports = [Report({"type": "semicircular", "radii": [2.0]}, "semicircular arch"),
+               Report({"type": "segmental"}, "segmental arch")]
+    out = spec.run(spec.params(path=str(tmp_path / "r.json")), reports=reports,
+                   layers=["s0::vault", "s1"])
+    saved = json.loads((tmp_path / "r.json").read_text())
+    assert saved == {"sections": {"s0": dict(reports[0].data), "s1": dict(reports[1].data)}}
+    assert out["report"].summary() == "2 reports: s0: semicircular r = 2; s1: segmental"
+    with pytest.raises(InputError, match="layers: one per report"):
+        spec.run(spec.params(path=str(tmp_path / "x.json")), reports=reports, layers=["s0"])
+    with pytest.raises(InputError, match="same section"):
+        spec.run(spec.params(path=str(tmp_path / "x.json")), reports=reports,
+                 layers=["s0::a", "s0::b"])
+    assert not (tmp_path / "x.json").exists()

@@ -135,6 +135,7 @@ def test_hbim_vault_graph_exports_cad_bim_and_picture(tmp_path) -> None:
     # intrados, of radius 1.85 m
     arches = json.loads((tmp_path / "vault_arches.json").read_text())["sections"]
     assert set(arches) == sections
+    assert r.records["arches"].tasks == len(sections)  # one task per section
     ribs = np.asarray(r["scan.rib_x"], dtype=float)
     for name, rep in arches.items():
         x = float(name.split("_at_")[1].removesuffix("m"))

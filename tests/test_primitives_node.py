@@ -162,7 +162,7 @@ def test_every_curve_node_accepts_a_primitives_curve(section, fitted, tmp_path) 
         "export.svg": ({"path": str(tmp_path / "c.svg")}, {"curves": [curve]}),
         "export.json": ({"path": str(tmp_path / "c.json")}, {"curves": [curve]}),
         "export.lengths": ({"path": str(tmp_path / "l.md")}, {"curves": [curve]}),
-        "analyze.arch": ({}, {"curves": [curve]}),
+        "analyze.arch": ({}, {"section": curve}),
         "curve.attributes": ({"count": 200}, {"curves": [curve]}),
         "curve.extend": ({"length": 0.05}, {"curve": curve}),
     }

@@ -654,7 +654,9 @@ def test_ctrl_z_in_a_text_field_is_the_browsers_and_a_commit_is_one_graph_step(
     box = field(page, "method").locator("input[type=text]")
     box.click()
     box.press("End")
-    page.keyboard.type("_x")
+    # one insertion, so one browser undo step (keys typed one by one on a loaded machine
+    # may fall into two steps, and Ctrl+Z then takes back only the last)
+    page.keyboard.insert_text("_x")
     assert box.input_value() == "trend_x"
     page.keyboard.press("Control+z")  # the browser's undo of the typing, not the graph's
     assert box.input_value() == "trend"

@@ -1,4 +1,5 @@
-"""Node declarations of the export job: dxf, ifc, 3dm, svg, json, table, lengths.
+"""Node declarations of the export job: dxf, ifc, 3dm, svg, json, table, lengths,
+reports.
 
 Every export refuses an input with nothing to draw (no curve, or skeletons without a
 branch) and non-finite coordinates with an InputError naming the curve, so an empty or
@@ -189,6 +190,46 @@ def export_json(params: JsonParams, curves: list, layers: list | None = None
     _items(items, layers, world=False)  # validation only
     names = list(layers) if layers else [f"curve_{i}" for i in range(len(items))]
     return _files(write_json(items, names, params.path))
+
+
+class ReportsParams(Params):
+    path: OutputPath = Field(description="JSON file: {\"sections\": {name: report data}}.")
+
+
+@node("export.reports", version="1",
+      inputs={"reports": Input(Report, "Reports to write, e.g. analyze.arch's: one per "
+                               "section", many=True),
+              "layers": Input(str, "One layer path per report: its first level (before "
+                                   "'::') names the report's entry (default: the "
+                                   "report's 'section', else report_<i>)", optional=True,
+                              many=True)},
+      outputs={**_OUTPUTS, "report": Output(Report, "all entries: the run summary's line "
+                                                    "lists each entry's type")})
+def export_reports(params: ReportsParams, reports: list[Report], layers: list | None = None
+                   ) -> dict[str, Any]:
+    """Write reports as one JSON file (atomically), one entry per section, each the
+    report's ``data``; ``report`` gathers them (its text: one line per entry)."""
+    import json
+
+    from curveflow.nodes.export.table import write_text
+
+    if layers is not None and len(layers) != len(reports):
+        raise InputError(f"export.reports: layers: one per report ({len(reports)}), got "
+                         f"{len(layers)}")
+    names = [str(layers[i]).split("::")[0] if layers else
+             str(r.data.get("section", f"report_{i}")) for i, r in enumerate(reports)]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise InputError(f"export.reports: layers: two reports for the same section "
+                         f"{twice[:3]}: give each report its own layer")
+    data = {"sections": {n: dict(r.data) for n, r in zip(names, reports)}}
+    path = write_text(params.path, json.dumps(data, indent=1) + "\n")
+    head = "; ".join(f"{n}: {str(r.data.get('type', '?')).replace('_', ' ')}"
+                     + (f" r = {r.data['radii'][0]:.4g}" if len(r.data.get("radii", [])) == 1
+                        else "") for n, r in zip(names, reports))
+    body = "\n".join(f"{n}: {r.text}" for n, r in zip(names, reports))
+    return {"files": Files((path,)), "report": Report(data, f"{len(reports)} reports: "
+                                                      f"{head}\n{body}")}
 
 
 class TableExportParams(Params):
