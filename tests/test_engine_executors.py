@@ -200,3 +200,31 @@ def test_the_local_dask_cluster_starts_while_the_run_is_planned(monkeypatch) -> 
         ex.submit(sum, [1, 2])
     ex.close()  # nothing to close, and no hang
     assert started == [2]
+
+
+def _nap(i: int) -> int:
+    import time
+
+    time.sleep(0.3)
+    if i == 3:
+        raise ValueError("task 3 fails")
+    return i
+
+
+def test_dask_holds_one_task_per_worker_thread_and_the_rest_wait_in_order() -> None:
+    """Dask would place root-ish tasks two per one-thread worker ahead of time (a node's
+    last task could then wait behind another while a worker idles): the executor gives
+    it one task per thread, and the next as soon as one ends, failures included."""
+    with make_executor("dask", workers=2) as ex:
+        client = ex.client  # type: ignore[attr-defined]
+        futures = [ex.submit(_nap, i) for i in range(8)]
+        held = []
+        while not all(f.done() for f in futures):
+            held.append(client.run_on_scheduler(
+                lambda dask_scheduler: sum(len(w.processing) for w in
+                                           dask_scheduler.workers.values())
+                + len(dask_scheduler.queued)))
+        assert max(held) <= 2 and len(held) > 3, held
+        assert [f.result() for i, f in enumerate(futures) if i != 3] == [0, 1, 2, 4, 5, 6, 7]
+        with pytest.raises(ValueError, match="task 3 fails"):
+            futures[3].result()

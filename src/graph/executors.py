@@ -23,7 +23,10 @@ from __future__ import annotations
 import multiprocessing
 import multiprocessing.forkserver
 import os
+import threading
+import time
 from abc import ABC, abstractmethod
+from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future, ProcessPoolExecutor, ThreadPoolExecutor
 from functools import cache
@@ -134,6 +137,12 @@ class DaskExecutor(Executor):
     environment (not the nanny's ``pre-spawn-environ`` of one-thread BLAS and OpenMP and
     ``MALLOC_TRIM_THRESHOLD_=65536``, which cost Trend 37 % more CPU, and which the
     nanny would also write into this process's ``os.environ``).
+
+    Dask holds at most one task per worker thread; the rest wait here, in submission
+    order, and each goes to whichever worker frees first, as in a process pool's one
+    shared queue. Handed all of a node's tasks at once, Dask places them on workers
+    ahead (root-ish tasks two per one-thread worker), so at a node's end one worker can
+    sit idle while the other still has a task queued behind the one it runs.
     """
 
     name = "dask"
@@ -147,6 +156,10 @@ class DaskExecutor(Executor):
         self._starter: ThreadPoolExecutor | None = None
         self.local = not address
         self._ready: Future[Any] = Future()
+        self._lock = threading.Lock()
+        self._waiting: deque[tuple[Callable[..., Any], tuple[Any, ...], Future[Any]]] = deque()
+        self._in_flight = 0
+        self._slots_cached, self._slots_read = 1, -float("inf")
         if address:
             Client = _client_class()
             try:
@@ -169,19 +182,60 @@ class DaskExecutor(Executor):
         return self._ready.result()
 
     def submit(self, fn: Callable[..., Any], *args: Any) -> Future[Any]:
+        client = self.client
         bridge: Future[Any] = Future()
-        dfut = self.client.submit(fn, *args, pure=False)
+        with self._lock:
+            send = self._in_flight < self._slots(client)
+            if send:
+                self._in_flight += 1
+            else:
+                self._waiting.append((fn, args, bridge))
+        if send:
+            self._send(client, fn, args, bridge)
+        return bridge
+
+    def _slots(self, client: Any) -> int:
+        """The cluster's threads (re-read every few seconds: a cluster may scale)."""
+        now = time.monotonic()
+        if now - self._slots_read > _SLOTS_TTL:
+            workers = client.scheduler_info()["workers"].values()
+            self._slots_cached = max(1, sum(w["nthreads"] for w in workers))
+            self._slots_read = now
+        return self._slots_cached
+
+    def _send(self, client: Any, fn: Callable[..., Any], args: tuple[Any, ...],
+              bridge: Future[Any]) -> None:
+        dfut = client.submit(fn, *args, pure=False)
 
         def done(f: Any) -> None:
             try:
-                bridge.set_result(f.result())
-            except BaseException as exc:
-                bridge.set_exception(exc)
+                if not bridge.cancelled():
+                    try:
+                        bridge.set_result(f.result())
+                    except BaseException as exc:
+                        bridge.set_exception(exc)
+            finally:
+                self._next(client)
 
         dfut.add_done_callback(done)
-        return bridge
+
+    def _next(self, client: Any) -> None:
+        """A task ended: send the oldest waiting one that is not cancelled."""
+        while True:
+            with self._lock:
+                if not self._waiting:
+                    self._in_flight -= 1
+                    return
+                fn, args, bridge = self._waiting.popleft()
+            if bridge.set_running_or_notify_cancel():
+                self._send(client, fn, args, bridge)
+                return
 
     def close(self) -> None:
+        with self._lock:
+            waiting, self._waiting = self._waiting, deque()
+        for _, _, bridge in waiting:
+            bridge.cancel()
         # a cluster that failed to start raised in submit(); a run that submitted
         # nothing did not need it
         if self._ready.exception() is None:
@@ -192,6 +246,7 @@ class DaskExecutor(Executor):
             self._starter.shutdown()
 
 
+_SLOTS_TTL = 2.0  # seconds between reads of the cluster's thread count
 _NO_DASK = 'the dask executor needs dask.distributed: pip install "curveflow[dask]"'
 
 
