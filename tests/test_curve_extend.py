@@ -4,6 +4,8 @@ exported on the `_inferred` layer."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 from pydantic import ValidationError
@@ -13,7 +15,7 @@ from curveflow.graph.errors import InputError
 from curveflow.nodes.curve import nodes as curve_nodes
 from curveflow.nodes.curve.differential import curve_attributes
 from curveflow.nodes.curve.extend import extend_curve
-from curveflow.nodes.types import Curve
+from curveflow.nodes.types import Curve, Frame
 
 R, CENTRE = 1.7, np.array([0.3, -0.2])
 
@@ -314,3 +316,92 @@ def test_extended_primitives_export_as_exact_lines_and_arcs(tmp_path) -> None:
     for e in msp:
         np.testing.assert_allclose(tuple(e.dxf.center), tuple(arc.dxf.center), atol=1e-12)
         assert e.dxf.radius == pytest.approx(arc.dxf.radius, rel=1e-12)
+
+
+#: a vertical section plane of a 3D scan, at an angle to the world axes
+_VERTICAL = (np.array([4.0, -2.5, 1.2]), np.array([np.cos(0.6), np.sin(0.6), 0.0]),
+             np.array([0.0, 0.0, 1.0]))
+
+
+def _in_3d(curve: Curve) -> Curve:
+    return replace(curve, frame=Frame(*_VERTICAL)).to_3d()
+
+
+@pytest.mark.parametrize(("jamb", "seed", "kinds"), [
+    (0.5, 45, ("LINE", "LINE")),  # jambs: the end lines go on, straight down
+    (0.0, 46, ("ARC", "ARC")),  # springings: the end arcs' circle goes on
+])
+def test_3d_planar_primitives_keep_and_extend_their_pieces(tmp_path, jamb, seed, kinds
+                                                           ) -> None:
+    """A primitives section lying in a vertical plane of a 3D scan (``curve.to_3d``)
+    keeps its pieces and gains one inferred piece per end, in its plane: the same as
+    extending the 2D section and mapping it to 3D; read back through the DXF, the added
+    entities are on the inferred layer, on the end pieces' line or circle."""
+    ezdxf = pytest.importorskip("ezdxf")
+    from curveflow.nodes.export.nodes import export_dxf
+
+    flat = _fitted("segmental", jamb, seed)
+    curve = _in_3d(flat)
+    assert curve.dim == 3 and curve.pieces
+    out = extend_curve(curve, start=0.15, end=0.25)
+    assert out.dim == 3 and out.frame is None
+    assert out.pieces[1:-1] == curve.pieces  # kept as they were
+    assert [p.get("inferred", False) for p in out.pieces] == [
+        True, *[False] * len(curve.pieces), True]
+    want = _in_3d(extend_curve(flat, start=0.15, end=0.25))  # the 2D result, in 3D
+    np.testing.assert_allclose(out.knots, want.knots, atol=1e-12)
+    np.testing.assert_allclose(out.control, want.control, atol=1e-12)
+    np.testing.assert_allclose(out.weights, want.weights, rtol=1e-12)
+    np.testing.assert_allclose(out.inferred, want.inferred, atol=1e-12)
+    for got, ref in zip(out.pieces, want.pieces):
+        assert got["kind"] == ref["kind"] and got["plane"] == ref["plane"]
+        for key in ("centre", "start", "end"):
+            if key in ref:
+                np.testing.assert_allclose(got[key], ref[key], atol=1e-12)
+    u = np.linspace(*curve.domain, 500)
+    np.testing.assert_allclose(out.evaluate(u), curve.evaluate(u), atol=1e-12)
+    assert out.inferred_length() == pytest.approx(0.4, rel=1e-6)
+
+    path = str(tmp_path / "ext3d.dxf")
+    export_dxf.run(export_dxf.params(path=path, entities="spline"), curves=[out],
+                   layers=["arch"])
+    msp = ezdxf.readfile(path).modelspace()
+    assert {e.dxftype() for e in msp} <= {"LINE", "ARC"}  # exact entities only
+    added = [e for e in msp if e.dxf.layer == "arch_inferred"]
+    assert tuple(sorted(e.dxftype() for e in added)) == kinds
+    origin, pu, pv = _VERTICAL
+    normal = np.cross(pu, pv)
+    measured = [e for e in msp if e.dxf.layer == "arch"]
+    for e in added:
+        if e.dxftype() == "LINE":
+            a, b = np.asarray(e.dxf.start), np.asarray(e.dxf.end)
+            ends = [a, b]
+            # collinear with the measured jamb it continues (they share an end point)
+            (jamb_line,) = [m for m in measured if m.dxftype() == "LINE" and min(
+                np.linalg.norm(np.asarray(q) - p) for q in (m.dxf.start, m.dxf.end)
+                for p in ends) < 1e-9]
+            m0, m1 = np.asarray(jamb_line.dxf.start), np.asarray(jamb_line.dxf.end)
+            d, dm = (b - a) / np.linalg.norm(b - a), (m1 - m0) / np.linalg.norm(m1 - m0)
+            assert abs(d @ dm) == pytest.approx(1.0, abs=1e-12)
+        else:
+            np.testing.assert_allclose(np.abs(e.dxf.extrusion), np.abs(normal), atol=1e-12)
+            (arc,) = [m for m in measured if m.dxftype() == "ARC"]
+            np.testing.assert_allclose(e.ocs().to_wcs(e.dxf.center),
+                                       arc.ocs().to_wcs(arc.dxf.center), atol=1e-9)
+            assert e.dxf.radius == pytest.approx(arc.dxf.radius, rel=1e-12)
+            ends = [np.asarray(e.start_point), np.asarray(e.end_point)]
+        for p in ends:  # in the section plane
+            assert abs((p - origin) @ normal) < 1e-9
+    lengths = sorted(float(p["length"]) for p in out.pieces if p.get("inferred"))
+    assert lengths == pytest.approx([0.15, 0.25], rel=1e-12)
+
+
+def test_3d_primitives_off_one_plane_are_extended_as_a_spline() -> None:
+    """A 3D curve whose control points leave its pieces' plane has no exact planar
+    continuation: it is extended along its osculating helix, its pieces dropped."""
+    curve = _in_3d(_fitted("segmental", 0.0, 47))
+    lifted = curve.control.copy()
+    lifted[len(lifted) // 2] += 1e-3 * np.cross(_VERTICAL[1], _VERTICAL[2])
+    bent = replace(curve, control=lifted)
+    out = extend_curve(bent, end=0.2)
+    assert out.pieces == () and out.inferred_length() == pytest.approx(0.2, rel=1e-6)

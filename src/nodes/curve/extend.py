@@ -52,7 +52,13 @@ from the spline); past an elliptical arc, its osculating circle (the ellipse's o
 curvature changes along it: continuing the end curvature, as above). The new piece's
 parameter interval is its arc length, as in :func:`~curveflow.nodes.primitives.nurbs.
 chain_to_nurbs`, so exporters still draw exact LINE/ARC entities (the extension on the
-inferred layer). A 3D curve's pieces (after ``curve.to_3d``) are dropped: it is
+inferred layer). A 3D curve of primitives (after ``curve.to_3d``: an arch section in a
+vertical plane of a scan) is extended the same way in its plane: when every piece
+carries the same ``plane`` (u, v) and every control point lies in it (within 1e-9 of
+the curve's size), the curve is taken into that plane's coordinates (an orthogonal,
+affine map: exact for the rational arcs), extended as a 2D curve of primitives and
+mapped back; its pieces are kept as they were, the added ones mapped into the plane
+(``plane`` recorded). A 3D curve whose pieces lie in no one plane loses them and is
 extended as a spline.
 
 The added parameter intervals are appended to ``Curve.inferred`` (the exporters put
@@ -71,7 +77,7 @@ from scipy.interpolate import BSpline
 from curveflow.graph.errors import InputError
 from curveflow.nodes.curve.differential import curve_attributes
 from curveflow.nodes.geometry import polyline_distance
-from curveflow.nodes.types import Curve
+from curveflow.nodes.types import Curve, Frame
 
 __all__ = ["TOLERANCE", "extend_curve", "joint_multiplicity", "osculating_helix"]
 
@@ -357,6 +363,10 @@ def extend_curve(curve: Curve, start: float = 0.0, end: float = 0.0) -> Curve:
             raise InputError(f"curve.extend: {name} length must be ≥ 0 (got {v})")
     from curveflow.nodes.primitives.pieces import piece_from_json
 
+    if curve.dim == 3 and curve.pieces:
+        flat = _in_plane(curve)
+        if flat is not None:
+            return _back_to_3d(curve, extend_curve(flat, start, end), start > 0, end > 0)
     pieces = tuple(curve.pieces) if curve.dim == 2 and _quadratic_end(curve) else ()
     added: dict[str, Any] = {}
     if pieces and end > 0:
@@ -401,3 +411,50 @@ def _snapped(out: Curve, old: Curve) -> Curve:
     inferred[-1, 1] = a
     hom, w = _homogeneous(out)
     return _from_homogeneous(out, knots, hom, w is not None, inferred)
+
+
+_POINT_KEYS = ("centre", "start", "end")
+
+
+def _in_plane(curve: Curve) -> Curve | None:
+    """A 3D curve of primitives in its pieces' common plane (see the module docstring):
+    the 2D curve in that plane's coordinates (frame: origin the first control point,
+    the pieces' u, v), its pieces' points mapped there; None when the pieces name
+    different planes (or none) or a control point lies off the plane."""
+    planes = [p.get("plane") for p in curve.pieces]
+    if not all(planes):
+        return None
+    u, v = (np.asarray(planes[0][k], dtype=np.float64) for k in ("u", "v"))
+    for pl in planes[1:]:
+        if not (np.allclose(pl["u"], u, rtol=0, atol=1e-9)
+                and np.allclose(pl["v"], v, rtol=0, atol=1e-9)):
+            return None
+    frame = Frame(curve.control[0], u, v)
+    rel = curve.control - frame.origin
+    size = max(float(np.linalg.norm(np.ptp(curve.control, axis=0))), 1e-300)
+    if np.abs(rel @ frame.normal).max() > 1e-9 * size:
+        return None
+
+    def flat(piece) -> dict:
+        out = {k: x for k, x in piece.items() if k != "plane"}
+        for key in _POINT_KEYS:
+            if key in out:
+                out[key] = frame.to_2d(np.asarray(out[key], dtype=np.float64)[None])[0].tolist()
+        return out
+
+    return Curve(curve.knots, frame.to_2d(curve.control), curve.degree, curve.closed, frame,
+                 curve.inferred, curve.meta, curve.weights,
+                 tuple(flat(p) for p in curve.pieces))
+
+
+def _back_to_3d(curve: Curve, flat: Curve, at_start: bool, at_end: bool) -> Curve:
+    """The 2D extension ``flat`` of the 3D ``curve`` (see :func:`_in_plane`) in world
+    coordinates: the control points through the frame, the original pieces as they
+    were, the added ones (first if ``at_start``, last if ``at_end``) mapped into the
+    plane."""
+    out = flat.to_3d()
+    if not flat.pieces or len(flat.pieces) != len(curve.pieces) + at_start + at_end:
+        return replace(out, pieces=())  # extended as a spline: the pieces are gone
+    mapped = out.pieces
+    pieces = (*mapped[:int(at_start)], *curve.pieces, *mapped[len(mapped) - int(at_end):])
+    return replace(out, pieces=pieces)
