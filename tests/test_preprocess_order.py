@@ -76,3 +76,29 @@ def test_end_line_points_out_of_the_polyline_and_skips_a_hooked_end() -> None:
     np.testing.assert_allclose(u, -np.array([1.0, 0.5]) / np.hypot(1.0, 0.5), atol=1e-12)
     assert abs(g[1] - 0.5 * g[0]) < 1e-12  # the fit never saw the hooked vertex
     assert end_line(line[:2], 0.0, 0.5) is None
+
+
+@pytest.mark.parametrize("kind", ["open", "smooth_joints", "angular"])
+@pytest.mark.parametrize("dim", [2, 3])
+def test_order_runs_on_across_gaps(kind, dim) -> None:
+    """Occlusion gaps cut the band into pieces the kNN graph does not connect: each
+    piece is ordered on its own and the pieces chained end to end across the gaps, so
+    the order still follows the curve (before, the pieces off the largest one were
+    projected onto its end ray and interleaved: jumps across the whole curve)."""
+    pts, _ = synth_cloud(kind, dim=dim, n=2400, noise=0.01, seed=21)
+    t_all = pts.attributes["t"]
+    lo, hi = t_all.min(), t_all.max()
+    span = hi - lo
+    # two gaps of 6 % and 4 % of the curve, and a few strays
+    cut = ((t_all > lo + 0.30 * span) & (t_all < lo + 0.36 * span)) | (
+        (t_all > lo + 0.70 * span) & (t_all < lo + 0.74 * span))
+    xyz, t = pts.xyz[~cut], t_all[~cut]
+    idx, closed = order_points(xyz)
+    assert not closed and sorted(idx) == list(range(len(xyz)))
+    rank = np.argsort(np.argsort(t[idx]))  # rank correlation: the gaps are jumps in t
+    assert abs(np.corrcoef(rank, np.arange(len(t)))[0, 1]) > 0.999
+    steps = np.linalg.norm(np.diff(xyz[idx], axis=0), axis=1)
+    gap = max(np.linalg.norm(xyz[t < lo + 0.30 * span][np.argmax(t[t < lo + 0.30 * span])]
+                             - xyz[t > lo + 0.36 * span][np.argmin(t[t > lo + 0.36 * span])]),
+              1e-9)
+    assert steps.max() < 1.5 * gap + 0.1  # the longest step is a gap, not a crossing

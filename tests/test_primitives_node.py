@@ -275,3 +275,40 @@ def test_a_graph_runs_and_caches_fit_primitives(section, tmp_path) -> None:
     second = g.run(cache_dir=tmp_path / "cache")
     c1, c2 = first["fit"]["curves"][0], second["fit"]["curves"][0]
     assert c1.pieces == c2.pieces and np.array_equal(c1.weights, c2.weights)
+
+
+def _occluded(seed: int):
+    """A semicircular arch of radius 2 m on 2 m jambs (span 4 m, σ 1 cm), unordered,
+    with occlusion gaps cut out of the scan — 25 cm of the arch at 120° and at 45° (0°
+    at the right springing) and 30 cm of the right jamb — as scaffolding hides parts of
+    a vault's section. The largest unbroken stretch is then the left jamb with the arch's
+    start: the rest runs back beside it along its end tangent."""
+    s = arch_sample("semicircular", n=2000, sigma=0.01, seed=seed, span=4.0, jamb=0.5,
+                    ordered=True)
+    x = s.xyz
+    centre = s.arch[0].centre
+    rel = x - centre
+    ang = np.degrees(np.arctan2(rel[:, 1], rel[:, 0]))
+    half = np.degrees(0.125 / 2.0)
+    arch = (rel[:, 1] > 0) & ((np.abs(ang - 120.0) < half) | (np.abs(ang - 45.0) < half))
+    jamb = (x[:, 0] > centre[0] + 1.5) & (rel[:, 1] < -0.6) & (rel[:, 1] > -0.9)
+    keep = ~(arch | jamb)
+    rng = np.random.default_rng(seed)
+    return s, x[keep][rng.permutation(int(keep.sum()))]
+
+
+@pytest.mark.parametrize("seed", [401, 402, 403])
+def test_gaps_do_not_split_a_primitive(seed) -> None:
+    """Occlusion gaps must not split what one primitive explains on both sides: the
+    unordered section with two gaps gives the true jamb, arc, jamb (before, the points
+    beyond the gaps were put out of order, interleaved with the left jamb: 7 pieces),
+    the arc spanning its gap with the true radius, the jamb one line across
+    its own."""
+    s, xy = _occluded(seed)
+    (curve,) = _run(Points(xy))["curves"]
+    assert [p["kind"] for p in curve.pieces] == ["line", "arc", "line"]
+    arc = curve.pieces[1]
+    assert abs(arc["radius"] - 2.0) < 0.01 * 2.0  # within 1 %
+    assert abs(arc["radius"] - 2.0) < 5 * arc["stderr"]["radius"] + 1e-3
+    np.testing.assert_allclose(arc["centre"], s.arch[0].centre, atol=0.01 * 4.0)
+    _close_to_truth(curve, s, tol=3 * 0.01)

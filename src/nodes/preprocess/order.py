@@ -50,12 +50,10 @@ def _gap_is_bridged(route: np.ndarray, tree: cKDTree, band: float, res: float) -
     return bool(d.max() < max(2.0 * band, 3.0 * res))
 
 
-def _tree_diameter(mst: csr_matrix) -> np.ndarray:
-    """Vertex indices of the longest path of the largest tree in the forest."""
-    _, lab = connected_components(mst, directed=False)
-    main = np.argmax(np.bincount(lab))
-    start = int(np.flatnonzero(lab == main)[0])
-    d0 = dijkstra(mst, directed=False, indices=start)
+def _tree_diameter(mst: csr_matrix, members: np.ndarray) -> np.ndarray:
+    """Vertex indices of the longest path of the tree of the forest holding the
+    vertices ``members`` (the indices of one connected component)."""
+    d0 = dijkstra(mst, directed=False, indices=int(members[0]))
     a = int(np.argmax(np.where(np.isfinite(d0), d0, -1)))
     da, pred = dijkstra(mst, directed=False, indices=a, return_predecessors=True)
     b = int(np.argmax(np.where(np.isfinite(da), da, -1)))
@@ -63,6 +61,53 @@ def _tree_diameter(mst: csr_matrix) -> np.ndarray:
     while path[-1] != a:  # O(path length); the walk itself is cheap next to the graph work
         path.append(int(pred[path[-1]]))
     return np.asarray(path[::-1], dtype=np.int64)
+
+
+def _major_components(mst: csr_matrix, k: int) -> list[np.ndarray]:
+    """The point indices of each component of the forest large enough to be a stretch
+    of the curve (≥ max(3 (k + 1), 2 % of the points)), largest first; the largest is
+    always one. Smaller ones are outliers or specks and are only projected."""
+    _, lab = connected_components(mst, directed=False)
+    sizes = np.bincount(lab)
+    floor = max(3 * (k + 1), 0.02 * len(lab))
+    order = np.argsort(-sizes, kind="stable")
+    keep = [c for i, c in enumerate(order) if i == 0 or sizes[c] >= floor]
+    return [np.flatnonzero(lab == c) for c in keep]
+
+
+def _smoothed_route(pts: np.ndarray, route: np.ndarray, own: np.ndarray, res: float,
+                    closed: bool | None) -> tuple[np.ndarray, float, int, int]:
+    """The route smoothed over about four band half-widths (see :func:`order_points`,
+    step 3), with the band half-width b measured on the points ``own`` of its
+    component; returns (smoothed route, b, the window's half-width, its cap)."""
+    step = float(np.mean(np.linalg.norm(np.diff(route, axis=0), axis=1))) or res
+    cap = (len(route) - 1) // 2  # moving averages over at most the whole route
+    rough = moving_average(route, min(4, cap), bool(closed))
+    band = float(project_to_polyline(own, rough, closed=bool(closed), extend=True)[1].mean())
+    half = max(2, int(np.ceil(2.0 * band / step)))
+    half = min(half, max(1, len(route) // 8))
+    return moving_average(route, min(half, cap), bool(closed)), band, half, cap
+
+
+def _chained(routes: list[np.ndarray]) -> np.ndarray:
+    """One open polyline through several open routes (the first one first): the route
+    whose end lies nearest an end of the chain so far is joined there (reversed as
+    needed), by the straight segment between the two ends — across a gap in the data."""
+    chain, rest = routes[0], list(routes[1:])
+    while rest:
+        best = None
+        for j, r in enumerate(rest):
+            for at_tail in (True, False):
+                end = chain[-1] if at_tail else chain[0]
+                for flip in (False, True):
+                    rr = r[::-1] if flip else r
+                    d = float(np.linalg.norm((rr[0] if at_tail else rr[-1]) - end))
+                    if best is None or d < best[0]:
+                        best = (d, j, at_tail, rr)
+        _, j, at_tail, rr = best
+        chain = np.vstack([chain, rr] if at_tail else [rr, chain])
+        rest.pop(j)
+    return chain
 
 
 def order_points(
@@ -101,20 +146,26 @@ def order_points(
        routes are extended as rays past their ends — and sorted by the arc length of
        its foot point. O(n log n): kNN, MST and Dijkstra dominate; 100 000 points take
        well under a second.
+    6. Gaps (occlusions): where the band is broken into several components of the kNN
+       graph, each one large enough to be a stretch of the curve (≥ max(3 (k + 1), 2 %
+       of the points)) gets its own route (steps 2–3); the routes are chained end to
+       end, each joined at its end nearest an end of the chain so far, by the straight
+       segment across the gap, and step 5 projects onto that chain (closed only when its
+       two ends pass the test of step 4). Projecting the other components onto the
+       largest one's end rays instead interleaves them wherever the curve turns back
+       beside that ray (an arch's far jamb beside its near one).
     """
     pts = as_coords(xyz, "points to order", 3)
     mst, res, tree = _knn_mst(pts, k)
-    path = _tree_diameter(mst)
-    route = pts[path]
-    if len(route) < 4:  # degenerate: order along the first principal axis
+    parts = _major_components(mst, k)
+    paths = [_tree_diameter(mst, members) for members in parts]
+    if len(paths[0]) < 4:  # degenerate: order along the first principal axis
         axis = fit_line(pts)[1]
         return np.argsort(pts @ axis, kind="stable"), bool(closed)
-    step = float(np.mean(np.linalg.norm(np.diff(route, axis=0), axis=1))) or res
-    cap = (len(route) - 1) // 2  # moving averages over at most the whole route
-    rough = moving_average(route, min(4, cap), bool(closed))
-    band = float(project_to_polyline(pts, rough, closed=bool(closed), extend=True)[1].mean())
-    half = max(2, int(np.ceil(2.0 * band / step)))
-    half = min(half, max(1, len(route) // 8))
+    if len(parts) > 1:
+        return _order_across_gaps(pts, parts, paths, res, tree, closed)
+    route = pts[paths[0]]
+    _, band, half, cap = _smoothed_route(pts, route, pts, res, closed)
     if closed is None:
         trial = moving_average(route, min(half, cap), False)
         gap = float(np.linalg.norm(trial[0] - trial[-1]))
@@ -122,4 +173,26 @@ def order_points(
         closed = gap < 0.2 * length and _gap_is_bridged(trial, tree, band, res)
     smooth = moving_average(route, min(half, cap), closed)
     s, _ = project_to_polyline(pts, smooth, closed=closed, extend=not closed)
+    return np.argsort(s, kind="stable").astype(np.int64), bool(closed)
+
+
+def _order_across_gaps(pts: np.ndarray, parts: list[np.ndarray], paths: list[np.ndarray],
+                       res: float, tree: cKDTree, closed: bool | None
+                       ) -> tuple[np.ndarray, bool]:
+    """:func:`order_points` for a band broken by gaps (occlusions) into several large
+    components: each component's route smoothed on its own, the routes chained end to
+    end across the gaps (:func:`_chained`), every point projected onto the chain."""
+    routes, bands = [], []
+    for members, path in zip(parts, paths):
+        if len(path) < 4:
+            continue  # a speck that passed the size floor: projected like an outlier
+        smooth, band, _, _ = _smoothed_route(pts, pts[path], pts[members], res, False)
+        routes.append(smooth)
+        bands.append(band)
+    chain = _chained(routes)
+    if closed is None:
+        gap = float(np.linalg.norm(chain[0] - chain[-1]))
+        closed = gap < 0.2 * float(arc_length(chain)[-1]) and _gap_is_bridged(
+            chain, tree, float(np.mean(bands)), res)
+    s, _ = project_to_polyline(pts, chain, closed=closed, extend=not closed)
     return np.argsort(s, kind="stable").astype(np.int64), bool(closed)
