@@ -131,8 +131,32 @@ def measure(url: str, page, args: argparse.Namespace) -> None:
         wait_until(lambda: page.get_attribute(".preview", "data-stamp"), 120)
         page.select_option("select[aria-label='list item']", "12")
         time.sleep(2.0)
+        clear_of_minimap(page)
         page.screenshot(path=args.screenshot)
         print(f"screenshot: {args.screenshot}")
+
+
+def clear_of_minimap(page) -> None:
+    """Pan the canvas up (a drag on empty pane) until no box lies under the minimap in
+    the pane's lower right corner, as far as the room above the top box allows: the
+    fitted view of a tall last column puts its bottom box there, unreadable."""
+    pane = page.locator(".react-flow__pane").bounding_box()
+    mini = page.locator(".react-flow__minimap").bounding_box()
+    boxes = [b for b in (page.locator(".react-flow__node").nth(i).bounding_box()
+                         for i in range(page.locator(".react-flow__node").count())) if b]
+    under = [b["y"] + b["height"] for b in boxes if b["x"] + b["width"] > mini["x"]]
+    need = max(under, default=0.0) + 12 - mini["y"]
+    room = min(b["y"] for b in boxes) - pane["y"] - 12
+    shift = min(max(need, 0.0), max(room, 0.0))
+    if shift <= 0:
+        return
+    x, y = pane["x"] + 0.5 * pane["width"], pane["y"] + 20  # above the top row of boxes
+    page.mouse.move(x, y + shift)
+    page.mouse.down()
+    page.mouse.move(x, y + shift / 2, steps=5)
+    page.mouse.move(x, y, steps=5)
+    page.mouse.up()
+    time.sleep(0.5)
 
 
 if __name__ == "__main__":
