@@ -312,3 +312,26 @@ def test_gaps_do_not_split_a_primitive(seed) -> None:
     assert abs(arc["radius"] - 2.0) < 5 * arc["stderr"]["radius"] + 1e-3
     np.testing.assert_allclose(arc["centre"], s.arch[0].centre, atol=0.01 * 4.0)
     _close_to_truth(curve, s, tol=3 * 0.01)
+
+
+@pytest.mark.parametrize("seed", [2, 411, 412])
+def test_a_gap_across_a_springing_is_spanned_by_the_arc_and_the_jamb(seed) -> None:
+    """An occlusion hiding the joint itself (the arch from 150° to the springing and
+    the jamb's top 17 cm, 0° at the right springing): the chain must not draw a chord
+    across the gap (before: jamb, arc, chord, jamb on seed 2) — the arc and the jamb,
+    each on its own points, meet across it at the springing."""
+    s = arch_sample("semicircular", n=2500, sigma=0.005, seed=seed, span=4.0, jamb=0.5,
+                    ordered=True)
+    centre = s.arch[0].centre
+    rel = s.xyz - centre
+    ang = np.degrees(np.arctan2(rel[:, 1], rel[:, 0]))
+    hidden = ((rel[:, 1] > 0) & (ang > 150.0)) | ((rel[:, 0] < 0) & (rel[:, 1] <= 0) & (
+        rel[:, 1] > -5.0 / 30.0))
+    xy = s.xyz[~hidden][np.random.default_rng(seed).permutation(int((~hidden).sum()))]
+    (curve,) = _run(Points(xy))["curves"]
+    assert [p["kind"] for p in curve.pieces] == ["line", "arc", "line"]
+    arc = curve.pieces[1]
+    assert abs(arc["radius"] - 2.0) < 0.01 * 2.0
+    springings = sorted((arc["start"], arc["end"]))
+    np.testing.assert_allclose(springings[0], centre + [-2.0, 0.0], atol=0.01 * 4.0)
+    _close_to_truth(curve, s, tol=3 * SIGMA)

@@ -21,9 +21,10 @@ p the chain's free parameters, n the points fitted — the inliers only):
 4. merges: two neighbouring pieces become one line or arc, and a run of up to four
    curved pieces joined smoothly becomes one elliptical arc, when the chain's BIC falls
    (a move is tried only when an unconstrained fit of the new piece to its points
-   could lower the BIC at all); a short inner piece (a fillet rounding a corner) is
-   dropped, a line bent into an arc, or a piece whose points it misfits split in two,
-   when that lowers the BIC;
+   could lower the BIC at all); a short inner piece (a fillet rounding a corner), or
+   one drawn mostly across a gap in the points (an occlusion), is dropped, a line
+   bent into an arc, or a piece whose points it misfits split in two, when that
+   lowers the BIC;
    moves are screened on at most 1500 points spread along the branch and decided on
    all of them;
 5. steps 3–4 repeat until no move lowers the BIC; the final chain is refitted on the
@@ -371,14 +372,31 @@ class _Search:
                 return new, True
         return cur, False
 
+    def bridges_gap(self, cur: ChainFit, k: int) -> bool:
+        """Piece k runs mostly where there are no points: more than half its length
+        lies in gaps between the feet of its points (and its ends) longer than
+        max(12σ̂, 5 × the median spacing of the points) — a piece the chain drew
+        across an occlusion, e.g. a chord from an arc's last points to the top of a
+        jamb, where the arc and the jamb would meet across the gap by themselves."""
+        piece = cur.pieces[k]
+        own = self.pts[_assignment(cur, self.pts) == k]
+        if len(own) < 2:
+            return True
+        f = np.sort(piece.foot(own)[0])
+        steps = np.diff(np.concatenate([[0.0], f, [1.0]])) * piece.length
+        spacing = float(np.median(np.linalg.norm(np.diff(self.pts, axis=0), axis=1)))
+        gap = max(MIN_PIECE_SIGMAS * self.sigma, 5.0 * spacing)
+        return float(steps[steps > gap].sum()) > 0.5 * piece.length
+
     def drops(self, cur: ChainFit, force: bool = False) -> tuple[ChainFit, bool]:
         """Remove an inner piece shorter than 3 × the shortest piece the segmentation
-        allows; its neighbours then meet at a corner. With ``force`` (an implausible
-        chain), the first plausible result is kept whatever its BIC."""
+        allows, or one that mostly bridges a gap in the points (:meth:`bridges_gap`);
+        its neighbours then meet at a corner (the BIC decides). With ``force`` (an
+        implausible chain), the first plausible result is kept whatever its BIC."""
         spec = cur.spec
         short = 3 * MIN_PIECE_SIGMAS * self.sigma
         for k in range(1, len(spec.kinds) - 1):
-            if cur.pieces[k].length > short and not force:
+            if cur.pieces[k].length > short and not force and not self.bridges_gap(cur, k):
                 continue
             kinds = [*spec.kinds[:k], *spec.kinds[k + 1:]]
             corners = [*spec.corners[:k - 1], True, *spec.corners[k + 1:]]
