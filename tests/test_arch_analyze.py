@@ -128,3 +128,30 @@ def test_noisy_section_radii_within_one_percent_centres_within_one_percent_of_th
     for got in (p for p in r["arch_pieces"] if p["kind"] == "arc"):
         assert min(abs(got["radius"] / t.radius - 1) for t in truth) <= 0.01
         assert min(np.linalg.norm(t.centre - got["centre"]) for t in truth) <= 0.01
+
+
+@pytest.mark.parametrize("kind,jamb", [("segmental", 0.0), ("pointed_equilateral", 0.3)])
+def test_a_free_form_bspline_is_held_to_its_cloud_noise(kind, jamb) -> None:
+    """fit.bspline records the σ̂ of the points it fitted in the curve's meta; analyze.
+    arch on the free-form curve is then held to that noise (not to a drawing tolerance
+    of 1e-4 × its length, under which the spline's own smoothing of the corners reads
+    as a misfit and an equilateral arch's radius as 'drop')."""
+    s = arch_sample(kind, n=1500, sigma=0.005, jamb=jamb, seed=8101)
+    fit = REGISTRY.get("fit.bspline")
+    curve = fit.run(fit.params(), points=Points(s.xyz, ordered=True))["curves"][0]
+    assert curve.meta["sigma"] == pytest.approx(0.005, rel=0.15)
+    assert curve.meta["chain"][-1] == "fit.bspline"
+    spec = REGISTRY.get("analyze.arch")
+    r = spec.run(spec.params(up="+y"), curves=[curve])["reports"][0]
+    assert r["sigma"] == curve.meta["sigma"]
+    assert r["type"] == kind, r.text
+    truth = [p for p in s.arch if isinstance(p, Arc)]
+    for got, t in zip(r["arch_pieces"], truth):
+        assert got["radius"] == pytest.approx(t.radius, rel=0.01)
+
+
+def test_fit_bspline_records_the_given_noise() -> None:
+    s = arch_sample("semicircular", n=400, sigma=0.01, seed=8102)
+    fit = REGISTRY.get("fit.bspline")
+    curve = fit.run(fit.params(noise=0.02), points=Points(s.xyz, ordered=True))["curves"][0]
+    assert curve.meta["sigma"] == 0.02

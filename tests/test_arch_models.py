@@ -12,7 +12,7 @@ import pytest
 
 from curveflow.graph import REGISTRY, InputError
 from curveflow.nodes.arch.models import fit_arch, placed
-from curveflow.nodes.arch.shapes import ARCH_TYPES
+from curveflow.nodes.arch.shapes import ARCH_TYPES, arch_pieces, with_jambs
 from curveflow.nodes.arch.synth import arch_sample, sample_chain
 from curveflow.nodes.primitives.pieces import Arc, EllipseArc, Line
 from curveflow.nodes.types import Frame, Points
@@ -85,6 +85,7 @@ def test_type_of_noisy_sections(kind) -> None:
     assert r["type"] == kind, r.text
     roles = [p["role"] for p in r["pieces"]]
     assert roles.count("jamb") == 2 and roles.count("arch") == len(truth)
+    assert "floor" not in roles
     assert r["residual_rms"] == pytest.approx(0.005 * SPAN, rel=0.2)
 
 
@@ -146,3 +147,59 @@ def test_with_jambs_and_without() -> None:
     assert r["type"] == "pointed_drop", r.text
     assert [p["role"] for p in r["pieces"]].count("jamb") == 0
     assert r["span"] == pytest.approx(1.0, abs=0.01)
+
+
+def test_a_jambless_segmental_arch_is_not_a_semicircle_drawn_below_the_data() -> None:
+    """Without jambs a segmental arch is also the top of a semicircle on a lower
+    springing line; the gap term (the arch drawn where there are no points) rules that
+    out: the semicircle's stray length is reported and it loses."""
+    s = arch_sample("segmental", n=900, sigma=0.004, jamb=0.0, seed=7601, rise=0.3)
+    r = _report(s.xyz, True)
+    assert r["type"] == "segmental", r.text
+    table = {m["model"]: m for m in r["models"]}
+    assert table["semicircular"]["stray_length"] > 0.2
+    assert table["circle"]["stray_length"] == 0.0
+
+
+def _closed_section(kind: str, seed: int, n: int = 1600, sigma: float = 0.005):
+    """walls (jambs) + arch + floor, as a closed loop cut through a room, span 2,
+    rotated and shifted; the floor 1.5 below the springings."""
+    chain = with_jambs(arch_pieces(kind, 2.0, **{k: v * 2.0 if k in ("rise", "r1") else v
+                                                 for k, v in SHAPES[kind].items()}), 1.5)
+    chain = [*chain, Line(chain[-1].end, chain[0].start)]
+    xy = sample_chain(chain, n, sigma * 2.0, np.random.default_rng(seed))
+    rot = np.array([[np.cos(THETA), -np.sin(THETA)], [np.sin(THETA), np.cos(THETA)]])
+    return np.roll(xy, n // 5, axis=0) @ rot.T + SHIFT, rot
+
+
+@pytest.mark.parametrize("kind,ordered", [("semicircular", True), ("pointed_lancet", False),
+                                          ("elliptical", True)])
+def test_a_floor_joining_the_jambs_is_not_part_of_the_arch(kind, ordered) -> None:
+    """A closed section (walls, arch, floor; the loop starting in a wall): the floor is
+    found, left out of the fit and reported with the role 'floor'; the arch is read as
+    without it. Up is world +Z through the section frame."""
+    xy, rot = _closed_section(kind, 7701)
+    if not ordered:
+        xy = xy[np.random.default_rng(1).permutation(len(xy))]
+    frame = Frame(np.zeros(3), np.array([rot[0, 0], 0.0, rot[0, 1]]),
+                  np.array([rot[1, 0], 0.0, rot[1, 1]]))
+    r = _report(xy, ordered, frame)
+    assert r["type"] == kind, r.text
+    roles = [p["role"] for p in r["pieces"]]
+    assert roles.count("floor") == 1 and roles.count("jamb") == 2, roles
+    floor = np.array([r.data["floor"]["start"], r.data["floor"]["end"]])
+    local = (floor - SHIFT) @ rot  # back to the section's own frame
+    assert np.allclose(local[:, 1], -1.5, atol=0.01)
+    assert np.allclose(sorted(local[:, 0]), [-1.0, 1.0], atol=0.05)
+    assert "floor" in r.text
+    assert r["residual_rms"] == pytest.approx(0.01, rel=0.2)
+
+
+def test_no_floor_where_there_is_none() -> None:
+    """An arch on jambs, a jambless arch and a flat segmental arch: no floor."""
+    for kind, jamb, shape in (("semicircular", 0.5, {}), ("segmental", 0.0, {"rise": 0.1}),
+                              ("four_centred", 0.5, {})):
+        s = arch_sample(kind, n=900, sigma=0.005, jamb=jamb, seed=7801, outliers=0.03,
+                        **shape)
+        r = _report(s.xyz, True)
+        assert "floor" not in r.data and all(p["role"] != "floor" for p in r["pieces"])

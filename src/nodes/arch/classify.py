@@ -13,10 +13,13 @@ Decision rules (long version with the reasons: docs/arch.md):
 1. **Frame.** Pieces are rotated so "up" is +y; the springing line is then horizontal.
 2. **Arch run.** The arch is the run of curved pieces (arcs, ellipses) between the
    first and the last curved piece of the chain. Lines before and after it are
-   *jambs* when they run down from the springing (their far end is lower), else
-   *other* (a floor, a sill): neither is part of the arch. A line inside the run that
-   separates two arcs of one circle (same centre and radius within z se) is absorbed;
-   any other line inside the run makes the arch ``unknown``.
+   *jambs* when they run down from the springing (their far end lower by more than
+   it is off sideways: steeper than 45°); a level
+   line (within 10°) next after a jamb is the *floor* joining the jambs' feet; any
+   other is *other* (a sill, a wall beyond): none of them is part of the arch. A line
+   inside the run that separates two arcs of one circle (same centre and radius
+   within z se) is absorbed; any other line inside the run makes the arch
+   ``unknown``.
 3. **One circle.** Consecutive arcs whose centres and radii agree within z se are one
    arc (inverse-variance mean of centre and radius).
 4. **Springings** are the two ends of the run (their abscissa that of the jamb's top
@@ -236,7 +239,9 @@ def analyze_arch(pieces: Sequence[Piece], sigma: float, up: np.ndarray | None = 
             p = local[k]
             top = p.end if side == "start" else p.start
             bottom = p.start if side == "start" else p.end
-            if not isinstance(p, Line) or bottom[1] >= top[1]:
+            if not isinstance(p, Line) or top[1] - bottom[1] <= abs(top[0] - bottom[0]):
+                if _is_floor(p, roles, k, side):
+                    roles[k] = "floor"
                 break
             roles[k] = "jamb"
     base["pieces"] = [{**p.to_json(), "role": r} for p, r in zip(pieces, roles)]
@@ -281,6 +286,16 @@ def analyze_arch(pieces: Sequence[Piece], sigma: float, up: np.ndarray | None = 
             f"{how}; tests at {z:g} standard errors.")
     data["explanation"] = text
     return ArchAnalysis(data, text, [_rotate(p, inv) for p in merged])
+
+
+def _is_floor(p: Piece, roles: list[str], k: int, side: str) -> bool:
+    """A level line (within 10°, arch frame) right after a jamb, from its foot: the
+    floor joining the jambs, below the springings."""
+    before = k + 1 if side == "start" else k - 1
+    if not (isinstance(p, Line) and 0 <= before < len(roles) and roles[before] == "jamb"):
+        return False
+    d = p.end - p.start
+    return bool(abs(d[1]) <= np.tan(np.radians(10.0)) * abs(d[0]))
 
 
 def _scaled(se: Mapping[str, Any], k: float) -> dict[str, Any]:

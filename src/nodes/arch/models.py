@@ -25,21 +25,31 @@ Symmetry is built in (the left half mirrored), as are tangency and the corners
 semicircle meets its jambs). A pointed arch is *equilateral* when |ρ/span − 1| ≤ z·se,
 else lancet (> 1) or drop (< 1).
 
-**Fit** (:func:`fit_arch`): ``scipy.optimize.least_squares`` (trust region, bounds
-on the shape parameters) on the orthogonal distance of each point to the nearest
-piece (the clamped distances of :meth:`Piece.foot`). Starts: the data's own frame,
-span and rise (:func:`data_frame`) and lower springing lines (:func:`_pose_starts`),
-× each model's own shape starts; the best three by truncated χ² on a subsample of
-300 points are optimised there with the soft-L1 loss scaled by 2σ̂, so that outliers
-barely pull. The models within ΔBIC 100 of the best after that pass (the others
-cannot win) are refitted by plain least squares on all points within 4σ̂, re-trimmed
-until the kept set is stable. Standard errors: cov = (JᵀJ)⁻¹ s² with s² = RSS/(n − k)
-on the kept points; the report's numbers (centres, radii, axes, springings, apex) get
+**Fit** (:func:`fit_arch`): ``scipy.optimize.least_squares`` (trust region, bounds on
+the shape parameters) on the orthogonal distance of each point to the nearest piece
+(the clamped distances of :meth:`Piece.foot`) and of each springing to the nearest
+point (:func:`_with_ends`: what places a jambless arch's springing line). Starts: the
+data's own frame, span and rise (:func:`data_frame`) and lower springing lines
+(:func:`_pose_starts`), × each model's own shape starts; the best three by truncated
+χ² on a subsample of 300 points are optimised there with the soft-L1 loss scaled by
+2σ̂, so that outliers barely pull. The models within ΔBIC 100 of the best after that
+pass (the others cannot win) are refitted by plain least squares on all points within
+4σ̂, re-trimmed until the kept set is stable. Standard errors: cov = (JᵀJ)⁻¹ s² with
+s² = max(RSS/(n − k), σ̂²) on the kept points (never below what the measured noise
+gives: the samples of a smooth curve scatter less about it than the cloud it was
+fitted to did); the report's numbers (centres, radii, axes, springings, apex) get
 theirs by the delta method.
 
 **Choice** (:func:`fit_arch`): BIC with the noise known, on *all* n points and with
 the residuals truncated at 4σ̂ (a point no model explains costs every model the same
-16): BIC = Σ min(rᵢ², (4σ̂)²)/σ̂² + k·ln n. The smallest wins; a model with one more
+16), plus a *gap term* for arch the model draws where there are no points:
+BIC = Σ min(rᵢ², (4σ̂)²)/σ̂² + 2ρℓ + k·ln n. ℓ is the stray length (the drawn arch
+farther than T = 4σ̂ + 2 × resolution from every point), ρ the points per unit length
+on the rest of the arch; 2ρℓ is −2 ln of the Poisson chance that a stretch expected
+to hold ρℓ points holds none. Without it a jambless segmental arch is also a
+semicircle on a lower springing line whose lower quarters have no data (the distances
+point → model cannot see them). Where the scan has a gap every model crosses, they
+all pay it alike. The smallest wins; a model with one more
 parameter must lower the χ² by ln n ≈ 7 (about 2.7 standard errors on that
 parameter). The arch is ``unknown`` when even the best model does not explain the
 points within the noise: the kept points' RMS above 1.5σ̂, or more than 10 % of the
@@ -54,6 +64,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import median_filter
 from scipy.optimize import least_squares
+from scipy.spatial import cKDTree
 
 from curveflow.graph.errors import InputError
 from curveflow.nodes.arch.shapes import (
@@ -63,9 +74,11 @@ from curveflow.nodes.arch.shapes import (
     single_arc,
     three_centred_arcs,
 )
+from curveflow.nodes.geometry.neighbourhood import resolution
+from curveflow.nodes.primitives.choose import stray_length
 from curveflow.nodes.primitives.pieces import Arc, EllipseArc, Line, Piece
 
-__all__ = ["ARCH_MODELS", "ArchModel", "FittedModel", "data_frame", "derived_stderr",
+__all__ = ["ARCH_MODELS", "ArchModel", "FittedModel", "chord_up", "data_frame", "derived_stderr",
            "fit_arch", "jamb_rays", "placed", "residuals", "to_local"]
 
 TRUNCATE = 4.0  # residuals beyond 4 σ̂ are outliers (trimmed in the fit, truncated in BIC)
@@ -141,7 +154,7 @@ ARCH_MODELS: tuple[ArchModel, ...] = (
 @dataclass(frozen=True)
 class FittedModel:
     """A model fitted to points: parameters p, their covariance, the kept points'
-    RMS, the share of points beyond 4σ̂, and BIC (module docstring)."""
+    RMS, the share of points beyond 4σ̂, BIC and the stray length (module docstring)."""
 
     model: ArchModel
     p: np.ndarray
@@ -150,6 +163,7 @@ class FittedModel:
     outside: float
     bic: float
     n: int
+    stray: float = 0.0
 
     def local(self, p: np.ndarray | None = None) -> list[Piece]:
         """The arch pieces in the local frame."""
@@ -200,8 +214,31 @@ def residuals(p: np.ndarray, model: ArchModel, x: np.ndarray, length: float) -> 
     return np.min([pc.foot(q)[1] for pc in [*arch, *jamb_rays(w, length)]], axis=0)
 
 
+def _with_ends(p: np.ndarray, model: ArchModel, x: np.ndarray, length: float,
+               tree: cKDTree) -> np.ndarray:
+    """(n + 2,) the residuals and each springing's distance to the nearest point: what
+    the fits minimise. Without jambs nothing else places the springing line along the
+    circle a segmental arch lies on (a lower one draws the same points with arch where
+    there are none); with jambs the springings sit among points and the two terms
+    vanish."""
+    w = float(p[3])
+    ends = np.array([[-w, 0.0], [w, 0.0]]) @ _rot(float(p[2])).T + p[:2]
+    return np.r_[residuals(p, model, x, length), tree.query(ends)[0]]
+
+
 def _truncated(r: np.ndarray, sigma: float) -> float:
     return float(np.minimum(r * r, (TRUNCATE * sigma) ** 2).sum() / sigma**2)
+
+
+def chord_up(x: np.ndarray) -> np.ndarray:
+    """"Up" of ordered section points (n, 2) with nothing else to tell it: the unit
+    normal of the chord between the section's two ends (the medians of its first and
+    last 2 %), on the side the points bulge to."""
+    m = max(3, len(x) // 50)
+    e0, e1 = np.median(x[:m], axis=0), np.median(x[-m:], axis=0)
+    chord = e1 - e0
+    normal = np.array([-chord[1], chord[0]]) / max(np.linalg.norm(chord), 1e-300)
+    return normal if float(((x - e0) @ normal).mean()) >= 0 else -normal
 
 
 def data_frame(x: np.ndarray, sigma: float, up: np.ndarray | None
@@ -218,12 +255,8 @@ def data_frame(x: np.ndarray, sigma: float, up: np.ndarray | None
     """
     n = len(x)
     m = max(3, n // 50)
-    e0, e1 = np.median(x[:m], axis=0), np.median(x[-m:], axis=0)
-    if up is None:
-        chord = e1 - e0
-        normal = np.array([-chord[1], chord[0]]) / max(np.linalg.norm(chord), 1e-300)
-        up = normal if float(((x - e0) @ normal).mean()) >= 0 else -normal
-    up = np.asarray(up, dtype=np.float64) / np.linalg.norm(up)
+    up = chord_up(x) if up is None else np.asarray(up, dtype=np.float64)
+    up = up / np.linalg.norm(up)
     theta = float(np.arctan2(-up[0], up[1]))
     q = x @ _rot(theta)
     xs = median_filter(q[:, 0], size=9, mode="nearest")
@@ -272,33 +305,68 @@ def _search(model: ArchModel, x: np.ndarray, sigma: float, theta: float, mid: np
         poses.append((np.asarray(fitted, dtype=np.float64), h))
     starts = [np.clip(np.r_[pose, s], lo + inner, hi - inner)
               for pose, rise in poses for s in model.starts(pose[3], rise)]
-    cost = [_truncated(residuals(s, model, sub, length), sigma) for s in starts]
-    tried = [least_squares(residuals, starts[k], bounds=(lo, hi), loss="soft_l1",
-                           f_scale=2 * sigma, args=(model, sub, length),
+    tree = cKDTree(sub)
+    cost = [_truncated(_with_ends(s, model, sub, length, tree), sigma) for s in starts]
+    tried = [least_squares(_with_ends, starts[k], bounds=(lo, hi), loss="soft_l1",
+                           f_scale=2 * sigma, args=(model, sub, length, tree),
                            max_nfev=15 * model.k, x_scale="jac")
              for k in np.argsort(cost)[:_TRIED]]
     return min(tried, key=lambda r: _truncated(r.fun, sigma)).x
 
 
+@dataclass(frozen=True)
+class _Points:
+    """The section's points with what the gap term needs: their KD-tree and the
+    distance T = 4σ̂ + 2 × resolution beyond which a drawn point has no data."""
+
+    x: np.ndarray
+    tree: cKDTree
+    far: float
+
+    @classmethod
+    def of(cls, x: np.ndarray, sigma: float) -> _Points:
+        tree = cKDTree(x)
+        return cls(x, tree, TRUNCATE * sigma + 2.0 * resolution(x, sample=2000, tree=tree))
+
+
+def _gap(model: ArchModel, p: np.ndarray, pts: _Points, r_all: np.ndarray,
+         sigma: float) -> tuple[float, float]:
+    """(stray length, its cost 2ρℓ) of the arch at p (module docstring)."""
+    arch = [placed(pc, p[:2], float(p[2])) for pc in model.build(float(p[3]), p[4:]) or []]
+    if not arch:
+        return 0.0, 0.0
+    step = 0.25 * pts.far
+    lines = [pc.point(np.linspace(0.0, 1.0, int(min(4000, pc.length // step)) + 2))
+             for pc in arch]
+    stray = stray_length(lines, pts.tree, pts.far)
+    on = int(np.sum((r_all <= TRUNCATE * sigma) & (to_local(pts.x, p)[:, 1] >= 0)))
+    seen = sum(pc.length for pc in arch) - stray
+    return stray, (2.0 * on * stray / seen if seen > 0 else 0.0)
+
+
 def _scored(model: ArchModel, x: np.ndarray, sigma: float, p: np.ndarray,
-            jac: np.ndarray | None = None, kept: np.ndarray | None = None) -> FittedModel:
-    """A fit at parameters p: BIC, RMS and share beyond 4σ̂ on all points; the
-    covariance from the Jacobian of the kept points' residuals (NaN without one)."""
+            jac: np.ndarray | None = None, kept: np.ndarray | None = None,
+            pts: _Points | None = None) -> FittedModel:
+    """A fit at parameters p: BIC (with the gap term), RMS and share beyond 4σ̂ on all
+    points; the covariance from the Jacobian of the kept points' residuals (NaN without
+    one), s² = max(RSS/(n − k), σ̂²)."""
     r_all = residuals(p, model, x, 10.0 * float(np.ptp(x, axis=0).max()))
     if kept is None:
         kept = r_all[r_all <= TRUNCATE * sigma]
     if jac is None or not len(kept):
         cov = np.full((len(p),) * 2, np.nan)
     else:
-        cov = np.linalg.pinv(jac.T @ jac) * float(kept @ kept) / max(len(kept) - model.k, 1)
+        s2 = max(float(kept @ kept) / max(len(kept) - model.k, 1), sigma**2)
+        cov = np.linalg.pinv(jac.T @ jac) * s2
     rms = float(np.sqrt(np.mean(kept**2))) if len(kept) else np.inf
-    bic = _truncated(r_all, sigma) + model.k * np.log(len(x))
+    stray, cost = _gap(model, p, pts or _Points.of(x, sigma), r_all, sigma)
+    bic = _truncated(r_all, sigma) + cost + model.k * np.log(len(x))
     return FittedModel(model, p, cov, rms, float(np.mean(r_all > TRUNCATE * sigma)),
-                       float(bic), len(x))
+                       float(bic), len(x), stray)
 
 
-def _refined(fit: FittedModel, x: np.ndarray, sigma: float, theta: float, w: float
-             ) -> FittedModel:
+def _refined(fit: FittedModel, x: np.ndarray, sigma: float, theta: float, w: float,
+             pts: _Points | None = None) -> FittedModel:
     """Plain least squares on all points within 4σ̂, re-trimmed until the kept set is
     stable (at most three times), with the covariance."""
     model, p = fit.model, fit.p
@@ -311,10 +379,11 @@ def _refined(fit: FittedModel, x: np.ndarray, sigma: float, theta: float, w: flo
         if now.sum() <= model.k + 2 or np.array_equal(now, keep):
             break
         keep = now
-        r = least_squares(residuals, p, bounds=(lo, hi), args=(model, x[keep], length),
+        r = least_squares(_with_ends, p, bounds=(lo, hi),
+                          args=(model, x[keep], length, cKDTree(x[keep])),
                           max_nfev=20 * model.k, x_scale="jac")
-        p, jac, kept = r.x, r.jac, r.fun
-    return _scored(model, x, sigma, p, jac, kept)
+        p, jac, kept = r.x, r.jac, r.fun[:-2]
+    return _scored(model, x, sigma, p, jac, kept, pts)
 
 
 def fit_arch(x: np.ndarray, sigma: float, up: np.ndarray | None = None, seed: int = 0,
@@ -335,7 +404,8 @@ def fit_arch(x: np.ndarray, sigma: float, up: np.ndarray | None = None, seed: in
         raise InputError(f"analyze.arch: sigma must be > 0 (got {sigma})")
     theta, mid, w, h = data_frame(x, sigma, up)
     rng = np.random.default_rng(seed)
-    rough = [_scored(m, x, sigma, _search(m, x, sigma, theta, mid, w, h, rng))
+    pts = _Points.of(x, sigma)
+    rough = [_scored(m, x, sigma, _search(m, x, sigma, theta, mid, w, h, rng), pts=pts)
              for m in models]
     # a model far behind may have lost its search, not the data (the semicircular model
     # once stopped at a springing 31 m up while the circle fitted rise/w = 1.0000006):
@@ -343,10 +413,10 @@ def fit_arch(x: np.ndarray, sigma: float, up: np.ndarray | None = None, seed: in
     lead = min(rough, key=lambda f: f.bic)
     rough = [f if f.bic - lead.bic <= _REFINE_WITHIN else min(
         f, _scored(f.model, x, sigma, _search(f.model, x, sigma, theta, mid, w, h, rng,
-                                              lead.p[:4])), key=lambda g: g.bic)
+                                              lead.p[:4]), pts=pts), key=lambda g: g.bic)
         for f in rough]
     best = min(f.bic for f in rough)
-    fits = [_refined(f, x, sigma, theta, w) if f.bic - best <= _REFINE_WITHIN else f
+    fits = [_refined(f, x, sigma, theta, w, pts) if f.bic - best <= _REFINE_WITHIN else f
             for f in rough]
     return sorted(fits, key=lambda f: f.bic)
 

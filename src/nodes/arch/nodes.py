@@ -69,7 +69,7 @@ def _drawn(name: str, value: Curve | Points, report: Report) -> Curve | None:
     """The report's pieces (jambs and arch, in order) as one exact curve of lines and
     arcs in the section's plane (its frame, when the section has one); None when the
     report has no pieces (unknown)."""
-    pieces = report.data.get("pieces") or []
+    pieces = [p for p in report.data.get("pieces") or [] if p.get("role") != "floor"]
     if not pieces:
         return None
     return chain_curve([piece_from_json(p) for p in pieces],

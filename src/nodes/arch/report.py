@@ -5,7 +5,9 @@ The report has the schema of :func:`~curveflow.nodes.arch.classify.analyze_arch`
 rules that read an exact chain of pieces): ``type``, ``span``, ``rise``,
 ``springings``, ``apex``, ``pieces`` (jambs and arch pieces, each with its ``role`` and
 ``stderr``), ``arch_pieces``, ``radii``, ``centre_heights``, ``residual_rms``,
-``sigma``, ``up``, ``up_from``, ``explanation`` (``reason`` when unknown), plus
+``sigma``, ``up``, ``up_from``, ``explanation`` (``reason`` when unknown), ``floor``
+(when the section has one: :mod:`~curveflow.nodes.arch.floor`; its points are left
+out of the fit, its line is among the pieces with the role ``floor``), plus
 ``stderr`` (of span, rise, springings, apex), ``tilt`` (degrees between the fitted up
 and the given or estimated one) and ``models`` (each model's BIC, ΔBIC to the best,
 RMS and parameters).
@@ -24,11 +26,13 @@ from typing import Any
 import numpy as np
 
 from curveflow.nodes.arch.classify import _EXPLAIN, ArchAnalysis
+from curveflow.nodes.arch.floor import split_floor
 from curveflow.nodes.arch.models import (
     MISFIT_RMS,
     MISFIT_SHARE,
     TRUNCATE,
     FittedModel,
+    chord_up,
     derived_stderr,
     fit_arch,
     jamb_rays,
@@ -116,7 +120,7 @@ def _jambs(fit: FittedModel, x: np.ndarray, sigma: float) -> list[Line | None]:
 def _models_table(fits: list[FittedModel]) -> list[dict[str, Any]]:
     best = fits[0].bic
     return [{"model": f.model.name, "bic": f.bic, "delta_bic": f.bic - best, "rms": f.rms,
-             "beyond_4_sigma": f.outside, "k": f.model.k,
+             "beyond_4_sigma": f.outside, "stray_length": f.stray, "k": f.model.k,
              "refined": bool(np.isfinite(f.cov).all()),
              "parameters": dict(zip(("t_x", "t_y", "tilt", "half_span", *f.model.shape),
                                     f.p.tolist()))} for f in fits]
@@ -127,6 +131,7 @@ def arch_report(x: np.ndarray, sigma: float, up: np.ndarray | None = None,
     """The arch report of ordered section points x (n, 2) with noise σ̂ (module
     docstring). ``up``: the plane's up direction (None: from the section's ends);
     ``up_from`` says where it came from."""
+    x, floor = split_floor(x, sigma, chord_up(x) if up is None else up)
     fits = fit_arch(x, sigma, up, seed)
     best = fits[0]
     p = best.p
@@ -148,7 +153,8 @@ def arch_report(x: np.ndarray, sigma: float, up: np.ndarray | None = None,
     jambs = (left, right)
     pieces = ([{**left.to_json(), "role": "jamb"}] if left else []) \
         + [{**pc.to_json(), "role": "arch"} for pc in arch] \
-        + ([{**right.to_json(), "role": "jamb"}] if right else [])
+        + ([{**right.to_json(), "role": "jamb"}] if right else []) \
+        + ([{**floor.to_json(), "role": "floor"}] if floor else [])
     local = best.local()
     data: dict[str, Any] = {
         "span": float(nums[6]), "rise": float(nums[7]),
@@ -161,6 +167,8 @@ def arch_report(x: np.ndarray, sigma: float, up: np.ndarray | None = None,
         "centre_heights": [float(pc.centre[1]) for pc in local],
         "residual_rms": best.rms, "sigma": float(sigma), "up": fitted_up.tolist(),
         "up_from": how, "tilt": tilt, "symmetric": True, "models": _models_table(fits)}
+    if floor:
+        data["floor"] = floor.to_json()
     if best.model.name == "elliptical":
         data["axes"] = [local[0].a, local[0].b]
     if best.rms > MISFIT_RMS * sigma or best.outside > MISFIT_SHARE:
@@ -178,7 +186,9 @@ def arch_report(x: np.ndarray, sigma: float, up: np.ndarray | None = None,
     text = (f"{kind.replace('_', ' ')} arch: {_EXPLAIN[kind]}; span {data['span']:.4g} ± "
             f"{data['stderr']['span']:.2g}, rise {data['rise']:.4g} ± "
             f"{data['stderr']['rise']:.2g}" + (f"; {why}" if why else "")
-            + f"; jambs: {sum(j is not None for j in jambs)}. Chosen by BIC among "
+            + f"; jambs: {sum(j is not None for j in jambs)}"
+            + ("; a floor below the springings, left out" if floor else "")
+            + ". Chosen by BIC among "
             f"{len(fits)} constrained arch models fitted to the points"
             + (f" (next: {runner.model.name}, ΔBIC {runner.bic - best.bic:.1f})"
                if runner else "")

@@ -4,6 +4,7 @@ skeleton branches, and sampling a curve back into points."""
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from typing import Any, Literal
 
 import numpy as np
@@ -86,7 +87,7 @@ def _as_skeleton(curves: list[Curve]) -> Skeleton:  # frame: that of the curves
                     curves[0].meta)
 
 
-@node("fit.bspline", version="7",
+@node("fit.bspline", version="8",
       inputs={"points": Input((Points, Skeleton), "ordered points (one curve) or a "
                               "skeleton (one curve per branch)"),
               "label": Input(str, "a name for these curves (e.g. the section label)",
@@ -108,11 +109,14 @@ def fit_bspline_node(params: FitBSplineParams, points: Points | Skeleton,
     frame. A Skeleton gives one curve per branch (split at corners, see
     ``corner_angle``); a branch with fewer than degree + 1 distinct vertices gets the
     highest degree it supports (a 2-vertex branch: a line), and a branch that is a single
-    point is skipped.
+    point is skipped. Each curve's ``meta["sigma"]`` is the σ̂ of the points it was
+    fitted to (the ``noise`` param when given; for a skeleton, that of its branch's
+    vertices), so analyze.arch holds a free-form curve to its noise.
     """
     t0 = time.perf_counter()
     meta = provenance(points.meta, "fit.bspline", section=label)
-    curves = [Curve(c.knots, c.control, c.degree, c.closed, c.frame, c.inferred, meta)
+    curves = [Curve(c.knots, c.control, c.degree, c.closed, c.frame, c.inferred,
+                    {**meta, "sigma": c.meta["sigma"]} if "sigma" in c.meta else meta)
               for c in _fit_curves(params, points)]
     n_in = len(points) if isinstance(points, Points) else len(points.points())
     name = label or "curve"
@@ -130,8 +134,7 @@ def _fit_curves(params: FitBSplineParams, points: Points | Skeleton) -> list[Cur
                               corner_angle=params.corner_angle, inferred=points.inferred,
                               n_control=params.n_control, tolerance=params.tolerance,
                               noise=params.noise, smoothing=params.smoothing)
-        return [Curve(c.knots, c.control, c.degree, c.closed, points.frame, c.inferred)
-                for c in curves]
+        return [replace(c, frame=points.frame) for c in curves]
     if not points.ordered:
         raise InputError("fit.bspline needs ordered points (a sequence along the curve, "
                          f"got {points.summary()}); run preprocess.order first")
@@ -140,7 +143,7 @@ def _fit_curves(params: FitBSplineParams, points: Points | Skeleton) -> list[Cur
         curve = _fit(points.xyz, closed, params.degree, params)
     except InputError as err:
         raise InputError(f"fit.bspline: {err}") from err
-    return [Curve(curve.knots, curve.control, curve.degree, curve.closed, points.frame)]
+    return [replace(curve, frame=points.frame)]
 
 
 class CurveSampleParams(Params):

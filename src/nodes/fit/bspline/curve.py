@@ -102,7 +102,9 @@ def fit_bspline(
     -------
     Curve of degree p on the domain [0, L] (parameter ≈ arc length); closed curves are
     periodic (first p control points repeated at the end, uniform periodic knots), so
-    position and the first p − 1 derivatives match at the seam.
+    position and the first p − 1 derivatives match at the seam. ``meta["sigma"]``: the
+    σ̂ of the points (``noise`` when given, else :func:`estimate_noise`'s; 0 where the
+    points show no scatter), what the curve is to be held to downstream (analyze.arch).
 
     Notes
     -----
@@ -185,7 +187,7 @@ def fit_bspline(
         fit = _search_control(
             lambda m: _fit_at(x, u, length, m, p, closed, smoothing, known), need,
             int(n_control) if n_control else min(top, n), float(tolerance))
-    return Curve(fit.t, wrap(fit.c, p, closed) + center, p, closed)
+    return Curve(fit.t, wrap(fit.c, p, closed) + center, p, closed, meta={"sigma": sigma})
 
 
 def _search_control(run: Callable[[int], _Fit], lo: int, hi: int, tol: float) -> _Fit:

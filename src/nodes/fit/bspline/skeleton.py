@@ -5,6 +5,7 @@ joints stay sharp.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -79,7 +80,7 @@ def _snap_ends(curve: Curve, start: np.ndarray, end: np.ndarray) -> Curve:
     end control points move, so the change is local)."""
     ctrl = np.array(curve.control)
     ctrl[0], ctrl[-1] = start, end
-    return Curve(curve.knots, ctrl, curve.degree, False, curve.frame)
+    return replace(curve, control=ctrl, closed=False)
 
 
 def fit_skeleton(branches: Sequence[np.ndarray], edges: np.ndarray, *, degree: int = 3,
@@ -125,8 +126,7 @@ def fit_skeleton(branches: Sequence[np.ndarray], edges: np.ndarray, *, degree: i
             if len(pieces) > 1:
                 c = _snap_ends(c, branch[0], branch[-1])
             if piece_flags.any():
-                c = Curve(c.knots, c.control, c.degree, c.closed, c.frame,
-                          inferred_intervals(c, branch, piece_flags))
+                c = replace(c, inferred=inferred_intervals(c, branch, piece_flags))
             curves.append(c)
     if not curves:
         raise InputError("the skeleton has no branch with two distinct vertices (nothing "
