@@ -92,9 +92,9 @@ def test_report_of_an_exact_curve_with_pieces_in_a_section_frame(tmp_path) -> No
 
 NOISY = [("semicircular", True),
          pytest.param("pointed_lancet", False, marks=pytest.mark.xfail(
-             strict=True, reason="measured (pointed model, BIC): radius 1.26 % and "
-             "centre 2.39 % of the span off (radius/span 1.8, arcs of 33°, 600 points; the "
-             "radius's own standard error is 0.48 %): a flat arc's centre is poorly "
+             strict=True, reason="measured (pointed model, BIC): radius 1.45 % and "
+             "centre 2.76 % of the span off (radius/span 1.8, arcs of 33°, 600 points; the "
+             "radius's own standard error is 0.46 %): a flat arc's centre is poorly "
              "determined"))]
 
 
@@ -142,7 +142,7 @@ def test_a_free_form_bspline_is_held_to_its_cloud_noise(kind, jamb) -> None:
     assert curve.meta["sigma"] == pytest.approx(0.005, rel=0.15)
     assert curve.meta["chain"][-1] == "fit.bspline"
     spec = REGISTRY.get("analyze.arch")
-    r = spec.run(spec.params(up="+y"), curves=[curve])["reports"][0]
+    r = spec.run(spec.params(up="+y"), section=curve)["report"]
     assert r["sigma"] == curve.meta["sigma"]
     assert r["type"] == kind, r.text
     truth = [p for p in s.arch if isinstance(p, Arc)]

@@ -68,12 +68,12 @@ def _case(kind: str):
 
 KINDS = [pytest.param(k, marks=[] if k in FAST else [pytest.mark.slow]) for k in ARCH_TYPES]
 NUMBERS_MEASURED = {  # kind: the measured failure of the 1 % targets (800 points)
-    "three_centred": "measured: haunch radius 23 % off (1.9 of its standard errors: a "
+    "three_centred": "measured: haunch radius 27 % off (3.4 of its standard errors: a "
                      "haunch arc turning through ~40° at σ = 0.5 % fixes its radius poorly), "
-                     "centre 4.4 % of the span",
-    "four_centred": "measured: radius 2.5 % off (0.7 of its standard errors)",
+                     "centre 5.1 % of the span",
+    "four_centred": "measured: haunch radius 1.8 % off (0.5 of its standard errors)",
     "elliptical": "measured: semi-axis 1.4 % off",
-    "ogee": "measured: radius 1.1 % off (1.9 of its standard errors)",
+    "ogee": "measured: radius 1.3 % off (2.3 of its standard errors)",
 }
 
 
