@@ -335,3 +335,24 @@ def test_a_gap_across_a_springing_is_spanned_by_the_arc_and_the_jamb(seed) -> No
     springings = sorted((arc["start"], arc["end"]))
     np.testing.assert_allclose(springings[0], centre + [-2.0, 0.0], atol=0.01 * 4.0)
     _close_to_truth(curve, s, tol=3 * SIGMA)
+
+
+@pytest.mark.parametrize("seed", [403, 404, 406])
+def test_gaps_with_outliers_do_not_split_a_primitive(seed) -> None:
+    """The occluded section of :func:`_occluded` with 3 % uniform outliers: strays lying
+    in a gap joined its two sides in the kNN tree, so the gap was not seen and the route
+    wandered out to them (before: 5, 4 and 5 pieces on these seeds; the first wrong
+    even without the gaps); with the tree's overlong edges cut, jamb, arc, jamb."""
+    s = arch_sample("semicircular", n=2000, sigma=0.01, seed=seed, span=4.0, jamb=0.5,
+                    outliers=0.03, ordered=True)
+    x, centre = s.xyz, s.arch[0].centre
+    rel = x - centre
+    ang = np.degrees(np.arctan2(rel[:, 1], rel[:, 0]))
+    half = np.degrees(0.125 / 2.0)
+    cut = ((rel[:, 1] > 0) & ((np.abs(ang - 120.0) < half) | (np.abs(ang - 45.0) < half))) | (
+        (x[:, 0] > centre[0] + 1.5) & (rel[:, 1] < -0.6) & (rel[:, 1] > -0.9))
+    keep = ~(cut & ~s.outlier)
+    xy = x[keep][np.random.default_rng(seed).permutation(int(keep.sum()))]
+    (curve,) = _run(Points(xy))["curves"]
+    assert [p["kind"] for p in curve.pieces] == ["line", "arc", "line"]
+    assert abs(curve.pieces[1]["radius"] - 2.0) < 0.01 * 2.0

@@ -21,9 +21,13 @@ from curveflow.nodes.geometry import (
 
 __all__ = ["order_points"]
 
+#: a spanning-tree edge longer than this × the median edge is cut (a gap or a stray)
+_LONG_EDGE = 8.0
+
 
 def _knn_mst(pts: np.ndarray, k: int) -> tuple[csr_matrix, float, cKDTree]:
-    """Minimum spanning forest of the symmetric kNN graph, mean neighbour distance, tree."""
+    """Minimum spanning forest of the symmetric kNN graph without its edges longer than
+    :data:`_LONG_EDGE` × the median edge, mean neighbour distance, tree."""
     n = len(pts)
     k = min(k + 1, n)
     tree = cKDTree(pts)
@@ -37,7 +41,15 @@ def _knn_mst(pts: np.ndarray, k: int) -> tuple[csr_matrix, float, cKDTree]:
     w = d[keep] + 1e-9 * res
     g = csr_matrix((w, (rows[keep], nn[keep])), shape=(n, n))
     # the MST routine reads a directed kNN graph as undirected: no symmetrisation needed
-    return minimum_spanning_tree(g), res, tree
+    mst = minimum_spanning_tree(g).tocsr()
+    # edges far longer than the band's own steps cross a gap or reach a stray point:
+    # cut, they leave the strays as specks and the stretches either side of a gap as
+    # components of their own, which the ordering chains (a stray between two stretches
+    # would otherwise join them, and the route wander out to it)
+    if mst.nnz:
+        mst.data[mst.data > _LONG_EDGE * float(np.median(mst.data))] = 0.0
+        mst.eliminate_zeros()
+    return mst, res, tree
 
 
 def _gap_is_bridged(route: np.ndarray, tree: cKDTree, band: float, res: float) -> bool:
@@ -131,7 +143,9 @@ def order_points(
 
     Notes
     -----
-    1. kNN graph (symmetrised, edge weight = distance) → minimum spanning tree.
+    1. kNN graph (symmetrised, edge weight = distance) → minimum spanning tree, its
+       edges longer than 8 × the median edge cut (they cross a gap or reach a stray
+       point; see 6).
     2. The tree's diameter (two Dijkstra sweeps) is the main route along the band; for a
        loop it is the loop cut where the tree broke it.
     3. The route zig-zags across the noise band, so it is smoothed by a moving average
