@@ -203,3 +203,23 @@ def test_no_floor_where_there_is_none() -> None:
                         **shape)
         r = _report(s.xyz, True)
         assert "floor" not in r.data and all(p["role"] != "floor" for p in r["pieces"])
+
+
+@pytest.mark.slow
+def test_the_demo_scan_sections_with_their_floor() -> None:
+    """The HBIM demo's sections uncropped (walls, barrel and floor, with the scan's
+    holes, occlusions and density falloff): the floor is found and left out, the barrel
+    reads semicircular of radius 2 m within 1 %."""
+    from curveflow.nodes.synth.scan import vault_scan
+
+    scan = vault_scan(n=300_000, seed=0)
+    cut = REGISTRY.get("preprocess.section")
+    out = cut.run(cut.params(origin=[2.5, 0, 0], normal=[1, 0, 0], thickness=0.1,
+                             spacing=2.0, count=2, empty="skip"), points=Points(scan.xyz))
+    spec = REGISTRY.get("analyze.arch")
+    for section, label in zip(out["sections"], out["labels"]):
+        r = spec.run(spec.params(), section=section, layer=label)["report"]
+        assert r["type"] == "semicircular", (label, r.text)
+        assert r["radii"] == [pytest.approx(2.0, rel=0.01)]
+        assert [p["role"] for p in r["pieces"]].count("floor") == 1
+        assert r.data["floor"]["start"][1] == pytest.approx(0.0, abs=0.01)

@@ -17,7 +17,8 @@ points at the bottom of the section:
    it (a level row of points, not the two feet of the jambs); at least 20 points and
    80 % of the others lie more than 4σ̂ above it (it is the bottom of the section, not
    a flat crown); and both of its ends have another point (a jamb's foot) within
-   T = 4σ̂ + 2 × resolution.
+   4σ̂ + 5 s, s the larger of the resolution and the floor's mean point spacing (a
+   sparse scan's walls thin out towards the floor).
 
 Ordered points stay ordered: without the floor's points, the sequence is rolled so
 that it starts after the largest gap in the original order (a closed loop opened at
@@ -95,7 +96,8 @@ def split_floor(x: np.ndarray, sigma: float, up: np.ndarray
     if rest.sum() < 20 or np.mean(height > _TRUNCATE * sigma) < _ABOVE:
         return x, None
     others = cKDTree(x[rest])
-    reach = _TRUNCATE * sigma + 2.0 * resolution(x, sample=2000)
+    spacing = max(resolution(x, sample=2000), (along[-1] - along[0]) / (len(along) - 1))
+    reach = _TRUNCATE * sigma + 5.0 * spacing
     ends = np.array([g + (a - g[0]) / t[0] * t for a in (along[0], along[-1])])
     if np.any(others.query(ends @ rot)[0] > reach):
         return x, None  # no jamb's foot at an end
