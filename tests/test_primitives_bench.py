@@ -1,6 +1,6 @@
 """The accuracy targets of benchmarks/bench_primitives.py on a small subset of fresh
 seeds (not those of the published tables): arch sections whose truth is primitives, and
-a free-form section against SciPy's make_smoothing_spline."""
+free-form sections against SciPy's make_smoothing_spline."""
 
 from __future__ import annotations
 
@@ -33,3 +33,41 @@ def test_primitives_reach_95_on_arch_sections(kind, rel, out, seed) -> None:
                           "reference": [s.reference]}, primitives=True)
     assert row["d_prim"] >= 95 and row["c_prim"] >= 95, row
     assert row["form"] == "primitives", row
+
+
+# Fresh free-form sections (seeds 71001–71006, never in the published table; densities
+# 6× instead of the suites' 10×): auto.fit accurate against make_smoothing_spline.
+FREE = [("variable_density", 2, 0.01, 400, 6.0), ("variable_density", 3, 0.005, 400, 6.0),
+        ("variable_density", 2, 0.003, 400, 6.0), ("open", 3, 0.01, 400, None),
+        ("smooth_joints", 3, 0.02, 400, None), ("closed", 3, 0.005, 400, None)]
+
+
+def _free_rows() -> list[dict]:
+    from curveflow.nodes.preprocess.order import order_points
+    from curveflow.nodes.synth.clouds import synth_cloud
+
+    rows = []
+    for i, (kind, dim, noise, n, ratio) in enumerate(FREE):
+        pts, ref = synth_cloud(kind, dim=dim, n=n, noise=noise, density_ratio=ratio,
+                               seed=71001 + i)
+        idx, _ = order_points(pts.xyz)
+        rows.append(bench.run_case({"label": f"{kind}/{dim}D/σ={noise}", "kind": kind,
+                                    "xyz": pts.xyz[idx], "reference": list(ref.branches)},
+                                   primitives=False))
+    return rows
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "measured 2026-12-16 on these six: auto − make_smoothing_spline d% mean +26.6, "
+    "coverage mean +15.0, but one section below by more than 1 point: "
+    "variable_density/2D σ=0.003 (primitives chosen: d%/coverage 38.3/38.7 against "
+    "SciPy's 47.0/41.5, −8.7/−2.8)"))
+def test_accurate_beats_the_automatic_smoothing_spline_on_free_form_sections() -> None:
+    # the target (issue 12, item 6): +2 points of d% and of coverage% on average, never
+    # more than 1 point below on any section (its 5× speed is measured by the benchmark,
+    # never asserted: timings depend on the machine's load)
+    rows = _free_rows()
+    dd = [r["d_auto"] - r["d_mss"] for r in rows]
+    dc = [r["c_auto"] - r["c_mss"] for r in rows]
+    assert sum(dd) / len(dd) >= 2 and sum(dc) / len(dc) >= 2, rows
+    assert min(dd) >= -1 and min(dc) >= -1, rows

@@ -47,3 +47,16 @@ def test_a_gap_both_forms_cross_is_no_reason_to_turn_the_primitives_down() -> No
     pts = half_circle(gap=(1.2, 1.9))
     c = compare_forms(pts, [ARC], [ARC], SIGMA)
     assert c.primitives and c.stray_primitives > 0.4  # the gap, crossed by both
+
+
+def test_a_chain_that_loops_within_the_noise_band_is_turned_down() -> None:
+    # a small loop at the crown: every pass within the band, so neither the residual
+    # nor the stray length sees it; its length does (2π·0.03 ≈ 0.19 more than the arc)
+    loop = chain_curve([Arc(np.array([0.0, 1.0 - 0.03]), 0.03, 0.0, 2 * np.pi)])
+    c = compare_forms(half_circle(), [ARC, loop], [ARC], SIGMA)
+    assert c.rss_primitives <= c.rss_spline * c.bound
+    assert c.stray_primitives <= c.stray_spline + 2 * c.stray_threshold
+    assert not c.primitives
+    assert c.length_primitives > c.length_points + 0.15
+    assert "runs back over itself" in c.reason() or "loops" in c.reason()
+

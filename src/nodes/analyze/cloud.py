@@ -93,7 +93,7 @@ from curveflow.nodes.analyze.scale import (
     isolated_outliers,
 )
 from curveflow.nodes.analyze.skeleton import CloudSkeleton, cloud_skeleton
-from curveflow.nodes.geometry import as_coords, polyline_distance, resolution
+from curveflow.nodes.geometry import as_coords, pca, polyline_distance, resolution
 
 __all__ = ["CloudAnalysis", "Plane", "analyze_cloud"]
 
@@ -101,6 +101,7 @@ __all__ = ["CloudAnalysis", "Plane", "analyze_cloud"]
 MIN_POINTS = 10
 _FAR_SIGMAS = 6.0  # a point farther than max(6 σ̂, 2 R) from the skeleton is an outlier
 _FAR_RADII = 2.0
+_BAND_SIGMAS = 3.0  # a stretch the skeleton lost: a band of neighbours ≤ 3 σ̂ wide
 _PLANAR_SIGMAS = 2.0
 _PLANAR_EXTENT = 0.005
 DENSITY_CV = 0.35
@@ -254,6 +255,38 @@ def _inlier_mask(x: np.ndarray, sub: np.ndarray, tree: cKDTree, isolated: np.nda
     return mask
 
 
+def _on_lost_stretch(q: np.ndarray, pool: np.ndarray, edges: list[np.ndarray], far: float,
+                     sigma: float) -> np.ndarray:
+    """(c,) mask of the points ``q`` (c, d), each farther than ``far`` from the skeleton
+    ``edges``, that lie on a stretch of curve the skeleton lost: their OUT_K nearest
+    points of ``pool`` (the non-isolated points, the query point itself left out) form
+    a band: elongated (√(λ₁/λ₂) ≥ ELONGATION, the curve-scale test) and no wider than
+    the noise (√λ₂ ≤ 3σ̂, ``sigma``: the sparse end of a variable-width band is up to
+    1.5× as wide as its median), whose mean is farther than ``far`` from the skeleton too and
+    whose principal line passes within ``far`` of the point.
+
+    The skeleton keeps only voxels with support within R, so where the cloud is sparser
+    than R (the sparse end of a variable-density curve) it has no vertex, and the
+    distance-to-skeleton test would flag a whole stretch of the curve. There the local
+    line of the point's own neighbours stands in for the skeleton. An outlier beside a
+    stretch the skeleton does follow has its neighbours on that stretch (their mean
+    within ``far`` of it), and a scatter of outliers forms no such band (its groups
+    are round or wide, or the point lies off their line)."""
+    k = min(OUT_K, len(pool) - 2)
+    if not len(q) or k < 3:
+        return np.zeros(len(q), bool)
+    d, nn = cKDTree(pool).query(q, k=k + 1, workers=-1)
+    nn = np.where((d[:, :1] == 0.0), nn[:, 1:], nn[:, :-1])  # the point itself out
+    mu, lam, v = pca(pool[nn])
+    t = v[:, :, 0]
+    rel = q - mu
+    off = np.linalg.norm(rel - np.einsum("qd,qd->q", rel, t)[:, None] * t, axis=1)
+    band = (lam[:, 0] >= ELONGATION**2 * lam[:, 1]) & (lam[:, 1] <= (_BAND_SIGMAS * sigma) ** 2)
+    line = band & (off <= far)
+    line[line] = polyline_distance(mu[line], edges) > far
+    return line
+
+
 def _no_curve_scale(scale: CloudScale, d: int) -> str:
     e = max(scale.elongation)
     if d == 3 and max(scale.flatness) >= ELONGATION:
@@ -358,6 +391,8 @@ def analyze_cloud(xyz: np.ndarray, *, stored_ordered: bool | None = None, seed: 
     prof = f["profile"] = path_profile(xi, sk.paths[0], sk.closed, r, sk.n_junctions > 0)
     far = max(_FAR_SIGMAS * sigma, _FAR_RADII * r)
     inliers = f["inliers"] & (polyline_distance(x, list(sk.edges)) <= far)
+    lost = np.flatnonzero(f["inliers"] & ~inliers)
+    inliers[lost] = _on_lost_stretch(x[lost], xi, list(sk.edges), far, sigma)
     f.update(inliers=inliers, outlier_fraction=float(1.0 - inliers.mean()),
              outlier_distance=far)
     f["organisation"] = organisation(x[inliers], sk.paths[0], sk.closed, f["resolution"],

@@ -30,6 +30,18 @@ spacing) — and the primitives are used only when
 Where the data have a gap both forms cross it, and their stray lengths there differ
 by little more than the stretch at each end of the gap within which "farther than T"
 flips (≤ T per end): the 2T allowance.
+
+Nor does the RSS see a chain that runs over the same stretch twice — a small closed
+loop, or a piece doubling back along the band — when each pass stays within the noise
+(free-form sections of 1,500 points with 5 % outliers drew both). A chain that
+follows the section once is as long as the curve its points sample — the length of
+the polyline through block means of the compared points in their order
+(:func:`~curveflow.nodes.primitives.segment.sequence_length`, within 1 %) — so the
+primitives are used only when
+
+    length_prim ≤ length_points + 2T
+
+(the spline's own length is no reference: a chain that lost a stretch is shorter).
 """
 
 from __future__ import annotations
@@ -40,8 +52,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from curveflow.nodes.geometry import polyline_distance
+from curveflow.nodes.geometry import length, polyline_distance
 from curveflow.nodes.geometry.neighbourhood import resolution
+from curveflow.nodes.primitives.segment import sequence_length
 from curveflow.nodes.types import Curve
 
 __all__ = ["FormChoice", "compare_forms"]
@@ -65,14 +78,22 @@ class FormChoice:
     stray_primitives: float = 0.0
     stray_spline: float = 0.0
     stray_threshold: float = 0.0
+    length_primitives: float = 0.0
+    length_points: float = 0.0
 
     def reason(self) -> str:
         ratio = self.rss_primitives / max(self.rss_spline, 1e-300)
         nums = (f"on {self.m} points: RMS {self.rms_primitives:.3g} (primitives) vs "
                 f"{self.rms_spline:.3g} (spline), σ̂ {self.sigma:.3g}; RSS ratio "
                 f"{ratio:.3f}, bound 1 + 3√(2/m) = {self.bound:.3f}")
-        if self.rss_primitives <= self.rss_spline * self.bound and self.m >= 20 \
-                and not self.primitives:
+        fits = self.rss_primitives <= self.rss_spline * self.bound and self.m >= 20
+        if fits and not self.primitives and \
+                self.stray_primitives <= self.stray_spline + 2.0 * self.stray_threshold:
+            return (f"the primitives fit the points but are {self.length_primitives:.4g} "
+                    f"long where the points sample a curve {self.length_points:.4g} long "
+                    f"(allowed: 2 × {self.stray_threshold:.3g} more): the chain loops or "
+                    "runs back over itself (" + nums + "): the free-form spline is used")
+        if fits and not self.primitives:
             return ("the primitives fit the points but draw "
                     f"{self.stray_primitives:.3g} of curve farther than "
                     f"{self.stray_threshold:.3g} from every point (the spline "
@@ -91,7 +112,9 @@ class FormChoice:
                 "rss_spline": self.rss_spline, "bound": self.bound, "m": self.m,
                 "rms_primitives": self.rms_primitives, "rms_spline": self.rms_spline,
                 "sigma": self.sigma, "stray_primitives": self.stray_primitives,
-                "stray_spline": self.stray_spline, "stray_threshold": self.stray_threshold}
+                "stray_spline": self.stray_spline, "stray_threshold": self.stray_threshold,
+                "length_primitives": self.length_primitives,
+                "length_points": self.length_points}
 
 
 def _lines(curves: Sequence[Curve]) -> list[np.ndarray]:
@@ -129,6 +152,9 @@ def compare_forms(xyz: np.ndarray, primitives: Sequence[Curve], splines: Sequenc
     tree = cKDTree(pts)
     t = TRIM_SIGMAS * sigma + 2.0 * resolution(pts, sample=2000, tree=tree)
     sp, ss = stray_length(lp, tree, t), stray_length(ls, tree, t)
-    ok = m >= 20 and rp <= rs * bound and sp <= ss + 2.0 * t
+    lenp = sum(map(length, lp))
+    lenx = sequence_length(pts[keep], sigma) if m >= 20 else lenp
+    ok = m >= 20 and rp <= rs * bound and sp <= ss + 2.0 * t and lenp <= lenx + 2.0 * t
     return FormChoice(bool(ok), rp, rs, float(bound), m, float(np.sqrt(rp / max(m, 1))),
-                      float(np.sqrt(rs / max(m, 1))), float(sigma), sp, ss, float(t))
+                      float(np.sqrt(rs / max(m, 1))), float(sigma), sp, ss, float(t),
+                      float(lenp), float(lenx))

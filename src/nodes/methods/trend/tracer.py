@@ -184,7 +184,11 @@ class Tracer:
         if len(idx) < self.n_min:
             return None
         x = self.pts[idx]
-        n_min, link = self._sparse_n(len(x))
+        # where the density changes along the curve the group's two halves differ: the
+        # trend ahead is found among the sparser half's points (a uniform group of that
+        # density holds twice as many), so the relaxation follows the sparser side
+        ahead = int(np.count_nonzero((x - q) @ h > 0.0))
+        n_min, link = self._sparse_n(2 * min(ahead, len(x) - ahead))
         dirs, sizes, c, rel, dist = group_trends(x, r, link, n_min, self.frac)
         if len(dirs) == 0:
             return None
@@ -230,13 +234,19 @@ class Tracer:
         along-trend coordinate below (r − s)/2; a continuing trend has ≈ r/2. The end is
         vetoed when that median is ≥ _AHEAD·r and the band holds at least _AHEAD_COUNT ×
         as many points ahead of q as behind it (a few outliers ahead do not count).
+        Where the cloud thins out ahead (``n_min`` relaxed below N by the sparser half,
+        see :meth:`_step`) the group mean lags for that reason alone — by
+        (r/2)(λ_behind − λ_ahead)/(λ_behind + λ_ahead) on a line of densities λ — and
+        the count ratio is the density ratio, not a sign of an end: there the ahead
+        points need only be a trend's worth (≥ ``n_min``) spread ahead as above.
         """
         rel = x - q
         t = rel @ fwd
         band = np.linalg.norm(rel - t[:, None] * fwd, axis=1) < 0.5 * r
         ahead = t[band & (t > 0)]
         behind = int(np.count_nonzero(band & (t <= 0)))
-        if len(ahead) < max(n_min, _AHEAD_COUNT * behind):
+        need = n_min if n_min < self.n_min else max(n_min, _AHEAD_COUNT * behind)
+        if len(ahead) < need:
             return False
         return float(np.median(ahead)) >= _AHEAD * r
 
