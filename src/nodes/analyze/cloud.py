@@ -19,7 +19,10 @@ Pipeline (choices the paper leaves open, all made here):
    edge of its spanning forest before pruning, all components), every point farther
    from it than T = max(6 σ̂, 2 R) is an outlier as well: 6 σ̂ is beyond the noise band
    (a Gaussian band leaves ~10⁻⁸ of its points out), 2 R beyond the skeleton's own
-   error at ends and junctions. Measured over 216 synthetic clouds
+   error at ends and junctions — unless the point lies on a stretch the skeleton lost
+   (its neighbours a band ≤ 3σ̂ wide, itself off the skeleton, the point on its line:
+   the sparse end of a variable-density curve, where the skeleton's voxels lack
+   support). Measured over 216 synthetic clouds
    (``python benchmarks/sweep_outliers.py``): 81 % of the outliers farther than
    max(0.1, 6σ) from the true curve are found, against 11 % by (a) alone; 0.018 % of
    the inliers are flagged.
