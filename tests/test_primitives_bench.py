@@ -58,10 +58,10 @@ def _free_rows() -> list[dict]:
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "measured 2026-12-16 on these six: auto − make_smoothing_spline d% mean +26.6, "
-    "coverage mean +15.0, but one section below by more than 1 point: "
+    "measured 2026-12-16 on these six: auto − make_smoothing_spline d% mean +27.4, "
+    "coverage mean +14.8, but one section below by more than 1 point: "
     "variable_density/2D σ=0.003 (primitives chosen: d%/coverage 38.3/38.7 against "
-    "SciPy's 47.0/41.5, −8.7/−2.8)"))
+    "SciPy's 47.0/41.5, −8.7/−2.8); speed-up median 2.7× (not asserted)"))
 def test_accurate_beats_the_automatic_smoothing_spline_on_free_form_sections() -> None:
     # the target (issue 12, item 6): +2 points of d% and of coverage% on average, never
     # more than 1 point below on any section (its 5× speed is measured by the benchmark,
