@@ -23,9 +23,10 @@ Pipeline (choices the paper leaves open, all made here):
    (its neighbours a band ≤ 3σ̂ wide, itself off the skeleton, the point on its line:
    the sparse end of a variable-density curve, where the skeleton's voxels lack
    support). Measured over 216 synthetic clouds
-   (``python benchmarks/sweep_outliers.py``): 81 % of the outliers farther than
-   max(0.1, 6σ) from the true curve are found, against 11 % by (a) alone; 0.018 % of
-   the inliers are flagged.
+   (``python benchmarks/sweep_outliers.py``, 2026-12-16): 81.0 % of the outliers
+   farther than max(0.1, 6σ) from the true curve are found (82.5 % without the
+   lost-stretch exception), against 11 % by (a) alone; 0.012 % of the inliers are
+   flagged (0.018 % without it).
 2. **local scale** — kNN neighbourhoods of k = 8, 12, 16, … points around 400 sample
    points; the smallest k whose median elongation √(λ₁/λ₂) ≥ 2.5 is the *curve scale*
    k* (λ from the neighbours within 5 × the median distance of the principal line, so
