@@ -228,3 +228,19 @@ def test_dask_holds_one_task_per_worker_thread_and_the_rest_wait_in_order() -> N
         assert [f.result() for i, f in enumerate(futures) if i != 3] == [0, 1, 2, 4, 5, 6, 7]
         with pytest.raises(ValueError, match="task 3 fails"):
             futures[3].result()
+
+
+def _wakeups(dask_worker) -> dict[str, float]:
+    return {name: pc.callback_time for name, pc in dask_worker.periodic_callbacks.items()}
+
+
+def test_local_dask_workers_do_not_sample_their_tasks_stacks() -> None:
+    """Dask's statistical profiler samples every thread's stack each 10 ms, and the
+    event loop ticks each 20 ms: in a task's thread that cost analyze.arch 14 % more
+    compute on the HBIM demo (168 s against 147.8 s without them; process-pool workers:
+    146.5 s). Local workers run without the profiler and wake up at most each second."""
+    with make_executor("dask", workers=2) as ex:
+        wakeups = ex.client.run(_wakeups)  # type: ignore[attr-defined]
+    for callbacks in wakeups.values():
+        assert "profile" not in callbacks, callbacks
+        assert min(callbacks.values()) >= 1000, callbacks  # milliseconds

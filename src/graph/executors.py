@@ -266,14 +266,25 @@ def _start_forkserver() -> None:
     multiprocessing.forkserver.ensure_running()
 
 
+#: a local worker's periodic wake-ups — its statistical profiler (a stack sample of
+#: every thread each 10 ms), event-loop tick (20 ms), memory monitor (100 ms), system
+#: monitor (500 ms) — each take the GIL from the task's thread: off, or rare (measured
+#: on the HBIM demo, 2 workers: analyze.arch's tasks took 168 s of compute with the
+#: defaults, 147.8 s so, 146.5 s in process-pool workers)
+_QUIET = {"distributed.worker.profile.enabled": False,
+          "distributed.admin.tick.interval": "1s",
+          "distributed.worker.memory.monitor-interval": "5s",
+          "distributed.admin.system-monitor.interval": "5s"}
+
+
 def _local_cluster(workers: int) -> Any:
     """A LocalCluster of ``workers`` single-threaded worker processes forked from the
-    forkserver, in this process's environment."""
+    forkserver, in this process's environment, waking up rarely (:data:`_QUIET`)."""
     import dask
     from distributed import LocalCluster
 
     with dask.config.set({"distributed.worker.multiprocessing-method": "forkserver",
-                          "distributed.nanny.pre-spawn-environ": {}}):
+                          "distributed.nanny.pre-spawn-environ": {}, **_QUIET}):
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                             dashboard_address=None, silence_logs=40)
 
