@@ -28,7 +28,8 @@ else lancet (> 1) or drop (< 1).
 **Fit** (:func:`fit_arch`): ``scipy.optimize.least_squares`` (trust region, bounds on
 the shape parameters) on the orthogonal distance of each point to the nearest piece
 (the clamped distances of :meth:`Piece.foot`) and of each springing to the nearest
-point (:func:`_with_ends`: what places a jambless arch's springing line). Starts: the
+point (:class:`~curveflow.nodes.arch.objective.Objective`, with its analytic
+Jacobian: what places a jambless arch's springing line). Starts: the
 data's own frame, span and rise (:func:`data_frame`) and lower springing lines
 (:func:`_pose_starts`), × each model's own shape starts; the best three by truncated
 χ² on a subsample of 300 points are optimised there with the soft-L1 loss scaled by
@@ -67,6 +68,7 @@ from scipy.optimize import least_squares
 from scipy.spatial import cKDTree
 
 from curveflow.graph.errors import InputError
+from curveflow.nodes.arch.objective import Objective, jamb_rays, residuals, rot, to_local
 from curveflow.nodes.arch.shapes import (
     four_centred_arcs,
     ogee_arcs,
@@ -176,54 +178,16 @@ class FittedModel:
         return [placed(pc, q[:2], float(q[2])) for pc in self.local(q)]
 
 
-def _rot(theta: float) -> np.ndarray:
-    c, s = np.cos(theta), np.sin(theta)
-    return np.array([[c, -s], [s, c]])
-
-
 def placed(piece: Piece, t: np.ndarray, theta: float) -> Piece:
     """A local piece moved into the plane: R(θ)·x + t."""
-    rot = _rot(theta)
+    m = rot(theta)
     if isinstance(piece, Line):
-        return Line(rot @ piece.start + t, rot @ piece.end + t)
+        return Line(m @ piece.start + t, m @ piece.end + t)
     if isinstance(piece, Arc):
-        return Arc(rot @ piece.centre + t, piece.radius, piece.start_angle + theta,
+        return Arc(m @ piece.centre + t, piece.radius, piece.start_angle + theta,
                    piece.sweep)
-    return EllipseArc(rot @ piece.centre + t, piece.a, piece.b, piece.rotation + theta,
+    return EllipseArc(m @ piece.centre + t, piece.a, piece.b, piece.rotation + theta,
                       piece.start_param, piece.sweep)
-
-
-def to_local(x: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """(n, 2) plane points in the frame of pose p: R(−θ)(x − t)."""
-    return (x - p[:2]) @ _rot(float(p[2]))
-
-
-def jamb_rays(w: float, length: float) -> list[Line]:
-    """The two jamb rays (long segments) down from the springings, local frame."""
-    return [Line([-w, 0.0], [-w, -length]), Line([w, 0.0], [w, -length])]
-
-
-def residuals(p: np.ndarray, model: ArchModel, x: np.ndarray, length: float) -> np.ndarray:
-    """(n,) orthogonal distance of each point to the nearest piece of the model (arch
-    or jamb ray); 10 × w everywhere where the shape draws no valid arch."""
-    w = float(p[3])
-    arch = model.build(w, p[4:])
-    if arch is None:
-        return np.full(len(x), 10.0 * w)
-    q = to_local(x, p)
-    return np.min([pc.foot(q)[1] for pc in [*arch, *jamb_rays(w, length)]], axis=0)
-
-
-def _with_ends(p: np.ndarray, model: ArchModel, x: np.ndarray, length: float,
-               tree: cKDTree) -> np.ndarray:
-    """(n + 2,) the residuals and each springing's distance to the nearest point: what
-    the fits minimise. Without jambs nothing else places the springing line along the
-    circle a segmental arch lies on (a lower one draws the same points with arch where
-    there are none); with jambs the springings sit among points and the two terms
-    vanish."""
-    w = float(p[3])
-    ends = np.array([[-w, 0.0], [w, 0.0]]) @ _rot(float(p[2])).T + p[:2]
-    return np.r_[residuals(p, model, x, length), tree.query(ends)[0]]
 
 
 def _truncated(r: np.ndarray, sigma: float) -> float:
@@ -258,7 +222,7 @@ def data_frame(x: np.ndarray, sigma: float, up: np.ndarray | None
     up = chord_up(x) if up is None else np.asarray(up, dtype=np.float64)
     up = up / np.linalg.norm(up)
     theta = float(np.arctan2(-up[0], up[1]))
-    q = x @ _rot(theta)
+    q = x @ rot(theta)
     xs = median_filter(q[:, 0], size=9, mode="nearest")
     ends = []
     for idx in (np.arange(n), np.arange(n)[::-1]):
@@ -270,7 +234,7 @@ def data_frame(x: np.ndarray, sigma: float, up: np.ndarray | None
     w = max(0.5 * float(right[0] - left[0]), 10 * sigma)
     mid = 0.5 * (left + right)
     h = max(float(np.percentile(q[:, 1], 99.5) - mid[1]), 0.05 * w)
-    return theta, _rot(theta) @ mid, w, h
+    return theta, rot(theta) @ mid, w, h
 
 
 def _pose_starts(theta: float, mid: np.ndarray, w: float, h: float
@@ -305,11 +269,10 @@ def _search(model: ArchModel, x: np.ndarray, sigma: float, theta: float, mid: np
         poses.append((np.asarray(fitted, dtype=np.float64), h))
     starts = [np.clip(np.r_[pose, s], lo + inner, hi - inner)
               for pose, rise in poses for s in model.starts(pose[3], rise)]
-    tree = cKDTree(sub)
-    cost = [_truncated(_with_ends(s, model, sub, length, tree), sigma) for s in starts]
-    tried = [least_squares(_with_ends, starts[k], bounds=(lo, hi), loss="soft_l1",
-                           f_scale=2 * sigma, args=(model, sub, length, tree),
-                           max_nfev=15 * model.k, x_scale="jac")
+    fun = Objective(model, sub, length, cKDTree(sub))
+    cost = [_truncated(fun(s), sigma) for s in starts]
+    tried = [least_squares(fun, starts[k], jac=fun.jac, bounds=(lo, hi), loss="soft_l1",
+                           f_scale=2 * sigma, max_nfev=15 * model.k, x_scale="jac")
              for k in np.argsort(cost)[:_TRIED]]
     return min(tried, key=lambda r: _truncated(r.fun, sigma)).x
 
@@ -379,9 +342,9 @@ def _refined(fit: FittedModel, x: np.ndarray, sigma: float, theta: float, w: flo
         if now.sum() <= model.k + 2 or np.array_equal(now, keep):
             break
         keep = now
-        r = least_squares(_with_ends, p, bounds=(lo, hi),
-                          args=(model, x[keep], length, cKDTree(x[keep])),
-                          max_nfev=20 * model.k, x_scale="jac")
+        fun = Objective(model, x[keep], length, cKDTree(x[keep]))
+        r = least_squares(fun, p, jac=fun.jac, bounds=(lo, hi), max_nfev=20 * model.k,
+                          x_scale="jac")
         p, jac, kept = r.x, r.jac, r.fun[:-2]
     return _scored(model, x, sigma, p, jac, kept, pts)
 
