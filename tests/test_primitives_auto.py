@@ -67,3 +67,16 @@ def test_fit_cli_graph_reruns_from_the_cache(tmp_path, capsys) -> None:
     again = Graph.from_json(doc, base_dir=tmp_path).run(cache_dir=cache)
     assert again.executed == []
     assert main(["fit", str(f), "--form", "free_form", "--cache-dir", str(cache)]) == 0
+
+
+def test_a_section_that_leaves_its_plane_gives_up_the_primitives_before_their_search() -> None:
+    # planar within the noise (RMS 0.018 from its plane ≤ 2σ̂) but rising out of it
+    # by ±0.025: the planar chain misses what the 3D spline follows
+    rng = np.random.default_rng(41)
+    t = np.sort(rng.uniform(0.0, 1.0, 1200))
+    xyz = np.column_stack([t, 0.3 * np.sin(np.pi * t), 0.025 * np.sin(2 * np.pi * t)])
+    out = SPEC.run(SPEC.params(), points=Points(xyz + 0.01 * rng.standard_normal(xyz.shape),
+                                                ordered=True))
+    rep = out["report"]
+    assert rep["form"] == "spline" and "form_test" not in rep.data
+    assert "first chain of primitives leaves" in rep["reasons"][-1]

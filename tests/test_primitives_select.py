@@ -99,3 +99,23 @@ def test_outliers_are_found_before_the_segmentation(kind, seed, rel, outliers) -
     near = polyline_distance(s.xyz, [s.reference]) <= 4 * rel
     assert not (got.inliers & s.outlier & ~near).any()
     assert (~got.inliers[~s.outlier]).mean() < 0.005
+
+
+def test_a_rival_that_fits_far_better_stops_the_search_before_it_starts() -> None:
+    from curveflow.nodes.geometry import polyline_distance
+    from curveflow.nodes.primitives.select import RivalFitsBetter
+
+    sigma = 0.005
+    s = arch_sample("semicircular", n=800, sigma=sigma, seed=12)
+    d_true = polyline_distance(s.xyz, [s.reference])
+    # the truth as the rival: the first chain fits as well as it, so the search runs
+    fit = fit_primitives(s.xyz, sigma, rival=d_true)
+    assert fit.pieces and fit._first_test.passed
+    # a rival through every point: no chain of primitives can match it
+    with pytest.raises(RivalFitsBetter, match="first chain"):
+        fit_primitives(s.xyz, sigma, rival=np.zeros(len(s.xyz)))
+    # points 3σ̂ off the plane on one side: the planar chain misses what the rival fits
+    depth = np.where(s.xyz[:, 0] > 0, 3 * sigma, 0.0)
+    with pytest.raises(RivalFitsBetter):
+        fit_primitives(s.xyz, sigma, rival=np.hypot(d_true, 0.3 * depth),
+                       depth=depth)

@@ -139,7 +139,9 @@ def form_expansion(chain: str, report: Any, *, seed: int = 0, clean: bool = Fals
     decision added; its outputs are those of :func:`chain_expansion` plus ``report``.
     ``max_pieces``: fit.primitives gives up on a section whose first segmentation needs
     more pieces (a free-form curve; the search would cost seconds to find a chain no
-    simpler than the spline)."""
+    simpler than the spline); it also gets the spline chain's curves as its ``rival``
+    and gives up when its first chain already fails the form test's residual half
+    against them."""
     nodes = chain_nodes(chain, seed=seed, clean=clean, params=params)
     prim = chain_nodes(PRIMITIVES, seed=seed, clean=clean, params={
         **(params or {}), "fit.primitives": {"max_pieces": max_pieces}})
@@ -149,6 +151,9 @@ def form_expansion(chain: str, report: Any, *, seed: int = 0, clean: bool = Fals
         nodes[_PRIM + node_id] = {**decl, "inputs": {
             p: r if r.startswith("@") or r.startswith("clean.") else _PRIM + r
             for p, r in decl["inputs"].items()}}
+    # the spline chain's curves go to fit.primitives too, which gives up before its
+    # search when its first chain already fits worse than they do
+    nodes[_PRIM + "fit"]["inputs"]["rival"] = OUTPUTS["curves"]
     nodes["choose"] = _step("fit.choose_form", {
         "points": f"{_PRIM}fit.points", "primitives": f"{_PRIM}fit.curves",
         "primitives_report": f"{_PRIM}fit.report",

@@ -57,7 +57,7 @@ from curveflow.nodes.geometry.neighbourhood import resolution
 from curveflow.nodes.primitives.segment import sequence_length
 from curveflow.nodes.types import Curve
 
-__all__ = ["FormChoice", "compare_forms"]
+__all__ = ["FormChoice", "ResidualTest", "compare_forms", "curve_lines", "residual_test"]
 
 TRIM_SIGMAS = 4.0
 Z = 3.0
@@ -117,7 +117,35 @@ class FormChoice:
                 "length_points": self.length_points}
 
 
-def _lines(curves: Sequence[Curve]) -> list[np.ndarray]:
+@dataclass(frozen=True)
+class ResidualTest:
+    """The residual half of the rule: ``keep`` ((n,) bool, the points within 4σ̂ of
+    either curve), their count m, both RSS over them and the bound 1 + 3√(2/m)."""
+
+    keep: np.ndarray
+    m: int
+    rss_primitives: float
+    rss_spline: float
+    bound: float
+
+    @property
+    def passed(self) -> bool:
+        return self.m >= 20 and self.rss_primitives <= self.rss_spline * self.bound
+
+
+def residual_test(d_primitives: np.ndarray, d_spline: np.ndarray, sigma: float
+                  ) -> ResidualTest:
+    """RSS_prim ≤ RSS_spline · (1 + 3√(2/m)) over the points within 4σ̂ of either curve,
+    from the (n,) distances of the same points to each (see the module docstring)."""
+    keep = np.minimum(d_primitives, d_spline) <= TRIM_SIGMAS * sigma
+    m = int(keep.sum())
+    dp, ds = d_primitives[keep], d_spline[keep]
+    return ResidualTest(keep, m, float(dp @ dp), float(ds @ ds),
+                        float(1.0 + Z * np.sqrt(2.0 / max(m, 1))))
+
+
+def curve_lines(curves: Sequence[Curve]) -> list[np.ndarray]:
+    """The curves densely sampled as polylines (a closed one repeats its start)."""
     out = []
     for c in curves:
         s = c.sample(max(4000, 20 * len(c.control)))
@@ -143,18 +171,16 @@ def compare_forms(xyz: np.ndarray, primitives: Sequence[Curve], splines: Sequenc
     pts = np.asarray(xyz, dtype=np.float64)
     if not primitives or not splines:
         raise ValueError("compare_forms needs curves of both forms")
-    lp, ls = _lines(primitives), _lines(splines)
+    lp, ls = curve_lines(primitives), curve_lines(splines)
     dp, ds = polyline_distance(pts, lp), polyline_distance(pts, ls)
-    keep = np.minimum(dp, ds) <= TRIM_SIGMAS * sigma  # outliers to both models
-    m = int(keep.sum())
-    rp, rs = float(dp[keep] @ dp[keep]), float(ds[keep] @ ds[keep])
-    bound = 1.0 + Z * np.sqrt(2.0 / max(m, 1))
+    test = residual_test(dp, ds, sigma)
+    keep, m, rp, rs, bound = test.keep, test.m, test.rss_primitives, test.rss_spline, test.bound
     tree = cKDTree(pts)
     t = TRIM_SIGMAS * sigma + 2.0 * resolution(pts, sample=2000, tree=tree)
     sp, ss = stray_length(lp, tree, t), stray_length(ls, tree, t)
     lenp = sum(map(length, lp))
     lenx = sequence_length(pts[keep], sigma) if m >= 20 else lenp
-    ok = m >= 20 and rp <= rs * bound and sp <= ss + 2.0 * t and lenp <= lenx + 2.0 * t
+    ok = test.passed and sp <= ss + 2.0 * t and lenp <= lenx + 2.0 * t
     return FormChoice(bool(ok), rp, rs, float(bound), m, float(np.sqrt(rp / max(m, 1))),
                       float(np.sqrt(rs / max(m, 1))), float(sigma), sp, ss, float(t),
                       float(lenp), float(lenx))

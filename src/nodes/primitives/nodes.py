@@ -33,15 +33,16 @@ from curveflow.graph.spec import Input, Output, Params, node
 from curveflow.nodes.evaluate.stats import run_stats
 from curveflow.nodes.fit.bspline import estimate_noise
 from curveflow.nodes.fit.nodes import _as_skeleton
-from curveflow.nodes.geometry import pca
+from curveflow.nodes.geometry import pca, polyline_distance
 from curveflow.nodes.preprocess.order import order_points
 from curveflow.nodes.preprocess.scan import plane_frame
+from curveflow.nodes.primitives.choose import curve_lines
 from curveflow.nodes.primitives.nurbs import chain_curve
 from curveflow.nodes.primitives.select import (
     KINDS,
     MIN_POINTS,
+    GaveUp,
     PrimitiveFit,
-    TooManyPieces,
     fit_primitives,
 )
 from curveflow.nodes.types import Curve, Frame, Metrics, Points, Report, Skeleton
@@ -90,7 +91,8 @@ def planar_frame(xyz: np.ndarray, sigma: float) -> tuple[Frame, float]:
 
 
 def fit_branch(xy: np.ndarray, sigma: float | None, kinds: tuple[str, ...], seed: int = 0,
-               search_points: int = 1500, max_pieces: int | None = None
+               search_points: int = 1500, max_pieces: int | None = None,
+               rival: np.ndarray | None = None, depth: np.ndarray | None = None
                ) -> tuple[PrimitiveFit, float]:
     """The primitive chain of one ordered 2D branch and the σ̂ it was chosen with (a
     measured σ̂ is floored at 10⁻⁷ × the branch's extent: noise-free input, whose
@@ -101,7 +103,7 @@ def fit_branch(xy: np.ndarray, sigma: float | None, kinds: tuple[str, ...], seed
         raise InputError("fit.primitives: the points have no measurable scatter "
                          "(σ̂ = 0); give noise (cloud units)")
     return fit_primitives(xy, sig, kinds, seed=seed, search_points=search_points,
-                          max_pieces=max_pieces), sig
+                          max_pieces=max_pieces, rival=rival, depth=depth), sig
 
 
 def _branch_report(i: int, fit: PrimitiveFit, sigma: float, closed: bool) -> dict[str, Any]:
@@ -123,11 +125,15 @@ def _branches(points: Points | Skeleton) -> tuple[list[tuple[np.ndarray, bool]],
     return [(points.xyz[idx], closed)], points.take(idx, ordered=True, closed=closed)
 
 
-@node("fit.primitives", version="1",
+@node("fit.primitives", version="2",
       inputs={"points": Input((Points, Skeleton), "a section's points (ordered or not: "
                               "one curve) or a skeleton (one curve per branch)"),
               "label": Input(str, "a name for these curves (e.g. the section label)",
-                             optional=True)},
+                             optional=True),
+              "rival": Input(Curve, "the free-form curves the primitives will be "
+                             "compared with (auto.fit's spline chain): a branch whose "
+                             "first chain already fits worse than them is given up "
+                             "before the search", optional=True, many=True)},
       outputs={"curves": Output(Curve, "exact rational B-splines of lines, arcs and "
                                 "ellipses, one per branch (Curve.pieces: the primitives)",
                                 many=True),
@@ -141,7 +147,8 @@ def _branches(points: Points | Skeleton) -> tuple[list[tuple[np.ndarray, bool]],
                                 "errors, BIC, σ̂, RMS and the selection log"),
                "stats": Output(Metrics, "run statistics: seconds, n_in, n_out")})
 def fit_primitives_node(params: FitPrimitivesParams, points: Points | Skeleton,
-                        label: str | None = None) -> dict[str, Any]:
+                        label: str | None = None, rival: list[Curve] | None = None
+                        ) -> dict[str, Any]:
     """Fit each branch with straight lines, circular arcs and elliptical arcs (Table 3's
     output forms an architect reads): their number and kind, and whether each joint is
     a corner or tangent-continuous, chosen by BIC against the measured noise σ̂; robust
@@ -156,24 +163,29 @@ def fit_primitives_node(params: FitPrimitivesParams, points: Points | Skeleton,
     world = points.dim == 3 if isinstance(points, Points) else points.nodes.shape[1] == 3
     curves, branches, skipped = [], [], []
     todo, ordered = _branches(points)
+    rival_lines = curve_lines(rival) if rival else None
     for i, (xyz, closed) in enumerate(todo):
         if len(xyz) < 2 * MIN_POINTS:
             skipped.append(f"branch {i}: {len(xyz)} points (a primitive fit needs "
                            f"≥ {2 * MIN_POINTS})")
             continue
-        xy = xyz
+        xy, depth = xyz, None
         if world:
             sig0 = params.noise if params.noise is not None else estimate_noise(xyz)
             frame, _ = planar_frame(xyz, sig0)
             xy = frame.to_2d(xyz)
+            depth = (xyz - frame.origin) @ np.cross(frame.u, frame.v)
+        to_rival = None if rival_lines is None or any(
+            v.shape[1] != xyz.shape[1] for v in rival_lines) else polyline_distance(
+            xyz, rival_lines)
         try:
             fit, sigma = fit_branch(xy, params.noise, kinds, params.seed,
-                                    params.search_points, params.max_pieces)
-        except TooManyPieces as err:
+                                    params.search_points, params.max_pieces, to_rival, depth)
+        except GaveUp as err:
             skipped.append(f"branch {i}: {err}")
             continue
         except np.linalg.LinAlgError as err:  # the chain fit broke down numerically
-            if params.max_pieces is None:
+            if params.max_pieces is None and rival is None:
                 raise
             skipped.append(f"branch {i}: the chain fit did not converge ({err})")
             continue
@@ -182,7 +194,7 @@ def fit_primitives_node(params: FitPrimitivesParams, points: Points | Skeleton,
         curve = chain_curve(fit.pieces, frame=frame, meta={"noise": sigma})
         curves.append(curve.to_3d() if world else curve)
         branches.append(_branch_report(i, fit, sigma, closed))
-    if not curves and (params.max_pieces is None or len(skipped) < len(todo)):
+    if not curves and params.max_pieces is None and not rival:  # no giving up asked for
         raise InputError("fit.primitives: points: no branch has enough points to fit ("
                          + "; ".join(skipped) + ")")
     name = label or "curve"

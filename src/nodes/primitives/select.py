@@ -12,7 +12,9 @@ p the chain's free parameters, n the points fitted — the inliers only):
 2. each segment fitted robustly (:mod:`~curveflow.nodes.primitives.models`: RANSAC
    start, orthogonal-distance refinement), then all of them as one connected chain with
    a corner at every joint (:func:`~curveflow.nodes.primitives.chain.fit_chain`);
-   points farther than 4σ̂ from it are left out from then on;
+   points farther than 4σ̂ from it are left out from then on; given a ``rival`` (the
+   free-form curve auto.fit will compare the chain with), the fit gives up here when
+   this most flexible chain already fails the form test against it;
 3. joints: a corner is made smooth (tangent-continuous), or an arc a line, when the
    nested chain's BIC is lower — a likelihood-ratio test whose price is ln n per
    parameter; tried in the order of the Wald statistics (Δh / se)² or (κ / se)²,
@@ -49,12 +51,14 @@ from curveflow.nodes.primitives.chain import (
     initial_beta,
     piece_stderr,
 )
+from curveflow.nodes.primitives.choose import residual_test
 from curveflow.nodes.primitives.models import fit_piece
 from curveflow.nodes.primitives.pieces import Arc, EllipseArc, Line, Piece
 from curveflow.nodes.primitives.robust import robust_segmentation
 from curveflow.nodes.primitives.segment import MIN_PIECE_SIGMAS, sequence_length
 
-__all__ = ["KINDS", "PrimitiveFit", "TooManyPieces", "fit_primitives"]
+__all__ = ["KINDS", "GaveUp", "PrimitiveFit", "RivalFitsBetter", "TooManyPieces",
+           "fit_primitives"]
 
 KINDS = ("line", "arc", "ellipse")
 MIN_POINTS = 8  # the fewest points of a piece
@@ -70,13 +74,28 @@ _MIN_RADIUS_SIGMAS = 3.0
 _MAX_LENGTH_RATIO = 1.3  # a piece longer than this × its points' stretch folds back
 
 
-class TooManyPieces(InputError):
+class GaveUp(InputError):
+    """fit_primitives stopped before the search: no chain of primitives is wanted."""
+
+
+class TooManyPieces(GaveUp):
     """The first segmentation needs more pieces than allowed (a free-form curve)."""
 
     def __init__(self, count: int, limit: int):
         super().__init__(f"the segmentation needs {count} pieces, more than max_pieces = "
                          f"{limit}: a free-form curve, not a drawing of primitives")
         self.count, self.limit = count, limit
+
+
+class RivalFitsBetter(GaveUp):
+    """The first chain already fits the points worse than the rival free-form curve."""
+
+    def __init__(self, ratio: float, bound: float, m: int):
+        super().__init__(f"the first chain of primitives leaves {ratio:.3f} × the "
+                         f"residual of the free-form curve on {m} points (RSS ratio; "
+                         f"the form test allows {bound:.3f}): no search for a chain "
+                         "that would explain the section as well as it")
+        self.ratio, self.bound, self.m = ratio, bound, m
 
 
 @dataclass(frozen=True)
@@ -410,7 +429,9 @@ class _Search:
 
 def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
                    seed: int = 0, max_rounds: int = 30, search_points: int = 1500,
-                   max_pieces: int | None = None) -> PrimitiveFit:
+                   max_pieces: int | None = None,
+                   rival: np.ndarray | None = None, depth: np.ndarray | None = None
+                   ) -> PrimitiveFit:
     """Lines, arcs and elliptical arcs through ordered 2D points, chosen by BIC.
 
     Parameters
@@ -428,6 +449,17 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
         chosen model is then fitted to all of them.
     max_pieces : raise :class:`TooManyPieces` (before the costly search) when the first
         segmentation needs more pieces than this; None: no limit.
+    rival : (n,) distance of every point to the free-form curve the chain will be
+        compared with (``fit.choose_form``, in the points' own space); raise
+        :class:`RivalFitsBetter` (before the search) when the first chain — one piece per
+        segment, a corner at every joint, the most flexible chain the search starts
+        from — already fails the form test's residual half
+        (:func:`~curveflow.nodes.primitives.choose.residual_test`) against it on the
+        search points. The search then only trades residual for fewer parameters (the
+        bends and splits it may add are rare and small), so it would not pass either.
+    depth : (n,) offsets of the points from the plane ``xy`` was projected to (3D
+        input; None: zeros): a point's distance to the planar chain is √(d² + depth²),
+        the distance the form test measures.
 
     Returns
     -------
@@ -453,6 +485,18 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
         kk.append(s.kind)
     sub = x_in if len(x_in) <= search_points else x_in[_spread(len(x_in), search_points)]
     first = _refit(sub, kk, [True] * (len(kk) - 1), pieces, sigma)
+    first_test = None
+    if rival is not None:
+        at = np.flatnonzero(robust.inliers)
+        at = at if len(at) <= search_points else at[_spread(len(at), search_points)]
+        d = chain_distances(first.pieces, sub)
+        if depth is not None:
+            d = np.hypot(d, np.asarray(depth, dtype=np.float64)[at])
+        first_test = residual_test(d, np.asarray(rival, dtype=np.float64)[at], sigma)
+        if not first_test.passed:
+            raise RivalFitsBetter(first_test.rss_primitives / max(first_test.rss_spline,
+                                                                  1e-300),
+                                  first_test.bound, first_test.m)
     keep = chain_distances(first.pieces, x) <= _TRIM * sigma
     pts = x[keep]
     full = None
@@ -485,6 +529,7 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
     pieces = [_with_stderr(p, e) for p, e in zip(final.pieces, errs)]
     out = PrimitiveFit(pieces, final.spec.corners, final, keep, sigma, search.log)
     object.__setattr__(out, "_trials", search.trials)
+    object.__setattr__(out, "_first_test", first_test)
     return out
 
 
