@@ -165,6 +165,7 @@ def test_every_curve_node_accepts_a_primitives_curve(section, fitted, tmp_path) 
         "analyze.arch": ({}, {"section": curve}),
         "curve.attributes": ({"count": 200}, {"curves": [curve]}),
         "curve.extend": ({"length": 0.05}, {"curve": curve}),
+        "fit.primitives": ({}, {"points": pts, "rival": [curve]}),  # its own fit: kept
     }
     missing = [n for n in taking if n not in calls]
     assert not missing, f"nodes taking a Curve not covered here: {missing}"
@@ -191,6 +192,7 @@ def test_every_curve_node_accepts_a_primitives_curve(section, fitted, tmp_path) 
     assert np.allclose(c3.evaluate(np.linspace(*c3.domain, 40)),
                        framed.frame.to_3d(curve.evaluate(np.linspace(*curve.domain, 40))))
     assert c3.pieces[1]["centre"][1] == 0.0 and "plane" in c3.pieces[1]
+    assert out["fit.primitives"]["curves"] and not out["fit.primitives"]["report"]["skipped"]
     m = out["eval.deviation"]["metrics"].values
     assert m["d_percent"] > 80 and m["coverage_percent"] > 80
     assert out["export.lengths"]["report"]["measured_length"] == pytest.approx(
