@@ -271,3 +271,23 @@ def test_verify_inputs_from_the_command_line(simple, tmp_path, monkeypatch) -> N
     assert sorted(hashed) == ["cloud.xyz", "scaled.xyz"]
     report = json.loads((tmp_path / "verified.json").read_text())
     assert {n["status"] for n in report["nodes"].values()} == {"cached"}
+
+
+def test_the_program_freezes_what_the_run_left_before_the_interpreter_exits(
+        simple, tmp_path, monkeypatch) -> None:
+    """`curveflow` (console script, python -m) is entry(): main on sys.argv, then
+    gc.freeze, so that the interpreter's last collections skip the run's objects."""
+    import gc
+
+    from curveflow.cli import entry
+
+    calls: list[str] = []
+    monkeypatch.setattr(gc, "freeze", lambda: calls.append("freeze"))
+    monkeypatch.setattr(sys, "argv", ["curveflow", "run", str(simple), "--quiet",
+                                      "--cache-dir", str(tmp_path / "c")])
+    assert entry() == 0 and calls == ["freeze"]
+    assert (tmp_path / "out" / "scaled.xyz").is_file()
+    main_of = {p.name: p.read_text() for p in Path(__file__).parents[1].glob("src/**/__main__.py")}
+    assert all("sys.exit(entry())" in text for text in main_of.values()), main_of
+    assert 'curveflow = "curveflow.cli:entry"' in (Path(__file__).parents[1]
+                                                   / "pyproject.toml").read_text()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -228,6 +230,51 @@ def test_dask_holds_one_task_per_worker_thread_and_the_rest_wait_in_order() -> N
         assert [f.result() for i, f in enumerate(futures) if i != 3] == [0, 1, 2, 4, 5, 6, 7]
         with pytest.raises(ValueError, match="task 3 fails"):
             futures[3].result()
+
+
+def test_dask_sends_the_next_task_before_fetching_the_last_ones_result(monkeypatch) -> None:
+    """When a task ends its worker thread is free: the next waiting task goes out before
+    the ended one's result is fetched (a round trip that would leave the thread idle)."""
+    import distributed
+
+    events: list[str] = []
+    fetch = distributed.Future.result
+
+    def result(self, *a, **k):
+        events.append(f"fetch {self.key}")
+        return fetch(self, *a, **k)
+
+    monkeypatch.setattr(distributed.Future, "result", result)
+    with make_executor("dask", workers=1) as ex:
+        client = ex.client  # type: ignore[attr-defined]
+        send = client.submit
+
+        def submit(*a, **k):
+            f = send(*a, **k)
+            events.append(f"send {f.key}")
+            return f
+
+        monkeypatch.setattr(client, "submit", submit)
+        futures = [ex.submit(_nap, i) for i in (0, 1, 2)]
+        assert [f.result() for f in futures] == [0, 1, 2]
+    sends = [e.split()[1] for e in events if e.startswith("send")]
+    assert len(sends) == 3, events
+    for first, then in itertools.pairwise(sends):
+        assert events.index(f"send {then}") < events.index(f"fetch {first}"), events
+
+
+def _frozen() -> int:
+    import gc
+
+    return gc.get_freeze_count()
+
+
+@pytest.mark.parametrize("executor", ["processes", "dask"])
+def test_worker_processes_start_with_the_preloaded_objects_frozen(executor) -> None:
+    """The forkserver freezes what its preload imported (curveflow.graph.preloaded), so
+    the workers' collections never walk the node library's objects."""
+    with make_executor(executor, workers=1) as ex:
+        assert ex.submit(_frozen).result() > 50_000
 
 
 def _wakeups(dask_worker) -> dict[str, float]:

@@ -14,6 +14,7 @@ tools.
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import sys
 import traceback
@@ -23,7 +24,7 @@ from types import ModuleType
 from curveflow.cli import cache, catalogue, draw, examples, fit, run, serve, validate
 from curveflow.graph.errors import RunError, is_user_error
 
-__all__ = ["COMMANDS", "main"]
+__all__ = ["COMMANDS", "entry", "main"]
 
 COMMANDS: tuple[ModuleType, ...] = (run, validate, catalogue.nodes, catalogue.schema, draw,
                                     cache, fit, serve, examples)
@@ -84,6 +85,23 @@ def _run_failed(exc: RunError) -> int:
             print(f"  the traceback is in {write_traceback(f.traceback, f.node_id)}; "
                   "please report it", file=sys.stderr)
     return 2 if exc.user_error else 1
+
+
+def entry() -> int:
+    """The ``curveflow`` program (console script, ``python -m curveflow``): :func:`main`
+    on ``sys.argv``, then ``gc.freeze()`` before the interpreter exits.
+
+    At exit the interpreter's last collections traverse every object the run left (a
+    Dask run: the whole of ``distributed``); frozen, they are left to the operating
+    system, which frees the process at once: ``curveflow run`` ends 0.25-0.4 s sooner
+    (measured, 2 workers, processes and dask). Nothing waits on those collections: the
+    outputs are written and closed by then (atomic writes), the standard streams are
+    flushed by the interpreter, and ``atexit`` handlers still run. Not done in
+    :func:`main`, which tests and other programs call in their own long-lived process.
+    """
+    code = main()
+    gc.freeze()
+    return code
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -2,6 +2,6 @@
 
 import sys
 
-from curveflow.cli import main
+from curveflow.cli import entry
 
-sys.exit(main())
+sys.exit(entry())

@@ -111,6 +111,12 @@ class ThreadExecutor(_PoolExecutor):
 PRELOAD = ["curveflow.nodes", "curveflow.graph.worker"]
 
 
+def _preload(*extra: str) -> list[str]:
+    """The forkserver's preload: :data:`PRELOAD`, ``extra``, and last
+    :mod:`curveflow.graph.preloaded`, which freezes what the imports made."""
+    return [*PRELOAD, *extra, "curveflow.graph.preloaded"]
+
+
 class ProcessExecutor(_PoolExecutor):
     """A process pool (forkserver, node library preloaded)."""
 
@@ -120,7 +126,7 @@ class ProcessExecutor(_PoolExecutor):
     def __init__(self, workers: int | None = None, address: str | None = None) -> None:
         super().__init__(workers)
         ctx = multiprocessing.get_context("forkserver")
-        ctx.set_forkserver_preload(PRELOAD)
+        ctx.set_forkserver_preload(_preload())
         self._pool = ProcessPoolExecutor(max_workers=workers or os.cpu_count(), mp_context=ctx)
 
 
@@ -184,14 +190,20 @@ class DaskExecutor(Executor):
     def submit(self, fn: Callable[..., Any], *args: Any) -> Future[Any]:
         client = self.client
         bridge: Future[Any] = Future()
+        slots = self._slots(client)
         with self._lock:
-            send = self._in_flight < self._slots(client)
+            send = self._in_flight < slots
             if send:
                 self._in_flight += 1
             else:
                 self._waiting.append((fn, args, bridge))
         if send:
-            self._send(client, fn, args, bridge)
+            bridge.set_running_or_notify_cancel()
+            try:
+                self._send(client, fn, args, bridge)
+            except BaseException:
+                self._next(client)
+                raise
         return bridge
 
     def _slots(self, client: Any) -> int:
@@ -205,22 +217,27 @@ class DaskExecutor(Executor):
 
     def _send(self, client: Any, fn: Callable[..., Any], args: tuple[Any, ...],
               bridge: Future[Any]) -> None:
+        """Submit to Dask; when the task ends, its worker thread is free: send the next
+        waiting task first, then fetch this one's result (a round trip to the worker
+        that would otherwise leave the thread idle)."""
         dfut = client.submit(fn, *args, pure=False)
 
         def done(f: Any) -> None:
             try:
-                if not bridge.cancelled():
-                    try:
-                        bridge.set_result(f.result())
-                    except BaseException as exc:
-                        bridge.set_exception(exc)
-            finally:
                 self._next(client)
+            finally:
+                try:
+                    result = f.result()
+                except BaseException as exc:
+                    bridge.set_exception(exc)
+                else:
+                    bridge.set_result(result)
 
         dfut.add_done_callback(done)
 
     def _next(self, client: Any) -> None:
-        """A task ended: send the oldest waiting one that is not cancelled."""
+        """A slot freed: send the oldest waiting task that is not cancelled (one that
+        cannot be sent fails with the reason, and the next is tried)."""
         while True:
             with self._lock:
                 if not self._waiting:
@@ -228,8 +245,11 @@ class DaskExecutor(Executor):
                     return
                 fn, args, bridge = self._waiting.popleft()
             if bridge.set_running_or_notify_cancel():
-                self._send(client, fn, args, bridge)
-                return
+                try:
+                    self._send(client, fn, args, bridge)
+                    return
+                except BaseException as exc:
+                    bridge.set_exception(exc)
 
     def close(self) -> None:
         with self._lock:
@@ -262,7 +282,7 @@ def _start_forkserver() -> None:
     """Start the forkserver with :data:`PRELOAD` and ``distributed`` imported (unless a
     ``processes`` run in this process started it already): now, before distributed
     sets a preload of its own and the nanny edits ``os.environ``."""
-    multiprocessing.get_context("forkserver").set_forkserver_preload([*PRELOAD, "distributed"])
+    multiprocessing.get_context("forkserver").set_forkserver_preload(_preload("distributed"))
     multiprocessing.forkserver.ensure_running()
 
 
