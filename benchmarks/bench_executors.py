@@ -7,7 +7,10 @@ disk cache (``--cache`` cold, the default) or with ``--no-cache`` (``--cache non
 every node computes. Printed per executor: wall seconds of the whole command (median and
 minimum of ``--repeat`` runs; the executors take turns, so a change in the machine's load
 falls on all of them alike), the 1-minute load average before each run, and whether Dask
-warned about sending a large graph (values inside the task graph).
+warned about sending a large graph (values inside the task graph). Also the seconds the
+tasks computed in all (the run report's ``computed_seconds`` summed over the nodes: the
+work the workers did) and the rest, ``wall - computed / workers``: start-up, hand-offs
+between tasks, idle workers at a node's end, shutdown.
 
 Run: python benchmarks/bench_executors.py [--cache cold|none] [--repeat N]
          [--executors threads,processes,dask]
@@ -55,6 +58,7 @@ def main() -> None:
     executors = args.executors.split(",")
     seconds: dict[str, list[float]] = {e: [] for e in executors}
     loads: dict[str, list[float]] = {e: [] for e in executors}
+    computed: dict[str, list[float]] = {e: [] for e in executors}
     warned = dict.fromkeys(executors, False)
     slowest: dict[str, str] = {}
     for i in range(args.repeat):
@@ -65,17 +69,20 @@ def main() -> None:
             seconds[executor].append(s)
             loads[executor].append(load)
             warned[executor] |= w
+            computed[executor].append(sum(r["computed_seconds"] for r in report["nodes"].values()))
             node, rec = max(report["nodes"].items(), key=lambda kv: kv[1]["seconds"])
             slowest[executor] = f"{node} {rec['seconds']:.1f} s"
-            print(f"run {i + 1}/{args.repeat} {executor:<10} {s:8.1f} s  (load {load:.2f})",
-                  flush=True)
+            print(f"run {i + 1}/{args.repeat} {executor:<10} {s:8.1f} s  (load {load:.2f}; "
+                  f"tasks computed {computed[executor][-1]:.1f} s)", flush=True)
     print(f"\nHBIM demo, {args.workers} workers, cache: {args.cache}, {args.repeat} run(s) each")
     print(f"{'executor':<10} {'median s':>8} {'min s':>7}  {'load (1 min)':<14} "
-          f"{'large-graph warning':<20} slowest node (last run)")
+          f"{'computed s':>10} {'rest s':>7}  {'large-graph warning':<20} slowest node (last run)")
     for e in executors:
         span = f"{min(loads[e]):.2f}-{max(loads[e]):.2f}"
+        rest = [w - c / args.workers for w, c in zip(seconds[e], computed[e], strict=True)]
         print(f"{e:<10} {statistics.median(seconds[e]):8.1f} {min(seconds[e]):7.1f}  "
-              f"{span:<14} {'yes' if warned[e] else 'no':<20} {slowest[e]}")
+              f"{span:<14} {statistics.median(computed[e]):10.1f} {statistics.median(rest):7.1f}  "
+              f"{'yes' if warned[e] else 'no':<20} {slowest[e]}")
 
 
 if __name__ == "__main__":
