@@ -21,8 +21,9 @@ n̂ᵢ, at a clamped end fᵢ stays 0 or 1), so fᵢ is held fixed:
 - ∂rᵢ/∂s = −n̂ᵢ·∂P(fᵢ)/∂s on the arch, 0 on the rays; ∂P/∂s is the central difference
   of the construction at fixed fᵢ (step 1e-6 of max(1, |s|): the constructions of
   :mod:`~curveflow.nodes.arch.shapes` are a few closed-form scalars — centres, radii,
-  angles — and their differences are exact to ~1e-10; one-sided where the other side
-  draws no valid arch).
+  angles —, smooth where they draw an arch: truncation O(h²) and rounding ~1e-16/h
+  leave ≲ 1e-8 relative (steps of 1e-6 and 1e-4 agree to 2e-8 on every model); one-sided
+  where the other side draws no valid arch).
 
 The nearest piece is a discrete choice: each row uses the derivative of the piece it
 chose (where two pieces are equally near — a joint — either one's; the distance is
@@ -30,6 +31,11 @@ continuous there, its derivative one-sided). rᵢ = 0 has no direction: its row 
 Where the shape draws no valid arch every rᵢ is 10w: the row is ∂(10w)/∂w = 10.
 Ends rows: ∂eⱼ/∂t = m̂ⱼ, ∂eⱼ/∂θ = m̂ⱼ·R(θ)(0, ∓w), ∂eⱼ/∂w = m̂ⱼ·R(θ)(∓1, 0) with
 m̂ⱼ = (Eⱼ − yⱼ)/eⱼ and yⱼ held (the nearest point is chosen, as the piece is).
+
+**Speed.** The fits evaluate these hundreds of times on a few hundred points, so the
+cost is numpy's per-call overhead: a chain of arcs is measured on (pieces × points)
+arrays at once (the formulas of :meth:`Arc.foot`), the rays in closed form, and the
+last evaluation's feet and springings are kept for the Jacobian at the same p.
 """
 
 from __future__ import annotations
