@@ -298,3 +298,21 @@ def test_a_library_upgrade_invalidates_the_nodes_whose_code_imports_it(tmp_path,
     again = g.run(cache_dir=tmp_path / "c", executor="serial")
     assert sorted(again.executed) == ["fit", "load", "trend"]
     assert again.cached == ["n"]
+
+
+def test_a_module_without_top_level_txt_is_traced_as_packages_distributions_does() -> None:
+    """The RECORD text search finds the same distributions as
+    importlib.metadata.packages_distributions, for every top-level module that no
+    top_level.txt declares (mpl_toolkits among them here) and for some that one does."""
+    import importlib.metadata
+
+    from curveflow.graph import fingerprint
+
+    fingerprint.clear()
+    reference = importlib.metadata.packages_distributions()
+    declared = {t for d in importlib.metadata.distributions()
+                for t in (d.read_text("top_level.txt") or "").split()}
+    undeclared = sorted(set(reference) - declared)
+    assert "mpl_toolkits" in undeclared
+    for top in [*undeclared, *sorted(declared)[:20], "no_such_module_xyz"]:
+        assert sorted(fingerprint._owners(top)) == sorted(reference.get(top, [])), top

@@ -218,10 +218,37 @@ def _name_version(dist: importlib.metadata.Distribution) -> tuple[str, str]:
 
 
 @functools.cache
-def _all_distributions() -> dict[str, list[str]]:
-    """The same from every distribution's file list (slow; for those without
-    ``top_level.txt``)."""
-    return importlib.metadata.packages_distributions()
+def _records() -> tuple[tuple[importlib.metadata.Distribution, tuple[str, ...], str | None], ...]:
+    """Every distribution, the top-level modules it declares (``top_level.txt``) and the
+    text of its ``RECORD`` (None when it has none)."""
+    return tuple((d, tuple((d.read_text("top_level.txt") or "").split()), d.read_text("RECORD"))
+                 for d in importlib.metadata.distributions())
+
+
+@functools.cache
+def _owners(top: str) -> tuple[str, ...]:
+    """The names of the distributions that provide top-level module ``top``, for one
+    without ``top_level.txt`` (e.g. the namespace package ``mpl_toolkits``).
+
+    The answer of :func:`importlib.metadata.packages_distributions`: a distribution
+    provides the modules its ``top_level.txt`` declares or, without one, the first path
+    part of each ``.py`` file it installs (``top/...py``, ``top.py``). Found by one search
+    of each ``RECORD``'s text instead of a path object for every file of every
+    distribution (0.7 s for ~13,500 files here); a distribution without a plain
+    ``RECORD`` (``installed-files.txt``, quoted paths) is read file by file, as there."""
+    py_file = re.compile(rf"^{re.escape(top)}(?:/[^,\n]*)?\.py,", re.MULTILINE)
+    names: list[str] = []
+    for dist, declared, record in _records():
+        if declared:
+            owns = top in declared
+        elif record is not None and '"' not in record:
+            owns = py_file.search(record) is not None
+        else:
+            owns = top in {f.parts[0] if len(f.parts) > 1 else f.with_suffix("").name
+                           for f in dist.files or () if f.suffix == ".py"}
+        if owns:
+            names.append(dist.metadata["Name"])
+    return tuple(names)
 
 
 @functools.cache
@@ -234,7 +261,7 @@ def _library_versions(top: str) -> tuple[tuple[str, str], ...]:
             fast = []
     if fast:
         return tuple(sorted({_name_version(d) for d in fast}))
-    names = sorted(set(_all_distributions().get(top, [])))
+    names = sorted(set(_owners(top)))
     if not names:
         return ((top, "absent" if _find(top) is None else "unversioned"),)
     out = []
@@ -319,5 +346,6 @@ def clear() -> None:
     code_fingerprint.cache_clear()
     _library_versions.cache_clear()
     _distributions.cache_clear()
-    _all_distributions.cache_clear()
+    _records.cache_clear()
+    _owners.cache_clear()
     _find.cache_clear()
