@@ -199,6 +199,13 @@ def main() -> None:
               f"mean {dc.mean():+.2f} (worst {dc.min():+.2f}); speed-up median "
               f"{np.median(speed):.1f}× (min {speed.min():.1f}×); primitives chosen on "
               f"{sum(r['form'] == 'primitives' for r in rows)} of {len(rows)}")
+        low = [(r, a, c, v) for r, a, c, v in zip(rows, dd, dc, speed)
+               if min(a, c) < -1 or v < 5]
+        print(f"\nbelow SciPy by > 1 point: {int(((dd < -1) | (dc < -1)).sum())}; "
+              f"under 5× faster: {int((speed < 5).sum())}")
+        for r, a, c, v in low:
+            print(f"  {r['label']} ({r['form']}): d% {a:+.1f}, coverage {c:+.1f}, "
+                  f"{v:.1f}× ({r['t_auto']:.2f} s against {r['t_mss']:.2f} s)")
 
 
 if __name__ == "__main__":

@@ -69,7 +69,7 @@ def test_fit_cli_graph_reruns_from_the_cache(tmp_path, capsys) -> None:
     assert main(["fit", str(f), "--form", "free_form", "--cache-dir", str(cache)]) == 0
 
 
-def test_a_section_that_leaves_its_plane_gives_up_the_primitives_before_their_search() -> None:
+def test_a_section_that_leaves_its_plane_gives_up_the_primitives_before_any_fit() -> None:
     # planar within the noise (RMS 0.018 from its plane ≤ 2σ̂) but rising out of it
     # by ±0.025: the planar chain misses what the 3D spline follows
     rng = np.random.default_rng(41)
@@ -79,4 +79,18 @@ def test_a_section_that_leaves_its_plane_gives_up_the_primitives_before_their_se
                                                 ordered=True))
     rep = out["report"]
     assert rep["form"] == "spline" and "form_test" not in rep.data
-    assert "first chain of primitives leaves" in rep["reasons"][-1]
+    assert "leave their plane systematically" in rep["reasons"][-1]
+
+
+def test_a_section_planar_to_the_analysis_but_not_to_its_own_noise_keeps_the_spline() -> None:
+    # the analysis calls this ogee 3D cloud planar within its σ̂; fit.primitives' own σ̂
+    # of the ordered points does not (RMS 0.058 from the plane > 2 × 0.028): in the
+    # form comparison that is no error, the spline is kept and the report says why
+    from curveflow.nodes.preprocess.order import order_points
+    from curveflow.nodes.synth.clouds import synth_cloud
+
+    pts, _ = synth_cloud("smooth_joints", dim=3, n=1200, noise=0.03, seed=74023)
+    idx, _ = order_points(pts.xyz)
+    rep = SPEC.run(SPEC.params(), points=Points(pts.xyz[idx], ordered=True))["report"]
+    assert rep["form"] == "spline" and "lines, arcs and ellipses are planar" in \
+        rep["reasons"][-1]

@@ -61,7 +61,9 @@ def _free_rows() -> list[dict]:
     "measured 2026-12-16 on these six: auto − make_smoothing_spline d% mean +27.4, "
     "coverage mean +14.8, but one section below by more than 1 point: "
     "variable_density/2D σ=0.003 (primitives chosen: d%/coverage 38.3/38.7 against "
-    "SciPy's 47.0/41.5, −8.7/−2.8); speed-up median 2.7× (not asserted)"))
+    "SciPy's 47.0/41.5, −8.7/−2.8); speed-up median 2.7× (not asserted); the same "
+    "scores after fit.primitives' rival (give up on sections leaving their plane or "
+    "whose first chain fits worse), 3.7× at load 5–7"))
 def test_accurate_beats_the_automatic_smoothing_spline_on_free_form_sections() -> None:
     # the target (issue 12, item 6): +2 points of d% and of coverage% on average, never
     # more than 1 point below on any section (its 5× speed is measured by the benchmark,

@@ -114,8 +114,29 @@ def test_a_rival_that_fits_far_better_stops_the_search_before_it_starts() -> Non
     # a rival through every point: no chain of primitives can match it
     with pytest.raises(RivalFitsBetter, match="first chain"):
         fit_primitives(s.xyz, sigma, rival=np.zeros(len(s.xyz)))
-    # points 3σ̂ off the plane on one side: the planar chain misses what the rival fits
-    depth = np.where(s.xyz[:, 0] > 0, 3 * sigma, 0.0)
+    # points scattered 3σ̂ across their plane (not systematically: a thick slab) that
+    # the rival follows better: the chain's distances count the offsets
+    depth = 3 * sigma * np.random.default_rng(13).standard_normal(len(s.xyz))
     with pytest.raises(RivalFitsBetter):
         fit_primitives(s.xyz, sigma, rival=np.hypot(d_true, 0.3 * depth),
                        depth=depth)
+
+
+def test_a_section_rising_out_of_its_plane_is_told_from_a_thick_one() -> None:
+    from curveflow.nodes.primitives.select import LeavesItsPlane, plane_departure
+
+    rng = np.random.default_rng(14)
+    for n in (400, 1500, 5000):
+        t = np.linspace(0.0, 1.0, n)
+        for scatter in (0.005 * rng.standard_normal(n), rng.uniform(-0.05, 0.05, n)):
+            ratio, bound, blocks = plane_departure(scatter)  # independent: any spread
+            assert ratio <= bound and blocks == n // round(np.sqrt(n))
+        rise = 0.005 * np.sin(2 * np.pi * t)  # RMS 0.7 σ, the same noise on top
+        ratio, bound, _ = plane_departure(rise + 0.005 * rng.standard_normal(n))
+        assert ratio > 2 * bound
+    s = arch_sample("semicircular", n=800, sigma=0.005, seed=12)
+    rise = 0.004 * np.sin(2 * np.pi * np.linspace(0, 1, len(s.xyz)))
+    with pytest.raises(LeavesItsPlane, match="leave their plane"):
+        fit_primitives(s.xyz, 0.005, rival=np.zeros(len(s.xyz)), depth=rise)
+    # without a rival (fit.primitives on its own) the offsets only weigh in the distances
+    assert fit_primitives(s.xyz, 0.005, depth=rise).pieces

@@ -16,6 +16,12 @@ Choices (the paper leaves them open):
   and the curves are returned in world coordinates (3D control points, the pieces'
   points mapped and their ``plane`` recorded, :meth:`~curveflow.nodes.types.Curve.
   to_3d`); otherwise InputError: a line, arc or ellipse is a planar curve.
+- **Rival** (auto.fit's comparison): given the free-form curves the primitives will be
+  compared with, a branch is given up — skipped, with the reason in the report, no
+  error — when its 3D points leave their plane systematically
+  (:func:`~curveflow.nodes.primitives.select.plane_departure`), are not planar within
+  the noise, or when the first chain already fits worse than the rival
+  (:func:`~curveflow.nodes.primitives.select.fit_primitives`).
 - **Closed** sequences are fitted as one open chain from the seam (the chain's two ends
   meet within the noise but are not tied); the report says so.
 """
@@ -172,7 +178,15 @@ def fit_primitives_node(params: FitPrimitivesParams, points: Points | Skeleton,
         xy, depth = xyz, None
         if world:
             sig0 = params.noise if params.noise is not None else estimate_noise(xyz)
-            frame, _ = planar_frame(xyz, sig0)
+            try:
+                frame, _ = planar_frame(xyz, sig0)
+            except InputError as err:
+                if params.max_pieces is None and not rival:
+                    raise
+                # auto.fit's comparison: the analysis found the cloud planar within its
+                # σ̂, this branch's own σ̂ says otherwise — no primitives, no error
+                skipped.append(f"branch {i}: {err}")
+                continue
             xy = frame.to_2d(xyz)
             depth = (xyz - frame.origin) @ np.cross(frame.u, frame.v)
         to_rival = None if rival_lines is None or any(

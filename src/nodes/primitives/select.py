@@ -57,8 +57,8 @@ from curveflow.nodes.primitives.pieces import Arc, EllipseArc, Line, Piece
 from curveflow.nodes.primitives.robust import robust_segmentation
 from curveflow.nodes.primitives.segment import MIN_PIECE_SIGMAS, sequence_length
 
-__all__ = ["KINDS", "GaveUp", "PrimitiveFit", "RivalFitsBetter", "TooManyPieces",
-           "fit_primitives"]
+__all__ = ["KINDS", "GaveUp", "LeavesItsPlane", "PrimitiveFit", "RivalFitsBetter",
+           "TooManyPieces", "fit_primitives", "plane_departure"]
 
 KINDS = ("line", "arc", "ellipse")
 MIN_POINTS = 8  # the fewest points of a piece
@@ -85,6 +85,41 @@ class TooManyPieces(GaveUp):
         super().__init__(f"the segmentation needs {count} pieces, more than max_pieces = "
                          f"{limit}: a free-form curve, not a drawing of primitives")
         self.count, self.limit = count, limit
+
+
+class LeavesItsPlane(GaveUp):
+    """The points depart from their plane systematically (:func:`plane_departure`)."""
+
+    def __init__(self, ratio: float, bound: float, blocks: int):
+        super().__init__(f"the points leave their plane systematically: block means of "
+                         f"their offsets from it vary {ratio:.2f} × as much as independent "
+                         f"scatter would make them (the bound for {blocks} blocks: "
+                         f"{bound:.2f}); planar lines and arcs cannot follow the section")
+        self.ratio, self.bound, self.blocks = ratio, bound, blocks
+
+
+def plane_departure(depth: np.ndarray) -> tuple[float, float, int]:
+    """Do ordered points leave their plane systematically? A variance-ratio test of
+    their offsets z (n,) from it, in sequence order.
+
+    The offsets are cut into B = ⌊n/w⌋ blocks of w = round(√n) consecutive points. If
+    they are independent scatter (noise, the thickness of a section's slab: any
+    variance s², any distribution with a finite one), each block mean z̄_b has variance
+    s²/w, so R = w · mean_b(z̄_b²) / mean(z²) ≈ χ²_B / B: mean 1, standard deviation
+    √(2/B). A section that rises out of the plane by a smooth r(s) of RMS ρ adds
+    ≈ w ρ² / (s² + ρ²) to R, which the block means do not average away. Returns (R,
+    the bound 1 + 3√(2/B), B); R above the bound is a systematic departure. w = √n
+    balances the blocks' averaging (w) against their number (B): detected from
+    ρ²/s² ≈ 3√2 / n^¾ (≈ 0.05 at 400 points). Measured on planar arch sections in
+    3D, noise across the plane equal to that in it: R ≈ 0.7–1.3.
+    """
+    z = np.asarray(depth, dtype=np.float64)
+    n = len(z)
+    w = max(2, round(n**0.5))
+    b = n // w
+    means = z[: b * w].reshape(b, w).mean(axis=1)
+    ratio = float(w * np.mean(means**2) / max(float(np.mean(z**2)), 1e-300))
+    return ratio, float(1.0 + 3.0 * np.sqrt(2.0 / max(b, 1))), b
 
 
 class RivalFitsBetter(GaveUp):
@@ -459,7 +494,10 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
         bends and splits it may add are rare and small), so it would not pass either.
     depth : (n,) offsets of the points from the plane ``xy`` was projected to (3D
         input; None: zeros): a point's distance to the planar chain is √(d² + depth²),
-        the distance the form test measures.
+        the distance the form test measures. With a ``rival``, raise
+        :class:`LeavesItsPlane` first (before any fit) when the offsets depart from the
+        plane systematically (:func:`plane_departure`): the free-form curve follows the
+        section out of its plane, no planar chain can.
 
     Returns
     -------
@@ -471,6 +509,10 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
     if not sigma > 0:
         raise InputError(f"sigma must be > 0 (got {sigma})")
     x = as_coords(xy, "points to fit with primitives", 2 * MIN_POINTS, spread=True, dim=2)
+    if rival is not None and depth is not None:
+        ratio, bound, blocks = plane_departure(depth)
+        if ratio > bound:
+            raise LeavesItsPlane(ratio, bound, blocks)
     seg_kinds = tuple(k for k in ("line", "arc") if k in kinds) or ("arc",)
     robust = robust_segmentation(x, sigma, seg_kinds, seed, trim=_TRIM)
     segs = robust.segments
