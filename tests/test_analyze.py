@@ -272,3 +272,30 @@ def test_sketch_of_a_branching_3d_crack_keeps_every_branch(seed):
     accurate = spec.run(spec.params(goal="accurate"), points=pts)
     assert topology(sketch["curves"], tol) == topology(accurate["curves"], tol) == (1, 3, 0)
     assert sketch["report"]["chain"].startswith("trend")
+
+
+def test_the_same_points_are_analysed_once_and_the_analysis_cannot_be_changed(monkeypatch):
+    """auto.fit analyses the cloud to choose its chain, and the chain's analyze.inliers
+    step (a dirty cloud) analyses the same points again: one analysis serves both."""
+    import curveflow.nodes.analyze.cloud as cloud
+
+    pts, _ = synth_cloud("open", dim=3, n=1500, noise=0.01, outliers=0.05, seed=77002)
+    calls: list[int] = []
+    analyse = cloud._analyze
+    monkeypatch.setattr(cloud, "_analyze", lambda x, *a: calls.append(len(x)) or analyse(x, *a))
+    cloud._RECENT.clear()
+    xyz = np.array(pts.xyz)
+    a = cloud.analyze_cloud(xyz, seed=3)
+    assert cloud.analyze_cloud(xyz.copy(), seed=3) is a and calls == [len(xyz)]
+    assert cloud.analyze_cloud(xyz, seed=4) is not a and len(calls) == 2  # other arguments
+    assert xyz.flags.writeable, "the caller's array is left as it was"
+    with pytest.raises(ValueError, match="read-only"):
+        a.inliers[0] = not a.inliers[0]
+    with pytest.raises(ValueError, match="read-only"):
+        a.skeleton.paths[0][0, 0] += 1.0
+    cloud._RECENT.clear()
+    calls.clear()
+    auto = REGISTRY.get("auto.fit")
+    out = auto.run(auto.params(), points=Points(pts.xyz, ordered=True))
+    assert out["curves"] and out["report"].data["outlier_fraction"] > 0, "a dirty cloud"
+    assert calls == [len(pts)], "auto.fit and its analyze.inliers step: one analysis"

@@ -73,7 +73,10 @@ uneven cloud along a wave also turns both ways; a user who needs both sees both 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import hashlib
+import threading
+from collections import OrderedDict
+from dataclasses import dataclass, field, fields, is_dataclass
 from functools import cached_property
 from typing import Any
 
@@ -332,6 +335,12 @@ def analyze_cloud(xyz: np.ndarray, *, stored_ordered: bool | None = None, seed: 
                   max_points: int = 20_000) -> CloudAnalysis:
     """Classify a cloud as the paper's Table 3 does, from the points alone.
 
+    The same points with the same arguments are analysed once per process: the last
+    :data:`RECENT` analyses are kept under a digest of the coordinates and the
+    arguments, their arrays read-only (so auto.fit's own analysis and the
+    ``analyze.inliers`` step of the chain it expands into share one; the result is a
+    pure function of its arguments, so nothing but the time changes).
+
     Parameters
     ----------
     xyz : (n, d) float64, d ∈ {2, 3}, finite; coordinates in cloud units (usually m).
@@ -360,6 +369,47 @@ def analyze_cloud(xyz: np.ndarray, *, stored_ordered: bool | None = None, seed: 
     resolution and outliers, then O(max_points · k) — about 0.1–0.3 s for 20 000 points.
     """
     x = as_coords(xyz, "points to analyse", min_points=0)
+    h = hashlib.blake2b(np.ascontiguousarray(x, dtype=np.float64).tobytes(), digest_size=20)
+    h.update(repr((x.shape, stored_ordered, seed, max_points)).encode())
+    key = h.digest()
+    with _RECENT_LOCK:
+        if key in _RECENT:
+            _RECENT.move_to_end(key)
+            return _RECENT[key]
+    analysis = _read_only(_analyze(x, stored_ordered, seed, max_points))
+    with _RECENT_LOCK:
+        _RECENT[key] = analysis
+        while len(_RECENT) > RECENT:
+            _RECENT.popitem(last=False)
+    return analysis
+
+
+#: analyses :func:`analyze_cloud` keeps in memory (a 1,000,000-point one holds ~1 MB)
+RECENT = 8
+_RECENT: OrderedDict[bytes, CloudAnalysis] = OrderedDict()
+_RECENT_LOCK = threading.Lock()
+
+
+def _read_only(value: Any) -> Any:
+    """``value`` with every array in it (in dataclass fields, tuples, lists, dicts)
+    made read-only, so a kept analysis cannot be changed by one of its users."""
+    if isinstance(value, np.ndarray):
+        value.flags.writeable = False
+    elif is_dataclass(value) and not isinstance(value, type):
+        for f in fields(value):
+            _read_only(getattr(value, f.name))
+    elif isinstance(value, (tuple, list)):
+        for v in value:
+            _read_only(v)
+    elif isinstance(value, dict):
+        for v in value.values():
+            _read_only(v)
+    return value
+
+
+def _analyze(x: np.ndarray, stored_ordered: bool | None, seed: int,
+             max_points: int) -> CloudAnalysis:
+    """:func:`analyze_cloud`'s pipeline on checked coordinates ``x``."""
     n, d = x.shape
     f: dict[str, Any] = {"n_points": int(n), "input_dim": int(d),
                          "stored_ordered": stored_ordered, "inliers": np.ones(n, bool)}
