@@ -13,6 +13,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from curveflow.nodes.geometry import curve_scale, quadratic_scatter, scatter_sigma
+from curveflow.nodes.geometry.neighbourhood import query_workers
 
 __all__ = ["CloudScale", "cloud_scale", "isolated_outliers"]
 
@@ -66,7 +67,7 @@ def isolated_outliers(x: np.ndarray, tree: cKDTree) -> tuple[np.ndarray, float]:
     median distance d₈ to the 8th neighbour: a point is isolated when its d₈ exceeds
     3 × the median d₈ of the cloud *and* 3 × the median d₈ of its own neighbours."""
     k = min(OUT_K, len(x) - 1)
-    d, nn = tree.query(x, k=k + 1, workers=-1)
+    d, nn = tree.query(x, k=k + 1, workers=query_workers(len(x), k + 1))
     dk = d[:, -1]
     med = float(np.median(dk))
     local = np.median(dk[nn[:, 1:]], axis=1)
@@ -97,7 +98,7 @@ def cloud_scale(x: np.ndarray, rng: np.random.Generator) -> CloudScale:
     px = x[found.pool]
     kfit = int(min(kstar, len(px) - 1))
     q = px[rng.choice(len(px), min(_SAMPLES, len(px)), replace=False)]
-    dist, nn = cKDTree(px).query(q, k=kfit, workers=-1)
+    dist, nn = cKDTree(px).query(q, k=kfit, workers=query_workers(len(q), kfit))
     rss, _ = quadratic_scatter(px[nn])
     return CloudScale(**base, k_curve=kstar, k_fit=kfit, noise=scatter_sigma(rss, kfit, d),
                       radius=float(found.radius),  # type: ignore[arg-type]

@@ -16,6 +16,7 @@ from scipy.spatial import cKDTree
 
 from curveflow.graph.errors import InputError
 from curveflow.nodes.geometry import as_coords, polyline_distance
+from curveflow.nodes.geometry.neighbourhood import query_workers
 
 __all__ = ["deviation"]
 
@@ -26,7 +27,7 @@ def _distance_to(pts: np.ndarray, lines: Sequence[np.ndarray] | None,
     if lines:
         return polyline_distance(pts, lines)
     assert cloud is not None
-    return cKDTree(cloud).query(pts, k=1, workers=-1)[0]
+    return cKDTree(cloud).query(pts, k=1, workers=query_workers(len(pts), 1))[0]
 
 
 def deviation(

@@ -41,13 +41,13 @@ def quadratic_scatter(groups: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """
     w = groups.shape[1]
     blk = groups - groups.mean(axis=1, keepdims=True)
-    _, evecs = np.linalg.eigh(np.einsum("bwi,bwj->bij", blk, blk) / w)
-    loc = np.einsum("bwi,bij->bwj", blk, evecs)  # last column = principal axis
+    _, evecs = np.linalg.eigh(blk.swapaxes(1, 2) @ blk / w)
+    loc = blk @ evecs  # last column = principal axis
     x, y = loc[:, :, -1], loc[:, :, :-1]
     v = np.stack([np.ones_like(x), x, x * x], axis=2)
-    vtv = np.einsum("bwi,bwj->bij", v, v) + 1e-300 * np.eye(3)  # 1e-300: never singular
-    beta = np.linalg.solve(vtv, np.einsum("bwi,bwk->bik", v, y))
-    rss = ((y - np.einsum("bwi,bik->bwk", v, beta)) ** 2).sum(axis=(1, 2))
+    vtv = v.swapaxes(1, 2) @ v + 1e-300 * np.eye(3)  # 1e-300: never singular
+    beta = np.linalg.solve(vtv, v.swapaxes(1, 2) @ y)
+    rss = ((y - v @ beta) ** 2).sum(axis=(1, 2))
     return rss, x
 
 

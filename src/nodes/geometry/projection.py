@@ -13,6 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
+from curveflow.nodes.geometry.neighbourhood import query_workers
 from curveflow.nodes.geometry.polyline import arc_length
 
 __all__ = ["polyline_distance", "project_to_polyline"]
@@ -39,7 +40,7 @@ def _segment_candidates(
     """
     m = len(verts)
     k = min(k, m)
-    _, nn = cKDTree(verts).query(pts, k=k, workers=-1)
+    _, nn = cKDTree(verts).query(pts, k=k, workers=query_workers(len(pts), k))
     nn = nn.reshape(len(pts), k)
     cand = np.concatenate([nn - 1, nn], axis=1)  # segments ending / starting at vertex
     ok = (cand >= 0) & (cand < m - 1)

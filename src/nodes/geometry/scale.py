@@ -17,6 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
+from curveflow.nodes.geometry.neighbourhood import query_workers
+
 __all__ = ["CANDIDATES", "CurveScale", "ScaleTrial", "curve_scale", "elongation", "pca",
            "robust_spread"]
 
@@ -30,7 +32,7 @@ def pca(nb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     (column j ↔ eigenvalue j)."""
     mu = nb.mean(axis=1)
     c = nb - mu[:, None, :]
-    w, v = np.linalg.eigh(np.einsum("qki,qkj->qij", c, c) / nb.shape[1])
+    w, v = np.linalg.eigh(c.swapaxes(1, 2) @ c / nb.shape[1])
     return mu, w[:, ::-1], v[:, :, ::-1]
 
 
@@ -51,7 +53,7 @@ def robust_spread(nb: np.ndarray) -> np.ndarray:
     cnt = keep.sum(axis=1)
     mu2 = np.einsum("qk,qki->qi", keep, nb) / cnt[:, None]
     c2 = (nb - mu2[:, None, :]) * np.sqrt(keep)[:, :, None]
-    w = np.linalg.eigvalsh(np.einsum("qki,qkj->qij", c2, c2) / cnt[:, None, None])
+    w = np.linalg.eigvalsh(c2.swapaxes(1, 2) @ c2 / cnt[:, None, None])
     return w[:, ::-1]
 
 
@@ -62,7 +64,7 @@ def elongation(groups: np.ndarray, robust: bool = False) -> tuple[np.ndarray, np
         lam = np.maximum(robust_spread(groups), 1e-300)[:, ::-1]  # ascending
     else:
         d = groups - groups.mean(axis=1, keepdims=True)
-        lam = np.linalg.eigvalsh(np.einsum("mki,mkj->mij", d, d))
+        lam = np.linalg.eigvalsh(d.swapaxes(1, 2) @ d)
     el = np.sqrt(lam[:, -1] / np.maximum(lam[:, -2], 1e-300))
     if lam.shape[1] < 3:
         return el, np.ones(len(lam))
@@ -132,7 +134,8 @@ def curve_scale(x: np.ndarray, rng: np.random.Generator, *, threshold: float = 2
         kmax = min(candidates[-1], len(px) - 1)
         if kmax < 4:
             break
-        dist, idx = tree.query(seeds, k=kmax + 1, workers=-1)
+        dist, idx = tree.query(seeds, k=kmax + 1,
+                               workers=query_workers(len(seeds), kmax + 1))
         for k in candidates:
             if k > kmax:
                 break

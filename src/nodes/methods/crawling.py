@@ -43,6 +43,7 @@ from scipy.spatial import cKDTree
 
 from curveflow.graph.errors import InputError
 from curveflow.nodes.geometry import as_coords, ball_count, curve_scale, spaced_subset
+from curveflow.nodes.geometry.neighbourhood import query_workers
 
 __all__ = ["crawling", "group_scale"]
 
@@ -109,7 +110,7 @@ def crawl_once(
         raise InputError(f"crawling needs groups of ≥ 3 points (got {n_group}); "
                          "increase neighbours or give more points")
     centres = pool[spaced_subset(pool, step * rho, rng)]
-    _, idx = tree.query(centres, k=n_group, workers=-1)
+    _, idx = tree.query(centres, k=n_group, workers=query_workers(len(centres), n_group))
     idx = idx.reshape(len(centres), n_group)
     g = pool[idx]
     mu = g.mean(axis=1)

@@ -25,6 +25,7 @@ from scipy.spatial import cKDTree
 from curveflow.graph.errors import InputError
 from curveflow.nodes.export.geometry import INFERRED_COLOUR as INFERRED
 from curveflow.nodes.geometry import polyline_distance
+from curveflow.nodes.geometry.neighbourhood import query_workers
 from curveflow.nodes.io.atomic import atomic_output
 from curveflow.nodes.preprocess.scan import plane_frame
 from curveflow.nodes.types import Curve, Frame, Points, Skeleton
@@ -128,7 +129,8 @@ def distance_to(result: Drawable, xyz: np.ndarray) -> np.ndarray:
         best = np.minimum(best, polyline_distance(xyz, lines))
     dots = [*result.dots, *(line[0] for line in result.lines if len(line) == 1)]
     if dots and len(xyz):
-        best = np.minimum(best, cKDTree(np.asarray(dots)).query(xyz, workers=-1)[0])
+        near, _ = cKDTree(np.asarray(dots)).query(xyz, workers=query_workers(len(xyz), 1))
+        best = np.minimum(best, near)
     return best
 
 

@@ -18,6 +18,7 @@ from curveflow.nodes.geometry import (
     moving_average,
     project_to_polyline,
 )
+from curveflow.nodes.geometry.neighbourhood import query_workers
 
 __all__ = ["order_points"]
 
@@ -31,7 +32,7 @@ def _knn_mst(pts: np.ndarray, k: int) -> tuple[csr_matrix, float, cKDTree]:
     n = len(pts)
     k = min(k + 1, n)
     tree = cKDTree(pts)
-    d, nn = tree.query(pts, k=k, workers=-1)
+    d, nn = tree.query(pts, k=k, workers=query_workers(len(pts), k))
     rows = np.repeat(np.arange(n), k)
     d, nn = d.reshape(-1), nn.reshape(-1)
     keep = nn != rows
@@ -58,7 +59,7 @@ def _gap_is_bridged(route: np.ndarray, tree: cKDTree, band: float, res: float) -
     gap = float(np.linalg.norm(route[-1] - route[0]))
     m = max(2, int(np.ceil(gap / max(band, 1e-300))) + 1)
     probe = route[0] + np.linspace(0.0, 1.0, m)[:, None] * (route[-1] - route[0])
-    d, _ = tree.query(probe, k=1, workers=-1)
+    d, _ = tree.query(probe, k=1, workers=query_workers(len(probe), 1))
     return bool(d.max() < max(2.0 * band, 3.0 * res))
 
 

@@ -24,6 +24,7 @@ from scipy.spatial import cKDTree
 
 from curveflow.graph.errors import InputError
 from curveflow.nodes.geometry import as_coords, resolution
+from curveflow.nodes.geometry.neighbourhood import query_workers
 from curveflow.nodes.types import Frame
 
 __all__ = [
@@ -284,7 +285,7 @@ def voxel_downsample(xyz: np.ndarray, voxel: float) -> tuple[np.ndarray, np.ndar
                          f"got {voxel!r})")
     out = np.asarray(_o3d_cloud(xyz).voxel_down_sample(float(voxel)).points)
     out = np.ascontiguousarray(out[:, : xyz.shape[1]])
-    _, nearest = cKDTree(xyz).query(out, k=1, workers=-1)
+    _, nearest = cKDTree(xyz).query(out, k=1, workers=query_workers(len(out), 1))
     return out, np.asarray(nearest, dtype=np.int64)
 
 

@@ -22,6 +22,7 @@ from curveflow.nodes.geometry import (
     points_at,
     tangents,
 )
+from curveflow.nodes.geometry.neighbourhood import query_workers
 from curveflow.nodes.methods.gravity.common import (
     BIG,
     Weights,
@@ -95,7 +96,7 @@ def _feet(x: np.ndarray, pieces: list[np.ndarray], closed: list[bool], step: flo
         samples.append(points_at(yy, a, s))
         pid.append(np.full(len(a), i))
         arc.append(a)
-    dist, j = cKDTree(np.vstack(samples)).query(x, workers=-1)
+    dist, j = cKDTree(np.vstack(samples)).query(x, workers=query_workers(len(x), 1))
     return np.concatenate(pid)[j], np.concatenate(arc)[j], dist
 
 

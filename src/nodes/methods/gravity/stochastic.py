@@ -12,6 +12,7 @@ from scipy.spatial import cKDTree
 
 from curveflow.graph.errors import InputError
 from curveflow.nodes.geometry import as_coords, ball_count, spaced_subset
+from curveflow.nodes.geometry.neighbourhood import query_workers
 from curveflow.nodes.methods.gravity.common import (
     BIG,
     Weights,
@@ -65,16 +66,16 @@ def _quad_fit(rel: np.ndarray, w: np.ndarray, t: np.ndarray, scale: float
     un = u / scale
     a = np.stack([np.ones_like(un), un, un * un], axis=2)  # (m, k, 3)
     aw = a * w[:, :, None]
-    m_ = np.einsum("mki,mkj->mij", aw, a) + 1e-9 * np.eye(3)
-    coef = np.linalg.solve(m_, np.einsum("mki,mkd->mid", aw, vn))
-    return coef, vn - np.einsum("mki,mid->mkd", a, coef)
+    m_ = aw.swapaxes(1, 2) @ a + 1e-9 * np.eye(3)
+    coef = np.linalg.solve(m_, aw.swapaxes(1, 2) @ vn)
+    return coef, vn - a @ coef
 
 
 def _principal(rel: np.ndarray, w: np.ndarray) -> np.ndarray:
     """(m, d) weighted principal directions of the (m, k, d) neighbourhoods."""
     mu = np.einsum("mk,mkd->md", w, rel) / np.maximum(w.sum(axis=1), 1e-300)[:, None]
     dm = rel - mu[:, None, :]
-    return np.linalg.eigh(np.einsum("mki,mkj->mij", dm * w[:, :, None], dm))[1][:, :, -1]
+    return np.linalg.eigh((dm * w[:, :, None]).swapaxes(1, 2) @ dm)[1][:, :, -1]
 
 
 def _local_fit(tree: cKDTree, pool: np.ndarray, pw: np.ndarray | None, centres: np.ndarray,
@@ -102,7 +103,8 @@ def _local_fit(tree: cKDTree, pool: np.ndarray, pw: np.ndarray | None, centres: 
                     np.concatenate([p.counts for p in parts]),
                     None if cov[0] is None else np.concatenate(cov))
     k = min(k_max, tree.n)
-    dist, idx = tree.query(centres, k=k, distance_upper_bound=radius, workers=-1)
+    dist, idx = tree.query(centres, k=k, distance_upper_bound=radius,
+                           workers=query_workers(len(centres), k))
     dist, idx = dist.reshape(len(centres), k), idx.reshape(len(centres), k)
     valid = np.isfinite(dist)
     rel = pool[np.where(valid, idx, 0)] - centres[:, None, :]
@@ -124,7 +126,7 @@ def _local_fit(tree: cKDTree, pool: np.ndarray, pw: np.ndarray | None, centres: 
         ok = counts >= 6
         along = np.einsum("md,md->m", dv, tangents)
         dv[ok] = coef[ok, 0, :] + along[ok, None] * tangents[ok]
-        rescov = np.einsum("mki,mkj->mij", res * w[:, :, None], res)
+        rescov = (res * w[:, :, None]).swapaxes(1, 2) @ res
         rescov /= np.maximum(wsum - 3.0, 1.0)[:, None, None]  # 3 fitted coefficients
     if normal_only and tangents is not None:
         dv = dv - tangents * np.einsum("md,md->m", dv, tangents)[:, None]
@@ -148,7 +150,8 @@ def _density_shift(y: np.ndarray, rescov: np.ndarray, radius: float) -> np.ndarr
     """
     tree = cKDTree(y)
     k = min(96, len(y))
-    dist, idx = tree.query(y, k=k, distance_upper_bound=2.0 * radius, workers=-1)
+    dist, idx = tree.query(y, k=k, distance_upper_bound=2.0 * radius,
+                           workers=query_workers(len(y), k))
     dist, idx = dist.reshape(len(y), k), idx.reshape(len(y), k)
     w = np.isfinite(dist).astype(np.float64)
     rel = y[np.where(w > 0, idx, 0)] - y[:, None, :]
