@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -31,6 +32,13 @@ def _rot(theta: float) -> np.ndarray:
     return np.array([[c, -s], [s, c]])
 
 
+def _row_norm(v: np.ndarray) -> np.ndarray:
+    """(m,) Euclidean norms of the rows of v (m, 2): the arithmetic of
+    ``np.linalg.norm(v, axis=1)``, bit for bit, without its dispatch (the chain fit calls
+    it some 10⁵ times)."""
+    return np.sqrt(np.add.reduce(v * v, axis=1))
+
+
 def _clamped_foot(piece: Any, pts: np.ndarray, rel: np.ndarray, d_in: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray]:
     """Fractions and distances of the nearest points of an angular piece (an arc or
@@ -40,8 +48,8 @@ def _clamped_foot(piece: Any, pts: np.ndarray, rel: np.ndarray, d_in: np.ndarray
     itself, outside it the nearer end point."""
     span = abs(piece.sweep)
     inside = rel <= span
-    d0 = np.linalg.norm(pts - piece.start, axis=1)
-    d1 = np.linalg.norm(pts - piece.end, axis=1)
+    d0 = _row_norm(pts - piece.start)
+    d1 = _row_norm(pts - piece.end)
     f = np.where(inside, rel / max(span, 1e-300), np.where(d1 < d0, 1.0, 0.0))
     return f, np.where(inside, d_in, np.minimum(d0, d1))
 
@@ -79,7 +87,7 @@ class Line:
         """Fractions (m,) of the nearest points of the segment and distances (m,)."""
         d = self.end - self.start
         f = np.clip((pts - self.start) @ d / max(float(d @ d), 1e-300), 0.0, 1.0)
-        return f, np.linalg.norm(pts - self.point(f), axis=1)
+        return f, _row_norm(pts - self.point(f))
 
     def reversed(self) -> Line:
         return Line(self.end, self.start, self.stderr)
@@ -107,11 +115,13 @@ class Arc:
         for name in ("radius", "start_angle", "sweep"):
             object.__setattr__(self, name, float(getattr(self, name)))
 
-    @property
+    # the ends are read many times per chain evaluation: computed once (a frozen
+    # instance never changes; cached_property writes to the instance's __dict__)
+    @cached_property
     def start(self) -> np.ndarray:
         return self.point(np.array([0.0]))[0]
 
-    @property
+    @cached_property
     def end(self) -> np.ndarray:
         return self.point(np.array([1.0]))[0]
 
@@ -125,7 +135,9 @@ class Arc:
 
     def point(self, f: np.ndarray) -> np.ndarray:
         a = self.start_angle + np.asarray(f, dtype=np.float64).reshape(-1) * self.sweep
-        return self.centre + self.radius * np.column_stack([np.cos(a), np.sin(a)])
+        cs = np.empty((len(a), 2))
+        cs[:, 0], cs[:, 1] = np.cos(a), np.sin(a)
+        return self.centre + self.radius * cs
 
     def tangent(self, f: np.ndarray) -> np.ndarray:
         a = self.start_angle + np.asarray(f, dtype=np.float64).reshape(-1) * self.sweep
@@ -139,7 +151,7 @@ class Arc:
         q = pts - self.centre
         ang = np.arctan2(q[:, 1], q[:, 0])
         rel = np.mod((ang - self.start_angle) * np.sign(self.sweep or 1.0), _TAU)
-        return _clamped_foot(self, pts, rel, np.abs(np.linalg.norm(q, axis=1) - self.radius))
+        return _clamped_foot(self, pts, rel, np.abs(_row_norm(q) - self.radius))
 
     def reversed(self) -> Arc:
         return Arc(self.centre, self.radius, self.end_angle, -self.sweep, self.stderr)
@@ -173,11 +185,11 @@ class EllipseArc:
         for name in ("a", "b", "rotation", "start_param", "sweep"):
             object.__setattr__(self, name, float(getattr(self, name)))
 
-    @property
+    @cached_property
     def start(self) -> np.ndarray:
         return self.point(np.array([0.0]))[0]
 
-    @property
+    @cached_property
     def end(self) -> np.ndarray:
         return self.point(np.array([1.0]))[0]
 
