@@ -124,25 +124,27 @@ def _layout(spec: ChainSpec) -> list[tuple[int | None, int]]:
 
 
 def _pen_states(spec: ChainSpec, beta: np.ndarray
-                ) -> tuple[list[Piece], list[tuple[np.ndarray, float]], float]:
-    """Pieces, the pen state (start point, heading) each is drawn from, final heading."""
+                ) -> tuple[list[Piece], list[tuple[np.ndarray, float]], list[float]]:
+    """Pieces, the pen state (start point, heading) each is drawn from, and the
+    heading at each piece's end (the last one: the chain's final heading)."""
     p = np.array(beta[:2], dtype=np.float64)
     h = float(beta[2])
-    pieces, states = [], []
+    pieces, states, ends = [], [], []
     for kind, (turn, at) in zip(spec.kinds, _layout(spec)):
         if turn is not None:
             h += float(beta[turn])
         states.append((p, h))
         piece, h = _draw(kind, p, h, beta[at:at + SIZE[kind]])
         pieces.append(piece)
+        ends.append(h)
         p = piece.end
-    return pieces, states, h
+    return pieces, states, ends
 
 
 def build_pieces(spec: ChainSpec, beta: np.ndarray) -> tuple[list[Piece], float]:
     """The pieces drawn by parameters ``beta`` and the final heading."""
-    pieces, _, h = _pen_states(spec, beta)
-    return pieces, h
+    pieces, _, ends = _pen_states(spec, beta)
+    return pieces, ends[-1]
 
 
 def chain_distances(pieces: Sequence[Piece], pts: np.ndarray) -> np.ndarray:
@@ -212,6 +214,9 @@ class _Problem:
         self.pts, self.spec, self.scale, self.size = pts, spec, scale, size
         self._key: bytes | None = None
         self._which: np.ndarray | None = None
+        # the pen states and end headings of the pieces last drawn (for self._key)
+        self._states: list[tuple[np.ndarray, float]] = []
+        self._ends: list[float] = []
 
     def _feet(self, beta: np.ndarray):
         """Pieces, final heading, and per point: nearest piece, its fraction, distance.
@@ -220,7 +225,8 @@ class _Problem:
         evaluations)."""
         key = beta.tobytes()
         if key != self._key:
-            pieces, h_end = build_pieces(self.spec, beta)
+            pieces, self._states, self._ends = _pen_states(self.spec, beta)
+            h_end = self._ends[-1]
             n = len(self.pts)
             dist = np.full((len(pieces), n), np.inf)
             frac = np.zeros((len(pieces), n))
@@ -259,7 +265,7 @@ class _Problem:
     def jacobian(self, beta: np.ndarray) -> np.ndarray:
         pieces, h_end, which, frac, d = self._feet(beta)
         spec, n, m = self.spec, len(self.pts), len(beta)
-        _, states, _ = _pen_states(spec, beta)
+        states = self._states  # those of the pieces _feet drew from this beta
         q0 = self._points(pieces, which, frac)
         nrm = (self.pts - q0) / np.maximum(d, 1e-300)[:, None]
         jac = np.zeros((n + (4 if spec.closed else 2) - (spec.closed and spec.seam_corner), m))
@@ -275,7 +281,7 @@ class _Problem:
                 motion[turn] = (k, np.zeros(2), 1.0, p)
             own = np.flatnonzero(which == k)
             f_own, n_own = frac[own], nrm[own]
-            base, h0 = _draw(kind, p, h, beta[at:at + SIZE[kind]])
+            base, h0 = pieces[k], self._ends[k]  # _draw(kind, p, h, beta[at:…])
             q_base = base.point(f_own)
             for j in range(at, at + SIZE[kind]):
                 step = 1e-7 * (abs(beta[j]) + self.size[j])

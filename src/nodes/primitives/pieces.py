@@ -281,7 +281,8 @@ def ellipse_foot(loc: np.ndarray, a: float, b: float, iterations: int = 64
     r₁ = 1) where s is the unique root of G(s) = Σ (r_i z_i / (s + r_i))² − 1 on
     [z₁ − 1, ‖(r₀ z₀, z₁)‖ − 1] (z_i = y_i / e_i). G is convex and decreasing there, so
     Newton's method from the left end rises monotonically to the root (Eberly bisects;
-    Newton needs ≈ 5–10 steps instead of 64). Points on an axis are handled in
+    Newton needs ≈ 5–10 steps instead of 64; it stops when no iterate moves by more
+    than 10⁻¹⁵ of itself). Points on an axis are handled in
     closed form.
     """
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -310,8 +311,14 @@ def _ellipse_foot(loc: np.ndarray, a: float, b: float, iterations: int
         gs = a0 * a0 + a1 * a1 - 1.0
         slope = -2.0 * (a0 * a0 / (s + r0) + a1 * a1 / (s + r1))
         step = np.where(slope < 0, -gs / np.where(slope < 0, slope, -1.0), 0.0)
-        s = np.minimum(s + np.maximum(step, 0.0), hi)
-        if not (np.abs(step) > 1e-15 * (1.0 + np.abs(s))).any():
+        s_new = np.minimum(s + np.maximum(step, 0.0), hi)
+        # converged when no iterate moves: at the root round-off makes some steps a
+        # few 1e-15 *negative*, which the monotone update ignores — tested on the
+        # step itself, those rows kept all 64 iterations going (measured: 932 of
+        # 2,158 calls in a chain search, against 6–11 iterations for the others)
+        moved = np.abs(s_new - s) > 1e-15 * (1.0 + np.abs(s_new))
+        s = s_new
+        if not moved.any():
             break
     gen = (y1 > 0) & (y0 > 0)
     x0[gen] = (r0 * y0 / (s + r0))[gen]
