@@ -122,6 +122,30 @@ def test_a_rival_that_fits_far_better_stops_the_search_before_it_starts() -> Non
                        depth=depth)
 
 
+def test_a_first_chain_that_folds_back_unmended_is_given_up(monkeypatch) -> None:
+    # a chain covering the noise band twice (two long lines meeting far off: measured
+    # on the worn cornice at σ = 0.03) fits better than any plausible mend, so the
+    # search can only return it: with a rival, fit_primitives gives up before the
+    # search unless dropping a piece mends it
+    from curveflow.nodes.geometry import polyline_distance
+    from curveflow.nodes.primitives import select
+    from curveflow.nodes.primitives.select import FoldsBack
+
+    sigma = 0.005
+    s = arch_sample("semicircular", n=600, sigma=sigma, seed=14)
+    d_true = polyline_distance(s.xyz, [s.reference])
+    first = len(select.robust_segmentation(s.xyz, sigma, ("line", "arc")).segments)
+    assert first >= 3  # an inner piece to drop
+    monkeypatch.setattr(select._Search, "plausible", lambda self, fit: False)
+    with pytest.raises(FoldsBack, match="folds back"):
+        fit_primitives(s.xyz, sigma, rival=d_true)
+    assert fit_primitives(s.xyz, sigma).pieces  # no rival: no giving up
+    # implausible only as segmented: a drop mends it, and the search runs
+    monkeypatch.setattr(select._Search, "plausible",
+                        lambda self, fit: len(fit.spec.kinds) != first)
+    assert fit_primitives(s.xyz, sigma, rival=d_true).pieces
+
+
 def test_a_section_rising_out_of_its_plane_is_told_from_a_thick_one() -> None:
     from curveflow.nodes.primitives.select import LeavesItsPlane, plane_departure
 

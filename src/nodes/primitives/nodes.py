@@ -20,8 +20,8 @@ Choices (the paper leaves them open):
   compared with, a branch is given up — skipped, with the reason in the report, no
   error — when its 3D points leave their plane systematically
   (:func:`~curveflow.nodes.primitives.select.plane_departure`), are not planar within
-  the noise, or when the first chain already fits worse than the rival
-  (:func:`~curveflow.nodes.primitives.select.fit_primitives`).
+  the noise, or when the first chain already fits worse than the rival or folds back
+  over the points unmended (:func:`~curveflow.nodes.primitives.select.fit_primitives`).
 - **Closed** sequences are fitted as one open chain from the seam (the chain's two ends
   meet within the noise but are not tied); the report says so.
 """

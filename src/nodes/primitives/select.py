@@ -14,7 +14,9 @@ p the chain's free parameters, n the points fitted — the inliers only):
    a corner at every joint (:func:`~curveflow.nodes.primitives.chain.fit_chain`);
    points farther than 4σ̂ from it are left out from then on; given a ``rival`` (the
    free-form curve auto.fit will compare the chain with), the fit gives up here when
-   this most flexible chain already fails the form test against it;
+   this most flexible chain already fails the form test against it, or when it folds
+   back over the points (:meth:`_Search.plausible`) and dropping a piece does not
+   mend it;
 3. joints: a corner is made smooth (tangent-continuous), or an arc a line, when the
    nested chain's BIC is lower — a likelihood-ratio test whose price is ln n per
    parameter; tried in the order of the Wald statistics (Δh / se)² or (κ / se)²,
@@ -57,8 +59,8 @@ from curveflow.nodes.primitives.pieces import Arc, EllipseArc, Line, Piece
 from curveflow.nodes.primitives.robust import robust_segmentation
 from curveflow.nodes.primitives.segment import MIN_PIECE_SIGMAS, sequence_length
 
-__all__ = ["KINDS", "GaveUp", "LeavesItsPlane", "PrimitiveFit", "RivalFitsBetter",
-           "TooManyPieces", "fit_primitives", "plane_departure"]
+__all__ = ["KINDS", "FoldsBack", "GaveUp", "LeavesItsPlane", "PrimitiveFit",
+           "RivalFitsBetter", "TooManyPieces", "fit_primitives", "plane_departure"]
 
 KINDS = ("line", "arc", "ellipse")
 MIN_POINTS = 8  # the fewest points of a piece
@@ -120,6 +122,18 @@ def plane_departure(depth: np.ndarray) -> tuple[float, float, int]:
     means = z[: b * w].reshape(b, w).mean(axis=1)
     ratio = float(w * np.mean(means**2) / max(float(np.mean(z**2)), 1e-300))
     return ratio, float(1.0 + 3.0 * np.sqrt(2.0 / max(b, 1))), b
+
+
+class FoldsBack(GaveUp):
+    """The first chain folds back over the points and no dropped piece mends it."""
+
+    def __init__(self, lengths: Sequence[float]):
+        super().__init__(f"the first chain of primitives folds back over the points (pieces "
+                         f"{', '.join(f'{v:.3g}' for v in lengths)} long: one sweeps a "
+                         "full turn, is tighter than the noise or runs beyond the stretch "
+                         "of points it is nearest to) and dropping a piece does not mend "
+                         "it: not a model of the section")
+        self.lengths = tuple(lengths)
 
 
 class RivalFitsBetter(GaveUp):
@@ -492,6 +506,18 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
         (:func:`~curveflow.nodes.primitives.choose.residual_test`) against it on the
         search points. The search then only trades residual for fewer parameters (the
         bends and splits it may add are rare and small), so it would not pass either.
+        Raise :class:`FoldsBack` when that chain, refitted to the points within 4σ̂ of
+        it, folds back over them (``_Search.plausible``: two long lines meeting far
+        off, a loop) and no dropped piece mends it: the search accepts only plausible
+        chains, and one that covers the noise band twice fits it better than any
+        plausible mend, so the search would return it unchanged, a chain
+        ``fit.choose_form`` turns down for the curve it draws where there are no
+        points. Measured: on the worn cornice at σ = 0.03 (1,500 and 5,000 points,
+        outliers) the first chains were 39 and 121 long where the points sample 1.6
+        and 1.5 and the search made no move (auto.fit 4.2 and 4.6 s, now 1.7 and
+        2.1 s, same curves; load ≈ 3); on 120 arch sections (seeds 9000,
+        33000 at 600 points, 34000 at 1,500, 10 types × σ 0.5/1 % × 0/3 % outliers)
+        it gave up on one whose chain the comparison had turned down anyway.
     depth : (n,) offsets of the points from the plane ``xy`` was projected to (3D
         input; None: zeros): a point's distance to the planar chain is √(d² + depth²),
         the distance the form test measures. With a ``rival``, raise
@@ -552,6 +578,13 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
                       f"first of all the points: {robust.first} pieces), "
                       f"{int((~keep).sum())} beyond {_TRIM:g}σ̂ of the first chain")
     cur = _refit(pts, kk, [True] * (len(kk) - 1), first.pieces, sigma)
+    if rival is not None and not search.plausible(cur):
+        # every move of the search keeps the chain plausible, and a chain that covers
+        # the band twice fits it better than any plausible mend: from here the search
+        # would return this chain, which no comparison should use
+        cur, _ = search.drops(cur, force=True)
+        if not search.plausible(cur):
+            raise FoldsBack([p.length for p in cur.pieces])
     for _ in range(max_rounds):
         if not search.plausible(cur):
             cur, moved = search.drops(cur, force=True)
