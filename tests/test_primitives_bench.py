@@ -63,7 +63,8 @@ def _free_rows() -> list[dict]:
     "variable_density/2D σ=0.003 (primitives chosen: d%/coverage 38.3/38.7 against "
     "SciPy's 47.0/41.5, −8.7/−2.8); speed-up median 2.7× (not asserted); the same "
     "scores after fit.primitives' rival (give up on sections leaving their plane or "
-    "whose first chain fits worse), 3.7× at load 5–7"))
+    "whose first chain fits worse), 3.7× at load 5–7; 2026-12-17 after the chain fit's "
+    "speed-ups (bdab33b, 2100dd2) the same scores, speed-up median 4.8× (load ≈ 3)"))
 def test_accurate_beats_the_automatic_smoothing_spline_on_free_form_sections() -> None:
     # the target (issue 12, item 6): +2 points of d% and of coverage% on average, never
     # more than 1 point below on any section (its 5× speed is measured by the benchmark,
