@@ -94,6 +94,47 @@ def test_scattered_outliers_are_found_and_inliers_kept(kind, dim):
     assert (flagged & ~truth).sum() <= 0.005 * (~truth).sum()
 
 
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_the_sparse_tips_of_ordered_sections_are_no_outliers(dim):
+    # at 400 points (density ratio 10) the sparse end has about one point per skeleton
+    # voxel, so the skeleton has no vertex there and the distance test flagged it
+    # (20 and 21 of these 2000 clean points before); in an ordered section those
+    # points continue their sequence neighbours' line and spacing: they are its end
+    from curveflow.nodes.preprocess.order import order_points
+
+    flagged = kept_unordered = 0
+    for seed in range(76200, 76205):
+        pts, _ = synth_cloud("variable_density", dim=dim, n=400, noise=0.003, seed=seed)
+        x = pts.xyz[order_points(pts.xyz)[0]]
+        a = analyze_cloud(x, stored_ordered=True)
+        assert a.organised
+        flagged += int((~a.inliers).sum())
+        shuffled = analyze_cloud(x[np.random.default_rng(seed).permutation(len(x))])
+        kept_unordered += int(shuffled.inliers.sum())
+    assert flagged <= 8  # measured 2 (2D) and 7 (3D) of 2000
+    assert kept_unordered < 2000 - flagged  # the rule needs the order
+
+
+@pytest.mark.parametrize("kind", ["open", "closed", "variable_density"])
+@pytest.mark.parametrize("dim", [2, 3])
+def test_an_ordered_section_still_loses_its_outliers(kind, dim):
+    # outliers stored in sequence lie off their neighbours' line, and where the
+    # skeleton has support its distance test stands
+    from curveflow.nodes.geometry import polyline_distance
+    from curveflow.nodes.preprocess.order import order_points
+
+    pts, ref = synth_cloud(kind, dim=dim, n=2000, noise=0.01, outliers=0.05, seed=76020)
+    idx, _ = order_points(pts.xyz)
+    x, truth = pts.xyz[idx], pts.attributes["outlier"][idx]
+    far = truth & (polyline_distance(x, list(ref.branches)) > 0.1)
+    a = analyze_cloud(x, stored_ordered=True)
+    assert a.organised
+    flagged = ~a.inliers
+    assert (flagged & far).sum() >= 0.8 * far.sum()
+    assert (flagged & ~truth).sum() <= 0.005 * (~truth).sum()
+
+
 _rng = np.random.default_rng(1)
 NOT_CURVES = {
     "square blob": _rng.uniform(0, 1, (3000, 2)),

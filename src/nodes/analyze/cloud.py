@@ -109,6 +109,9 @@ MIN_POINTS = 10
 _FAR_SIGMAS = 6.0  # a point farther than max(6 σ̂, 2 R) from the skeleton is an outlier
 _FAR_RADII = 2.0
 _BAND_SIGMAS = 3.0  # a stretch the skeleton lost: a band of neighbours ≤ 3 σ̂ wide
+_SEQ_K = 4  # an ordered point is checked against 4 kept sequence neighbours each side
+_SEQ_STEP = 3.0  # …and may be ≤ 3 × their median step from the nearest of them
+_SEQ_PASSES = 4  # rescued points support the next ones, ≤ 4 passes
 _PLANAR_SIGMAS = 2.0
 _PLANAR_EXTENT = 0.005
 DENSITY_CV = 0.35
@@ -294,6 +297,50 @@ def _on_lost_stretch(q: np.ndarray, pool: np.ndarray, edges: list[np.ndarray], f
     return line
 
 
+def _continues_sequence(x: np.ndarray, keep: np.ndarray, cand: np.ndarray, far: float,
+                        cell: float, closed: bool) -> np.ndarray:
+    """(c,) mask of the candidates ``cand`` (indices into ``x``, the points in their
+    stored order) that continue the ordered sequence of the kept points ``keep`` ((n,)
+    bool): their _SEQ_K kept sequence neighbours on each side (2·_SEQ_K on one side
+    at an end of an open sequence; wrapped round on a loop) form a band (√(λ₁/λ₂) ≥
+    ELONGATION, √λ₂ ≤ ``far``: they are inliers, within ``far`` of the skeleton, so
+    only their line is asked for — over 2·_SEQ_K sparse points a curved stretch is
+    wider than 3σ̂) along a sparse stretch (their median step ≥ ``cell``, the
+    skeleton's voxel size h = R/2: about one point per voxel, where the skeleton's
+    support rule — ≥ 3 points within R — fails), the candidate lies within ``far`` of
+    the band's line, and
+    its step to the nearest of them is at most _SEQ_STEP × the median step between
+    consecutive ones (the spacing of the stretch it continues; the median, as a kept
+    point may be an outlier within ``far`` of the skeleton).
+
+    In an ordered section the order itself says where the curve runs: a sparse tip the
+    skeleton lost (its voxels lack support) is the section's end, and its points follow
+    their sequence neighbours' line and spacing. An outlier stored in sequence lies
+    off that line (farther than ``far`` from the curve where its foot falls), and one
+    stored past an end of the section (beyond the curve along its tangent) leaves a step
+    several times the spacing. Where the skeleton has support, its distance test
+    stands: a kept outlier within ``far`` of it must not vouch for its neighbour."""
+    kept = np.flatnonzero(keep)
+    k2 = 2 * _SEQ_K
+    if not len(cand) or len(kept) < k2 + 1:
+        return np.zeros(len(cand), bool)
+    pos = np.searchsorted(kept, cand)
+    off = np.arange(k2) - _SEQ_K
+    if closed:
+        j = (pos[:, None] + off) % len(kept)
+    else:
+        j = np.clip(pos - _SEQ_K, 0, len(kept) - k2)[:, None] + np.arange(k2)
+    nb = x[kept[j]]
+    mu, lam, v = pca(nb)
+    t = v[:, :, 0]
+    rel = x[cand] - mu
+    dist = np.linalg.norm(rel - np.einsum("qd,qd->q", rel, t)[:, None] * t, axis=1)
+    step = np.median(np.linalg.norm(np.diff(nb, axis=1), axis=2), axis=1)
+    near = np.linalg.norm(nb - x[cand][:, None, :], axis=2).min(axis=1)
+    band = (lam[:, 0] >= ELONGATION**2 * lam[:, 1]) & (lam[:, 1] <= far**2)
+    return band & (step >= cell) & (dist <= far) & (near <= _SEQ_STEP * step)
+
+
 def _no_curve_scale(scale: CloudScale, d: int) -> str:
     e = max(scale.elongation)
     if d == 3 and max(scale.flatness) >= ELONGATION:
@@ -447,10 +494,20 @@ def _analyze(x: np.ndarray, stored_ordered: bool | None, seed: int,
     inliers = f["inliers"] & (polyline_distance(x, list(sk.edges)) <= far)
     lost = np.flatnonzero(f["inliers"] & ~inliers)
     inliers[lost] = _on_lost_stretch(x[lost], xi, list(sk.edges), far, sigma)
+    org = organisation(x[inliers], sk.paths[0], sk.closed, f["resolution"], sigma, sk.length)
+    if org.organised:
+        # the order says where the curve runs: rescue, from the kept points outward,
+        # the flagged points that continue their sequence neighbours
+        for _ in range(_SEQ_PASSES):
+            lost = np.flatnonzero(~inliers)
+            back = _continues_sequence(x, inliers, lost, far, sk.cell, sk.closed)
+            if not back.any():
+                break
+            inliers[lost[back]] = True
+        org = organisation(x[inliers], sk.paths[0], sk.closed, f["resolution"], sigma,
+                           sk.length)
     f.update(inliers=inliers, outlier_fraction=float(1.0 - inliers.mean()),
-             outlier_distance=far)
-    f["organisation"] = organisation(x[inliers], sk.paths[0], sk.closed, f["resolution"],
-                                     sigma, sk.length)
+             outlier_distance=far, organisation=org)
     return CloudAnalysis(**f, is_curve=True, features=_features(sk, prof))
 
 
