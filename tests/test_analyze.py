@@ -116,6 +116,29 @@ def test_the_sparse_tips_of_ordered_sections_are_no_outliers(dim):
     assert kept_unordered < 2000 - flagged  # the rule needs the order
 
 
+@pytest.mark.parametrize(("dim", "seed"), [(2, 76525), (3, 76537)])
+def test_an_ordered_loop_the_skeleton_broke_is_closed(dim, seed):
+    # at 400 points a Poisson gap of the sampling breaks the skeleton (its leaves
+    # farther apart than the loop test's reach; read as open / smooth joints before),
+    # but the stored order steps across the gap
+    from curveflow.nodes.preprocess.order import order_points
+
+    pts, _ = synth_cloud("closed", dim=dim, n=400, noise=0.003, seed=seed)
+    x = pts.xyz[order_points(pts.xyz)[0]]
+    assert analyze_cloud(x, stored_ordered=True).distribution == "closed"
+
+
+@pytest.mark.parametrize("kind", ["open", "smooth_joints", "variable_density"])
+@pytest.mark.parametrize("dim", [2, 3])
+def test_an_ordered_open_section_is_not_closed_by_its_order(kind, dim):
+    from curveflow.nodes.preprocess.order import order_points
+
+    for seed in (76540, 76541):
+        pts, _ = synth_cloud(kind, dim=dim, n=400, noise=0.003, seed=seed)
+        x = pts.xyz[order_points(pts.xyz)[0]]
+        assert not analyze_cloud(x, stored_ordered=True).closed
+
+
 @pytest.mark.parametrize("kind", ["open", "closed", "variable_density"])
 @pytest.mark.parametrize("dim", [2, 3])
 def test_an_ordered_section_still_loses_its_outliers(kind, dim):

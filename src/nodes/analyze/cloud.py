@@ -22,11 +22,19 @@ Pipeline (choices the paper leaves open, all made here):
    error at ends and junctions — unless the point lies on a stretch the skeleton lost
    (its neighbours a band ≤ 3σ̂ wide, itself off the skeleton, the point on its line:
    the sparse end of a variable-density curve, where the skeleton's voxels lack
-   support). Measured over 216 synthetic clouds
+   support). In an ordered section (step 9 finds the stored order organised) a
+   flagged point is kept when it continues its kept sequence neighbours along a
+   sparse stretch — their line within T, their median step ≥ h, its own step ≤ 3 ×
+   theirs (:func:`_continues_sequence`): the order says the sparse tip is the
+   section's end. Measured over 216 synthetic clouds
    (``python benchmarks/sweep_outliers.py``, 2026-12-16): 81.0 % of the outliers
    farther than max(0.1, 6σ) from the true curve are found (82.5 % without the
    lost-stretch exception), against 11 % by (a) alone; 0.012 % of the inliers are
-   flagged (0.018 % without it).
+   flagged (0.018 % without it). The same clouds put in curve order
+   (``preprocess.order``, seeds 7 and 76001): 87.8 % and 85.6 % found, 0.009 % and
+   0.013 % of the inliers flagged (88.4 %, 86.0 %, 0.026 %, 0.026 % without the
+   sequence rule: it keeps ~0.5 % of the far outliers, those within T of their kept
+   neighbours' line where kept outliers make the stretch look sparse).
 2. **local scale** — kNN neighbourhoods of k = 8, 12, 16, … points around 400 sample
    points; the smallest k whose median elongation √(λ₁/λ₂) ≥ 2.5 is the *curve scale*
    k* (λ from the neighbours within 5 × the median distance of the principal line, so
@@ -44,7 +52,10 @@ Pipeline (choices the paper leaves open, all made here):
    max(1.5 R, 0.03 L) pruned (L = tree length).
 5. **topology** — junctions: tree nodes of degree ≥ 3 merged within 2R; *branching*
    when ≥ 1 junction remains. Loops: two leaves within g = max(3h, 2R) of each other but
-   ≥ max(3g, L/2) apart along the tree; *closed* when the main path is such a loop.
+   ≥ max(3g, L/2) apart along the tree; *closed* when the main path is such a loop,
+   or, in an ordered section, when two consecutive points step across the gap between
+   the main path's ends (:func:`_closed_by_order`: a sparse loop's skeleton breaks at
+   a sampling gap wider than g).
 6. **main path** — the tree diameter (or the loop), resampled at spacing R/4; at the
    corner scale a = clip(3R, 0.05 ℓ, 0.12 ℓ) (ℓ the path length) the corner angle θ
    between the side chords [s − a, s − R] and [s + R, s + a]. A *corner* is a peak
@@ -76,7 +87,7 @@ from __future__ import annotations
 import hashlib
 import threading
 from collections import OrderedDict
-from dataclasses import dataclass, field, fields, is_dataclass
+from dataclasses import dataclass, field, fields, is_dataclass, replace
 from functools import cached_property
 from typing import Any
 
@@ -100,7 +111,13 @@ from curveflow.nodes.analyze.scale import (
     isolated_outliers,
 )
 from curveflow.nodes.analyze.skeleton import CloudSkeleton, cloud_skeleton
-from curveflow.nodes.geometry import as_coords, pca, polyline_distance, resolution
+from curveflow.nodes.geometry import (
+    as_coords,
+    pca,
+    polyline_distance,
+    project_to_polyline,
+    resolution,
+)
 
 __all__ = ["CloudAnalysis", "Plane", "analyze_cloud"]
 
@@ -341,6 +358,31 @@ def _continues_sequence(x: np.ndarray, keep: np.ndarray, cand: np.ndarray, far: 
     return band & (step >= cell) & (dist <= far) & (near <= _SEQ_STEP * step)
 
 
+def _closed_by_order(seq: np.ndarray, sk: CloudSkeleton, far: float) -> bool:
+    """Does the ordered sequence ``seq`` ((n, d), the inliers in their stored order)
+    close the open main path of ``sk`` into a loop?
+
+    The skeleton breaks where the sampling leaves a gap wider than its support (a
+    Poisson gap of a sparse loop), and its two leaves are then farther apart than the
+    loop test's reach. The order still crosses the gap: two consecutive points whose
+    feet lie within ``far`` of opposite ends of the path (s ≤ T and s ≥ L − T), no
+    farther apart than the path's ends are (+ 2T). An open curve's order runs from one
+    end to the other and never steps across. Only for a path without junctions whose
+    ends are within a quarter of its length (the organisation test's loop)."""
+    if sk.closed or sk.n_junctions or len(seq) < 3:
+        return False
+    main = sk.paths[0]
+    s, _ = project_to_polyline(seq, main)
+    total = float(np.linalg.norm(np.diff(main, axis=0), axis=1).sum())
+    gap = float(np.linalg.norm(main[-1] - main[0]))
+    if gap > 0.25 * total:
+        return False
+    lo, hi = s <= far, s >= total - far
+    jump = (lo[:-1] & hi[1:]) | (hi[:-1] & lo[1:])
+    step = np.linalg.norm(np.diff(seq, axis=0), axis=1)
+    return bool(np.any(jump & (step <= gap + 2.0 * far)))
+
+
 def _no_curve_scale(scale: CloudScale, d: int) -> str:
     e = max(scale.elongation)
     if d == 3 and max(scale.flatness) >= ELONGATION:
@@ -489,7 +531,6 @@ def _analyze(x: np.ndarray, stored_ordered: bool | None, seed: int,
     if sk.length < 4.0 * max(r, sigma):
         return CloudAnalysis(**f, reason=f"the skeleton is only {sk.length:.3g} long for a "
                              f"band {r:.3g} wide: a compact blob, not a curve")
-    prof = f["profile"] = path_profile(xi, sk.paths[0], sk.closed, r, sk.n_junctions > 0)
     far = max(_FAR_SIGMAS * sigma, _FAR_RADII * r)
     inliers = f["inliers"] & (polyline_distance(x, list(sk.edges)) <= far)
     lost = np.flatnonzero(f["inliers"] & ~inliers)
@@ -504,8 +545,11 @@ def _analyze(x: np.ndarray, stored_ordered: bool | None, seed: int,
             if not back.any():
                 break
             inliers[lost[back]] = True
+        if _closed_by_order(x[inliers], sk, far):
+            sk = f["skeleton"] = replace(sk, closed=True, n_loops=sk.n_loops + 1)
         org = organisation(x[inliers], sk.paths[0], sk.closed, f["resolution"], sigma,
                            sk.length)
+    prof = f["profile"] = path_profile(xi, sk.paths[0], sk.closed, r, sk.n_junctions > 0)
     f.update(inliers=inliers, outlier_fraction=float(1.0 - inliers.mean()),
              outlier_distance=far, organisation=org)
     return CloudAnalysis(**f, is_curve=True, features=_features(sk, prof))
