@@ -52,7 +52,7 @@ class TrendParams(Params):
     seed: int = Field(0, description="Random seed of the subsamples.")
 
 
-@node("method.trend", version="6",
+@node("method.trend", version="7",
       inputs={"points": Input(Points, "unordered 2D/3D cloud")},
       outputs={"skeleton": Output(Skeleton, "branches, junctions and ends; segments a "
                                   "bridge inferred are flagged (Skeleton.inferred)"),
@@ -64,7 +64,9 @@ def trend_node(params: TrendParams, points: Points) -> dict[str, Any]:
     branching or closed cloud along local trend directions, found as clusters of the
     neighbourhood projected onto a sphere around its mean."""
     t0 = time.perf_counter()
-    res = trend_skeleton(points.xyz, **params.model_dump())
+    # an ordered open section's first and last points are its ends (see trend_skeleton)
+    res = trend_skeleton(points.xyz, **params.model_dump(),
+                         ordered=bool(points.ordered and not points.closed))
     meta = provenance(points.meta, "method.trend")
     skel = Skeleton(res.nodes, res.branches, res.edges, points.frame, res.inferred_segments,
                     meta)

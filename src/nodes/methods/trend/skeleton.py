@@ -14,6 +14,7 @@ from curveflow.nodes.geometry import as_coords, resolution
 from curveflow.nodes.methods.trend.bridges import bridge_gaps
 from curveflow.nodes.methods.trend.junctions import refine_corners, refine_junctions
 from curveflow.nodes.methods.trend.network import branch_paths, clean
+from curveflow.nodes.methods.trend.ordered import ordered_branch
 from curveflow.nodes.methods.trend.prepared import prepared
 from curveflow.nodes.methods.trend.refinement import refine
 from curveflow.nodes.methods.trend.tolerances import _MIN_POINTS, _SEED_COUNT
@@ -138,6 +139,7 @@ def trend_skeleton(
     refine_iterations: int = 3,
     refine_points: int = 200_000,
     bridge: float = 0.0,
+    ordered: bool = False,
     seed: int = 0,
 ) -> TrendResult:
     """Trace the curve skeleton of an unordered 2D/3D cloud with the Trend method.
@@ -188,6 +190,10 @@ def trend_skeleton(
         that the modeller wants as one curve. The bridges are cubic Hermite curves that
         continue both ends' directions (:func:`bridge_gaps`); their lengths are listed
         in ``info["bridges"]`` because they are inferred, not measured.
+    ordered : ``xyz`` comes in curve order along one open section (the Points flag):
+        the traced pieces are chained in that order into one branch and its ends
+        prolonged to the first and last stored points
+        (:func:`~curveflow.nodes.methods.trend.ordered.ordered_branch`).
     seed : random seed of the subsamples.
 
     Returns
@@ -270,6 +276,8 @@ def trend_skeleton(
         cloud = full if len(full) <= refine_points else \
             full[np.sort(rng.choice(len(full), refine_points, replace=False))]
         V, paths = refine(cloud, V, paths, apex, r, refine_iterations)
+    if ordered:
+        V, paths = ordered_branch(V, paths, full, r)
     bridges: list[float] = []
     inferred = np.zeros(len(V), dtype=bool)
     if bridge > 0 and paths:

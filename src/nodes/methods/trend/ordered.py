@@ -1,0 +1,122 @@
+"""Trend on an ordered section: the stored order says the traced pieces are one curve
+and where its ends are.
+
+The tracer knows no order: where the density falls (the sparse stretch of a
+variable-density section, a Poisson gap at a few hundred points) it stops, seeds
+again beyond or not at all, and leaves several pieces or none; at a sparse tip its
+end extension stops at the last gap wider than the spacing it measures behind. When
+the points come in curve order along one open section (the Points ``ordered`` flag),
+the order settles both: :func:`ordered_branch` chains the pieces in sequence order into
+one branch, and carries each end on through the stored points beyond it (each
+projected onto the line of its neighbours over about r each side, advancing along the
+end direction), so the
+curve reaches the section's first and last points. The spline fitted to the skeleton
+afterwards smooths the joins.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from curveflow.nodes.geometry import arc_length, pca, points_at
+
+__all__ = ["ordered_branch"]
+
+
+
+def _chain(pieces: list[np.ndarray], seq: np.ndarray) -> np.ndarray:
+    """The open pieces (each (m_i, d)) as one polyline in sequence order.
+
+    Every vertex takes the stored position of its nearest sequence point; a piece is
+    turned to run with the order (its first vertex' position below its last's) and the
+    pieces are laid end to end by their first positions. A piece whose span of
+    positions lies inside another's (a short duplicate of a stretch) is dropped, and
+    where two pieces overlap the later one starts past the earlier one's last position.
+    Consecutive pieces are joined by a straight segment (the spline fitted to the
+    skeleton afterwards smooths it)."""
+    tree = cKDTree(seq)
+    spans = []
+    for P in pieces:
+        pos = tree.query(P)[1]
+        if pos[0] > pos[-1]:
+            P, pos = P[::-1], pos[::-1]
+        spans.append((int(pos[0]), int(pos[-1]), P, pos))
+    spans.sort(key=lambda sp: (sp[0], -sp[1]))
+    out: list[np.ndarray] = []
+    last = -1
+    for a, b, P, pos in spans:
+        if b <= last:
+            continue  # inside a piece already laid
+        out.append(P[pos > last] if a <= last else P)
+        last = b
+    return np.vstack([P for P in out if len(P)])
+
+
+def _tail(seq: np.ndarray, half: int) -> np.ndarray:
+    """The stored points ``seq`` ((m, d), in order) each projected onto the principal
+    line of the w = min(2·``half`` + 1, m) consecutive points around it (the window
+    shifted inside the sequence at its ends): the noise across the curve is averaged
+    out over w points, the position along it kept, so the last point stays the
+    section's end (a running mean would pull it in by ``half`` points)."""
+    m = len(seq)
+    if m < 3:
+        return seq
+    w = min(2 * half + 1, m)
+    first = np.clip(np.arange(m) - half, 0, m - w)
+    mu, _, v = pca(seq[first[:, None] + np.arange(w)])
+    t = v[:, :, 0]
+    return mu + np.einsum("md,md->m", seq - mu, t)[:, None] * t
+
+
+def _reach_ends(P: np.ndarray, seq: np.ndarray, reach: float) -> np.ndarray:
+    """``P`` (running with the order: P[0] near seq[0]) prolonged at each end e through
+    the stored points the trace did not reach — those beyond e's nearest sequence
+    point, when they run on more than ``reach`` ahead of e (else the trace's own end
+    extension stands: a few stray points of the noise band past it are no stretch) —,
+    smoothed over ``reach`` of their spacing along u either side (:func:`_tail`), each
+    kept when it advances along u beyond e and every point before it ((x − e)·u
+    above their running maximum, u the unit chord over P's last ``reach`` of arc):
+    the tail never folds back over the branch or zig-zags across the band."""
+    tree = cKDTree(seq)
+    for side in (0, 1):
+        Q = P[::-1] if side == 0 else P
+        arc = arc_length(Q)
+        e = Q[-1]
+        u = e - points_at(Q, max(arc[-1] - reach, 0.0), arc)[0]
+        nu = float(np.linalg.norm(u))
+        if nu == 0:
+            continue
+        u /= nu
+        pos = int(tree.query(e)[1])
+        rest = seq[:pos][::-1] if side == 0 else seq[pos + 1:]
+        if not len(rest):
+            continue
+        t = (rest - e) @ u
+        if t.max() <= reach:
+            continue  # the trace reached the end: its own end extension stands
+        spacing = (t.max() - min(t.min(), 0.0)) / len(rest)  # along the curve
+        tail = _tail(rest, max(1, round(reach / spacing)))
+        t = (tail - e) @ u
+        tail = tail[t > np.maximum.accumulate(np.concatenate([[0.0], t[:-1]]))]
+        Q = np.vstack([Q, tail])
+        P = Q[::-1] if side == 0 else Q
+    return P
+
+
+def ordered_branch(V: np.ndarray, paths: list[list[int]], seq: np.ndarray, r: float
+                   ) -> tuple[np.ndarray, list[list[int]]]:
+    """The traced skeleton (vertices ``V`` (k, d), ``paths`` of vertex ids) of an
+    ordered open section ``seq`` ((n, d), the cloud in stored curve order) as one
+    branch: its open pieces chained in sequence order (:func:`_chain`) and its ends
+    carried on through the stored points beyond them (:func:`_reach_ends`). A trace with
+    a junction or a loop (some vertex on three path ends, or a path that closes) is
+    returned as it is: the order of one section cannot place it."""
+    if not paths or len(seq) < 2:
+        return V, paths
+    ends = np.bincount(np.array([[p[0], p[-1]] for p in paths]).reshape(-1),
+                       minlength=len(V))
+    if any(p[0] == p[-1] for p in paths) or ends.max() > 2:
+        return V, paths
+    branch = _reach_ends(_chain([V[p] for p in paths if len(p) >= 2], seq), seq, r)
+    return branch, [list(range(len(branch)))]

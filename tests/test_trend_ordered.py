@@ -1,0 +1,94 @@
+"""Trend on an ordered section (methods/trend/ordered.py): the pieces chained in the
+stored order, the ends prolonged through the stored points the trace did not reach."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from curveflow.nodes.methods.trend import trend_skeleton
+from curveflow.nodes.methods.trend.ordered import ordered_branch
+from curveflow.nodes.methods.trend_nodes import trend_node
+from curveflow.nodes.preprocess.order import order_points
+from curveflow.nodes.synth.clouds import synth_cloud
+from curveflow.nodes.types import Points
+
+
+def _line(a: float, b: float, m: int = 11) -> np.ndarray:
+    return np.column_stack([np.linspace(a, b, m), np.zeros(m)])
+
+
+def test_pieces_are_chained_in_sequence_order_and_reach_the_ends():
+    seq = _line(0.0, 1.0, 201)
+    # three pieces out of order, one reversed, a short duplicate inside the first,
+    # the whole stopping 0.1 (2 r) short of both ends
+    pieces = [_line(0.10, 0.30), _line(0.70, 0.40), _line(0.75, 0.90), _line(0.15, 0.20, 4)]
+    V = np.vstack(pieces)
+    paths, k = [], 0
+    for P in pieces:
+        paths.append(list(range(k, k + len(P))))
+        k += len(P)
+    W, out = ordered_branch(V, paths, seq, r=0.05)
+    assert len(out) == 1
+    branch = W[out[0]]
+    assert np.all(np.diff(branch[:, 0]) > 0)  # one pass along the order
+    np.testing.assert_allclose(branch[[0, -1]], seq[[0, -1]], atol=1e-12)
+
+
+def test_the_untraced_stretch_comes_from_the_stored_points_without_folding_back():
+    rng = np.random.default_rng(76800)
+    noise = 0.002 * rng.standard_normal(201)
+    seq = _line(0.0, 1.0, 201) + np.column_stack([np.zeros(201), noise])
+    V = _line(-0.02, 0.5)  # past the first stored point: stays; 0.5 short: the points
+    W, out = ordered_branch(V, [list(range(len(V)))], seq, r=0.05)
+    branch = W[out[0]]
+    np.testing.assert_array_equal(branch[: len(V)], V)
+    tail = branch[len(V):]
+    assert np.all(np.diff(tail[:, 0]) > 0) and tail[-1, 0] >= 0.995  # advancing, to the end
+    # each stored point projected onto its neighbours' line: the noise averaged out
+    assert np.sqrt(np.mean(tail[:, 1] ** 2)) <= 0.5 * np.sqrt(np.mean(noise**2))
+
+
+def test_an_end_the_trace_reached_stays():
+    seq = _line(0.0, 1.0, 201)
+    V = _line(0.03, 0.97)  # short by less than r: the trace's own end extension stands
+    W, out = ordered_branch(V, [list(range(len(V)))], seq, r=0.05)
+    np.testing.assert_array_equal(W[out[0]], V)
+
+
+def test_a_junction_is_left_as_traced():
+    V = np.array([[0.0, 0.0], [0.5, 0.0], [1.0, 0.0], [0.5, 0.5]])
+    paths = [[0, 1], [1, 2], [1, 3]]
+    W, out = ordered_branch(V, paths, _line(0.0, 1.0), r=0.1)
+    assert out == paths and W is V
+
+
+@pytest.mark.parametrize(("dim", "n", "seed"), [(2, 400, 76703), (3, 400, 76715),
+                                                (2, 1500, 76704), (3, 1500, 76716)])
+def test_an_ordered_variable_density_section_is_one_branch_to_its_ends(dim, n, seed):
+    # σ = 0.003, density ratio 10: the tracer stops in the sparse stretch or short of
+    # the sparse tip (by 0.41, 0.13, 0.025, 0.045); the order gives the section as one
+    # curve through its stored points to its first and last ones
+    pts, _ = synth_cloud("variable_density", dim=dim, n=n, noise=0.003, density_ratio=10.0,
+                         seed=seed)
+    x = pts.xyz[order_points(pts.xyz)[0]]
+    res = trend_skeleton(x, ordered=True)
+    assert len(res.branches) == 1
+    ends = res.branches[0][[0, -1]]
+    gap = np.linalg.norm(ends[:, None] - x[[0, -1]][None], axis=2).min(axis=0)
+    free = trend_skeleton(x)
+    free_ends = np.vstack([b[[0, -1]] for b in free.branches])
+    short = np.linalg.norm(free_ends[:, None] - x[[0, -1]][None], axis=2).min(axis=0)
+    assert gap.max() <= 0.025, gap  # measured ≤ 0.024
+    assert np.all(gap <= short + 1e-12) and (short - gap).max() >= 0.015, (gap, short)
+
+
+def test_the_node_passes_the_order_of_an_open_section_only():
+    pts, _ = synth_cloud("variable_density", dim=2, n=400, noise=0.003, density_ratio=10.0,
+                         seed=76703)
+    x = pts.xyz[order_points(pts.xyz)[0]]
+    ordered = trend_node.run(trend_node.params(), points=Points(x, ordered=True))
+    free = trend_node.run(trend_node.params(), points=Points(x))
+    a, b = ordered["skeleton"].branches, free["skeleton"].branches
+    assert len(a) == 1
+    assert len(b) != 1 or not np.array_equal(a[0], b[0])
