@@ -64,7 +64,10 @@ def _free_rows() -> list[dict]:
     "SciPy's 47.0/41.5, −8.7/−2.8); speed-up median 2.7× (not asserted); the same "
     "scores after fit.primitives' rival (give up on sections leaving their plane or "
     "whose first chain fits worse), 3.7× at load 5–7; 2026-12-17 after the chain fit's "
-    "speed-ups (bdab33b, 2100dd2) the same scores, speed-up median 4.8× (load ≈ 3)"))
+    "speed-ups (bdab33b, 2100dd2) the same scores, speed-up median 4.8× (load ≈ 3); "
+    "after the ordered-section rules (058baa5..7648d9f) d% +29.3, coverage +17.7, the "
+    "same section −13.1/−2.9 (primitives 33.9/38.6 on the 4 sparse points now kept; "
+    "the free-form chain there 53.0/53.1, not chosen), 4.8× (load ≈ 2.5)"))
 def test_accurate_beats_the_automatic_smoothing_spline_on_free_form_sections() -> None:
     # the target (issue 12, item 6): +2 points of d% and of coverage% on average, never
     # more than 1 point below on any section (its 5× speed is measured by the benchmark,

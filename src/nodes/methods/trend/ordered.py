@@ -9,9 +9,8 @@ the points come in curve order along one open section (the Points ``ordered`` fl
 the order settles both: :func:`ordered_branch` chains the pieces in sequence order into
 one branch, and carries each end on through the stored points beyond it (each
 projected onto the line of its neighbours over about r each side, advancing along the
-end direction), so the
-curve reaches the section's first and last points. The spline fitted to the skeleton
-afterwards smooths the joins.
+end direction), so the curve reaches the section's first and last points. The spline
+fitted to the skeleton afterwards smooths the joins.
 """
 
 from __future__ import annotations
@@ -22,7 +21,6 @@ from scipy.spatial import cKDTree
 from curveflow.nodes.geometry import arc_length, pca, points_at
 
 __all__ = ["ordered_branch"]
-
 
 
 def _chain(pieces: list[np.ndarray], seq: np.ndarray) -> np.ndarray:
