@@ -23,3 +23,12 @@ def test_either_choice_gives_the_same_neighbours() -> None:
     d1, i1 = tree.query(q, k=8, workers=query_workers(10))
     d2, i2 = tree.query(q, k=8, workers=query_workers(len(q)))
     assert np.array_equal(i1, i2) and np.array_equal(d1, d2)
+
+
+def test_every_kd_tree_query_in_the_library_asks_query_workers() -> None:
+    from pathlib import Path
+
+    src = Path(__file__).parents[1] / "src"
+    fixed = [str(p.relative_to(src)) for p in src.rglob("*.py")
+             if "workers=-1" in p.read_text(encoding="utf-8")]
+    assert fixed == [], f"threaded whatever the batch size: {fixed}"

@@ -32,6 +32,7 @@ import re
 import subprocess
 import sys
 import time
+import urllib.error
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -115,6 +116,20 @@ class Served:
 
     def state(self) -> dict[str, Any]:
         return self.api("GET", "state")["nodes"]
+
+    def solved(self, path: str, timeout: float = 30.0) -> dict[str, Any]:
+        """``GET value/<path>`` once the server holds the value for its current revision:
+        an edit the page sends after a node shows "executed" (its position, say) starts a
+        new revision, and until that re-solve ends the API answers 409 "not_solved"."""
+        def attempt() -> dict[str, Any] | None:
+            try:
+                return self.api("GET", f"value/{path}")
+            except urllib.error.HTTPError as exc:
+                if exc.code != 409:
+                    raise
+                return None
+
+        return wait_until(attempt, timeout)
 
     def reset(self, rel: str) -> None:
         """Write ``rel`` as it was and open it."""
@@ -579,7 +594,7 @@ def test_the_palette_finds_types_and_adds_them_by_double_click_and_by_drag(
                                               "The answer to everything, from a plugin package."]
     item.dblclick()
     wait_until(lambda: statuses(page).get("answer") == "executed", 30)
-    assert served.api("GET", "value/answer/value")["value"]["value"] == 42.0
+    assert served.solved("answer/value")["value"]["value"] == 42.0
 
 
 def test_select_copy_paste_delete_undo_and_redo(small: Any, served: Served) -> None:

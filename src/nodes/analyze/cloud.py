@@ -118,6 +118,7 @@ from curveflow.nodes.geometry import (
     project_to_polyline,
     resolution,
 )
+from curveflow.nodes.geometry.neighbourhood import query_workers
 
 __all__ = ["CloudAnalysis", "Plane", "analyze_cloud"]
 
@@ -275,8 +276,9 @@ def _inlier_mask(x: np.ndarray, sub: np.ndarray, tree: cKDTree, isolated: np.nda
     if len(sub) == len(x):
         return ~isolated
     k = min(OUT_K, len(sub) - 1)
-    dk, _ = tree.query(x, k=k, workers=-1)
-    med = float(np.median(tree.query(x[sub], k=k + 1, workers=-1)[0][:, -1]))
+    dk, _ = tree.query(x, k=k, workers=query_workers(len(x), k))
+    med = float(np.median(tree.query(x[sub], k=k + 1,
+                                      workers=query_workers(len(sub), k + 1))[0][:, -1]))
     mask = dk[:, -1] <= OUT_FACTOR * med
     mask[sub] = ~isolated
     return mask
@@ -302,7 +304,7 @@ def _on_lost_stretch(q: np.ndarray, pool: np.ndarray, edges: list[np.ndarray], f
     k = min(OUT_K, len(pool) - 2)
     if not len(q) or k < 3:
         return np.zeros(len(q), bool)
-    d, nn = cKDTree(pool).query(q, k=k + 1, workers=-1)
+    d, nn = cKDTree(pool).query(q, k=k + 1, workers=query_workers(len(q), k + 1))
     nn = np.where((d[:, :1] == 0.0), nn[:, 1:], nn[:, :-1])  # the point itself out
     mu, lam, v = pca(pool[nn])
     t = v[:, :, 0]

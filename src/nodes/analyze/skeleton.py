@@ -17,6 +17,7 @@ from scipy.sparse.csgraph import connected_components, dijkstra, minimum_spannin
 from scipy.spatial import cKDTree
 
 from curveflow.nodes.geometry import pca
+from curveflow.nodes.geometry.neighbourhood import query_workers
 
 __all__ = ["CloudSkeleton", "cloud_skeleton"]
 
@@ -64,7 +65,7 @@ def _thin(x: np.ndarray, tree: cKDTree, h: float, kfit: int) -> np.ndarray:
     c /= np.bincount(inv, minlength=m)[:, None]
     k = int(min(kfit, len(x)))
     for _ in range(2):
-        _, nn = tree.query(c, k=k, workers=-1)
+        _, nn = tree.query(c, k=k, workers=query_workers(len(c), k))
         mu, _, v = pca(x[nn])
         t = v[:, :, 0]
         c = mu + np.einsum("qd,qd->q", c - mu, t)[:, None] * t
@@ -75,7 +76,7 @@ def _mst(c: np.ndarray, link: float) -> list[list[int]]:
     """Adjacency lists of the minimum spanning forest of ``c`` (edges ≤ link)."""
     m = len(c)
     k = min(9, m)
-    d, nn = cKDTree(c).query(c, k=k, workers=-1)
+    d, nn = cKDTree(c).query(c, k=k, workers=query_workers(len(c), k))
     rows = np.repeat(np.arange(m), k)
     d, nn = d.reshape(-1), nn.reshape(-1)
     keep = (nn != rows) & (d <= link)
@@ -183,7 +184,8 @@ def cloud_skeleton(x: np.ndarray, tree: cKDTree, radius: float, k_fit: int) -> C
     h = max(r / 2.0, ext / 1500.0)
     c = _thin(x, tree, h, int(k_fit))
     # drop nodes with little support (stray outliers, thin bridges)
-    support = np.asarray(tree.query_ball_point(c, r, return_length=True, workers=-1))
+    support = np.asarray(tree.query_ball_point(c, r, return_length=True,
+                                                 workers=query_workers(len(c))))
     c = c[support >= max(3.0, 0.1 * float(np.median(support)))]
     link = max(3.0 * h, 10.0 * r)  # the kNN graph is local already; cut only far jumps
     adj = _mst(c, link)

@@ -53,7 +53,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from curveflow.nodes.geometry import length, polyline_distance
-from curveflow.nodes.geometry.neighbourhood import resolution
+from curveflow.nodes.geometry.neighbourhood import query_workers, resolution
 from curveflow.nodes.primitives.segment import sequence_length
 from curveflow.nodes.types import Curve
 
@@ -158,7 +158,7 @@ def stray_length(lines: Sequence[np.ndarray], tree: cKDTree, threshold: float) -
     than ``threshold`` from every point of ``tree``."""
     total = 0.0
     for v in lines:
-        far = tree.query(v, workers=-1)[0] > threshold
+        far = tree.query(v, workers=query_workers(len(v), 1))[0] > threshold
         seg = np.linalg.norm(np.diff(v, axis=0), axis=1)
         total += float(seg[far[1:] & far[:-1]].sum())
     return total

@@ -12,6 +12,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from curveflow.nodes.geometry import arc_length, length, meet_lines, points_at, resample_polyline
+from curveflow.nodes.geometry.neighbourhood import query_workers
 from curveflow.nodes.methods.trend.network import Net
 from curveflow.nodes.methods.trend.prepared import prepared
 from curveflow.nodes.methods.trend.regression import local_fits
@@ -98,7 +99,8 @@ class _Refiner:
             pid.append(np.full(len(u), i))
             sarc.append(u)
         S, pid, sarc = np.vstack(samples), np.concatenate(pid), np.concatenate(sarc)
-        dist, j = cKDTree(S).query(self.x, distance_upper_bound=1.5 * self.r, workers=-1)
+        dist, j = cKDTree(S).query(self.x, distance_upper_bound=1.5 * self.r,
+                                     workers=query_workers(len(self.x), 1))
         ok = np.isfinite(dist)
         ids, j = np.flatnonzero(ok), j[ok]
         out = []

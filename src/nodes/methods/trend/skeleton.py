@@ -11,6 +11,7 @@ from scipy.spatial import cKDTree
 
 from curveflow.graph.errors import InputError
 from curveflow.nodes.geometry import as_coords, resolution
+from curveflow.nodes.geometry.neighbourhood import query_workers
 from curveflow.nodes.methods.trend.bridges import bridge_gaps
 from curveflow.nodes.methods.trend.junctions import refine_corners, refine_junctions
 from curveflow.nodes.methods.trend.network import branch_paths, clean
@@ -100,7 +101,7 @@ def _auto_radius(pts: np.ndarray, tree: cKDTree, r0: float, thickness_factor: fl
     probe = pts[rng.choice(len(pts), min(n_probe, len(pts)), replace=False)]
     r = r0
     for _ in range(iters):
-        lists = tree.query_ball_point(probe, r, workers=-1)
+        lists = tree.query_ball_point(probe, r, workers=query_workers(len(probe)))
         lens = np.fromiter((len(li) for li in lists), dtype=np.int64, count=len(lists))
         ok = lens >= d + 2
         if ok.sum() < 3:
@@ -238,7 +239,8 @@ def trend_skeleton(
     # counted on a tree of larger leaves (the counts are the same; 64 points a leaf cut
     # the time of this all-points query by a quarter on 5,000 points)
     count_tree = prepared("count-tree", pts, lambda: cKDTree(pts, leafsize=64))
-    counts = np.asarray(count_tree.query_ball_point(pts, r, return_length=True, workers=-1))
+    counts = np.asarray(count_tree.query_ball_point(pts, r, return_length=True,
+                                                    workers=query_workers(len(pts))))
     med = float(np.median(counts))
     need = max(min_cluster, 3)
     if med < 2 * need:
