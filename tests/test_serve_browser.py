@@ -444,7 +444,7 @@ def test_a_list_output_is_previewed_item_by_item(page: Any, served: Served) -> N
     select(page, "sections")
     chooser = page.locator("select[aria-label='list item']")
     items = SMALLER["sections"]["count"]
-    counts = [served.api("GET", f"value/sections/sections?item={i}&max_points=1")["value"]
+    counts = [served.solved(f"sections/sections?item={i}&max_points=1")["value"]
               ["count"] for i in range(items)]
     pictures = []
     stamp = None
@@ -470,7 +470,7 @@ def test_a_large_cloud_is_decimated_with_its_true_count_and_orbits_pans_zooms_in
     wait_until(lambda: settled(page), 240)
     select(page, "scan")
     preview_ready(page, "scan")
-    count = served.api("GET", "value/scan/points?max_points=1")["value"]["count"]
+    count = served.solved("scan/points?max_points=1")["value"]["count"]
     assert count == SMALLER["scan"]["n"] > 200_000
     assert page.locator(".preview-info").inner_text() == f"{count:,} points (200,000 shown)"
     assert "orbit" in page.locator(".viewer-scale").inner_text()
@@ -722,7 +722,7 @@ def test_drop_downs_and_toggles_set_typed_params(small: Any, served: Served) -> 
     # and the engine took them: a closed 3D cloud
     wait_until(lambda: not (st := served.api("GET", "state"))["running"] and
                st["nodes"]["cloud"]["status"] in SOLVED, 60)
-    cloud = served.api("GET", "value/cloud/reference")["value"]
+    cloud = served.solved("cloud/reference")["value"]
     assert cloud["dim"] == 3 and not cloud["ends"], "closed: a loop has no free ends"
 
 
@@ -840,7 +840,7 @@ def test_the_file_picker_chooses_inside_the_root_relative_to_the_graph(
     # the engine reads that very file: an ellipse twice as wide as the arc
     wait_until(lambda: statuses(page)["load"] == "executed", 60)
     preview_ready(page, "load")
-    value = served.api("GET", "value/load/points")["value"]
+    value = served.solved("load/points")["value"]
     assert value["count"] == 300 and value["bounds"]["max"][0] > 1.9
     assert "x -2" in page.locator(".viewer-scale").inner_text()
     shot(page, "file-picked")
@@ -904,7 +904,7 @@ def test_a_curve_preview_says_what_it_is(small: Any, served: Served) -> None:
     select(page, "curves")
     page.select_option("select[aria-label='output port']", "curves")
     preview_ready(page, "curves")
-    answer = served.api("GET", "value/curves/curves?item=0")
+    answer = served.solved("curves/curves?item=0")
     curve = answer["value"]
     assert curve["kind"] == "curve"
     length = format(float(f"{curve['length']:.4g}"), "g")
@@ -928,14 +928,14 @@ def test_metrics_tables_and_reports_are_tables(small: Any, served: Served) -> No
     page = small
     select(page, "dev")
     preview_ready(page, "dev")
-    metrics = served.api("GET", "value/dev/metrics")["value"]
+    metrics = served.solved("dev/metrics")["value"]
     got = rows(page)
     assert set(got) >= set(metrics["values"])
     assert float(got["d_percent"]) == pytest.approx(metrics["values"]["d_percent"], rel=1e-5)
     shot(page, "metrics-table")
     select(page, "table")
     preview_ready(page, "table")
-    table = served.api("GET", "value/table/table")["value"]
+    table = served.solved("table/table")["value"]
     got = rows(page)  # one row: read down the panel, column by column
     assert list(got) == table["columns"]
     assert got["method"] == "trend"
@@ -944,7 +944,7 @@ def test_metrics_tables_and_reports_are_tables(small: Any, served: Served) -> No
         table["rows"][0][table["columns"].index("d_percent")], rel=1e-5)
     select(page, "info")
     preview_ready(page, "info")
-    report = served.api("GET", "value/info/report")["value"]
+    report = served.solved("info/report")["value"]
     assert page.locator(".report-text").inner_text() == report["text"].strip()
     got = rows(page)
     assert got["n_points"] == "400" and got["input_dim"] == "2"
@@ -1006,7 +1006,7 @@ def test_a_list_port_takes_several_wires(small: Any, served: Served) -> None:
     wait_until(lambda: statuses(page)["table"] == "executed", 60)
     select(page, "table")
     preview_ready(page, "table")
-    table = served.api("GET", "value/table/table")["value"]
+    table = served.solved("table/table")["value"]
     assert len(table["rows"]) == 2
     # two rows of many columns: read down the narrow panel, a column per row
     assert page.locator(".preview-table th").all_inner_texts() == ["column", "row 1", "row 2"]
@@ -1136,8 +1136,8 @@ def test_a_skeleton_marks_junctions_and_ends_over_its_greyed_input(shapes: Any,
     page = shapes
     select(page, "skel")
     preview_ready(page, "skel")
-    value = served.api("GET", "value/skel/skeleton?max_points=200000")["value"]
-    cloud = served.api("GET", "value/tree/points?max_points=1")["value"]
+    value = served.solved("skel/skeleton?max_points=200000")["value"]
+    cloud = served.solved("tree/points?max_points=1")["value"]
     assert len(value["junctions"]) == 1 and len(value["ends"]) == 3
     assert page.locator(".preview-info").inner_text() == (
         f"skeleton: {value['count']:,} vertices; ■ junctions, ● ends · input cloud greyed: "
@@ -1155,7 +1155,7 @@ def test_a_bridged_stretch_is_dashed(shapes: Any, served: Served) -> None:
     page = shapes
     select(page, "bridged")
     preview_ready(page, "bridged")
-    value = served.api("GET", "value/bridged/skeleton?max_points=200000")["value"]
+    value = served.solved("bridged/skeleton?max_points=200000")["value"]
     inferred = sum(sum(f) for f in value["inferred"])
     assert inferred > 0
     assert page.locator(".preview-info").inner_text().endswith(
