@@ -18,6 +18,7 @@ from curveflow.nodes.geometry import (
     end_line,
     fit_line,
     length,
+    line_coordinates,
     meet_lines,
     moving_average,
     points_at,
@@ -168,6 +169,20 @@ def test_fit_line_and_meet_lines():
     assert meet_lines(*parallel, min_angle=20.0) is None
     held = meet_lines(*parallel, prior=np.array([5.0, 0.0]), weight=0.05)
     assert held[0] == pytest.approx(5.0) and held[1] == pytest.approx(1 / 2.05)
+
+
+def test_line_coordinates_one_line_and_a_line_per_point():
+    x = np.array([[3.0, 4.0, 0.0], [-1.0, 0.0, 2.0]])
+    s, off = line_coordinates(x, np.array([1.0, 0.0, 0.0]), np.array([1.0, 0.0, 0.0]))
+    np.testing.assert_allclose(s, [2.0, -2.0])
+    np.testing.assert_allclose(off, [[0.0, 4.0, 0.0], [0.0, 0.0, 2.0]])
+    # a line per point: the second along the diagonal of the xy-plane, through 0
+    g = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+    t = np.array([[1.0, 0.0, 0.0], [math.sqrt(0.5), math.sqrt(0.5), 0.0]])
+    s, off = line_coordinates(np.array([[3.0, 4.0, 0.0], [2.0, 0.0, 0.0]]), g, t)
+    np.testing.assert_allclose(s, [2.0, math.sqrt(2.0)])
+    np.testing.assert_allclose(np.linalg.norm(off, axis=1), [4.0, math.sqrt(2.0)])
+    np.testing.assert_allclose(np.einsum("qd,qd->q", off, t), 0.0, atol=1e-15)
 
 
 def test_end_line_points_outwards():

@@ -113,6 +113,7 @@ from curveflow.nodes.analyze.scale import (
 from curveflow.nodes.analyze.skeleton import CloudSkeleton, cloud_skeleton
 from curveflow.nodes.geometry import (
     as_coords,
+    line_coordinates,
     pca,
     polyline_distance,
     project_to_polyline,
@@ -308,8 +309,7 @@ def _on_lost_stretch(q: np.ndarray, pool: np.ndarray, edges: list[np.ndarray], f
     nn = np.where((d[:, :1] == 0.0), nn[:, 1:], nn[:, :-1])  # the point itself out
     mu, lam, v = pca(pool[nn])
     t = v[:, :, 0]
-    rel = q - mu
-    off = np.linalg.norm(rel - np.einsum("qd,qd->q", rel, t)[:, None] * t, axis=1)
+    off = np.linalg.norm(line_coordinates(q, mu, t)[1], axis=1)
     band = (lam[:, 0] >= ELONGATION**2 * lam[:, 1]) & (lam[:, 1] <= (_BAND_SIGMAS * sigma) ** 2)
     line = band & (off <= far)
     line[line] = polyline_distance(mu[line], edges) > far
@@ -352,8 +352,7 @@ def _continues_sequence(x: np.ndarray, keep: np.ndarray, cand: np.ndarray, far: 
     nb = x[kept[j]]
     mu, lam, v = pca(nb)
     t = v[:, :, 0]
-    rel = x[cand] - mu
-    dist = np.linalg.norm(rel - np.einsum("qd,qd->q", rel, t)[:, None] * t, axis=1)
+    dist = np.linalg.norm(line_coordinates(x[cand], mu, t)[1], axis=1)
     step = np.median(np.linalg.norm(np.diff(nb, axis=1), axis=2), axis=1)
     near = np.linalg.norm(nb - x[cand][:, None, :], axis=2).min(axis=1)
     band = (lam[:, 0] >= ELONGATION**2 * lam[:, 1]) & (lam[:, 1] <= far**2)

@@ -16,7 +16,13 @@ units); no node declarations, nothing from the engine but its ``InputError``.
 
 from curveflow.nodes.geometry.checks import as_coords, check_coords
 from curveflow.nodes.geometry.corners import corner_indices, corner_pieces
-from curveflow.nodes.geometry.lines import end_line, fit_line, line_normal_equations, meet_lines
+from curveflow.nodes.geometry.lines import (
+    end_line,
+    fit_line,
+    line_coordinates,
+    line_normal_equations,
+    meet_lines,
+)
 from curveflow.nodes.geometry.neighbourhood import ball_count, resolution, spaced_subset
 from curveflow.nodes.geometry.noise import (
     CHI_MEDIAN,
@@ -60,6 +66,7 @@ __all__ = [
     "end_line",
     "fit_line",
     "length",
+    "line_coordinates",
     "line_normal_equations",
     "median_chi2",
     "meet_lines",

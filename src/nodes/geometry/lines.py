@@ -14,7 +14,7 @@ import numpy as np
 
 from curveflow.nodes.geometry.polyline import arc_length
 
-__all__ = ["end_line", "fit_line", "line_normal_equations", "meet_lines"]
+__all__ = ["end_line", "fit_line", "line_coordinates", "line_normal_equations", "meet_lines"]
 
 
 def fit_line(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -23,6 +23,18 @@ def fit_line(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     arbitrary)."""
     g = pts.mean(axis=0)
     return g, np.linalg.svd(pts - g, full_matrices=False)[2][0]
+
+
+def line_coordinates(x: np.ndarray, g: np.ndarray, t: np.ndarray
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """Coordinates of points ``x`` (q, d) relative to lines through ``g`` with unit
+    direction ``t`` (each (d,) for one line, or (q, d) for a line per point):
+    along s = (x − g)·t, (q,), and the offset across the line
+    (x − g) − s·t, (q, d), perpendicular to t; its norm is the point's distance
+    from the line, g + s·t its foot point (cloud units)."""
+    rel = x - g
+    s = np.einsum("...d,...d->...", rel, t)
+    return s, rel - s[..., None] * t
 
 
 def end_line(line: np.ndarray, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray] | None:

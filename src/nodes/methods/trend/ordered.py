@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from curveflow.nodes.geometry import arc_length, pca, points_at
+from curveflow.nodes.geometry import arc_length, line_coordinates, pca, points_at
 
 __all__ = ["ordered_branch"]
 
@@ -64,7 +64,7 @@ def _tail(seq: np.ndarray, half: int) -> np.ndarray:
     first = np.clip(np.arange(m) - half, 0, m - w)
     mu, _, v = pca(seq[first[:, None] + np.arange(w)])
     t = v[:, :, 0]
-    return mu + np.einsum("md,md->m", seq - mu, t)[:, None] * t
+    return mu + line_coordinates(seq, mu, t)[0][:, None] * t
 
 
 def _reach_ends(P: np.ndarray, seq: np.ndarray, reach: float) -> np.ndarray:
