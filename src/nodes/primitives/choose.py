@@ -42,12 +42,21 @@ primitives are used only when
     length_prim ≤ length_points + 2T
 
 (the spline's own length is no reference: a chain that lost a stretch is shorter).
+
+The stray length is read both ways: a spline that draws more than 2T of curve beyond
+the primitives' stray length (an end carried out to a few stray points the cleaning
+kept, and back) has no data under that stretch, and its residual is no reference
+either — it passes through those points, so the residual half counts them against the
+primitives. Then the primitives are used when their own stray length and length pass,
+whatever the residual half says. Measured: the 2D cornice at σ = 0.01, 1,500 points,
+5 % outliers — the spline chain strayed 1.14 (d% −56) and won the residual half
+(RSS ratio 1.25), the primitives 0 (d% 77).
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -81,6 +90,11 @@ class FormChoice:
     length_primitives: float = 0.0
     length_points: float = 0.0
 
+    @property
+    def spline_strays(self) -> bool:
+        """The spline draws more than 2T of curve beyond the primitives' stray length."""
+        return self.stray_spline > self.stray_primitives + 2.0 * self.stray_threshold
+
     def reason(self) -> str:
         ratio = self.rss_primitives / max(self.rss_spline, 1e-300)
         nums = (f"on {self.m} points: RMS {self.rms_primitives:.3g} (primitives) vs "
@@ -100,6 +114,12 @@ class FormChoice:
                     f"{self.stray_spline:.3g}; allowed: 2 × that distance more), a piece "
                     "running out where there are no data (" + nums + "): the free-form "
                     "spline is used")
+        if self.primitives and not fits:
+            return (f"the spline draws {self.stray_spline:.3g} of curve farther than "
+                    f"{self.stray_threshold:.3g} from every point (the primitives "
+                    f"{self.stray_primitives:.3g}; allowed: 2 × that distance more), a "
+                    "stretch running out where there are no data, so its residual is "
+                    "no reference (" + nums + "): the exact primitives are used")
         if self.primitives:
             return ("lines, arcs and ellipses explain the section within the noise, as "
                     "well as the best spline does (" + nums + "): the exact primitives "
@@ -114,7 +134,7 @@ class FormChoice:
                 "sigma": self.sigma, "stray_primitives": self.stray_primitives,
                 "stray_spline": self.stray_spline, "stray_threshold": self.stray_threshold,
                 "length_primitives": self.length_primitives,
-                "length_points": self.length_points}
+                "length_points": self.length_points, "spline_strays": self.spline_strays}
 
 
 @dataclass(frozen=True)
@@ -180,7 +200,9 @@ def compare_forms(xyz: np.ndarray, primitives: Sequence[Curve], splines: Sequenc
     sp, ss = stray_length(lp, tree, t), stray_length(ls, tree, t)
     lenp = sum(map(length, lp))
     lenx = sequence_length(pts[keep], sigma) if m >= 20 else lenp
-    ok = test.passed and sp <= ss + 2.0 * t and lenp <= lenx + 2.0 * t
-    return FormChoice(bool(ok), rp, rs, float(bound), m, float(np.sqrt(rp / max(m, 1))),
-                      float(np.sqrt(rs / max(m, 1))), float(sigma), sp, ss, float(t),
-                      float(lenp), float(lenx))
+    choice = FormChoice(False, rp, rs, float(bound), m, float(np.sqrt(rp / max(m, 1))),
+                        float(np.sqrt(rs / max(m, 1))), float(sigma), sp, ss, float(t),
+                        float(lenp), float(lenx))
+    ok = ((test.passed or (choice.spline_strays and m >= 20)) and sp <= ss + 2.0 * t
+          and lenp <= lenx + 2.0 * t)
+    return replace(choice, primitives=bool(ok))

@@ -53,7 +53,7 @@ from curveflow.nodes.primitives.chain import (
     initial_beta,
     piece_stderr,
 )
-from curveflow.nodes.primitives.choose import residual_test
+from curveflow.nodes.primitives.choose import ResidualTest, residual_test
 from curveflow.nodes.primitives.models import fit_piece
 from curveflow.nodes.primitives.pieces import Arc, EllipseArc, Line, Piece
 from curveflow.nodes.primitives.robust import robust_segmentation
@@ -72,6 +72,14 @@ _TRIAL_NFEV = 60  # evaluations allowed to a trial fit (a good move converges in
 # BICs it compares differ by ≥ ln n per parameter, and LM creeping on at SciPy's
 # default ftol (1e-8 of the RSS) took up to 140 evaluations per refit
 _BIC_PRECISION = 0.01
+# The final fit starts from the search's chain, converged on (nearly) the same points:
+# it stops when a step lowers the RSS by less than _FINAL_PRECISION σ̂², or after
+# _FINAL_NFEV evaluations. Past that LM only creeps along a flat valley: on a free-form
+# cornice (a near-degenerate ellipse) SciPy's default ftol ran 1,700 evaluations, 5 s,
+# to lower the RSS by 0.45 σ̂² in all — an RMS change of the curve at the points of
+# 0.03 σ̂ over 400 points, nothing a drawing or the BIC can see.
+_FINAL_PRECISION = 0.001
+_FINAL_NFEV = 100
 _MIN_RADIUS_SIGMAS = 3.0
 _MAX_LENGTH_RATIO = 1.3  # a piece longer than this × its points' stretch folds back
 
@@ -137,14 +145,19 @@ class FoldsBack(GaveUp):
 
 
 class RivalFitsBetter(GaveUp):
-    """The first chain already fits the points worse than the rival free-form curve."""
+    """A chain of the search (the first one, or the current one after ``moves``
+    simplifications) already fits the points worse than the rival free-form curve."""
 
-    def __init__(self, ratio: float, bound: float, m: int):
-        super().__init__(f"the first chain of primitives leaves {ratio:.3f} × the "
-                         f"residual of the free-form curve on {m} points (RSS ratio; "
-                         f"the form test allows {bound:.3f}): no search for a chain "
-                         "that would explain the section as well as it")
-        self.ratio, self.bound, self.m = ratio, bound, m
+    def __init__(self, ratio: float, bound: float, m: int, moves: int = 0):
+        which = (f"after {moves} simplifying move{'s' if moves > 1 else ''} the chain"
+                 if moves else "the first chain")
+        rest = ("the search goes on only to simplify it, and could not pass"
+                if moves else "no search for a chain that would explain the section as "
+                "well as it")
+        super().__init__(f"{which} of primitives leaves {ratio:.3f} × the residual of the "
+                         f"free-form curve on {m} points (RSS ratio; the form test allows "
+                         f"{bound:.3f}): {rest}")
+        self.ratio, self.bound, self.m, self.moves = ratio, bound, m, moves
 
 
 @dataclass(frozen=True)
@@ -185,9 +198,9 @@ def _oriented(piece: Piece, forward: np.ndarray) -> Piece:
     return piece if d @ forward >= 0 else piece.reversed()
 
 
-def _search_ftol(n: int) -> float:
-    """Relative RSS precision of the search's fits: _BIC_PRECISION σ̂² of RSS ≈ n σ̂²."""
-    return _BIC_PRECISION / max(n, 1)
+def _search_ftol(n: int, precision: float = _BIC_PRECISION) -> float:
+    """Relative RSS precision of a fit to n points: ``precision`` σ̂² of RSS ≈ n σ̂²."""
+    return precision / max(n, 1)
 
 
 def _refit(pts: np.ndarray, kinds: Sequence[str], corners: Sequence[bool],
@@ -505,7 +518,12 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
         from — already fails the form test's residual half
         (:func:`~curveflow.nodes.primitives.choose.residual_test`) against it on the
         search points. The search then only trades residual for fewer parameters (the
-        bends and splits it may add are rare and small), so it would not pass either.
+        bends and splits it may add are rare and small), so it would not pass either;
+        for the same reason the search gives up (RivalFitsBetter, with the number of
+        moves) as soon as the chain it has simplified fails that test: every move after
+        it would raise the residual further. Measured: the 2D cornice at σ = 0.01,
+        1,500 points, 5 % outliers searched 23 s to a chain the comparison turned down
+        (RSS ratio 1.25 against the bound 1.11).
         Raise :class:`FoldsBack` when that chain, refitted to the points within 4σ̂ of
         it, folds back over them (``_Search.plausible``: two long lines meeting far
         off, a loop) and no dropped piece mends it: the search accepts only plausible
@@ -561,15 +579,20 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
         if depth is not None:
             d = np.hypot(d, np.asarray(depth, dtype=np.float64)[at])
         first_test = residual_test(d, np.asarray(rival, dtype=np.float64)[at], sigma)
-        if not first_test.passed:
-            raise RivalFitsBetter(first_test.rss_primitives / max(first_test.rss_spline,
-                                                                  1e-300),
-                                  first_test.bound, first_test.m)
+        _check_rival(first_test, 0)
     keep = chain_distances(first.pieces, x) <= _TRIM * sigma
-    pts = x[keep]
+    pts, at = x[keep], np.flatnonzero(keep)
     full = None
     if len(pts) > search_points:
-        full, pts = pts, pts[_spread(len(pts), search_points)]
+        sel = _spread(len(pts), search_points)
+        full, pts, at = pts, pts[sel], at[sel]
+
+    def against_rival(chain: ChainFit) -> ResidualTest:
+        d = chain_distances(chain.pieces, pts)
+        if depth is not None:
+            d = np.hypot(d, np.asarray(depth, dtype=np.float64)[at])
+        return residual_test(d, np.asarray(rival, dtype=np.float64)[at], sigma)
+
     search = _Search(pts, sigma, kinds, seed, full)
     search.log.append(f"{len(segs)} pieces from the segmentation "
                       f"({', '.join(s.kind for s in segs)}); σ̂ = {sigma:.4g}, "
@@ -597,15 +620,27 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
                 break
         if not moved:
             break
+        if rival is not None:
+            _check_rival(against_rival(cur), len(search.log) - 1)
     start = cur if full is None else search.on_all(cur)
     keep = chain_distances(start.pieces, x) <= _TRIM * sigma
-    final = fit_chain(x[keep], start.spec, start.beta, sigma)
+    final = fit_chain(x[keep], start.spec, start.beta, sigma,
+                      max_nfev=_FINAL_NFEV,
+                      ftol=_search_ftol(int(keep.sum()), _FINAL_PRECISION))
     errs = piece_stderr(final)
     pieces = [_with_stderr(p, e) for p, e in zip(final.pieces, errs)]
     out = PrimitiveFit(pieces, final.spec.corners, final, keep, sigma, search.log)
     object.__setattr__(out, "_trials", search.trials)
     object.__setattr__(out, "_first_test", first_test)
     return out
+
+
+def _check_rival(test: ResidualTest, moves: int) -> None:
+    """Raise RivalFitsBetter when a chain of the search fails the form test's residual
+    half against the rival (``moves``: the simplifications accepted before it)."""
+    if not test.passed:
+        raise RivalFitsBetter(test.rss_primitives / max(test.rss_spline, 1e-300),
+                              test.bound, test.m, moves)
 
 
 def _spread(n: int, m: int) -> np.ndarray:
