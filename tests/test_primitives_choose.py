@@ -60,3 +60,36 @@ def test_a_chain_that_loops_within_the_noise_band_is_turned_down() -> None:
     assert c.length_primitives > c.length_points + 0.15
     assert "runs back over itself" in c.reason() or "loops" in c.reason()
 
+
+
+def test_a_spline_that_runs_out_to_stray_points_is_no_reference() -> None:
+    # the cleaning kept three stray points 0.3 beyond the arc's end, and the spline
+    # runs out to them and back: the residual half counts them against the arc (their
+    # 0.09 of squared distance each is ~3.5 × the arc's whole RSS), only the spline's
+    # stray length tells which curve has no data under it
+    pts = half_circle()
+    stray = np.array([[1.3, 0.02], [1.31, 0.03], [1.29, 0.025]])
+    pts = np.vstack([stray, pts])
+    out = chain_curve([Line([1.3, 0.025], [1.3, 0.6]), Line([1.3, 0.6], [1.0, 0.0]),
+                       Arc(np.zeros(2), 1.0, 0.0, np.pi)])
+    c = compare_forms(pts, [ARC], [out], SIGMA)
+    assert c.rss_primitives > c.rss_spline * c.bound  # the residual half alone: spline
+    assert c.spline_strays and c.stray_spline > 0.5 and c.stray_primitives == 0.0
+    assert c.primitives
+    assert c.discounted and c.spline_only == 3 and "scattered points" in c.reason()
+    # an arc that misses a stretch the points sample is still turned down
+    c = compare_forms(pts, [chain_curve([Arc(np.zeros(2), 1.0, 0.0, np.pi / 2)])], [out],
+                      SIGMA)
+    assert not c.primitives
+
+
+def test_a_stretch_only_the_straying_spline_reaches_still_counts() -> None:
+    # ten consecutive points 0.3 out (a stretch, not strays): the residual half holds
+    pts = half_circle()
+    bump = np.c_[np.linspace(1.3, 1.31, 10), np.linspace(0.02, 0.05, 10)]
+    pts = np.vstack([bump, pts])
+    out = chain_curve([Line([1.3, 0.025], [1.3, 0.6]), Line([1.3, 0.6], [1.0, 0.0]),
+                       Arc(np.zeros(2), 1.0, 0.0, np.pi)])
+    c = compare_forms(pts, [ARC], [out], SIGMA)
+    assert c.spline_strays and c.spline_only_run == 10
+    assert not c.primitives and not c.discounted

@@ -45,12 +45,16 @@ primitives are used only when
 
 The stray length is read both ways: a spline that draws more than 2T of curve beyond
 the primitives' stray length (an end carried out to a few stray points the cleaning
-kept, and back) has no data under that stretch, and its residual is no reference
-either — it passes through those points, so the residual half counts them against the
-primitives. Then the primitives are used when their own stray length and length pass,
-whatever the residual half says. Measured: the 2D cornice at σ = 0.01, 1,500 points,
-5 % outliers — the spline chain strayed 1.14 (d% −56) and won the residual half
-(RSS ratio 1.25), the primitives 0 (d% 77).
+kept, and looping back) has no data under that stretch, and its residual is no
+reference either — it passes near those points, so the residual half counts them
+against the primitives. Then the residual half is taken without the points only the
+spline comes within 4σ̂ of, provided they are scattered, not a stretch: no run of
+MIN_POINTS (8, the fewest points fit.primitives gives a piece) consecutive ones in the
+order — a stretch the primitives miss still counts against them. Measured: the 2D
+cornice at σ = 0.01, 1,500 points, 5 % outliers — the spline chain ran out to the
+outliers `preprocess.order` put at both ends of the sequence and strayed 1.14 (d% −56),
+winning the residual half 1.25 × to the bound 1.11 on 11 such points (the longest run
+5); without them the primitives pass (d% 77).
 """
 
 from __future__ import annotations
@@ -89,6 +93,9 @@ class FormChoice:
     stray_threshold: float = 0.0
     length_primitives: float = 0.0
     length_points: float = 0.0
+    spline_only: int = 0
+    spline_only_run: int = 0
+    discounted: bool = False
 
     @property
     def spline_strays(self) -> bool:
@@ -114,12 +121,14 @@ class FormChoice:
                     f"{self.stray_spline:.3g}; allowed: 2 × that distance more), a piece "
                     "running out where there are no data (" + nums + "): the free-form "
                     "spline is used")
-        if self.primitives and not fits:
+        if self.discounted:
             return (f"the spline draws {self.stray_spline:.3g} of curve farther than "
                     f"{self.stray_threshold:.3g} from every point (the primitives "
-                    f"{self.stray_primitives:.3g}; allowed: 2 × that distance more), a "
-                    "stretch running out where there are no data, so its residual is "
-                    "no reference (" + nums + "): the exact primitives are used")
+                    f"{self.stray_primitives:.3g}; allowed: 2 × that distance more), "
+                    "running out where there are no data; without the "
+                    f"{self.spline_only} scattered points only it comes near (longest "
+                    f"run {self.spline_only_run}) the primitives fit as well as it ("
+                    + nums + ", all points): the exact primitives are used")
         if self.primitives:
             return ("lines, arcs and ellipses explain the section within the noise, as "
                     "well as the best spline does (" + nums + "): the exact primitives "
@@ -134,7 +143,9 @@ class FormChoice:
                 "sigma": self.sigma, "stray_primitives": self.stray_primitives,
                 "stray_spline": self.stray_spline, "stray_threshold": self.stray_threshold,
                 "length_primitives": self.length_primitives,
-                "length_points": self.length_points, "spline_strays": self.spline_strays}
+                "length_points": self.length_points, "spline_strays": self.spline_strays,
+                "spline_only": self.spline_only, "spline_only_run": self.spline_only_run,
+                "discounted": self.discounted}
 
 
 @dataclass(frozen=True)
@@ -203,6 +214,20 @@ def compare_forms(xyz: np.ndarray, primitives: Sequence[Curve], splines: Sequenc
     choice = FormChoice(False, rp, rs, float(bound), m, float(np.sqrt(rp / max(m, 1))),
                         float(np.sqrt(rs / max(m, 1))), float(sigma), sp, ss, float(t),
                         float(lenp), float(lenx))
-    ok = ((test.passed or (choice.spline_strays and m >= 20)) and sp <= ss + 2.0 * t
-          and lenp <= lenx + 2.0 * t)
-    return replace(choice, primitives=bool(ok))
+    discounted = False
+    if not test.passed and choice.spline_strays:
+        from curveflow.nodes.primitives.select import MIN_POINTS  # select imports choose
+
+        only = test.keep & (dp > TRIM_SIGMAS * sigma)
+        run = longest_run(only)
+        choice = replace(choice, spline_only=int(only.sum()), spline_only_run=run)
+        discounted = run < MIN_POINTS and residual_test(dp[~only], ds[~only], sigma).passed
+    ok = (test.passed or discounted) and sp <= ss + 2.0 * t and lenp <= lenx + 2.0 * t
+    return replace(choice, primitives=bool(ok), discounted=bool(ok and discounted))
+
+
+def longest_run(flags: np.ndarray) -> int:
+    """The length of the longest run of consecutive True in ``flags`` (n,) bool."""
+    f = np.concatenate([[0], np.asarray(flags, dtype=np.int8), [0]])
+    edges = np.flatnonzero(np.diff(f))
+    return int((edges[1::2] - edges[::2]).max()) if len(edges) else 0
