@@ -129,7 +129,7 @@ def test_a_first_chain_that_folds_back_unmended_is_given_up(monkeypatch) -> None
     # search unless dropping a piece mends it
     from curveflow.nodes.geometry import polyline_distance
     from curveflow.nodes.primitives import select
-    from curveflow.nodes.primitives.select import FoldsBack
+    from curveflow.nodes.primitives.select import FoldsBack, RivalFitsBetter
 
     sigma = 0.005
     s = arch_sample("semicircular", n=600, sigma=sigma, seed=14)
@@ -140,10 +140,16 @@ def test_a_first_chain_that_folds_back_unmended_is_given_up(monkeypatch) -> None
     with pytest.raises(FoldsBack, match="folds back"):
         fit_primitives(s.xyz, sigma, rival=d_true)
     assert fit_primitives(s.xyz, sigma).pieces  # no rival: no giving up
-    # implausible only as segmented: a drop mends it, and the search runs
+    # implausible only as segmented: a drop mends it, and the search runs — here to a
+    # chain whose residual, a piece short, is far beyond the rival's (the truth): the
+    # search gives up once its chain fails the form test, after its moves
     monkeypatch.setattr(select._Search, "plausible",
                         lambda self, fit: len(fit.spec.kinds) != first)
-    assert fit_primitives(s.xyz, sigma, rival=d_true).pieces
+    with pytest.raises(RivalFitsBetter, match="simplifying move") as err:
+        fit_primitives(s.xyz, sigma, rival=d_true)
+    assert err.value.moves >= 1 and err.value.ratio > err.value.bound
+    # with the rival as far off as the chain, the search runs to its end
+    assert fit_primitives(s.xyz, sigma, rival=d_true + 10 * sigma).pieces
 
 
 def test_a_section_rising_out_of_its_plane_is_told_from_a_thick_one() -> None:

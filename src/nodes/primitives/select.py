@@ -53,7 +53,7 @@ from curveflow.nodes.primitives.chain import (
     initial_beta,
     piece_stderr,
 )
-from curveflow.nodes.primitives.choose import ResidualTest, residual_test
+from curveflow.nodes.primitives.choose import ResidualTest, longest_run, residual_test
 from curveflow.nodes.primitives.models import fit_piece
 from curveflow.nodes.primitives.pieces import Arc, EllipseArc, Line, Piece
 from curveflow.nodes.primitives.robust import robust_segmentation
@@ -571,28 +571,32 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
         kk.append(s.kind)
     sub = x_in if len(x_in) <= search_points else x_in[_spread(len(x_in), search_points)]
     first = _refit(sub, kk, [True] * (len(kk) - 1), pieces, sigma)
-    first_test = None
-    if rival is not None:
-        at = np.flatnonzero(robust.inliers)
-        at = at if len(at) <= search_points else at[_spread(len(at), search_points)]
-        d = chain_distances(first.pieces, sub)
-        if depth is not None:
-            d = np.hypot(d, np.asarray(depth, dtype=np.float64)[at])
-        first_test = residual_test(d, np.asarray(rival, dtype=np.float64)[at], sigma)
-        _check_rival(first_test, 0)
-    keep = chain_distances(first.pieces, x) <= _TRIM * sigma
-    pts, at = x[keep], np.flatnonzero(keep)
-    full = None
-    if len(pts) > search_points:
-        sel = _spread(len(pts), search_points)
-        full, pts, at = pts, pts[sel], at[sel]
+    # the rival test runs on all the points (at most search_points of them, spread), as
+    # fit.choose_form's will: points the chain leaves out as outliers count too — but
+    # not scattered ones only the rival comes near, which the comparison discounts when
+    # the rival strays out to them (a superset of what it accepts: no false give-up)
+    probe = np.arange(len(x)) if len(x) <= search_points else _spread(len(x), search_points)
 
     def against_rival(chain: ChainFit) -> ResidualTest:
-        d = chain_distances(chain.pieces, pts)
+        d = chain_distances(chain.pieces, x[probe])
         if depth is not None:
-            d = np.hypot(d, np.asarray(depth, dtype=np.float64)[at])
-        return residual_test(d, np.asarray(rival, dtype=np.float64)[at], sigma)
+            d = np.hypot(d, np.asarray(depth, dtype=np.float64)[probe])
+        r = np.asarray(rival, dtype=np.float64)[probe]
+        test = residual_test(d, r, sigma)
+        only = test.keep & (d > _TRIM * sigma)
+        if test.passed or longest_run(only) >= MIN_POINTS:
+            return test
+        return residual_test(d[~only], r[~only], sigma)
 
+    first_test = None
+    if rival is not None:
+        first_test = against_rival(first)
+        _check_rival(first_test, 0)
+    keep = chain_distances(first.pieces, x) <= _TRIM * sigma
+    pts = x[keep]
+    full = None
+    if len(pts) > search_points:
+        full, pts = pts, pts[_spread(len(pts), search_points)]
     search = _Search(pts, sigma, kinds, seed, full)
     search.log.append(f"{len(segs)} pieces from the segmentation "
                       f"({', '.join(s.kind for s in segs)}); σ̂ = {sigma:.4g}, "
