@@ -206,3 +206,20 @@ def test_corners_and_pieces():
     assert len(cut) == 4 and all(len(p) == 11 for p in cut)
     assert cut[-1][-1] == cut[0][0]  # the last piece runs across the seam
     assert corner_pieces(square[:6], closed=False, min_vertices=7) is None
+
+
+def test_crosses_itself_sees_a_loop_and_only_a_loop() -> None:
+    from curveflow.nodes.geometry import crosses_itself
+
+    t = np.linspace(0.0, 1.0, 120)
+    assert not crosses_itself(np.c_[t, np.sin(4 * t)])  # a wave
+    assert not crosses_itself(np.c_[np.cos(6.2 * t), np.sin(6.2 * t)])  # 355°, no overlap
+    assert crosses_itself(np.c_[np.cos(6.5 * t), np.sin(6.5 * t)])  # past a full turn
+    # a line into a 345° arc and out along its end tangent: the tangents cross
+    a = np.linspace(-np.pi / 2, -np.pi / 2 + np.radians(345), 80)
+    arc = np.c_[np.cos(a), 1 + np.sin(a)]
+    path = np.vstack([[[-2.0, 0.0]], arc, arc[-1] + 2 * (arc[-1] - arc[-2])
+                      / np.linalg.norm(arc[-1] - arc[-2])])
+    assert crosses_itself(path)
+    assert not crosses_itself(np.array([[0, 0], [1, 0], [2, 0], [3, 0]]))  # collinear
+    assert not crosses_itself(np.array([[0, 0], [1, 0], [1, 1]]))  # too short to cross

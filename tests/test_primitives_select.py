@@ -170,3 +170,27 @@ def test_a_section_rising_out_of_its_plane_is_told_from_a_thick_one() -> None:
         fit_primitives(s.xyz, 0.005, rival=np.zeros(len(s.xyz)), depth=rise)
     # without a rival (fit.primitives on its own) the offsets only weigh in the distances
     assert fit_primitives(s.xyz, 0.005, depth=rise).pieces
+
+
+def test_a_chain_that_crosses_itself_is_not_plausible() -> None:
+    # a line into a small arc sweeping 345° and out along its end tangent: within the
+    # other bounds (radius 10σ̂, under a full turn, no longer than its points' stretch)
+    from types import SimpleNamespace
+
+    from curveflow.nodes.primitives.pieces import Arc, Line
+    from curveflow.nodes.primitives.select import _Search
+
+    sigma, r = 0.002, 0.02
+    arc = Arc(np.array([0.0, r]), r, -np.pi / 2, np.radians(345))
+    into = Line(np.array([-0.3, 0.0]), arc.start)
+    out = Line(arc.end, arc.end + 0.3 * arc.tangent(np.array([1.0]))[0])
+    loop = [into, arc, out]
+    rng = np.random.default_rng(3)
+    pts = np.vstack([p.point(np.linspace(0, 1, 100)) for p in loop])
+    pts += rng.normal(0, sigma, pts.shape)
+    search = _Search(pts, sigma, ("line", "arc"), 0)
+    assert not search.plausible(SimpleNamespace(pieces=loop))
+    straight = [Line(np.array([-0.3, 0.0]), np.array([0.0, 0.0])),
+                Line(np.array([0.0, 0.0]), np.array([0.3, 0.0]))]
+    flat = np.c_[np.linspace(-0.3, 0.3, 300), rng.normal(0, sigma, 300)]
+    assert _Search(flat, sigma, ("line",), 0).plausible(SimpleNamespace(pieces=straight))

@@ -4,7 +4,8 @@ Plain numpy/scipy functions on ``(n, d)`` float64 coordinate arrays (d ∈ {2, 3
 units); no node declarations, nothing from the engine but its ``InputError``.
 
 - :mod:`.checks` — coordinate checks on entry (:func:`as_coords`, :func:`check_coords`).
-- :mod:`.polyline` — arc length, points at arc lengths, resampling, duplicate removal.
+- :mod:`.polyline` — arc length, points at arc lengths, resampling, duplicate removal,
+  self-crossing.
 - :mod:`.projection` — point-to-polyline foot points and distances.
 - :mod:`.smoothing` — moving averages along a sequence.
 - :mod:`.lines` — line fits, end lines, least-squares intersection of lines.
@@ -32,6 +33,7 @@ from curveflow.nodes.geometry.noise import (
 )
 from curveflow.nodes.geometry.polyline import (
     arc_length,
+    crosses_itself,
     length,
     points_at,
     remove_consecutive_duplicates,
@@ -61,6 +63,7 @@ __all__ = [
     "check_coords",
     "corner_indices",
     "corner_pieces",
+    "crosses_itself",
     "curve_scale",
     "elongation",
     "end_line",

@@ -1,4 +1,5 @@
-"""Polylines: arc length, points at given arc lengths, resampling, duplicate removal.
+"""Polylines: arc length, points at given arc lengths, resampling, duplicate removal,
+self-crossing.
 
 A polyline is an ``(m, d)`` float64 array of vertices, d ∈ {2, 3}, in cloud units. A
 *closed* polyline (a loop) does not repeat its first vertex unless a function says so:
@@ -12,8 +13,8 @@ import numpy as np
 from curveflow.graph.errors import InputError
 from curveflow.nodes.geometry.checks import as_coords
 
-__all__ = ["arc_length", "length", "points_at", "remove_consecutive_duplicates",
-           "resample_polyline", "tangents"]
+__all__ = ["arc_length", "crosses_itself", "length", "points_at",
+           "remove_consecutive_duplicates", "resample_polyline", "tangents"]
 
 
 def arc_length(xyz: np.ndarray, closed: bool = False) -> np.ndarray:
@@ -144,3 +145,26 @@ def tangents(xyz: np.ndarray, closed: bool = False) -> np.ndarray:
         t = np.gradient(xyz, axis=0)
     nrm = np.linalg.norm(t, axis=1, keepdims=True)
     return t / np.where(nrm > 0, nrm, 1.0)
+
+
+def crosses_itself(xy: np.ndarray) -> bool:
+    """Whether an open 2D polyline ``xy`` (m, 2) crosses itself: two segments that are
+    not neighbours along it meet at a point interior to both (the orientation test:
+    each segment's ends lie strictly on opposite sides of the other's line). Touching
+    or collinear overlaps do not count. O(m²) in memory and time, vectorised: meant
+    for m ≲ 500."""
+    p = np.asarray(xy, dtype=np.float64)
+    if len(p) < 4:
+        return False
+    a, b = p[:-1], p[1:]
+    d = b - a
+
+    def side(o: np.ndarray, u: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """Sign of the cross product u × (q − o), segments of o/u by rows, q by columns."""
+        w = q[None, :, :] - o[:, None, :]
+        return np.sign(u[:, None, 0] * w[..., 1] - u[:, None, 1] * w[..., 0])
+
+    s_a, s_b = side(a, d, a), side(a, d, b)  # [i, j]: segment j's ends against line i
+    proper = (s_a * s_b < 0) & (s_a.T * s_b.T < 0)
+    i, j = np.triu_indices(len(a), k=2)
+    return bool(proper[i, j].any())

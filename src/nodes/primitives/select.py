@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from curveflow.graph.errors import InputError
-from curveflow.nodes.geometry import as_coords
+from curveflow.nodes.geometry import as_coords, crosses_itself
 from curveflow.nodes.primitives.chain import (
     SIZE,
     ChainFit,
@@ -250,9 +250,13 @@ class _Search:
     def plausible(self, fit: ChainFit) -> bool:
         """A chain that folds back over the points (a piece sweeping a full turn, an
         arc of radius below 3σ̂ or an ellipse thinner than 2σ̂, a piece longer than the
-        stretch of points it is nearest to) can lower the RSS by covering the noise
-        band twice or looping round a cluster; such chains are not models of the
-        curve (an arc that tight cannot be told from a corner)."""
+        stretch of points it is nearest to, a chain that crosses itself) can lower the
+        RSS by covering the noise band twice or looping round a cluster; such chains
+        are not models of the curve (an arc that tight cannot be told from a corner; a
+        section does not cross itself — measured: an arc of radius 3σ̂ sweeping 345°
+        in a sparse, noisy stretch of a free-form cornice, within the other bounds)."""
+        if crosses_itself(_chain_polyline(fit.pieces)):
+            return False
         lab = _assignment(fit, self.pts)
         for k, p in enumerate(fit.pieces):
             if isinstance(p, Arc | EllipseArc) and abs(p.sweep) >= 2 * np.pi:
@@ -631,12 +635,28 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
     final = fit_chain(x[keep], start.spec, start.beta, sigma,
                       max_nfev=_FINAL_NFEV,
                       ftol=_search_ftol(int(keep.sum()), _FINAL_PRECISION))
+    if not search.plausible(final) and search.plausible(start):
+        # the refit to every point within 4σ̂ may fold back where the search's chain,
+        # accepted only plausible, did not (measured: a 2D cornice at σ = 0.03, 400
+        # points, whose small arc swept on to 365° round a sparse stretch, d% −39)
+        search.log.append("the refit to all the points within "
+                          f"{_TRIM:g}σ̂ folded back: the search's chain is kept")
+        final = start
     errs = piece_stderr(final)
     pieces = [_with_stderr(p, e) for p, e in zip(final.pieces, errs)]
     out = PrimitiveFit(pieces, final.spec.corners, final, keep, sigma, search.log)
     object.__setattr__(out, "_trials", search.trials)
     object.__setattr__(out, "_first_test", first_test)
     return out
+
+
+def _chain_polyline(pieces: Sequence[Piece], m: int = 240) -> np.ndarray:
+    """The chain drawn as one polyline of about ``m`` vertices, spread by length (at
+    least 4 per piece), each piece's end shared with the next's start."""
+    total = sum(p.length for p in pieces) or 1.0
+    parts = [p.point(np.linspace(0.0, 1.0, max(4, int(np.ceil(m * p.length / total)))))
+             for p in pieces]
+    return np.vstack([parts[0], *(q[1:] for q in parts[1:])])
 
 
 def _check_rival(test: ResidualTest, moves: int) -> None:
