@@ -141,12 +141,57 @@ def test_quality_floors(dim, kind):
     assert q["coverage_percent"] >= 75, q
 
 
-@pytest.mark.xfail(reason="seed 1 measured d% 78.3, coverage% 78.2 (sparse, 3× wider end "
-                   "of the wave: too few points for a low-noise local fit)", strict=False)
 def test_variable_density_2d_seed1_floor():
+    # was 78.3 / 78.2 (an xfail): the refinement's passes grew wiggles on the sparse,
+    # 3× wider end of the wave (feet taken on the raw piece); 80.5 / 80.4 since the feet
+    # are taken on the piece averaged over ±r
     pts, ref = synth_cloud("variable_density", dim=2, n=2000, noise=SIGMA, seed=1)
     q = _quality(trend_skeleton(pts.xyz), ref, pts.xyz)
     assert q["d_percent"] >= 80 and q["coverage_percent"] >= 75, q
+
+
+def _truth_to_skeleton(res, line: np.ndarray) -> np.ndarray:
+    """(k,) distance of the truth's vertices ``line`` to the skeleton, finely resampled."""
+    from curveflow.nodes.geometry import resample_polyline
+
+    dense = np.vstack([resample_polyline(b, max_spacing=0.002) for b in res.branches])
+    return cKDTree(dense).query(line)[0]
+
+
+def test_sparse_wide_stretch_of_an_ordered_section_follows_the_truth():
+    # variable_density/3D, σ = 0.03 (1.5σ at the sparse end, 10× sparser), 400 points:
+    # the refinement windows there stayed as wide as the count asked (3·r, half a wave)
+    # and the end line over 1.5 of them missed the bending tip. Measured on seeds
+    # 78601–78608: mean distance truth → skeleton over the sparse third 0.0367 (worst
+    # 0.073), first end 0.05–0.24 from the true one; now 0.0138 (worst 0.018), 0.007–0.057
+    from curveflow.nodes.geometry import arc_length
+
+    near, ends = [], []
+    for seed in range(78601, 78609):
+        pts, ref = synth_cloud("variable_density", dim=3, n=400, noise=0.03, ordered=True,
+                               seed=seed)
+        res = trend_skeleton(pts.xyz, ordered=True)
+        line = ref.branches[0]
+        a = arc_length(line)
+        near.append(_truth_to_skeleton(res, line[a < a[-1] / 3]).mean())
+        ends.append(np.linalg.norm(res.branches[0][0] - line[0]))
+    assert np.mean(near) <= 0.02, near
+    assert max(ends) <= 0.07, ends
+
+
+def test_refinement_passes_do_not_grow_wiggles_on_a_wide_sparse_band():
+    # variable_density/2D σ = 0.03, 5000 points: with the feet taken on the raw piece the
+    # passes grew wiggles on the sparse half (mean distance truth → skeleton after 2 and 5
+    # passes 0.0058 → 0.0104, seed 78611); on the piece averaged over ±r 0.0050 → 0.0055
+    from curveflow.nodes.geometry import arc_length
+
+    pts, ref = synth_cloud("variable_density", dim=2, n=5000, noise=0.03, seed=78611)
+    line = ref.branches[0]
+    a = arc_length(line)
+    sparse = line[a < a[-1] / 2]
+    two, five = (_truth_to_skeleton(trend_skeleton(pts.xyz, refine_iterations=k), sparse)
+                 .mean() for k in (2, 5))
+    assert five <= 1.25 * two and two <= 0.0065, (two, five)
 
 
 @pytest.mark.parametrize(("n", "dim", "seed", "floor"),

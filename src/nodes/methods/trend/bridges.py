@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from curveflow.nodes.geometry import arc_length, end_line, length
+from curveflow.nodes.geometry import arc_length, corner_indices, end_line, length
 from curveflow.nodes.methods.trend.network import branch_paths
 from curveflow.nodes.methods.trend.tolerances import _BRIDGE_TRIM, _CORNER_COS, _MIN_LOOP, _SPACING
 
@@ -51,13 +51,25 @@ def _corner(ca: np.ndarray, ua: np.ndarray, cb: np.ndarray, ub: np.ndarray, gap:
     return 0.5 * (pa + pb)
 
 
+def _straight_span(tail: np.ndarray, span: float) -> float:
+    """The arc of ``tail`` (a branch from its free end inwards) its end line is fitted
+    over: ``span``, cut at the first corner of the tail (:func:`corner_indices`), so the
+    end line of a short piece between a gap and a corner (floor and wall) follows the
+    piece, not the wall beyond the corner."""
+    corners = corner_indices(tail)
+    if not len(corners):
+        return span
+    return min(span, float(arc_length(tail[: corners[0] + 1])[-1]))
+
+
 def bridge_gaps(V: np.ndarray, paths: list[list[int]], r: float, gap: float) -> Bridges:
     """Join facing free ends across gaps of the cloud (occlusions) up to ``gap`` long.
 
     Each free end (a path end of degree 1) first gives up its last _BRIDGE_TRIM·r (end
     nodes next to a gap hook off the data, their end line pulled by the gap's ragged
     edge); its outward direction u is the end line (:func:`end_line`) of the 2·r before
-    that. Free ends i, j
+    that, or of the stretch before the first corner when it is shorter
+    (:func:`_straight_span`). Free ends i, j
     at distance g = ‖c_j − c_i‖ ≤ ``gap`` are joined when each points at the other within
     45° (u_i·d ≥ cos 45°, −u_j·d ≥ cos 45°, d = (c_j − c_i)/g), closest
     pairs first, each end once; both ends of one branch only when it is at least
@@ -89,7 +101,7 @@ def bridge_gaps(V: np.ndarray, paths: list[list[int]], r: float, gap: float) -> 
                 back = arc_length(V[path[::-1]])
                 cut = int(np.searchsorted(back, min(_BRIDGE_TRIM * r, 0.25 * back[-1])))
                 tail = V[path[len(path) - 1 - cut::-1]]
-                line = end_line(tail, 0.0, 2.0 * r)
+                line = end_line(tail, 0.0, _straight_span(tail, 2.0 * r))
                 if line is not None:
                     ends.append((path[-1], k, path[-1 - cut], line[1], tail))
     cos45 = math.cos(math.radians(45.0))

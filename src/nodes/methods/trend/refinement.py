@@ -11,7 +11,15 @@ import math
 import numpy as np
 from scipy.spatial import cKDTree
 
-from curveflow.nodes.geometry import arc_length, length, meet_lines, points_at, resample_polyline
+from curveflow.nodes.geometry import (
+    arc_length,
+    corner_pieces,
+    length,
+    meet_lines,
+    moving_average,
+    points_at,
+    resample_polyline,
+)
 from curveflow.nodes.geometry.neighbourhood import query_workers
 from curveflow.nodes.methods.trend.network import Net
 from curveflow.nodes.methods.trend.prepared import prepared
@@ -22,6 +30,7 @@ from curveflow.nodes.methods.trend.tolerances import (
     _FIT_COUNT,
     _FIT_MIN,
     _FIT_WIDTH,
+    _FOOT_SMOOTH,
     _MIN_LOOP,
     _SPACING,
 )
@@ -78,6 +87,73 @@ def _take_runs(s: np.ndarray, begin: np.ndarray, count: np.ndarray, shift: np.nd
     return rows, arcs, starts
 
 
+def _foot_line(P: np.ndarray, half: int, cyclic: bool, corners: bool = True) -> np.ndarray:
+    """The piece ``P`` (m, d) averaged over ``half`` vertices either side (a loop
+    wrapped round, an open piece with its ends fixed, see
+    :func:`~curveflow.nodes.geometry.moving_average`; a piece with corners the tracer
+    did not cut it at, :func:`~curveflow.nodes.geometry.corner_pieces`, averaged
+    corner to corner, the corners kept): the line the points' feet are taken on.
+
+    A point farther from the piece than the radius of curvature of a wiggle of it has
+    its nearest point on the wiggle's crest: the points on the outer side of a bump
+    crowd onto it, the bump's fit moves out, and the passes grow the wiggle (on a
+    sparse stretch whose noise band is wide against r: variable_density/2D σ = 0.03,
+    n = 5000, the mean distance from the truth after 1–5 passes went 0.0049, 0.0062,
+    0.0087, 0.0108, 0.0119 on the sparse half). Averaged over ±r (≥ 5 σ̂: the auto
+    radius is at least 5 σ̂) the wiggles at the noise's scale are gone and the passes
+    settle (0.0047, 0.0035, 0.0037, 0.0036, 0.0036; over ±r/2 they still drifted,
+    0.0048 to 0.0056); the fit still regresses the cloud's points, so the averaging
+    moves no vertex. The windows' turn rates are measured on it too
+    (:func:`_turn_rate`). Averaged across a corner, the feet near it slid round the
+    rounded corner and the fit rounded it too (angular 2D, σ = 0.01, 2000 points, seeds
+    0–3: d% / coverage 84.8 / 84.5 before the averaging, 84.6 / 82.7 averaged across
+    the corners, 87.6 / 87.2 corner to corner)."""
+    line = P[:-1] if cyclic else P
+    pieces = corner_pieces(line, cyclic) if corners else None
+    if pieces is None:
+        S = moving_average(line, half, closed=cyclic, ends="shrink")
+    else:  # a corner inside the piece stays sharp: each side averaged on its own
+        S = line.copy()
+        for idx in pieces:
+            S[idx] = moving_average(line[idx], half, ends="shrink")
+    return np.vstack([S, S[:1]]) if cyclic else S
+
+
+def _chord_turn(P: np.ndarray, arc: np.ndarray, h: float | np.ndarray, cyclic: bool,
+                inset: int = 0) -> np.ndarray:
+    """(m,) angle θ (rad) between the chords [c − h, c] and [c, c + h] of the polyline
+    ``P`` at each vertex (arc ``arc``, c the vertex' arc, h a scalar or (m,)); with
+    ``inset`` ≥ 1, on an open piece c is moved inside [inset·h, L − inset·h] (h ≤
+    L / (2·inset)), so a vertex near an end takes the turn of the stretch it ends, the
+    last (inset − 1)·h left out. 0 where a chord is shorter than h/4 (cut by the end
+    of an open piece, or folded)."""
+    L = arc[-1]
+    c = arc
+    if inset and not cyclic:
+        h = np.minimum(h, L / (2 * inset))
+        c = np.clip(arc, inset * h, L - inset * h)
+    a, o, b = np.split(points_at(P, np.concatenate([c - h, c, c + h]), arc, cyclic), 3)
+    h1, h2 = o - a, b - o
+    n1, n2 = np.linalg.norm(h1, axis=1), np.linalg.norm(h2, axis=1)
+    ok = np.minimum(n1, n2) >= 0.25 * h
+    cos = np.einsum("ij,ij->i", h1, h2) / np.where(ok, n1 * n2, 1.0)
+    return np.where(ok, np.arccos(np.clip(cos, -1.0, 1.0)), 0.0)
+
+
+def _turn_rate(P: np.ndarray, arc: np.ndarray, h: float, cyclic: bool) -> np.ndarray:
+    """(m,) turn per unit length θ/h (rad per cloud unit, ≈ κ) of the polyline ``P``
+    (the piece's :func:`_foot_line`: wiggles and hooks shorter than r are no bend to
+    narrow the windows for) at each vertex, θ its :func:`_chord_turn` at scale h (≤ L/4
+    on an open piece) with the last h of an open piece left out: a traced free end
+    may hook back over it (the refinement moves that end onto its end line). Measured
+    on the raw piece, or with that last h in, a hook at a free end of branching/3D
+    σ = 0.005 (comparison suite) narrowed its end windows to 0.5·r and the end line
+    followed the hook (the fitted branch split there into three curves)."""
+    if not cyclic:
+        h = min(h, arc[-1] / 4)
+    return _chord_turn(P, arc, h, cyclic, inset=2) / max(h, 1e-300)
+
+
 class _Refiner:
     """Moving least squares of the skeleton pieces on the (full) cloud, see
     :func:`trend_skeleton` Notes."""
@@ -90,14 +166,21 @@ class _Refiner:
 
     # -- assignment of cloud points to pieces
     def assign(self, net: Net) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Per piece: (arc of the nearest skeleton sample, point ids), sorted by arc."""
+        """Per piece: (arc of the foot, point ids), sorted by arc. The foot is the
+        nearest sample of the piece averaged over ±_FOOT_SMOOTH·r of its vertices
+        (:func:`_foot_line`); its arc is carried back to the piece vertex by vertex."""
         samples, pid, sarc = [], [], []
-        for i, P in enumerate(net.pieces):
+        half = max(1, round(_FOOT_SMOOTH * self.r / self.h))
+        for i, (P, (a, _)) in enumerate(zip(net.pieces, net.ends)):
             arc = arc_length(P)
-            u = np.linspace(0.0, arc[-1], max(2, math.ceil(arc[-1] / (0.25 * self.h)) + 1))
-            samples.append(points_at(P, u, arc))
+            S = _foot_line(P, half, a < 0)
+            sa = arc_length(S)
+            if sa[-1] <= 0:
+                S, sa = P, arc
+            u = np.linspace(0.0, sa[-1], max(2, math.ceil(sa[-1] / (0.25 * self.h)) + 1))
+            samples.append(points_at(S, u, sa))
             pid.append(np.full(len(u), i))
-            sarc.append(u)
+            sarc.append(np.interp(u, sa, arc))
         S, pid, sarc = np.vstack(samples), np.concatenate(pid), np.concatenate(sarc)
         dist, j = cKDTree(S).query(self.x, distance_upper_bound=1.5 * self.r,
                                      workers=query_workers(len(self.x), 1))
@@ -114,9 +197,24 @@ class _Refiner:
     def windows(self, P: np.ndarray, arc: np.ndarray, s: np.ndarray, cyclic: bool
                 ) -> np.ndarray:
         """(m,) half width w of the fit window at every vertex (arc ``arc``): r, widened
-        (≤ max_width) until it holds ``min_count`` points, then narrowed (≤ 3 times) while
-        the polyline turns by more than max_angle between the chords [s0 − w, s0] and
-        [s0, s0 + w] (≈ κ·w)."""
+        (≤ max_width) until it holds ``min_count`` points, then narrowed (≥ 0.5·r, ≤ 3
+        rounds, w ← w·max_angle/θ) while the curve turns by θ > max_angle over a half
+        window, θ the larger of
+
+        - the turn between the chords of length w either side of the vertex
+          (:func:`_chord_turn`; none where a chord is cut by the piece's end), and
+        - κ̄·w, κ̄ the mean :func:`_turn_rate` (at scale r) of the vertices within the
+          window (evenly spaced along the piece).
+
+        The two agree where the curve bends one way; the chord turn sees all of a
+        corner's turn (κ̄·w only half of it), κ̄·w adds the turns of a wave instead of
+        letting them cancel: a chord as long as half a wave spans its turn back and
+        sees none (a wide window of a sparse stretch then cut the wave's crest), and
+        near a piece's end it measures the stretch the end closes (there the chords
+        are cut: the end windows stayed as wide as the count asked, and their end
+        line, fitted over 1.5·w, missed a sparse tip that bends away —
+        variable_density/3D σ = 0.03, n = 400: its sparse end 0.14 from the true one,
+        the Trend chain's coverage 42.9 %, now 76 %)."""
         L = arc[-1]
         w = np.full(len(arc), self.r)
         n = np.searchsorted(s, arc + w) - np.searchsorted(s, arc - w)
@@ -124,21 +222,22 @@ class _Refiner:
             n += np.searchsorted(s, arc + w - L) + len(s) - np.searchsorted(s, arc - w + L)
         few = n < self.k
         w[few] = np.minimum(self.wmax, w[few] * self.k / np.maximum(n[few], 1))
-        live = np.arange(len(arc))
+        S = _foot_line(P, max(1, round(_FOOT_SMOOTH * self.r / self.h)), cyclic, False)
+        rate = _turn_rate(S, arc_length(S), self.r, cyclic)
+        at = arc
+        if cyclic:  # the laps before and after, for the windows that wrap
+            at = np.concatenate([arc[:-1] - L, arc[:-1], arc[:-1] + L])
+            rate = np.tile(rate[:-1], 3)
+        total = np.concatenate([[0.0], np.cumsum(rate)])
         for _ in range(3):
-            s0, wl = arc[live], w[live]
-            a, o, b = np.split(points_at(P, np.concatenate([s0 - wl, s0, s0 + wl]), arc,
-                                         cyclic), 3)
-            h1, h2 = o - a, b - o
-            n1, n2 = np.linalg.norm(h1, axis=1), np.linalg.norm(h2, axis=1)
-            live, n1, n2, h1, h2, wl = (v[np.minimum(n1, n2) >= 0.25 * wl]
-                                        for v in (live, n1, n2, h1, h2, wl))
-            turn = np.arccos(np.clip(np.einsum("ij,ij->i", h1, h2) / (n1 * n2), -1.0, 1.0))
-            bend = (turn > self.amax) & (wl > 0.5 * self.r)
-            live, wl, turn = live[bend], wl[bend], turn[bend]
-            w[live] = np.maximum(0.5 * self.r, wl * self.amax / turn)
-            if not len(live):
+            lo = np.searchsorted(at, arc - w)
+            hi = np.searchsorted(at, arc + w, side="right")  # > lo: the vertex is inside
+            turn = np.maximum((total[hi] - total[lo]) / (hi - lo) * w,
+                              _chord_turn(P, arc, w, cyclic))
+            bend = (turn > self.amax) & (w > 0.5 * self.r)
+            if not bend.any():
                 break
+            w[bend] = np.maximum(0.5 * self.r, w[bend] * self.amax / turn[bend])
         return w
 
     def points(self, s: np.ndarray, idx: np.ndarray, lo: float, hi: float, length: float,

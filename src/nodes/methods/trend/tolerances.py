@@ -32,5 +32,6 @@ _SPACING = 0.25  # refined vertices every _SPACING·r along the branches
 _FIT_COUNT = 300  # a refinement window widens (≤ _FIT_WIDTH·r) to hold this many points
 _FIT_WIDTH = 3.0
 _FIT_ANGLE = 0.7  # …and narrows so the curve turns ≤ _FIT_ANGLE rad over a half window
+_FOOT_SMOOTH = 1.0  # feet are taken on the piece averaged over ±_FOOT_SMOOTH·r (refinement)
 _END_SPAN = 1.5  # junction and corner end lines use ≤ _END_SPAN·r of their branch
 _QCOV = 0.4  # quadratic term only when the feet cover u < −_QCOV and u > _QCOV
