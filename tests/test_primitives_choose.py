@@ -93,3 +93,25 @@ def test_a_stretch_only_the_straying_spline_reaches_still_counts() -> None:
     c = compare_forms(pts, [ARC], [out], SIGMA)
     assert c.spline_strays and c.spline_only_run == 10
     assert not c.primitives and not c.discounted
+
+
+def test_a_short_spike_is_turned_down_where_the_spline_crosses_no_gap() -> None:
+    # a spike out of the band and back, its stray length between T/2 and 2T: allowed
+    # where both forms cross a gap (the ends of a gap flip "farther than T" over ≤ T
+    # each), not where the spline strays nowhere
+    pts = half_circle()
+    c0 = compare_forms(pts, [ARC], [ARC], SIGMA)
+    t = c0.stray_threshold
+    h = 1.6 * t  # the part farther than T: ≈ 2 × 0.6 T
+    spike = chain_curve([Arc(np.zeros(2), 1.0, 0.0, np.pi), Line([-1, 0], [-1 - h, 0]),
+                         Line([-1 - h, 0], [-1.0, 0.0])])
+    c = compare_forms(pts, [spike], [ARC], SIGMA)
+    assert c.stray_spline == 0.0 and 0.5 * t < c.stray_primitives < 2 * t
+    assert c.rss_primitives <= c.rss_spline * c.bound and not c.primitives
+    assert c.stray_allowance == 0.5 * t and "running out" in c.reason()
+    # across a gap both cross, the same spike is within the 2T allowance (the length
+    # test, 2h more than the points' curve, still turns it down)
+    gap = half_circle(gap=(1.2, 1.9))
+    c = compare_forms(gap, [spike], [ARC], SIGMA)
+    assert c.stray_spline > 0 and c.stray_allowance == 2 * c.stray_threshold
+    assert c.stray_primitives <= c.stray_spline + c.stray_allowance

@@ -25,11 +25,16 @@ point and draws a spike. So each form's *stray length* is measured too — the l
 curve farther than T = 4σ̂ + 2·res from every point (res: the mean nearest-neighbour
 spacing) — and the primitives are used only when
 
-    stray_prim ≤ stray_spline + 2T
+    stray_prim ≤ stray_spline + A,  A = 2T where the spline strays too, T/2 where not
 
 Where the data have a gap both forms cross it, and their stray lengths there differ
 by little more than the stretch at each end of the gap within which "farther than T"
-flips (≤ T per end): the 2T allowance.
+flips (≤ T per end): the 2T allowance. Where the spline crosses no gap (its stray
+length 0) neither must the primitives: T/2 is left for a chain grazing the edge of the
+band. Measured: on 80 arch sections (seeds 9000–9039, 33000–33039) the primitives
+strayed at most 0.03 T; on fresh free-form cornices (seeds 78903–78904, 400 points)
+chains with a spike of two lines meeting off the band strayed 0.54 T and 1.52 T where
+the spline strayed 0, d% −72 and −82 (the spline chain 61 and 62).
 
 Nor does the RSS see a chain that runs over the same stretch twice — a small closed
 loop, or a piece doubling back along the band — when each pass stays within the noise
@@ -98,6 +103,12 @@ class FormChoice:
     discounted: bool = False
 
     @property
+    def stray_allowance(self) -> float:
+        """How much more the primitives may stray than the spline: 2T where the spline
+        crosses a gap too (its stray length > 0), T/2 where it does not."""
+        return (2.0 if self.stray_spline > 0 else 0.5) * self.stray_threshold
+
+    @property
     def spline_strays(self) -> bool:
         """The spline draws more than 2T of curve beyond the primitives' stray length."""
         return self.stray_spline > self.stray_primitives + 2.0 * self.stray_threshold
@@ -109,7 +120,7 @@ class FormChoice:
                 f"{ratio:.3f}, bound 1 + 3√(2/m) = {self.bound:.3f}")
         fits = self.rss_primitives <= self.rss_spline * self.bound and self.m >= 20
         if fits and not self.primitives and \
-                self.stray_primitives <= self.stray_spline + 2.0 * self.stray_threshold:
+                self.stray_primitives <= self.stray_spline + self.stray_allowance:
             return (f"the primitives fit the points but are {self.length_primitives:.4g} "
                     f"long where the points sample a curve {self.length_points:.4g} long "
                     f"(allowed: 2 × {self.stray_threshold:.3g} more): the chain loops or "
@@ -118,9 +129,9 @@ class FormChoice:
             return ("the primitives fit the points but draw "
                     f"{self.stray_primitives:.3g} of curve farther than "
                     f"{self.stray_threshold:.3g} from every point (the spline "
-                    f"{self.stray_spline:.3g}; allowed: 2 × that distance more), a piece "
-                    "running out where there are no data (" + nums + "): the free-form "
-                    "spline is used")
+                    f"{self.stray_spline:.3g}; allowed: {self.stray_allowance:.3g} more), "
+                    "a piece running out where there are no data (" + nums + "): the "
+                    "free-form spline is used")
         if self.discounted:
             return (f"the spline draws {self.stray_spline:.3g} of curve farther than "
                     f"{self.stray_threshold:.3g} from every point (the primitives "
@@ -222,7 +233,8 @@ def compare_forms(xyz: np.ndarray, primitives: Sequence[Curve], splines: Sequenc
         run = longest_run(only)
         choice = replace(choice, spline_only=int(only.sum()), spline_only_run=run)
         discounted = run < MIN_POINTS and residual_test(dp[~only], ds[~only], sigma).passed
-    ok = (test.passed or discounted) and sp <= ss + 2.0 * t and lenp <= lenx + 2.0 * t
+    ok = ((test.passed or discounted) and sp <= ss + choice.stray_allowance
+          and lenp <= lenx + 2.0 * t)
     return replace(choice, primitives=bool(ok), discounted=bool(ok and discounted))
 
 
