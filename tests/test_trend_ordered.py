@@ -49,6 +49,21 @@ def test_the_untraced_stretch_comes_from_the_stored_points_without_folding_back(
     assert np.sqrt(np.mean(tail[:, 1] ** 2)) <= 0.5 * np.sqrt(np.mean(noise**2))
 
 
+def test_the_tail_does_not_run_off_to_strays_stored_past_the_end():
+    # outliers put in sequence past the section's end (preprocess.order puts strays at
+    # its ends): the tail carried the end out to them, a hook the spline looped out on
+    rng = np.random.default_rng(76801)
+    strays = np.array([1.0, 0.3]) + 0.02 * rng.standard_normal((8, 2))
+    seq = np.vstack([_line(0.0, 1.0, 201), strays])
+    V = _line(0.0, 0.8)
+    W, out = ordered_branch(V, [list(range(len(V)))], seq, r=0.05)
+    branch = W[out[0]]
+    # before: the tail ran to the strays (|y| up to 0.343); now it stops 0.035 short of
+    # the section's end (the last windows of _tail lean towards the strays): within r
+    assert np.abs(branch[:, 1]).max() <= 0.03, branch[np.abs(branch[:, 1]) > 0.03]
+    assert branch[-1, 0] >= 1.0 - 0.05
+
+
 def test_an_end_the_trace_reached_stays():
     seq = _line(0.0, 1.0, 201)
     V = _line(0.03, 0.97)  # short by less than r: the trace's own end extension stands

@@ -73,9 +73,13 @@ def _reach_ends(P: np.ndarray, seq: np.ndarray, reach: float) -> np.ndarray:
     point, when they run on more than ``reach`` ahead of e (else the trace's own end
     extension stands: a few stray points of the noise band past it are no stretch) —,
     smoothed over ``reach`` of their spacing along u either side (:func:`_tail`), each
-    kept when it advances along u beyond e and every point before it ((x − e)·u
-    above their running maximum, u the unit chord over P's last ``reach`` of arc):
-    the tail never folds back over the branch or zig-zags across the band."""
+    kept when it lies ahead of e within 45° of u, its offset across u at most its
+    advance along it plus reach/2 (u the unit chord over P's last ``reach`` of arc),
+    and advances beyond every point kept before it ((x − e)·u above their running
+    maximum): the tail never folds back over the branch, zig-zags across the band, or
+    runs off to stray points stored past the section's end (variable_density/2D
+    σ = 0.01, 1500 points, 5 % outliers: the tails hooked to the strays at both ends
+    and the spline fitted to the skeleton looped out there, d% −75.5)."""
     tree = cKDTree(seq)
     for side in (0, 1):
         Q = P[::-1] if side == 0 else P
@@ -95,7 +99,9 @@ def _reach_ends(P: np.ndarray, seq: np.ndarray, reach: float) -> np.ndarray:
             continue  # the trace reached the end: its own end extension stands
         spacing = (t.max() - min(t.min(), 0.0)) / len(rest)  # along the curve
         tail = _tail(rest, max(1, round(reach / spacing)))
-        t = (tail - e) @ u
+        t, off = line_coordinates(tail, e, u)
+        cone = np.linalg.norm(off, axis=1) <= t + 0.5 * reach
+        tail, t = tail[cone], t[cone]
         tail = tail[t > np.maximum.accumulate(np.concatenate([[0.0], t[:-1]]))]
         Q = np.vstack([Q, tail])
         P = Q[::-1] if side == 0 else Q
