@@ -27,8 +27,9 @@ class FitBSplineParams(Params):
         "Max distance of every point from the curve (cloud units, m): the fewest control "
         "points meeting it are used. Practical: ≥ 4 × the noise; unset: no such bound."))
     smoothing: Literal["auto", "lsq"] = Field("auto", description=(
-        "'auto': penalised least squares with the weight chosen by GCV (by C_p when "
-        "noise is given); 'lsq': plain least squares on n_control control points."))
+        "'auto': penalised least squares with the weight chosen by C_p (noise given, "
+        "or measured along the curve where it varies) or GCV; 'lsq': plain least "
+        "squares on n_control control points."))
     noise: float | None = Field(None, ge=0, description=(
         "σ of the scatter across the curve (cloud units, per normal direction); unset: "
         "estimated from the points."))
@@ -103,7 +104,8 @@ def _as_skeleton(curves: list[Curve]) -> Skeleton:  # frame: that of the curves
 def fit_bspline_node(params: FitBSplineParams, points: Points | Skeleton,
                      label: str | None = None) -> dict[str, Any]:
     """Fit smoothing B-spline curves (paper §3.1: the continuous curve after the
-    point-set methods): P-spline with GCV-chosen smoothing, open or periodic.
+    point-set methods): P-spline with the smoothing chosen by C_p or GCV, open or
+    periodic.
 
     Points must be ordered (a sequence along the curve); the curve keeps their plane
     frame. A Skeleton gives one curve per branch (split at corners, see

@@ -3,10 +3,11 @@
 The paper's methods output discrete point sets; "additional data processing algorithms
 are required to produce a continuous curve" (§3.1). This is that step: a penalised
 least-squares B-spline (P-spline, Eilers & Marx 1996) on a fixed knot vector, with the
-smoothing weight chosen by generalised cross-validation (GCV, Craven & Wahba 1979), or
-by Mallows' C_p / UBRE when the noise level is given, or plain least squares.
+smoothing weight chosen by Mallows' C_p / UBRE (the noise level given, or measured
+point by point where it varies along the section: Σ = diag(σ̂ᵢ²)), or by generalised
+cross-validation (GCV, Craven & Wahba 1979), or plain least squares.
 
-One module per step: :mod:`.noise` (σ of the sequence), :mod:`.knots` (parameters and
+One module per step: :mod:`.noise` (σ of the sequence, and along it), :mod:`.knots` (parameters and
 knot vectors), :mod:`.system` (design matrix, penalty, banded normal equations, λ),
 :mod:`.curve` (the fit of one sequence, sampling a curve), :mod:`.skeleton` (one spline
 per skeleton branch, cut at corners).

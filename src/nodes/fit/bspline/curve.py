@@ -21,7 +21,7 @@ from curveflow.nodes.fit.bspline.knots import (
     uniform_knots,
     wrap,
 )
-from curveflow.nodes.fit.bspline.noise import noise_and_stride
+from curveflow.nodes.fit.bspline.noise import local_noise, noise_and_stride
 from curveflow.nodes.fit.bspline.system import Normal, design, penalty
 from curveflow.nodes.geometry import arc_length, as_coords, remove_consecutive_duplicates
 from curveflow.nodes.types import Curve
@@ -32,6 +32,11 @@ __all__ = ["MAX_CONTROL", "MAX_DEFAULT_CONTROL", "PILOT_POINTS", "fit_bspline", 
 MAX_DEFAULT_CONTROL = 300  # default cap on control points (the penalty sets smoothness)
 MAX_CONTROL = 2000  # cap for 'auto' (each GCV trial costs O(m² p))
 PILOT_POINTS = 20_000  # parameters are found on a subsample of at most this size
+# σ̂ ratio (90th / 10th percentile along the sequence) from which λ is chosen by the
+# heteroscedastic C_p instead of GCV: measured on 384 ordered synthetic clouds of constant
+# noise (open, closed, smooth joints; 2D/3D; σ 0.003–0.03; 200–5000 points) ≤ 1.73
+# (median 1.2–1.4), on 96 whose width changes 3× along them ≥ 1.81 (median 2.5–2.7)
+NOISE_SPREAD = 1.8
 
 
 @dataclass
@@ -43,15 +48,18 @@ class _Fit:
 
 
 def _fit_at(x: np.ndarray, u0: np.ndarray, length: float, m: int, p: int, closed: bool,
-            smoothing: str, sigma: float | None, project: bool = True) -> _Fit:
-    """Fit m control points to the points x at parameters u0; with ``project`` also
-    the points' foot points on the fit and their deviations (else u0 and NaN)."""
+            smoothing: str, variance: float | np.ndarray | None,
+            project: bool = True) -> _Fit:
+    """Fit m control points to the points x at parameters u0 (λ by C_p with the noise
+    ``variance``, σ² or (n,) σᵢ², or by GCV when None); with ``project`` also the
+    points' foot points on the fit and their deviations (else u0 and NaN)."""
     if smoothing == "lsq" and not closed:
         t = quantile_knots(u0, m, p, length)
     else:
         t = uniform_knots(m, p, length, closed)
-    system = Normal.build(design(u0, t, p, m, closed), x, penalty(m, closed), closed)
-    c = system.solve(0.0 if smoothing == "lsq" else system.select(sigma, x.shape[1]))
+    system = Normal.build(design(u0, t, p, m, closed), x, penalty(m, closed), closed,
+                          variance)
+    c = system.solve(0.0 if smoothing == "lsq" else system.select(x.shape[1]))
     if not project:
         return _Fit(t, c, u0, np.full(len(x), np.nan))
     spl = spline(t, c, p, closed)
@@ -91,9 +99,10 @@ def fit_bspline(
         (it is then the points' own scatter).
     noise : σ of the scatter perpendicular to the curve per normal direction (as in
         ``synth_cloud``). Given: sets the default m and λ by C_p. Default: estimated
-        (:func:`estimate_noise`) for m; λ by GCV.
-    smoothing : "auto" — P-spline (second-difference penalty) with λ by GCV (C_p when
-        ``noise`` is given); "lsq" — plain least squares on m control points.
+        (:func:`estimate_noise`) for m, and point by point (:func:`local_noise`) for
+        λ (step 4).
+    smoothing : "auto" — P-spline (second-difference penalty) with λ by C_p or GCV
+        (step 4); "lsq" — plain least squares on m control points.
     correct : one parameter correction: fit a pilot curve (half the default m, "auto"),
         take the points' foot points on it as their parameters, then fit. Without it the
         guide-polyline parameters (step 1 below) are used directly (less accurate).
@@ -127,8 +136,21 @@ def fit_bspline(
        1–3 points per pass on the synthetic clouds).
     3. Knots: uniform in u for "auto" and closed curves; for open "lsq" halfway
        between uniform and the parameter quantiles (every span holds data).
-    4. λ: GCV (or C_p) with the exact edf = tr((BᵀB + λP)⁻¹BᵀB), minimised over
-       log λ (grid, then golden section; ≈ 30 banded factorisations).
+    4. λ (:meth:`Normal.select`, grid then golden section over log λ, ≈ 30 banded
+       factorisations): C_p = RSS + 2(d − 1) tr((BᵀB + λP)⁻¹BᵀΣB). Σ = σ²I when
+       ``noise`` is given. Otherwise Σ = diag(σ̂ᵢ²), the noise measured along the
+       sequence (:func:`local_noise`), where it varies along it — σ̂ of the noisiest
+       tenth of the points ≥ 1.8 × that of the quietest tenth (``NOISE_SPREAD``: above
+       the ≤ 1.73 that sampling alone gave on 384 constant-noise clouds of 200–5000
+       points) — and GCV (edf = tr((BᵀB + λP)⁻¹BᵀB) exactly) where it does not. GCV
+       assumes one σ for all points: on variable-density sections, where the sparse
+       stretches are also the noisy ones (the usual scan: far from the scanner, or
+       grazing), its score is flat and it under-smooths the sparse stretch; C_p with
+       Σ charges each point's leverage at its own noise. Where the noise is constant,
+       C_p with σ̂ᵢ² measured ≈ C_p at the true σ ≈ GCV, but the σ̂ᵢ² of blocks at a
+       curvature change read a little high and over-smooth there (measured through
+       auto.fit: −0.1 to −0.2 points of d% on average, down to −2.4), so GCV is kept.
+       Cost of the σ̂ᵢ²: +15–30 ms a fit on 400–5000 points (machine under load).
 
     The paper (§3.1) does not fix the curve model; the choices above are ours.
     Measured (σ = 0.02, n = 2000, ordered synthetic open / closed / ogee curves, 2D and
@@ -162,12 +184,12 @@ def fit_bspline(
     sub = np.unique(np.append(np.arange(0, n, -(-n // PILOT_POINTS)), n - 1))
     est_sigma, stride = noise_and_stride(x[sub]) if len(sub) >= 8 else (0.0, 1)
     sigma = est_sigma if noise is None else float(noise)
-    known = None if noise is None else sigma
+    var_sub, var = _noise_variance(x[sub], sub, n, stride, noise, smoothing)
     u, length = initial_parameters(x[sub], closed, 5 * stride)
     m_default = _default_control(n, length, sigma, need)
     if correct:
         pilot = _fit_at(x[sub], u, length, max(need, m_default // 2), p, closed, "auto",
-                        known)
+                        var_sub)
         u = by_index(pilot.u, sub, n, length, closed)
         if len(sub) < n:  # the other points' foot points on the pilot
             span = length / (len(pilot.c) - (0 if closed else p))
@@ -182,12 +204,30 @@ def fit_bspline(
         u = by_index(u, sub, n, length, closed)
     if tolerance is None:
         m = int(n_control) if n_control is not None else m_default
-        fit = _fit_at(x, u, length, m, p, closed, smoothing, known, project=False)
+        fit = _fit_at(x, u, length, m, p, closed, smoothing, var, project=False)
     else:
         fit = _search_control(
-            lambda m: _fit_at(x, u, length, m, p, closed, smoothing, known), need,
+            lambda m: _fit_at(x, u, length, m, p, closed, smoothing, var), need,
             int(n_control) if n_control else min(top, n), float(tolerance))
     return Curve(fit.t, wrap(fit.c, p, closed) + center, p, closed, meta={"sigma": sigma})
+
+
+def _noise_variance(x_sub: np.ndarray, sub: np.ndarray, n: int, stride: int,
+                    noise: float | None, smoothing: str
+                    ) -> tuple[np.ndarray | float | None, np.ndarray | float | None]:
+    """C_p's noise variance for the subsample's fit and for all n points' fit: σ² of
+    the given ``noise``; else σ̂ᵢ² measured along the sequence (:func:`local_noise` on
+    the subsample, by index to all points) where it varies along it (the noisiest
+    tenth of the points ≥ NOISE_SPREAD × the quietest tenth in σ̂); else None (GCV)."""
+    if noise is not None:
+        return float(noise) ** 2, float(noise) ** 2
+    if smoothing != "auto" or len(x_sub) < 8:
+        return None, None
+    v = local_noise(x_sub, stride)
+    quiet, noisy = np.percentile(v, [10.0, 90.0])
+    if noisy < NOISE_SPREAD**2 * quiet:
+        return None, None
+    return v, v if len(sub) == n else np.interp(np.arange(n), sub, v)
 
 
 def _search_control(run: Callable[[int], _Fit], lo: int, hi: int, tol: float) -> _Fit:

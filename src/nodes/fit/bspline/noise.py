@@ -1,16 +1,16 @@
 """The noise σ of an ordered point sequence: the scatter across the curve, from local
-quadratic fits to blocks of consecutive points (robust medians).
+quadratic fits to blocks of consecutive points (robust medians), for the whole sequence
+(:func:`estimate_noise`) or point by point along it (:func:`local_noise`).
 """
 
 from __future__ import annotations
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 
-from curveflow.nodes.geometry import as_coords, quadratic_scatter, scatter_sigma
+from curveflow.nodes.geometry import as_coords, median_chi2, quadratic_scatter, scatter_sigma
 
-__all__ = ["estimate_noise", "noise_and_stride"]
-
-
+__all__ = ["estimate_noise", "local_noise", "noise_and_stride"]
 
 def estimate_noise(xyz: np.ndarray, window: int = 20) -> float:
     """σ of the scatter perpendicular to an ordered curve, per normal direction.
@@ -57,3 +57,64 @@ def noise_and_stride(xyz: np.ndarray, window: int = 20) -> tuple[float, int]:
             break
         stride *= 2
     return float(best if best is not None else 0.0), stride
+
+
+def local_noise(xyz: np.ndarray, stride: int | None = None, window: int = 20,
+                blocks: int = 512) -> np.ndarray:
+    """σ̂ᵢ² of the scatter across an ordered curve at each of its points.
+
+    Parameters
+    ----------
+    xyz : (n, d) float64 ordered points, n ≥ 8.
+    stride : the smallest stride tried (default: that of :func:`noise_and_stride`, at
+        which the median block follows the sequence).
+    window : points per block.
+    blocks : at most this many blocks, centred on evenly spread points.
+
+    Returns
+    -------
+    (n,) float64 σ̂ᵢ² > 0 (squared units of ``xyz``), per normal direction.
+
+    Notes
+    -----
+    Each block centre gets the block of w = ``window`` points at stride s centred on it
+    (shifted inwards at the ends) and its quadratic residual rss
+    (:func:`~curveflow.nodes.geometry.quadratic_scatter`, ≈ σ² χ²_k, k = (w − 3)(d − 1)).
+    The stride is chosen per centre, the smallest s = ``stride``, 2·``stride``, … whose
+    blocks follow the
+    sequence there (running median of |corr(index, principal coordinate)| ≥ 0.9, as
+    :func:`noise_and_stride` asks of the median block): where the scatter is wide for
+    the spacing, consecutive points make a blob across the band whose PCA frame lies
+    across the curve and hides the noise. σ̂² = running median of rss over 2⌊w/2⌋ + 1
+    neighbouring centres / median(χ²_k) (one block at a corner or an outlier does not
+    count), interpolated by index to every point: the noise read over ≈ 1/25 of the
+    sequence, fine enough to follow a noise width that changes along it. Cost
+    O(blocks · w d² · log n), vectorised.
+    """
+    pts = as_coords(xyz, "points for noise estimation", 8)
+    n, d = pts.shape
+    w = int(min(window, n // 2))
+    centre = np.unique(np.linspace(0, n - 1, min(n, blocks)).round().astype(np.int64))
+    h = min(w // 2, (len(centre) - 1) // 2)
+    rss = np.full(len(centre), np.nan)
+    stride = noise_and_stride(pts, window)[1] if stride is None else max(int(stride), 1)
+    while stride > 1 and (w - 1) * stride >= n:
+        stride //= 2
+    while np.isnan(rss).any() and (w - 1) * stride < n:
+        reach = (w - 1) * stride
+        start = np.clip(centre - reach // 2, 0, n - 1 - reach)
+        level, t = quadratic_scatter(pts[start[:, None] + stride * np.arange(w)])
+        idx = np.arange(w) - 0.5 * (w - 1)
+        corr = np.abs(t @ idx) / (np.linalg.norm(t, axis=1) * np.linalg.norm(idx) + 1e-300)
+        coherent = _running_median(corr, h) >= 0.9
+        take = np.isnan(rss) & (coherent | ((w - 1) * 2 * stride >= n))
+        rss[take] = level[take]
+        stride *= 2
+    s2 = _running_median(rss, h) / median_chi2((w - 3) * (d - 1))
+    s2 = np.maximum(s2, 1e-24 * max(float(s2.max()), 1e-300))
+    return np.interp(np.arange(n), centre, s2)
+
+
+def _running_median(v: np.ndarray, h: int) -> np.ndarray:
+    """Median of v over the 2h + 1 values centred on each (ends padded by repetition)."""
+    return np.median(sliding_window_view(np.pad(v, h, mode="edge"), 2 * h + 1), axis=1)

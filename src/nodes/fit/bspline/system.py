@@ -81,14 +81,20 @@ class Normal:
 
     ab_a: np.ndarray  # (w+1, m) BᵀB, banded, reordered
     ab_p: np.ndarray  # (w+1, m) s·DᵀD, banded, reordered
-    a_dense: np.ndarray  # (m, m) BᵀB reordered (right-hand side of the edf trace)
+    a_dense: np.ndarray  # (m, m) BᵀB reordered (the RSS's quadratic form)
+    a_noise: np.ndarray | None  # (m, m) BᵀΣB reordered (C_p's trace); None: GCV
     r: np.ndarray  # (m, d) Bᵀx reordered
     xx: float  # Σ|x|²
     order: np.ndarray  # reordered unknown k is control point order[k]
     n: int
 
     @classmethod
-    def build(cls, b: csr_matrix, x: np.ndarray, pen: np.ndarray, closed: bool) -> Normal:
+    def build(cls, b: csr_matrix, x: np.ndarray, pen: np.ndarray, closed: bool,
+              variance: float | np.ndarray | None = None) -> Normal:
+        """The system of the (n, m) design ``b``, the (n, d) points ``x`` and the
+        (m, m) penalty ``pen``; ``variance`` is the noise σ² per normal direction,
+        one value or (n,) one per point (Σ = diag(σᵢ²) of :meth:`select`'s C_p), or
+        None when unknown (λ by GCV)."""
         m = b.shape[1]
         a = csr_matrix(b.T @ b)
         p = csr_matrix(pen * (a.diagonal().sum() / max(np.trace(pen), 1e-300)))
@@ -97,7 +103,14 @@ class Normal:
         both = (abs(a) + abs(p)).tocoo()
         width = int(np.abs(pos[both.row] - pos[both.col]).max()) if both.nnz else 0
         a_dense = a.toarray()[np.ix_(order, order)]
-        return cls(_to_banded(a, pos, width), _to_banded(p, pos, width), a_dense,
+        if variance is None:
+            a_noise = None
+        elif np.ndim(variance) == 0:
+            a_noise = float(variance) * a_dense
+        else:
+            weighted = csr_matrix(b.multiply(np.asarray(variance, dtype=float)[:, None]))
+            a_noise = (b.T @ weighted).toarray()[np.ix_(order, order)]
+        return cls(_to_banded(a, pos, width), _to_banded(p, pos, width), a_dense, a_noise,
                    np.asarray(b.T @ x)[order], float((x * x).sum()), order, len(x))
 
     def _factor(self, lam: float) -> np.ndarray:
@@ -126,36 +139,44 @@ class Normal:
         out[self.order] = c
         return out
 
-    def _score(self, log_lam: float, sigma: float | None, d: int) -> float:
+    def _score(self, log_lam: float, d: int) -> float:
         cb = self._factor(10.0**log_lam)
         c = self._solve(cb, self.r)
-        # edf = tr((A + λP)⁻¹ A)
-        edf = float(np.trace(self._solve(cb, self.a_dense)))
         rss = max(self.xx - 2.0 * float((c * self.r).sum())
                   + float((c * (self.a_dense @ c)).sum()), 0.0)
-        if sigma is None:
+        if self.a_noise is None:  # GCV, edf = tr((A + λP)⁻¹ A)
+            edf = float(np.trace(self._solve(cb, self.a_dense)))
             return rss / max(self.n - edf, 1e-3) ** 2
-        return rss + 2.0 * max(d - 1, 1) * sigma**2 * edf
+        return rss + 2.0 * max(d - 1, 1) * float(np.trace(self._solve(cb, self.a_noise)))
 
-    def select(self, sigma: float | None, d: int) -> float:
-        """λ minimising GCV = n·RSS/(n − edf)², or C_p = RSS + 2 (d−1) σ² edf when σ is
-        known; edf = tr((A + λP)⁻¹A) exactly. Grid over log10 λ ∈ [−9, 9] in steps of
-        1, then golden-section search to 0.02 around the best grid value."""
+    def select(self, d: int) -> float:
+        """λ minimising C_p when the noise is known (:meth:`build`'s ``variance``),
+        else GCV, for points in d dimensions.
+
+        C_p = RSS + 2 (d − 1) tr((A + λP)⁻¹ BᵀΣB), Σ = diag(σᵢ²), A = BᵀB: the
+        unbiased risk (SURE) of the fit's normal residuals, with the noise of each
+        point weighing its own leverage. Σ = σ² I gives Mallows' C_p = RSS +
+        2 (d − 1) σ² edf; heteroscedastic Σ, where the scatter widens and narrows along
+        the section, charges the smoothing for fitting the noisy stretches, which a
+        single σ² (GCV's implicit one included) averages away. GCV = n·RSS/(n − edf)²,
+        edf = tr((A + λP)⁻¹A) exactly. Grid over log10 λ ∈ [−9, 9] in steps of 1, then
+        golden-section search to 0.02 around the best grid value (≈ 30 banded
+        factorisations and m-column solves: O(m² w) each)."""
         grid = _LOG_LAMBDA
-        scores = [self._score(q, sigma, d) for q in grid]
+        scores = [self._score(q, d) for q in grid]
         k = int(np.argmin(scores))
         lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
         g = (np.sqrt(5.0) - 1.0) / 2.0
         x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
-        f1, f2 = self._score(x1, sigma, d), self._score(x2, sigma, d)
+        f1, f2 = self._score(x1, d), self._score(x2, d)
         while hi - lo > 0.02:
             if f1 <= f2:
                 hi, x2, f2 = x2, x1, f1
                 x1 = hi - g * (hi - lo)
-                f1 = self._score(x1, sigma, d)
+                f1 = self._score(x1, d)
             else:
                 lo, x1, f1 = x1, x2, f2
                 x2 = lo + g * (hi - lo)
-                f2 = self._score(x2, sigma, d)
+                f2 = self._score(x2, d)
         best = min((f1, x1), (f2, x2), (scores[k], grid[k]))
         return float(10.0 ** best[1])
