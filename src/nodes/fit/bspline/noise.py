@@ -48,12 +48,9 @@ def noise_and_stride(xyz: np.ndarray, window: int = 20) -> tuple[float, int]:
         nb = min(n // (w * stride), 512)  # at most 512 evenly spread blocks per stride
         start = np.linspace(0, n - w * stride, nb).astype(np.int64)
         rss, x = quadratic_scatter(pts[start[:, None] + stride * np.arange(w)])
-        sigma = scatter_sigma(rss, w, d)
+        best = scatter_sigma(rss, w, d)
         # the block's principal axis must follow the sequence, not cross the band
-        idx = np.arange(w) - 0.5 * (w - 1)
-        corr = np.abs(x @ idx) / (np.linalg.norm(x, axis=1) * np.linalg.norm(idx) + 1e-300)
-        best = sigma
-        if np.median(corr) >= 0.9 or nb < 4:
+        if np.median(_coherence(x)) >= 0.9 or nb < 4:
             break
         stride *= 2
     return float(best if best is not None else 0.0), stride
@@ -104,15 +101,21 @@ def local_noise(xyz: np.ndarray, stride: int | None = None, window: int = 20,
         reach = (w - 1) * stride
         start = np.clip(centre - reach // 2, 0, n - 1 - reach)
         level, t = quadratic_scatter(pts[start[:, None] + stride * np.arange(w)])
-        idx = np.arange(w) - 0.5 * (w - 1)
-        corr = np.abs(t @ idx) / (np.linalg.norm(t, axis=1) * np.linalg.norm(idx) + 1e-300)
-        coherent = _running_median(corr, h) >= 0.9
+        coherent = _running_median(_coherence(t), h) >= 0.9
         take = np.isnan(rss) & (coherent | ((w - 1) * 2 * stride >= n))
         rss[take] = level[take]
         stride *= 2
     s2 = _running_median(rss, h) / median_chi2((w - 3) * (d - 1))
     s2 = np.maximum(s2, 1e-24 * max(float(s2.max()), 1e-300))
     return np.interp(np.arange(n), centre, s2)
+
+
+def _coherence(t: np.ndarray) -> np.ndarray:
+    """(b,) |corr(index, principal coordinate)| of each block's (b, w) principal
+    coordinates: ≈ 1 where the block runs along the sequence, low where its points make
+    a blob across the noise band."""
+    idx = np.arange(t.shape[1]) - 0.5 * (t.shape[1] - 1)
+    return np.abs(t @ idx) / (np.linalg.norm(t, axis=1) * np.linalg.norm(idx) + 1e-300)
 
 
 def _running_median(v: np.ndarray, h: int) -> np.ndarray:
