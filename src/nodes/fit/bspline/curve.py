@@ -37,6 +37,9 @@ PILOT_POINTS = 20_000  # parameters are found on a subsample of at most this siz
 # noise (open, closed, smooth joints; 2D/3D; σ 0.003–0.03; 200–5000 points) ≤ 1.73
 # (median 1.2–1.4), on 96 whose width changes 3× along them ≥ 1.81 (median 2.5–2.7)
 NOISE_SPREAD = 1.8
+# fewest points (10 windows of local_noise) on which that ratio is read: on fewer, a
+# constant noise alone reaches 2.4–7.8 (measured on 72 clouds each of 40–150 points)
+SPREAD_POINTS = 200
 
 
 @dataclass
@@ -139,17 +142,18 @@ def fit_bspline(
     4. λ (:meth:`Normal.select`, grid then golden section over log λ, ≈ 30 banded
        factorisations): C_p = RSS + 2(d − 1) tr((BᵀB + λP)⁻¹BᵀΣB). Σ = σ²I when
        ``noise`` is given. Otherwise Σ = diag(σ̂ᵢ²), the noise measured along the
-       sequence (:func:`local_noise`), where it varies along it — σ̂ of the noisiest
-       tenth of the points ≥ 1.8 × that of the quietest tenth (``NOISE_SPREAD``: above
+       sequence (:func:`local_noise`), where it varies along it: σ̂ of the noisiest
+       tenth of the points ≥ 1.8 × that of the quietest tenth (``NOISE_SPREAD``, above
        the ≤ 1.73 that sampling alone gave on 384 constant-noise clouds of 200–5000
-       points) — and GCV (edf = tr((BᵀB + λP)⁻¹BᵀB) exactly) where it does not. GCV
-       assumes one σ for all points: on variable-density sections, where the sparse
-       stretches are also the noisy ones (the usual scan: far from the scanner, or
-       grazing), its score is flat and it under-smooths the sparse stretch; C_p with
-       Σ charges each point's leverage at its own noise. Where the noise is constant,
-       C_p with σ̂ᵢ² measured ≈ C_p at the true σ ≈ GCV, but the σ̂ᵢ² of blocks at a
-       curvature change read a little high and over-smooth there (measured through
-       auto.fit: −0.1 to −0.2 points of d% on average, down to −2.4), so GCV is kept.
+       points), on ≥ 200 points (``SPREAD_POINTS``; on fewer, a skeleton's branch say,
+       the ratio is mostly sampling). Elsewhere GCV, edf = tr((BᵀB + λP)⁻¹BᵀB)
+       exactly. GCV assumes one σ for all points: on variable-density sections, where
+       the sparse stretches are also the noisy ones (far from the scanner, grazing
+       incidence), its score is flat and it under-smooths the sparse stretch; C_p
+       with Σ charges each point's leverage at its own noise. Where the noise is
+       constant, C_p with σ̂ᵢ² ≈ C_p at the true σ ≈ GCV, but the σ̂ᵢ² of blocks at a
+       change of curvature read a little high and over-smooth there (measured through
+       auto.fit: −0.1 to −0.2 points of d% on average, −2.4 at worst), so GCV stays.
        Cost of the σ̂ᵢ²: +15–30 ms a fit on 400–5000 points (machine under load).
 
     The paper (§3.1) does not fix the curve model; the choices above are ours.
@@ -218,10 +222,11 @@ def _noise_variance(x_sub: np.ndarray, sub: np.ndarray, n: int, stride: int,
     """C_p's noise variance for the subsample's fit and for all n points' fit: σ² of
     the given ``noise``; else σ̂ᵢ² measured along the sequence (:func:`local_noise` on
     the subsample, by index to all points) where it varies along it (the noisiest
-    tenth of the points ≥ NOISE_SPREAD × the quietest tenth in σ̂); else None (GCV)."""
+    tenth of the points ≥ NOISE_SPREAD × the quietest tenth in σ̂, read on at least
+    SPREAD_POINTS points); else None (GCV)."""
     if noise is not None:
         return float(noise) ** 2, float(noise) ** 2
-    if smoothing != "auto" or len(x_sub) < 8:
+    if smoothing != "auto" or len(x_sub) < SPREAD_POINTS:
         return None, None
     v = local_noise(x_sub, stride)
     quiet, noisy = np.percentile(v, [10.0, 90.0])
