@@ -148,7 +148,7 @@ def test_constant_noise_keeps_gcv(kind: str) -> None:
     from curveflow.nodes.fit.bspline.noise import noise_and_stride
     from curveflow.nodes.synth.clouds import synth_cloud
 
-    for dim, n, seed in ((2, 400, 5), (3, 1500, 6)):
+    for dim, n, seed in ((2, 100, 4), (2, 400, 5), (3, 1500, 6)):
         pts, _ = synth_cloud(kind, dim=dim, n=n, noise=0.01, ordered=True, seed=seed)
         x = pts.xyz - pts.xyz.mean(axis=0)
         stride = noise_and_stride(x)[1]

@@ -37,8 +37,11 @@ PILOT_POINTS = 20_000  # parameters are found on a subsample of at most this siz
 # noise (open, closed, smooth joints; 2D/3D; σ 0.003–0.03; 200–5000 points) ≤ 1.73
 # (median 1.2–1.4), on 96 whose width changes 3× along them ≥ 1.81 (median 2.5–2.7)
 NOISE_SPREAD = 1.8
-# fewest points (10 windows of local_noise) on which that ratio is read: on fewer, a
-# constant noise alone reaches 2.4–7.8 (measured on 72 clouds each of 40–150 points)
+# below this many points (10 windows of local_noise) the ratio asked grows as 1/n:
+# NOISE_SPREAD · SPREAD_POINTS / n, since with fewer blocks a constant noise alone
+# spreads σ̂ more (measured maxima on 72 constant-noise clouds each: 6.8, 7.8, 2.8, 2.4
+# at 40, 60, 100, 150 points, against asked 9.0, 6.0, 3.6, 2.4: 2 of the 360 above; of
+# 24 varying clouds at each size 3, 4, 5, 19 above)
 SPREAD_POINTS = 200
 
 
@@ -145,8 +148,8 @@ def fit_bspline(
        sequence (:func:`local_noise`), where it varies along it: σ̂ of the noisiest
        tenth of the points ≥ 1.8 × that of the quietest tenth (``NOISE_SPREAD``, above
        the ≤ 1.73 that sampling alone gave on 384 constant-noise clouds of 200–5000
-       points), on ≥ 200 points (``SPREAD_POINTS``; on fewer, a skeleton's branch say,
-       the ratio is mostly sampling). Elsewhere GCV, edf = tr((BᵀB + λP)⁻¹BᵀB)
+       points), × 200/n on n < 200 points (``SPREAD_POINTS``: on fewer blocks the
+       ratio spreads more by sampling alone). Elsewhere GCV, edf = tr((BᵀB + λP)⁻¹BᵀB)
        exactly. GCV assumes one σ for all points: on variable-density sections, where
        the sparse stretches are also the noisy ones (far from the scanner, grazing
        incidence), its score is flat and it under-smooths the sparse stretch; C_p
@@ -222,15 +225,15 @@ def _noise_variance(x_sub: np.ndarray, sub: np.ndarray, n: int, stride: int,
     """C_p's noise variance for the subsample's fit and for all n points' fit: σ² of
     the given ``noise``; else σ̂ᵢ² measured along the sequence (:func:`local_noise` on
     the subsample, by index to all points) where it varies along it (the noisiest
-    tenth of the points ≥ NOISE_SPREAD × the quietest tenth in σ̂, read on at least
-    SPREAD_POINTS points); else None (GCV)."""
+    tenth of the points ≥ NOISE_SPREAD × the quietest tenth in σ̂, × SPREAD_POINTS / n
+    on fewer than SPREAD_POINTS points); else None (GCV)."""
     if noise is not None:
         return float(noise) ** 2, float(noise) ** 2
-    if smoothing != "auto" or len(x_sub) < SPREAD_POINTS:
+    if smoothing != "auto" or len(x_sub) < 8:
         return None, None
     v = local_noise(x_sub, stride)
     quiet, noisy = np.percentile(v, [10.0, 90.0])
-    if noisy < NOISE_SPREAD**2 * quiet:
+    if noisy < (NOISE_SPREAD * max(1.0, SPREAD_POINTS / len(x_sub))) ** 2 * quiet:
         return None, None
     return v, v if len(sub) == n else np.interp(np.arange(n), sub, v)
 
