@@ -69,7 +69,9 @@ def _free_rows() -> list[dict]:
     "same section −13.1/−2.9 (primitives 33.9/38.6 on the 4 sparse points now kept; "
     "the free-form chain there 53.0/53.1, not chosen), 4.8× (load ≈ 2.5); after the Trend "
     "refinement's foot line and windows d% +28.9, coverage +17.8, the same section "
-    "−13.1/−2.9 (primitives still chosen)"))
+    "−13.1/−2.9 (primitives still chosen); the heteroscedastic C_p for λ where the "
+    "measured noise varies (fit/bspline) left the six scores as they were (measured "
+    "before the Trend change: d% +29.3, coverage +17.7)"))
 def test_accurate_beats_the_automatic_smoothing_spline_on_free_form_sections() -> None:
     # the target (issue 12, item 6): +2 points of d% and of coverage% on average, never
     # more than 1 point below on any section (its 5× speed is measured by the benchmark,
