@@ -9,6 +9,8 @@ from pydantic import ValidationError
 
 from curveflow.nodes.fit import nodes as fit_nodes
 from curveflow.nodes.fit.bspline import estimate_noise, fit_bspline, sample_curve
+from curveflow.nodes.fit.bspline.knots import control_abscissae, filled_knots, uniform_knots
+from curveflow.nodes.fit.bspline.system import penalty
 from curveflow.nodes.geometry import polyline_distance
 from curveflow.nodes.synth.clouds import synth_cloud
 from curveflow.nodes.types import Curve, Frame, Points, Skeleton
@@ -130,6 +132,73 @@ def test_unreachable_tolerance_is_a_clear_error() -> None:
 
 
 # --- scale and robustness ------------------------------------------------------------
+
+
+@pytest.mark.parametrize("closed", [False, True])
+def test_filled_knots_leave_no_span_short_and_keep_the_uniform_ones(closed: bool) -> None:
+    rng = np.random.default_rng(3)
+    length, m, p = 2.0, 60, 3
+    u = np.sort(np.concatenate([rng.uniform(0.0, 0.8, 300), rng.uniform(0.8, 1.4, 6),
+                                rng.uniform(1.4, 2.0, 200)]))  # a sparse stretch
+    uniform = uniform_knots(m, p, length, closed)
+    t = filled_knots(u, m, p, length, closed, 2)
+    inner = t[p:len(t) - p]
+    assert inner[0] == 0.0 and inner[-1] == length
+    counts = np.histogram(u, bins=inner)[0]
+    assert counts.min() >= 2, counts
+    assert len(inner) < len(uniform) - 2 * p  # spans were merged in the sparse stretch
+    assert np.isin(inner, uniform).all()  # whole uniform spans, never moved knots
+    dense = np.linspace(0.0, length, 2000, endpoint=not closed)
+    np.testing.assert_array_equal(filled_knots(dense, m, p, length, closed, 2), uniform)
+    if closed:  # periodic: the extension repeats the spans one period away
+        np.testing.assert_allclose(t[:p] + length, inner[-p - 1:-1])
+        np.testing.assert_allclose(t[-p:] - length, inner[1:p + 1])
+
+
+@pytest.mark.parametrize("closed", [False, True])
+def test_penalty_on_control_abscissae_leaves_a_line_unpenalised(closed: bool) -> None:
+    rng = np.random.default_rng(4)
+    u = np.sort(np.concatenate([rng.uniform(0, 0.3, 100), rng.uniform(0.7, 1.0, 100)]))
+    p, m = 3, 30
+    t = filled_knots(u, m, p, 1.0, closed, 2)
+    m = len(t) - p - 1 - (p if closed else 0)
+    xi = control_abscissae(t, p, closed)
+    assert np.all(np.diff(xi) > 0)
+    pen = penalty(m, closed, abscissae=xi, period=1.0)
+    if not closed:  # control points on a line, at their abscissae: no second differences
+        line = np.column_stack([xi, 2.0 * xi + 1.0])
+        assert np.abs(pen @ line).max() < 1e-9 * np.abs(pen).max()
+    even = penalty(m, closed, abscissae=np.arange(m) * 0.1, period=m * 0.1)
+    np.testing.assert_allclose(even / even.max(), penalty(m, closed) / penalty(m, closed).max(),
+                               atol=1e-12)
+
+
+def test_a_sparse_stretch_of_nearly_noise_free_points_does_not_blow_up() -> None:
+    # the normal-vector chain on a variable-density section (density ratio 8): its refined
+    # points have σ̂ ≈ 0.0002, so GCV chose λ at the bottom of its range and the control
+    # points over the knot spans without data (12 of 97) flew off to 6× the section's size
+    # (measured before the fix: d% −3142, coverage −8.4, curve 2.4 from the truth; after:
+    # 41.5 / 39.3, 0.006; SciPy's make_smoothing_spline ≈ 40)
+    from scipy.spatial import cKDTree
+
+    from curveflow.nodes.analyze.chains import run_chain
+    from curveflow.nodes.analyze.cloud import analyze_cloud
+    from curveflow.nodes.evaluate.deviation import deviation
+    from curveflow.nodes.preprocess.order import order_points
+
+    pts, ref = synth_cloud("variable_density", dim=2, n=400, noise=0.003, density_ratio=8.0,
+                           seed=78900)
+    idx, _ = order_points(pts.xyz)
+    section = Points(pts.xyz[idx], ordered=True)
+    (curve,), _ = run_chain(section, "normal_vector", analyze_cloud(section.xyz,
+                                                                    stored_ordered=True))
+    lo, hi = section.xyz.min(axis=0), section.xyz.max(axis=0)
+    slack = 0.01 * float(np.linalg.norm(hi - lo))
+    assert np.all(curve.control >= lo - slack) and np.all(curve.control <= hi + slack)
+    line = curve.sample(4000)
+    assert cKDTree(np.vstack(ref.branches)).query(line)[0].max() < 0.015
+    d = deviation(line, list(ref.branches), section.xyz, [line])
+    assert d["d_percent"] >= 35 and d["coverage_percent"] >= 35, d
 
 
 def test_100k_points() -> None:

@@ -13,12 +13,13 @@ from curveflow.graph.errors import InputError
 from curveflow.nodes.fit.bspline.knots import (
     arc_length_parameters,
     by_index,
+    control_abscissae,
     extend_ends,
+    filled_knots,
     foot_parameters,
     initial_parameters,
     quantile_knots,
     spline,
-    uniform_knots,
     wrap,
 )
 from curveflow.nodes.fit.bspline.noise import local_noise, noise_and_stride
@@ -43,6 +44,7 @@ NOISE_SPREAD = 1.8
 # at 40, 60, 100, 150 points, against asked 9.0, 6.0, 3.6, 2.4: 2 of the 360 above; of
 # 24 varying clouds at each size 3, 4, 5, 19 above)
 SPREAD_POINTS = 200
+MIN_SPAN_POINTS = 2  # a knot span holds at least this many points (filled_knots)
 
 
 @dataclass
@@ -59,17 +61,18 @@ def _fit_at(x: np.ndarray, u0: np.ndarray, length: float, m: int, p: int, closed
     """Fit m control points to the points x at parameters u0 (λ by C_p with the noise
     ``variance``, σ² or (n,) σᵢ², or by GCV when None); with ``project`` also the
     points' foot points on the fit and their deviations (else u0 and NaN)."""
+    span = length / (m - (0 if closed else p))  # the uniform span h
     if smoothing == "lsq" and not closed:
         t = quantile_knots(u0, m, p, length)
     else:
-        t = uniform_knots(m, p, length, closed)
-    system = Normal.build(design(u0, t, p, m, closed), x, penalty(m, closed), closed,
-                          variance)
+        t = filled_knots(u0, m, p, length, closed, MIN_SPAN_POINTS)
+        m = len(t) - p - 1 - (p if closed else 0)
+    pen = penalty(m, closed, abscissae=control_abscissae(t, p, closed), period=length)
+    system = Normal.build(design(u0, t, p, m, closed), x, pen, closed, variance)
     c = system.solve(0.0 if smoothing == "lsq" else system.select(x.shape[1]))
     if not project:
         return _Fit(t, c, u0, np.full(len(x), np.nan))
     spl = spline(t, c, p, closed)
-    span = length / (m - (0 if closed else p))
     u = foot_parameters(spl, x, u0, length, closed, span)
     return _Fit(t, c, u, np.linalg.norm(spl(u) - x, axis=1))
 
@@ -96,7 +99,9 @@ def fit_bspline(
     degree : spline degree p, 1–5 (3 = cubic).
     n_control : number of control points m (closed: distinct ones), ≥ p + 1; plain
         least squares also needs m ≤ the number of distinct points. Default
-        clip(min(n/4, L/(4σ)), p + 1, 300), L the sequence's length, σ the noise.
+        clip(min(n/4, L/(4σ)), p + 1, 300), L the sequence's length, σ the noise. The
+        curve can have fewer: knot spans that would hold fewer than 2 points are merged
+        (step 3).
     tolerance : if given (> 0), the smallest m (doubling, then bisection, from p + 1
         up to ``n_control`` or the number of points, at most 2000 for "auto") whose
         fit keeps every point within ``tolerance`` of the curve (|x_i − C(u_i)| at the
@@ -124,7 +129,9 @@ def fit_bspline(
     Notes
     -----
     Minimises Σ_i |x_i − C(u_i)|² + λ s Σ_j |Δ² P_j|² (P-spline, Eilers & Marx 1996;
-    cyclic differences when closed), a discrete ∫|C''|² on uniform knots in arc length.
+    cyclic differences when closed), a discrete ∫|C''|² on uniform knots in arc length
+    (where spans were merged, step 3: second divided differences of the control points
+    at their abscissae, :func:`~curveflow.nodes.fit.bspline.system.penalty`).
 
     1. Parameters: foot points on a guide polyline of block means (block = 5 × the
        stride at which :func:`estimate_noise` finds coherent runs; open ends folding
@@ -140,8 +147,16 @@ def fit_bspline(
        point density at that end), so the ends do not shrink. One pass only: further
        project-and-refit passes lock the curve onto the noise (measured: d% drops
        1–3 points per pass on the synthetic clouds).
-    3. Knots: uniform in u for "auto" and closed curves; for open "lsq" halfway
-       between uniform and the parameter quantiles (every span holds data).
+    3. Knots: uniform in u for "auto" and closed curves, with every span holding
+       fewer than 2 points merged with its neighbours (:func:`filled_knots`): over a
+       span without data a control point is held by the penalty alone, and where the
+       points are nearly noise-free GCV takes λ ≈ 0, so those control points fly off
+       (measured: 6× the section's size on a normal-vector-refined sparse stretch).
+       Two points a span (≥ 8 under each cubic control point, ≥ 2 in each of the two
+       middle spans of its support, where its basis function is ≥ 1/6) keep every
+       control point fixed by the data; where the data are dense the knots are the
+       uniform ones and the fit is unchanged. For open "lsq": halfway between
+       uniform and the parameter quantiles (every span holds data).
     4. λ (:meth:`Normal.select`, grid then golden section over log λ, ≈ 30 banded
        factorisations): C_p = RSS + 2(d − 1) tr((BᵀB + λP)⁻¹BᵀΣB). Σ = σ²I when
        ``noise`` is given. Otherwise Σ = diag(σ̂ᵢ²), the noise measured along the

@@ -10,8 +10,9 @@ from scipy.interpolate import BSpline, CubicHermiteSpline
 from curveflow.graph.errors import InputError
 from curveflow.nodes.geometry import arc_length, project_to_polyline, remove_consecutive_duplicates
 
-__all__ = ["arc_length_parameters", "by_index", "extend_ends", "foot_parameters",
-           "initial_parameters", "quantile_knots", "spline", "uniform_knots", "wrap"]
+__all__ = ["arc_length_parameters", "by_index", "control_abscissae", "extend_ends",
+           "filled_knots", "foot_parameters", "initial_parameters", "quantile_knots",
+           "spline", "uniform_knots", "wrap"]
 
 _NEWTON_STEPS = 3  # safeguarded Newton steps per foot-point projection
 
@@ -99,6 +100,68 @@ def uniform_knots(m: int, p: int, length: float, closed: bool) -> np.ndarray:
         return np.arange(-p, m + p + 1, dtype=np.float64) * (length / m)
     inner = np.linspace(0.0, length, m - p + 1)
     return np.concatenate([np.zeros(p), inner, np.full(p, length)])
+
+
+def filled_knots(u: np.ndarray, m: int, p: int, length: float, closed: bool,
+                 min_points: int) -> np.ndarray:
+    """The :func:`uniform_knots` of m control points with every span that holds fewer
+    than ``min_points`` of the parameters u merged with the spans after it (the last
+    run with the spans before it), so every knot span holds at least that many points.
+
+    Why: in a span without data a control point is held by the penalty alone, and when
+    the data there are nearly noise-free GCV picks λ ≈ 0; the few points in the span's
+    neighbours then set control points whose basis functions barely reach them, which
+    fly off and the curve loops out to them (measured: a normal-vector-refined section
+    with a sparse stretch, 12 empty spans of 97, control points 6× the section's size
+    away). Merged spans are whole multiples of the uniform span h, so where the data are
+    dense the knots are the uniform ones. On a span k·h wide the second-difference
+    penalty weighs the curvature about k³ times more than on one of width h: the curve
+    is held stiffer where the data are sparse, which is what they can support.
+
+    Returns the knot vector (clamped open, or periodic with period ``length``); its
+    number of control points, len(t) − p − 1 (closed: len(t) − 2p − 1 distinct), is
+    ≤ m. A closed loop whose merged spans would number fewer than p + 1 keeps the
+    uniform knots (too few points for the rule; the penalty then holds the curve)."""
+    spans = m if closed else m - p
+    grid = np.linspace(0.0, length, spans + 1)
+    if min_points <= 0 or spans <= 1:
+        return uniform_knots(m, p, length, closed)
+    counts = np.bincount(np.clip((np.asarray(u) * (spans / length)).astype(np.int64),
+                                 0, spans - 1), minlength=spans)
+    keep, held = [0], 0
+    for k in range(spans):  # a loop over spans (≤ 2000), not over points
+        held += int(counts[k])
+        if held >= min_points and k + 1 < spans:
+            keep.append(k + 1)
+            held = 0
+    if held < min_points and len(keep) > 1:  # the last run joins the span before it
+        keep.pop()
+    if len(keep) == spans:  # nothing merged
+        return uniform_knots(m, p, length, closed)
+    breaks = np.append(grid[keep], length)
+    if not closed:
+        return np.concatenate([np.zeros(p), breaks, np.full(p, length)])
+    if len(breaks) - 1 < p + 1:
+        return uniform_knots(m, p, length, closed)
+    return np.concatenate([breaks[-p - 1:-1] - length, breaks, breaks[1:p + 1] + length])
+
+
+def control_abscissae(t: np.ndarray, p: int, closed: bool) -> np.ndarray:
+    """(m,) positions of the control points on the parameter: Greville abscissae
+    ξ_j = (t_{j+1} + … + t_{j+p})/p, for an open curve of the knots with the clamped ends
+    replaced by a continuation of the end spans (so uniform knots give equally spaced
+    ξ, and :func:`~curveflow.nodes.fit.bspline.system.penalty` is the plain difference
+    penalty there). Closed: of the periodic knots, the m distinct control points."""
+    if closed:
+        m = len(t) - 2 * p - 1
+        ext = t
+    else:
+        m = len(t) - p - 1
+        inner = t[p:len(t) - p]
+        steps = np.arange(p, 0, -1, dtype=np.float64)
+        ext = np.concatenate([inner[0] - (inner[1] - inner[0]) * steps, inner,
+                              inner[-1] + (inner[-1] - inner[-2]) * steps[::-1]])
+    return np.convolve(ext[1:m + p], np.ones(p) / p, mode="valid")
 
 
 def quantile_knots(u: np.ndarray, m: int, p: int, length: float) -> np.ndarray:

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.interpolate import BSpline
 from scipy.linalg import get_lapack_funcs
-from scipy.sparse import csr_matrix, diags
+from scipy.sparse import csr_matrix
 
 from curveflow.graph.errors import InputError
 
@@ -32,17 +32,36 @@ def design(u: np.ndarray, t: np.ndarray, p: int, m: int, closed: bool) -> csr_ma
     return csr_matrix(b)
 
 
-def penalty(m: int, closed: bool, order: int | None = None) -> np.ndarray:
+def penalty(m: int, closed: bool, order: int | None = None,
+            abscissae: np.ndarray | None = None, period: float = 0.0) -> np.ndarray:
     """(m, m) DᵀD of the ``order``-th differences of the control points (cyclic when
-    closed)."""
+    closed).
+
+    abscissae : (m,) increasing positions ξ_j of the control points on the parameter
+        (closed: in one period, ``period`` long; ξ_{m+j} = ξ_j + period). Given, D holds
+        divided differences, δ⁰ = P, δ^k_j = (δ^{k−1}_{j+1} − δ^{k−1}_j)/g^k_j with
+        g^k_j = (ξ_{j+k} − ξ_j)/k, row j weighted by √g^k_j: Σ|DP|² ≈ ∫|C^{(k)}|² on
+        non-uniform knots too (a line is not penalised whatever the spacing). On equally
+        spaced ξ it is the plain difference penalty times a constant, which the λ
+        scaling of :class:`Normal` takes out.
+    """
     order = _PENALTY_ORDER if order is None else order
-    coef = np.diff(np.eye(order + 1), n=order, axis=0)[0]  # e.g. [1, -2, 1], [-1, 3, -3, 1]
-    if closed:
-        dmat = diags(list(coef), list(range(order + 1)), shape=(m, m + order)).toarray()
+    size = m + order if closed else m  # closed: the first `order` again, one period on
+    if abscissae is None:
+        xi = np.arange(size, dtype=np.float64)
+    else:
+        xi = np.asarray(abscissae, dtype=np.float64)
+        if closed:
+            xi = np.append(xi, xi[:order] + period)
+    dmat = np.eye(size)
+    gap = np.ones(size)
+    for k in range(1, order + 1):
+        gap = (xi[k:] - xi[:-k]) / k
+        dmat = (dmat[1:] - dmat[:-1]) / gap[:, None]
+    dmat *= np.sqrt(gap)[:, None]
+    if closed:  # rows j = 0..m−1, column m + i is control point i
         dmat[:, :order] += dmat[:, m:]
         dmat = dmat[:, :m]
-    else:
-        dmat = diags(list(coef), list(range(order + 1)), shape=(m - order, m)).toarray()
     return dmat.T @ dmat
 
 
