@@ -153,7 +153,7 @@ def fit_bspline(
        points are nearly noise-free GCV takes λ ≈ 0, so those control points fly off
        (measured: 6× the section's size on a normal-vector-refined sparse stretch).
        Two points a span (≥ 8 under each cubic control point, ≥ 2 in each of the two
-       middle spans of its support, where its basis function is ≥ 1/6) keep every
+       middle spans of its support, where its basis is ≥ 1/6 on uniform knots) keep every
        control point fixed by the data; where the data are dense the knots are the
        uniform ones and the fit is unchanged. For open "lsq": halfway between
        uniform and the parameter quantiles (every span holds data).
