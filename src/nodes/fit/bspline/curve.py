@@ -105,7 +105,7 @@ def fit_bspline(
     tolerance : if given (> 0), the smallest m (doubling, then bisection, from p + 1
         up to ``n_control`` or the number of points, at most 2000 for "auto") whose
         fit keeps every point within ``tolerance`` of the curve (|x_i − C(u_i)| at the
-        foot points, an upper bound of the distance). ValueError when the largest m
+        foot points, an upper bound of the distance). InputError when the largest m
         misses it, or when two doublings in a row shrink the deviation by < 20 %
         (it is then the points' own scatter).
     noise : σ of the scatter perpendicular to the curve per normal direction (as in
