@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -291,3 +292,36 @@ def test_local_dask_workers_do_not_sample_their_tasks_stacks() -> None:
     for callbacks in wakeups.values():
         assert "profile" not in callbacks, callbacks
         assert min(callbacks.values()) >= 1000, callbacks  # milliseconds
+
+
+def _listening_ports(pid: int) -> set[int]:
+    """TCP ports process ``pid`` listens on, from /proc (Linux)."""
+    import os
+
+    inodes = set()
+    for fd in os.listdir(f"/proc/{pid}/fd"):
+        target = os.readlink(f"/proc/{pid}/fd/{fd}") if os.path.islink(
+            f"/proc/{pid}/fd/{fd}") else ""
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    ports = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        with open(table) as fh:
+            for line in fh.readlines()[1:]:
+                f = line.split()
+                if f[3] == "0A" and f[9] in inodes:  # 0A: LISTEN
+                    ports.add(int(f[1].rsplit(":", 1)[1], 16))
+    return ports
+
+
+@pytest.mark.skipif(not Path("/proc/net/tcp").exists(), reason="reads Linux's /proc")
+def test_the_local_dask_cluster_binds_no_fixed_port() -> None:
+    """The local cluster's scheduler serves no dashboard and leaves 8787 free (Dask's
+    default, which ``dashboard_address=None`` alone still took)."""
+    import os
+
+    with make_executor("dask", workers=1) as ex:
+        link = ex.client.dashboard_link  # type: ignore[attr-defined]  (waits for the cluster)
+        ports = _listening_ports(os.getpid())
+    assert ports and 8787 not in ports, ports
+    assert ":8787" not in link, link

@@ -299,14 +299,21 @@ _QUIET = {"distributed.worker.profile.enabled": False,
 
 def _local_cluster(workers: int) -> Any:
     """A LocalCluster of ``workers`` single-threaded worker processes forked from the
-    forkserver, in this process's environment, waking up rarely (:data:`_QUIET`)."""
+    forkserver, in this process's environment, waking up rarely (:data:`_QUIET`), with
+    no dashboard and its scheduler's HTTP routes on a free loopback port.
+
+    ``dashboard_address=None`` alone still binds 127.0.0.1:8787: the scheduler serves its
+    health and metrics routes on the dashboard address with 8787 as the default port, so
+    a second run (or the user's own Dask dashboard) would find it taken."""
     import dask
     from distributed import LocalCluster
 
     with dask.config.set({"distributed.worker.multiprocessing-method": "forkserver",
                           "distributed.nanny.pre-spawn-environ": {}, **_QUIET}):
         return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                            dashboard_address=None, silence_logs=40)
+                            dashboard_address=None, silence_logs=40,
+                            scheduler_kwargs={"dashboard": False,
+                                              "dashboard_address": "127.0.0.1:0"})
 
 
 @cache
