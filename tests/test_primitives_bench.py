@@ -71,7 +71,9 @@ def _free_rows() -> list[dict]:
     "refinement's foot line and windows d% +28.9, coverage +17.8, the same section "
     "−13.1/−2.9 (primitives still chosen); the heteroscedastic C_p for λ where the "
     "measured noise varies (fit/bspline) left the six scores as they were (measured "
-    "before the Trend change: d% +29.3, coverage +17.7)"))
+    "before the Trend change: d% +29.3, coverage +17.7); the analysis' local outlier "
+    "distance and density along the stored order: d% +28.8, coverage +17.8, the same "
+    "section −13.1/−2.9 (primitives still chosen)"))
 def test_accurate_beats_the_automatic_smoothing_spline_on_free_form_sections() -> None:
     # the target (issue 12, item 6): +2 points of d% and of coverage% on average, never
     # more than 1 point below on any section (its 5× speed is measured by the benchmark,

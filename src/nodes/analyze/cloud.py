@@ -17,9 +17,11 @@ Pipeline (choices the paper leaves open, all made here):
    variable-density cloud is not flagged). That misses outliers whose neighbours are
    outliers too (a scatter of them). (b) Once the skeleton is known (step 4: every
    edge of its spanning forest before pruning, all components), every point farther
-   from it than T = max(6 σ̂, 2 R) is an outlier as well: 6 σ̂ is beyond the noise band
-   (a Gaussian band leaves ~10⁻⁸ of its points out), 2 R beyond the skeleton's own
-   error at ends and junctions — unless the point lies on a stretch the skeleton lost
+   from it than T = max(6 σ̂ₗ, R) is an outlier as well: σ̂ₗ the noise where the point's
+   foot falls (σ̂ scaled by the band's local width over its median width, never below
+   σ̂: :func:`outlier_distances`), 6 σ̂ₗ beyond the noise band (a Gaussian band leaves
+   ~10⁻⁸ of its points out), R beyond the skeleton's own error at ends, corners and
+   junctions — unless the point lies on a stretch the skeleton lost
    (its neighbours a band ≤ 3σ̂ wide, itself off the skeleton, the point on its line:
    the sparse end of a variable-density curve, where the skeleton's voxels lack
    support). In an ordered section (step 9 finds the stored order organised) a
@@ -27,10 +29,10 @@ Pipeline (choices the paper leaves open, all made here):
    sparse stretch — their line within T, their median step ≥ h, its own step ≤ 3 ×
    theirs (:func:`_continues_sequence`): the order says the sparse tip is the
    section's end. Measured over 216 synthetic clouds
-   (``python benchmarks/sweep_outliers.py``, 2026-12-16): 81.0 % of the outliers
-   farther than max(0.1, 6σ) from the true curve are found (82.5 % without the
-   lost-stretch exception), against 11 % by (a) alone; 0.012 % of the inliers are
-   flagged (0.018 % without it). The same clouds put in curve order
+   (``python benchmarks/sweep_outliers.py``, 2026-12-17): 92.4 % of the outliers
+   farther than max(0.1, 6σ) from the true curve are found, 0.014 % of the inliers
+   flagged (with the former single T = max(6 σ̂, 2 R): 81.0 % and 0.012 %; by (a)
+   alone 11 %). With that former T, the same clouds put in curve order
    (``preprocess.order``, seeds 7 and 76001): 87.8 % and 85.6 % found, 0.009 % and
    0.013 % of the inliers flagged (88.4 %, 86.0 %, 0.026 %, 0.026 % without the
    sequence rule: it keeps ~0.5 % of the far outliers, those within T of their kept
@@ -67,7 +69,12 @@ Pipeline (choices the paper leaves open, all made here):
    changes sign: segments joined smoothly with varying curvature (Table 2, type 3).
 8. **density / width** — inliers projected onto the main path, counted in 6–20 bins of
    equal arc length; CV of the counts with the Poisson part removed,
-   √max(CV² − 1/mean, 0); width CV = CV of the per-bin RMS distance to the path.
+   √max(CV² − 1/mean, 0); width CV = CV of the per-bin RMS distance to the path. In an
+   ordered section without junctions (step 9) the density is counted along the stored
+   order instead (feet on the polyline of its block means, :func:`~curveflow.nodes.
+   analyze.profile.sequence_positions`): the order covers the stretches too sparse for the skeleton,
+   which the main path misses (a density-ratio-8 section: the path covered 0.69 of its
+   1.13 length, and its CV was 0.33 against 0.70 along the true curve).
 9. **organisation** — the stored order follows the curve when the median distance
    between consecutive stored inliers, over the local spacing max(resolution, σ̂, L/n),
    is ≤ 5 *and* the order runs along the main path in one pass: projected onto it, the
@@ -125,8 +132,10 @@ __all__ = ["CloudAnalysis", "Plane", "analyze_cloud"]
 
 # Tolerances, one place (the steps' own are in scale, skeleton and profile).
 MIN_POINTS = 10
-_FAR_SIGMAS = 6.0  # a point farther than max(6 σ̂, 2 R) from the skeleton is an outlier
-_FAR_RADII = 2.0
+_FAR_SIGMAS = 6.0  # a point farther than max(6 σ̂ₗ, R) from the skeleton is an outlier
+_FAR_RADII = 1.0
+_WIDTH_K = 48  # σ̂ₗ: the band width over the 48 points nearest an edge midpoint
+_SPUR_RADII = 2.0  # analyze.prune: a spur within max(6 σ̂, 2 R) of the skeleton is noise
 _BAND_SIGMAS = 3.0  # a stretch the skeleton lost: a band of neighbours ≤ 3 σ̂ wide
 _SEQ_K = 4  # an ordered point is checked against 4 kept sequence neighbours each side
 _SEQ_STEP = 3.0  # …and may be ≤ 3 × their median step from the nearest of them
@@ -171,7 +180,11 @@ class CloudAnalysis:
         main path (:class:`~curveflow.nodes.analyze.profile.Organisation`,
         :class:`~curveflow.nodes.analyze.profile.Profile`).
     features : every distribution type that applies, the first being ``distribution``.
-    outlier_distance : the skeleton distance T beyond which a point is an outlier.
+    outlier_distance, outlier_distance_max : the skeleton distance T = max(6 σ̂, R)
+        beyond which a point is an outlier where the band has its median width, and the
+        largest local T (where it is widest; :func:`outlier_distances`).
+    spur_band : max(6 σ̂, 2 R), the band ``analyze.prune`` takes a spur inside for noise
+        (a twig of the skeleton, whose error at ends and junctions is up to 2 R).
     """
 
     n_points: int
@@ -192,6 +205,8 @@ class CloudAnalysis:
     profile: Profile | None = None
     features: tuple[str, ...] = ()
     outlier_distance: float | None = None
+    outlier_distance_max: float | None = None
+    spur_band: float | None = None
 
     @property
     def distribution(self) -> str | None:
@@ -252,8 +267,9 @@ class CloudAnalysis:
                      inflection_legs=list(self.profile.legs), **self.profile.density.to_json())
         d.update(is_curve=self.is_curve, reason=self.reason, distribution=self.distribution,
                  features=list(self.features))
-        if self.outlier_distance is not None:
-            d["outlier_distance"] = self.outlier_distance
+        for name in ("outlier_distance", "outlier_distance_max", "spur_band"):
+            if getattr(self, name) is not None:
+                d[name] = getattr(self, name)
         return d
 
     @cached_property
@@ -285,7 +301,45 @@ def _inlier_mask(x: np.ndarray, sub: np.ndarray, tree: cKDTree, isolated: np.nda
     return mask
 
 
-def _on_lost_stretch(q: np.ndarray, pool: np.ndarray, edges: list[np.ndarray], far: float,
+def outlier_distances(x: np.ndarray, pool: np.ndarray, edges: np.ndarray, sigma: float,
+                      r: float) -> np.ndarray:
+    """(n,) the distance T from the skeleton beyond which each point of ``x`` (n, d) is
+    an outlier: T = max(6 σ̂ₗ, R), σ̂ₗ the noise where the point's foot falls.
+
+    σ̂ₗ = σ̂ · max(1, wₗ / w̃): wₗ the median skeleton distance of the 48 points of
+    ``pool`` (the non-isolated points) nearest the midpoint of the skeleton edge
+    (``edges``, (e, 2, d)) nearest the point, w̃ the median of wₗ over the edges. A
+    band of even width has wₗ ≈ w̃ and T = max(6 σ̂, R) (σ̂ the median noise ``sigma``,
+    R the neighbourhood radius ``r``); where it widens (the worn end of a cornice, 3×
+    wider than its sharp end; a corner the skeleton cuts; a loop's gap or an end, where
+    points lie past the skeleton) σ̂ₗ follows the points. Only widening counts: a median
+    of 48 distances scatters by ~15 %, and T below 6 σ̂ would cut the noise tail. A
+    fixed count, not k_fit: on a variable-density cloud k_fit reaches 256 and wₗ would
+    average the wide end with the narrow one.
+
+    Why not one T for the cloud: the farthest true point from the skeleton is ≤ 5.4 σ̂
+    (≤ 0.87 R) on even bands, but up to 12 σ̂ (2.3 R) at the wide end of a
+    variable-width one (ordered clouds of the six types × 2D/3D × σ 0.003–0.03 × n
+    500/2000 × 0/5 % outliers, seed 7). The former T = max(6 σ̂, 2 R) covered the wide
+    end, but R ≈ 4.5–7 σ̂ everywhere (the curve scale is where a neighbourhood is 2.5×
+    longer than wide, so R ≥ 4.3 σ̂), so on an even band it let through points up to
+    ~13 σ̂ out, and the fit followed them. R stays as a floor for the skeleton's own
+    error at ends and junctions. On those 144 clouds, unordered and in curve order
+    (288 runs), of the 5432 outliers farther than max(0.1, 6σ) from the curve the
+    former T kept 675 and this one 257; of the points on the curve it flagged 94 and
+    this one 65."""
+    mid = edges.mean(axis=1)
+    k = int(min(_WIDTH_K, len(pool)))
+    dist = polyline_distance(pool, list(edges))
+    _, nn = cKDTree(pool).query(mid, k=k, workers=query_workers(len(mid), k))
+    w = np.median(dist[nn.reshape(len(mid), -1)], axis=1)
+    widen = np.maximum(w / max(float(np.median(w)), 1e-300), 1.0)
+    _, j = cKDTree(mid).query(x, workers=query_workers(len(x), 1))
+    return np.maximum(_FAR_SIGMAS * sigma * widen[j], _FAR_RADII * r)
+
+
+def _on_lost_stretch(q: np.ndarray, pool: np.ndarray, edges: list[np.ndarray],
+                     far: np.ndarray,
                      sigma: float) -> np.ndarray:
     """(c,) mask of the points ``q`` (c, d), each farther than ``far`` from the skeleton
     ``edges``, that lie on a stretch of curve the skeleton lost: their OUT_K nearest
@@ -312,11 +366,11 @@ def _on_lost_stretch(q: np.ndarray, pool: np.ndarray, edges: list[np.ndarray], f
     off = np.linalg.norm(line_coordinates(q, mu, t)[1], axis=1)
     band = (lam[:, 0] >= ELONGATION**2 * lam[:, 1]) & (lam[:, 1] <= (_BAND_SIGMAS * sigma) ** 2)
     line = band & (off <= far)
-    line[line] = polyline_distance(mu[line], edges) > far
+    line[line] = polyline_distance(mu[line], edges) > far[line]
     return line
 
 
-def _continues_sequence(x: np.ndarray, keep: np.ndarray, cand: np.ndarray, far: float,
+def _continues_sequence(x: np.ndarray, keep: np.ndarray, cand: np.ndarray, far: np.ndarray,
                         cell: float, closed: bool) -> np.ndarray:
     """(c,) mask of the candidates ``cand`` (indices into ``x``, the points in their
     stored order) that continue the ordered sequence of the kept points ``keep`` ((n,)
@@ -532,27 +586,32 @@ def _analyze(x: np.ndarray, stored_ordered: bool | None, seed: int,
     if sk.length < 4.0 * max(r, sigma):
         return CloudAnalysis(**f, reason=f"the skeleton is only {sk.length:.3g} long for a "
                              f"band {r:.3g} wide: a compact blob, not a curve")
-    far = max(_FAR_SIGMAS * sigma, _FAR_RADII * r)
+    base = max(_FAR_SIGMAS * sigma, _FAR_RADII * r)
+    far = outlier_distances(x, xi, sk.edges, sigma, r)
     inliers = f["inliers"] & (polyline_distance(x, list(sk.edges)) <= far)
     lost = np.flatnonzero(f["inliers"] & ~inliers)
-    inliers[lost] = _on_lost_stretch(x[lost], xi, list(sk.edges), far, sigma)
+    inliers[lost] = _on_lost_stretch(x[lost], xi, list(sk.edges), far[lost], sigma)
     org = organisation(x[inliers], sk.paths[0], sk.closed, f["resolution"], sigma, sk.length)
     if org.organised:
         # the order says where the curve runs: rescue, from the kept points outward,
         # the flagged points that continue their sequence neighbours
         for _ in range(_SEQ_PASSES):
             lost = np.flatnonzero(~inliers)
-            back = _continues_sequence(x, inliers, lost, far, sk.cell, sk.closed)
+            back = _continues_sequence(x, inliers, lost, far[lost], sk.cell, sk.closed)
             if not back.any():
                 break
             inliers[lost[back]] = True
-        if _closed_by_order(x[inliers], sk, far):
+        if _closed_by_order(x[inliers], sk, base):
             sk = f["skeleton"] = replace(sk, closed=True, n_loops=sk.n_loops + 1)
         org = organisation(x[inliers], sk.paths[0], sk.closed, f["resolution"], sigma,
                            sk.length)
-    prof = f["profile"] = path_profile(xi, sk.paths[0], sk.closed, r, sk.n_junctions > 0)
+    # one curve in its stored order (a tree's order cannot follow all of its arms)
+    order = (x[inliers], sigma) if org.organised and not sk.n_junctions else None
+    prof = f["profile"] = path_profile(xi, sk.paths[0], sk.closed, r, sk.n_junctions > 0,
+                                       order)
     f.update(inliers=inliers, outlier_fraction=float(1.0 - inliers.mean()),
-             outlier_distance=far, organisation=org)
+             outlier_distance=base, outlier_distance_max=float(far.max()),
+             spur_band=max(_FAR_SIGMAS * sigma, _SPUR_RADII * r), organisation=org)
     return CloudAnalysis(**f, is_curve=True, features=_features(sk, prof))
 
 
@@ -575,7 +634,8 @@ def _explain(a: CloudAnalysis) -> str:
         f"{a.n_points:,} points; resolution (mean nearest-neighbour distance) "
         f"{a.resolution:.4g}; noise σ ≈ {a.scale.noise:.3g} (local quadratic fits); "
         f"{100 * a.outlier_fraction:.1f} % outliers (isolated points, or farther "
-        f"than {a.outlier_distance:.3g} from the skeleton).")
+        f"than {a.outlier_distance:.3g} from the skeleton, up to "
+        f"{a.outlier_distance_max:.3g} where the band is wider).")
     how = "organised: the stored order follows the curve" if org.organised else \
         "unorganised: the stored order does not follow the curve"
     lines.append(f"It is {how} (median step between consecutive points = "

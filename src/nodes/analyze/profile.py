@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from curveflow.nodes.fit.bspline.knots import initial_parameters
 from curveflow.nodes.geometry import (
     arc_length,
     moving_average,
@@ -29,6 +30,7 @@ ORDERED_CROSSINGS = 1  # … and each probe of the main path crossed once (one p
 _PROBES = 9  # at 10 %, 20 %, … 90 % of the main path
 _BAND = 2.0  # probe dead band: ± 2 × max(σ̂, resolution)
 _MAX_ORDER_POINTS = 200_000
+_ORDER_SPAN = (1.0, 99.0)  # percentiles of the positions along an open order
 
 
 @dataclass(frozen=True)
@@ -205,27 +207,69 @@ def _legs(p: np.ndarray, step: float, a: float, closed: bool) -> list[float]:
     return legs
 
 
-def _density(x: np.ndarray, path: np.ndarray, closed: bool, r: float) -> Density:
-    s, dist = project_to_polyline(x, path, closed=closed, extend=False)
-    length = float(arc_length(path, closed)[-1])
+def _bin_cv(s: np.ndarray, start: float, length: float, closed: bool, r: float
+            ) -> tuple[np.ndarray, np.ndarray, int]:
+    """Bin index of each arc length ``s`` among nb = clip(length / 3R, 6, 20) bins of
+    equal length over [start, start + length] (open: its 5 %–95 %, the ends left out),
+    the mask of those inside a bin, and nb."""
     nb = int(np.clip(length / (3.0 * r), 6, 20))
     lo, hi = (0.0, length) if closed else (0.05 * length, 0.95 * length)
-    edges = np.linspace(lo, hi, nb + 1)
-    b = np.searchsorted(edges, s, side="right") - 1
-    ok = (b >= 0) & (b < nb)
+    b = np.searchsorted(start + np.linspace(lo, hi, nb + 1), s, side="right") - 1
+    return b, (b >= 0) & (b < nb), nb
+
+
+def _count_cv(b: np.ndarray, ok: np.ndarray, nb: int) -> tuple[float, float, float]:
+    """Density CV with the Poisson part removed, the raw CV and the 90th/10th percentile
+    ratio of the bin counts."""
     counts = np.bincount(b[ok], minlength=nb).astype(float)
     mean = float(counts.mean())
     cv = float(counts.std() / mean) if mean > 0 else 0.0
     excess = float(np.sqrt(max(cv**2 - 1.0 / max(mean, 1e-300), 0.0)))
+    return excess, cv, float(np.percentile(counts, 90) / max(np.percentile(counts, 10), 1.0))
+
+
+def sequence_positions(seq: np.ndarray, closed: bool, sigma: float, length: float
+                       ) -> np.ndarray:
+    """(n,) arc length of each point of an ordered noisy sequence ``seq`` (n, d) along
+    the curve it samples: its foot on the polyline of the means of b consecutive points
+    (:func:`~curveflow.nodes.fit.bspline.knots.initial_parameters`; raw chords zig-zag
+    across the noise band).
+
+    A chord between block means Δ = bL/n apart (L = ``length``, n points) is lengthened
+    by their noise σ̂/√b by ≈ 1 + σ̂²n²/(b³L²); b = (10 σ̂ n / L)^(2/3) keeps that below
+    1 % (the rule of :func:`~curveflow.nodes.primitives.segment.sequence_length`)."""
+    n = len(seq)
+    b = round((10.0 * sigma * n / max(length, 1e-300)) ** (2.0 / 3.0))
+    return initial_parameters(seq, closed, max(1, b))[0]
+
+
+def _density(x: np.ndarray, path: np.ndarray, closed: bool, r: float,
+             order: tuple[np.ndarray, float] | None = None) -> Density:
+    """Density and width along the main path; with ``order`` = (the inliers in their
+    stored order, σ̂), the density along the order instead (:func:`sequence_positions`;
+    an open sequence between its 1st and 99th percentile position, as a few outliers
+    within T of the skeleton may be stored before its start or after its end):
+    the stored order of an ordered section runs over the whole curve, where the main path
+    misses the stretches too sparse for the skeleton (the sparse end of a variable-density
+    section: the bins along the path never see it)."""
+    s, dist = project_to_polyline(x, path, closed=closed, extend=False)
+    length = float(arc_length(path, closed)[-1])
+    b, ok, nb = _bin_cv(s, 0.0, length, closed, r)
     sq = np.bincount(b[ok], weights=dist[ok] ** 2, minlength=nb)
+    counts = np.bincount(b[ok], minlength=nb)
     width = np.sqrt(sq / np.maximum(counts, 1))
     wcv = float(width.std() / width.mean()) if width.mean() > 0 else 0.0
-    return Density(excess, cv, float(np.percentile(counts, 90)
-                                     / max(np.percentile(counts, 10), 1.0)), wcv, nb)
+    if order is not None:
+        seq, sigma = order
+        pos = sequence_positions(seq, closed, sigma, length)
+        lo, hi = (0.0, float(pos.max())) if closed else np.percentile(pos, _ORDER_SPAN)
+        b, ok, nb = _bin_cv(pos, float(lo), float(hi - lo), closed, r)
+    excess, cv, ratio = _count_cv(b, ok, nb)
+    return Density(excess, cv, ratio, wcv, nb)
 
 
 def path_profile(xi: np.ndarray, main: np.ndarray, closed: bool, r: float,
-                 junctions: bool) -> Profile:
+                 junctions: bool, order: tuple[np.ndarray, float] | None = None) -> Profile:
     """The profile of the main path ``main`` ((m, d) float64) of the inlier cloud ``xi``
     at band radius R = ``r``: the path is resampled at R/4 and smoothed, the corner scale
     is a = clip(3R, 0.05 ℓ, 0.12 ℓ) (ℓ its length); corners and legs are looked for only
@@ -239,7 +283,7 @@ def path_profile(xi: np.ndarray, main: np.ndarray, closed: bool, r: float,
     corners = _corners(p, step, a, r, closed) if not junctions else []
     legs = _legs(p, step, a, closed) if not junctions else []
     return Profile(a, tuple(Corner(i, th, psi, p[i]) for i, th, psi in corners), tuple(legs),
-                   _density(xi, main, closed, r))
+                   _density(xi, main, closed, r, order))
 
 
 def _probe_crossings(s: np.ndarray, probes: np.ndarray, band: float, period: float | None

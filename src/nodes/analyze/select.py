@@ -128,9 +128,9 @@ def measured_params(analysis: CloudAnalysis, goal: str = "accurate"
     """Node type → the params auto.fit sets from the analysis (and the goal) on every
     node of that type in the chain it runs:
 
-    - ``analyze.prune``: ``band`` = the outlier distance T = max(6 σ̂, 2 R) (a spur that
-      does not leave the noise band is noise) and ``junctions`` = the junctions the
-      analysis found (the traced skeleton keeps no other);
+    - ``analyze.prune``: ``band`` = the spur band max(6 σ̂, 2 R) (a spur that does not
+      leave the noise band and the skeleton's own error is noise) and ``junctions`` =
+      the junctions the analysis found (the traced skeleton keeps no other);
     - ``fit.bspline``: no split at corners (``corner_angle`` empty) when the analysis
       looked for corners (a cloud without junctions) and found none;
     - goal ``sketch``: ``method.trend`` with two refinement passes instead of three.
@@ -138,7 +138,7 @@ def measured_params(analysis: CloudAnalysis, goal: str = "accurate"
     if not analysis.is_curve or analysis.skeleton is None or analysis.profile is None:
         return {}
     out: dict[str, dict[str, Any]] = {
-        "analyze.prune": {"band": analysis.outlier_distance,
+        "analyze.prune": {"band": analysis.spur_band,
                           "junctions": np.asarray(analysis.skeleton.junctions).tolist()}}
     if not analysis.skeleton.n_junctions and not analysis.profile.corners:
         out["fit.bspline"] = {"corner_angle": None}

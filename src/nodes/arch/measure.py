@@ -2,7 +2,7 @@
 
 - **Points** (ordered or not, 2D, outliers allowed): outliers dropped as
   :func:`~curveflow.nodes.analyze.cloud.analyze_cloud` finds them (isolated points and
-  points beyond max(6σ̂, 2R) of the skeleton), unordered points ordered along the curve
+  points beyond max(6σ̂ₗ, R) of the skeleton), unordered points ordered along the curve
   by their foot on the skeleton's main path (its analysis found it anyway; measured:
   more reliable on jambed arches than :func:`~curveflow.nodes.preprocess.order.
   order_points`, the fallback without a skeleton, which on one pointed section
