@@ -177,14 +177,14 @@ def test_guided_junction_meets_the_branches_paper_keeps_it():
     np.testing.assert_allclose(paper.junctions[0], moved)
 
 
-@pytest.mark.parametrize("seed", [0, pytest.param(1, marks=pytest.mark.xfail(strict=True, reason=(
-    "measured 2026-12-17 after the Trend refinement's foot line and windows: Trend 88.7 → "
-    "90.7, guided Gravity 88.2 → 89.1, chain 92.6 → 92.6 — Gravity now ends 1.6 below "
-    "its better guide (seed 0: 91.1 / 89.7 / 92.1)")))])
+@pytest.mark.parametrize("seed", [0, 1])
 def test_trend_gravity_bspline_chain_covers_the_branching_cloud(seed):
     # the paper's chain (graphs/paper/trend_gravity_bspline.json's cloud is seed 0).
-    # Measured coverage % (seed 0 / 1): Trend 89.4 / 88.7, Trend → B-spline 92.4 / 92.3,
-    # Trend → Gravity → B-spline 92.6 / 92.6 (the slab-centroid version: 86.9 / 88.4).
+    # Measured coverage % (seed 0 / 1), 2026-12-17: Trend 91.1 / 90.8; guided Gravity
+    # 91.3 / 90.9 (moving to the full centroids it ended below its guide, 89.7 / 89.1:
+    # the centroids' sampling noise added to a skeleton already within it — now each
+    # move is cut to its part beyond that noise, guided._gain); the chain
+    # 92.6 / 92.5 (92.1 / 92.6 before).
     from curveflow.nodes.evaluate.nodes import as_polylines
     from curveflow.nodes.fit.nodes import fit_bspline_node
 
@@ -201,6 +201,27 @@ def test_trend_gravity_bspline_chain_covers_the_branching_cloud(seed):
     assert c_chain >= 91.0, f"chain coverage {c_chain:.1f}"
     assert c_grav >= c_trend - 1.5, f"gravity {c_grav:.1f} vs its Trend guide {c_trend:.1f}"
     assert len(g.junctions) == 1
+
+
+def test_guided_auto_keeps_a_guide_within_the_noise_and_moves_one_off_it(monkeypatch):
+    # a straight band (σ = 0.02) and two guides: on its axis, and 3σ off it. The full
+    # centroids move the first by their sampling noise (measured 0.0016 mean |y|); cut to
+    # their part beyond it (guided._gain) it stays (0.0004). The second moves
+    # nearly all the way to the axis either way (0.0006).
+    from curveflow.nodes.methods.gravity import guided
+
+    rng = np.random.default_rng(5)
+    x = np.column_stack([rng.uniform(0, 2, 4000), rng.normal(0, 0.02, 4000)])
+    line = np.column_stack([np.linspace(0, 2, 41), np.zeros(41)])
+
+    def off_axis(guide):
+        return float(np.abs(gravity_guided(x, [guide], preset="auto")[0][1:-1, 1]).mean())
+
+    on, moved = off_axis(line), off_axis(line + [0.0, 0.06])
+    monkeypatch.setattr(guided, "_gain", lambda m, *_: np.ones(len(m)))
+    plain = off_axis(line)
+    assert on < 0.4 * plain, f"guide on the axis: {on:.5f} vs full centroids {plain:.5f}"
+    assert moved < 0.05 * 0.06, f"guide 3σ off: still {moved:.5f} off the axis"
 
 
 def test_end_points_within_2_sigma_with_reinsertion():

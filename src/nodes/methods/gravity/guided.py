@@ -114,15 +114,16 @@ def _guide_radius(x: np.ndarray, pieces: list[np.ndarray], closed: list[bool],
 
 
 def _foot_centroids(x: np.ndarray, pw: np.ndarray | None, pieces: list[np.ndarray],
-                    closed: list[bool], r: float, gaussian: bool, min_count: int
-                    ) -> np.ndarray:
+                    closed: list[bool], r: float, gaussian: bool, min_count: int,
+                    shrink: bool = False) -> np.ndarray:
     """(Σk, d) normal moves of all piece vertices (stacked) to their window centroids.
 
     The neighbours of vertex v (arc s_v on its piece) are the points whose foot lies on
     the same piece with |s − s_v| ≤ w and whose distance to the guide is ≤ r; w = r/2
-    (the slab half width), widened to hold ``min_count`` points (≤ 1.5 r).
+    (the slab half width), widened to hold ``min_count`` points (≤ 1.5 r). With
+    ``shrink`` each move m is cut to its part beyond the centroid's own sampling error
+    (times :func:`_gain`).
     """
-    d = x.shape[1]
     pid, foot, dist = _feet(x, pieces, closed, 0.05 * r)
     near = dist <= r
     pid, foot, src = pid[near], foot[near], np.flatnonzero(near)
@@ -143,23 +144,58 @@ def _foot_centroids(x: np.ndarray, pw: np.ndarray | None, pieces: list[np.ndarra
     if min_count > 0:
         cnt = np.searchsorted(key, vkey + w, "right") - np.searchsorted(key, vkey - w)
         w = np.where(cnt < min_count, np.minimum(1.5 * r, w * min_count / np.maximum(cnt, 1)), w)
+    V = np.vstack(pieces)
+    T = np.vstack([tangents(y, cl) for y, cl in zip(pieces, closed)])
+    moments = _window_moments(w, key, ids, vkey, x, V, T, pw, gaussian)
+    return moments[0] * _gain(*moments)[:, None] if shrink else moments[0]
+
+
+def _window_moments(w: np.ndarray, key: np.ndarray, ids: np.ndarray, vkey: np.ndarray,
+                    x: np.ndarray, V: np.ndarray, T: np.ndarray, pw: np.ndarray | None,
+                    gaussian: bool) -> tuple[np.ndarray, ...]:
+    """Per vertex v, over the points i with |key_i − vkey_v| ≤ w_v (sorted ``key``,
+    point ids ``ids``): the weighted mean normal offset m_v = Σkᵢnᵢ / Σkᵢ (k, d), Σkᵢ‖nᵢ‖²,
+    Σkᵢ and Σkᵢ² ((k,) each), nᵢ = (I − t tᵀ)(xᵢ − v) the normal part of point i's offset
+    from the vertex (tangent t, ``T``)."""
+    d = x.shape[1]
     lo, hi = np.searchsorted(key, vkey - w), np.searchsorted(key, vkey + w, "right")
     n = hi - lo
     cid = np.repeat(np.arange(len(vkey)), n)  # window of every gathered point
     pos = np.arange(n.sum()) - np.repeat(np.cumsum(n) - n, n) + np.repeat(lo, n)
     pts = ids[pos]
-    V = np.vstack(pieces)
-    T = np.vstack([tangents(y, cl) for y, cl in zip(pieces, closed)])
     rel = x[pts] - V[cid]
+    rel -= T[cid] * np.einsum("md,md->m", rel, T[cid])[:, None]  # normal part only
     k = np.ones(len(pts)) if pw is None else pw[pts]
     if gaussian:  # Gaussian of the foot offset, s = w/2
         k = k * np.exp(-0.5 * ((key[pos] - vkey[cid]) / (0.5 * w[cid])) ** 2)
     ksum = np.bincount(cid, k, len(V))
     mean = np.column_stack([np.bincount(cid, k * rel[:, j], len(V)) for j in range(d)])
     mean /= np.where(ksum > 0, ksum, 1.0)[:, None]
-    mean -= T * np.einsum("md,md->m", mean, T)[:, None]  # normal part only
     mean[ksum <= 0] = 0.0
-    return mean
+    second = np.bincount(cid, k * np.einsum("md,md->m", rel, rel), len(V))
+    return mean, second, ksum, np.bincount(cid, k * k, len(V))
+
+
+def _gain(m: np.ndarray, second: np.ndarray, ksum: np.ndarray,
+          k2sum: np.ndarray) -> np.ndarray:
+    """(k,) gain max(0, 1 − se²/‖m‖²) in [0, 1] of the moves ``m`` (k, d).
+
+    m is the weighted mean of the points' normal offsets from the vertex; with
+    ``second`` = Σkᵢ‖nᵢ‖², ``ksum`` = Σkᵢ and ``k2sum`` = Σkᵢ² of its window, the
+    offsets' total variance is v = second/Σk − ‖m‖² and the mean's squared standard
+    error se² = v·Σk²/(Σk)² (v/n for equal weights). Were the vertex on the curve,
+    E‖m‖² = se²; otherwise E‖m‖² = ‖μ‖² + se² for a true offset μ, so ‖m‖² − se²
+    estimates the signal's power and the gain is its share of ‖m‖² (the positive-part,
+    Wiener-type shrinkage, no tuned constant). A guide already within the noise of its
+    windows (a Trend skeleton, fitted by local regression on the same points) stays
+    where it is instead of taking the centroids' sampling noise, and their slab bias on
+    a bend, on every pass; a guide off the data by several standard errors moves
+    almost the whole way (measured in docs/methods.md, Gravity)."""
+    safe = np.where(ksum > 0, ksum, 1.0)
+    m2 = np.einsum("md,md->m", m, m)
+    se2 = np.maximum(second / safe - m2, 0.0) * k2sum / safe**2
+    gain = np.where(m2 > 0, np.maximum(0.0, 1.0 - se2 / np.where(m2 > 0, m2, 1.0)), 0.0)
+    return gain
 
 
 def gravity_guided(
@@ -200,6 +236,7 @@ def gravity_guided(
         default): branches are also cut at their corners (turn > 30°, as fit.bspline
         cuts them) and every junction or corner vertex moves to the least-squares
         intersection of the incident pieces' end lines.
+
     seed : random seed of the subsampling.
 
     Returns
@@ -208,7 +245,11 @@ def gravity_guided(
 
     Notes
     -----
-    Foot windows (not a slab around each vertex) and the end and joint rules are
+    With ``preset="paper"`` a vertex moves to its window centroid (the paper's rule);
+    with ``"auto"`` only by the part of the centroid's offset beyond the centroid's own
+    sampling error (:func:`_gain`): a guide already within the noise of its windows
+    stays on it instead of taking the centroids' noise on every pass. Foot windows
+    (not a slab around each vertex), this gain and the end and joint rules are
     explained, with the measurements that chose them, in ``docs/methods.md`` (Gravity).
     """
     x = as_coords(xyz, "gravity (guided)", 5, spread=True)
@@ -256,7 +297,7 @@ def gravity_guided(
     for _ in range(iterations):
         old = coords()
         move = _foot_centroids(x, pw, old, pclosed, r, is_gaussian(weights),
-                               _GUIDED_MIN_COUNT)
+                               _GUIDED_MIN_COUNT, shrink=preset != "paper")
         new = np.split(np.vstack(old) + move, np.cumsum([len(y) for y in old])[:-1])
         for i, s in free:  # re-insert the free ends on their end lines
             ln = end_line(new[i] if s == 0 else new[i][::-1], 0.0, 1.5 * r)
