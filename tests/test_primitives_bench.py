@@ -57,27 +57,14 @@ def _free_rows() -> list[dict]:
     return rows
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "measured 2026-12-16 on these six: auto − make_smoothing_spline d% mean +27.4, "
-    "coverage mean +14.8, but one section below by more than 1 point: "
-    "variable_density/2D σ=0.003 (primitives chosen: d%/coverage 38.3/38.7 against "
-    "SciPy's 47.0/41.5, −8.7/−2.8); speed-up median 2.7× (not asserted); the same "
-    "scores after fit.primitives' rival (give up on sections leaving their plane or "
-    "whose first chain fits worse), 3.7× at load 5–7; 2026-12-17 after the chain fit's "
-    "speed-ups (bdab33b, 2100dd2) the same scores, speed-up median 4.8× (load ≈ 3); "
-    "after the ordered-section rules (058baa5..7648d9f) d% +29.3, coverage +17.7, the "
-    "same section −13.1/−2.9 (primitives 33.9/38.6 on the 4 sparse points now kept; "
-    "the free-form chain there 53.0/53.1, not chosen), 4.8× (load ≈ 2.5); after the Trend "
-    "refinement's foot line and windows d% +28.9, coverage +17.8, the same section "
-    "−13.1/−2.9 (primitives still chosen); the heteroscedastic C_p for λ where the "
-    "measured noise varies (fit/bspline) left the six scores as they were (measured "
-    "before the Trend change: d% +29.3, coverage +17.7); the analysis' local outlier "
-    "distance and density along the stored order: d% +28.8, coverage +17.8, the same "
-    "section −13.1/−2.9 (primitives still chosen)"))
 def test_accurate_beats_the_automatic_smoothing_spline_on_free_form_sections() -> None:
     # the target (issue 12, item 6): +2 points of d% and of coverage% on average, never
     # more than 1 point below on any section (its 5× speed is measured by the benchmark,
-    # never asserted: timings depend on the machine's load)
+    # never asserted: timings depend on the machine's load). Measured 2026-12-17 with
+    # fit.choose_form's homoscedasticity test (the worn cornice σ = 0.003, primitives
+    # chosen before at −13.1/−2.9, now the spline): d% +31.5, coverage +19.7 on
+    # average, the worst section +0.1 / +5.8 (variable_density/2D σ = 0.003); it was
+    # a strict xfail until then
     rows = _free_rows()
     dd = [r["d_auto"] - r["d_mss"] for r in rows]
     dc = [r["c_auto"] - r["c_mss"] for r in rows]

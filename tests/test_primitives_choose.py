@@ -115,3 +115,59 @@ def test_a_short_spike_is_turned_down_where_the_spline_crosses_no_gap() -> None:
     c = compare_forms(gap, [spike], [ARC], SIGMA)
     assert c.stray_spline > 0 and c.stray_allowance == 2 * c.stray_threshold
     assert c.stray_primitives <= c.stray_spline + c.stray_allowance
+
+
+def widening_half_circle(n: int = 800, widen: float = 3.0, seed: int = 80290
+                         ) -> np.ndarray:
+    """Noisy points on the unit upper half circle, in order, whose scatter grows from
+    SIGMA to ``widen`` × SIGMA along it (a scan whose incidence grazes towards one end)."""
+    rng = np.random.default_rng(seed)
+    a = np.sort(rng.uniform(0, np.pi, n))
+    r = 1 + rng.normal(0, 1, n) * SIGMA * (1 + (widen - 1) * a / np.pi)
+    return np.c_[r * np.cos(a), r * np.sin(a)]
+
+
+def test_block_variance_ratio_is_calibrated_and_sees_a_drifting_mean() -> None:
+    from curveflow.nodes.primitives.choose import block_variance_ratio
+
+    rng = np.random.default_rng(80291)
+    # independent squared residuals of one variance: R ≈ χ²_{B−1}/(B − 1), above the
+    # 3-standard-deviation bound rarely (here on none of 200 draws of 400 points)
+    calm = [block_variance_ratio(rng.normal(0, 1, 400) ** 2) for _ in range(200)]
+    assert sum(r > b for r, b, _ in calm) <= 2
+    assert abs(np.mean([r for r, _, _ in calm]) - 1) < 0.1 and calm[0][2] == 20
+    # the same with the scatter growing 3× along the sequence
+    r, b, _ = block_variance_ratio((rng.normal(0, 1, 400) * np.linspace(1, 3, 400)) ** 2)
+    assert r > b
+
+
+def test_primitives_whose_scatter_widens_along_the_section_are_turned_down() -> None:
+    # the right curve, fitting as well as the spline: only the scatter about it, 3×
+    # wider at one end than at the other, says one σ̂ cannot have priced its pieces
+    pts = widening_half_circle()
+    c = compare_forms(pts, [ARC], [ARC], 2 * SIGMA)
+    assert c.rss_primitives <= c.rss_spline * c.bound and c.stray_primitives == 0.0
+    assert c.noise_varies and c.noise_ratio > c.noise_bound and not c.primitives
+    assert "scatter about the primitives varies" in c.reason()
+    assert c.to_json()["noise_varies"] is True
+    # constant scatter about the same arc: kept
+    c = compare_forms(widening_half_circle(widen=1.0), [ARC], [ARC], SIGMA)
+    assert c.primitives and not c.noise_varies and c.noise_ratio < c.noise_bound
+
+
+def test_fit_primitives_gives_up_before_the_search_where_the_scatter_widens() -> None:
+    import pytest
+
+    from curveflow.nodes.geometry import polyline_distance
+    from curveflow.nodes.primitives.choose import curve_lines
+    from curveflow.nodes.primitives.select import NoiseVaries, fit_primitives
+
+    pts = widening_half_circle()
+    rival = polyline_distance(pts, curve_lines([ARC]))
+    with pytest.raises(NoiseVaries, match="varies along the section"):
+        fit_primitives(pts, 2 * SIGMA, rival=rival)
+    fit = fit_primitives(pts, 2 * SIGMA)  # no rival: fit.primitives itself still fits
+    assert [p.kind for p in fit.pieces] == ["arc"]
+    calm = widening_half_circle(widen=1.0)
+    fit = fit_primitives(calm, SIGMA, rival=polyline_distance(calm, curve_lines([ARC])))
+    assert [p.kind for p in fit.pieces] == ["arc"]

@@ -60,6 +60,34 @@ cornice at σ = 0.01, 1,500 points, 5 % outliers — the spline chain ran out to
 outliers `preprocess.order` put at both ends of the sequence and strayed 1.14 (d% −56),
 winning the residual half 1.25 × to the bound 1.11 on 11 such points (the longest run
 5); without them the primitives pass (d% 77).
+
+Last, the chain's number and kind of pieces were chosen by BIC against *one* σ̂: that
+prices a piece right only where the noise is the same all along the section. Where the
+scatter widens along it (a worn cornice far from the scanner, at grazing incidence),
+the residuals of the wide stretch read as significant against the section's σ̂ and
+buy pieces that follow the noise there (an ellipse looping round a sparse stretch, a
+corner where the truth is smooth), while the RSS — lower for every piece bought —
+cannot see it. So the primitives are used only where their residuals are
+homoscedastic: the squared distances z = d² of the points within 4σ̂ of the chain (the
+points its BIC priced), in sequence order, cut into B = ⌊m/w⌋ blocks of w = round(√m)
+(:func:`block_variance_ratio`, the variance-ratio test
+:func:`~curveflow.nodes.primitives.select.plane_departure` uses)
+
+    R = w · var_b(z̄_b) / var(z) ≤ 1 + 3 √(2/(B − 1))
+
+Independent residuals of any one variance give R ≈ χ²_{B−1}/(B − 1) (mean 1, standard
+deviation √(2/(B − 1))); a noise width that changes along the section makes the block
+means differ systematically. The free-form spline is then used: its λ is chosen by
+the heteroscedastic C_p (``fit.bspline``), which charges each point its own noise.
+Measured (main 0226437): on 40 fresh arch sections (seeds 80250–80289, 600 points,
+σ 0.5/1 %, 0/3 % outliers) R = 0.61–1.68 against bounds 1.87–1.88; on 24 fresh worn
+cornices compared (seeds 80200–80239, 400 and 800 points, σ 0.003–0.03) R = 2.04–6.88
+against 1.82–2.00, the spline chain there 47.1 / 53.4 (d% / coverage%, mean over all
+40) where the primitives' choice gave 42.1 / 28.3. Neither a C_p comparison with a
+P-spline fitted to the same points (RSS + 2σ̂²·p against RSS + 2σ̂²·tr S: the
+primitives' excess −71 to +2211 σ̂² where the spline is closer to the truth, −2 to 85
+where the primitives are, −65 to 59 on the arches) nor the RSS alone separates them:
+both weigh the points, and the wide stretch, where the chain over-fits, holds few.
 """
 
 from __future__ import annotations
@@ -75,7 +103,8 @@ from curveflow.nodes.geometry.neighbourhood import query_workers, resolution
 from curveflow.nodes.primitives.segment import sequence_length
 from curveflow.nodes.types import Curve
 
-__all__ = ["FormChoice", "ResidualTest", "compare_forms", "curve_lines", "residual_test"]
+__all__ = ["FormChoice", "ResidualTest", "block_variance_ratio", "compare_forms", "curve_lines",
+           "residual_test"]
 
 TRIM_SIGMAS = 4.0
 Z = 3.0
@@ -101,6 +130,14 @@ class FormChoice:
     spline_only: int = 0
     spline_only_run: int = 0
     discounted: bool = False
+    noise_ratio: float = 0.0
+    noise_bound: float = np.inf
+    noise_blocks: int = 0
+
+    @property
+    def noise_varies(self) -> bool:
+        """The primitives' residuals are heteroscedastic (:func:`block_variance_ratio`)."""
+        return self.noise_ratio > self.noise_bound
 
     @property
     def stray_allowance(self) -> float:
@@ -119,6 +156,14 @@ class FormChoice:
                 f"{self.rms_spline:.3g} (spline), σ̂ {self.sigma:.3g}; RSS ratio "
                 f"{ratio:.3f}, bound 1 + 3√(2/m) = {self.bound:.3f}")
         fits = self.rss_primitives <= self.rss_spline * self.bound and self.m >= 20
+        if self.noise_varies and not self.primitives:
+            return ("the scatter about the primitives varies along the section: block "
+                    f"means of their squared residuals vary {self.noise_ratio:.2f} × as "
+                    "much as one noise level would make them (the bound for "
+                    f"{self.noise_blocks} blocks: {self.noise_bound:.2f}), so the pieces "
+                    "were chosen against a σ̂ too small where the scatter is wide, and "
+                    "follow the noise there (" + nums + "): the free-form spline, "
+                    "smoothed against the noise measured along the section, is used")
         if fits and not self.primitives and \
                 self.stray_primitives <= self.stray_spline + self.stray_allowance:
             return (f"the primitives fit the points but are {self.length_primitives:.4g} "
@@ -156,7 +201,9 @@ class FormChoice:
                 "length_primitives": self.length_primitives,
                 "length_points": self.length_points, "spline_strays": self.spline_strays,
                 "spline_only": self.spline_only, "spline_only_run": self.spline_only_run,
-                "discounted": self.discounted}
+                "discounted": self.discounted, "noise_ratio": self.noise_ratio,
+                "noise_bound": float(self.noise_bound), "noise_blocks": self.noise_blocks,
+                "noise_varies": self.noise_varies}
 
 
 @dataclass(frozen=True)
@@ -184,6 +231,33 @@ def residual_test(d_primitives: np.ndarray, d_spline: np.ndarray, sigma: float
     dp, ds = d_primitives[keep], d_spline[keep]
     return ResidualTest(keep, m, float(dp @ dp), float(ds @ ds),
                         float(1.0 + Z * np.sqrt(2.0 / max(m, 1))))
+
+
+def block_variance_ratio(z: np.ndarray, centred: bool = True) -> tuple[float, float, int]:
+    """Do the values z (n,), in sequence order, share one mean along the sequence? The
+    variance-ratio test of their block means.
+
+    z is cut into B = ⌊n/w⌋ blocks of w = round(√n) consecutive values (at least 2).
+    If they are independent with one mean μ and variance s² (any distribution), each
+    block mean z̄_b has variance s²/w, so R = w · Σ_b (z̄_b − z̄)² / (B − 1) / s² ≈
+    χ²_{B−1} / (B − 1): mean 1, standard deviation √(2/(B − 1)); a mean that drifts
+    along the sequence adds to R what the block means do not average away. Returns
+    (R, the bound 1 + 3√(2/(B − 1)), B); R above it is a systematic change. With
+    ``centred`` False the mean is taken as 0 (offsets from a fitted plane): R =
+    w · mean_b(z̄_b²) / mean(z²), B degrees of freedom. Fewer than 2 blocks: R = 0.
+    """
+    v = np.asarray(z, dtype=np.float64)
+    n = len(v)
+    w = max(2, round(n**0.5))
+    b = n // w
+    dof = b - 1 if centred else b
+    if dof < 1:
+        return 0.0, np.inf, b
+    means = v[: b * w].reshape(b, w).mean(axis=1)
+    mu = float(v.mean()) if centred else 0.0
+    s2 = float(np.mean((v - mu) ** 2))
+    ratio = float(w * np.sum((means - mu) ** 2) / dof / max(s2, 1e-300))
+    return ratio, float(1.0 + 3.0 * np.sqrt(2.0 / dof)), b
 
 
 def curve_lines(curves: Sequence[Curve]) -> list[np.ndarray]:
@@ -222,9 +296,12 @@ def compare_forms(xyz: np.ndarray, primitives: Sequence[Curve], splines: Sequenc
     sp, ss = stray_length(lp, tree, t), stray_length(ls, tree, t)
     lenp = sum(map(length, lp))
     lenx = sequence_length(pts[keep], sigma) if m >= 20 else lenp
+    near = dp <= TRIM_SIGMAS * sigma  # the chain's own inliers: its BIC's points
+    ratio, rbound, blocks = block_variance_ratio(dp[near] ** 2)
     choice = FormChoice(False, rp, rs, float(bound), m, float(np.sqrt(rp / max(m, 1))),
                         float(np.sqrt(rs / max(m, 1))), float(sigma), sp, ss, float(t),
-                        float(lenp), float(lenx))
+                        float(lenp), float(lenx), noise_ratio=ratio, noise_bound=rbound,
+                        noise_blocks=blocks)
     discounted = False
     if not test.passed and choice.spline_strays:
         from curveflow.nodes.primitives.select import MIN_POINTS  # select imports choose
@@ -234,7 +311,7 @@ def compare_forms(xyz: np.ndarray, primitives: Sequence[Curve], splines: Sequenc
         choice = replace(choice, spline_only=int(only.sum()), spline_only_run=run)
         discounted = run < MIN_POINTS and residual_test(dp[~only], ds[~only], sigma).passed
     ok = ((test.passed or discounted) and sp <= ss + choice.stray_allowance
-          and lenp <= lenx + 2.0 * t)
+          and lenp <= lenx + 2.0 * t and not choice.noise_varies)
     return replace(choice, primitives=bool(ok), discounted=bool(ok and discounted))
 
 

@@ -53,13 +53,18 @@ from curveflow.nodes.primitives.chain import (
     initial_beta,
     piece_stderr,
 )
-from curveflow.nodes.primitives.choose import ResidualTest, longest_run, residual_test
+from curveflow.nodes.primitives.choose import (
+    ResidualTest,
+    block_variance_ratio,
+    longest_run,
+    residual_test,
+)
 from curveflow.nodes.primitives.models import fit_piece
 from curveflow.nodes.primitives.pieces import Arc, EllipseArc, Line, Piece
 from curveflow.nodes.primitives.robust import robust_segmentation
 from curveflow.nodes.primitives.segment import MIN_PIECE_SIGMAS, sequence_length
 
-__all__ = ["KINDS", "FoldsBack", "GaveUp", "LeavesItsPlane", "PrimitiveFit",
+__all__ = ["KINDS", "FoldsBack", "GaveUp", "LeavesItsPlane", "NoiseVaries", "PrimitiveFit",
            "RivalFitsBetter", "TooManyPieces", "fit_primitives", "plane_departure"]
 
 KINDS = ("line", "arc", "ellipse")
@@ -123,13 +128,20 @@ def plane_departure(depth: np.ndarray) -> tuple[float, float, int]:
     ρ²/s² ≈ 3√2 / n^¾ (≈ 0.05 at 400 points). Measured on planar arch sections in
     3D, noise across the plane equal to that in it: R ≈ 0.7–1.3.
     """
-    z = np.asarray(depth, dtype=np.float64)
-    n = len(z)
-    w = max(2, round(n**0.5))
-    b = n // w
-    means = z[: b * w].reshape(b, w).mean(axis=1)
-    ratio = float(w * np.mean(means**2) / max(float(np.mean(z**2)), 1e-300))
-    return ratio, float(1.0 + 3.0 * np.sqrt(2.0 / max(b, 1))), b
+    return block_variance_ratio(depth, centred=False)
+
+
+class NoiseVaries(GaveUp):
+    """The first chain's residuals are heteroscedastic (``fit.choose_form`` would turn
+    the primitives down: :func:`~curveflow.nodes.primitives.choose.block_variance_ratio`)."""
+
+    def __init__(self, ratio: float, bound: float, blocks: int):
+        super().__init__(f"the scatter about the first chain of primitives varies along "
+                         f"the section: block means of its squared residuals vary "
+                         f"{ratio:.2f} × as much as one noise level would make them (the "
+                         f"bound for {blocks} blocks: {bound:.2f}); pieces chosen by BIC "
+                         "against one σ̂ would follow the noise where it is wide")
+        self.ratio, self.bound, self.blocks = ratio, bound, blocks
 
 
 class FoldsBack(GaveUp):
@@ -528,6 +540,14 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
         it would raise the residual further. Measured: the 2D cornice at σ = 0.01,
         1,500 points, 5 % outliers searched 23 s to a chain the comparison turned down
         (RSS ratio 1.25 against the bound 1.11).
+        Raise :class:`NoiseVaries` (before the search) when the scatter about that chain
+        and about the rival varies along the section
+        (:func:`~curveflow.nodes.primitives.choose.block_variance_ratio` of the squared
+        distances within 4σ̂ of each, both beyond their bounds): the comparison turns
+        down a chain whose residuals are heteroscedastic (its pieces were priced
+        against one σ̂), and the search's simpler chains leave the same varying
+        scatter. Both curves, not the first chain alone: a chain that misfits one
+        stretch leaves a systematic residual there too.
         Raise :class:`FoldsBack` when that chain, refitted to the points within 4σ̂ of
         it, folds back over them (``_Search.plausible``: two long lines meeting far
         off, a loop) and no dropped piece mends it: the search accepts only plausible
@@ -581,10 +601,12 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
     # the rival strays out to them (a superset of what it accepts: no false give-up)
     probe = np.arange(len(x)) if len(x) <= search_points else _spread(len(x), search_points)
 
-    def against_rival(chain: ChainFit) -> ResidualTest:
+    def on_probe(chain: ChainFit) -> np.ndarray:
         d = chain_distances(chain.pieces, x[probe])
-        if depth is not None:
-            d = np.hypot(d, np.asarray(depth, dtype=np.float64)[probe])
+        return d if depth is None else np.hypot(d, np.asarray(depth, np.float64)[probe])
+
+    def against_rival(chain: ChainFit) -> ResidualTest:
+        d = on_probe(chain)
         r = np.asarray(rival, dtype=np.float64)[probe]
         test = residual_test(d, r, sigma)
         only = test.keep & (d > _TRIM * sigma)
@@ -596,6 +618,15 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
     if rival is not None:
         first_test = against_rival(first)
         _check_rival(first_test, 0)
+        # the scatter varies along the section about the first chain *and* about the
+        # rival: the data's noise, not a stretch one curve misfits (measured: the first
+        # chain of a four-centred arch, 3 % outliers, seed 80281, misfit one: R 2.77
+        # against 1.88; the rival's 1.29, the final chain's 1.13)
+        d, r = on_probe(first), np.asarray(rival, dtype=np.float64)[probe]
+        ratio, bound, blocks = block_variance_ratio(d[d <= _TRIM * sigma] ** 2)
+        about_rival = block_variance_ratio(r[r <= _TRIM * sigma] ** 2)
+        if ratio > bound and about_rival[0] > about_rival[1]:
+            raise NoiseVaries(ratio, bound, blocks)
     keep = chain_distances(first.pieces, x) <= _TRIM * sigma
     pts = x[keep]
     full = None
