@@ -205,8 +205,7 @@ def fit_primitives_node(params: FitPrimitivesParams, points: Points | Skeleton,
             continue
         except InputError as err:
             raise InputError(f"fit.primitives: points: {err}") from err
-        curve = chain_curve(fit.pieces, frame=frame,
-                            meta={"noise": sigma, "n_params": fit.n_params})
+        curve = chain_curve(fit.pieces, frame=frame, meta={"noise": sigma})
         curves.append(curve.to_3d() if world else curve)
         branches.append(_branch_report(i, fit, sigma, closed))
     if not curves and params.max_pieces is None and not rival:  # no giving up asked for
