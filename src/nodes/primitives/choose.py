@@ -79,14 +79,17 @@ Independent residuals of any one variance give R ≈ χ²_{B−1}/(B − 1) (mea
 deviation √(2/(B − 1))); a noise width that changes along the section makes the block
 means differ systematically. The free-form spline is then used: its λ is chosen by
 the heteroscedastic C_p (``fit.bspline``), which charges each point its own noise.
-Measured (main 0226437): on 40 fresh arch sections (seeds 80250–80289, 600 points,
-σ 0.5/1 %, 0/3 % outliers) R = 0.61–1.68 against bounds 1.87–1.88; on 24 fresh worn
-cornices compared (seeds 80200–80239, 400 and 800 points, σ 0.003–0.03) R = 2.04–6.88
-against 1.82–2.00, the spline chain there 47.1 / 53.4 (d% / coverage%, mean over all
-40) where the primitives' choice gave 42.1 / 28.3. Neither a C_p comparison with a
-P-spline fitted to the same points (RSS + 2σ̂²·p against RSS + 2σ̂²·tr S: the
-primitives' excess −71 to +2211 σ̂² where the spline is closer to the truth, −2 to 85
-where the primitives are, −65 to 59 on the arches) nor the RSS alone separates them:
+Measured (main 0226437, 600-point arch sections, σ 0.5/1 %, 0/3 % outliers): on the
+120 of seeds 9000–9039, 33000–33039 and 80250–80289 R = 0.54–1.63 against bounds
+1.87–1.88 (no decision changed); on the 24 worn cornices of seeds 80200–80239 (400 and
+800 points, σ 0.003–0.03) that reached the comparison, the chains' R = 1.97–6.41
+against 1.82–2.00 (23 beyond), and with fit.primitives' matching early give-up
+(:func:`~curveflow.nodes.primitives.select.fit_primitives`) auto.fit there chose the
+spline on all 40: d% / coverage% 47.1 / 53.4 on average where the primitives it chose
+on 20 gave 42.1 / 28.3. Neither a C_p comparison with a P-spline fitted to the same
+points (RSS + 2σ̂²·p against RSS + 2σ̂²·tr S: the primitives' excess −71 to +54 007 σ̂²
+where the spline chain is closer to the truth, −2 to 85 where the primitives are, −65
+to 59 on the arches) nor the RSS alone separates them:
 both weigh the points, and the wide stretch, where the chain over-fits, holds few.
 """
 
