@@ -171,3 +171,32 @@ def test_fit_primitives_gives_up_before_the_search_where_the_scatter_widens() ->
     calm = widening_half_circle(widen=1.0)
     fit = fit_primitives(calm, SIGMA, rival=polyline_distance(calm, curve_lines([ARC])))
     assert [p.kind for p in fit.pieces] == ["arc"]
+
+
+def test_the_give_up_comes_before_any_fit_when_the_noise_varies_about_both(monkeypatch
+                                                                          ) -> None:
+    import pytest
+
+    import curveflow.nodes.primitives.select as select
+    from curveflow.nodes.geometry import polyline_distance
+    from curveflow.nodes.primitives.choose import curve_lines
+
+    def no_fit(*args, **kwargs):
+        raise AssertionError("the robust segmentation ran")
+
+    pts = widening_half_circle()
+    spread, limit = select.noise_spread(pts)
+    assert spread > limit  # 3× wider at one end
+    rival = polyline_distance(pts, curve_lines([ARC]))
+    with monkeypatch.context() as m:
+        m.setattr(select, "robust_segmentation", no_fit)
+        with pytest.raises(select.NoiseVaries, match="about the free-form curve"):
+            select.fit_primitives(pts, 2 * SIGMA, rival=rival)
+    # a rival that misses a stretch of constant-noise points leaves a varying residual
+    # too, but the points' own noise does not vary: the primitives are fitted
+    calm = widening_half_circle(widen=1.0)
+    assert select.noise_spread(calm)[0] < select.noise_spread(calm)[1]
+    off = polyline_distance(calm, curve_lines([ARC]))
+    off[300:420] += 2.5 * SIGMA
+    fit = select.fit_primitives(calm, SIGMA, rival=off)
+    assert [p.kind for p in fit.pieces] == ["arc"]

@@ -65,7 +65,8 @@ from curveflow.nodes.primitives.robust import robust_segmentation
 from curveflow.nodes.primitives.segment import MIN_PIECE_SIGMAS, sequence_length
 
 __all__ = ["KINDS", "FoldsBack", "GaveUp", "LeavesItsPlane", "NoiseVaries", "PrimitiveFit",
-           "RivalFitsBetter", "TooManyPieces", "fit_primitives", "plane_departure"]
+           "RivalFitsBetter", "TooManyPieces", "fit_primitives", "noise_spread",
+           "plane_departure"]
 
 KINDS = ("line", "arc", "ellipse")
 MIN_POINTS = 8  # the fewest points of a piece
@@ -132,16 +133,32 @@ def plane_departure(depth: np.ndarray) -> tuple[float, float, int]:
 
 
 class NoiseVaries(GaveUp):
-    """The first chain's residuals are heteroscedastic (``fit.choose_form`` would turn
-    the primitives down: :func:`~curveflow.nodes.primitives.choose.block_variance_ratio`)."""
+    """The scatter varies along the section (``fit.choose_form`` would turn the
+    primitives down: :func:`~curveflow.nodes.primitives.choose.block_variance_ratio`)."""
 
-    def __init__(self, ratio: float, bound: float, blocks: int):
-        super().__init__(f"the scatter about the first chain of primitives varies along "
-                         f"the section: block means of its squared residuals vary "
-                         f"{ratio:.2f} × as much as one noise level would make them (the "
-                         f"bound for {blocks} blocks: {bound:.2f}); pieces chosen by BIC "
-                         "against one σ̂ would follow the noise where it is wide")
+    def __init__(self, ratio: float, bound: float, blocks: int,
+                 about: str = "the first chain of primitives", also: str = ""):
+        super().__init__(f"the scatter about {about} varies along the section: block "
+                         f"means of its squared residuals vary {ratio:.2f} × as much as "
+                         f"one noise level would make them (the bound for {blocks} "
+                         f"blocks: {bound:.2f}){also}; pieces chosen by BIC against one "
+                         "σ̂ would follow the noise where it is wide")
         self.ratio, self.bound, self.blocks = ratio, bound, blocks
+
+
+def noise_spread(xy: np.ndarray) -> tuple[float, float]:
+    """How much the noise σ̂ᵢ measured along ordered points (:func:`~curveflow.nodes.
+    fit.bspline.local_noise`) varies: (√(90th / 10th percentile of σ̂ᵢ²), the ratio
+    from which ``fit.bspline`` reads it as varying and smooths against σ̂ᵢ: NOISE_SPREAD
+    1.8, × SPREAD_POINTS / n on fewer than SPREAD_POINTS points)."""
+    from curveflow.nodes.fit.bspline.curve import NOISE_SPREAD, SPREAD_POINTS
+    from curveflow.nodes.fit.bspline.noise import local_noise, noise_and_stride
+
+    x = np.asarray(xy, dtype=np.float64)
+    v = local_noise(x, noise_and_stride(x)[1])
+    quiet, noisy = np.percentile(v, [10.0, 90.0])
+    return (float(np.sqrt(noisy / max(quiet, 1e-300))),
+            NOISE_SPREAD * max(1.0, SPREAD_POINTS / len(x)))
 
 
 class FoldsBack(GaveUp):
@@ -547,7 +564,16 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
         down a chain whose residuals are heteroscedastic (its pieces were priced
         against one σ̂), and the search's simpler chains leave the same varying
         scatter. Both curves, not the first chain alone: a chain that misfits one
-        stretch leaves a systematic residual there too.
+        stretch leaves a systematic residual there too. Earlier still, before any fit,
+        when the scatter about the rival varies so and the noise measured along the
+        points does too (:func:`noise_spread` at or beyond fit.bspline's limit):
+        measured (main 0226437, 600-point arch sections of seeds 9000–9039,
+        33000–33039, 80250–80289): 6 of the 120 rivals' residuals vary, their points'
+        spread 1.28–1.72, below the limit 1.8; on the 24 fresh worn cornices (seeds
+        80200–80239) that reached the comparison every rival's does, spread 1.94–3.42.
+        It saves the robust segmentation and the first chain (≈ 1.5 s on an 800-point
+        cornice under load): auto.fit's speed-up over make_smoothing_spline there,
+        median of 40, 1.6× → 4.1× (the same curves).
         Raise :class:`FoldsBack` when that chain, refitted to the points within 4σ̂ of
         it, folds back over them (``_Search.plausible``: two long lines meeting far
         off, a loop) and no dropped piece mends it: the search accepts only plausible
@@ -581,6 +607,19 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
         ratio, bound, blocks = plane_departure(depth)
         if ratio > bound:
             raise LeavesItsPlane(ratio, bound, blocks)
+    if rival is not None:
+        # before any fit: the scatter about the rival varies along the section, and so
+        # does the noise measured from the points alone (two estimates of one thing: a
+        # rival misfitting a stretch, or corners in the points, make only one of them)
+        r = np.asarray(rival, dtype=np.float64)
+        ratio, bound, blocks = block_variance_ratio(r[r <= _TRIM * sigma] ** 2)
+        if ratio > bound:
+            spread, limit = noise_spread(x)
+            if spread >= limit:
+                raise NoiseVaries(ratio, bound, blocks, "the free-form curve",
+                                  f", and the noise measured along the points varies "
+                                  f"{spread:.2f} × (σ̂ of the noisiest tenth over the "
+                                  f"quietest; fit.bspline's limit {limit:.2f})")
     seg_kinds = tuple(k for k in ("line", "arc") if k in kinds) or ("arc",)
     robust = robust_segmentation(x, sigma, seg_kinds, seed, trim=_TRIM)
     segs = robust.segments
