@@ -84,3 +84,17 @@ def test_sequence_positions_measure_arc_length() -> None:
     s = sequence_positions(x, False, sigma, np.pi / 2)
     assert s.max() == pytest.approx(np.pi / 2, rel=0.02)
     assert np.abs(s - s.min() - theta).max() < 0.03
+
+
+def test_band_edge_is_no_lost_stretch() -> None:
+    """The lost-stretch exception asks whether the skeleton covers a stretch (its error
+    is up to 2 R), not whether a point is past the noise band: with the local T in its
+    place, outliers beside the band whose neighbours are the band's edge passed for a
+    lost stretch. 2D open arcs, σ = 0.03, 5 % outliers, ten seeds: 25 outliers farther
+    than 8σ from the curve were kept that way; 5 now."""
+    kept = 0
+    for seed in range(80190, 80200):
+        x, out, ref = _ordered("open", dim=2, n=1500, noise=0.03, outliers=0.05, seed=seed)
+        a = analyze_cloud(x, stored_ordered=True)
+        kept += int((out & a.inliers & (polyline_distance(x, ref) > 8 * 0.03)).sum())
+    assert kept <= 10

@@ -326,8 +326,10 @@ def outlier_distances(x: np.ndarray, pool: np.ndarray, edges: np.ndarray, sigma:
     ~13 σ̂ out, and the fit followed them. R stays as a floor for the skeleton's own
     error at ends and junctions. On those 144 clouds, unordered and in curve order
     (288 runs), of the 5432 outliers farther than max(0.1, 6σ) from the curve the
-    former T kept 675 and this one 257; of the points on the curve it flagged 94 and
-    this one 65."""
+    former T kept 675 and this one 204; of the points on the curve it flagged 94 and
+    this one 65. The lost-stretch exception keeps its reach of max(6 σ̂, 2 R)
+    (:func:`_on_lost_stretch` asks whether the skeleton covers a stretch, not whether a
+    point is past the noise band)."""
     mid = edges.mean(axis=1)
     k = int(min(_WIDTH_K, len(pool)))
     dist = polyline_distance(pool, list(edges))
@@ -587,10 +589,14 @@ def _analyze(x: np.ndarray, stored_ordered: bool | None, seed: int,
         return CloudAnalysis(**f, reason=f"the skeleton is only {sk.length:.3g} long for a "
                              f"band {r:.3g} wide: a compact blob, not a curve")
     base = max(_FAR_SIGMAS * sigma, _FAR_RADII * r)
+    spur = max(_FAR_SIGMAS * sigma, _SPUR_RADII * r)
     far = outlier_distances(x, xi, sk.edges, sigma, r)
     inliers = f["inliers"] & (polyline_distance(x, list(sk.edges)) <= far)
     lost = np.flatnonzero(f["inliers"] & ~inliers)
-    inliers[lost] = _on_lost_stretch(x[lost], xi, list(sk.edges), far[lost], sigma)
+    # a stretch is lost when its points lie beyond the skeleton's own error (2 R), not
+    # just beyond the noise band: the band's edge beside a stretch it covers is no gap
+    inliers[lost] = _on_lost_stretch(x[lost], xi, list(sk.edges),
+                                     np.maximum(far[lost], spur), sigma)
     org = organisation(x[inliers], sk.paths[0], sk.closed, f["resolution"], sigma, sk.length)
     if org.organised:
         # the order says where the curve runs: rescue, from the kept points outward,
@@ -611,7 +617,7 @@ def _analyze(x: np.ndarray, stored_ordered: bool | None, seed: int,
                                        order)
     f.update(inliers=inliers, outlier_fraction=float(1.0 - inliers.mean()),
              outlier_distance=base, outlier_distance_max=float(far.max()),
-             spur_band=max(_FAR_SIGMAS * sigma, _SPUR_RADII * r), organisation=org)
+             spur_band=spur, organisation=org)
     return CloudAnalysis(**f, is_curve=True, features=_features(sk, prof))
 
 
