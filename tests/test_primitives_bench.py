@@ -70,3 +70,29 @@ def test_accurate_beats_the_automatic_smoothing_spline_on_free_form_sections() -
     dc = [r["c_auto"] - r["c_mss"] for r in rows]
     assert sum(dd) / len(dd) >= 2 and sum(dc) / len(dc) >= 2, rows
     assert min(dd) >= -1 and min(dc) >= -1, rows
+
+
+# The published benchmark's free-form sections still more than 1 point below SciPy
+# (`python benchmarks/bench_primitives.py --part free`, main 438ae76, 2026-12-17):
+# auto − make_smoothing_spline d% / coverage%.
+BELOW_SCIPY = {
+    "variable_density/2D/σ=0.003/n=400/out=0.0": "d% −4.1, coverage +4.4 (the spline chain; "
+    "primitives chosen before fit.choose_form's homoscedasticity test, −14.1 / −5.5)",
+    "variable_density/2D/σ=0.03/n=400/out=0.0": "d% +59.3, coverage −18.2 (the sparse "
+    "crest's ~20 points lie 0.02–0.06 against the true 0.095: the skeleton follows them, "
+    "SciPy's GCV spline zig-zags through them and passes nearer the truth on average)",
+    "variable_density/2D/σ=0.03/n=5000/out=0.01": "d% +129.2, coverage −3.6 (the same "
+    "sparse, wide crest)",
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("label", [
+    pytest.param(label, marks=pytest.mark.xfail(strict=True, reason="measured " + why))
+    for label, why in BELOW_SCIPY.items()])
+def test_accurate_is_never_a_point_below_the_smoothing_spline_on_the_bench(label) -> None:
+    """Issue 12 item 6, 'never more than 1 point below it on any case', on the bench's
+    own sections that still miss it (the other 52 pass it in the benchmark's run)."""
+    case = next(c for c in bench.free_cases() if c["label"] == label)
+    row = bench.run_case(case, primitives=False)
+    assert row["d_auto"] - row["d_mss"] >= -1 and row["c_auto"] - row["c_mss"] >= -1, row
