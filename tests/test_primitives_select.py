@@ -194,3 +194,22 @@ def test_a_chain_that_crosses_itself_is_not_plausible() -> None:
                 Line(np.array([0.0, 0.0]), np.array([0.3, 0.0]))]
     flat = np.c_[np.linspace(-0.3, 0.3, 300), rng.normal(0, sigma, 300)]
     assert _Search(flat, sigma, ("line",), 0).plausible(SimpleNamespace(pieces=straight))
+
+
+def test_a_segment_of_coincident_points_has_no_circle() -> None:
+    """The Taubin circle's r² = (B² + C²)/(4A²) + z̄ is positive in exact arithmetic, but
+    on a segment of coincident points far from the origin the prefix-sum moments round
+    to z̄ < 0: no square root of a negative (a RuntimeWarning and a NaN radius the arc
+    tests let through), a NaN the segmentation reads as no arc."""
+    import warnings
+
+    from curveflow.nodes.primitives.segment import segment_costs
+
+    t = np.linspace(0.0, 3.0, 200)
+    x = np.column_stack([t / 3.0, np.sin(t)]) + 100.0
+    x[100:130] = x[100]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        rss_l, _, radius = segment_costs(x, np.array([0, 50, 100, 130, 200]))
+    assert np.isnan(radius[2, 3]) and rss_l[2, 3] < 1e-12
+    assert np.isfinite(radius[0, 1]) and np.isfinite(radius[3, 4])

@@ -78,7 +78,9 @@ def segment_costs(x: np.ndarray, bounds: np.ndarray
                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """RSS of the best line and of the best (Taubin) circle on every segment
     [bounds[i], bounds[j]) with i < j, as (M, M) arrays (NaN where i ≥ j), in the
-    units of x squared, and the circle's radius (units of x)."""
+    units of x squared, and the circle's radius (units of x; NaN also where round-off
+    in the prefix-sum moments leaves r² < 0 — a segment of coincident points far from
+    the origin — which the segmentation reads as no arc)."""
     pre, _, scale = _prefix(x)
     m = len(bounds)
     i, j = np.triu_indices(m, 1)
@@ -108,7 +110,7 @@ def segment_costs(x: np.ndarray, bounds: np.ndarray
     out_l, out_a, out_r = (np.full((m, m), np.nan) for _ in range(3))
     out_l[i, j] = np.maximum(line, 0.0) * scale**2
     out_a[i, j] = np.minimum(np.maximum(arc, 0.0) * scale**2, out_l[i, j])
-    out_r[i, j] = np.sqrt(r2) * scale
+    out_r[i, j] = np.sqrt(np.where(r2 >= 0.0, r2, np.nan)) * scale
     return out_l, out_a, out_r
 
 
@@ -171,9 +173,9 @@ def segment_sequence(x: np.ndarray, sigma: float, max_candidates: int = 160,
     rss_l, rss_a, radius = segment_costs(x, bounds)
     ii, jj = np.indices(rss_l.shape)
     # an arc that would turn through more than 300° over its segment loops on itself;
-    # one of radius below 3σ̂ cannot be told from a corner
+    # one of radius below 3σ̂ cannot be told from a corner; a NaN radius is no circle
     loops = ((bounds[jj] - bounds[ii]) / per_length > _MAX_SWEEP * radius) | (
-        radius < 3.0 * sigma)
+        radius < 3.0 * sigma) | np.isnan(radius)
     rss_a[loops] = np.nan
     short = (bounds[jj] - bounds[ii] < shortest) & (jj > ii) & ~((ii == 0) &
                                                                   (jj == len(bounds) - 1))
