@@ -29,7 +29,7 @@ Pipeline (choices the paper leaves open, all made here):
    sparse stretch — their line within T, their median step ≥ h, its own step ≤ 3 ×
    theirs (:func:`_continues_sequence`): the order says the sparse tip is the
    section's end. Measured over 216 synthetic clouds
-   (``python benchmarks/sweep_outliers.py``, 2026-12-17): 92.4 % of the outliers
+   (``python benchmarks/sweep_outliers.py``, 2026-12-17): 93.1 % of the outliers
    farther than max(0.1, 6σ) from the true curve are found, 0.014 % of the inliers
    flagged (with the former single T = max(6 σ̂, 2 R): 81.0 % and 0.012 %; by (a)
    alone 11 %). With that former T, the same clouds put in curve order
