@@ -34,7 +34,7 @@ import sys
 import time
 import urllib.error
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from pathlib import Path
 from typing import Any
 from urllib.parse import urlparse
@@ -530,10 +530,17 @@ def test_the_progress_bar_follows_the_engines_progress_events(page: Any,
             (n, seqs[n])
     assert "running" in seqs["trend"], seqs["trend"]
     assert seqs["scan"][0] in SOLVED and set(seqs["scan"][1:]) <= {"cached"}, seqs["scan"]
-    state = served.state()
-    for n in ("sections", "trend", "curves"):
-        assert node(page, n).locator(".seconds").inner_text() == \
-            seconds_text(state[n]["seconds"]), n
+    def seconds_shown() -> list[tuple[str, str, str]]:
+        state = served.state()
+        return [(n, node(page, n).locator(".seconds").inner_text(),
+                 seconds_text(state[n]["seconds"])) for n in ("sections", "trend", "curves")]
+
+    # polled: the page hears of the engine's last run by its event stream, which may trail
+    # a state request under load (seen once: the box '165 ms', the state '<1 ms')
+    with suppress(TimeoutError):
+        wait_until(lambda: all(shown == engine for _, shown, engine in seconds_shown()), 10)
+    for n, shown, engine in seconds_shown():
+        assert shown == engine, (n, shown, engine)
     seen = page.evaluate("window.seen")
     total = len(served.files[VAULT]["nodes"])  # the plan: every node, cached ones too
     mid = [(v, t) for v, t in seen if 0 < v < 100]
