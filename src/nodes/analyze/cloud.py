@@ -302,7 +302,7 @@ def _inlier_mask(x: np.ndarray, sub: np.ndarray, tree: cKDTree, isolated: np.nda
 
 
 def outlier_distances(x: np.ndarray, pool: np.ndarray, edges: np.ndarray, sigma: float,
-                      r: float) -> np.ndarray:
+                      r: float, pool_distance: np.ndarray | None = None) -> np.ndarray:
     """(n,) the distance T from the skeleton beyond which each point of ``x`` (n, d) is
     an outlier: T = max(6 σ̂ₗ, R), σ̂ₗ the noise where the point's foot falls.
 
@@ -329,10 +329,13 @@ def outlier_distances(x: np.ndarray, pool: np.ndarray, edges: np.ndarray, sigma:
     former T kept 675 and this one 204; of the points on the curve it flagged 94 and
     this one 65. The lost-stretch exception keeps its reach of max(6 σ̂, 2 R)
     (:func:`_on_lost_stretch` asks whether the skeleton covers a stretch, not whether a
-    point is past the noise band)."""
+    point is past the noise band).
+
+    ``pool_distance``: the (m,) distances of ``pool`` from ``edges`` when the caller
+    has them already (else computed)."""
     mid = edges.mean(axis=1)
     k = int(min(_WIDTH_K, len(pool)))
-    dist = polyline_distance(pool, list(edges))
+    dist = polyline_distance(pool, edges) if pool_distance is None else pool_distance
     _, nn = cKDTree(pool).query(mid, k=k, workers=query_workers(len(mid), k))
     w = np.median(dist[nn.reshape(len(mid), -1)], axis=1)
     widen = np.maximum(w / max(float(np.median(w)), 1e-300), 1.0)
@@ -340,7 +343,7 @@ def outlier_distances(x: np.ndarray, pool: np.ndarray, edges: np.ndarray, sigma:
     return np.maximum(_FAR_SIGMAS * sigma * widen[j], _FAR_RADII * r)
 
 
-def _on_lost_stretch(q: np.ndarray, pool: np.ndarray, edges: list[np.ndarray],
+def _on_lost_stretch(q: np.ndarray, pool: np.ndarray, edges: np.ndarray,
                      far: np.ndarray,
                      sigma: float) -> np.ndarray:
     """(c,) mask of the points ``q`` (c, d), each farther than ``far`` from the skeleton
@@ -590,12 +593,13 @@ def _analyze(x: np.ndarray, stored_ordered: bool | None, seed: int,
                              f"band {r:.3g} wide: a compact blob, not a curve")
     base = max(_FAR_SIGMAS * sigma, _FAR_RADII * r)
     spur = max(_FAR_SIGMAS * sigma, _SPUR_RADII * r)
-    far = outlier_distances(x, xi, sk.edges, sigma, r)
-    inliers = f["inliers"] & (polyline_distance(x, list(sk.edges)) <= far)
+    dist = polyline_distance(x, sk.edges)  # xi = x[sub][~out]: its distances are among these
+    far = outlier_distances(x, xi, sk.edges, sigma, r, dist[sub][~out])
+    inliers = f["inliers"] & (dist <= far)
     lost = np.flatnonzero(f["inliers"] & ~inliers)
     # a stretch is lost when its points lie beyond the skeleton's own error (2 R), not
     # just beyond the noise band: the band's edge beside a stretch it covers is no gap
-    inliers[lost] = _on_lost_stretch(x[lost], xi, list(sk.edges),
+    inliers[lost] = _on_lost_stretch(x[lost], xi, sk.edges,
                                      np.maximum(far[lost], spur), sigma)
     org = organisation(x[inliers], sk.paths[0], sk.closed, f["resolution"], sigma, sk.length)
     if org.organised:

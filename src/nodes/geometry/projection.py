@@ -19,14 +19,18 @@ from curveflow.nodes.geometry.polyline import arc_length
 __all__ = ["polyline_distance", "project_to_polyline"]
 
 
-def _stack(lines: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Vertices, per-vertex cumulative arc length within its line, segment validity."""
+def _stack(lines: Sequence[np.ndarray] | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices of the lines stacked, and the validity of segment (i, i+1): False where
+    it would join the last vertex of one line to the first of the next."""
+    if isinstance(lines, np.ndarray) and lines.ndim == 3:  # (e, m, d): e lines of m
+        e, m, d = lines.shape
+        valid = np.ones((e, m), dtype=bool)
+        valid[:, -1] = False
+        return lines.reshape(e * m, d), valid.ravel()
     verts = np.vstack(lines)
-    s = np.concatenate([arc_length(v) for v in lines])
-    valid = np.ones(len(verts), dtype=bool)  # segment (i, i+1) is valid
-    ends = np.cumsum([len(v) for v in lines]) - 1
-    valid[ends] = False
-    return verts, s, valid
+    valid = np.ones(len(verts), dtype=bool)
+    valid[np.cumsum([len(v) for v in lines]) - 1] = False
+    return verts, valid
 
 
 def _segment_candidates(
@@ -100,12 +104,14 @@ def project_to_polyline(
     return s, dist
 
 
-def polyline_distance(pts: np.ndarray, lines: Sequence[np.ndarray], k: int = 4) -> np.ndarray:
+def polyline_distance(pts: np.ndarray, lines: Sequence[np.ndarray] | np.ndarray, k: int = 4
+                      ) -> np.ndarray:
     """(n,) float64 Euclidean distance of every point to the nearest of several polylines.
 
     Each line is an ``(m_i, d)`` vertex array; a closed loop repeats its first vertex at
-    the end. Exact point-to-segment distances over the segments incident to the ``k``
-    nearest vertices.
+    the end. ``lines`` may also be one (e, m, d) array of e lines of m vertices each (a
+    skeleton's (e, 2, d) edges: no per-line Python work). Exact point-to-segment
+    distances over the segments incident to the ``k`` nearest vertices.
     """
-    verts, _, valid = _stack(list(lines))
+    verts, valid = _stack(lines if isinstance(lines, np.ndarray) else list(lines))
     return _segment_candidates(pts, verts, valid, k, False)[2]

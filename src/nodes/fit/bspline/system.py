@@ -53,16 +53,28 @@ def penalty(m: int, closed: bool, order: int | None = None,
         xi = np.asarray(abscissae, dtype=np.float64)
         if closed:
             xi = np.append(xi, xi[:order] + period)
-    dmat = np.eye(size)
+    # D is banded: row j holds coefficients on control points j … j + order. They are
+    # built as (rows, order + 1) arrays by the same recursion the dense rows follow
+    # (δ^k_j = (δ^{k−1}_{j+1} − δ^{k−1}_j) / g^k_j), and DᵀD summed band by band:
+    # (DᵀD)[j+a, j+b] += D[j, j+a] D[j, j+b] (a dense m × m product would cost O(m³)
+    # and run multi-threaded BLAS)
+    coef = np.ones((size, 1))
     gap = np.ones(size)
     for k in range(1, order + 1):
         gap = (xi[k:] - xi[:-k]) / k
-        dmat = (dmat[1:] - dmat[:-1]) / gap[:, None]
-    dmat *= np.sqrt(gap)[:, None]
+        nxt = np.zeros((size - k, k + 1))
+        nxt[:, :k] -= coef[:-1]
+        nxt[:, 1:] += coef[1:]
+        coef = nxt / gap[:, None]
+    coef *= np.sqrt(gap)[:, None]
+    col = np.arange(len(coef))[:, None] + np.arange(order + 1)
     if closed:  # rows j = 0..m−1, column m + i is control point i
-        dmat[:, :order] += dmat[:, m:]
-        dmat = dmat[:, :m]
-    return dmat.T @ dmat
+        col %= m
+    out = np.zeros((m, m))
+    for a in range(order + 1):  # within one (a, b) the index pairs are distinct
+        for b in range(order + 1):
+            out[col[:, a], col[:, b]] += coef[:, a] * coef[:, b]
+    return out
 
 
 def _fold_order(m: int, closed: bool) -> np.ndarray:
