@@ -21,7 +21,9 @@ Run: ``python benchmarks/bench_primitives.py [--seeds 3] [--n 600] [--part arch|
     and largest seconds per size and outlier fraction, and the slowest case.
 
 Scores: d% and coverage% of :func:`curveflow.nodes.evaluate.deviation.deviation`
-(curves sampled at 4000 points), seconds per cloud (wall clock, same process).
+(curves sampled at 4000 points), seconds per cloud (wall clock, same process); part (b)
+also prints every section's seconds and speed-up, and the load average before and after
+(timings on a busy machine are noisy).
 """
 
 from __future__ import annotations
@@ -127,6 +129,18 @@ def _table(rows: list[dict[str, Any]], methods: list[tuple[str, str]]) -> str:
     return "\n".join(lines)
 
 
+def _speed_table(rows: list[dict[str, Any]]) -> str:
+    """Every section's auto.fit and make_smoothing_spline seconds and the speed-up
+    (SciPy's seconds over auto.fit's; issue 12 asks ≥ 5× on each)."""
+    lines = ["| section | auto.fit s | make_smoothing_spline s | speed-up |",
+             "|---|---|---|---|"]
+    for r in rows:
+        v = r["t_mss"] / r["t_auto"]
+        lines.append(f"| {r['label']} | {r['t_auto']:.3f} | {r['t_mss']:.3f} | "
+                     f"{v:.1f}×{'' if v >= 5 else ' (< 5×)'} |")
+    return "\n".join(lines)
+
+
 def timing_rows(seeds: int, sizes: list[int], outliers: list[float], seed0: int = 7000
                 ) -> list[dict[str, Any]]:
     """Seconds of ``fit_primitives`` per arch section (see (c) in the module docstring)."""
@@ -189,6 +203,9 @@ def main() -> None:
         print(f"auto.fit chose primitives on "
               f"{sum(r['form'] == 'primitives' for r in rows)} of {len(rows)}\n")
     if args.part in ("free", "both"):
+        import os
+
+        print(f"load average before: {os.getloadavg()}")
         rows = [run_case(c, False) for c in free_cases()]
         print("### (b) free-form ordered sections\n")
         print(_table(rows, [("auto.fit accurate", "auto"), ("make_smoothing_spline", "mss")]))
@@ -206,6 +223,9 @@ def main() -> None:
         for r, a, c, v in low:
             print(f"  {r['label']} ({r['form']}): d% {a:+.1f}, coverage {c:+.1f}, "
                   f"{v:.1f}× ({r['t_auto']:.2f} s against {r['t_mss']:.2f} s)")
+        print("\n#### seconds per section (wall clock, same process)\n")
+        print(_speed_table(rows))
+        print(f"\nload average after: {os.getloadavg()}")
 
 
 if __name__ == "__main__":

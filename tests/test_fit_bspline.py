@@ -173,6 +173,35 @@ def test_penalty_on_control_abscissae_leaves_a_line_unpenalised(closed: bool) ->
                                atol=1e-12)
 
 
+def _dense_difference_penalty(m: int, closed: bool, order: int, xi: np.ndarray,
+                              period: float) -> np.ndarray:
+    """DᵀD from the divided differences written out as a dense D (the definition)."""
+    size = m + order if closed else m
+    x = np.append(xi, xi[:order] + period) if closed else xi
+    d = np.eye(size)
+    gap = np.ones(size)
+    for k in range(1, order + 1):
+        gap = (x[k:] - x[:-k]) / k
+        d = (d[1:] - d[:-1]) / gap[:, None]
+    d *= np.sqrt(gap)[:, None]
+    if closed:
+        d[:, :order] += d[:, m:]
+        d = d[:, :m]
+    return d.T @ d
+
+
+@pytest.mark.parametrize("closed", [False, True])
+@pytest.mark.parametrize("order", [1, 2, 3])
+@pytest.mark.parametrize("m", [4, 7, 60])
+def test_penalty_summed_by_bands_is_the_dense_product(closed: bool, order: int, m: int) -> None:
+    xi = np.cumsum(np.random.default_rng(m + order).uniform(0.2, 1.0, m))
+    period = float(xi[-1] - xi[0]) + 0.5
+    ref = _dense_difference_penalty(m, closed, order, xi, period)
+    pen = penalty(m, closed, order, abscissae=xi, period=period)
+    np.testing.assert_allclose(pen, ref, rtol=1e-12, atol=1e-12 * np.abs(ref).max())
+    np.testing.assert_array_equal(pen, pen.T)
+
+
 def test_a_sparse_stretch_of_nearly_noise_free_points_does_not_blow_up() -> None:
     # the normal-vector chain on a variable-density section (density ratio 8): its refined
     # points have σ̂ ≈ 0.0002, so GCV chose λ at the bottom of its range and the control

@@ -605,16 +605,20 @@ def _analyze(x: np.ndarray, stored_ordered: bool | None, seed: int,
     if org.organised:
         # the order says where the curve runs: rescue, from the kept points outward,
         # the flagged points that continue their sequence neighbours
+        changed = False
         for _ in range(_SEQ_PASSES):
             lost = np.flatnonzero(~inliers)
             back = _continues_sequence(x, inliers, lost, far[lost], sk.cell, sk.closed)
             if not back.any():
                 break
             inliers[lost[back]] = True
+            changed = True
         if _closed_by_order(x[inliers], sk, base):
             sk = f["skeleton"] = replace(sk, closed=True, n_loops=sk.n_loops + 1)
-        org = organisation(x[inliers], sk.paths[0], sk.closed, f["resolution"], sigma,
-                           sk.length)
+            changed = True
+        if changed:  # else the same points on the same path: the same organisation
+            org = organisation(x[inliers], sk.paths[0], sk.closed, f["resolution"], sigma,
+                               sk.length)
     # one curve in its stored order (a tree's order cannot follow all of its arms)
     order = (x[inliers], sigma) if org.organised and not sk.n_junctions else None
     prof = f["profile"] = path_profile(xi, sk.paths[0], sk.closed, r, sk.n_junctions > 0,

@@ -189,7 +189,9 @@ def cloud_skeleton(x: np.ndarray, tree: cKDTree, radius: float, k_fit: int) -> C
     c = c[support >= max(3.0, 0.1 * float(np.median(support)))]
     link = max(3.0 * h, 10.0 * r)  # the kNN graph is local already; cut only far jumps
     adj = _mst(c, link)
-    seg = [float(np.linalg.norm(c[i] - c[j])) for i, a in enumerate(adj) for j in a if j > i]
+    ends = np.array([(i, j) for i, a in enumerate(adj) for j in a if j > i], np.int64
+                    ).reshape(-1, 2)
+    seg = np.linalg.norm(c[ends[:, 0]] - c[ends[:, 1]], axis=1)
     nbr = _prune(adj, c, max(1.5 * r, 0.03 * float(np.sum(seg))))
     alive = np.array([len(a) > 0 for a in nbr])
     g = _tree_matrix(nbr, c)

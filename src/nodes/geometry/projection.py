@@ -58,14 +58,15 @@ def _segment_candidates(
     ap = pts[:, None, :] - a
     den = np.einsum("nkd,nkd->nk", ab, ab)
     t = np.einsum("nkd,nkd->nk", ap, ab) / np.where(den > 0, den, 1.0)
-    lo = np.where(extend & (cand == 0), -np.inf, 0.0)
-    hi = np.where(extend & (cand == m - 2), np.inf, 1.0)
-    t = np.clip(t, lo, hi)
+    if extend:
+        t = np.clip(t, np.where(cand == 0, -np.inf, 0.0), np.where(cand == m - 2, np.inf, 1.0))
+    else:
+        t = np.clip(t, 0.0, 1.0)
     diff = ap - t[..., None] * ab
-    dist = np.sqrt(np.einsum("nkd,nkd->nk", diff, diff))
-    # a point with no valid candidate segment (isolated vertex) falls back to vertex distance
-    vdist = np.linalg.norm(pts[:, None, :] - a, axis=2)
-    dist = np.where(ok, dist, np.where(ok.any(axis=1, keepdims=True), np.inf, vdist))
+    dist = np.where(ok, np.sqrt(np.einsum("nkd,nkd->nk", diff, diff)), np.inf)
+    lone = ~ok.any(axis=1)
+    if lone.any():  # no valid candidate segment (isolated vertex): the vertex distance
+        dist[lone] = np.linalg.norm(pts[lone, None, :] - a[lone], axis=2)
     t = np.where(ok, t, 0.0)
     best = np.argmin(dist, axis=1)
     rows = np.arange(len(pts))

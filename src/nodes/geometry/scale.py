@@ -24,6 +24,10 @@ __all__ = ["CANDIDATES", "CurveScale", "ScaleTrial", "curve_scale", "elongation"
 
 CANDIDATES = (6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)  # neighbour counts tried
 _TRIM = 5.0  # robust spread: neighbours beyond 5 × the median distance from the axis out
+# curve_scale asks the KD-tree for this many neighbours first (most clouds reach the
+# threshold by then), 4× as many each time the search goes past them (a 256-neighbour
+# query of every centre costs more than the search it serves)
+_FIRST_QUERY = 32
 
 
 def pca(nb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -39,22 +43,28 @@ def pca(nb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def robust_spread(nb: np.ndarray) -> np.ndarray:
     """Eigenvalues (q, d), descending, of neighbourhoods (q, k, d) without their
     stragglers: a first PCA gives each point's distance ρ from the principal line; the
-    covariance is recomputed on the points with ρ ≤ 5 × the neighbourhood's median ρ.
+    covariance is recomputed on the points with ρ ≤ 5 × the neighbourhood's median ρ
+    (in the groups where that leaves some out; the others keep the first eigenvalues).
 
     A few scattered outliers in a neighbourhood (their ρ is large, and enters squared)
     would otherwise swamp λ₂ and hide an elongated band; a Gaussian band keeps all but
     ~10⁻³ of its points (a tighter cut made small clean neighbourhoods look elongated).
     """
-    mu, _, v = pca(nb)
+    mu, w, v = pca(nb)
     c = nb - mu[:, None, :]
     along = np.einsum("qki,qi->qk", c, v[:, :, 0])
     rho = np.linalg.norm(c - along[:, :, None] * v[:, None, :, 0], axis=2)
-    keep = (rho <= _TRIM * np.median(rho, axis=1, keepdims=True)).astype(float)
-    cnt = keep.sum(axis=1)
-    mu2 = np.einsum("qk,qki->qi", keep, nb) / cnt[:, None]
-    c2 = (nb - mu2[:, None, :]) * np.sqrt(keep)[:, :, None]
-    w = np.linalg.eigvalsh(c2.swapaxes(1, 2) @ c2 / cnt[:, None, None])
-    return w[:, ::-1]
+    keep = rho <= _TRIM * np.median(rho, axis=1, keepdims=True)
+    cut = np.flatnonzero(~keep.all(axis=1))  # the groups with stragglers
+    if not len(cut):  # nothing trimmed: the second covariance is the first
+        return w
+    kept = keep[cut].astype(float)
+    cnt = kept.sum(axis=1)
+    mu2 = np.einsum("qk,qki->qi", kept, nb[cut]) / cnt[:, None]
+    c2 = (nb[cut] - mu2[:, None, :]) * np.sqrt(kept)[:, :, None]
+    w = w.copy()
+    w[cut] = np.linalg.eigvalsh(c2.swapaxes(1, 2) @ c2 / cnt[:, None, None])[:, ::-1]
+    return w
 
 
 def elongation(groups: np.ndarray, robust: bool = False) -> tuple[np.ndarray, np.ndarray]:
@@ -134,11 +144,14 @@ def curve_scale(x: np.ndarray, rng: np.random.Generator, *, threshold: float = 2
         kmax = min(candidates[-1], len(px) - 1)
         if kmax < 4:
             break
-        dist, idx = tree.query(seeds, k=kmax + 1,
-                               workers=query_workers(len(seeds), kmax + 1))
+        kq = 0  # neighbours queried so far: a few candidates' worth, 4× more when needed
         for k in candidates:
             if k > kmax:
                 break
+            if k > kq:
+                kq = min(kmax, max(4 * kq, _FIRST_QUERY, k))
+                dist, idx = tree.query(seeds, k=kq + 1,
+                                       workers=query_workers(len(seeds), kq + 1))
             el, flat = elongation(px[idx[:, : k + 1]], robust)
             trial = ScaleTrial(len(px), k, float(np.median(el)), float(np.median(flat)),
                                float(np.median(dist[:, k])))

@@ -72,9 +72,13 @@ def penalty(m: int, closed: bool, order: int | None = None,
         col %= m
     out = np.zeros((m, m))
     for a in range(order + 1):  # within one (a, b) the index pairs are distinct
-        for b in range(order + 1):
-            out[col[:, a], col[:, b]] += coef[:, a] * coef[:, b]
-    return out
+        for b in range(a, order + 1):
+            v = coef[:, a] * coef[:, b]
+            out[col[:, a], col[:, b]] += v
+            if b != a:
+                out[col[:, b], col[:, a]] += v
+    # exactly symmetric (a short loop's wrapped bands add in different orders)
+    return np.triu(out) + np.triu(out, 1).T
 
 
 def _fold_order(m: int, closed: bool) -> np.ndarray:
