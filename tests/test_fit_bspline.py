@@ -10,7 +10,7 @@ from pydantic import ValidationError
 from curveflow.nodes.fit import nodes as fit_nodes
 from curveflow.nodes.fit.bspline import estimate_noise, fit_bspline, sample_curve
 from curveflow.nodes.fit.bspline.knots import control_abscissae, filled_knots, uniform_knots
-from curveflow.nodes.fit.bspline.system import penalty
+from curveflow.nodes.fit.bspline.system import Normal, design, penalty
 from curveflow.nodes.geometry import polyline_distance
 from curveflow.nodes.synth.clouds import synth_cloud
 from curveflow.nodes.types import Curve, Frame, Points, Skeleton
@@ -375,3 +375,28 @@ def test_fit_node_errors() -> None:
         fit_nodes.fit_bspline_node.params(degree=6)
     with pytest.raises(ValidationError):
         fit_nodes.fit_bspline_node.params(tolerance=0.0)
+
+
+@pytest.mark.parametrize("closed", [False, True])
+@pytest.mark.parametrize("kind", ["gcv", "sigma", "per_point"])
+def test_the_trace_by_the_factor_of_its_matrix_is_the_trace_of_the_solve(
+        closed: bool, kind: str) -> None:
+    # tr((A + λP)⁻¹ M) as ‖U⁻ᵀL‖²_F (M = LLᵀ) against solving for (A + λP)⁻¹M; a
+    # singular BᵀB (control points without points under them) falls back to the solve
+    rng = np.random.default_rng(11)
+    length, m = 3.0, 40
+    u = np.sort(rng.uniform(0.0, length, 300))
+    x = np.column_stack([u, 0.4 * np.sin(2.0 * u)]) + rng.normal(0.0, 0.02, (300, 2))
+    sig2 = (0.02 * (0.5 + u / length)) ** 2
+    t = np.arange(-3, m + 4) * (length / m) if closed else uniform_knots(m, 3, length, False)
+    for gap in (False, True):
+        keep = (u < 1.2) | (u > 1.8) if gap else np.ones(len(u), bool)
+        variance = {"gcv": None, "sigma": 0.02**2, "per_point": sig2[keep]}[kind]
+        system = Normal.build(design(u[keep], t, 3, m, closed), x[keep], penalty(m, closed),
+                              closed, variance)
+        assert (system.root is None) == gap
+        mat = system.a_dense if variance is None else system.a_noise
+        for lam in (1e-3, 1.0, 1e3):
+            cb = system._factor(lam)
+            exact = float(np.trace(system._solve(cb, mat)))
+            assert system._trace(cb, mat) == pytest.approx(exact, rel=1e-11)

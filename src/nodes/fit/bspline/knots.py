@@ -14,6 +14,8 @@ __all__ = ["arc_length_parameters", "by_index", "control_abscissae", "extend_end
            "filled_knots", "foot_parameters", "initial_parameters", "quantile_knots",
            "spline", "uniform_knots", "wrap"]
 
+_GAUSS5 = np.polynomial.legendre.leggauss(5)  # nodes, weights of arc_length_parameters
+
 _NEWTON_STEPS = 3  # safeguarded Newton steps per foot-point projection
 
 
@@ -223,7 +225,7 @@ def arc_length_parameters(t: np.ndarray, c: np.ndarray, p: int, closed: bool,
     knots = np.unique(t[p:len(t) - p])
     sub = knots[:-1, None] + np.diff(knots)[:, None] * (np.arange(16) / 16.0)
     grid = np.append(sub.reshape(-1), knots[-1])
-    xg, wg = np.polynomial.legendre.leggauss(5)
+    xg, wg = _GAUSS5
     half = 0.5 * np.diff(grid)
     q = (grid[:-1] + half)[:, None] + half[:, None] * xg
     speed = np.linalg.norm(d1(q.reshape(-1)), axis=1).reshape(q.shape)

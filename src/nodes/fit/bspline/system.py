@@ -20,7 +20,7 @@ _PENALTY_ORDER = 2  # difference order of the penalty (3 measured no better)
 # LAPACK's banded Cholesky factor and solve, called directly: the λ search runs them ~30
 # times per fit, where scipy.linalg's cholesky_banded/cho_solve_banded wrappers cost more
 # than the routines (their inputs here are finite by construction: checked on entry)
-_PBTRF, _PBTRS = get_lapack_funcs(("pbtrf", "pbtrs"), (np.empty((1, 1)),))
+_PBTRF, _PBTRS, _TBTRS = get_lapack_funcs(("pbtrf", "pbtrs", "tbtrs"), (np.empty((1, 1)),))
 
 
 def design(u: np.ndarray, t: np.ndarray, p: int, m: int, closed: bool) -> csr_matrix:
@@ -103,6 +103,20 @@ def _to_banded(mat: csr_matrix, pos: np.ndarray, width: int) -> np.ndarray:
     return ab
 
 
+def _lower_root(ab: np.ndarray) -> np.ndarray | None:
+    """(m, m) Fortran-ordered dense L = Uᵀ of the banded Cholesky factor of the matrix
+    in upper banded storage ``ab``; None when it is not positive definite."""
+    c, info = _PBTRF(ab, lower=0)
+    if info != 0:
+        return None
+    w, m = c.shape[0] - 1, c.shape[1]
+    root = np.zeros((m, m), order="F")
+    for k in range(w + 1):  # U[j − k, j] = c[w − k, j]: L[j, j − k]
+        j = np.arange(k, m)
+        root[j, j - k] = c[w - k, k:]
+    return root
+
+
 @dataclass
 class Normal:
     """Normal equations (BᵀB + λ s DᵀD) c = Bᵀx of one parametrisation, in banded form.
@@ -122,6 +136,9 @@ class Normal:
     xx: float  # Σ|x|²
     order: np.ndarray  # reordered unknown k is control point order[k]
     n: int
+    # (m, m) Fortran-ordered lower factor L of the trace's matrix M = LLᵀ (BᵀB for GCV,
+    # BᵀΣB for C_p), reordered; None when M is singular (the trace is then solved for)
+    root: np.ndarray | None = None
 
     @classmethod
     def build(cls, b: csr_matrix, x: np.ndarray, pen: np.ndarray, closed: bool,
@@ -145,8 +162,16 @@ class Normal:
         else:
             weighted = csr_matrix(b.multiply(np.asarray(variance, dtype=float)[:, None]))
             a_noise = (b.T @ weighted).toarray()[np.ix_(order, order)]
-        return cls(_to_banded(a, pos, width), _to_banded(p, pos, width), a_dense, a_noise,
-                   np.asarray(b.T @ x)[order], float((x * x).sum()), order, len(x))
+        ab_a = _to_banded(a, pos, width)
+        if variance is None:
+            ab_m = ab_a
+        elif np.ndim(variance) == 0:
+            ab_m = float(variance) * ab_a
+        else:
+            ab_m = _to_banded(csr_matrix(b.T @ weighted), pos, width)
+        return cls(ab_a, _to_banded(p, pos, width), a_dense, a_noise,
+                   np.asarray(b.T @ x)[order], float((x * x).sum()), order, len(x),
+                   _lower_root(ab_m))
 
     def _factor(self, lam: float) -> np.ndarray:
         """Upper banded Cholesky factor of A + λP (LAPACK ``pbtrf``)."""
@@ -174,15 +199,26 @@ class Normal:
         out[self.order] = c
         return out
 
+    def _trace(self, cb: np.ndarray, mat: np.ndarray) -> float:
+        """tr((A + λP)⁻¹ M) from the factor ``cb`` = U of A + λP (UᵀU): with M = LLᵀ
+        (:attr:`root`) it is ‖U⁻ᵀL‖²_F, one triangular solve of m columns (``tbtrs``)
+        where solving for (A + λP)⁻¹M takes two; else the trace of that solve."""
+        if self.root is None:
+            return float(np.trace(self._solve(cb, mat)))
+        y, info = _TBTRS(cb, self.root, uplo="U", trans="T", diag="N")
+        if info != 0:
+            raise RuntimeError(f"tbtrs: info {info} (internal error)")
+        return float(np.einsum("ij,ij->", y, y))
+
     def _score(self, log_lam: float, d: int) -> float:
         cb = self._factor(10.0**log_lam)
         c = self._solve(cb, self.r)
         rss = max(self.xx - 2.0 * float((c * self.r).sum())
                   + float((c * (self.a_dense @ c)).sum()), 0.0)
         if self.a_noise is None:  # GCV, edf = tr((A + λP)⁻¹ A)
-            edf = float(np.trace(self._solve(cb, self.a_dense)))
+            edf = self._trace(cb, self.a_dense)
             return rss / max(self.n - edf, 1e-3) ** 2
-        return rss + 2.0 * max(d - 1, 1) * float(np.trace(self._solve(cb, self.a_noise)))
+        return rss + 2.0 * max(d - 1, 1) * self._trace(cb, self.a_noise)
 
     def select(self, d: int) -> float:
         """λ minimising C_p when the noise is known (:meth:`build`'s ``variance``),
@@ -196,7 +232,7 @@ class Normal:
         single σ² (GCV's implicit one included) averages away. GCV = n·RSS/(n − edf)²,
         edf = tr((A + λP)⁻¹A) exactly. Grid over log10 λ ∈ [−9, 9] in steps of 1, then
         golden-section search to 0.02 around the best grid value (≈ 30 banded
-        factorisations and m-column solves: O(m² w) each)."""
+        factorisations and m-column triangular solves for the trace: O(m² w) each)."""
         grid = _LOG_LAMBDA
         scores = [self._score(q, d) for q in grid]
         k = int(np.argmin(scores))
