@@ -144,7 +144,8 @@ def form_expansion(chain: str, report: Any, *, seed: int = 0, clean: bool = Fals
     against them."""
     nodes = chain_nodes(chain, seed=seed, clean=clean, params=params)
     prim = chain_nodes(PRIMITIVES, seed=seed, clean=clean, params={
-        **(params or {}), "fit.primitives": {"max_pieces": max_pieces}})
+        **(params or {}), "fit.primitives": {
+            **(params or {}).get("fit.primitives", {}), "max_pieces": max_pieces}})
     for node_id, decl in prim.items():
         if node_id == "clean":
             continue

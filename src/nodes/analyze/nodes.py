@@ -134,6 +134,8 @@ def auto_fit_node(params: AutoFitParams, points: Points) -> Expansion:
             + "\n" + analysis.text)
     clean = bool(analysis.outlier_fraction)
     measured = measured_params(analysis, params.goal)
+    if analysis.closed:  # a loop: fit.primitives closes its chain (fit.bspline: Points.closed)
+        measured["fit.primitives"] = {"closed": True}
     if compare:
         return form_expansion(chain, Report(data, text), seed=params.seed, clean=clean,
                               params=measured)

@@ -13,8 +13,12 @@ and draws its pieces one after the other:
 Each piece starts exactly where the previous one ends (C⁰), and at a smooth joint with
 its tangent (G¹), so no constraint is ever violated and none has to be weighted. A
 closed chain adds two residuals pinning the end to the start (and, when the seam is
-smooth, one pinning the end heading), weighted 10⁴; the last end is then snapped onto
-the first start.
+smooth, one pinning the end heading), weighted 100, from a start moved onto the
+closed chains (:func:`_closing`); the last end is then snapped onto the first start.
+The seam of a closed chain of several pieces is a joint like any other, placed where
+the data put it (nothing ties it to the first point); a closed chain of one piece (a
+full circle or ellipse) has no joint, and its start — a gauge, free to slide round
+the loop — is pinned to the first point's foot.
 
 The fit minimises Σ dᵢ², dᵢ the distance of point i to the nearest piece (clamped to
 the pieces' extents), by SciPy's ``least_squares`` (Levenberg–Marquardt, MINPACK;
@@ -27,7 +31,7 @@ cov(β) = s² (JᵀJ)⁺, s² = RSS/(n − p).
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -35,10 +39,15 @@ from scipy.optimize import least_squares
 from curveflow.nodes.primitives.pieces import Arc, EllipseArc, Line, Piece
 
 __all__ = ["ChainFit", "ChainSpec", "build_pieces", "chain_distances", "derived_params",
-           "fit_chain", "initial_beta", "piece_stderr"]
+           "fit_chain", "initial_beta", "piece_stderr", "seam_turn"]
 
 SIZE = {"line": 1, "arc": 2, "ellipse": 4}  # intrinsic parameters per piece
-_CLOSURE_WEIGHT = 1e4
+# The closure's residuals are weighted so: the gap LM leaves is ≈ 1e-4 σ̂ (then snapped,
+# :func:`_snap_end`), and the closure rows do not swamp the Jacobian's column norms,
+# by which LM scales its steps (x_scale="jac"). Measured on a rounded rectangle (1,200
+# points, its cornered chain made smooth all round): weight 10⁴ took 60 evaluations to
+# BIC 1285 and 10 s to reach 1245.7; weight 100 reached 1245.6 in 0.6 s, gap 4e-7.
+_CLOSURE_WEIGHT = 100.0
 _FLAT = 1e-9  # |κ|·L below this: the arc is drawn as a line
 
 
@@ -69,11 +78,29 @@ class ChainSpec:
 
     @property
     def n_params(self) -> int:
-        """Free parameters: start, heading, pieces, corners, less the closure's."""
+        """Free parameters: start, heading, pieces, corners, less the closure's. A
+        closed chain of one piece (a full circle, a full ellipse) closes by a single
+        condition (its sweep is a full turn) and its start slides round the loop: 3
+        for a circle (centre, radius), 5 for an ellipse."""
         p = 3 + sum(SIZE[k] for k in self.kinds) + sum(self.corners)
         if self.closed:
-            p -= 2 if self.seam_corner else 3
+            p -= 2 if len(self.kinds) == 1 else 2 if self.seam_corner else 3
         return p
+
+    @property
+    def joints(self) -> tuple[bool, ...]:
+        """Corner flags of every joint in order: joint j between pieces j and j + 1,
+        and, closed, the seam (last piece → first) last."""
+        return (*self.corners, self.seam_corner) if self.closed else self.corners
+
+    @classmethod
+    def loop(cls, kinds: Sequence[str], joints: Sequence[bool]) -> ChainSpec:
+        """The closed chain of ``kinds`` with corner flags ``joints`` (one per piece,
+        the seam's last; a single piece closes smoothly)."""
+        kinds = tuple(kinds)
+        if len(kinds) == 1:
+            return cls(kinds, (), True, False)
+        return cls(kinds, tuple(joints[:-1]), True, bool(joints[-1]))
 
     def with_corner(self, joint: int, corner: bool) -> ChainSpec:
         c = list(self.corners)
@@ -201,13 +228,13 @@ class _Problem:
     Residuals: the distance dᵢ of every point to its nearest piece, then the extras —
     open chains: the along-tangent offsets of the first and last points from the
     chain's start and end (the data fix where a chain stops: without them, extending
-    an end piece past the data costs nothing); closed chains: the closure and the
-    seam's offset from the first point. Jacobian of dᵢ by the envelope theorem:
-    ∂dᵢ/∂β = −n̂ᵢ·∂q(fᵢ; β)/∂β with qᵢ = q(fᵢ) the nearest point, n̂ᵢ = (xᵢ − qᵢ)/dᵢ
-    and fᵢ held fixed (no foot-point search). A parameter of piece k changes that
-    piece (forward difference of its points) and moves every later piece rigidly by
-    its end's shift Δp and turn Δh: ∂q = Δp + Δh·R₉₀(q − end_k); the start and corner
-    turns are rigid motions too. Extras by forward differences.
+    an end piece past the data costs nothing); closed chains: the closure, and for a
+    one-piece loop the start's offset from the first point (its gauge). Jacobian of dᵢ
+    by the envelope theorem: ∂dᵢ/∂β = −n̂ᵢ·∂q(fᵢ; β)/∂β with qᵢ = q(fᵢ) the nearest
+    point, n̂ᵢ = (xᵢ − qᵢ)/dᵢ and fᵢ held fixed (no foot-point search). A parameter of
+    piece k changes that piece (forward difference of its points) and moves every later
+    piece rigidly by its end's shift Δp and turn Δh: ∂q = Δp + Δh·R₉₀(q − end_k); the
+    start and corner turns are rigid motions too. Extras by forward differences.
     """
 
     def __init__(self, pts: np.ndarray, spec: ChainSpec, scale: float, size: np.ndarray):
@@ -240,10 +267,16 @@ class _Problem:
             self._key, self._which = key, which
         return self._cache
 
+    @property
+    def _pinned(self) -> bool:
+        """The start is pinned to the first point (open chains, one-piece loops)."""
+        return not self.spec.closed or len(self.spec.kinds) == 1
+
     def _extras(self, beta: np.ndarray, pieces: list[Piece], h_end: float) -> np.ndarray:
         first, last = self.pts[0], self.pts[-1]
         h0 = float(beta[2])
-        out = [(first - np.asarray(beta[:2])) @ np.array([np.cos(h0), np.sin(h0)])]
+        out = [(first - np.asarray(beta[:2])) @ np.array([np.cos(h0), np.sin(h0)])
+               ] if self._pinned else []
         if self.spec.closed:
             out += list(_closure(self.spec, beta, pieces, h_end, self.scale))
         else:
@@ -268,7 +301,7 @@ class _Problem:
         states = self._states  # those of the pieces _feet drew from this beta
         q0 = self._points(pieces, which, frac)
         nrm = (self.pts - q0) / np.maximum(d, 1e-300)[:, None]
-        jac = np.zeros((n + (4 if spec.closed else 2) - (spec.closed and spec.seam_corner), m))
+        jac = np.zeros((n + self._pinned + (3 - spec.seam_corner if spec.closed else 1), m))
         # each parameter moves the pieces after some piece rigidly:
         # δq = shift + turn·R90(q − pivot); the chain's end E moves the same way
         motion: list[tuple[int, np.ndarray, float, np.ndarray]] = [
@@ -318,7 +351,7 @@ class _Problem:
         d_p0[0, 0] = d_p0[1, 1] = 1.0
         d_h0 = np.zeros(m)
         d_h0[2] = 1.0
-        rows = [-d_p0 @ u0 + ((self.pts[0] - p0) @ _r90(u0)[0]) * d_h0]
+        rows = [-d_p0 @ u0 + ((self.pts[0] - p0) @ _r90(u0)[0]) * d_h0] if self._pinned else []
         end = pieces[-1].end
         if self.spec.closed:
             rows += list((_CLOSURE_WEIGHT * (d_end - d_p0)).T)
@@ -344,19 +377,69 @@ def fit_chain(pts: np.ndarray, spec: ChainSpec, beta0: np.ndarray, sigma: float,
     default 1e-8; a model search needs the RSS to a fraction of σ̂², ≈ 0.01/n)."""
     scale = float(np.linalg.norm(np.ptp(pts, axis=0))) or 1.0
     x0 = np.asarray(beta0, dtype=np.float64)
+    if spec.closed:
+        x0 = _closing(spec, x0, scale)
     prob = _Problem(pts, spec, scale, _sizes(spec, scale))
     sol = least_squares(prob.residuals, x0, jac=prob.jacobian, method="lm", x_scale="jac",
                         max_nfev=max_nfev, ftol=ftol)
     beta = _canonical(spec, sol.x)
     pieces, _ = build_pieces(spec, beta)
     if spec.closed:  # snap the last end onto the first start (≈ 1e-4·σ away)
-        pieces[-1] = _snap_end(pieces[-1], np.asarray(beta[:2]))
+        pieces[-1] = _snap_end(pieces[-1], np.asarray(beta[:2]), len(pieces) == 1)
     d = sol.fun[: len(pts)]
     rss = float(d @ d)
     jac = prob.jacobian(beta)
     dof = max(len(pts) - spec.n_params, 1)
     cov = (rss / dof) * np.linalg.pinv(jac.T @ jac)
     return ChainFit(spec, beta, pieces, rss, len(pts), cov, float(sigma))
+
+
+def _gap(spec: ChainSpec, beta: np.ndarray, scale: float) -> np.ndarray:
+    """The closure's residuals unweighted: the end's offset from the start and, at a
+    smooth seam, ``scale`` × the heading's."""
+    pieces, h_end = build_pieces(spec, beta)
+    return _closure(spec, beta, pieces, h_end, scale) / _CLOSURE_WEIGHT
+
+
+def _closing(spec: ChainSpec, beta: np.ndarray, scale: float, steps: int = 8) -> np.ndarray:
+    """``beta`` moved onto the closed chains (Gauss–Newton on the closure alone, each
+    step the least change in the parameters scaled by their sizes): a start that
+    does not close — a joint made smooth turns every later piece, a merge or drop
+    changes the run's turn — leaves LM a heavily weighted residual that it reduces first
+    by whatever moves are nearest, not by spreading the change along the loop
+    (measured: a rounded rectangle whose cornered chain, made smooth at once, ended
+    at RMS 1.5 σ̂ from a start that did not close, at 1.0 σ̂ from a closed one)."""
+    size = _sizes(spec, scale)
+    b = beta.copy()
+    for _ in range(steps):
+        r = _gap(spec, b, scale)
+        if np.abs(r).max() <= 1e-9 * scale:
+            break
+        jac = np.empty((len(r), len(b)))
+        for j in range(len(b)):
+            step = 1e-7 * (abs(b[j]) + size[j])
+            bj = b.copy()
+            bj[j] += step
+            jac[:, j] = (_gap(spec, bj, scale) - r) / step
+        b = b - size * (np.linalg.pinv(jac * size) @ r)
+    return b
+
+
+def seam_turn(fit: ChainFit) -> tuple[float, float]:
+    """The turn of the heading at a closed chain's seam, wrap(h₀ − h_end) (radians;
+    0 at a smooth seam), and its standard error by the delta method (forward
+    differences of h_end(β) − β₂, the gradient taken against cov(β), which holds the
+    closure)."""
+    spec, beta = fit.spec, fit.beta
+    h0 = build_pieces(spec, beta)[1] - float(beta[2])
+    grad = np.empty(len(beta))
+    for j in range(len(beta)):
+        step = 1e-7 * (abs(beta[j]) + 1e-3)
+        b = beta.copy()
+        b[j] += step
+        grad[j] = (build_pieces(spec, b)[1] - float(b[2]) - h0) / step
+    var = float(grad @ fit.cov @ grad)
+    return _wrap(-h0), float(np.sqrt(max(var, 0.0)))
 
 
 def _canonical(spec: ChainSpec, beta: np.ndarray) -> np.ndarray:
@@ -378,10 +461,32 @@ def _canonical(spec: ChainSpec, beta: np.ndarray) -> np.ndarray:
     return out
 
 
-def _snap_end(piece: Piece, target: np.ndarray) -> Piece:
+def _snap_end(piece: Piece, target: np.ndarray, alone: bool = False) -> Piece:
+    """The last piece of a closed chain ending exactly at ``target`` (the first start;
+    the weighted closure leaves ≈ 1e-4 σ̂, which a CAD reader's closed test, or the
+    1e-6 of the export round trips, may see): a line's end moved there; an arc
+    redrawn from its start with its start tangent through the target (its curvature
+    changes by that much); a one-piece loop (``alone``) swept exactly a full turn; an
+    elliptical arc among others kept as it is."""
     if isinstance(piece, Line):
         return Line(piece.start, target, piece.stderr)
-    return piece  # arcs and ellipses: the closure residual leaves ≲ 1e-4 σ, kept as is
+    if alone and isinstance(piece, Arc | EllipseArc):
+        return replace(piece, sweep=float(np.copysign(2.0 * np.pi, piece.sweep)))
+    if isinstance(piece, Arc):
+        p = piece.start
+        t = piece.tangent(np.array([0.0]))[0]
+        left = np.array([-t[1], t[0]])
+        d = np.asarray(target, dtype=np.float64) - p
+        kappa = 2.0 * float(left @ d) / max(float(d @ d), 1e-300)
+        if abs(kappa) * piece.length < _FLAT:
+            return piece
+        c = p + left / kappa
+        a0 = float(np.arctan2(p[1] - c[1], p[0] - c[0]))
+        a1 = float(np.arctan2(d[1] + p[1] - c[1], d[0] + p[0] - c[0]))
+        sign = 1.0 if kappa > 0 else -1.0
+        return Arc(c, 1.0 / abs(kappa), a0, sign * ((sign * (a1 - a0)) % (2.0 * np.pi)),
+                   piece.stderr)
+    return piece
 
 
 def initial_beta(spec: ChainSpec, pieces: Sequence[Piece]) -> np.ndarray:

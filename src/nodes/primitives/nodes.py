@@ -22,8 +22,21 @@ Choices (the paper leaves them open):
   (:func:`~curveflow.nodes.primitives.select.plane_departure`), are not planar within
   the noise, or when the first chain already fits worse than the rival or folds back
   over the points unmended (:func:`~curveflow.nodes.primitives.select.fit_primitives`).
-- **Closed** sequences are fitted as one open chain from the seam (the chain's two ends
-  meet within the noise but are not tied); the report says so.
+- **Closed** sections (a column, a pier, a rib loop: ``closed``, or else
+  ``Points.closed``, or the loop :func:`~curveflow.nodes.preprocess.order.order_points`
+  finds in the points, ordered or not — a stored order is often not flagged, and the
+  test reads the band, not the order; a Skeleton's branch whose two ends are one node) get a
+  closed chain: the last piece ends where the first starts, and the seam is a joint
+  like every other — a corner or tangent-continuous by the same BIC test (its turn's
+  Wald statistic first), placed where the fit puts it, not at the stored first point
+  (the search merges the pieces on either side of the stored start into one when they
+  are one primitive, which moves the seam to a real joint: a corner when there is
+  one). A full circle is one closed arc (CIRCLE in a drawing), an ellipse loop one
+  closed ellipse. Why tie the ends: an open chain of a loop fits the points as well
+  but leaves a gap and a corner at an arbitrary seam (measured: a closed section,
+  σ = 0.03, 5 % outliers, a line and two arcs within the noise but a 95° corner where
+  the scan happened to start), and the form test then compares it with a closed
+  spline on equal terms only when both are closed.
 """
 
 from __future__ import annotations
@@ -70,6 +83,11 @@ class FitPrimitivesParams(Params):
     search_points: int = Field(1500, ge=100, le=100_000, description=(
         "The model search runs on at most this many points spread along each branch; "
         "the chosen chain is then fitted to all of them."))
+    closed: bool | None = Field(None, description=(
+        "The section is a closed loop (a column, pier or rib section): fit a closed "
+        "chain; false: an open one. Unset: closed when Points.closed is set or "
+        "preprocess.order's test finds a loop (ordered points too: their ends meet and "
+        "points bridge the gap); a skeleton's looped branches are closed."))
     max_pieces: int | None = Field(None, ge=1, le=10_000, description=(
         "Give up on a branch whose first segmentation needs more pieces than this (a "
         "free-form curve: no curve for it, the report says why); empty = no limit."))
@@ -98,8 +116,8 @@ def planar_frame(xyz: np.ndarray, sigma: float) -> tuple[Frame, float]:
 
 def fit_branch(xy: np.ndarray, sigma: float | None, kinds: tuple[str, ...], seed: int = 0,
                search_points: int = 1500, max_pieces: int | None = None,
-               rival: np.ndarray | None = None, depth: np.ndarray | None = None
-               ) -> tuple[PrimitiveFit, float]:
+               rival: np.ndarray | None = None, depth: np.ndarray | None = None,
+               closed: bool = False) -> tuple[PrimitiveFit, float]:
     """The primitive chain of one ordered 2D branch and the σ̂ it was chosen with (a
     measured σ̂ is floored at 10⁻⁷ × the branch's extent: noise-free input, whose
     scatter is round-off, would make every residual infinitely significant)."""
@@ -109,25 +127,35 @@ def fit_branch(xy: np.ndarray, sigma: float | None, kinds: tuple[str, ...], seed
         raise InputError("fit.primitives: the points have no measurable scatter "
                          "(σ̂ = 0); give noise (cloud units)")
     return fit_primitives(xy, sig, kinds, seed=seed, search_points=search_points,
-                          max_pieces=max_pieces, rival=rival, depth=depth), sig
+                          max_pieces=max_pieces, rival=rival, depth=depth,
+                          closed=closed), sig
 
 
 def _branch_report(i: int, fit: PrimitiveFit, sigma: float, closed: bool) -> dict[str, Any]:
+    spec = fit.fit.spec
     return {"branch": i, "pieces": [p.to_json() for p in fit.pieces],
-            "corners": list(fit.corners), "bic": fit.bic, "rms": fit.rms, "sigma": sigma,
+            "corners": list(fit.corners), "closed": spec.closed,
+            "seam_corner": spec.seam_corner if spec.closed else None,
+            "bic": fit.bic, "rms": fit.rms, "sigma": sigma,
             "n_params": fit.n_params, "n_points": len(fit.inliers),
             "n_inliers": int(fit.inliers.sum()), "closed_input": closed,
             "log": list(fit.log)}
 
 
-def _branches(points: Points | Skeleton) -> tuple[list[tuple[np.ndarray, bool]], Points]:
-    """The branches to fit (ordered coordinates, closed) and the points in that order."""
+def _branches(points: Points | Skeleton, closed: bool | None = None
+              ) -> tuple[list[tuple[np.ndarray, bool]], Points]:
+    """The branches to fit (ordered coordinates, closed) and the points in that order;
+    ``closed`` (a Points input) overrides Points.closed and order_points' finding."""
     if isinstance(points, Skeleton):
         return ([(b, bool(e[0] == e[1])) for b, e in zip(points.branches, points.edges)],
                 Points(points.points(), frame=points.frame))
     if points.ordered:
-        return [(points.xyz, points.closed)], points
-    idx, closed = order_points(points.xyz)
+        # unset: a stored order not flagged closed may still go round a loop (a scan's
+        # order, a CSV): order_points' finding decides, as for unordered points
+        loop = closed if closed is not None else bool(
+            points.closed or order_points(points.xyz)[1])
+        return [(points.xyz, loop)], points.with_xyz(points.xyz, closed=loop)
+    idx, closed = order_points(points.xyz, closed=closed)
     return [(points.xyz[idx], closed)], points.take(idx, ordered=True, closed=closed)
 
 
@@ -168,7 +196,7 @@ def fit_primitives_node(params: FitPrimitivesParams, points: Points | Skeleton,
     frame = points.frame
     world = points.dim == 3 if isinstance(points, Points) else points.nodes.shape[1] == 3
     curves, branches, skipped = [], [], []
-    todo, ordered = _branches(points)
+    todo, ordered = _branches(points, params.closed)
     rival_lines = curve_lines(rival) if rival else None
     for i, (xyz, closed) in enumerate(todo):
         if len(xyz) < 2 * MIN_POINTS:
@@ -194,7 +222,8 @@ def fit_primitives_node(params: FitPrimitivesParams, points: Points | Skeleton,
             xyz, rival_lines)
         try:
             fit, sigma = fit_branch(xy, params.noise, kinds, params.seed,
-                                    params.search_points, params.max_pieces, to_rival, depth)
+                                    params.search_points, params.max_pieces, to_rival, depth,
+                                    closed)
         except GaveUp as err:
             skipped.append(f"branch {i}: {err}")
             continue
@@ -205,7 +234,8 @@ def fit_primitives_node(params: FitPrimitivesParams, points: Points | Skeleton,
             continue
         except InputError as err:
             raise InputError(f"fit.primitives: points: {err}") from err
-        curve = chain_curve(fit.pieces, frame=frame, meta={"noise": sigma})
+        curve = chain_curve(fit.pieces, closed=fit.fit.spec.closed, frame=frame,
+                            meta={"noise": sigma})
         curves.append(curve.to_3d() if world else curve)
         branches.append(_branch_report(i, fit, sigma, closed))
     if not curves and params.max_pieces is None and not rival:  # no giving up asked for
@@ -229,13 +259,21 @@ def _text(branches: list[dict[str, Any]], skipped: list[str]) -> str:
         lines.append(f"Branch {b['branch']}: {len(kinds)} primitives ({', '.join(kinds)}), "
                      f"RMS {b['rms']:.3g} against σ̂ {b['sigma']:.3g}, BIC {b['bic']:.1f}, "
                      f"{b['n_points'] - b['n_inliers']} outliers left out"
-                     + ("; closed input fitted as an open chain from the seam"
-                        if b["closed_input"] else "") + ".")
+                     + (_seam(b) if b["closed_input"] else "") + ".")
         for p in b["pieces"]:
             lines.append("  - " + _describe(p))
         lines += [f"  · {entry}" for entry in b["log"]]
     lines += [f"Skipped {s}." for s in skipped]
     return "\n".join(lines)
+
+
+def _seam(b: dict[str, Any]) -> str:
+    if not b["closed"]:
+        return "; closed input fitted as an open chain (one line cannot close)"
+    if len(b["pieces"]) == 1:
+        return "; a closed loop of one piece"
+    return (f"; a closed loop, {'a corner' if b['seam_corner'] else 'tangent-continuous'} "
+            "at the seam (last piece → first)")
 
 
 def _describe(p: dict[str, Any]) -> str:

@@ -52,6 +52,7 @@ from curveflow.nodes.primitives.chain import (
     fit_chain,
     initial_beta,
     piece_stderr,
+    seam_turn,
 )
 from curveflow.nodes.primitives.choose import (
     ResidualTest,
@@ -232,11 +233,34 @@ def _search_ftol(n: int, precision: float = _BIC_PRECISION) -> float:
     return precision / max(n, 1)
 
 
+def _spec(kinds: Sequence[str], joints: Sequence[bool], closed: bool) -> ChainSpec:
+    """The chain of ``kinds`` with corner flags ``joints`` (:attr:`ChainSpec.joints`:
+    closed, one per piece, the seam's last)."""
+    return ChainSpec.loop(kinds, joints) if closed else ChainSpec(tuple(kinds), tuple(joints))
+
+
 def _refit(pts: np.ndarray, kinds: Sequence[str], corners: Sequence[bool],
-           pieces: Sequence[Piece], sigma: float, max_nfev: int | None = None) -> ChainFit:
-    spec = ChainSpec(tuple(kinds), tuple(corners))
+           pieces: Sequence[Piece], sigma: float, max_nfev: int | None = None,
+           closed: bool = False) -> ChainFit:
+    spec = _spec(kinds, corners, closed)
     return fit_chain(pts, spec, initial_beta(spec, pieces), sigma, max_nfev=max_nfev,
                      ftol=_search_ftol(len(pts)))
+
+
+def _rotated(items: Sequence, a: int) -> list:
+    """A cyclic sequence started at item a."""
+    return [*items[a:], *items[:a]]
+
+
+def _cyclic(sel: np.ndarray) -> np.ndarray:
+    """Indices of the True entries of ``sel`` (n,), a stretch of a closed sequence
+    that may run across its seam, in their order along the loop (started after the
+    widest gap between them)."""
+    idx = np.flatnonzero(sel)
+    if len(idx) < 2:
+        return idx
+    gaps = np.append(np.diff(idx), idx[0] + len(sel) - idx[-1])
+    return np.roll(idx, -(int(np.argmax(gaps)) + 1))
 
 
 def _assignment(fit: ChainFit, pts: np.ndarray) -> np.ndarray:
@@ -264,13 +288,37 @@ def _kappa_index(spec: ChainSpec, piece: int) -> int:
     return i
 
 
+def _loop_fits(pts: np.ndarray, sigma: float, kinds: Sequence[str], seed: int,
+               skip: tuple[str, ...] = (), max_nfev: int | None = None,
+               robust: bool = True) -> list[ChainFit]:
+    """The one-piece loops — a closed arc (a full circle), a closed ellipse — of the
+    ``kinds`` allowed (less ``skip``) fitted to ordered points going once round a loop,
+    lowest BIC (against σ̂ = ``sigma``) first: each piece fitted alone
+    (:func:`~curveflow.nodes.primitives.models.fit_piece`; ``robust``: RANSAC-started
+    with threshold from σ̂, else on all the points), then as a closed chain
+    (``max_nfev``)."""
+    out = []
+    for kind in ("arc", "ellipse"):
+        if kind not in kinds or kind in skip:
+            continue
+        try:
+            piece = fit_piece(kind, pts, sigma if robust else 0.0, seed,
+                              max_nfev=max_nfev).piece
+            spec = ChainSpec((kind,), (), closed=True)
+            out.append(fit_chain(pts, spec, initial_beta(spec, [piece]), sigma,
+                                 max_nfev=max_nfev, ftol=_search_ftol(len(pts))))
+        except (ValueError, np.linalg.LinAlgError):
+            continue
+    return sorted(out, key=lambda f: f.bic)
+
+
 class _Search:
     """State of the model search on one branch."""
 
     def __init__(self, pts: np.ndarray, sigma: float, kinds: Sequence[str], seed: int,
-                 all_points: np.ndarray | None = None):
+                 all_points: np.ndarray | None = None, closed: bool = False):
         self.pts, self.sigma, self.kinds, self.seed = pts, sigma, tuple(kinds), seed
-        self.all = all_points
+        self.all, self.closed = all_points, closed
         self._full: dict = {}
         self.log: list[str] = []
         self.trials: list[tuple[str, float, float]] = []
@@ -287,14 +335,16 @@ class _Search:
         if crosses_itself(_chain_polyline(fit.pieces)):
             return False
         lab = _assignment(fit, self.pts)
+        # a one-piece loop sweeps a full turn (to the closure's 1e-4 σ̂)
+        turn = 2 * np.pi * (1 + 1e-6) if len(fit.pieces) == 1 and fit.spec.closed else 2 * np.pi
         for k, p in enumerate(fit.pieces):
-            if isinstance(p, Arc | EllipseArc) and abs(p.sweep) >= 2 * np.pi:
+            if isinstance(p, Arc | EllipseArc) and abs(p.sweep) >= turn:
                 return False
             if isinstance(p, Arc) and p.radius < _MIN_RADIUS_SIGMAS * self.sigma:
                 return False
             if isinstance(p, EllipseArc) and min(p.a, p.b) < 2 * self.sigma:
                 return False
-            own = self.pts[lab == k]
+            own = self.pts[_cyclic(lab == k) if self.closed else lab == k]
             covered = sequence_length(own, self.sigma) if len(own) >= 2 else 0.0
             if p.length > _MAX_LENGTH_RATIO * covered + 4 * self.sigma:
                 return False
@@ -339,6 +389,9 @@ class _Search:
             if c:
                 i = _corner_index(spec, j)
                 tests.append(((cur.beta[i] / se[i]) ** 2, "joint", j))
+        if spec.closed and spec.seam_corner:  # the seam: a joint like the others
+            turn, se_turn = seam_turn(cur)
+            tests.append(((turn / max(se_turn, 1e-300)) ** 2, "joint", len(spec.kinds) - 1))
         if "line" in self.kinds:
             for k, kind in enumerate(spec.kinds):
                 if kind == "arc":
@@ -349,19 +402,26 @@ class _Search:
                 break  # far beyond what the nested model could match
             pieces = list(cur.pieces)
             if what == "joint":
-                kinds, corners = spec.kinds, spec.with_corner(j, False).corners
-                label = f"joint {j + 1} made smooth (turn z² = {wald:.1f})"
+                kinds, corners = spec.kinds, list(spec.joints)
+                corners[j] = False
+                label = (f"{'the seam' if j == len(spec.corners) else f'joint {j + 1}'} "
+                         f"made smooth (turn z² = {wald:.1f})")
             else:
                 pieces[j] = Line(pieces[j].start, pieces[j].end)
-                kinds, corners = (*spec.kinds[:j], "line", *spec.kinds[j + 1:]), spec.corners
+                kinds, corners = (*spec.kinds[:j], "line", *spec.kinds[j + 1:]), spec.joints
                 label = f"piece {j + 1} made straight (curvature z² = {wald:.1f})"
-            new = _refit(self.pts, kinds, corners, pieces, self.sigma, _TRIAL_NFEV)
+            new = _refit(self.pts, kinds, corners, pieces, self.sigma, _TRIAL_NFEV,
+                         self.closed)
             if self.accept(cur, new, label):
                 return new, True
         return cur, False
 
-    def _piece_on(self, kind: str, sel: np.ndarray) -> tuple[Piece, float] | None:
-        pts = self.pts[sel]
+    def _piece_on(self, kind: str, sel: np.ndarray, loop: bool = False
+                  ) -> tuple[Piece, float] | None:
+        """The piece of ``kind`` fitted to the points ``sel`` (in order along the loop
+        when closed) and its RSS; ``loop``: they go round the whole loop (the arc's or
+        ellipse's sweep follows their order, no reorientation)."""
+        pts = self.pts[_cyclic(sel) if self.closed else sel]
         if len(pts) < 8:
             return None
         try:
@@ -371,13 +431,14 @@ class _Search:
         except (ValueError, np.linalg.LinAlgError):
             return None
         d = f.piece.foot(pts)[1]  # all the points, not only the piece fit's inliers
-        return _oriented(f.piece, pts[-1] - pts[0]), float(d @ d)
+        return (f.piece if loop else _oriented(f.piece, pts[-1] - pts[0])), float(d @ d)
 
     def _try(self, cur: ChainFit, kinds: Sequence[str], corners: Sequence[bool],
              pieces: Sequence[Piece], label: str, force: bool = False) -> ChainFit | None:
         """The refitted chain if it is plausible and (unless ``force``) lowers the BIC."""
         try:
-            new = _refit(self.pts, kinds, corners, pieces, self.sigma, _TRIAL_NFEV)
+            new = _refit(self.pts, kinds, corners, pieces, self.sigma, _TRIAL_NFEV,
+                         self.closed)
         except (ValueError, np.linalg.LinAlgError):
             return None
         if force and self.plausible(new):
@@ -389,7 +450,10 @@ class _Search:
     def merges(self, cur: ChainFit) -> tuple[ChainFit, bool]:
         """Replace neighbouring pieces by one line, arc or elliptical arc when BIC falls.
         The joints around the new piece keep their kind, or, failing that, become
-        corners (the pieces replaced may have held a corner inside)."""
+        corners (the pieces replaced may have held a corner inside). A closed chain's
+        runs go round the seam too (:meth:`_merges_round`)."""
+        if cur.spec.closed:
+            return self._merges_round(cur)
         spec = cur.spec
         lab = _assignment(cur, self.pts)
         d = chain_distances(cur.pieces, self.pts)
@@ -429,6 +493,71 @@ class _Search:
                     return new, True
         return cur, False
 
+    def _merges_round(self, cur: ChainFit) -> tuple[ChainFit, bool]:
+        """:meth:`merges` on a closed chain: a run of pieces a, a + 1, … (modulo their
+        number, so across the seam) is tried as one piece, the chain restarted at the
+        run; a run of every piece becomes a one-piece loop (a full circle or ellipse,
+        smooth all round: its sweep a full turn)."""
+        spec = cur.spec
+        kinds, joints, k_n = spec.kinds, spec.joints, len(spec.kinds)
+        lab = _assignment(cur, self.pts)
+        d = chain_distances(cur.pieces, self.pts)
+        # as in merges: pairs into a line or an arc first, then runs into an ellipse
+        trials = [(a, 2, kind) for a in range(k_n if k_n > 2 else k_n - 1)
+                  for kind in ("line", "arc") if kind in self.kinds
+                  and not (kind == "line" and k_n == 2)]
+        if "ellipse" in self.kinds:
+            for size in range(1, min(k_n, _MAX_ELLIPSE_RUN) + 1):
+                for a in range(k_n if size < k_n else 1):
+                    run = [kinds[(a + i) % k_n] for i in range(size)]
+                    inner = [joints[(a + i) % k_n]
+                             for i in range(size - 1 if size < k_n else k_n)]
+                    # the whole loop as one ellipse is smooth all round whatever
+                    # the joints were (a lens of two arcs, cornered, round an ellipse)
+                    if "line" not in run and run != ["ellipse"] and (
+                            size == k_n or not any(inner)):
+                        trials.append((a, size, "ellipse"))
+        for a, size, kind in trials:
+            rk, rj, rp = (_rotated(v, a) for v in (kinds, joints, cur.pieces))
+            sel = np.isin(lab, [(a + i) % k_n for i in range(size)])
+            got = self._piece_on(kind, sel, loop=size == k_n)
+            if got is None:
+                continue
+            piece, rss_local = got
+            new_joints = [False] if size == k_n else rj[size - 1:]
+            new_kinds = [kind, *rk[size:]]
+            spent = spec.n_params - _spec(new_kinds, new_joints, True).n_params
+            gain = (float(d[sel] @ d[sel]) - rss_local) / self.sigma**2
+            if gain + spent * self.ln <= 0:
+                continue  # not even the unconstrained new piece lowers the BIC
+            pieces = [piece, *rp[size:]]
+            names = "+".join(rk[:size])
+            label = (f"pieces {a + 1}–{(a + size - 1) % k_n + 1} ({names}) merged into one "
+                     f"{kind}" if size < k_n else f"the loop ({names}) merged into one "
+                     f"closed {kind}")
+            variants = [new_joints]
+            if len(new_joints) > 1 and not (new_joints[0] and new_joints[-1]):
+                variants.append([True, *new_joints[1:-1], True])
+            for jj in variants:
+                new = self._try(cur, new_kinds, jj, pieces, label)
+                if new is not None:
+                    return new, True
+        return cur, False
+
+    def loops(self, cur: ChainFit) -> tuple[ChainFit, bool]:
+        """A closed chain replaced by a one-piece loop — a full circle, a full ellipse
+        — when that lowers the BIC (the lower of the two tried first; a one-piece loop
+        is tried as the other kind): the column section's models, tried outright (the
+        search's merges reach them only through smooth neighbours; a lens of two
+        cornered arcs round an ellipse never gets there)."""
+        now = cur.spec.kinds if len(cur.spec.kinds) == 1 else ()
+        # not robust: the search's points are inliers already (as in _piece_on)
+        for new in _loop_fits(self.pts, self.sigma, self.kinds, self.seed, now,
+                              _TRIAL_NFEV, robust=False):
+            if self.accept(cur, new, f"the loop drawn as one closed {new.spec.kinds[0]}"):
+                return new, True
+        return cur, False
+
     def bends_and_splits(self, cur: ChainFit) -> tuple[ChainFit, bool]:
         """Make a line an arc, or split a piece that misfits its points (reduced χ²
         beyond 1 + 4√(2/m)) into two pieces of the kinds that fit each half best,
@@ -447,7 +576,7 @@ class _Search:
                     continue  # not even the unconstrained arc pays for its curvature
                 kinds = (*spec.kinds[:k], "arc", *spec.kinds[k + 1:])
                 pieces = [*cur.pieces[:k], got[0], *cur.pieces[k + 1:]]
-                new = self._try(cur, kinds, spec.corners, pieces, f"piece {k + 1} bent into an arc")
+                new = self._try(cur, kinds, spec.joints, pieces, f"piece {k + 1} bent into an arc")
                 if new is not None:
                     return new, True
         for k in range(len(spec.kinds)):
@@ -455,6 +584,8 @@ class _Search:
             m = len(own)
             if m < 4 * MIN_POINTS:
                 continue
+            if self.closed:  # halves along the piece (its points may run across the seam)
+                own = own[np.argsort(cur.pieces[k].foot(self.pts[own])[0], kind="stable")]
             chi = float(d[own] @ d[own]) / (m * self.sigma**2)
             if chi <= 1.0 + 4.0 * np.sqrt(2.0 / m):
                 continue
@@ -478,7 +609,7 @@ class _Search:
                     <= added * self.ln:
                 continue  # not even two unconstrained pieces pay for themselves
             kinds = (*spec.kinds[:k], *kinds_k, *spec.kinds[k + 1:])
-            corners = (*spec.corners[:k], True, *spec.corners[k:])
+            corners = (*spec.joints[:k], True, *spec.joints[k:])
             pieces = [*cur.pieces[:k], *halves, *cur.pieces[k + 1:]]
             new = self._try(cur, kinds, corners, pieces,
                             f"piece {k + 1} ({spec.kinds[k]}, χ²/m = {chi:.2f}) split in two")
@@ -509,12 +640,19 @@ class _Search:
         implausible chain), the first plausible result is kept whatever its BIC."""
         spec = cur.spec
         short = 3 * MIN_PIECE_SIGMAS * self.sigma
-        for k in range(1, len(spec.kinds) - 1):
+        k_n = len(spec.kinds)
+        # a closed chain of three or more: any piece (its neighbours meet across it)
+        for k in range(k_n) if spec.closed and k_n >= 3 else range(1, k_n - 1):
             if cur.pieces[k].length > short and not force and not self.bridges_gap(cur, k):
                 continue
-            kinds = [*spec.kinds[:k], *spec.kinds[k + 1:]]
-            corners = [*spec.corners[:k - 1], True, *spec.corners[k + 1:]]
-            pieces = [*cur.pieces[:k], *cur.pieces[k + 1:]]
+            if spec.closed:  # restarted after piece k, which comes last and goes
+                kinds, corners, pieces = (_rotated(v, k + 1)[:-1] for v in (
+                    spec.kinds, spec.joints, cur.pieces))
+                corners = [*corners[:-1], True]
+            else:
+                kinds = [*spec.kinds[:k], *spec.kinds[k + 1:]]
+                corners = [*spec.corners[:k - 1], True, *spec.corners[k + 1:]]
+                pieces = [*cur.pieces[:k], *cur.pieces[k + 1:]]
             new = self._try(cur, kinds, corners, pieces,
                             f"piece {k + 1} ({spec.kinds[k]}) dropped", force)
             if new is not None:
@@ -525,8 +663,8 @@ class _Search:
 def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
                    seed: int = 0, max_rounds: int = 30, search_points: int = 1500,
                    max_pieces: int | None = None,
-                   rival: np.ndarray | None = None, depth: np.ndarray | None = None
-                   ) -> PrimitiveFit:
+                   rival: np.ndarray | None = None, depth: np.ndarray | None = None,
+                   closed: bool = False) -> PrimitiveFit:
     """Lines, arcs and elliptical arcs through ordered 2D points, chosen by BIC.
 
     Parameters
@@ -593,6 +731,17 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
         plane systematically (:func:`plane_departure`): the free-form curve follows the
         section out of its plane, no planar chain can.
 
+    closed : the points go once round a loop (the last is followed by the first):
+        the chain is closed — the last piece ends where the first starts, and the seam
+        is a joint like the others, a corner or tangent-continuous by the same test,
+        placed where the fit puts it. The segmentation cuts the sequence where it is
+        stored; the first chain is closed with a corner at that cut, and the search's
+        moves go round the seam (a merge of the last and first pieces moves the seam
+        to another joint; the seam's turn is tested by its Wald statistic like every
+        corner's), so the stored start costs nothing: wherever it lies, a piece running
+        across it is merged back into one. A full circle ends as one closed arc, an
+        ellipse loop as one closed elliptical arc (:meth:`_Search._merges_round`).
+
     Returns
     -------
     PrimitiveFit (see the module docstring for the selection).
@@ -633,7 +782,8 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
         pieces.append(_oriented(f.piece, part[-1] - part[0]))
         kk.append(s.kind)
     sub = x_in if len(x_in) <= search_points else x_in[_spread(len(x_in), search_points)]
-    first = _refit(sub, kk, [True] * (len(kk) - 1), pieces, sigma)
+    closed = bool(closed) and kk != ["line"]  # one line cannot close
+    first = _refit(sub, kk, [True] * (len(kk) - (not closed)), pieces, sigma, closed=closed)
     # the rival test runs on all the points (at most search_points of them, spread), as
     # fit.choose_form's will: points the chain leaves out as outliers count too — but
     # not scattered ones only the rival comes near, which the comparison discounts when
@@ -654,6 +804,20 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
         return residual_test(d[~only], r[~only], sigma)
 
     first_test = None
+    loop_note = ""
+    if closed and len(kk) > 1:
+        # a column section is most often one circle or ellipse: the first chain is the
+        # lowest-BIC of the cornered chain and the one-piece loops, and one that the
+        # rival test would pass (the flexible chain, far from converged round a loop,
+        # may not: measured, a closed section at σ = 0.003, RSS ratio 1.229 against the
+        # bound 1.212, where one ellipse passes)
+        loops = _loop_fits(sub, sigma, kinds, seed)
+        if loops and (loops[0].bic < first.bic or (
+                rival is not None and not against_rival(first).passed
+                and against_rival(loops[0]).passed)):
+            loop_note = (f"; the first chain is one closed {loops[0].spec.kinds[0]} (BIC "
+                         f"{loops[0].bic:.1f}, the cornered chain's {first.bic:.1f})")
+            first = loops[0]
     if rival is not None:
         first_test = against_rival(first)
         _check_rival(first_test, 0)
@@ -671,14 +835,16 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
     full = None
     if len(pts) > search_points:
         full, pts = pts, pts[_spread(len(pts), search_points)]
-    search = _Search(pts, sigma, kinds, seed, full)
+    search = _Search(pts, sigma, kinds, seed, full, closed)
     search.log.append(f"{len(segs)} pieces from the segmentation "
                       f"({', '.join(s.kind for s in segs)}); σ̂ = {sigma:.4g}, "
                       f"{int((~robust.inliers).sum())} points beyond {_TRIM:g}σ̂ of the "
                       f"robust pieces left out first ({robust.rounds} segmentations, the "
                       f"first of all the points: {robust.first} pieces), "
-                      f"{int((~keep).sum())} beyond {_TRIM:g}σ̂ of the first chain")
-    cur = _refit(pts, kk, [True] * (len(kk) - 1), first.pieces, sigma)
+                      f"{int((~keep).sum())} beyond {_TRIM:g}σ̂ of the first chain"
+                      + loop_note)
+    cur = _refit(pts, first.spec.kinds, first.spec.joints, first.pieces, sigma,
+                 closed=closed)
     if rival is not None and not search.plausible(cur):
         # every move of the search keeps the chain plausible, and a chain that covers
         # the band twice fits it better than any plausible mend: from here the search
@@ -686,13 +852,15 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
         cur, _ = search.drops(cur, force=True)
         if not search.plausible(cur):
             raise FoldsBack([p.length for p in cur.pieces])
+    steps = (search.smooth_joints, search.merges, search.drops, search.bends_and_splits)
+    if closed:
+        steps = (*steps, search.loops)  # when nothing else moves
     for _ in range(max_rounds):
         if not search.plausible(cur):
             cur, moved = search.drops(cur, force=True)
             if moved:
                 continue
-        for step in (search.smooth_joints, search.merges, search.drops,
-                     search.bends_and_splits):
+        for step in steps:
             cur, moved = step(cur)
             if moved:
                 break
