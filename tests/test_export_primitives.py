@@ -552,3 +552,163 @@ def test_clockwise_wide_ellipse_in_dxf_ifc_3dm(tmp_path):
     g = next(iter(m.Objects)).Geometry
     d = g.Domain
     on_ellipse([[p.X, p.Y, p.Z] for p in (g.PointAt(t) for t in np.linspace(d.T0, d.T1, 40))])
+
+
+# ----------------------------------------------------------------- closed chains
+
+def _d_shape():
+    """A half column against a wall: a semicircle and its flat face, corners at both
+    joints (the seam one of them), exact."""
+    arc = Arc([0.3, -0.2], 0.6, -np.pi / 2, np.pi)
+    return [arc, Line(arc.end, arc.start)]
+
+
+def _fitted_rounded_rect():
+    """fit.primitives' closed chain of a noisy rounded rectangle (4 lines, 4 arcs,
+    tangent all round), the scan starting mid-side: real output, closed by the fit."""
+    from curveflow.graph.registry import REGISTRY
+    from curveflow.nodes.arch.synth import sample_chain
+    from curveflow.nodes.types import Points
+
+    w, h, r = 1.2, 0.8, 0.15
+    cs = [(w / 2 - r, h / 2 - r), (-w / 2 + r, h / 2 - r), (-w / 2 + r, -h / 2 + r),
+          (w / 2 - r, -h / 2 + r)]
+    truth = []
+    for k in range(4):
+        arc = Arc(cs[k], r, k * np.pi / 2, np.pi / 2)
+        nxt = Arc(cs[(k + 1) % 4], r, (k + 1) * np.pi / 2, np.pi / 2)
+        truth += [arc, Line(arc.end, nxt.start)]
+    xy = np.roll(sample_chain(truth, 1000, 0.003, np.random.default_rng(81198)), -120, axis=0)
+    spec = REGISTRY.get("fit.primitives")
+    (curve,) = spec.run(spec.params(), points=Points(xy, ordered=True))["curves"]
+    assert curve.closed and len(curve.pieces) == 8
+    return [piece_from_json(p) for p in curve.pieces]
+
+
+@pytest.fixture(scope="module")
+def closed_chains():
+    """Closed chains as fit.primitives writes them (closed NURBS with their pieces):
+    the exact D-shape and a fitted rounded rectangle, in FRAME's oblique plane."""
+    out = []
+    for pieces in (_d_shape(), _fitted_rounded_rect()):
+        c = chain_curve(pieces, closed=True, frame=FRAME)
+        out.append((c.to_3d(), [piece_from_json(p) for p in c.pieces]))
+    return out
+
+
+def _loop_closes(ends: list[tuple[np.ndarray, np.ndarray]]) -> None:
+    """Consecutive (start, end) pairs meet, and the last end is the first start."""
+    for (_, e), (s, _) in zip(ends, ends[1:] + ends[:1]):
+        np.testing.assert_allclose(e, s, atol=TOL)
+
+
+def test_closed_chain_dxf_entities_close_the_loop(tmp_path, closed_chains):
+    import dxfgrabber
+
+    for i, (curve, pieces) in enumerate(closed_chains):
+        path = _run(ex.export_dxf, tmp_path / f"c{i}.dxf", [curve], entities="spline")
+        ents = list(read_dxf(path).modelspace())
+        assert [e.dxftype() for e in ents] == [p.kind.upper() for p in pieces]
+        grab = dxfgrabber.readfile(path).entities
+        ends = []
+        for e, g, piece in zip(ents, grab, pieces):
+            if e.dxftype() == "LINE":
+                got = (np.array(e.dxf.start), np.array(e.dxf.end))
+                _same_ends((g.start, g.end), piece)
+            else:
+                np.testing.assert_allclose(e.ocs().to_wcs(e.dxf.center), _w(piece.centre)[0],
+                                           atol=TOL)
+                assert e.dxf.radius == g.radius == pytest.approx(piece.radius, abs=TOL)
+                got = (np.array(e.start_point), np.array(e.end_point))
+                if piece.sweep < 0:  # DXF arcs run counter-clockwise
+                    got = got[::-1]
+            _same_ends(got, piece)
+            ends.append(got)
+        _loop_closes(ends)
+
+
+def test_closed_chain_ifc_composite_closes_and_is_drawn_round(tmp_path, closed_chains):
+    import ifcopenshell
+
+    for i, (curve, pieces) in enumerate(closed_chains):
+        f = ifcopenshell.open(_run(ex.export_ifc, tmp_path / f"c{i}.ifc", [curve]))
+        _validate(f)
+        (comp,) = f.by_type("IfcCompositeCurve")
+        assert len(comp.Segments) == len(pieces)
+        assert comp.Segments[-1].Transition != "DISCONTINUOUS"  # IFC's ClosedCurve
+        ends = []
+        for seg, piece in zip(comp.Segments, pieces):
+            tc = seg.ParentCurve
+            pts = [np.array(next(x for x in t if x.is_a("IfcCartesianPoint")).Coordinates)
+                   for t in (tc.Trim1, tc.Trim2)]
+            _same_ends(pts, piece)
+            if piece.kind == "arc":
+                np.testing.assert_allclose(tc.BasisCurve.Position.Location.Coordinates,
+                                           _w(piece.centre)[0], atol=TOL)
+                assert tc.BasisCurve.Radius == pytest.approx(piece.radius, abs=TOL)
+            ends.append(tuple(pts) if seg.SameSense else tuple(pts[::-1]))
+        _loop_closes(ends)
+        (shown,) = _shown(f).values()  # what a viewer draws: on the pieces, all round
+        loc = FRAME.to_2d(shown)
+        feet = [p.foot(loc) for p in pieces]
+        assert np.min([d for _, d in feet], axis=0).max() < 1e-9
+        for piece, (frac, d) in zip(pieces, feet):  # every piece drawn, the last too
+            if piece.kind == "line":  # its two ends
+                ends = np.linalg.norm(loc[:, None] - np.array([piece.start, piece.end]), axis=2)
+                assert (ends.min(axis=0) < 1e-9).all()
+            else:  # vertices inside it
+                assert ((d < 1e-9) & (frac > 0.2) & (frac < 0.8)).any()
+
+
+def test_closed_chain_3dm_polycurve_is_closed(tmp_path, closed_chains):
+    import rhino3dm
+
+    for i, (curve, pieces) in enumerate(closed_chains):
+        m = rhino3dm.File3dm.Read(_run(ex.export_3dm, tmp_path / f"c{i}.3dm", [curve]))
+        (obj,) = m.Objects
+        g = obj.Geometry
+        assert isinstance(g, rhino3dm.PolyCurve) and g.IsClosed
+        assert g.SegmentCount == len(pieces)
+        for k, piece in enumerate(pieces):
+            seg = g.SegmentCurve(k)
+            s, e = seg.PointAtStart, seg.PointAtEnd
+            _same_ends((np.array([s.X, s.Y, s.Z]), np.array([e.X, e.Y, e.Z])), piece)
+            if piece.kind == "arc":
+                c = seg.Arc.Center
+                np.testing.assert_allclose([c.X, c.Y, c.Z], _w(piece.centre)[0], atol=TOL)
+                assert seg.Radius == pytest.approx(piece.radius, abs=TOL)
+
+
+def test_closed_chain_svg_path_is_closed_and_json_keeps_the_loop(tmp_path, closed_chains):
+    from svgelements import Arc as SvgArc
+    from svgelements import Close
+    from svgelements import Line as SvgLine
+    from svgelements import Path as SvgPath
+
+    for i, (_, pieces) in enumerate(closed_chains):
+        flat = chain_curve(pieces, closed=True)  # in plane coordinates
+        path = _run(ex.export_svg, tmp_path / f"c{i}.svg", [flat])
+        (el,) = ET.parse(path).getroot().findall(".//{http://www.w3.org/2000/svg}path")
+        segs = list(SvgPath(el.get("d")))
+        assert isinstance(segs[-1], Close)
+        drawn = [s for s in segs if isinstance(s, SvgArc | SvgLine) and not isinstance(s, Close)]
+        assert len(drawn) == len(_svg_parts(pieces))
+        for seg, (piece, f0, f1) in zip(drawn, _svg_parts(pieces)):
+            ends = np.array([[seg.start.x, seg.start.y], [seg.end.x, seg.end.y]])
+            np.testing.assert_allclose(ends, piece.point(np.array([f0, f1])), atol=TOL)
+            if isinstance(seg, SvgArc):
+                np.testing.assert_allclose([seg.center.x, seg.center.y], piece.centre,
+                                           atol=TOL)
+                assert seg.rx == pytest.approx(piece.radius, abs=TOL)
+        np.testing.assert_allclose([drawn[-1].end.x, drawn[-1].end.y],
+                                   [drawn[0].start.x, drawn[0].start.y], atol=TOL)
+        doc = json.loads(Path(_run(ex.export_json, tmp_path / f"c{i}.json", [flat]))
+                         .read_text())
+        (item,) = doc["items"]
+        assert item["closed"] is True
+        back = [piece_from_json(p) for p in item["pieces"]]
+        _loop_closes([(p.start, p.end) for p in back])
+        for got, want in zip(back, pieces):
+            if want.kind == "arc":
+                np.testing.assert_allclose(got.centre, want.centre, atol=TOL)
+                assert got.radius == pytest.approx(want.radius, abs=TOL)

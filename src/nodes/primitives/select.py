@@ -332,7 +332,10 @@ class _Search:
         are not models of the curve (an arc that tight cannot be told from a corner; a
         section does not cross itself — measured: an arc of radius 3σ̂ sweeping 345°
         in a sparse, noisy stretch of a free-form cornice, within the other bounds)."""
-        if crosses_itself(_chain_polyline(fit.pieces)):
+        line = _chain_polyline(fit.pieces)
+        if fit.spec.closed:  # the loop's two ends one vertex: round-off there is no crossing
+            line[-1] = line[0]
+        if crosses_itself(line):
             return False
         lab = _assignment(fit, self.pts)
         # a one-piece loop sweeps a full turn (to the closure's 1e-4 σ̂)
