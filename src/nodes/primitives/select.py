@@ -33,6 +33,15 @@ p the chain's free parameters, n the points fitted — the inliers only):
    all of them;
 5. steps 3–4 repeat until no move lowers the BIC; the final chain is refitted on the
    points within 4σ̂ of it.
+
+A **closed** branch (``closed``: a column, pier or rib section) gets a closed chain
+(:class:`~curveflow.nodes.primitives.chain.ChainSpec` ``closed``): the first chain is
+closed with a corner where the stored order starts, or is one closed circle or ellipse
+when that has the lower BIC; the seam is a joint like every other (its turn's Wald
+statistic by the delta method, :func:`~curveflow.nodes.primitives.chain.seam_turn`),
+merges and drops run round it (the pieces either side of the stored start, one
+primitive cut by it, merge back and the seam moves to a real joint), and the
+one-piece loops are tried again when no other move is left.
 """
 
 from __future__ import annotations
