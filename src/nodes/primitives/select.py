@@ -342,13 +342,13 @@ class _Search:
         section does not cross itself — measured: an arc of radius 3σ̂ sweeping 345°
         in a sparse, noisy stretch of a free-form cornice, within the other bounds)."""
         line = _chain_polyline(fit.pieces)
-        if fit.spec.closed:  # the loop's two ends one vertex: round-off there is no crossing
+        if self.closed:  # the loop's two ends one vertex: round-off there is no crossing
             line[-1] = line[0]
         if crosses_itself(line):
             return False
         lab = _assignment(fit, self.pts)
         # a one-piece loop sweeps a full turn (to the closure's 1e-4 σ̂)
-        turn = 2 * np.pi * (1 + 1e-6) if len(fit.pieces) == 1 and fit.spec.closed else 2 * np.pi
+        turn = 2 * np.pi * (1 + 1e-6) if len(fit.pieces) == 1 and self.closed else 2 * np.pi
         for k, p in enumerate(fit.pieces):
             if isinstance(p, Arc | EllipseArc) and abs(p.sweep) >= turn:
                 return False
