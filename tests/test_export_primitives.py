@@ -347,6 +347,11 @@ def test_ifc_composite_of_trimmed_conics_and_lines(tmp_path):
     assert angle and angle[0].Name == "RADIAN"
     comps = f.by_type("IfcCompositeCurve")
     assert len(comps) == 3
+    # IFC's derived ClosedCurve (last Transition ≠ DISCONTINUOUS): the arch and the
+    # elliptical arc are open, the full circle a loop
+    assert [cc.Segments[-1].Transition != "DISCONTINUOUS" for cc in comps] == \
+        [c.closed for c in curves] == [False, True, False]
+    assert all(s.Transition == "CONTINUOUS" for cc in comps for s in cc.Segments[:-1])
     segs = [s for cc in comps for s in cc.Segments]
     assert len(segs) == len(_truth())
     for seg, piece in zip(segs, _truth()):

@@ -124,11 +124,15 @@ def _primitive(f, g, shift: np.ndarray):
 
 def _composite(f, it: Item, shift: np.ndarray):
     """IfcCompositeCurve of the item's primitives (:func:`_primitive`), joints
-    CONTINUOUS (the pieces meet end to start)."""
+    CONTINUOUS (the pieces meet end to start). The last segment's Transition says how
+    the curve returns to its start, and IFC derives ``ClosedCurve`` from it (closed
+    unless DISCONTINUOUS): CONTINUOUS for a loop, DISCONTINUOUS for an open chain."""
     segs = []
-    for piece in it.pieces:
+    for i, piece in enumerate(it.pieces):
         trimmed, sense = _primitive(f, placed(piece, it.dim), shift)
-        segs.append(f.createIfcCompositeCurveSegment("CONTINUOUS", sense, trimmed))
+        last_open = i == len(it.pieces) - 1 and not it.closed
+        segs.append(f.createIfcCompositeCurveSegment(
+            "DISCONTINUOUS" if last_open else "CONTINUOUS", sense, trimmed))
     return f.createIfcCompositeCurve(segs, False)
 
 
