@@ -18,6 +18,7 @@ from curveflow.nodes.geometry import (
     as_coords,
     corner_pieces,
     end_line,
+    fit_line,
     meet_lines,
     points_at,
     tangents,
@@ -82,6 +83,31 @@ def _joints(pieces: list[_Piece], lines: list[np.ndarray], closed: list[bool],
         grp = np.asarray(grp).reshape(-1)
         groups += [[ends[k] for k in np.flatnonzero(grp == g)] for g in range(grp.max() + 1)]
     return groups
+
+
+def _joint_stretches(pieces: list[np.ndarray], groups: list[list[tuple[int, int]]],
+                     r: float) -> list[list[np.ndarray]]:
+    """Per joint and incident (piece, side): the indices, counted from that end, of the
+    vertices whose arc distance from the joint is in [0.5 r, 2 r] on ``pieces`` (the
+    guide; the second and third vertex when fewer lie there): the stretch the joint's
+    end line is fitted to on every pass.
+
+    Chosen once, on the guide, not on each pass's moved polyline: measured from the
+    moved joint, the stretch followed the joint, and a joint that moved out past a
+    rounded corner took in the rounded vertices next to it, whose tilted end lines
+    moved it farther out on the next pass (angular 2D, σ = 0.02, n = 2000, the study's
+    cloud: the guide's 65° corner, 9.5 mm from the true one, went to 5, 13 and 20 mm
+    over the 3 passes, the chain's d% / coverage 88.8 / 90.4; chosen once 5, 7 and 6 mm,
+    91.0 / 91.2; 12 fresh angular clouds 2D 88.6 → 89.6, 3D 90.6 → 91.2, none worse)."""
+    out = []
+    for grp in groups:
+        idx = []
+        for i, s in grp:
+            a = arc_length(pieces[i] if s == 0 else pieces[i][::-1])
+            k = np.flatnonzero((a >= 0.5 * r) & (a <= 2.0 * r) & (a > 0))
+            idx.append(k if len(k) >= 2 else np.arange(1, min(3, len(a))))
+        out.append(idx)
+    return out
 
 
 def _feet(x: np.ndarray, pieces: list[np.ndarray], closed: list[bool], step: float
@@ -235,7 +261,9 @@ def gravity_guided(
     joints : ``"fixed"`` (paper default): junction vertices stay; ``"meet"`` (auto
         default): branches are also cut at their corners (turn > 30°, as fit.bspline
         cuts them) and every junction or corner vertex moves to the least-squares
-        intersection of the incident pieces' end lines.
+        intersection of the incident pieces' end lines (each fitted to the guide
+        vertices 0.5–2 r from the joint, chosen once on the guide:
+        :func:`_joint_stretches`).
 
     seed : random seed of the subsampling.
 
@@ -294,6 +322,7 @@ def gravity_guided(
         [(i, s) for i, p in enumerate(pieces) if not closed[p.branch]
          for s, at in ((0, 0), (-1, len(lines[p.branch]) - 1))
          if p.idx[s] == at and fixed[p.branch][s]]
+    stretches = _joint_stretches(coords(), groups, r)
     for _ in range(iterations):
         old = coords()
         move = _foot_centroids(x, pw, old, pclosed, r, is_gaussian(weights),
@@ -306,10 +335,13 @@ def gravity_guided(
                 new[i][s] = g + ((old[i][s] - g) @ t) * t
         for i, s in pinned:
             new[i][s] = old[i][s]
-        for grp in groups:
-            fits = [end_line(new[i] if s == 0 else new[i][::-1], 0.5 * r, 2.0 * r)
-                    for i, s in grp]
-            fits = [f for f in fits if f is not None]
+        for grp, stretch in zip(groups, stretches):
+            fits = []
+            for (i, s), k in zip(grp, stretch):
+                y = new[i] if s == 0 else new[i][::-1]
+                if len(k) >= 2:
+                    g, t = fit_line(y[k])
+                    fits.append((g, t if t @ (y[0] - g) >= 0 else -t))
             at = old[grp[0][0]][grp[0][1]]
             # where the end lines meet, held at the old joint (weight ε) along directions
             # they leave free (parallel lines); a jump of more than r is refused
