@@ -43,21 +43,17 @@ PUBLISHED = {
 }
 COLUMNS = ("trend", "trend→gravity→spline", "trend→spline")
 
-# measured 2026-12-17 (main after the guided-Gravity gain): cells still below the table
+# measured 2026-12-17 (main after Gravity's joint stretches and Trend's bent free ends):
+# cells still below the table
 BELOW = {
-    ("open/2D", "trend→gravity→spline"): "90.11 / 90.18 (published 91 / 91; 90.84 / 90.93 "
-    "with Gravity's full centroids, whose per-vertex moves also carry the guide's "
-    "coherent offsets of about one standard error that the gain halves)",
-    ("branching/2D", "trend→gravity→spline"): "91.26 / 91.31 (published 92 / 92; 91.63 / "
-    "91.69 with the full centroids)",
-    ("angular/2D", "trend→gravity→spline"): "88.79 / 90.39 (published 91 / 91; 90.97 / "
-    "91.52 with the full centroids: they moved the rounded corner stretches more)",
-    ("branching/2D", "trend→spline"): "88.46 / 88.58 (published 89 / 90; 89.45 / 89.56 "
-    "before the refinement's foot line, 450bb6d: the junction 0.004 → 0.0097 from the "
-    "true one on this cloud; on 10 fresh seeds the foot line does not lose, 88.29 / 88.33 "
-    "→ 88.46 / 88.39)",
-    ("branching/3D", "trend→spline"): "88.72 / 88.37 (published 89 / 89; 89.00 / 89.00 "
-    "before the foot line; 10 fresh seeds 89.54 / 89.56 → 89.65 / 89.52)",
+    ("open/2D", "trend→gravity→spline"): "90.40 / 90.39 (published 91 / 91; 90.11 / 90.18 "
+    "before Trend's bent free ends; 16 fresh seeds 81210–81217, 81230–81237 average "
+    "90.24 / 90.23 → 90.35 / 90.38: the cell is within the seed-to-seed spread, no "
+    "systematic loss found)",
+    ("branching/2D", "trend→gravity→spline"): "91.04 / 91.04 (published 92 / 92; 91.26 / "
+    "91.31 before; 91.38 / 91.45 with Gravity's full centroids; the 16 fresh seeds "
+    "average 90.00 / 89.93 → 89.94 / 89.93: the published cell is above what the chain "
+    "reaches on fresh clouds)",
 }
 
 

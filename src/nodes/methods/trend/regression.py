@@ -13,7 +13,7 @@ import numpy as np
 
 from curveflow.nodes.methods.trend.tolerances import _FIT_MIN, _QCOV
 
-__all__ = ["full_rank", "local_fits", "moments", "solve_moments"]
+__all__ = ["end_fit", "full_rank", "local_fits", "moments", "solve_moments"]
 
 _HANKEL = np.add.outer(np.arange(3), np.arange(3))  # G[i, j] = Σ w·u^(i + j)
 _PAD = np.array([[0, 0, 1], [0, 0, 1], [1, 1, 1]], dtype=bool)  # a line's unused row/column
@@ -93,8 +93,8 @@ def solve_moments(sums: np.ndarray, quad: np.ndarray, rows: np.ndarray
     return np.linalg.solve(G, rhs), full
 
 
-def local_fits(rel: np.ndarray, u: np.ndarray, starts: np.ndarray, quad: bool | np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray]:
+def local_fits(rel: np.ndarray, u: np.ndarray, starts: np.ndarray, quad: bool | np.ndarray,
+               two_sided: bool = True) -> tuple[np.ndarray, np.ndarray]:
     """Robust local polynomial regression of cloud points on their foot parameter, for
     k windows at once.
 
@@ -106,7 +106,8 @@ def local_fits(rel: np.ndarray, u: np.ndarray, starts: np.ndarray, quad: bool | 
         window half widths (the fit uses |u| < 1).
     starts : (k + 1,) int64 row offsets of the windows.
     quad : bool or (k,) bool, allow the quadratic term (used only where the points cover
-        both sides of q, u below −0.4 and above 0.4).
+        both sides of q, u below −0.4 and above 0.4; with ``two_sided=False``, for an
+        end window fitted to be extrapolated to u = 0, where they reach u > 0.4).
 
     Fits x − q ≈ A + B·u (+ C·u²) by weighted least squares with tricube weights
     (1 − |u|³)³, once more without the points whose residual exceeds 3 × the median
@@ -133,8 +134,9 @@ def local_fits(rel: np.ndarray, u: np.ndarray, starts: np.ndarray, quad: bool | 
     cnt = np.bincount(seg, weights=m, minlength=len(n))
     ok = cnt >= _FIT_MIN
     quad = (quad & (cnt >= 2 * _FIT_MIN)
-            & (_by_window(np.minimum, np.where(m, u, np.inf), starts, np.inf) < -_QCOV)
             & (_by_window(np.maximum, np.where(m, u, -np.inf), starts, -np.inf) > _QCOV))
+    if two_sided:
+        quad &= _by_window(np.minimum, np.where(m, u, np.inf), starts, np.inf) < -_QCOV
     sums = moments(rel, u, wt, starts)
     coef, full = solve_moments(sums, quad, n)
     ok &= full
@@ -153,3 +155,62 @@ def local_fits(rel: np.ndarray, u: np.ndarray, starts: np.ndarray, quad: bool | 
     sums -= moments(rel[out], u[out], wt[out], np.concatenate([[0], np.cumsum(cut)]))
     coef, full = solve_moments(sums, quad, n)
     return coef, ok & full & (cnt - cut >= _FIT_MIN)
+
+
+def _tricube(u: np.ndarray) -> np.ndarray:
+    return np.clip(1.0 - np.abs(u) ** 3, 0.0, None) ** 3
+
+
+def _weighted_poly(rel: np.ndarray, u: np.ndarray, wt: np.ndarray, degree: int
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Weighted least squares rel ≈ Σₚ cₚ uᵖ (p ≤ ``degree``): the (degree + 1, d)
+    coefficients and the (degree + 1, M) hat rows H (c = H·rel)."""
+    X = np.vander(u, degree + 1, increasing=True)
+    H = np.linalg.solve((X * wt[:, None]).T @ X, (X * wt[:, None]).T)
+    return H @ rel, H
+
+
+def end_fit(rel: np.ndarray, u: np.ndarray) -> np.ndarray | None:
+    """Position and tangent of a curve at its end from the points of the end window:
+    (2, d) A, B of x − q ≈ A + B·u at the end u = 0, or None (too few points).
+
+    ``rel`` (M, d) are the points relative to the end vertex q, ``u`` (M,) ≥ 0 their
+    foot arcs from the end in units of the window (the fit uses u < 1, tricube weights).
+
+    A line fitted to a bending end is the chord of the bend: extrapolated to the end it
+    lies κL²/12 outside the curve for a window of length L and curvature κ (the open
+    arch of the study, κ ≈ 2.5, L ≈ 0.3: 19 mm, about one σ, off laterally). The
+    quadratic x − q ≈ A + B·u + C·u² (the robust fit of :func:`local_fits`) removes
+    that, at the price of the noise of C. So the end is the line plus g times the
+    quadratic's correction, g = max(0, 1 − Var(C)/‖C‖²) (the positive-part shrinkage of
+    C by its own sampling error, Var(C) = Σ hᵢ²‖eᵢ‖² the sandwich variance, hᵢ the hat
+    row of C, eᵢ the quadratic's residuals, the robust fit's outliers left out); and g =
+    0 where a quadratic fitted to the window's far two thirds predicts the points of its
+    near third (u < u_max/3) worse than a line fitted there — the quadratic is not a
+    model of the end, the curvature changes across the window (the worn cornice's
+    sparse end: an inflection, the quadratic hooked the end by 15–20 mm on fresh
+    clouds). Measured in ``docs/methods.md`` (Trend, free ends).
+    """
+    starts = np.array([0, len(u)])
+    lin, ok = local_fits(rel, u, starts, False)
+    if not ok[0]:
+        return None
+    quad, ok = local_fits(rel, u, starts, True, two_sided=False)
+    if not ok[0] or not quad[0, 2].any():
+        return lin[0, :2]
+    wt = _tricube(u)
+    e = np.linalg.norm(rel - np.vander(u, 3, increasing=True) @ quad[0], axis=1)
+    med = np.median(e[wt > 0])
+    wt[e > 3.0 * med] = 0.0  # the robust fit's outliers
+    _, H = _weighted_poly(rel, u, wt, 2)
+    c2 = float(quad[0, 2] @ quad[0, 2])
+    gain = max(0.0, 1.0 - float(np.sum(H[2] ** 2 * e**2)) / c2)
+    near = u < u[wt > 0].max() / 3.0
+    held, rest = (near & (wt > 0)).sum(), (~near & (wt > 0)).sum()
+    if gain > 0 and held >= _FIT_MIN and rest >= 2 * _FIT_MIN:
+        miss = [np.mean(rel[near] - np.vander(u[near], p + 1, increasing=True)
+                        @ _weighted_poly(rel[~near], u[~near], wt[~near], p)[0], axis=0)
+                for p in (1, 2)]
+        if miss[1] @ miss[1] >= miss[0] @ miss[0]:
+            gain = 0.0
+    return lin[0, :2] + gain * (quad[0, :2] - lin[0, :2])
