@@ -186,10 +186,12 @@ def end_fit(rel: np.ndarray, u: np.ndarray) -> np.ndarray | None:
     C by its own sampling error, Var(C) = Σ hᵢ²‖eᵢ‖² the sandwich variance, hᵢ the hat
     row of C, eᵢ the quadratic's residuals, the robust fit's outliers left out); and g =
     0 where a quadratic fitted to the window's far two thirds predicts the points of its
-    near third (u < u_max/3) worse than a line fitted there — the quadratic is not a
-    model of the end, the curvature changes across the window (the worn cornice's
-    sparse end: an inflection, the quadratic hooked the end by 15–20 mm on fresh
-    clouds). Measured in ``docs/methods.md`` (Trend, free ends).
+    near third (u < u_max/3) worse than a line fitted there: the quadratic is then no
+    model of the end (the curvature changes across the window). Measured on 60 noisy
+    end windows (σ = 0.02, 350 points, length 0.3, tests/test_trend_end_fit.py): RMS
+    end error 15.8 → 4.6 mm on an arc of radius 0.4, 2.4 → 2.7 mm on a straight end
+    (the shrinkage's price under no bend). The refinement uses it on its last pass only
+    (:func:`~curveflow.nodes.methods.trend.refinement.refine`).
     """
     starts = np.array([0, len(u)])
     lin, ok = local_fits(rel, u, starts, False)
