@@ -277,13 +277,14 @@ class _Refiner:
             (np.linalg.norm(moved - P, axis=1) <= self.r)  # a jump > r: a fit on strays
         return np.where(ok[:, None], moved, P), ws
 
-    def end_line(self, P: np.ndarray, s: np.ndarray, idx: np.ndarray, side: int, w: float,
-                 skip: float, bend: bool = False):
-        """Line (point, outward unit direction) fitted to a piece's points with arc
-        distance in [skip, skip + 1.5·w] from its end ``side`` (0 first, 1 last row);
-        with ``bend``, at a free end (skip 0), the point and tangent of the curve at
-        the end instead (:func:`~curveflow.nodes.methods.trend.regression.end_fit`:
-        the line's bend bias corrected)."""
+    def end_window(self, P: np.ndarray, s: np.ndarray, idx: np.ndarray, side: int,
+                   w: float, skip: float
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+        """The points of a piece's end window, arc distance in [skip, skip + 1.5·w] from
+        its end ``side`` (0 first, 1 last row): (m, d) offsets x − q from the end vertex
+        q, (m,) their arcs from the end in units of 1.5 × the span, q and the unit
+        outward chord direction h; None for fewer than ``_FIT_MIN`` points or a
+        zero chord."""
         arc = arc_length(P)
         L = arc[-1]
         span = min(skip + (min(1.5 * w, _END_SPAN * self.r) if skip > 0 else 1.5 * w), L)
@@ -297,21 +298,37 @@ class _Refiner:
         h = q - far
         if np.linalg.norm(h) == 0 or len(x) < _FIT_MIN:
             return None
-        h /= np.linalg.norm(h)
-        wspan = max(span, 1e-12) * 1.5
-        if bend and skip == 0:
-            coef = end_fit(x - q, xa / wspan)
-            if coef is None:
-                return None
-        else:
-            coef, ok = local_fits(x - q, xa / wspan, np.array([0, len(x)]), False)
-            if not ok[0]:
-                return None
-            coef = coef[0]
-        c, u = q + coef[0], coef[1]
-        nu = np.linalg.norm(u)
-        u = h if nu == 0 else u / nu
-        return c, (u if u @ h > 0 else -u)
+        return x - q, xa / (max(span, 1e-12) * 1.5), q, h / np.linalg.norm(h)
+
+    @staticmethod
+    def end_lines(windows: list, bent: list[bool]) -> list:
+        """Per :meth:`end_window` (or None): the line (point, outward unit direction)
+        fitted to it, all in one batch of :func:`local_fits`; where ``bent`` (a free
+        end on the last pass) the point and tangent of the curve at the end instead
+        (:func:`~curveflow.nodes.methods.trend.regression.end_fit`: the line's bend
+        bias corrected). None where the fit fails."""
+        coefs: list[np.ndarray | None] = [None] * len(windows)
+        line = [k for k, (win, b) in enumerate(zip(windows, bent)) if win is not None and not b]
+        if line:
+            starts = np.concatenate([[0], np.cumsum([len(windows[k][1]) for k in line])])
+            coef, ok = local_fits(np.vstack([windows[k][0] for k in line]),
+                                  np.concatenate([windows[k][1] for k in line]), starts, False)
+            for j, k in enumerate(line):
+                coefs[k] = coef[j, :2] if ok[j] else None
+        for k, (win, b) in enumerate(zip(windows, bent)):
+            if win is not None and b:
+                coefs[k] = end_fit(win[0], win[1])
+        out = []
+        for win, cf in zip(windows, coefs):
+            if cf is None:
+                out.append(None)
+                continue
+            q, h = win[2], win[3]
+            c, u = q + cf[0], cf[1]
+            nu = np.linalg.norm(u)
+            u = h if nu == 0 else u / nu
+            out.append((c, u if u @ h > 0 else -u))
+        return out
 
     def extend(self, c: np.ndarray, u: np.ndarray, x: np.ndarray, w: float) -> np.ndarray:
         """Free end on the line (c, u): the robust last point of the cloud along u.
@@ -351,16 +368,20 @@ class _Refiner:
             new.append(Q)
             widths.append(ws)
         deg = net.degrees()
-        lines: dict[int, list[tuple[np.ndarray, np.ndarray, int, int]]] = {}
+        keys, windows, bent = [], [], []
         for i, (a, b) in enumerate(net.ends):
             if a < 0:
                 continue
             for side, nd in ((0, a), (1, b)):
                 w = widths[i][0 if side == 0 else -1]
                 skip = 0.0 if deg[nd] == 1 else 0.5 * self.r
-                ln = self.end_line(new[i], *asg[i], side, w, skip, bend)
-                if ln is not None:
-                    lines.setdefault(nd, []).append((*ln, i, side))
+                keys.append((nd, i, side))
+                windows.append(self.end_window(new[i], *asg[i], side, w, skip))
+                bent.append(bend and skip == 0)
+        lines: dict[int, list[tuple[np.ndarray, np.ndarray, int, int]]] = {}
+        for (nd, i, side), ln in zip(keys, self.end_lines(windows, bent)):
+            if ln is not None:
+                lines.setdefault(nd, []).append((*ln, i, side))
         nodes = net.nodes.copy()
         free: dict[int, tuple[np.ndarray, np.ndarray, int, int]] = {}
         for nd, inc in lines.items():
