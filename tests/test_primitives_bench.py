@@ -79,10 +79,12 @@ def test_accurate_beats_the_automatic_smoothing_spline_on_free_form_sections() -
 # bend (d% −4.1 → −0.56, coverage +4.4 → +7.8; auto.fit 47.56 / 43.80 against SciPy's
 # 48.12 / 36.01): no longer an xfail.
 BELOW_SCIPY = {
-    "variable_density/2D/σ=0.03/n=400/out=0.0": "d% +59.3, coverage −18.2 (the sparse "
+    "variable_density/2D/σ=0.03/n=400/out=0.0": "d% +59.5, coverage −17.1 (−18.2 before "
+    "Trend's bent free ends; the sparse "
     "crest's ~20 points lie 0.02–0.06 against the true 0.095: the skeleton follows them, "
     "SciPy's GCV spline zig-zags through them and passes nearer the truth on average)",
-    "variable_density/2D/σ=0.03/n=5000/out=0.01": "d% +129.2, coverage −3.6 (the same "
+    "variable_density/2D/σ=0.03/n=5000/out=0.01": "d% +130.9, coverage −1.6 (−3.6 before "
+    "Trend's bent free ends; the same "
     "sparse, wide crest)",
 }
 
@@ -93,7 +95,7 @@ BELOW_SCIPY = {
     for label, why in BELOW_SCIPY.items()])
 def test_accurate_is_never_a_point_below_the_smoothing_spline_on_the_bench(label) -> None:
     """Issue 12 item 6, 'never more than 1 point below it on any case', on the bench's
-    own sections that still miss it (the other 53 pass it in the benchmark's run)."""
+    own sections that still missed it in the benchmark's last full run."""
     case = next(c for c in bench.free_cases() if c["label"] == label)
     row = bench.run_case(case, primitives=False)
     assert row["d_auto"] - row["d_mss"] >= -1 and row["c_auto"] - row["c_mss"] >= -1, row
