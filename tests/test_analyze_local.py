@@ -98,3 +98,42 @@ def test_band_edge_is_no_lost_stretch() -> None:
         a = analyze_cloud(x, stored_ordered=True)
         kept += int((out & a.inliers & (polyline_distance(x, ref) > 8 * 0.03)).sum())
     assert kept <= 10
+
+
+def test_distinct_rows_counts_exactly_below_enough_and_stops_at_it() -> None:
+    from curveflow.nodes.analyze.cloud import _distinct_rows
+
+    rng = np.random.default_rng(2)
+    few = np.repeat(rng.normal(size=(7, 3)), 30, axis=0)[rng.permutation(210)]
+    assert _distinct_rows(few, 10) == 7  # counted over every row
+    many = np.vstack([np.zeros((60, 3)), rng.normal(size=(12, 3))])  # distinct ones late
+    assert _distinct_rows(many, 10) == 10
+    assert _distinct_rows(rng.normal(size=(500, 2)), 10) == 10
+
+
+def test_voxel_labels_by_integer_key_follow_the_sorted_cells() -> None:
+    # the skeleton's voxel centroids: one integer key per cell gives the labels np.unique
+    # gives on the cell rows (same grouping, same order)
+    from curveflow.nodes.analyze.skeleton import _thin
+
+    rng = np.random.default_rng(4)
+    for d in (2, 3):
+        x = np.cumsum(rng.normal(0, 0.01, (800, d)), axis=0)
+        h = 0.02
+        cell = np.floor((x - x.min(axis=0)) / h).astype(np.int64)
+        _, inv = np.unique(cell, axis=0, return_inverse=True)
+        inv = inv.reshape(-1)
+        c = np.zeros((inv.max() + 1, d))
+        np.add.at(c, inv, x)
+        c /= np.bincount(inv)[:, None]
+        from scipy.spatial import cKDTree
+
+        from curveflow.nodes.geometry import pca
+
+        tree = cKDTree(x)
+        for _ in range(2):  # the two projections _thin applies
+            _, nn = tree.query(c, k=12)
+            mu, _, v = pca(x[nn])
+            t = v[:, :, 0]
+            c = mu + np.einsum("qd,qd->q", c - mu, t)[:, None] * t
+        np.testing.assert_array_equal(_thin(x, tree, h, 12), c)

@@ -556,6 +556,14 @@ def _read_only(value: Any) -> Any:
     return value
 
 
+def _distinct_rows(x: np.ndarray, enough: int) -> int:
+    """min(the number of distinct rows of ``x`` (n, d), ``enough``): the first
+    4 × ``enough`` rows usually hold that many; every row is sorted only when not."""
+    if len(np.unique(x[: 4 * enough], axis=0)) >= enough:
+        return enough
+    return min(len(np.unique(x, axis=0)), enough)
+
+
 def _analyze(x: np.ndarray, stored_ordered: bool | None, seed: int,
              max_points: int) -> CloudAnalysis:
     """:func:`analyze_cloud`'s pipeline on checked coordinates ``x``."""
@@ -564,9 +572,9 @@ def _analyze(x: np.ndarray, stored_ordered: bool | None, seed: int,
                          "stored_ordered": stored_ordered, "inliers": np.ones(n, bool)}
     if n == 0:
         return CloudAnalysis(**f, reason="the cloud is empty (0 points)")
-    uniq = np.unique(x, axis=0)
-    if len(uniq) < MIN_POINTS:
-        return CloudAnalysis(**f, reason=f"only {len(uniq)} distinct point(s); at least "
+    distinct = _distinct_rows(x, MIN_POINTS)
+    if distinct < MIN_POINTS:
+        return CloudAnalysis(**f, reason=f"only {distinct} distinct point(s); at least "
                              f"{MIN_POINTS} are needed to see a curve")
     rng = np.random.default_rng(seed)
     sub = np.sort(rng.choice(n, max_points, replace=False)) if n > max_points else np.arange(n)
@@ -576,7 +584,7 @@ def _analyze(x: np.ndarray, stored_ordered: bool | None, seed: int,
     f["inliers"] = _inlier_mask(x, sub, tree_all, out)
     f["outlier_fraction"] = float(out.mean())
     xi = w[~out]
-    if len(np.unique(xi, axis=0)) < MIN_POINTS:
+    if _distinct_rows(xi, MIN_POINTS) < MIN_POINTS:
         return CloudAnalysis(**f, reason="almost every point is an isolated outlier")
     f["resolution"] = resolution(x, sample=100_000, rng=rng) if n > max_points else \
         resolution(xi)

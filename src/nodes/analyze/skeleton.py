@@ -9,6 +9,7 @@ max(3h, 2R) that are far apart along the tree. All lengths are in cloud units.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -57,7 +58,10 @@ class CloudSkeleton:
 def _thin(x: np.ndarray, tree: cKDTree, h: float, kfit: int) -> np.ndarray:
     """Voxel centroids projected twice onto the principal line of their neighbours."""
     cell = np.floor((x - x.min(axis=0)) / h).astype(np.int64)
-    _, inv = np.unique(cell, axis=0, return_inverse=True)
+    # one integer per voxel, in the lexicographic order of its cell (what np.unique on
+    # the rows would sort by, without sorting rows)
+    key = np.ravel_multi_index(tuple(cell.T), tuple(cell.max(axis=0) + 1))
+    _, inv = np.unique(key, return_inverse=True)
     inv = inv.reshape(-1)
     m = int(inv.max()) + 1
     c = np.zeros((m, x.shape[1]))
@@ -102,7 +106,8 @@ def _prune(adj: list[list[int]], c: np.ndarray, min_len: float) -> list[set[int]
                 nxt = [j for j in nbr[cur] if j != prev]
                 if not nxt:
                     break
-                length += float(np.linalg.norm(c[nxt[0]] - c[cur]))
+                step = c[nxt[0]] - c[cur]
+                length += math.sqrt(step.dot(step))  # np.linalg.norm's arithmetic
                 prev, cur = cur, nxt[0]
                 if len(nbr[cur]) <= 2:
                     walk.append(cur)
