@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from chain_checks import assert_jacobian_matches_differences
 
 import curveflow.nodes  # noqa: F401
 from curveflow.graph.registry import REGISTRY
@@ -131,17 +132,7 @@ def test_one_piece_loop_counts_a_circles_parameters_and_its_jacobian_is_exact() 
     assert ChainSpec(("ellipse",), (), closed=True).n_params == 5
     xy = sample_chain([arc], 300, 0.01, np.random.default_rng(81196))
     beta = initial_beta(spec, [arc]) + 0.01
-    prob = _Problem(xy, spec, 2.0, _sizes(spec, 2.0))
-    jac, r0 = prob.jacobian(beta), prob.residuals(beta)
-    assert jac.shape == (len(r0), len(beta))
-    num = np.empty_like(jac)
-    for j in range(len(beta)):
-        h = 1e-6 * (abs(beta[j]) + prob.size[j])
-        b = beta.copy()
-        b[j] += h
-        num[:, j] = (prob.residuals(b) - r0) / h
-    rel = np.abs(jac - num) / (1.0 + np.abs(num).max(axis=0))
-    assert np.percentile(rel, 99.5) < 1e-3
+    assert_jacobian_matches_differences(_Problem(xy, spec, 2.0, _sizes(spec, 2.0)), beta)
 
 
 def test_fit_primitives_closed_chain_is_closed_at_every_seam() -> None:

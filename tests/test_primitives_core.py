@@ -7,6 +7,7 @@ from itertools import pairwise
 
 import numpy as np
 import pytest
+from chain_checks import assert_jacobian_matches_differences
 from scipy.interpolate import BSpline
 from scipy.spatial import cKDTree
 
@@ -169,17 +170,8 @@ def test_chain_jacobian_matches_finite_differences() -> None:
                             (True, (True, False, True, False))):
         spec = ChainSpec(tuple(p.kind for p in s.pieces), corners, closed=closed)
         beta = initial_beta(spec, s.pieces) + 0.01
-        prob = _Problem(s.xyz, spec, 2.0, _sizes(spec, 2.0))
-        jac = prob.jacobian(beta)
-        r0 = prob.residuals(beta)
-        num = np.empty_like(jac)
-        for j in range(len(beta)):
-            h = 1e-6 * (abs(beta[j]) + prob.size[j])
-            b = beta.copy()
-            b[j] += h
-            num[:, j] = (prob.residuals(b) - r0) / h
-        rel = np.abs(jac - num) / (1.0 + np.abs(num).max(axis=0))
-        assert np.percentile(rel, 99.5) < 1e-3  # a few points change their nearest piece
+        assert_jacobian_matches_differences(_Problem(s.xyz, spec, 2.0, _sizes(spec, 2.0)),
+                                            beta)
 
 
 @pytest.mark.parametrize("kind", ["semicircular", "three_centred", "elliptical", "ogee"])
