@@ -80,12 +80,20 @@ def test_accurate_beats_the_automatic_smoothing_spline_on_free_form_sections() -
 # 48.12 / 36.01): no longer an xfail.
 BELOW_SCIPY = {
     "variable_density/2D/σ=0.03/n=400/out=0.0": "d% +59.5, coverage −17.1 (−18.2 before "
-    "Trend's bent free ends; the sparse "
-    "crest's ~20 points lie 0.02–0.06 against the true 0.095: the skeleton follows them, "
-    "SciPy's GCV spline zig-zags through them and passes nearer the truth on average)",
+    "Trend's bent free ends): a data limit. The sparse crest's 16 points on x ∈ [−0.31, "
+    "−0.15) lie −0.029 ± 0.009 off the truth (3.4 se; the synth is unbiased: 40,000 "
+    "points of seed 81899 lie within 0.0015 of it all along), our curve "
+    "−0.026, within the data's error everywhere; SciPy's GCV spline scribbles through "
+    "them: on x < −0.15 it is 1.54 long against the truth's 0.40, G 0.035 against our "
+    "0.020, and its R 0.009 against our 0.020 comes from crossing the truth "
+    "(docs/results.md)",
     "variable_density/2D/σ=0.03/n=5000/out=0.01": "d% +130.9, coverage −1.6 (−3.6 before "
-    "Trend's bent free ends; the same "
-    "sparse, wide crest)",
+    "Trend's bent free ends): SciPy's scribble crosses the truth (G 0.027 against our "
+    "0.0022); ours loses at the sparse left end (the first 5 % of arc costs 1.1 points), "
+    "placed by Trend's last pass on an end window 0.39 long from the inflection at the "
+    "end to past the crest: line and quadratic both 0.022 off, the window's noise "
+    "σ ≈ 0.046; a cubic correction shrunk by its t and Lepski's span rule were no "
+    "better on 48 fresh cornices (docs/results.md)",
 }
 
 

@@ -80,3 +80,27 @@ def test_gravity_corners_do_not_drift_with_the_passes(seed):
 
     first, third = worst(1), worst(3)
     assert third <= first + 0.25 * 0.02, (first, third)
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "measured 0.05, target 0.24: _Refiner.extend caps the gap at 0.5·r, which cuts a "
+    "sparse end's ordinary gaps (λ < 12/r). Uncapped (gap > max(6/λ, 0.25·r)) on 48 "
+    "fresh worn cornices (seeds 81800–81847) coverage 77.75 → 79.15, d% 79.67 → 80.08, "
+    "but 3 worse by > 1 point (81839 d% −12.2) and the bench's vd/2D σ=0.003 n=400 "
+    "d% 47.56 → 43.92 (SciPy 48.12): not landed, docs/results.md"))
+def test_a_sparse_free_end_reaches_where_its_data_stop():
+    # a free end along +x sampled every 0.025 (λ = 40 per unit behind the end: a gap
+    # longer than 6/λ = 0.15 is e⁻⁶ improbable), r = 0.25: an ordinary gap of 0.14
+    # (3.5 spacings) before the last three points, then a stray point 0.36 ahead. The
+    # end is the second last point before the stray plus 1/λ, 0.24; the gap capped at
+    # 0.5·r = 0.125 cuts the last three and puts it at 0.05 (fresh cornice seed 81806,
+    # variable_density/2D σ = 0.02 n = 400: its sparse end 0.1 short of the data's,
+    # coverage 22.4 %, 63.1 % uncapped)
+    from curveflow.nodes.methods.trend.refinement import _Refiner
+
+    t = np.concatenate([np.linspace(-0.275, 0.0, 12), [0.025, 0.05, 0.19, 0.215, 0.24,
+                                                           0.60]])
+    x = np.column_stack([t, np.zeros_like(t)])
+    ref = _Refiner(x, 0.25, 0.05, 8, 0.75, 0.7)
+    end = ref.extend(np.zeros(2), np.array([1.0, 0.0]), x, 0.3)
+    np.testing.assert_allclose(end, [0.24, 0.0], atol=1e-12)
