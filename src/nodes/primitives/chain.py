@@ -21,7 +21,8 @@ full circle or ellipse) has no joint, and its start — a gauge, free to slide r
 the loop — is pinned to the first point's foot.
 
 The fit minimises Σ dᵢ², dᵢ the distance of point i to the nearest piece (clamped to
-the pieces' extents), by SciPy's ``least_squares`` (Levenberg–Marquardt, MINPACK;
+the pieces' extents), by SciPy's Levenberg–Marquardt (MINPACK, through
+:mod:`~curveflow.nodes.primitives.lm`, which keeps it deterministic;
 lengths and semi-axes enter as |L|, |a|, |b|, so no bounds are needed; Jacobian by the
 envelope theorem, see :class:`_Problem`). Standard errors of every piece parameter
 (centres, radii, end points, angles) follow by the delta method from
@@ -34,8 +35,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.optimize import least_squares
 
+from curveflow.nodes.primitives.lm import levenberg_marquardt
 from curveflow.nodes.primitives.pieces import Arc, EllipseArc, Line, Piece
 
 __all__ = ["ChainFit", "ChainSpec", "build_pieces", "chain_distances", "derived_params",
@@ -380,8 +381,7 @@ def fit_chain(pts: np.ndarray, spec: ChainSpec, beta0: np.ndarray, sigma: float,
     if spec.closed:
         x0 = _closing(spec, x0, scale)
     prob = _Problem(pts, spec, scale, _sizes(spec, scale))
-    sol = least_squares(prob.residuals, x0, jac=prob.jacobian, method="lm", x_scale="jac",
-                        max_nfev=max_nfev, ftol=ftol)
+    sol = levenberg_marquardt(prob.residuals, x0, prob.jacobian, max_nfev=max_nfev, ftol=ftol)
     beta = _canonical(spec, sol.x)
     pieces, _ = build_pieces(spec, beta)
     if spec.closed:  # snap the last end onto the first start (≈ 1e-4·σ away)

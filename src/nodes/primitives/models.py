@@ -4,7 +4,8 @@ Each fit is robust first and geometric last: a RANSAC start (scikit-image's
 ``LineModelND``, ``CircleModel``, ``EllipseModel`` with :func:`skimage.measure.ransac`,
 inlier threshold 3σ̂), then an orthogonal-distance least-squares refinement on the
 inliers (total least squares for the line, which is exact; SciPy's ``least_squares``
-on the point-to-curve distances for circles and ellipses, not the algebraic residual
+(Levenberg–Marquardt, :mod:`~curveflow.nodes.primitives.lm`) on the point-to-curve
+distances for circles and ellipses, not the algebraic residual
 the starts minimise). The points' order fixes where the piece starts and ends and its
 direction of travel.
 
@@ -17,10 +18,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from curveflow.graph.errors import InputError
 from curveflow.nodes.geometry import fit_line as principal_line
+from curveflow.nodes.primitives.lm import levenberg_marquardt
 from curveflow.nodes.primitives.pieces import Arc, EllipseArc, Line, Piece, ellipse_foot
 
 __all__ = ["PieceFit", "angular_range", "fit_arc", "fit_ellipse", "fit_line", "fit_piece"]
@@ -69,15 +70,14 @@ def _cov(jac: np.ndarray, rss: float, n: int) -> np.ndarray:
 
 
 def _refine(dist, beta: np.ndarray, pts: np.ndarray, inl: np.ndarray, sigma: float,
-            jac=None, method: str = "lm", max_nfev: int | None = None):
+            jac, max_nfev: int | None = None):
     """Geometric least squares of signed distances ``dist(beta, q)`` on the inliers,
     which are then re-selected from the refined model (|d| ≤ 4σ̂) and refitted once
     (the RANSAC model is fitted to a few points and misses good ones at its edges);
     ``max_nfev``: at most this many evaluations per fit (None: SciPy's default)."""
     for _ in range(2):
         q = pts[inl]
-        sol = least_squares(dist, beta, jac=jac or "2-point", args=(q,), method=method,
-                            x_scale="jac", max_nfev=max_nfev)
+        sol = levenberg_marquardt(dist, beta, jac, args=(q,), max_nfev=max_nfev)
         beta = sol.x
         if sigma <= 0:
             break

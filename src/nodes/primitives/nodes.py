@@ -173,7 +173,7 @@ def _branches(points: Points | Skeleton, closed: bool | None = None
     return [(points.xyz[idx], closed)], points.take(idx, ordered=True, closed=closed)
 
 
-@node("fit.primitives", version="3",
+@node("fit.primitives", version="4",
       inputs={"points": Input((Points, Skeleton), "a section's points (ordered or not: "
                               "one curve) or a skeleton (one curve per branch)"),
               "label": Input(str, "a name for these curves (e.g. the section label)",
