@@ -51,17 +51,19 @@ def sphere_clusters(
         S = u @ u.T
         A = math.cos(link_angle) <= S
         labels = _core_labels(S, A, core_fraction) if core_fraction > 0 else _components(A)
-    ok = labels >= 0
-    u, labels = u[ok], labels[ok]
-    n_comp = int(labels.max()) + 1 if len(labels) else 0
-    sizes = np.bincount(labels, minlength=n_comp)
-    sums = _label_sums(labels, u, n_comp)
+    # rows with label −1 (noise) go to bin 0 and are dropped; each bin adds its rows in
+    # row order
+    n_comp = int(labels.max()) + 1
+    sizes, sums = _label_counts_sums(labels + 1, u, n_comp + 1)
+    sizes, sums = sizes[1:], sums[1:]
     keep = np.flatnonzero(sizes >= min_size)
-    norms = np.linalg.norm(sums[keep], axis=1)
-    keep, norms = keep[norms > 0], norms[norms > 0]
+    s = sums[keep]
+    norms = np.sqrt(np.add.reduce(s * s, axis=1))  # np.linalg.norm(s, axis=1)
+    if not norms.all():
+        pos = norms > 0
+        keep, s, norms = keep[pos], s[pos], norms[pos]
     order = np.argsort(-sizes[keep], kind="stable")
-    keep, norms = keep[order], norms[order]
-    return sums[keep] / norms[:, None], sizes[keep].astype(np.int64)
+    return s[order] / norms[order, None], sizes[keep[order]]
 
 
 def _components(A: np.ndarray, among: np.ndarray | None = None) -> np.ndarray:
@@ -93,7 +95,18 @@ def _components(A: np.ndarray, among: np.ndarray | None = None) -> np.ndarray:
 def _label_sums(labels: np.ndarray, v: np.ndarray, k: int) -> np.ndarray:
     """(k, d) sum of the rows of v (n, d) with each label 0 … k − 1, added in row order
     (as ``np.add.at`` adds them)."""
-    return np.column_stack([np.bincount(labels, weights=c, minlength=k) for c in v.T])
+    return _label_counts_sums(labels, v, k)[1]
+
+
+def _label_counts_sums(labels: np.ndarray, v: np.ndarray, k: int
+                       ) -> tuple[np.ndarray, np.ndarray]:
+    """((k,) int64 count, (k, d) sum) of the rows of v (n, d) with each label 0 … k − 1,
+    the sums added in row order (as ``np.add.at`` adds them): one ``np.bincount`` over
+    the (label, column) cells of the flattened rows."""
+    d = v.shape[1]
+    cells = (labels[:, None] * d + np.arange(d)).reshape(-1)
+    sums = np.bincount(cells, weights=v.reshape(-1), minlength=k * d).reshape(k, d)
+    return np.bincount(labels, minlength=k), sums
 
 
 def _core_labels(S: np.ndarray, A: np.ndarray, frac: float) -> np.ndarray:
@@ -135,30 +148,35 @@ def _core_labels_circle(u: np.ndarray, link: float, frac: float) -> np.ndarray:
     theta = np.arctan2(u[:, 1], u[:, 0])
     order = np.argsort(theta, kind="stable")
     t = theta[order]
-    wrapped = np.concatenate([t - 2 * math.pi, t, t + 2 * math.pi])
-    deg = np.empty(m, dtype=np.int64)
-    deg[order] = (np.searchsorted(wrapped, t + link, side="right")
-                  - np.searchsorted(wrapped, t - link, side="left"))
-    core = deg >= frac * deg.max()
-    in_core = core[order]
+    two_pi = 2 * math.pi
+    wrapped = np.concatenate([t - two_pi, t, t + two_pi])
+    deg = (np.searchsorted(wrapped, t + link, side="right")
+           - np.searchsorted(wrapped, t - link, side="left"))  # in sorted order
+    in_core = deg >= frac * deg.max()
     ct, ci = t[in_core], order[in_core]  # core angles (sorted) and their indices
-    run = np.concatenate([[0], np.cumsum(np.diff(ct) > link)])
-    first = np.full(int(run[-1]) + 1, m)  # smallest index of each run (m: none)
-    if run[-1] > 0 and ct[0] + 2 * math.pi - ct[-1] <= link:
-        run[run == run[-1]] = 0  # the last run continues across ±π into the first
-    np.minimum.at(first, run, ci)
-    rank = np.empty(len(first), dtype=np.int64)
-    rank[np.argsort(first, kind="stable")] = np.arange(len(first))
+    starts = np.flatnonzero(np.diff(ct) > link) + 1
+    starts = np.concatenate([[0], starts])  # each run of core angles without a gap > link
+    first = np.minimum.reduceat(ci, starts)  # the smallest index of each run
+    runs = len(starts)
+    run_of = np.arange(runs)
+    if runs > 1 and ct[0] + two_pi - ct[-1] <= link:
+        # the last run continues across ±π into the first
+        first[0] = min(first[0], first[-1])
+        first[-1] = m
+        run_of[-1] = 0
+    rank = np.empty(runs, dtype=np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(runs)
     labels = np.full(m, -1, dtype=np.int64)
-    labels[ci] = rank[run]
-    bt, bi = t[~in_core], order[~in_core]
-    if len(bi):
-        k = len(ct)
+    labels[ci] = np.repeat(rank[run_of], np.diff(np.append(starts, len(ct))))
+    if len(ct) < m:
+        bt, bi = t[~in_core], order[~in_core]
+        # core angles and indices extended by one wrapped neighbour at each end
+        et = np.concatenate([ct[-1:] - two_pi, ct, ct[:1] + two_pi])
+        ei = np.concatenate([ci[-1:], ci, ci[:1]])
         above = np.searchsorted(ct, bt, side="left")  # first core angle ≥ the border's
-        below = above - 1
-        d_below = bt - (ct[below % k] - np.where(below < 0, 2 * math.pi, 0.0))
-        d_above = np.where(above < k, ct[above % k], ct[0] + 2 * math.pi) - bt
-        j_below, j_above = ci[below % k], ci[above % k]
+        d_below = bt - et[above]
+        d_above = et[above + 1] - bt
+        j_below, j_above = ei[above], ei[above + 1]
         pick_below = (d_below < d_above) | ((d_below == d_above) & (j_below < j_above))
         j = np.where(pick_below, j_below, j_above)
         has = np.minimum(d_below, d_above) <= link
@@ -205,7 +223,7 @@ def group_trends(
     and their lengths, (m,), which the tracer's step uses again."""
     centre = group.mean(axis=0)
     vec = group - centre
-    dist = np.linalg.norm(vec, axis=1)
+    dist = np.sqrt(np.add.reduce(vec * vec, axis=1))  # np.linalg.norm(vec, axis=1)
     shell = dist > _INNER * radius
     u = vec[shell] / dist[shell, None]
     if len(u) > _MAX_CLUSTER:  # deterministic thinning keeps the clustering O(1) per step
@@ -222,12 +240,13 @@ def _merge_close(dirs: np.ndarray, sizes: np.ndarray) -> tuple[np.ndarray, np.nd
         return dirs, sizes
     close = (dirs @ dirs.T) > _EXTRA_SEP_COS
     sums = dirs * sizes[:, None]
-    tot = sizes.astype(np.int64)
-    if close.sum() > len(dirs):  # some pair within 45° (else every trend is its own)
-        lab = _components(close)
-        k = lab.max() + 1
-        sums = _label_sums(lab, sums, k)
-        tot = np.bincount(lab, weights=sizes, minlength=k).astype(np.int64)
+    if close.sum() == len(dirs):  # no pair within 45°: every trend is its own
+        # sizes are sorted already (largest first): the stable order keeps them
+        return sums / np.sqrt(np.add.reduce(sums * sums, axis=1, keepdims=True)), sizes
+    lab = _components(close)
+    k = lab.max() + 1
+    sums = _label_sums(lab, sums, k)
+    tot = np.bincount(lab, weights=sizes, minlength=k).astype(np.int64)
     sums /= np.linalg.norm(sums, axis=1, keepdims=True)
     order = np.argsort(-tot, kind="stable")
     return sums[order], tot[order]

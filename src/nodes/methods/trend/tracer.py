@@ -31,6 +31,8 @@ from curveflow.nodes.methods.trend.tolerances import (
 
 __all__ = ["Tracer", "lateral_fit"]
 
+_CONE_COS = math.cos(math.radians(50.0))  # a step centres on the points within 50° of fwd/bwd
+
 
 def lateral_fit(x: np.ndarray, q: np.ndarray, h: np.ndarray, radius: float) -> np.ndarray:
     """Centre ``q`` across the trend: q + a, with a the intercept of the least-squares fit
@@ -47,18 +49,21 @@ def lateral_fit(x: np.ndarray, q: np.ndarray, h: np.ndarray, radius: float) -> n
     lat = rel - t[:, None] * h
     if len(x) < 4:
         return q + lat.mean(axis=0)
-    ts = t / radius
-    V = np.stack([np.ones_like(ts), ts, ts * ts])
+    V = np.empty((3, len(x)))
+    V[0] = 1.0
+    ts = np.divide(t, radius, out=V[1])
+    np.multiply(ts, ts, out=V[2])
     G, b = V @ V.T, V @ lat  # Σtⁱ⁺ʲ and Σtⁱ·lat
     a = None
-    if ts.min() < -0.4 and ts.max() > 0.4 and len(x) >= 8 and full_rank(G[None], len(ts))[0]:
+    if len(x) >= 8 and ts.min() < -0.4 and ts.max() > 0.4 and full_rank(G[None], len(ts))[0]:
         a = np.linalg.solve(G, b)[0]
     if a is None:
         if full_rank(G[None, :2, :2], len(ts))[0]:
             a = np.linalg.solve(G[:2, :2], b[:2])[0]
         else:
             a = np.linalg.lstsq(V[:2].T, lat, rcond=None)[0][0]
-    if not np.all(np.isfinite(a)) or np.linalg.norm(a) > radius:
+    aa = float(a @ a)  # ‖a‖² (inf or nan when a is not finite)
+    if not (math.isfinite(aa) and math.sqrt(aa) <= radius):
         a = lat.mean(axis=0)
     return q + a
 
@@ -101,7 +106,8 @@ class Tracer:
     def nearest_vertex(self, x: np.ndarray, exclude: list[int]) -> tuple[int, float]:
         if self.nv == 0:
             return -1, math.inf
-        d = np.linalg.norm(self.V[: self.nv] - x, axis=1)
+        D = self.V[: self.nv] - x
+        d = np.sqrt(np.add.reduce(D * D, axis=1))  # np.linalg.norm(D, axis=1)
         d[exclude] = math.inf
         i = int(np.argmin(d))
         return i, float(d[i])
@@ -192,18 +198,19 @@ class Tracer:
         dirs, sizes, c, rel, dist = group_trends(x, r, link, n_min, self.frac)
         if len(dirs) == 0:
             return None
-        dots = dirs @ h
-        back = int(np.argmin(dots)) if dots.min() < -_BACK_COS else -1
+        dots = (dirs @ h).tolist()
+        lowest = min(dots)
+        back = dots.index(lowest) if lowest < -_BACK_COS else -1  # argmin: the first
         cand = [j for j in range(len(dirs)) if j != back]
         if not cand:
             return None
-        f = max(cand, key=lambda j: dots[j])
+        f = max(cand, key=dots.__getitem__)
         if dots[f] < self.turn_cos:
             return None
         fwd = dirs[f]
         if dots[f] < _CORNER_COS and turns > 0:
             hb = h + fwd
-            return self._step(p, hb / np.linalg.norm(hb), turns - 1)
+            return self._step(p, hb / math.sqrt(float(hb @ hb)), turns - 1)  # ‖hb‖
         lag = (q - c) @ h  # ≈ 0 inside the cloud, ≈ r/2 past its end
         if lag > (1.0 - _PROGRESS) * self.s * (r / self.r) and \
                 not self._continues(x, q, fwd, r, n_min):
@@ -213,11 +220,10 @@ class Tracer:
                   and dirs[j] @ bwd < _EXTRA_SEP_COS and sizes[j] >= _EXTRA_SIZE * sizes[f]]
         # centre across the trend on the points of the through trends (side branches and
         # outliers outside both cones are left out)
-        cone = math.cos(math.radians(50.0))
         u = rel / np.maximum(dist, 1e-300)[:, None]
-        keep = (dist <= _INNER * r) | (u @ fwd > cone) | (u @ bwd > cone)
+        keep = (dist <= _INNER * r) | (u @ fwd > _CONE_COS) | (u @ bwd > _CONE_COS)
         hf = h + fwd
-        nh = np.linalg.norm(hf)
+        nh = math.sqrt(float(hf @ hf))  # ‖hf‖
         hf = hf / nh if nh > 1e-9 else fwd
         m = lateral_fit(x[keep], q, hf, r)
         corner = back >= 0 and float(fwd @ -bwd) < _CORNER_COS

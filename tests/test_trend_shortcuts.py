@@ -1,0 +1,102 @@
+"""The tracer's shortcuts against the plain computations they replace, bitwise: the 2D
+sphere clusters from sorted polar angles (the dense angle-matrix labelling), the label
+counts and sums in one ``np.bincount`` (``np.add.at``), the trend merge without a close
+pair (the general merge), and the norms without ``np.linalg.norm``'s call overhead."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from curveflow.nodes.methods.trend.directions import (
+    _components,
+    _core_labels,
+    _core_labels_circle,
+    _label_counts_sums,
+    _merge_close,
+)
+from curveflow.nodes.methods.trend.tolerances import _CORE, _EXTRA_SEP_COS
+
+
+def _projected_group(rng: np.random.Generator) -> np.ndarray:
+    """2D unit vectors of a few noisy trends (one may straddle ±π) plus uniform strays,
+    some rows repeated (ties of angles)."""
+    k = int(rng.integers(1, 5))
+    centres = rng.uniform(-math.pi, math.pi, k)
+    if rng.random() < 0.4:
+        centres[0] = math.pi - rng.uniform(0, 0.05)  # a trend across the ±π cut
+    theta = np.concatenate([c + rng.normal(0, rng.uniform(0.02, 0.3), rng.integers(3, 60))
+                            for c in centres] + [rng.uniform(-math.pi, math.pi,
+                                                             rng.integers(0, 15))])
+    u = np.column_stack([np.cos(theta), np.sin(theta)])
+    if rng.random() < 0.3:
+        u = np.vstack([u, u[rng.integers(0, len(u), 5)]])
+    return u[rng.permutation(len(u))]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_circle_labels_match_the_angle_matrix(seed):
+    rng = np.random.default_rng(seed)
+    for _ in range(300):
+        u = _projected_group(rng)
+        link = float(rng.uniform(0.05, 0.6))
+        frac = _CORE if rng.random() < 0.7 else float(rng.uniform(0.01, 1.0))
+        S = u @ u.T
+        ref = _core_labels(S, math.cos(link) <= S, frac)
+        got = _core_labels_circle(u, link, frac)
+        # the angle matrix and the polar angles may disagree on a pair exactly at the
+        # link angle (cos vs arctan2 rounding): compare where no pair is that close
+        theta = np.arctan2(u[:, 1], u[:, 0])
+        gap = np.abs(np.angle(np.exp(1j * (theta[:, None] - theta[None, :]))))
+        if np.any(np.abs(gap - link) < 1e-9):
+            continue
+        assert np.array_equal(got, ref)
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_label_counts_and_sums_add_in_row_order(d):
+    rng = np.random.default_rng(d)
+    for _ in range(200):
+        n, k = int(rng.integers(1, 300)), int(rng.integers(1, 8))
+        labels = rng.integers(0, k, n)
+        v = rng.normal(size=(n, d))
+        ref = np.zeros((k, d))
+        np.add.at(ref, labels, v)
+        counts, sums = _label_counts_sums(labels, v, k)
+        assert np.array_equal(sums, ref)
+        assert np.array_equal(counts, np.bincount(labels, minlength=k))
+        assert counts.dtype == np.int64
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_merge_without_a_close_pair_is_the_general_merge(d):
+    rng = np.random.default_rng(10 + d)
+    seen = 0
+    for _ in range(500):
+        c = int(rng.integers(2, 5))
+        dirs = rng.normal(size=(c, d))
+        dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+        sizes = np.sort(rng.integers(5, 200, c))[::-1].astype(np.int64)
+        close = dirs @ dirs.T > _EXTRA_SEP_COS
+        if close.sum() > c:
+            continue
+        seen += 1
+        lab = _components(close)  # the general path: every trend its own component
+        sums = dirs * sizes[:, None]
+        sums /= np.linalg.norm(sums, axis=1, keepdims=True)
+        order = np.argsort(-np.bincount(lab, weights=sizes), kind="stable")
+        got_dirs, got_sizes = _merge_close(dirs, sizes)
+        assert np.array_equal(got_dirs, sums[order])
+        assert np.array_equal(got_sizes, sizes[order])
+    assert seen > 100
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_norms_without_linalg_norm(d):
+    rng = np.random.default_rng(20 + d)
+    D = rng.normal(size=(100_000, d)) * rng.uniform(1e-3, 1e3, (100_000, 1))
+    assert np.array_equal(np.sqrt(np.add.reduce(D * D, axis=1)), np.linalg.norm(D, axis=1))
+    for a in D[:2000]:
+        assert math.sqrt(float(a @ a)) == np.linalg.norm(a)
