@@ -23,7 +23,10 @@ Run: ``python benchmarks/bench_primitives.py [--seeds 3] [--n 600] [--part arch|
 Scores: d% and coverage% of :func:`curveflow.nodes.evaluate.deviation.deviation`
 (curves sampled at 4000 points), seconds per cloud (wall clock, same process); part (b)
 also prints every section's seconds and speed-up, and the load average before and after
-(timings on a busy machine are noisy).
+(timings on a busy machine are noisy). Before parts (a) and (b) are timed, ``auto.fit``,
+``fit.primitives`` and ``make_smoothing_spline`` run once on a cloud of neither part
+(:func:`warm_up`), so no one-off first-call cost is charged to the first section; its
+analysis is not kept for a bench section (the analysis cache is keyed by the cloud).
 """
 
 from __future__ import annotations
@@ -42,6 +45,7 @@ from curveflow.nodes.arch.shapes import ARCH_TYPES
 from curveflow.nodes.arch.synth import arch_sample
 from curveflow.nodes.evaluate.deviation import deviation
 from curveflow.nodes.preprocess.order import order_points
+from curveflow.nodes.synth.clouds import synth_cloud
 from curveflow.nodes.synth.suites import comparison_suite, hard_suite
 from curveflow.nodes.types import Points
 
@@ -75,6 +79,18 @@ def _timed(f: Any) -> tuple[Any, float]:
     t = time.perf_counter()
     out = f()
     return out, time.perf_counter() - t
+
+
+def warm_up() -> None:
+    """Run ``auto.fit`` and SciPy's spline once, untimed, on a cloud of neither part (3D
+    smooth joints, 400 points, seed 0), and ``fit.primitives`` on an arch of neither
+    (seed 0)."""
+    pts, _ = synth_cloud("smooth_joints", dim=3, n=400, noise=0.01, ordered=True, seed=0)
+    arch = Points(arch_sample(ARCH_TYPES[0], n=400, sigma=0.005, seed=0).xyz, ordered=True)
+    for name, cloud in (("auto.fit", pts), ("fit.primitives", arch)):
+        node = REGISTRY.get(name)
+        node.run(node.params(), points=cloud)
+    smoothing_spline(pts.xyz)
 
 
 def arch_cases(seeds: int, n: int, seed0: int = 9000) -> Iterator[dict[str, Any]]:
@@ -193,6 +209,7 @@ def main() -> None:
         print(_timing_table(rows))
         print(f"\nload average after: {os.getloadavg()}")
         return
+    warm_up()
     if args.part in ("arch", "both"):
         rows = [run_case(c, True) for c in arch_cases(args.seeds, args.n)]
         print("### (a) arch sections (truth: primitives)\n")

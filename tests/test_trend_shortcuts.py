@@ -1,7 +1,8 @@
 """The tracer's shortcuts against the plain computations they replace, bitwise: the 2D
 sphere clusters from sorted polar angles (the dense angle-matrix labelling), the label
 counts and sums in one ``np.bincount`` (``np.add.at``), the trend merge without a close
-pair (the general merge), and the norms without ``np.linalg.norm``'s call overhead."""
+pair (the general merge), the norms without ``np.linalg.norm``'s call overhead, and the
+lateral fit's determinant rank test (never full rank where ``full_rank`` says not)."""
 
 from __future__ import annotations
 
@@ -17,7 +18,9 @@ from curveflow.nodes.methods.trend.directions import (
     _label_counts_sums,
     _merge_close,
 )
+from curveflow.nodes.methods.trend.regression import full_rank
 from curveflow.nodes.methods.trend.tolerances import _CORE, _EXTRA_SEP_COS
+from curveflow.nodes.methods.trend.tracer import clearly_full_rank
 
 
 def _projected_group(rng: np.random.Generator) -> np.ndarray:
@@ -100,3 +103,26 @@ def test_norms_without_linalg_norm(d):
     assert np.array_equal(np.sqrt(np.add.reduce(D * D, axis=1)), np.linalg.norm(D, axis=1))
     for a in D[:2000]:
         assert math.sqrt(float(a @ a)) == np.linalg.norm(a)
+
+
+@pytest.mark.parametrize("p", [2, 3])
+def test_clearly_full_rank_implies_full_rank(p):
+    """The plain-arithmetic sufficient test never claims a design full_rank rejects
+    (degenerate designs: few distinct t, any scale, rounding-level spread), and decides
+    the ordinary ones of the lateral fit (t/r spread over about [−1, 1]) by itself."""
+    rng = np.random.default_rng(30 + p)
+    ordinary = decided = 0
+    for k in range(3000):
+        n = int(rng.integers(p, 400))
+        if k % 2:
+            t = rng.choice(rng.uniform(-1.5, 1.5, int(rng.integers(1, 6))), n)
+            t = t * 10.0 ** rng.uniform(-6, 2) + rng.normal(0, 10.0 ** rng.uniform(-16, -1), n)
+        else:
+            t = rng.uniform(-1.0, rng.uniform(-0.5, 1.0), n) * rng.uniform(0.3, 1.5)
+            ordinary += n >= 8
+        a = np.vstack([t ** i for i in range(3)])
+        G = a @ a.T
+        if clearly_full_rank(G.tolist(), p, n):
+            decided += k % 2 == 0 and n >= 8
+            assert full_rank(G[None, :p, :p], n)[0]
+    assert decided > 0.9 * ordinary

@@ -154,8 +154,11 @@ def _core_labels_circle(u: np.ndarray, link: float, frac: float) -> np.ndarray:
            - np.searchsorted(wrapped, t - link, side="left"))  # in sorted order
     in_core = deg >= frac * deg.max()
     ct, ci = t[in_core], order[in_core]  # core angles (sorted) and their indices
-    starts = np.flatnonzero(np.diff(ct) > link) + 1
-    starts = np.concatenate([[0], starts])  # each run of core angles without a gap > link
+    # the runs of core angles without a gap > link: their starts and lengths
+    starts = np.flatnonzero(np.concatenate([[True], ct[1:] - ct[:-1] > link]))
+    size = np.empty(len(starts), dtype=np.int64)
+    size[:-1] = starts[1:] - starts[:-1]
+    size[-1] = len(ct) - starts[-1]
     first = np.minimum.reduceat(ci, starts)  # the smallest index of each run
     runs = len(starts)
     run_of = np.arange(runs)
@@ -167,7 +170,7 @@ def _core_labels_circle(u: np.ndarray, link: float, frac: float) -> np.ndarray:
     rank = np.empty(runs, dtype=np.int64)
     rank[np.argsort(first, kind="stable")] = np.arange(runs)
     labels = np.full(m, -1, dtype=np.int64)
-    labels[ci] = np.repeat(rank[run_of], np.diff(np.append(starts, len(ct))))
+    labels[ci] = np.repeat(rank[run_of], size)
     if len(ct) < m:
         bt, bi = t[~in_core], order[~in_core]
         # core angles and indices extended by one wrapped neighbour at each end

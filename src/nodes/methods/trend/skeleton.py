@@ -4,6 +4,7 @@ refinement and bridging in order) and its result, :class:`TrendResult`.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -106,7 +107,8 @@ def _auto_radius(pts: np.ndarray, tree: cKDTree, r0: float, thickness_factor: fl
         ok = lens >= d + 2
         if ok.sum() < 3:
             return r
-        idx = np.concatenate([np.asarray(li, dtype=np.int64) for li, o in zip(lists, ok) if o])
+        idx = np.fromiter(itertools.chain.from_iterable(itertools.compress(lists, ok)),
+                          dtype=np.int64, count=int(lens[ok].sum()))  # the lists, joined
         starts = np.concatenate([[0], np.cumsum(lens[ok])[:-1]])
         x = pts[idx]
         n = lens[ok][:, None]
