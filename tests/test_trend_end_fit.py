@@ -87,7 +87,9 @@ def test_gravity_corners_do_not_drift_with_the_passes(seed):
     "sparse end's ordinary gaps (λ < 12/r). Uncapped (gap > max(6/λ, 0.25·r)) on 48 "
     "fresh worn cornices (seeds 81800–81847) coverage 77.75 → 79.15, d% 79.67 → 80.08, "
     "but 3 worse by > 1 point (81839 d% −12.2) and the bench's vd/2D σ=0.003 n=400 "
-    "d% 47.56 → 43.92 (SciPy 48.12): not landed, docs/results.md"))
+    "d% 47.56 → 43.92 (SciPy 48.12); on the decision sample (seeds 82000–82095) 4 "
+    "better / 4 worse by d% (82024 −563.6 → 59.6, 82000 48.05 → 39.47): not landed, "
+    "docs/results.md"))
 def test_a_sparse_free_end_reaches_where_its_data_stop():
     # a free end along +x sampled every 0.025 (λ = 40 per unit behind the end: a gap
     # longer than 6/λ = 0.15 is e⁻⁶ improbable), r = 0.25: an ordinary gap of 0.14
