@@ -51,9 +51,13 @@ def robust_spread(nb: np.ndarray) -> np.ndarray:
     ~10⁻³ of its points (a tighter cut made small clean neighbourhoods look elongated).
     """
     mu, w, v = pca(nb)
-    c = nb - mu[:, None, :]
-    along = np.einsum("qki,qi->qk", c, v[:, :, 0])
-    rho = np.linalg.norm(c - along[:, :, None] * v[:, None, :, 0], axis=2)
+    # ρ = |c − (c·v₁)v₁| = ‖(c·v₂, c·v₃)‖: the coordinates across the line in the
+    # (orthonormal) eigenbasis, one batched product instead of building c − (c·v₁)v₁
+    # (ρ only decides which points are kept: a last-bit difference from the other form
+    # matters only to a point exactly at the cut)
+    across = (nb - mu[:, None, :]) @ v[:, :, 1:]
+    rho = np.abs(across[:, :, 0]) if nb.shape[2] == 2 else \
+        np.sqrt(np.add.reduce(across * across, axis=2))
     keep = rho <= _TRIM * np.median(rho, axis=1, keepdims=True)
     cut = np.flatnonzero(~keep.all(axis=1))  # the groups with stragglers
     if not len(cut):  # nothing trimmed: the second covariance is the first
