@@ -159,3 +159,37 @@ def test_auto_fit_closes_the_lead_measured_loop() -> None:
     (curve,) = out["curves"]
     assert curve.closed and [q["kind"] for q in curve.pieces] == ["ellipse"]
     assert d >= 88 and c >= 88, (d, c)
+
+
+def test_the_analysis_closes_what_order_points_closes_and_keeps_arches_open() -> None:
+    """An unordered sparse D-shape (σ = 0.003, 400 points) broke the analysis' skeleton
+    at a sampling gap: called angular (open) while order_points found the loop, so
+    fit.primitives closed it and the spline chain did not. The analysis now asks the
+    same test (preprocess.order.goes_round); open sections stay open."""
+    from curveflow.nodes.analyze.cloud import analyze_cloud
+    from curveflow.nodes.arch.synth import arch_sample
+    from curveflow.nodes.preprocess.order import order_points
+
+    rng = np.random.default_rng(81723)
+    xy = sample_chain(_d_shape(), 400, 0.003, rng)
+    xy = xy[rng.permutation(len(xy))]
+    a = analyze_cloud(xy)
+    assert order_points(xy[a.inliers])[1] and a.closed and a.distribution == "closed"
+    for kind, seed in (("horseshoe", 81760), ("pointed_equilateral", 81762)):
+        s = arch_sample(kind, n=600, sigma=0.005, seed=seed)
+        shuffled = s.xyz[np.random.default_rng(seed).permutation(len(s.xyz))]
+        assert not analyze_cloud(shuffled).closed and not analyze_cloud(
+            s.xyz, stored_ordered=True).closed
+
+
+def test_auto_fit_closes_a_sparse_3d_loop_the_skeleton_broke() -> None:
+    """Measured (seed 81799, closed/3D σ = 0.002, 300 points, unordered): the analysis
+    called it open and the spline chain drew it open, d%/cov −333.0/−39.8; closed by
+    the analysis it scores 77.9/77.9."""
+    from curveflow.nodes.synth.clouds import synth_cloud
+
+    pts, ref = synth_cloud("closed", dim=3, n=300, noise=0.002, seed=81799)
+    auto = REGISTRY.get("auto.fit")
+    out = auto.run(auto.params(), points=pts)
+    d, c = bench.score(bench._curve_lines(out["curves"]), list(ref.branches), pts.xyz)
+    assert all(cv.closed for cv in out["curves"]) and d >= 75 and c >= 75, (d, c)

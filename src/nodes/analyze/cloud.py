@@ -57,7 +57,12 @@ Pipeline (choices the paper leaves open, all made here):
    ≥ max(3g, L/2) apart along the tree; *closed* when the main path is such a loop,
    or, in an ordered section, when two consecutive points step across the gap between
    the main path's ends (:func:`_closed_by_order`: a sparse loop's skeleton breaks at
-   a sampling gap wider than g).
+   a sampling gap wider than g), or when, without junctions, the inliers pass
+   :func:`~curveflow.nodes.preprocess.order.order_points`' loop test (asked through
+   :func:`~curveflow.nodes.preprocess.order.goes_round` of the main path): the test
+   fit.primitives and preprocess.order close a section by, so the analysis, the
+   spline chain and the primitives agree (an unordered sparse loop broke the skeleton
+   at a gap, and only the primitives closed it).
 6. **main path** — the tree diameter (or the loop), resampled at spacing R/4; at the
    corner scale a = clip(3R, 0.05 ℓ, 0.12 ℓ) (ℓ the path length) the corner angle θ
    between the side chords [s − a, s − R] and [s + R, s + a]. A *corner* is a peak
@@ -127,6 +132,7 @@ from curveflow.nodes.geometry import (
     resolution,
 )
 from curveflow.nodes.geometry.neighbourhood import query_workers
+from curveflow.nodes.preprocess.order import goes_round
 
 __all__ = ["CloudAnalysis", "Plane", "analyze_cloud"]
 
@@ -627,6 +633,10 @@ def _analyze(x: np.ndarray, stored_ordered: bool | None, seed: int,
         if changed:  # else the same points on the same path: the same organisation
             org = organisation(x[inliers], sk.paths[0], sk.closed, f["resolution"], sigma,
                                sk.length)
+    if not sk.closed and not sk.n_junctions and goes_round(sk.paths[0], x[inliers]):
+        sk = f["skeleton"] = replace(sk, closed=True, n_loops=sk.n_loops + 1)
+        org = organisation(x[inliers], sk.paths[0], sk.closed, f["resolution"], sigma,
+                           sk.length)
     # one curve in its stored order (a tree's order cannot follow all of its arms)
     order = (x[inliers], sigma) if org.organised and not sk.n_junctions else None
     prof = f["profile"] = path_profile(xi, sk.paths[0], sk.closed, r, sk.n_junctions > 0,

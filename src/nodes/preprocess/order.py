@@ -15,15 +15,18 @@ from curveflow.nodes.geometry import (
     arc_length,
     as_coords,
     fit_line,
+    length,
     moving_average,
     project_to_polyline,
 )
 from curveflow.nodes.geometry.neighbourhood import query_workers
 
-__all__ = ["order_points"]
+__all__ = ["LOOP_GAP", "goes_round", "order_points"]
 
 #: a spanning-tree edge longer than this × the median edge is cut (a gap or a stray)
 _LONG_EDGE = 8.0
+#: a loop's route ends closer than this × its length (order_points' closed test, step 4)
+LOOP_GAP = 0.2
 
 
 def _knn_mst(pts: np.ndarray, k: int) -> tuple[csr_matrix, float, cKDTree]:
@@ -185,7 +188,7 @@ def order_points(
         trial = moving_average(route, min(half, cap), False)
         gap = float(np.linalg.norm(trial[0] - trial[-1]))
         length = float(arc_length(trial)[-1])
-        closed = gap < 0.2 * length and _gap_is_bridged(trial, tree, band, res)
+        closed = gap < LOOP_GAP * length and _gap_is_bridged(trial, tree, band, res)
     smooth = moving_average(route, min(half, cap), closed)
     s, _ = project_to_polyline(pts, smooth, closed=closed, extend=not closed)
     return np.argsort(s, kind="stable").astype(np.int64), bool(closed)
@@ -207,7 +210,22 @@ def _order_across_gaps(pts: np.ndarray, parts: list[np.ndarray], paths: list[np.
     chain = _chained(routes)
     if closed is None:
         gap = float(np.linalg.norm(chain[0] - chain[-1]))
-        closed = gap < 0.2 * float(arc_length(chain)[-1]) and _gap_is_bridged(
+        closed = gap < LOOP_GAP * float(arc_length(chain)[-1]) and _gap_is_bridged(
             chain, tree, float(np.mean(bands)), res)
     s, _ = project_to_polyline(pts, chain, closed=closed, extend=not closed)
     return np.argsort(s, kind="stable").astype(np.int64), bool(closed)
+
+
+def goes_round(path: np.ndarray, xyz: np.ndarray) -> bool:
+    """Do the points ``xyz`` (n, d) go round a loop? :func:`order_points`' closed test,
+    asked only when the polyline ``path`` (m, d) that follows them — their stored
+    order, or a skeleton's main path — has ends closer than :data:`LOOP_GAP` × its
+    length (a loop's route must, for that test to say closed; a noisy path's length
+    overstates the route's, so this lets through every case the test could close):
+    an open section's far-apart ends skip the kNN graph and its spanning tree
+    (measured: 19 ms on 400 points, ≈ 15 % of auto.fit's time on a 400-point free-form
+    section)."""
+    p = np.asarray(path, dtype=np.float64)
+    if len(p) < 3 or np.linalg.norm(p[-1] - p[0]) >= LOOP_GAP * length(p):
+        return False
+    return order_points(xyz)[1]

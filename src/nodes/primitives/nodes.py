@@ -52,8 +52,8 @@ from curveflow.graph.spec import Input, Output, Params, node
 from curveflow.nodes.evaluate.stats import run_stats
 from curveflow.nodes.fit.bspline import estimate_noise
 from curveflow.nodes.fit.nodes import _as_skeleton
-from curveflow.nodes.geometry import length, pca, polyline_distance
-from curveflow.nodes.preprocess.order import order_points
+from curveflow.nodes.geometry import pca, polyline_distance
+from curveflow.nodes.preprocess.order import goes_round, order_points
 from curveflow.nodes.preprocess.scan import plane_frame
 from curveflow.nodes.primitives.choose import curve_lines
 from curveflow.nodes.primitives.nurbs import chain_curve
@@ -142,21 +142,6 @@ def _branch_report(i: int, fit: PrimitiveFit, sigma: float, closed: bool) -> dic
             "log": list(fit.log)}
 
 
-LOOP_GAP = 0.2  # order_points' own bound: a loop's ends are closer than this × its length
-
-
-def _loops(xyz: np.ndarray) -> bool:
-    """Does a stored order go round a loop? order_points' closed test, asked only when
-    the sequence's ends are closer than LOOP_GAP × its (noisy, so overstated) chord
-    length — the route's ends must be so for that test to say closed: an open
-    section's far-apart ends skip its kNN graph (measured: 19 ms on 400 points,
-    ≈ 15 % of auto.fit's time on a 400-point free-form section)."""
-    x = np.asarray(xyz, dtype=np.float64)
-    if np.linalg.norm(x[-1] - x[0]) >= LOOP_GAP * length(x):
-        return False
-    return bool(order_points(x)[1])
-
-
 def _branches(points: Points | Skeleton, closed: bool | None = None
               ) -> tuple[list[tuple[np.ndarray, bool]], Points]:
     """The branches to fit (ordered coordinates, closed) and the points in that order;
@@ -167,7 +152,8 @@ def _branches(points: Points | Skeleton, closed: bool | None = None
     if points.ordered:
         # unset: a stored order not flagged closed may still go round a loop (a scan's
         # order, a CSV): order_points' finding decides, as for unordered points
-        loop = closed if closed is not None else bool(points.closed or _loops(points.xyz))
+        loop = closed if closed is not None else bool(
+            points.closed or goes_round(points.xyz, points.xyz))
         return [(points.xyz, loop)], points.with_xyz(points.xyz, closed=loop)
     idx, closed = order_points(points.xyz, closed=closed)
     return [(points.xyz[idx], closed)], points.take(idx, ordered=True, closed=closed)
