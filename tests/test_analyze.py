@@ -10,6 +10,7 @@ import pytest
 from curveflow.graph import REGISTRY
 from curveflow.nodes.analyze.cloud import analyze_cloud
 from curveflow.nodes.analyze.compare import compare_methods, summarise
+from curveflow.nodes.preprocess.order import order_points
 from curveflow.nodes.synth.clouds import synth_cloud
 from curveflow.nodes.synth.suites import classification_suite, comparison_suite
 from curveflow.nodes.types import Points
@@ -218,9 +219,15 @@ def test_sections_of_the_hbim_scan_are_read_as_angular_profiles():
                                   spacing=4.0, count=5), points=cloud)["sections"]
     perimeter = 4.0 + 2 * 3.0 + np.pi * 2.0  # floor, two walls, vault of radius 2 m
     for s in sections:
-        d = analyze_cloud(s.xyz).data
+        a = analyze_cloud(s.xyz)
+        d = a.data
         assert d["is_curve"] and d["dimension"] == 2
-        assert d["distribution"] == "angular", d["distribution"]
+        # the corridor's perimeter is a loop: closed where order_points' loop test finds
+        # it whole (fit.primitives and the spline chain close it by the same test),
+        # open where occlusion holes cut it; angular (floor/wall corners) either way
+        assert "angular" in d["features"], d["features"]
+        assert a.closed == order_points(s.xyz[a.inliers])[1]
+        assert d["distribution"] == ("closed" if a.closed else "angular"), d["distribution"]
         # occlusion holes can cut a piece out of a section, never add length
         assert 0.75 * perimeter < d["length"] < 1.06 * perimeter, d["length"]
         for c in d["corners"]:  # corners sit where the floor meets a wall
