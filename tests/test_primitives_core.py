@@ -215,3 +215,19 @@ def test_arch_shapes_are_connected_and_as_documented(kind) -> None:
     if kind == "pointed_equilateral":
         assert crown == pytest.approx(np.sqrt(3.0))
         assert turns[len(turns) // 2] == pytest.approx(60.0)
+
+
+def test_a_piece_owns_read_only_copies_of_its_points() -> None:
+    """A piece cached by the engine cannot change afterwards: it keeps copies of the
+    arrays it was given (changing the caller's array leaves it alone) and they are
+    read-only (writing to them raises)."""
+    start, end, centre = np.array([0.0, 0.0]), np.array([1.0, 0.0]), np.array([0.5, 0.2])
+    pieces = [Line(start, end), Arc(centre, 0.3, 0.0, 1.0),
+              EllipseArc(centre, 0.4, 0.2, 0.1, 0.0, 1.0)]
+    start[:], end[:], centre[:] = 9.0, 9.0, 9.0
+    line, arc, ell = pieces
+    assert line.start.tolist() == [0.0, 0.0] and line.end.tolist() == [1.0, 0.0]
+    assert arc.centre.tolist() == [0.5, 0.2] and ell.centre.tolist() == [0.5, 0.2]
+    for a in (line.start, line.end, arc.centre, ell.centre):
+        with pytest.raises(ValueError):
+            a[0] = 1.0

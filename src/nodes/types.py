@@ -25,10 +25,10 @@ from curveflow.nodes.geometry.checks import check_coords
 from curveflow.nodes.geometry.polyline import length as polyline_length
 
 __all__ = ["Curve", "Frame", "Metrics", "Points", "Report", "Skeleton", "Table", "carry",
-           "provenance"]
+           "frozen_array", "provenance"]
 
 
-def _frozen(a: Any, dtype: Any = np.float64) -> np.ndarray:
+def frozen_array(a: Any, dtype: Any = np.float64) -> np.ndarray:
     """``a`` as a read-only C-contiguous array; copies unless it already is one."""
     arr = np.asarray(a, dtype=dtype)
     if arr.flags.writeable or not arr.flags.c_contiguous:
@@ -85,7 +85,7 @@ def _segment_flags(flags: Any, branches: tuple[np.ndarray, ...]) -> tuple[np.nda
                          f"inferred-flag arrays")
     out = []
     for f, b in zip(flags, branches):
-        arr = _frozen(np.asarray(f, dtype=bool).reshape(-1), bool)
+        arr = frozen_array(np.asarray(f, dtype=bool).reshape(-1), bool)
         if len(arr) != max(len(b) - 1, 0):
             raise ValueError(f"inferred flags: {len(arr)} for a branch of {len(b)} vertices "
                              f"(one per segment expected)")
@@ -107,7 +107,7 @@ class Frame:
 
     def __post_init__(self) -> None:
         for name in ("origin", "u", "v"):
-            object.__setattr__(self, name, _frozen(getattr(self, name)).reshape(3))
+            object.__setattr__(self, name, frozen_array(getattr(self, name)).reshape(3))
 
     @property
     def normal(self) -> np.ndarray:
@@ -154,7 +154,7 @@ class Points:
     meta: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        xyz = _frozen(self.xyz)
+        xyz = frozen_array(self.xyz)
         if xyz.ndim == 2 and xyz.shape[0] == 0 and xyz.shape[1] == 0:
             xyz = xyz.reshape(0, 3)
         check_coords(xyz, "points")
@@ -166,7 +166,7 @@ class Points:
                 raise ValueError(
                     f"point attribute {name!r} has {arr.shape[:1]} values for {len(xyz)} points"
                 )
-            attrs[str(name)] = _frozen(arr, arr.dtype)
+            attrs[str(name)] = frozen_array(arr, arr.dtype)
         object.__setattr__(self, "attributes", attrs)
         object.__setattr__(self, "meta", _meta(self.meta))
 
@@ -275,8 +275,8 @@ class Curve:
     pieces: tuple[Mapping[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
-        t = _frozen(self.knots).reshape(-1)
-        c = _frozen(self.control)
+        t = frozen_array(self.knots).reshape(-1)
+        c = frozen_array(self.control)
         check_coords(c, "curve control points")
         p = int(self.degree)
         if p < 1 or len(t) != len(c) + p + 1:
@@ -286,7 +286,7 @@ class Curve:
             )
         if np.any(np.diff(t) < 0):
             raise ValueError("curve knots must be non-decreasing")
-        iv = _frozen(np.asarray(self.inferred, dtype=np.float64).reshape(-1, 2))
+        iv = frozen_array(np.asarray(self.inferred, dtype=np.float64).reshape(-1, 2))
         if iv.size and (not np.isfinite(iv).all() or np.any(iv[:, 1] < iv[:, 0])):
             raise ValueError("curve inferred intervals must be finite [u0, u1] with u0 ≤ u1")
         object.__setattr__(self, "knots", t)
@@ -295,7 +295,7 @@ class Curve:
         object.__setattr__(self, "inferred", iv)
         object.__setattr__(self, "meta", _meta(self.meta))
         if self.weights is not None:
-            w = _frozen(self.weights).reshape(-1)
+            w = frozen_array(self.weights).reshape(-1)
             if len(w) != len(c) or not (np.isfinite(w).all() and (w > 0).all()):
                 raise ValueError(f"curve weights must be {len(c)} finite values > 0 (one "
                                  f"per control point; got {len(w)})")
@@ -452,14 +452,14 @@ class Skeleton:
     meta: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        nodes = _frozen(self.nodes)
+        nodes = frozen_array(self.nodes)
         if nodes.size == 0:
             nodes = nodes.reshape(0, 3 if not self.branches else np.shape(self.branches[0])[1])
         check_coords(nodes, "skeleton nodes")
-        branches = tuple(_frozen(b) for b in self.branches)
+        branches = tuple(frozen_array(b) for b in self.branches)
         for b in branches:
             check_coords(b, "skeleton branch")
-        edges = _frozen(np.asarray(self.edges, dtype=np.int64).reshape(-1, 2), np.int64)
+        edges = frozen_array(np.asarray(self.edges, dtype=np.int64).reshape(-1, 2), np.int64)
         if len(edges) != len(branches):
             raise ValueError(f"skeleton has {len(branches)} branches but {len(edges)} edges")
         if edges.size and (edges.min() < 0 or edges.max() >= len(nodes)):

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from curveflow.graph.errors import InputError
+from curveflow.nodes.types import frozen_array
 
 __all__ = ["Arc", "EllipseArc", "Line", "Piece", "ellipse_foot", "piece_from_json"]
 
@@ -64,8 +65,8 @@ class Line:
     kind: str = field(default="line", init=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "start", np.asarray(self.start, dtype=np.float64).reshape(2))
-        object.__setattr__(self, "end", np.asarray(self.end, dtype=np.float64).reshape(2))
+        object.__setattr__(self, "start", frozen_array(np.reshape(self.start, 2)))
+        object.__setattr__(self, "end", frozen_array(np.reshape(self.end, 2)))
 
     @property
     def length(self) -> float:
@@ -110,8 +111,7 @@ class Arc:
     kind: str = field(default="arc", init=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "centre",
-                           np.asarray(self.centre, dtype=np.float64).reshape(2))
+        object.__setattr__(self, "centre", frozen_array(np.reshape(self.centre, 2)))
         for name in ("radius", "start_angle", "sweep"):
             object.__setattr__(self, name, float(getattr(self, name)))
 
@@ -180,8 +180,7 @@ class EllipseArc:
     kind: str = field(default="ellipse", init=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "centre",
-                           np.asarray(self.centre, dtype=np.float64).reshape(2))
+        object.__setattr__(self, "centre", frozen_array(np.reshape(self.centre, 2)))
         for name in ("a", "b", "rotation", "start_param", "sweep"):
             object.__setattr__(self, name, float(getattr(self, name)))
 
