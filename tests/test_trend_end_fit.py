@@ -106,3 +106,20 @@ def test_a_sparse_free_end_reaches_where_its_data_stop():
     ref = _Refiner(x, 0.25, 0.05, 8, 0.75, 0.7)
     end = ref.extend(np.zeros(2), np.array([1.0, 0.0]), x, 0.3)
     np.testing.assert_allclose(end, [0.24, 0.0], atol=1e-12)
+
+
+def test_a_stubs_free_end_moves_at_most_r_per_pass():
+    # fresh worn cornice seed 82024 (variable_density/2D σ = 0.003 n = 400): the first
+    # pass cut a 0.06-long piece back to a 0.007-long stub, whose end line, fitted to
+    # that stub's window, put its end point 0.23 ahead (≈ 9·r) on the next pass, 0.08
+    # off the cloud (the spline through it: d% −563.6). A stub's free end now moves
+    # at most r per pass
+    from scipy.spatial import cKDTree
+
+    from curveflow.nodes.preprocess.order import order_points
+
+    pts, _ = synth_cloud("variable_density", dim=2, n=400, noise=0.003, seed=82024)
+    idx, _ = order_points(pts.xyz)
+    xyz = pts.xyz[idx]
+    far = max(float(cKDTree(xyz).query(b)[0].max()) for b in trend_skeleton(xyz).branches)
+    assert far < 0.03, far

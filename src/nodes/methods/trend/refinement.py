@@ -355,7 +355,8 @@ class _Refiner:
 
     def run(self, net: Net, bend: bool = False) -> tuple[Net, dict]:
         """One pass: resample, assign, fit every piece, then move the nodes (free ends
-        to the cloud end, junctions and corners to the intersection of the incident end
+        to the cloud end, a stub's (shorter than r) by at most r: its end line may put
+        its point far off; junctions and corners to the intersection of the incident end
         lines; ``bend``: the free end lines with their bend bias corrected, see
         :func:`refine`). Returns the new net and its free ends {node: (position, outward
         unit direction, piece, side)}."""
@@ -392,7 +393,12 @@ class _Refiner:
                 w = widths[i][0 if side == 0 else -1]
                 x = (self.points(s, idx, 0.0, 2 * w, L, False) if side == 0 else
                      self.points(s, idx, L - 2 * w, L, L, False))[0]
-                nodes[nd] = self.extend(c, u, x, w)
+                end = self.extend(c, u, x, w)
+                step = float(np.linalg.norm(end - net.nodes[nd]))
+                stub = arc_length(net.pieces[i])[-1] < self.r
+                if stub and step > self.r:  # fresh cornice 82024: 0.23 off a stub
+                    end = net.nodes[nd] + (self.r / step) * (end - net.nodes[nd])
+                nodes[nd] = end
                 free[nd] = (nodes[nd], u, i, side)
             else:
                 nodes[nd] = _meet([ln[0] for ln in inc], [ln[1] for ln in inc], nodes[nd],
