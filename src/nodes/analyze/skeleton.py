@@ -219,7 +219,6 @@ def cloud_skeleton(x: np.ndarray, tree: cKDTree, radius: float, k_fit: int) -> C
             dl, pl = dijkstra(g, directed=False, indices=int(leaf), return_predecessors=True)
             tgt = min(on_main, key=lambda v: dl[v])
             paths.append(c[_path(pl, int(leaf), tgt)])
-    edges = np.array([(c[i], c[j]) for i, a in enumerate(adj) for j in a if j > i]
-                     ).reshape(-1, 2, x.shape[1])
+    edges = c[ends].reshape(-1, 2, x.shape[1])  # every forest edge (i < j), in adj's order
     return CloudSkeleton(tuple(paths), edges, closed, junctions, len(leaves), len(loops),
                          int(np.sum(sizes * h >= 3 * r)), tree_len, h, gap)
