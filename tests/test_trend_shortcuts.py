@@ -18,9 +18,8 @@ from curveflow.nodes.methods.trend.directions import (
     _label_counts_sums,
     _merge_close,
 )
-from curveflow.nodes.methods.trend.regression import full_rank
+from curveflow.nodes.methods.trend.regression import clearly_full_rank, full_rank
 from curveflow.nodes.methods.trend.tolerances import _CORE, _EXTRA_SEP_COS
-from curveflow.nodes.methods.trend.tracer import clearly_full_rank
 
 
 def _projected_group(rng: np.random.Generator) -> np.ndarray:

@@ -9,11 +9,14 @@ A batch of k windows is a stack of M rows (point, window) with (k + 1,) row offs
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from curveflow.nodes.methods.trend.tolerances import _FIT_MIN, _QCOV
 
-__all__ = ["end_fit", "full_rank", "local_fits", "moments", "solve_moments"]
+__all__ = ["clearly_full_rank", "end_fit", "full_rank", "leading_full_rank", "local_fits",
+           "moments", "solve_moments"]
 
 _HANKEL = np.add.outer(np.arange(3), np.arange(3))  # G[i, j] = Σ w·u^(i + j)
 _PAD = np.array([[0, 0, 1], [0, 0, 1], [1, 1, 1]], dtype=bool)  # a line's unused row/column
@@ -70,6 +73,38 @@ def full_rank(G: np.ndarray, rows: np.ndarray | int) -> np.ndarray:
     — points on ≤ p distinct parameters — come near either bound)."""
     ev = np.linalg.eigvalsh(G)
     return ev[:, 0] > np.maximum(rows, G.shape[-1]) * np.finfo(float).eps * ev[:, -1]
+
+
+_SURE = 1e-8  # det G ≥ _SURE·(tr G)^p proves full rank (see clearly_full_rank)
+
+
+def clearly_full_rank(g: list[list[float]], p: int, rows: int) -> bool:
+    """A sufficient condition of :func:`full_rank` for the leading p × p block (p = 2, 3)
+    of a normal matrix G = Σ a·aᵀ (symmetric positive semi-definite, given as nested
+    lists), in plain arithmetic; False means undecided.
+
+    det G = Π λᵢ ≤ λ_min·λ_max^(p−1) and λ_max ≤ tr G, so det G ≥ c·(tr G)^p gives
+    λ_min ≥ c·λ_max. With c = 1e-8 that is ≥ 10³ × above full_rank's bound
+    max(rows, p)·ε·λ_max while rows ≤ 4·10⁴ (checked), and far beyond the rounding of
+    the determinant (≈ 20·ε·(tr G)^p) and of the eigenvalues (≈ p·ε·λ_max): where this
+    holds, full_rank holds."""
+    if rows * np.finfo(float).eps * 1e3 > _SURE:
+        return False
+    if p == 2:
+        tr = g[0][0] + g[1][1]
+        det = g[0][0] * g[1][1] - g[0][1] * g[1][0]
+    else:
+        tr = g[0][0] + g[1][1] + g[2][2]
+        det = (g[0][0] * (g[1][1] * g[2][2] - g[1][2] * g[2][1])
+               - g[0][1] * (g[1][0] * g[2][2] - g[1][2] * g[2][0])
+               + g[0][2] * (g[1][0] * g[2][1] - g[1][1] * g[2][0]))
+    return math.isfinite(tr) and math.isfinite(det) and det >= _SURE * tr ** p
+
+
+def leading_full_rank(G: np.ndarray, g: list[list[float]], p: int, rows: int) -> bool:
+    """:func:`full_rank` of G's leading p × p block, by :func:`clearly_full_rank` first
+    (``g``: G as nested lists) and ``np.linalg.eigvalsh`` only where that is undecided."""
+    return clearly_full_rank(g, p, rows) or bool(full_rank(G[None, :p, :p], rows)[0])
 
 
 def solve_moments(sums: np.ndarray, quad: np.ndarray, rows: np.ndarray

@@ -10,7 +10,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from curveflow.nodes.methods.trend.directions import group_trends, trend_directions
-from curveflow.nodes.methods.trend.regression import full_rank
+from curveflow.nodes.methods.trend.regression import leading_full_rank
 from curveflow.nodes.methods.trend.tolerances import (
     _AHEAD,
     _AHEAD_COUNT,
@@ -29,7 +29,7 @@ from curveflow.nodes.methods.trend.tolerances import (
     _SPARSE_N,
 )
 
-__all__ = ["Tracer", "clearly_full_rank", "lateral_fit"]
+__all__ = ["Tracer", "lateral_fit"]
 
 _CONE_COS = math.cos(math.radians(50.0))  # a step centres on the points within 50° of fwd/bwd
 
@@ -56,10 +56,10 @@ def lateral_fit(x: np.ndarray, q: np.ndarray, h: np.ndarray, radius: float) -> n
     G, b = V @ V.T, V @ lat  # Σtⁱ⁺ʲ and Σtⁱ·lat
     a = None
     g = G.tolist()
-    if len(x) >= 8 and ts.min() < -0.4 and ts.max() > 0.4 and _full_rank(G, g, 3, len(x)):
+    if len(x) >= 8 and ts.min() < -0.4 and ts.max() > 0.4 and leading_full_rank(G, g, 3, len(x)):
         a = np.linalg.solve(G, b)[0]
     if a is None:
-        if _full_rank(G, g, 2, len(x)):
+        if leading_full_rank(G, g, 2, len(x)):
             a = np.linalg.solve(G[:2, :2], b[:2])[0]
         else:
             a = np.linalg.lstsq(V[:2].T, lat, rcond=None)[0][0]
@@ -67,38 +67,6 @@ def lateral_fit(x: np.ndarray, q: np.ndarray, h: np.ndarray, radius: float) -> n
     if not (math.isfinite(aa) and math.sqrt(aa) <= radius):
         a = lat.mean(axis=0)
     return q + a
-
-
-_SURE = 1e-8  # det G ≥ _SURE·(tr G)^p proves full rank (see clearly_full_rank)
-
-
-def clearly_full_rank(g: list[list[float]], p: int, rows: int) -> bool:
-    """A sufficient condition of :func:`full_rank` for the leading p × p block (p = 2, 3)
-    of a normal matrix G = Σ a·aᵀ (symmetric positive semi-definite, given as nested
-    lists), in plain arithmetic; False means undecided.
-
-    det G = Π λᵢ ≤ λ_min·λ_max^(p−1) and λ_max ≤ tr G, so det G ≥ c·(tr G)^p gives
-    λ_min ≥ c·λ_max. With c = 1e-8 that is ≥ 10³ × above full_rank's bound
-    max(rows, p)·ε·λ_max while rows ≤ 4·10⁴ (checked), and far beyond the rounding of
-    the determinant (≈ 20·ε·(tr G)^p) and of the eigenvalues (≈ p·ε·λ_max): where this
-    holds, full_rank holds."""
-    if rows * np.finfo(float).eps * 1e3 > _SURE:
-        return False
-    if p == 2:
-        tr = g[0][0] + g[1][1]
-        det = g[0][0] * g[1][1] - g[0][1] * g[1][0]
-    else:
-        tr = g[0][0] + g[1][1] + g[2][2]
-        det = (g[0][0] * (g[1][1] * g[2][2] - g[1][2] * g[2][1])
-               - g[0][1] * (g[1][0] * g[2][2] - g[1][2] * g[2][0])
-               + g[0][2] * (g[1][0] * g[2][1] - g[1][1] * g[2][0]))
-    return math.isfinite(tr) and math.isfinite(det) and det >= _SURE * tr ** p
-
-
-def _full_rank(G: np.ndarray, g: list[list[float]], p: int, rows: int) -> bool:
-    """:func:`full_rank` of G's leading p × p block, by :func:`clearly_full_rank` first
-    (``g``: G as nested lists) and ``np.linalg.eigvalsh`` only where that is undecided."""
-    return clearly_full_rank(g, p, rows) or bool(full_rank(G[None, :p, :p], rows)[0])
 
 
 class Tracer:
