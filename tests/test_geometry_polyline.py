@@ -16,6 +16,8 @@ from curveflow.nodes.geometry import (
     corner_indices,
     corner_pieces,
     end_line,
+    end_stretch,
+    fit_end_line,
     fit_line,
     length,
     line_coordinates,
@@ -191,6 +193,23 @@ def test_end_line_points_outwards():
     np.testing.assert_allclose(u, [-1.0, 0.0])
     assert 0.0 < g[0] < 0.5
     assert end_line(line[:2], 0.0, 0.5) is None
+
+
+def test_end_stretch_takes_the_arc_window_without_the_end_vertex_then_falls_back():
+    line = np.column_stack([[0.0, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6], np.zeros(7)])
+    np.testing.assert_array_equal(end_stretch(line, 0.0, 0.35), [1, 2, 3])
+    np.testing.assert_array_equal(end_stretch(line, 0.15, 0.45), [2, 3, 4])
+    sparse = np.column_stack([[0.0, 0.1, 0.2, 0.6, 2.0], np.zeros(5)])
+    # one vertex in [0.5, 1]: those within (0, 1] instead; none within (0, 0.05]: 1, 2
+    np.testing.assert_array_equal(end_stretch(sparse, 0.5, 1.0), [1, 2, 3])
+    np.testing.assert_array_equal(end_stretch(sparse, 0.01, 0.05), [1, 2])
+
+
+def test_fit_end_line_points_towards_the_first_vertex_from_any_stretch():
+    line = np.column_stack([np.linspace(1, 0, 11), np.zeros(11)])  # first vertex at x = 1
+    g, u = fit_end_line(line, np.array([5, 6, 7]))
+    np.testing.assert_allclose(u, [1.0, 0.0])
+    np.testing.assert_allclose(g, [0.4, 0.0])
 
 
 def test_corners_and_pieces():

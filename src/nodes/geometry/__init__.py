@@ -19,6 +19,8 @@ from curveflow.nodes.geometry.checks import as_coords, check_coords
 from curveflow.nodes.geometry.corners import corner_indices, corner_pieces
 from curveflow.nodes.geometry.lines import (
     end_line,
+    end_stretch,
+    fit_end_line,
     fit_line,
     line_coordinates,
     line_normal_equations,
@@ -67,6 +69,8 @@ __all__ = [
     "curve_scale",
     "elongation",
     "end_line",
+    "end_stretch",
+    "fit_end_line",
     "fit_line",
     "length",
     "line_coordinates",

@@ -14,7 +14,8 @@ import numpy as np
 
 from curveflow.nodes.geometry.polyline import arc_length
 
-__all__ = ["end_line", "fit_line", "line_coordinates", "line_normal_equations", "meet_lines"]
+__all__ = ["end_line", "end_stretch", "fit_end_line", "fit_line", "line_coordinates",
+           "line_normal_equations", "meet_lines"]
 
 
 def fit_line(pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -37,27 +38,36 @@ def line_coordinates(x: np.ndarray, g: np.ndarray, t: np.ndarray
     return s, rel - s[..., None] * t
 
 
-def end_line(line: np.ndarray, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray] | None:
-    """The line fitted to an open polyline's first end: (centroid g, unit direction u).
-
-    Fitted (principal axis) to the vertices whose arc distance from the first vertex is
-    in [lo, hi] and > 0 (the end vertex itself is left out: free ends tend to hook);
-    with fewer than two there, those within (0, hi], else the second and third vertex.
-    u points out of the polyline, from its interior towards the first vertex. None for
-    a polyline of fewer than three vertices.
+def end_stretch(line: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """Indices of the vertices of an open polyline ``line`` (m, d) that its first end's
+    line is fitted to: those whose arc distance from the first vertex is in [lo, hi]
+    and > 0 (the end vertex itself is left out: free ends tend to hook); with fewer than
+    two there, those within (0, hi], else the second and third vertex (fewer when m < 3).
     """
-    y = np.asarray(line, dtype=np.float64)
-    a = arc_length(y)
+    a = arc_length(np.asarray(line, dtype=np.float64))
     sel = (a >= lo) & (a <= hi) & (a > 0)
     if sel.sum() < 2:
         sel = (a > 0) & (a <= hi)
         if sel.sum() < 2:
             sel[1:3] = True
-    seg = y[sel]
-    if len(seg) < 2:
-        return None
-    g, u = fit_line(seg)
-    return g, (u if u @ (y[0] - g) >= 0 else -u)
+    return np.flatnonzero(sel)
+
+
+def fit_end_line(line: np.ndarray, stretch: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The principal-axis line of the vertices ``line[stretch]`` (at least two), as
+    (centroid g, unit direction u) with u pointing out of the polyline, from its
+    interior towards its first vertex ``line[0]``."""
+    g, u = fit_line(line[stretch])
+    return g, (u if u @ (line[0] - g) >= 0 else -u)
+
+
+def end_line(line: np.ndarray, lo: float, hi: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """The line fitted to an open polyline's first end: :func:`fit_end_line` over its
+    :func:`end_stretch` ``(lo, hi)``; None for a polyline of fewer than three vertices.
+    """
+    y = np.asarray(line, dtype=np.float64)
+    stretch = end_stretch(y, lo, hi)
+    return fit_end_line(y, stretch) if len(stretch) >= 2 else None
 
 
 def line_normal_equations(points: Sequence[np.ndarray], dirs: Sequence[np.ndarray], dim: int,

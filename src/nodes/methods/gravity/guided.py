@@ -18,7 +18,8 @@ from curveflow.nodes.geometry import (
     as_coords,
     corner_pieces,
     end_line,
-    fit_line,
+    end_stretch,
+    fit_end_line,
     meet_lines,
     points_at,
     tangents,
@@ -87,10 +88,10 @@ def _joints(pieces: list[_Piece], lines: list[np.ndarray], closed: list[bool],
 
 def _joint_stretches(pieces: list[np.ndarray], groups: list[list[tuple[int, int]]],
                      r: float) -> list[list[np.ndarray]]:
-    """Per joint and incident (piece, side): the indices, counted from that end, of the
-    vertices whose arc distance from the joint is in [0.5 r, 2 r] on ``pieces`` (the
-    guide; the second and third vertex when fewer lie there): the stretch the joint's
-    end line is fitted to on every pass.
+    """Per joint and incident (piece, side): the :func:`~curveflow.nodes.geometry.
+    end_stretch` of arc distances [0.5 r, 2 r] from the joint on ``pieces`` (the guide),
+    as indices counted from that end: the stretch the joint's end line is fitted to on
+    every pass.
 
     Chosen once, on the guide, not on each pass's moved polyline: measured from the
     moved joint, the stretch followed the joint, and a joint that moved out past a
@@ -99,15 +100,8 @@ def _joint_stretches(pieces: list[np.ndarray], groups: list[list[tuple[int, int]
     cloud: the guide's 65° corner, 9.5 mm from the true one, went to 5, 13 and 20 mm
     over the 3 passes, the chain's d% / coverage 88.8 / 90.4; chosen once 5, 7 and 6 mm,
     91.0 / 91.2; 12 fresh angular clouds 2D 88.6 → 89.6, 3D 90.6 → 91.2, none worse)."""
-    out = []
-    for grp in groups:
-        idx = []
-        for i, s in grp:
-            a = arc_length(pieces[i] if s == 0 else pieces[i][::-1])
-            k = np.flatnonzero((a >= 0.5 * r) & (a <= 2.0 * r) & (a > 0))
-            idx.append(k if len(k) >= 2 else np.arange(1, min(3, len(a))))
-        out.append(idx)
-    return out
+    return [[end_stretch(pieces[i] if s == 0 else pieces[i][::-1], 0.5 * r, 2.0 * r)
+             for i, s in grp] for grp in groups]
 
 
 def _feet(x: np.ndarray, pieces: list[np.ndarray], closed: list[bool], step: float
@@ -340,8 +334,7 @@ def gravity_guided(
             for (i, s), k in zip(grp, stretch):
                 y = new[i] if s == 0 else new[i][::-1]
                 if len(k) >= 2:
-                    g, t = fit_line(y[k])
-                    fits.append((g, t if t @ (y[0] - g) >= 0 else -t))
+                    fits.append(fit_end_line(y, k))
             at = old[grp[0][0]][grp[0][1]]
             # where the end lines meet, held at the old joint (weight ε) along directions
             # they leave free (parallel lines); a jump of more than r is refused
