@@ -1031,9 +1031,10 @@ def edits_held(page: Any) -> Iterator[None]:
     """The page's graph edits (PUT /api/graph) held back until the block ends, so what
     the page shows inside it is what it shows before the server has been told."""
     held: list[Any] = []
+    releasing = False
 
     def hold(route: Any) -> None:
-        if route.request.method == "PUT":
+        if route.request.method == "PUT" and not releasing:
             held.append(route)
         else:
             route.continue_()
@@ -1045,9 +1046,13 @@ def edits_held(page: Any) -> Iterator[None]:
     try:
         yield
     finally:
-        page.unroute(is_graph, hold)
+        # the held requests go on while the handler is still routed (a PUT that comes
+        # meanwhile goes straight on), not after the unroute has turned the interception
+        # off under them: Playwright once reported such a route "already handled"
+        releasing = True
         for route in held:
             route.continue_()
+        page.unroute(is_graph, hold)
 
 
 def press_and_read(target: Any, key: str, ctrl: bool = False, shift: bool = False,
