@@ -2,7 +2,9 @@
 sphere clusters from sorted polar angles (the dense angle-matrix labelling), the label
 counts and sums in one ``np.bincount`` (``np.add.at``), the trend merge without a close
 pair (the general merge), the norms without ``np.linalg.norm``'s call overhead, and the
-lateral fit's determinant rank test (never full rank where ``full_rank`` says not)."""
+lateral fit's determinant rank test (never full rank where ``full_rank`` says not), and
+the auto radius' balls as flat arrays (``query_ball_point``'s sorted lists, joined) and
+their moments from the lower triangle of x·xᵀ (the full outer products)."""
 
 from __future__ import annotations
 
@@ -10,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from curveflow.nodes.methods.trend.directions import (
     _components,
@@ -19,6 +22,7 @@ from curveflow.nodes.methods.trend.directions import (
     _merge_close,
 )
 from curveflow.nodes.methods.trend.regression import clearly_full_rank, full_rank
+from curveflow.nodes.methods.trend.skeleton import ball_covariances, ball_rows
 from curveflow.nodes.methods.trend.tolerances import _CORE, _EXTRA_SEP_COS
 
 
@@ -125,3 +129,47 @@ def test_clearly_full_rank_implies_full_rank(p):
             decided += k % 2 == 0 and n >= 8
             assert full_rank(G[None, :p, :p], n)[0]
     assert decided > 0.9 * ordinary
+
+
+def _joined_lists(tree: cKDTree, probe: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:
+    lists = tree.query_ball_point(probe, r)
+    return (np.array([len(li) for li in lists], dtype=np.int64),
+            np.array([i for li in lists for i in li], dtype=np.int64))
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_ball_rows_are_the_sorted_ball_lists_joined(d):
+    """Random clouds with duplicate rows, and lattices whose points lie exactly at the
+    radius (the ≤ r boundary), on trees of several leaf sizes."""
+    rng = np.random.default_rng(40 + d)
+    side = 9 if d == 2 else 5
+    lattice = np.stack(np.meshgrid(*[np.arange(side) * 0.1] * d), -1).reshape(-1, d)
+    for k in range(60):
+        if k % 2:
+            x, radii = lattice, (0.1, 0.2, math.sqrt(0.02), 0.3)
+        else:
+            x = rng.normal(size=(int(rng.integers(5, 800)), d)) * rng.uniform(0.01, 10)
+            radii = tuple(float(np.ptp(x)) * rng.uniform(0.01, 0.5, 3))
+        x = np.vstack([x, x[rng.integers(0, len(x), 7)]])
+        tree = cKDTree(x, leafsize=int(rng.choice([1, 4, 16, 64])))
+        probe = x[rng.choice(len(x), min(len(x), 100), replace=False)]
+        for r in radii:
+            got = ball_rows(cKDTree(probe), tree, r)
+            ref = _joined_lists(tree, probe, r)
+            assert np.array_equal(got[0], ref[0]) and np.array_equal(got[1], ref[1])
+            assert got[1].dtype == np.int64
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_ball_covariances_from_the_lower_triangle(d):
+    """The covariances as the full outer products x·xᵀ summed by ball."""
+    rng = np.random.default_rng(50 + d)
+    for _ in range(200):
+        lens = rng.integers(1, 300, int(rng.integers(1, 40)))
+        x = rng.normal(size=(int(lens.sum()), d)) * rng.uniform(1e-3, 1e3) + rng.normal(0, 10, d)
+        starts = np.concatenate([[0], np.cumsum(lens)[:-1]])
+        n = lens[:, None]
+        mean = np.add.reduceat(x, starts, axis=0) / n
+        s2 = np.add.reduceat(x[:, :, None] * x[:, None, :], starts, axis=0) / n[:, :, None]
+        assert np.array_equal(ball_covariances(x, lens), s2 - mean[:, :, None] * mean[:, None, :])
+

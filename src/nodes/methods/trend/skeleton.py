@@ -4,7 +4,6 @@ refinement and bridging in order) and its result, :class:`TrendResult`.
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -22,7 +21,7 @@ from curveflow.nodes.methods.trend.refinement import refine
 from curveflow.nodes.methods.trend.tolerances import _MIN_POINTS, _SEED_COUNT
 from curveflow.nodes.methods.trend.tracer import Tracer
 
-__all__ = ["TrendResult", "trend_skeleton"]
+__all__ = ["TrendResult", "ball_covariances", "ball_rows", "trend_skeleton"]
 
 
 @dataclass(frozen=True)
@@ -88,6 +87,32 @@ class TrendResult:
         return np.vstack(parts)
 
 
+def ball_rows(probe_tree: cKDTree, tree: cKDTree, r: float) -> tuple[np.ndarray, np.ndarray]:
+    """The balls of radius r around the points of ``probe_tree`` in ``tree``, as flat
+    arrays: (k,) int64 ball sizes and (Σ sizes,) int64 point indices, ball after ball,
+    each ball's indices ascending — ``tree.query_ball_point(probes, r)``'s sorted lists
+    joined, without building them as Python lists (from the pairs ‖p − x‖ ≤ r that
+    ``sparse_distance_matrix`` finds in C, ordered by (probe, point))."""
+    pairs = probe_tree.sparse_distance_matrix(tree, r, output_type="ndarray")
+    i, j = pairs["i"], pairs["j"]
+    return np.bincount(i, minlength=probe_tree.n), np.sort(i * tree.n + j) % tree.n
+
+
+def ball_covariances(x: np.ndarray, lens: np.ndarray) -> np.ndarray:
+    """(k, d, d) covariances Σx·xᵀ/n − x̄·x̄ᵀ of k balls stacked in x (M, d), ball j the
+    next ``lens[j]`` (> 0) rows, each sum added in row order; Σx·xᵀ from its lower
+    triangle, one product per pair of coordinates a ≥ b."""
+    d = x.shape[1]
+    a, b = np.tril_indices(d)
+    starts = np.concatenate([[0], np.cumsum(lens)[:-1]])
+    m = np.add.reduceat(np.concatenate([x, x[:, a] * x[:, b]], axis=1), starts,
+                        axis=0) / lens[:, None]  # Σx/n and Σx_a·x_b/n per ball
+    mean = m[:, :d]
+    s2 = np.empty((len(m), d, d))
+    s2[:, a, b] = s2[:, b, a] = m[:, d:]
+    return s2 - mean[:, :, None] * mean[:, None, :]
+
+
 def _auto_radius(pts: np.ndarray, tree: cKDTree, r0: float, thickness_factor: float,
                  rng: np.random.Generator, n_probe: int = 256, iters: int = 10) -> float:
     """Grow r from r0 until it spans ``thickness_factor`` × the cloud's thickness.
@@ -100,21 +125,14 @@ def _auto_radius(pts: np.ndarray, tree: cKDTree, r0: float, thickness_factor: fl
     """
     d = pts.shape[1]
     probe = pts[rng.choice(len(pts), min(n_probe, len(pts)), replace=False)]
+    probe_tree = cKDTree(probe)
     r = r0
     for _ in range(iters):
-        lists = tree.query_ball_point(probe, r, workers=query_workers(len(probe)))
-        lens = np.fromiter((len(li) for li in lists), dtype=np.int64, count=len(lists))
+        lens, idx = ball_rows(probe_tree, tree, r)
         ok = lens >= d + 2
         if ok.sum() < 3:
             return r
-        idx = np.fromiter(itertools.chain.from_iterable(itertools.compress(lists, ok)),
-                          dtype=np.int64, count=int(lens[ok].sum()))  # the lists, joined
-        starts = np.concatenate([[0], np.cumsum(lens[ok])[:-1]])
-        x = pts[idx]
-        n = lens[ok][:, None]
-        mean = np.add.reduceat(x, starts, axis=0) / n
-        s2 = np.add.reduceat(x[:, :, None] * x[:, None, :], starts, axis=0) / n[:, :, None]
-        cov = s2 - mean[:, :, None] * mean[:, None, :]
+        cov = ball_covariances(pts[idx[np.repeat(ok, lens)]], lens[ok])
         ev = np.linalg.eigvalsh(cov)[:, : d - 1]
         sig = float(np.median(np.sqrt(np.maximum(ev.mean(axis=1), 0.0))))
         r_new = max(r0, thickness_factor * sig)
