@@ -1,10 +1,11 @@
-"""The tracer's shortcuts against the plain computations they replace, bitwise: the 2D
+"""Trend's shortcuts against the plain computations they replace, bitwise: the 2D
 sphere clusters from sorted polar angles (the dense angle-matrix labelling), the label
 counts and sums in one ``np.bincount`` (``np.add.at``), the trend merge without a close
 pair (the general merge), the norms without ``np.linalg.norm``'s call overhead, and the
 lateral fit's determinant rank test (never full rank where ``full_rank`` says not), and
 the auto radius' balls as flat arrays (``query_ball_point``'s sorted lists, joined) and
-their moments from the lower triangle of x·xᵀ (the full outer products)."""
+their moments from the lower triangle of x·xᵀ (the full outer products), and the
+refinement's points of one open window (the general runs of many windows)."""
 
 from __future__ import annotations
 
@@ -21,6 +22,7 @@ from curveflow.nodes.methods.trend.directions import (
     _label_counts_sums,
     _merge_close,
 )
+from curveflow.nodes.methods.trend.refinement import _CAP, _Refiner, _take_runs, _window_runs
 from curveflow.nodes.methods.trend.regression import clearly_full_rank, full_rank
 from curveflow.nodes.methods.trend.skeleton import ball_covariances, ball_rows
 from curveflow.nodes.methods.trend.tolerances import _CORE, _EXTRA_SEP_COS
@@ -173,3 +175,23 @@ def test_ball_covariances_from_the_lower_triangle(d):
         s2 = np.add.reduceat(x[:, :, None] * x[:, None, :], starts, axis=0) / n[:, :, None]
         assert np.array_equal(ball_covariances(x, lens), s2 - mean[:, :, None] * mean[:, None, :])
 
+
+def test_points_of_one_open_window_are_the_general_runs():
+    rng = np.random.default_rng(60)
+    for k in range(300):
+        n = int(rng.integers(0, 3 * _CAP)) if k % 3 == 0 else int(rng.integers(0, 200))
+        L = float(rng.uniform(0.1, 10))
+        s = np.sort(rng.uniform(0, L, n))
+        if n and k % 4 == 0:
+            s[: n // 3] = 0.0  # ties at the window edges
+        x = rng.normal(size=(n + 5, 2))
+        idx = rng.permutation(n + 5)[:n]
+        ref = _Refiner.__new__(_Refiner)
+        ref.x = x
+        lo, hi = sorted(rng.uniform(-0.2 * L, 1.2 * L, 2))
+        if k % 5 == 0:
+            lo, hi = hi, lo  # an empty window
+        got = ref.points(s, idx, lo, hi)
+        rows, arcs, _ = _take_runs(s, *_window_runs(s, np.array([lo]), np.array([hi]), L,
+                                                     False))
+        assert np.array_equal(got[0], x[idx[rows]]) and np.array_equal(got[1], arcs)

@@ -240,14 +240,16 @@ class _Refiner:
             w[bend] = np.maximum(0.5 * self.r, w[bend] * self.amax / turn[bend])
         return w
 
-    def points(self, s: np.ndarray, idx: np.ndarray, lo: float, hi: float, length: float,
-               cyclic: bool) -> tuple[np.ndarray, np.ndarray]:
-        """Cloud points of a piece whose arc lies in [lo, hi] (wrapped when cyclic) and
-        their arcs (shifted by ∓length where wrapped, so they lie in [lo, hi]):
-        (m, d) and (m,)."""
-        runs = _window_runs(s, np.array([lo]), np.array([hi]), length, cyclic)
-        rows, arcs, _ = _take_runs(s, *runs)
-        return self.x[idx[rows]], arcs
+    def points(self, s: np.ndarray, idx: np.ndarray, lo: float, hi: float
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """Cloud points of an open piece whose arc lies in [lo, hi] and their arcs: (m, d)
+        and (m,); at most ``_CAP`` of them, thinned as :func:`_take_runs` thins a window
+        (one window of :func:`_window_runs` without its wrapped runs, in a few calls)."""
+        i0 = int(np.searchsorted(s, lo))
+        rows = np.arange(i0, max(i0, int(np.searchsorted(s, hi, side="right"))))
+        if len(rows) > _CAP:
+            rows = rows[np.linspace(0, len(rows) - 1, _CAP).astype(np.int64)]
+        return self.x[idx[rows]], s[rows]
 
     # -- one pass
     def fit_piece(self, P: np.ndarray, s: np.ndarray, idx: np.ndarray,
@@ -289,10 +291,10 @@ class _Refiner:
         L = arc[-1]
         span = min(skip + (min(1.5 * w, _END_SPAN * self.r) if skip > 0 else 1.5 * w), L)
         if side == 0:
-            x, xa = self.points(s, idx, skip, span, L, False)
+            x, xa = self.points(s, idx, skip, span)
             q, far = P[0], points_at(P, span, arc)[0]
         else:
-            x, xa = self.points(s, idx, L - span, L - skip, L, False)
+            x, xa = self.points(s, idx, L - span, L - skip)
             xa = L - xa
             q, far = P[-1], points_at(P, L - span, arc)[0]
         h = q - far
@@ -391,8 +393,8 @@ class _Refiner:
                 s, idx = asg[i]
                 L = arc_length(new[i])[-1]
                 w = widths[i][0 if side == 0 else -1]
-                x = (self.points(s, idx, 0.0, 2 * w, L, False) if side == 0 else
-                     self.points(s, idx, L - 2 * w, L, L, False))[0]
+                x = (self.points(s, idx, 0.0, 2 * w) if side == 0 else
+                     self.points(s, idx, L - 2 * w, L))[0]
                 end = self.extend(c, u, x, w)
                 step = float(np.linalg.norm(end - net.nodes[nd]))
                 stub = arc_length(net.pieces[i])[-1] < self.r
