@@ -113,6 +113,27 @@ def test_noise_estimate_matches_synthetic_sigma() -> None:
     assert 0.7 * SIGMA < estimate_noise(pts.xyz) < 1.3 * SIGMA
 
 
+@pytest.mark.xfail(strict=True, reason=(
+    "a known defect, measured 2026-12-17: σ̂ = median(block RSS)/median(χ²) over blocks of "
+    "20 consecutive points breaks down once more than half the blocks hold an outlier, "
+    "(1 − p)²⁰ < 0.5, i.e. above 3.4 % of spike outliers; at 6 % the D-shaped pier "
+    "(σ = 0.008, seed 82756) measured σ̂ = 0.129 and the rounded rectangle (σ = 0.004, "
+    "seed 82758) 0.147, and fit.primitives alone then scored d% −273 and −315 (97.0 and "
+    "94.4 given σ̂ with the KD-isolated points left out); the arch bench's 3 % is just "
+    "under the breakdown. Needs a robust block fit (trimmed refit) in estimate_noise"))
+def test_noise_estimate_of_an_ordered_section_with_6_percent_spikes() -> None:
+    rng = np.random.default_rng(82790)
+    for sigma in (0.004, 0.008):
+        t = np.sort(rng.uniform(0.0, 2 * np.pi, 800))
+        xy = np.column_stack([np.cos(t), 0.6 * np.sin(t)])
+        normal = np.column_stack([0.6 * np.cos(t), np.sin(t)])
+        xy += (sigma * rng.standard_normal(len(t)) / np.linalg.norm(normal, axis=1)
+               )[:, None] * normal
+        spikes = rng.choice(len(t), 48, replace=False)  # 6 %, uniform over the box
+        xy[spikes] = rng.uniform([-1.1, -0.7], [1.1, 0.7], (48, 2))
+        assert 0.7 * sigma < estimate_noise(xy) < 1.3 * sigma, sigma
+
+
 def test_tolerance_bounds_the_deviation_with_few_control_points() -> None:
     pts, _ = synth_cloud("open", dim=2, n=2000, noise=0.0, ordered=True, seed=0)
     default = fit_bspline(pts.xyz, smoothing="lsq")

@@ -669,7 +669,37 @@ class _Search:
                             f"piece {k + 1} ({spec.kinds[k]}) dropped", force)
             if new is not None:
                 return new, True
+        if force:
+            return self._drop_pointless(cur)
         return cur, False
+
+    def _drop_pointless(self, cur: ChainFit) -> tuple[ChainFit, bool]:
+        """An implausible chain that no single drop mends: drop at once every piece
+        nearest to fewer than MIN_POINTS of the points, an open chain's end pieces
+        excepted (the pieces the chain drew there loop off where no points hold them);
+        their neighbours meet at corners (a closed chain restarts after the first piece
+        dropped, its seam a corner there). Kept when that is plausible.
+
+        Measured: an ogee at σ = 0.5 % of the span with 3 % outliers (seed 82537): the
+        first chain's three pieces at a shoulder kept 0, 0 and 1 of the points within
+        4σ̂ and looped 0.45 of the span out over no points; each single drop left the
+        other two looping, so the search stopped there (d% −897)."""
+        spec = cur.spec
+        n = len(spec.kinds)
+        own = np.bincount(_assignment(cur, self.pts), minlength=n)
+        droppable = range(n) if spec.closed else range(1, n - 1)
+        gone = [k for k in droppable if own[k] < MIN_POINTS]
+        if not gone or n - len(gone) < 2:
+            return cur, False
+        order = [(gone[0] + 1 + i) % n for i in range(n)] if spec.closed else range(n)
+        keep = [k for k in order if k not in gone]
+        pairs = zip(keep, keep[1:] + keep[:1] if spec.closed else keep[1:])
+        corners = [spec.joints[a] if b == (a + 1) % n else True for a, b in pairs]
+        new = self._try(cur, [spec.kinds[k] for k in keep], corners,
+                        [cur.pieces[k] for k in keep],
+                        f"pieces {', '.join(str(k + 1) for k in sorted(gone))} dropped, "
+                        f"fewer than {MIN_POINTS} points each", force=True)
+        return (new, True) if new is not None else (cur, False)
 
 
 def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
