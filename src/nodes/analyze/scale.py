@@ -97,8 +97,10 @@ def cloud_scale(x: np.ndarray, rng: np.random.Generator) -> CloudScale:
     kstar = int(found.k) + 1  # type: ignore[arg-type]
     px = x[found.pool]
     kfit = int(min(kstar, len(px) - 1))
-    q = px[rng.choice(len(px), min(_SAMPLES, len(px)), replace=False)]
-    dist, nn = cKDTree(px).query(q, k=kfit, workers=query_workers(len(q), kfit))
+    q = rng.choice(len(px), min(_SAMPLES, len(px)), replace=False)
+    # the search's last query holds these groups when q are among its centres (all of
+    # them when the pool is no larger than the sample)
+    dist, nn = found.neighbours.of(q, kfit)  # type: ignore[union-attr]
     rss, _ = quadratic_scatter(px[nn])
     return CloudScale(**base, k_curve=kstar, k_fit=kfit, noise=scatter_sigma(rss, kfit, d),
                       radius=float(found.radius),  # type: ignore[arg-type]

@@ -7,13 +7,16 @@ d ∈ {2, 3}, in cloud units.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy.spatial import cKDTree
 
 from curveflow.graph.errors import InputError
 from curveflow.nodes.geometry.checks import as_coords
 
-__all__ = ["PARALLEL_WORK", "ball_count", "query_workers", "resolution", "spaced_subset"]
+__all__ = ["PARALLEL_WORK", "KnnQuery", "ball_count", "query_workers", "resolution",
+           "spaced_subset"]
 
 PARALLEL_WORK = 24_000  # query points × neighbours from which a KD-tree query is threaded
 
@@ -29,6 +32,44 @@ def query_workers(queries: int, k: int = 8) -> int:
     and a 400-point section makes ~50 such queries.
     """
     return -1 if queries * k >= PARALLEL_WORK else 1
+
+
+@dataclass(frozen=True)
+class KnnQuery:
+    """One k-nearest-neighbour query of a KD-tree, kept to answer later queries of the
+    same points for as many neighbours or fewer without searching again.
+
+    tree : the KD-tree, over a pool of m points.
+    centres : (s,) int indices of the pool points queried.
+    dist, idx : (s, K) float64 distances and int pool indices of each centre's K
+        nearest pool points (itself among them), nearest first.
+    """
+
+    tree: cKDTree
+    centres: np.ndarray
+    dist: np.ndarray
+    idx: np.ndarray
+
+    def of(self, points: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """(c, k) distances and pool indices of the k ≥ 2 nearest pool points of the pool
+        points ``points`` (c,), as ``tree.query(pool[points], k)`` gives them: the first
+        k columns of the rows kept (a search for fewer neighbours finds the same ones,
+        up to ties at the k-th distance, as every prefix of a larger query), the other
+        points searched."""
+        row = np.full(self.tree.n, -1)
+        row[self.centres] = np.arange(len(self.centres))
+        r = row[points]
+        hit = (r >= 0) & (k <= self.idx.shape[1])
+        if hit.all():
+            return self.dist[r, :k], self.idx[r, :k]
+        dist = np.empty((len(r), k))
+        idx = np.empty((len(r), k), self.idx.dtype)
+        if hit.any():
+            dist[hit], idx[hit] = self.dist[r[hit], :k], self.idx[r[hit], :k]
+        miss = points[~hit]
+        dist[~hit], idx[~hit] = self.tree.query(self.tree.data[miss], k=k,
+                                                workers=query_workers(len(miss), k))
+        return dist, idx
 
 
 def resolution(xyz: np.ndarray, sample: int | None = None, seed: int = 0,

@@ -17,10 +17,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from curveflow.nodes.geometry.neighbourhood import query_workers
+from curveflow.nodes.geometry.neighbourhood import KnnQuery, query_workers
 
 __all__ = ["CANDIDATES", "CurveScale", "ScaleTrial", "curve_scale", "elongation", "pca",
-           "robust_spread"]
+           "robust_spread", "running_sums", "sorted_median"]
 
 CANDIDATES = (6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)  # neighbour counts tried
 _TRIM = 5.0  # robust spread: neighbours beyond 5 × the median distance from the axis out
@@ -30,54 +30,87 @@ _TRIM = 5.0  # robust spread: neighbours beyond 5 × the median distance from th
 _FIRST_QUERY = 32
 
 
-def pca(nb: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def pca(nb: np.ndarray, mean: np.ndarray | None = None
+        ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Batched PCA of neighbourhoods ``nb`` (q, k, d): means (q, d), eigenvalues (q, d)
     of the covariance (divided by k) in descending order, eigenvectors (q, d, d)
-    (column j ↔ eigenvalue j)."""
-    mu = nb.mean(axis=1)
+    (column j ↔ eigenvalue j). ``mean``: the means when the caller has them (exactly
+    ``nb.mean(axis=1)``, e.g. from :func:`running_sums`)."""
+    mu, _, w, v = _centred_pca(nb, mean)
+    return mu, w, v
+
+
+def _centred_pca(nb: np.ndarray, mean: np.ndarray | None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`pca`'s means, the centred groups nb − μ (q, k, d), eigenvalues, vectors."""
+    mu = nb.mean(axis=1) if mean is None else mean
     c = nb - mu[:, None, :]
     w, v = np.linalg.eigh(c.swapaxes(1, 2) @ c / nb.shape[1])
-    return mu, w[:, ::-1], v[:, :, ::-1]
+    return mu, c, w[:, ::-1], v[:, :, ::-1]
 
 
-def robust_spread(nb: np.ndarray) -> np.ndarray:
+def running_sums(groups: np.ndarray) -> np.ndarray:
+    """(q, k, d) → (q, k, d): ``[:, j]`` the sum of each group's first j + 1 points.
+
+    ``running_sums(g)[:, j] / (j + 1)`` is bitwise ``g[:, : j + 1].mean(axis=1)``: NumPy
+    adds along a middle axis one row after the other (no pairwise summation), as the
+    cumulative sum does; so the means of every prefix size cost one pass.
+    """
+    return np.cumsum(groups, axis=1)
+
+
+def sorted_median(a: np.ndarray) -> np.ndarray:
+    """``np.median(a, axis=-1)``, bitwise for NaN-free ``a`` (..., m), from one sort:
+    the middle value, or the mean of the two middle ones (NumPy sorts rows of floats
+    several times faster than ``np.median`` partitions them, and without its checks)."""
+    s = np.sort(a, axis=-1)
+    h = a.shape[-1] // 2
+    return s[..., h] if a.shape[-1] % 2 else (s[..., h - 1] + s[..., h]) / 2
+
+
+def robust_spread(nb: np.ndarray, mean: np.ndarray | None = None) -> np.ndarray:
     """Eigenvalues (q, d), descending, of neighbourhoods (q, k, d) without their
     stragglers: a first PCA gives each point's distance ρ from the principal line; the
     covariance is recomputed on the points with ρ ≤ 5 × the neighbourhood's median ρ
     (in the groups where that leaves some out; the others keep the first eigenvalues).
+    ``mean``: the groups' means when the caller has them (as :func:`pca`).
 
     A few scattered outliers in a neighbourhood (their ρ is large, and enters squared)
     would otherwise swamp λ₂ and hide an elongated band; a Gaussian band keeps all but
     ~10⁻³ of its points (a tighter cut made small clean neighbourhoods look elongated).
     """
-    mu, w, v = pca(nb)
+    _, c, w, v = _centred_pca(nb, mean)
     # ρ = |c − (c·v₁)v₁| = ‖(c·v₂, c·v₃)‖: the coordinates across the line in the
     # (orthonormal) eigenbasis, one batched product instead of building c − (c·v₁)v₁
     # (ρ only decides which points are kept: a last-bit difference from the other form
     # matters only to a point exactly at the cut)
-    across = (nb - mu[:, None, :]) @ v[:, :, 1:]
+    across = c @ v[:, :, 1:]
     rho = np.abs(across[:, :, 0]) if nb.shape[2] == 2 else \
         np.sqrt(np.add.reduce(across * across, axis=2))
-    keep = rho <= _TRIM * np.median(rho, axis=1, keepdims=True)
+    keep = rho <= _TRIM * sorted_median(rho)[:, None]
     cut = np.flatnonzero(~keep.all(axis=1))  # the groups with stragglers
     if not len(cut):  # nothing trimmed: the second covariance is the first
         return w
     kept = keep[cut].astype(float)
     cnt = kept.sum(axis=1)
-    mu2 = np.einsum("qk,qki->qi", kept, nb[cut]) / cnt[:, None]
-    c2 = (nb[cut] - mu2[:, None, :]) * np.sqrt(kept)[:, :, None]
+    g = nb[cut]
+    mu2 = np.einsum("qk,qki->qi", kept, g) / cnt[:, None]
+    c2 = (g - mu2[:, None, :]) * np.sqrt(kept)[:, :, None]
     w = w.copy()
     w[cut] = np.linalg.eigvalsh(c2.swapaxes(1, 2) @ c2 / cnt[:, None, None])[:, ::-1]
     return w
 
 
-def elongation(groups: np.ndarray, robust: bool = False) -> tuple[np.ndarray, np.ndarray]:
+def elongation(groups: np.ndarray, robust: bool = False, mean: np.ndarray | None = None
+               ) -> tuple[np.ndarray, np.ndarray]:
     """Per group (m, k, d): elongation √(λ₁/λ₂) and flatness √(λ₂/λ₃) (1 in 2D) of its
-    covariance eigenvalues λ₁ ≥ λ₂ ≥ λ₃; ``robust`` uses :func:`robust_spread`."""
+    covariance eigenvalues λ₁ ≥ λ₂ ≥ λ₃; ``robust`` uses :func:`robust_spread`;
+    ``mean``: the groups' means when the caller has them (as :func:`pca`)."""
     if robust:
-        lam = np.maximum(robust_spread(groups), 1e-300)[:, ::-1]  # ascending
+        lam = np.maximum(robust_spread(groups, mean), 1e-300)[:, ::-1]  # ascending
     else:
-        d = groups - groups.mean(axis=1, keepdims=True)
+        mu = groups.mean(axis=1) if mean is None else mean
+        d = groups - mu[:, None, :]
         lam = np.linalg.eigvalsh(d.swapaxes(1, 2) @ d)
     el = np.sqrt(lam[:, -1] / np.maximum(lam[:, -2], 1e-300))
     if lam.shape[1] < 3:
@@ -107,6 +140,8 @@ class CurveScale:
     pool : (m,) int64 indices into the input of the points searched last (the input
         thinned by random halves).
     trials : every group size tried, in order.
+    neighbours : when reached, the last KD-tree query: the centres (indices into
+        ``pool``) and their nearest neighbours in the pool, k of them or more.
     """
 
     reached: bool
@@ -114,6 +149,7 @@ class CurveScale:
     radius: float | None
     pool: np.ndarray
     trials: tuple[ScaleTrial, ...]
+    neighbours: KnnQuery | None = None
 
 
 def curve_scale(x: np.ndarray, rng: np.random.Generator, *, threshold: float = 2.5,
@@ -144,7 +180,8 @@ def curve_scale(x: np.ndarray, rng: np.random.Generator, *, threshold: float = 2
     while True:
         px = x[pool]
         tree = cKDTree(px)
-        seeds = px[rng.choice(len(px), min(samples, len(px)), replace=False)]
+        centres = rng.choice(len(px), min(samples, len(px)), replace=False)
+        seeds = px[centres]
         kmax = min(candidates[-1], len(px) - 1)
         if kmax < 4:
             break
@@ -156,12 +193,15 @@ def curve_scale(x: np.ndarray, rng: np.random.Generator, *, threshold: float = 2
                 kq = min(kmax, max(4 * kq, _FIRST_QUERY, k))
                 dist, idx = tree.query(seeds, k=kq + 1,
                                        workers=query_workers(len(seeds), kq + 1))
-            el, flat = elongation(px[idx[:, : k + 1]], robust)
-            trial = ScaleTrial(len(px), k, float(np.median(el)), float(np.median(flat)),
-                               float(np.median(dist[:, k])))
+                groups = px[idx]  # every trial up to kq takes a prefix of these
+                sums = running_sums(groups)
+            el, flat = elongation(groups[:, : k + 1], robust, sums[:, k] / (k + 1))
+            trial = ScaleTrial(len(px), k, float(sorted_median(el)),
+                               float(sorted_median(flat)), float(sorted_median(dist[:, k])))
             trials.append(trial)
             if trial.elongation >= threshold:
-                return CurveScale(True, k, trial.radius, pool, tuple(trials))
+                return CurveScale(True, k, trial.radius, pool, tuple(trials),
+                                  KnnQuery(tree, centres, dist, idx))
         if len(px) < min_pool:
             break
         pool = pool[rng.choice(len(pool), len(pool) // 2, replace=False)]
