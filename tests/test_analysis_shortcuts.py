@@ -1,5 +1,6 @@
 """The cloud analysis' shortcuts against the plain computations they replace, bitwise:
 the group means of every prefix size from one running sum (``np.mean`` of each prefix),
+and of the whole groups from it (``np.mean``, in pca and the quadratic scatter),
 medians from a sort (``np.median``), the centred PCA fed those means (``pca`` of the
 prefix), and a kept KD-tree query answering a later one (``cKDTree.query``)."""
 
@@ -12,6 +13,7 @@ from scipy.spatial import cKDTree
 from curveflow.nodes.geometry.neighbourhood import KnnQuery
 from curveflow.nodes.geometry.scale import (
     elongation,
+    group_means,
     pca,
     robust_spread,
     running_sums,
@@ -38,6 +40,7 @@ def test_running_sums_give_every_prefix_mean(d: int) -> None:
             plain = np.ascontiguousarray(g[:, : j + 1]).mean(axis=1)  # a fresh gather's
             assert np.array_equal(sums[:, j] / (j + 1), plain)
             assert np.array_equal(sums[:, j] / (j + 1), g[:, : j + 1].mean(axis=1))
+        assert np.array_equal(group_means(g), g.mean(axis=1))
 
 
 def test_sorted_median_is_numpys() -> None:

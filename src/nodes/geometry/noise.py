@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from curveflow.nodes.geometry.scale import group_means
+
 __all__ = ["CHI_MEDIAN", "median_chi2", "quadratic_scatter", "scatter_sigma"]
 
 # Median of the χ distribution with k degrees of freedom (the norm of a k-dimensional
@@ -40,7 +42,7 @@ def quadratic_scatter(groups: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     t : (b, w) float64 principal coordinates of the points (centred), cloud units.
     """
     w = groups.shape[1]
-    blk = groups - groups.mean(axis=1, keepdims=True)
+    blk = groups - group_means(groups)[:, None, :]
     _, evecs = np.linalg.eigh(blk.swapaxes(1, 2) @ blk / w)
     loc = blk @ evecs  # last column = principal axis
     x, y = loc[:, :, -1], loc[:, :, :-1]

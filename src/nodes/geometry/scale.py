@@ -19,8 +19,8 @@ from scipy.spatial import cKDTree
 
 from curveflow.nodes.geometry.neighbourhood import KnnQuery, query_workers
 
-__all__ = ["CANDIDATES", "CurveScale", "ScaleTrial", "curve_scale", "elongation", "pca",
-           "robust_spread", "running_sums", "sorted_median"]
+__all__ = ["CANDIDATES", "CurveScale", "ScaleTrial", "curve_scale", "elongation",
+           "group_means", "pca", "robust_spread", "running_sums", "sorted_median"]
 
 CANDIDATES = (6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)  # neighbour counts tried
 _TRIM = 5.0  # robust spread: neighbours beyond 5 × the median distance from the axis out
@@ -43,7 +43,7 @@ def pca(nb: np.ndarray, mean: np.ndarray | None = None
 def _centred_pca(nb: np.ndarray, mean: np.ndarray | None
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """:func:`pca`'s means, the centred groups nb − μ (q, k, d), eigenvalues, vectors."""
-    mu = nb.mean(axis=1) if mean is None else mean
+    mu = group_means(nb) if mean is None else mean
     c = nb - mu[:, None, :]
     w, v = np.linalg.eigh(c.swapaxes(1, 2) @ c / nb.shape[1])
     return mu, c, w[:, ::-1], v[:, :, ::-1]
@@ -57,6 +57,13 @@ def running_sums(groups: np.ndarray) -> np.ndarray:
     cumulative sum does; so the means of every prefix size cost one pass.
     """
     return np.cumsum(groups, axis=1)
+
+
+def group_means(groups: np.ndarray) -> np.ndarray:
+    """(q, k, d) → (q, d): bitwise ``groups.mean(axis=1)``, from :func:`running_sums`
+    (NumPy's cumulative sum along the middle axis runs ~2× faster than its mean there,
+    whose inner loops are only d long)."""
+    return running_sums(groups)[:, -1] / groups.shape[1]
 
 
 def sorted_median(a: np.ndarray) -> np.ndarray:
@@ -109,7 +116,7 @@ def elongation(groups: np.ndarray, robust: bool = False, mean: np.ndarray | None
     if robust:
         lam = np.maximum(robust_spread(groups, mean), 1e-300)[:, ::-1]  # ascending
     else:
-        mu = groups.mean(axis=1) if mean is None else mean
+        mu = group_means(groups) if mean is None else mean
         d = groups - mu[:, None, :]
         lam = np.linalg.eigvalsh(d.swapaxes(1, 2) @ d)
     el = np.sqrt(lam[:, -1] / np.maximum(lam[:, -2], 1e-300))
