@@ -51,6 +51,7 @@ from curveflow.graph.errors import InputError
 from curveflow.graph.spec import Input, Output, Params, node
 from curveflow.nodes.evaluate.stats import run_stats
 from curveflow.nodes.fit.bspline import estimate_noise
+from curveflow.nodes.fit.bspline.noise import noise_and_stride
 from curveflow.nodes.fit.nodes import _as_skeleton
 from curveflow.nodes.geometry import pca, polyline_distance
 from curveflow.nodes.preprocess.order import goes_round, order_points
@@ -121,14 +122,15 @@ def fit_branch(xy: np.ndarray, sigma: float | None, kinds: tuple[str, ...], seed
     """The primitive chain of one ordered 2D branch and the σ̂ it was chosen with (a
     measured σ̂ is floored at 10⁻⁷ × the branch's extent: noise-free input, whose
     scatter is round-off, would make every residual infinitely significant)."""
-    sig = float(sigma) if sigma is not None else max(
-        estimate_noise(xy), 1e-7 * float(np.ptp(np.asarray(xy), axis=0).max()))
+    sig, stride = (float(sigma), None) if sigma is not None else noise_and_stride(xy)
+    if sigma is None:  # the stride goes on to noise_spread, which would measure it again
+        sig = max(sig, 1e-7 * float(np.ptp(np.asarray(xy), axis=0).max()))
     if not sig > 0:
         raise InputError("fit.primitives: the points have no measurable scatter "
                          "(σ̂ = 0); give noise (cloud units)")
     return fit_primitives(xy, sig, kinds, seed=seed, search_points=search_points,
                           max_pieces=max_pieces, rival=rival, depth=depth,
-                          closed=closed), sig
+                          closed=closed, noise_stride=stride), sig
 
 
 def _branch_report(i: int, fit: PrimitiveFit, sigma: float, closed: bool) -> dict[str, Any]:

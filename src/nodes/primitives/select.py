@@ -156,16 +156,18 @@ class NoiseVaries(GaveUp):
         self.ratio, self.bound, self.blocks = ratio, bound, blocks
 
 
-def noise_spread(xy: np.ndarray) -> tuple[float, float]:
+def noise_spread(xy: np.ndarray, stride: int | None = None) -> tuple[float, float]:
     """How much the noise σ̂ᵢ measured along ordered points (:func:`~curveflow.nodes.
     fit.bspline.local_noise`) varies: (√(90th / 10th percentile of σ̂ᵢ²), the ratio
     from which ``fit.bspline`` reads it as varying and smooths against σ̂ᵢ: NOISE_SPREAD
-    1.8, × SPREAD_POINTS / n on fewer than SPREAD_POINTS points)."""
+    1.8, × SPREAD_POINTS / n on fewer than SPREAD_POINTS points). ``stride``: that of
+    :func:`~curveflow.nodes.fit.bspline.noise.noise_and_stride` on ``xy`` when the
+    caller has it (None: measured here)."""
     from curveflow.nodes.fit.bspline.curve import NOISE_SPREAD, SPREAD_POINTS
     from curveflow.nodes.fit.bspline.noise import local_noise, noise_and_stride
 
     x = np.asarray(xy, dtype=np.float64)
-    v = local_noise(x, noise_and_stride(x)[1])
+    v = local_noise(x, noise_and_stride(x)[1] if stride is None else stride)
     quiet, noisy = np.percentile(v, [10.0, 90.0])
     return (float(np.sqrt(noisy / max(quiet, 1e-300))),
             NOISE_SPREAD * max(1.0, SPREAD_POINTS / len(x)))
@@ -706,7 +708,7 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
                    seed: int = 0, max_rounds: int = 30, search_points: int = 1500,
                    max_pieces: int | None = None,
                    rival: np.ndarray | None = None, depth: np.ndarray | None = None,
-                   closed: bool = False) -> PrimitiveFit:
+                   closed: bool = False, noise_stride: int | None = None) -> PrimitiveFit:
     """Lines, arcs and elliptical arcs through ordered 2D points, chosen by BIC.
 
     Parameters
@@ -783,6 +785,9 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
         corner's), so the stored start costs nothing: wherever it lies, a piece running
         across it is merged back into one. A full circle ends as one closed arc, an
         ellipse loop as one closed elliptical arc (:meth:`_Search._merges_round`).
+    noise_stride : the stride of :func:`~curveflow.nodes.fit.bspline.noise.
+        noise_and_stride` on ``xy`` when the caller measured σ̂ with it (given to
+        :func:`noise_spread`; None: measured there when needed).
 
     Returns
     -------
@@ -805,7 +810,7 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
         r = np.asarray(rival, dtype=np.float64)
         ratio, bound, blocks = block_variance_ratio(r[r <= _TRIM * sigma] ** 2)
         if ratio > bound:
-            spread, limit = noise_spread(x)
+            spread, limit = noise_spread(x, noise_stride)
             if spread >= limit:
                 raise NoiseVaries(ratio, bound, blocks, "the free-form curve",
                                   f", and the noise measured along the points varies "

@@ -99,11 +99,19 @@ def local_noise(xyz: np.ndarray, stride: int | None = None, window: int = 20,
         stride //= 2
     while np.isnan(rss).any() and (w - 1) * stride < n:
         reach = (w - 1) * stride
-        start = np.clip(centre - reach // 2, 0, n - 1 - reach)
+        unset = np.flatnonzero(np.isnan(rss))
+        # the running median at a centre reads the 2h + 1 centres around it (the ends
+        # repeated): blocks only for the centres still unset and those around them
+        window = np.clip(unset[:, None] + np.arange(-h, h + 1), 0, len(centre) - 1)
+        near = np.zeros(len(centre), dtype=bool)
+        near[window] = True
+        start = np.clip(centre[near] - reach // 2, 0, n - 1 - reach)
         level, t = quadratic_scatter(pts[start[:, None] + stride * np.arange(w)])
-        coherent = _running_median(_coherence(t), h) >= 0.9
-        take = np.isnan(rss) & (coherent | ((w - 1) * 2 * stride >= n))
-        rss[take] = level[take]
+        coherence, block_rss = np.zeros(len(centre)), np.zeros(len(centre))
+        coherence[near], block_rss[near] = _coherence(t), level
+        take = unset[(np.median(coherence[window], axis=1) >= 0.9)
+                     | ((w - 1) * 2 * stride >= n)]
+        rss[take] = block_rss[take]
         stride *= 2
     s2 = _running_median(rss, h) / median_chi2((w - 3) * (d - 1))
     s2 = np.maximum(s2, 1e-24 * max(float(s2.max()), 1e-300))
