@@ -5,7 +5,8 @@ pair (the general merge), the norms without ``np.linalg.norm``'s call overhead, 
 lateral fit's determinant rank test (never full rank where ``full_rank`` says not), and
 the auto radius' balls as flat arrays (``query_ball_point``'s sorted lists, joined) and
 their moments from the lower triangle of x·xᵀ (the full outer products), and the
-refinement's points of one open window (the general runs of many windows)."""
+refinement's points of one open window (the general runs of many windows), and the
+end fits in one batch of local fits (each window's own fits)."""
 
 from __future__ import annotations
 
@@ -23,7 +24,13 @@ from curveflow.nodes.methods.trend.directions import (
     _merge_close,
 )
 from curveflow.nodes.methods.trend.refinement import _CAP, _Refiner, _take_runs, _window_runs
-from curveflow.nodes.methods.trend.regression import clearly_full_rank, full_rank
+from curveflow.nodes.methods.trend.regression import (
+    bend_corrected,
+    clearly_full_rank,
+    end_fit,
+    full_rank,
+    local_fits,
+)
 from curveflow.nodes.methods.trend.skeleton import ball_covariances, ball_rows
 from curveflow.nodes.methods.trend.tolerances import _CORE, _EXTRA_SEP_COS
 
@@ -195,3 +202,46 @@ def test_points_of_one_open_window_are_the_general_runs():
         rows, arcs, _ = _take_runs(s, *_window_runs(s, np.array([lo]), np.array([hi]), L,
                                                      False))
         assert np.array_equal(got[0], x[idx[rows]]) and np.array_equal(got[1], arcs)
+
+
+def _end_windows(rng: np.random.Generator, d: int) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Noisy ends of arcs or lines (u ≥ 0 as the refinement's end windows), some with
+    strays, some with too few points to fit."""
+    out = []
+    for _ in range(int(rng.integers(1, 6))):
+        n = int(rng.integers(2, 400))
+        s = np.sort(rng.uniform(0.0, rng.uniform(0.05, 1.0), n))
+        k = rng.uniform(0.0, 3.0) * rng.choice([0, 1])
+        p = np.column_stack([s, 0.5 * k * s ** 2] + ([rng.normal(0, 0.01, n)] if d == 3 else []))
+        p += rng.normal(0.0, rng.uniform(0.001, 0.05), p.shape)
+        if rng.random() < 0.3:
+            p[rng.integers(0, n, 3)] += rng.normal(0, 0.5, (3, d))
+        out.append((p, s / (1.5 * s[-1]) * rng.uniform(0.7, 1.3)))
+    return out
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_end_fits_in_one_batch_are_each_windows_own(d):
+    """The end lines' batch (lines, and a bent window's line and one-sided quadratic)
+    gives every window the fits it gets alone; end_fit is the bend correction of them."""
+    rng = np.random.default_rng(80 + d)
+    for _ in range(150):
+        wins = _end_windows(rng, d)
+        quad = rng.random(len(wins)) < 0.5
+        starts = np.concatenate([[0], np.cumsum([len(u) for _, u in wins])])
+        coef, ok = local_fits(np.vstack([r for r, _ in wins]),
+                              np.concatenate([u for _, u in wins]), starts, quad,
+                              two_sided=False)
+        for j, ((rel, u), q) in enumerate(zip(wins, quad)):
+            alone, fine = local_fits(rel, u, np.array([0, len(u)]), bool(q), two_sided=False)
+            assert fine[0] == ok[j]
+            if ok[j]:
+                assert np.array_equal(alone[0], coef[j])
+            one = np.array([0, len(u)])
+            lin, lok = local_fits(rel, u, one, False)
+            qd, qok = local_fits(rel, u, one, True, two_sided=False)
+            ref = bend_corrected(rel, u, lin[0] if lok[0] else None, qd[0] if qok[0] else None)
+            got = end_fit(rel, u)
+            assert (got is None) == (ref is None)
+            if ref is not None:
+                assert np.array_equal(got, ref)

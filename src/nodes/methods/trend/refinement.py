@@ -23,7 +23,7 @@ from curveflow.nodes.geometry import (
 from curveflow.nodes.geometry.neighbourhood import query_workers
 from curveflow.nodes.methods.trend.network import Net
 from curveflow.nodes.methods.trend.prepared import prepared
-from curveflow.nodes.methods.trend.regression import end_fit, local_fits
+from curveflow.nodes.methods.trend.regression import bend_corrected, local_fits
 from curveflow.nodes.methods.trend.tolerances import (
     _END_SPAN,
     _FIT_ANGLE,
@@ -308,18 +308,23 @@ class _Refiner:
         fitted to it, all in one batch of :func:`local_fits`; where ``bent`` (a free
         end on the last pass) the point and tangent of the curve at the end instead
         (:func:`~curveflow.nodes.methods.trend.regression.end_fit`: the line's bend
-        bias corrected). None where the fit fails."""
+        bias corrected, its two fits in the same batch). None where the fit fails."""
         coefs: list[np.ndarray | None] = [None] * len(windows)
-        line = [k for k, (win, b) in enumerate(zip(windows, bent)) if win is not None and not b]
-        if line:
-            starts = np.concatenate([[0], np.cumsum([len(windows[k][1]) for k in line])])
-            coef, ok = local_fits(np.vstack([windows[k][0] for k in line]),
-                                  np.concatenate([windows[k][1] for k in line]), starts, False)
-            for j, k in enumerate(line):
-                coefs[k] = coef[j, :2] if ok[j] else None
-        for k, (win, b) in enumerate(zip(windows, bent)):
-            if win is not None and b:
-                coefs[k] = end_fit(win[0], win[1])
+        # one batch: the line of every window, and a bent one's quadratic after its line
+        fits = [(k, q) for k, (win, b) in enumerate(zip(windows, bent)) if win is not None
+                for q in ((False, True) if b else (False,))]
+        if fits:
+            starts = np.concatenate([[0], np.cumsum([len(windows[k][1]) for k, _ in fits])])
+            coef, ok = local_fits(np.vstack([windows[k][0] for k, _ in fits]),
+                                  np.concatenate([windows[k][1] for k, _ in fits]), starts,
+                                  np.array([q for _, q in fits]), two_sided=False)
+            got = {(k, q): c if f else None for (k, q), c, f in zip(fits, coef, ok)}
+            for k, (win, b) in enumerate(zip(windows, bent)):
+                if win is None:
+                    continue
+                lin = got[k, False]
+                coefs[k] = bend_corrected(*win[:2], lin, got[k, True]) if b else \
+                    None if lin is None else lin[:2]
         out = []
         for win, cf in zip(windows, coefs):
             if cf is None:

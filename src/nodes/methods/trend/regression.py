@@ -15,8 +15,8 @@ import numpy as np
 
 from curveflow.nodes.methods.trend.tolerances import _FIT_MIN, _QCOV
 
-__all__ = ["clearly_full_rank", "end_fit", "full_rank", "leading_full_rank", "local_fits",
-           "moments", "solve_moments"]
+__all__ = ["bend_corrected", "clearly_full_rank", "end_fit", "full_rank", "leading_full_rank",
+           "local_fits", "moments", "solve_moments"]
 
 _HANKEL = np.add.outer(np.arange(3), np.arange(3))  # G[i, j] = Σ w·u^(i + j)
 _PAD = np.array([[0, 0, 1], [0, 0, 1], [1, 1, 1]], dtype=bool)  # a line's unused row/column
@@ -228,19 +228,28 @@ def end_fit(rel: np.ndarray, u: np.ndarray) -> np.ndarray | None:
     (the shrinkage's price under no bend). The refinement uses it on its last pass only
     (:func:`~curveflow.nodes.methods.trend.refinement.refine`).
     """
-    starts = np.array([0, len(u)])
-    lin, ok = local_fits(rel, u, starts, False)
-    if not ok[0]:
+    coef, ok = local_fits(np.vstack([rel, rel]), np.concatenate([u, u]),
+                          np.array([0, len(u), 2 * len(u)]), np.array([False, True]),
+                          two_sided=False)
+    return bend_corrected(rel, u, coef[0] if ok[0] else None, coef[1] if ok[1] else None)
+
+
+def bend_corrected(rel: np.ndarray, u: np.ndarray, lin: np.ndarray | None,
+                   quad: np.ndarray | None) -> np.ndarray | None:
+    """:func:`end_fit` from the window's robust line and one-sided quadratic fits (the
+    (3, d) coefficients of :func:`local_fits` with ``quad`` False and True,
+    ``two_sided=False``; None where that fit failed), so that many ends' fits can be
+    one batch."""
+    if lin is None:
         return None
-    quad, ok = local_fits(rel, u, starts, True, two_sided=False)
-    if not ok[0] or not quad[0, 2].any():
-        return lin[0, :2]
+    if quad is None or not quad[2].any():
+        return lin[:2]
     wt = _tricube(u)
-    e = np.linalg.norm(rel - np.vander(u, 3, increasing=True) @ quad[0], axis=1)
+    e = np.linalg.norm(rel - np.vander(u, 3, increasing=True) @ quad, axis=1)
     med = np.median(e[wt > 0])
     wt[e > 3.0 * med] = 0.0  # the robust fit's outliers
     _, H = _weighted_poly(rel, u, wt, 2)
-    c2 = float(quad[0, 2] @ quad[0, 2])
+    c2 = float(quad[2] @ quad[2])
     gain = max(0.0, 1.0 - float(np.sum(H[2] ** 2 * e**2)) / c2)
     near = u < u[wt > 0].max() / 3.0
     held, rest = (near & (wt > 0)).sum(), (~near & (wt > 0)).sum()
@@ -250,4 +259,4 @@ def end_fit(rel: np.ndarray, u: np.ndarray) -> np.ndarray | None:
                 for p in (1, 2)]
         if miss[1] @ miss[1] >= miss[0] @ miss[0]:
             gain = 0.0
-    return lin[0, :2] + gain * (quad[0, :2] - lin[0, :2])
+    return lin[:2] + gain * (quad[:2] - lin[:2])
