@@ -6,7 +6,8 @@ lateral fit's determinant rank test (never full rank where ``full_rank`` says no
 the auto radius' balls as flat arrays (``query_ball_point``'s sorted lists, joined) and
 their moments from the lower triangle of x·xᵀ (the full outer products), and the
 refinement's points of one open window (the general runs of many windows), and the
-end fits in one batch of local fits (each window's own fits)."""
+end fits in one batch of local fits (each window's own fits), and the rows of a cloud
+gathered by ``np.take`` / ``np.compress`` (fancy and boolean indexing)."""
 
 from __future__ import annotations
 
@@ -31,7 +32,7 @@ from curveflow.nodes.methods.trend.regression import (
     full_rank,
     local_fits,
 )
-from curveflow.nodes.methods.trend.skeleton import ball_covariances, ball_rows
+from curveflow.nodes.methods.trend.skeleton import ball_covariances, ball_rows, moment_features
 from curveflow.nodes.methods.trend.tolerances import _CORE, _EXTRA_SEP_COS
 
 
@@ -180,7 +181,8 @@ def test_ball_covariances_from_the_lower_triangle(d):
         n = lens[:, None]
         mean = np.add.reduceat(x, starts, axis=0) / n
         s2 = np.add.reduceat(x[:, :, None] * x[:, None, :], starts, axis=0) / n[:, :, None]
-        assert np.array_equal(ball_covariances(x, lens), s2 - mean[:, :, None] * mean[:, None, :])
+        got = ball_covariances(moment_features(x), lens, d)
+        assert np.array_equal(got, s2 - mean[:, :, None] * mean[:, None, :])
 
 
 def test_points_of_one_open_window_are_the_general_runs():
@@ -245,3 +247,16 @@ def test_end_fits_in_one_batch_are_each_windows_own(d):
             assert (got is None) == (ref is None)
             if ref is not None:
                 assert np.array_equal(got, ref)
+
+
+@pytest.mark.parametrize("d", [2, 3, 5])
+def test_take_and_compress_are_fancy_and_boolean_indexing(d):
+    rng = np.random.default_rng(90 + d)
+    for n in (0, 1, 7, 400, 5000):
+        x = rng.normal(size=(max(n, 1), d))
+        idx = rng.integers(0, len(x), int(rng.integers(0, 3 * n + 1)))
+        assert np.array_equal(np.take(x, idx, axis=0), x[idx])
+        assert np.take(x, idx, axis=0).shape == x[idx].shape
+        m = rng.random(len(x)) < 0.5
+        assert np.array_equal(np.compress(m, x, axis=0), x[m])
+        assert np.compress(m, x, axis=0).shape == x[m].shape

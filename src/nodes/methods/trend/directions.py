@@ -228,7 +228,7 @@ def group_trends(
     vec = group - centre
     dist = np.sqrt(np.add.reduce(vec * vec, axis=1))  # np.linalg.norm(vec, axis=1)
     shell = dist > _INNER * radius
-    u = vec[shell] / dist[shell, None]
+    u = np.compress(shell, vec, axis=0) / dist[shell, None]  # vec[shell], faster
     if len(u) > _MAX_CLUSTER:  # deterministic thinning keeps the clustering O(1) per step
         u = u[np.linspace(0, len(u) - 1, _MAX_CLUSTER).astype(np.int64)]
     n_min = max(int(min_cluster), math.ceil(min_cluster_fraction * len(u)))

@@ -249,7 +249,7 @@ class _Refiner:
         rows = np.arange(i0, max(i0, int(np.searchsorted(s, hi, side="right"))))
         if len(rows) > _CAP:
             rows = rows[np.linspace(0, len(rows) - 1, _CAP).astype(np.int64)]
-        return self.x[idx[rows]], s[rows]
+        return np.take(self.x, idx[rows], axis=0), s[rows]
 
     # -- one pass
     def fit_piece(self, P: np.ndarray, s: np.ndarray, idx: np.ndarray,
@@ -266,13 +266,14 @@ class _Refiner:
         cut = np.searchsorted(np.cumsum(size), np.arange(1, size.sum() // _BLOCK_ROWS + 1)
                               * _BLOCK_ROWS)
         moved, ok = P.copy(), np.zeros(len(P), dtype=bool)
-        xs = self.x[idx]
+        xs = np.take(self.x, idx, axis=0)
         for j0, j1 in itertools.pairwise([0, *np.unique(cut[cut < len(P)] + 1), len(P)]):
             rows, xa, starts = _take_runs(s, *(v[j0:j1] for v in runs))
             n = np.diff(starts)
             xa -= np.repeat(arc[j0:j1], n)
             xa /= np.repeat(ws[j0:j1], n)
-            coef, ok[j0:j1] = local_fits(xs[rows] - np.repeat(P[j0:j1], n, axis=0), xa,
+            coef, ok[j0:j1] = local_fits(np.take(xs, rows, axis=0)
+                                         - np.repeat(P[j0:j1], n, axis=0), xa,
                                          starts, True)
             moved[j0:j1] += coef[:, 0]
         ok &= (np.linalg.norm(b - a, axis=1) != 0) & \

@@ -21,7 +21,7 @@ from curveflow.nodes.methods.trend.refinement import refine
 from curveflow.nodes.methods.trend.tolerances import _MIN_POINTS, _SEED_COUNT
 from curveflow.nodes.methods.trend.tracer import Tracer
 
-__all__ = ["TrendResult", "ball_covariances", "ball_rows", "trend_skeleton"]
+__all__ = ["TrendResult", "ball_covariances", "ball_rows", "moment_features", "trend_skeleton"]
 
 
 @dataclass(frozen=True)
@@ -94,19 +94,29 @@ def ball_rows(probe_tree: cKDTree, tree: cKDTree, r: float) -> tuple[np.ndarray,
     joined, without building them as Python lists (from the pairs ‖p − x‖ ≤ r that
     ``sparse_distance_matrix`` finds in C, ordered by (probe, point))."""
     pairs = probe_tree.sparse_distance_matrix(tree, r, output_type="ndarray")
-    i, j = pairs["i"], pairs["j"]
-    return np.bincount(i, minlength=probe_tree.n), np.sort(i * tree.n + j) % tree.n
+    i = pairs["i"]
+    key = i * tree.n
+    key += pairs["j"]
+    key.sort()  # by (probe, point)
+    key %= tree.n
+    return np.bincount(i, minlength=probe_tree.n), key
 
 
-def ball_covariances(x: np.ndarray, lens: np.ndarray) -> np.ndarray:
-    """(k, d, d) covariances Σx·xᵀ/n − x̄·x̄ᵀ of k balls stacked in x (M, d), ball j the
-    next ``lens[j]`` (> 0) rows, each sum added in row order; Σx·xᵀ from its lower
-    triangle, one product per pair of coordinates a ≥ b."""
-    d = x.shape[1]
+def moment_features(x: np.ndarray) -> np.ndarray:
+    """(n, d + d(d + 1)/2) the coordinates of x (n, d) and their products x_a·x_b, a ≥ b
+    (``np.tril_indices`` order): the rows whose sums give a ball's first and second
+    moments (:func:`ball_covariances`)."""
+    a, b = np.tril_indices(x.shape[1])
+    return np.concatenate([x, x[:, a] * x[:, b]], axis=1)
+
+
+def ball_covariances(f: np.ndarray, lens: np.ndarray, d: int) -> np.ndarray:
+    """(k, d, d) covariances Σx·xᵀ/n − x̄·x̄ᵀ of k balls of d-dimensional points from the
+    :func:`moment_features` of their rows stacked in f (M, ·), ball j the next
+    ``lens[j]`` (> 0) rows, each sum added in row order."""
     a, b = np.tril_indices(d)
     starts = np.concatenate([[0], np.cumsum(lens)[:-1]])
-    m = np.add.reduceat(np.concatenate([x, x[:, a] * x[:, b]], axis=1), starts,
-                        axis=0) / lens[:, None]  # Σx/n and Σx_a·x_b/n per ball
+    m = np.add.reduceat(f, starts, axis=0) / lens[:, None]  # Σx/n and Σx_a·x_b/n
     mean = m[:, :d]
     s2 = np.empty((len(m), d, d))
     s2[:, a, b] = s2[:, b, a] = m[:, d:]
@@ -126,13 +136,15 @@ def _auto_radius(pts: np.ndarray, tree: cKDTree, r0: float, thickness_factor: fl
     d = pts.shape[1]
     probe = pts[rng.choice(len(pts), min(n_probe, len(pts)), replace=False)]
     probe_tree = cKDTree(probe)
+    feats = moment_features(pts)
     r = r0
     for _ in range(iters):
         lens, idx = ball_rows(probe_tree, tree, r)
         ok = lens >= d + 2
         if ok.sum() < 3:
             return r
-        cov = ball_covariances(pts[idx[np.repeat(ok, lens)]], lens[ok])
+        # np.take: the rows of feats, as feats[…] gathers them, in a fifth of the time
+        cov = ball_covariances(np.take(feats, idx[np.repeat(ok, lens)], axis=0), lens[ok], d)
         ev = np.linalg.eigvalsh(cov)[:, : d - 1]
         sig = float(np.median(np.sqrt(np.maximum(ev.mean(axis=1), 0.0))))
         r_new = max(r0, thickness_factor * sig)

@@ -190,7 +190,7 @@ class Tracer:
         idx, r = self._local_ball(q)
         if len(idx) < self.n_min:
             return None
-        x = self.pts[idx]
+        x = np.take(self.pts, idx, axis=0)
         # where the density changes along the curve the group's two halves differ: the
         # trend ahead is found among the sparser half's points (a uniform group of that
         # density holds twice as many), so the relaxation follows the sparser side
@@ -226,7 +226,7 @@ class Tracer:
         hf = h + fwd
         nh = math.sqrt(float(hf @ hf))  # ‖hf‖
         hf = hf / nh if nh > 1e-9 else fwd
-        m = lateral_fit(x[keep], q, hf, r)
+        m = lateral_fit(np.compress(keep, x, axis=0), q, hf, r)
         corner = back >= 0 and float(fwd @ -bwd) < _CORNER_COS
         return m, fwd, extras, idx, corner
 
