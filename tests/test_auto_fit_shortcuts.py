@@ -147,3 +147,59 @@ def test_local_noise_computes_only_the_blocks_it_reads(seed: int) -> None:
         for stride in (1, 2, noise_and_stride(pts.xyz)[1]):
             assert np.array_equal(local_noise(pts.xyz, stride),
                                   _local_noise_all_blocks(pts.xyz, stride))
+
+
+def _banded_from_sparse(mat: Any, pos: np.ndarray, width: int) -> np.ndarray:
+    """Normal.build's banded storage as it was first written: from the sparse matrix's
+    entries, its unknowns moved to ``pos``."""
+    coo = mat.tocoo()
+    i, j = pos[coo.row], pos[coo.col]
+    keep = i <= j
+    ab = np.zeros((width + 1, mat.shape[0]))
+    np.add.at(ab, (width + i[keep] - j[keep], j[keep]), coo.data[keep])
+    return ab
+
+
+@pytest.mark.parametrize("closed", [False, True])
+def test_normal_build_from_dense_products_is_the_sparse_one(closed: bool) -> None:
+    # the banded normal equations taken off the dense BᵀB the RSS needs anyway: the same
+    # bands, width, traces' factor and λ, bit for bit, as from the sparse products
+    from scipy.sparse import csr_matrix
+
+    from curveflow.nodes.fit.bspline.knots import control_abscissae, filled_knots
+    from curveflow.nodes.fit.bspline.system import (
+        Normal,
+        _fold_order,
+        _lower_root,
+        design,
+        penalty,
+    )
+
+    rng = np.random.default_rng(82377 + closed)
+    for _ in range(40):
+        p, n, d = int(rng.integers(1, 6)), int(rng.integers(12, 600)), int(rng.integers(2, 4))
+        u = np.sort(rng.uniform(0.0, 1.5, n))
+        if rng.random() < 0.3:  # a gap: merged spans, non-uniform abscissae
+            u = u[(u < 0.4) | (u > 0.9)]
+        t = filled_knots(u, int(rng.integers(p + 1, max(p + 2, len(u) // 3))), p, 1.5,
+                         closed, 2)
+        m = len(t) - p - 1 - (p if closed else 0)
+        pen = penalty(m, closed, abscissae=control_abscissae(t, p, closed), period=1.5)
+        b = design(u, t, p, m, closed)
+        x = rng.standard_normal((len(u), d))
+        for variance in (None, 0.01, rng.uniform(0.001, 0.1, len(u))):
+            got = Normal.build(b, x, pen, closed, variance)
+            a = csr_matrix(b.T @ b)
+            ps = csr_matrix(pen * (a.diagonal().sum() / max(np.trace(pen), 1e-300)))
+            pos = np.argsort(_fold_order(m, closed))
+            both = (abs(a) + abs(ps)).tocoo()
+            width = int(np.abs(pos[both.row] - pos[both.col]).max())
+            assert got.ab_a.shape == (width + 1, m)
+            assert np.array_equal(got.ab_a, _banded_from_sparse(a, pos, width))
+            assert np.array_equal(got.ab_p, _banded_from_sparse(ps, pos, width))
+            if variance is not None and np.ndim(variance):
+                weighted = csr_matrix(b.multiply(variance[:, None]))
+                assert np.array_equal(got.a_noise, (b.T @ weighted).toarray()[
+                    np.ix_(got.order, got.order)])
+                noise_band = _banded_from_sparse(csr_matrix(b.T @ weighted), pos, width)
+                assert np.array_equal(got.root, _lower_root(noise_band))

@@ -92,14 +92,12 @@ def _fold_order(m: int, closed: bool) -> np.ndarray:
     return order
 
 
-def _to_banded(mat: csr_matrix, pos: np.ndarray, width: int) -> np.ndarray:
-    """Upper banded storage (``scipy.linalg.solveh_banded``) of the symmetric ``mat``
-    with its unknowns moved to positions ``pos``."""
-    coo = mat.tocoo()
-    i, j = pos[coo.row], pos[coo.col]
-    keep = i <= j
+def _to_banded(mat: np.ndarray, width: int) -> np.ndarray:
+    """Upper banded storage (``scipy.linalg.solveh_banded``) of the dense symmetric
+    ``mat`` (m, m) of bandwidth ``width``: ab[width − k, j] = mat[j − k, j]."""
     ab = np.zeros((width + 1, mat.shape[0]))
-    np.add.at(ab, (width + i[keep] - j[keep], j[keep]), coo.data[keep])
+    for k in range(width + 1):
+        ab[width - k, k:] += np.diagonal(mat, k)  # += : 0 + x, as summing into zeros
     return ab
 
 
@@ -148,28 +146,28 @@ class Normal:
         one value or (n,) one per point (Σ = diag(σᵢ²) of :meth:`select`'s C_p), or
         None when unknown (λ by GCV)."""
         m = b.shape[1]
-        a = csr_matrix(b.T @ b)
-        p = csr_matrix(pen * (a.diagonal().sum() / max(np.trace(pen), 1e-300)))
         order = _fold_order(m, closed)
-        pos = np.argsort(order)
-        both = (abs(a) + abs(p)).tocoo()
-        width = int(np.abs(pos[both.row] - pos[both.col]).max()) if both.nnz else 0
-        a_dense = a.toarray()[np.ix_(order, order)]
+        moved = np.ix_(order, order)
+        gram = (b.T @ b).toarray()  # BᵀB (m × m: the RSS's quadratic form needs it dense)
+        a_dense = gram[moved]
+        p_dense = (pen * (np.diagonal(gram).sum() / max(np.trace(pen), 1e-300)))[moved]
+        rows, cols = np.nonzero((a_dense != 0) | (p_dense != 0))
+        width = int(np.abs(rows - cols).max()) if len(rows) else 0
         if variance is None:
             a_noise = None
         elif np.ndim(variance) == 0:
             a_noise = float(variance) * a_dense
         else:
             weighted = csr_matrix(b.multiply(np.asarray(variance, dtype=float)[:, None]))
-            a_noise = (b.T @ weighted).toarray()[np.ix_(order, order)]
-        ab_a = _to_banded(a, pos, width)
+            a_noise = (b.T @ weighted).toarray()[moved]
+        ab_a = _to_banded(a_dense, width)
         if variance is None:
             ab_m = ab_a
         elif np.ndim(variance) == 0:
             ab_m = float(variance) * ab_a
         else:
-            ab_m = _to_banded(csr_matrix(b.T @ weighted), pos, width)
-        return cls(ab_a, _to_banded(p, pos, width), a_dense, a_noise,
+            ab_m = _to_banded(a_noise, width)
+        return cls(ab_a, _to_banded(p_dense, width), a_dense, a_noise,
                    np.asarray(b.T @ x)[order], float((x * x).sum()), order, len(x),
                    _lower_root(ab_m))
 
