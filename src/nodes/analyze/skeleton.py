@@ -108,6 +108,8 @@ def _prune(adj: list[list[int]], c: np.ndarray, min_len: float) -> list[set[int]
                     break
                 step = c[nxt[0]] - c[cur]
                 length += math.sqrt(step.dot(step))  # np.linalg.norm's arithmetic
+                if length >= min_len:  # a long twig stays whatever it ends at (the
+                    break  # length only grows): no need to walk a chain to its end
                 prev, cur = cur, nxt[0]
                 if len(nbr[cur]) <= 2:
                     walk.append(cur)

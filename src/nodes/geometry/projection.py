@@ -54,10 +54,11 @@ def _segment_candidates(
         d = np.linalg.norm(pts - verts[0], axis=1)
         return np.zeros(len(pts), np.int64), np.zeros(len(pts)), d
     a = verts[cand]  # (n, 2k, d)
-    ab = verts[cand + 1] - a
+    seg = verts[1:] - verts[:-1]  # each segment's vector and squared length once
+    ab = seg[cand]
     ap = pts[:, None, :] - a
-    den = np.einsum("nkd,nkd->nk", ab, ab)
-    t = np.einsum("nkd,nkd->nk", ap, ab) / np.where(den > 0, den, 1.0)
+    den = np.einsum("sd,sd->s", seg, seg)
+    t = np.einsum("nkd,nkd->nk", ap, ab) / np.where(den > 0, den, 1.0)[cand]
     if extend:
         t = np.clip(t, np.where(cand == 0, -np.inf, 0.0), np.where(cand == m - 2, np.inf, 1.0))
     else:
