@@ -132,6 +132,7 @@ from curveflow.nodes.geometry import (
     resolution,
 )
 from curveflow.nodes.geometry.neighbourhood import query_workers
+from curveflow.nodes.geometry.scale import sorted_median
 from curveflow.nodes.preprocess.order import goes_round
 
 __all__ = ["CloudAnalysis", "Plane", "analyze_cloud"]
@@ -300,8 +301,8 @@ def _inlier_mask(x: np.ndarray, sub: np.ndarray, tree: cKDTree, isolated: np.nda
         return ~isolated
     k = min(OUT_K, len(sub) - 1)
     dk, _ = tree.query(x, k=k, workers=query_workers(len(x), k))
-    med = float(np.median(tree.query(x[sub], k=k + 1,
-                                      workers=query_workers(len(sub), k + 1))[0][:, -1]))
+    med = float(sorted_median(tree.query(x[sub], k=k + 1,
+                                         workers=query_workers(len(sub), k + 1))[0][:, -1]))
     mask = dk[:, -1] <= OUT_FACTOR * med
     mask[sub] = ~isolated
     return mask
@@ -343,8 +344,8 @@ def outlier_distances(x: np.ndarray, pool: np.ndarray, edges: np.ndarray, sigma:
     k = int(min(_WIDTH_K, len(pool)))
     dist = polyline_distance(pool, edges) if pool_distance is None else pool_distance
     _, nn = cKDTree(pool).query(mid, k=k, workers=query_workers(len(mid), k))
-    w = np.median(dist[nn.reshape(len(mid), -1)], axis=1)
-    widen = np.maximum(w / max(float(np.median(w)), 1e-300), 1.0)
+    w = sorted_median(dist[nn.reshape(len(mid), -1)])
+    widen = np.maximum(w / max(float(sorted_median(w)), 1e-300), 1.0)
     _, j = cKDTree(mid).query(x, workers=query_workers(len(x), 1))
     return np.maximum(_FAR_SIGMAS * sigma * widen[j], _FAR_RADII * r)
 
@@ -418,7 +419,7 @@ def _continues_sequence(x: np.ndarray, keep: np.ndarray, cand: np.ndarray, far: 
     mu, lam, v = pca(nb)
     t = v[:, :, 0]
     dist = np.linalg.norm(line_coordinates(x[cand], mu, t)[1], axis=1)
-    step = np.median(np.linalg.norm(np.diff(nb, axis=1), axis=2), axis=1)
+    step = sorted_median(np.linalg.norm(np.diff(nb, axis=1), axis=2))
     near = np.linalg.norm(nb - x[cand][:, None, :], axis=2).min(axis=1)
     band = (lam[:, 0] >= ELONGATION**2 * lam[:, 1]) & (lam[:, 1] <= far**2)
     return band & (step >= cell) & (dist <= far) & (near <= _SEQ_STEP * step)

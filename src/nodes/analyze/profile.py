@@ -18,6 +18,7 @@ from curveflow.nodes.geometry import (
     project_to_polyline,
     resample_polyline,
 )
+from curveflow.nodes.geometry.scale import sorted_median
 
 __all__ = ["Corner", "Density", "Organisation", "Profile", "corner_profile", "organisation",
            "path_profile"]
@@ -322,7 +323,7 @@ def organisation(x: np.ndarray, main: np.ndarray, closed: bool, resolution: floa
     """
     n = len(x)
     local = max(resolution, sigma, length / max(n, 1))
-    consec = float(np.median(np.linalg.norm(np.diff(x, axis=0), axis=1))) if n > 1 else 0.0
+    consec = float(sorted_median(np.linalg.norm(np.diff(x, axis=0), axis=1))) if n > 1 else 0.0
     seq = x[:_MAX_ORDER_POINTS]
     s, _ = project_to_polyline(seq, main, closed=closed)
     total = float(arc_length(main, closed)[-1])

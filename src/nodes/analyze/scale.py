@@ -14,6 +14,7 @@ from scipy.spatial import cKDTree
 
 from curveflow.nodes.geometry import curve_scale, quadratic_scatter, scatter_sigma
 from curveflow.nodes.geometry.neighbourhood import query_workers
+from curveflow.nodes.geometry.scale import sorted_median
 
 __all__ = ["CloudScale", "cloud_scale", "isolated_outliers"]
 
@@ -69,8 +70,8 @@ def isolated_outliers(x: np.ndarray, tree: cKDTree) -> tuple[np.ndarray, float]:
     k = min(OUT_K, len(x) - 1)
     d, nn = tree.query(x, k=k + 1, workers=query_workers(len(x), k + 1))
     dk = d[:, -1]
-    med = float(np.median(dk))
-    local = np.median(dk[nn[:, 1:]], axis=1)
+    med = float(sorted_median(dk))
+    local = sorted_median(dk[nn[:, 1:]])
     return (dk > OUT_FACTOR * med) & (dk > OUT_FACTOR * local), med
 
 
@@ -104,4 +105,4 @@ def cloud_scale(x: np.ndarray, rng: np.random.Generator) -> CloudScale:
     rss, _ = quadratic_scatter(px[nn])
     return CloudScale(**base, k_curve=kstar, k_fit=kfit, noise=scatter_sigma(rss, kfit, d),
                       radius=float(found.radius),  # type: ignore[arg-type]
-                      radius_fit=float(np.median(dist[:, -1])))
+                      radius_fit=float(sorted_median(dist[:, -1])))

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from curveflow.nodes.geometry.scale import group_means
+from curveflow.nodes.geometry.scale import group_means, sorted_median
 
 __all__ = ["CHI_MEDIAN", "median_chi2", "quadratic_scatter", "scatter_sigma"]
 
@@ -57,4 +57,4 @@ def scatter_sigma(rss: np.ndarray, w: int, d: int) -> float:
     """σ from the residuals of :func:`quadratic_scatter` over groups of w points in d
     dimensions: σ² = median(rss) / median(χ²_k), k = (w − 3)(d − 1) (robust to the
     groups at corners, ends and outliers)."""
-    return float(np.sqrt(np.median(rss) / median_chi2((w - 3) * (d - 1))))
+    return float(np.sqrt(sorted_median(rss) / median_chi2((w - 3) * (d - 1))))
