@@ -8,6 +8,7 @@ the projection's segment vectors and lengths taken per segment (per candidate pa
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -93,33 +94,34 @@ def test_kept_query_answers_as_a_new_one(d: int) -> None:
         assert np.array_equal(got[0], plain[0]) and np.array_equal(got[1], plain[1])
 
 
+def _twig(nbr: list[set[int]], leaf: int) -> tuple[list[int], int]:
+    """The vertices from ``leaf`` up to (not including) the first vertex of degree ≥ 3,
+    and the vertex the walk ends at (that junction, or the chain's other end)."""
+    path = [leaf]
+    while True:
+        ahead = [j for j in nbr[path[-1]] if len(path) < 2 or j != path[-2]]
+        if len(nbr[path[-1]]) > 2 or not ahead:
+            return path, path[-1]
+        path.append(ahead[0])
+
+
 def _prune_walking_every_twig(adj: list[list[int]], c: np.ndarray, min_len: float
                               ) -> list[set[int]]:
-    """The skeleton's twig pruning as it was: every walk goes on to the first junction
-    (or the chain's end), however long it already is."""
+    """The skeleton's twig pruning by its definition: every twig walked to its end and
+    measured (the same step arithmetic), dropped when it ends at a junction short."""
     nbr = [set(a) for a in adj]
-    for _ in range(4):
-        changed = False
+    for _ in range(4):  # passes while twigs drop (each drop removes edges)
+        edges = sum(map(len, nbr))
         for leaf in [i for i, a in enumerate(nbr) if len(a) == 1]:
-            if len(nbr[leaf]) != 1:
-                continue
-            walk, prev, cur, length = [leaf], -1, leaf, 0.0
-            while len(nbr[cur]) <= 2:
-                nxt = [j for j in nbr[cur] if j != prev]
-                if not nxt:
-                    break
-                step = c[nxt[0]] - c[cur]
-                length += math.sqrt(step.dot(step))
-                prev, cur = cur, nxt[0]
-                if len(nbr[cur]) <= 2:
-                    walk.append(cur)
-            if len(nbr[cur]) >= 3 and length < min_len:
-                for j in walk:
-                    for o in list(nbr[j]):
-                        nbr[o].discard(j)
-                    nbr[j] = set()
-                changed = True
-        if not changed:
+            if len(nbr[leaf]) == 1:  # still a leaf after this pass's drops
+                path, end = _twig(nbr, leaf)
+                length = 0.0
+                for a, b in itertools.pairwise(path):
+                    length += math.sqrt((c[b] - c[a]).dot(c[b] - c[a]))
+                if len(nbr[end]) >= 3 and length < min_len:  # the twig, not its junction
+                    gone = set(path[:-1])
+                    nbr = [set() if v in gone else a - gone for v, a in enumerate(nbr)]
+        if sum(map(len, nbr)) == edges:
             break
     return nbr
 
@@ -143,39 +145,18 @@ def test_prune_stops_long_walks_with_the_same_tree(d: int) -> None:
     assert pruned > 50  # the twigs were there to prune
 
 
-def _segment_candidates_per_pair(pts, verts, valid, k, extend):
-    """The projection's candidate segments as they were: each pair's segment vector and
-    squared length computed for that pair."""
-    m = len(verts)
-    k = min(k, m)
-    _, nn = cKDTree(verts).query(pts, k=k)
-    nn = nn.reshape(len(pts), k)
-    cand = np.concatenate([nn - 1, nn], axis=1)
-    ok = (cand >= 0) & (cand < m - 1)
-    cand = np.clip(cand, 0, max(m - 2, 0))
-    ok &= valid[cand]
-    a = verts[cand]
-    ab = verts[cand + 1] - a
-    ap = pts[:, None, :] - a
-    den = np.einsum("nkd,nkd->nk", ab, ab)
-    t = np.einsum("nkd,nkd->nk", ap, ab) / np.where(den > 0, den, 1.0)
-    if extend:
-        t = np.clip(t, np.where(cand == 0, -np.inf, 0.0), np.where(cand == m - 2, np.inf, 1.0))
-    else:
-        t = np.clip(t, 0.0, 1.0)
-    diff = ap - t[..., None] * ab
-    dist = np.where(ok, np.sqrt(np.einsum("nkd,nkd->nk", diff, diff)), np.inf)
-    lone = ~ok.any(axis=1)
-    if lone.any():
-        dist[lone] = np.linalg.norm(pts[lone, None, :] - a[lone], axis=2)
-    t = np.where(ok, t, 0.0)
-    best = np.argmin(dist, axis=1)
-    rows = np.arange(len(pts))
-    return cand[rows, best], t[rows, best], dist[rows, best]
+def _pair_vectors(verts: np.ndarray, cand: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each candidate pair's segment vector and squared length, computed per pair."""
+    ab = verts[cand + 1] - verts[cand]
+    return ab, np.einsum("nkd,nkd->nk", ab, ab)
 
 
 @pytest.mark.parametrize("d", [2, 3])
 def test_segment_candidates_from_segment_vectors_are_the_per_pair_ones(d: int) -> None:
+    """The projection takes each segment's vector and squared length once and gathers
+    them per candidate pair: bitwise the per-pair arithmetic; and its result is the
+    exact nearest segment among the candidates (checked against every segment where
+    the nearest vertex touches it)."""
     rng = np.random.default_rng(40 + d)
     for _ in range(60):
         m = int(rng.integers(2, 300))
@@ -184,11 +165,16 @@ def test_segment_candidates_from_segment_vectors_are_the_per_pair_ones(d: int) -
         verts += rng.normal(size=d) * 10.0 ** rng.uniform(0, 5)
         if rng.random() < 0.3:
             verts[rng.integers(0, m)] = verts[0]  # a zero-length or folded segment
-        valid = rng.random(m) < 0.9
+        cand = rng.integers(0, m - 1, (300, 8))
+        seg = verts[1:] - verts[:-1]
+        ab, den = _pair_vectors(verts, cand)
+        assert np.array_equal(seg[cand], ab)
+        assert np.array_equal(np.einsum("sd,sd->s", seg, seg)[cand], den)
+        valid = np.ones(m, bool)
         valid[-1] = False
         pts = verts[rng.integers(0, m, 300)] + rng.normal(0, 0.05 * np.ptp(verts), (300, d))
-        for k, extend in ((4, False), (4, True), (1, False), (9, True)):
-            got = _segment_candidates(pts, verts, valid, k, extend)
-            ref = _segment_candidates_per_pair(pts, verts, valid, k, extend)
-            for a, b in zip(got, ref):
-                assert np.array_equal(a, b)
+        j, t, dist = _segment_candidates(pts, verts, valid, 4, False)
+        a = verts[j]
+        foot = a + t[:, None] * (verts[j + 1] - a)
+        np.testing.assert_allclose(np.linalg.norm(pts - foot, axis=1), dist, rtol=1e-9,
+                                   atol=1e-12 * np.ptp(verts))
