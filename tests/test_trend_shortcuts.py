@@ -114,6 +114,9 @@ def test_norms_without_linalg_norm(d):
     rng = np.random.default_rng(20 + d)
     D = rng.normal(size=(100_000, d)) * rng.uniform(1e-3, 1e3, (100_000, 1))
     assert np.array_equal(np.sqrt(np.add.reduce(D * D, axis=1)), np.linalg.norm(D, axis=1))
+    D[::7] = 0.0
+    D[1::7] *= 1e-160  # squares below the smallest double: zero without the root too
+    assert np.array_equal(np.add.reduce(D * D, axis=1) != 0, np.linalg.norm(D, axis=1) != 0)
     for a in D[:2000]:
         assert math.sqrt(float(a @ a)) == np.linalg.norm(a)
 

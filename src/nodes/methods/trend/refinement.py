@@ -134,7 +134,7 @@ def _chord_turn(P: np.ndarray, arc: np.ndarray, h: float | np.ndarray, cyclic: b
         c = np.clip(arc, inset * h, L - inset * h)
     a, o, b = np.split(points_at(P, np.concatenate([c - h, c, c + h]), arc, cyclic), 3)
     h1, h2 = o - a, b - o
-    n1, n2 = np.linalg.norm(h1, axis=1), np.linalg.norm(h2, axis=1)
+    n1, n2 = np.sqrt(np.add.reduce(h1 * h1, axis=1)), np.sqrt(np.add.reduce(h2 * h2, axis=1))
     ok = np.minimum(n1, n2) >= 0.25 * h
     cos = np.einsum("ij,ij->i", h1, h2) / np.where(ok, n1 * n2, 1.0)
     return np.where(ok, np.arccos(np.clip(cos, -1.0, 1.0)), 0.0)
@@ -276,8 +276,9 @@ class _Refiner:
                                          - np.repeat(P[j0:j1], n, axis=0), xa,
                                          starts, True)
             moved[j0:j1] += coef[:, 0]
-        ok &= (np.linalg.norm(b - a, axis=1) != 0) & \
-            (np.linalg.norm(moved - P, axis=1) <= self.r)  # a jump > r: a fit on strays
+        chord, jump = b - a, moved - P
+        ok &= (np.add.reduce(chord * chord, axis=1) != 0) & \
+            (np.sqrt(np.add.reduce(jump * jump, axis=1)) <= self.r)  # > r: a fit on strays
         return np.where(ok[:, None], moved, P), ws
 
     def end_window(self, P: np.ndarray, s: np.ndarray, idx: np.ndarray, side: int,
@@ -299,9 +300,10 @@ class _Refiner:
             xa = L - xa
             q, far = P[-1], points_at(P, L - span, arc)[0]
         h = q - far
-        if np.linalg.norm(h) == 0 or len(x) < _FIT_MIN:
+        nh = math.sqrt(float(h @ h))  # np.linalg.norm(h)
+        if nh == 0 or len(x) < _FIT_MIN:
             return None
-        return x - q, xa / (max(span, 1e-12) * 1.5), q, h / np.linalg.norm(h)
+        return x - q, xa / (max(span, 1e-12) * 1.5), q, h / nh
 
     @staticmethod
     def end_lines(windows: list, bent: list[bool]) -> list:
@@ -333,7 +335,7 @@ class _Refiner:
                 continue
             q, h = win[2], win[3]
             c, u = q + cf[0], cf[1]
-            nu = np.linalg.norm(u)
+            nu = math.sqrt(float(u @ u))  # np.linalg.norm(u)
             u = h if nu == 0 else u / nu
             out.append((c, u if u @ h > 0 else -u))
         return out
@@ -348,7 +350,8 @@ class _Refiner:
         by at most r per pass (later passes continue along the refitted end line)."""
         rel = x - c
         t = rel @ u
-        lat = np.linalg.norm(rel - t[:, None] * u, axis=1)
+        lat = rel - t[:, None] * u
+        lat = np.sqrt(np.add.reduce(lat * lat, axis=1))  # np.linalg.norm(lat, axis=1)
         t = np.sort(t[(lat < 0.5 * self.r) & (t > -w)])
         if len(t) < _FIT_MIN:
             return c

@@ -157,7 +157,8 @@ class Tracer:
         can end just outside each other's probe and spawn each other again forever."""
         if self.spawns:
             P, H = np.asarray([a for a, _ in self.spawns]), np.asarray([b for _, b in self.spawns])
-            if np.any((np.linalg.norm(P - p, axis=1) < self.r) & (H @ h > _CORNER_COS)):
+            D = P - p
+            if np.any((np.sqrt(np.add.reduce(D * D, axis=1)) < self.r) & (H @ h > _CORNER_COS)):
                 return True
         self.spawns.append((p.copy(), h.copy()))
         return False
@@ -249,7 +250,8 @@ class Tracer:
         """
         rel = x - q
         t = rel @ fwd
-        band = np.linalg.norm(rel - t[:, None] * fwd, axis=1) < 0.5 * r
+        lat = rel - t[:, None] * fwd
+        band = np.sqrt(np.add.reduce(lat * lat, axis=1)) < 0.5 * r  # np.linalg.norm(lat, axis=1)
         ahead = t[band & (t > 0)]
         behind = int(np.count_nonzero(band & (t <= 0)))
         need = n_min if n_min < self.n_min else max(n_min, _AHEAD_COUNT * behind)
@@ -261,8 +263,8 @@ class Tracer:
         cur, p = v0, self.V[v0].copy()
         trail = [v0]
         run: list[tuple[int, list[np.ndarray]]] = []
-        near_start = np.flatnonzero(
-            np.linalg.norm(self.V[: self.nv] - p, axis=1) < 1.5 * self.r).tolist()
+        D = self.V[: self.nv] - p
+        near_start = np.flatnonzero(np.sqrt(np.add.reduce(D * D, axis=1)) < 1.5 * self.r).tolist()
         n = 0
         ended = True
         while self.steps < self.max_steps:
@@ -315,7 +317,8 @@ class Tracer:
         idx = self.ball(p, 1.5 * self.r)
         rel = self.pts[idx] - p
         t = rel @ h
-        lat = np.linalg.norm(rel - t[:, None] * h, axis=1)
+        lat = rel - t[:, None] * h
+        lat = np.sqrt(np.add.reduce(lat * lat, axis=1))  # np.linalg.norm(lat, axis=1)
         near = lat < 0.5 * self.r
         t, lat = t[near], lat[near]
         ahead = np.sort(t[t > 0])
