@@ -106,6 +106,20 @@ def test_auto_fit_passes_the_analysis_loop_decision_with_the_same_results(name: 
     assert _same(got, want)
 
 
+def test_ordered_points_flagged_closed_stay_closed_for_fit_primitives() -> None:
+    # fit.primitives closes the chain of ordered points flagged closed whatever the loop
+    # test says: auto.fit's explicit decision keeps that
+    pts = Points(SECTIONS["horseshoe arch"](), ordered=True, closed=True)
+    exp = AUTO.expander(AUTO.params(), points=pts)
+    prim = exp.nodes["prim_fit"]
+    assert prim["params"]["closed"] is True
+    plain = {**exp.nodes, "prim_fit": {**prim, "params": {
+        k: v for k, v in prim["params"].items() if k != "closed"}}}
+    got = run_fragment(exp, {"points": pts}, AUTO)
+    want = run_fragment(type(exp)(plain, exp.outputs, exp.values), {"points": pts}, AUTO)
+    assert _same(got, want)
+
+
 def _local_noise_all_blocks(xyz: np.ndarray, stride: int, window: int = 20,
                             blocks: int = 512) -> np.ndarray:
     """local_noise as it was first written: every stride's blocks at every centre."""

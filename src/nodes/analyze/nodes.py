@@ -136,12 +136,14 @@ def auto_fit_node(params: AutoFitParams, points: Points) -> Expansion:
     measured = measured_params(analysis, params.goal)
     if analysis.closed or compare:
         # a loop: fit.primitives closes its chain (fit.bspline: Points.closed). In the
-        # comparison it is told "open" too, so as not to run order_points' loop test
-        # again on the points the analysis has just classified (6–8 ms of auto.fit on
-        # a 400–800-point section). Measured on 1,408 ordered and unordered 2D sections
-        # (the free-form and arch benches, fresh clouds of seeds 82300–82399): that test
-        # never found a loop where the analysis found none
-        measured["fit.primitives"] = {"closed": analysis.closed}
+        # comparison it is told "open" too (ordered points flagged closed stay closed, as
+        # fit.primitives reads them), so as not to run order_points' loop test again on
+        # the points the analysis has just classified (6–8 ms of auto.fit on a 400–800-
+        # point section). Measured on 1,408 ordered and unordered 2D sections (the
+        # free-form and arch benches, fresh clouds of seeds 82300–82399): that test never
+        # found a loop where the analysis found none
+        measured["fit.primitives"] = {
+            "closed": analysis.closed or (points.ordered and points.closed)}
     if compare:
         return form_expansion(chain, Report(data, text), seed=params.seed, clean=clean,
                               params=measured)
