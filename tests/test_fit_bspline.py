@@ -11,7 +11,7 @@ from curveflow.nodes.fit import nodes as fit_nodes
 from curveflow.nodes.fit.bspline import estimate_noise, fit_bspline, sample_curve
 from curveflow.nodes.fit.bspline.knots import control_abscissae, filled_knots, uniform_knots
 from curveflow.nodes.fit.bspline.system import Normal, design, penalty
-from curveflow.nodes.geometry import polyline_distance
+from curveflow.nodes.geometry import median_chi2, polyline_distance
 from curveflow.nodes.synth.clouds import synth_cloud
 from curveflow.nodes.types import Curve, Frame, Points, Skeleton
 
@@ -113,25 +113,58 @@ def test_noise_estimate_matches_synthetic_sigma() -> None:
     assert 0.7 * SIGMA < estimate_noise(pts.xyz) < 1.3 * SIGMA
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "a known defect, measured 2026-12-17: σ̂ = median(block RSS)/median(χ²) over blocks of "
-    "20 consecutive points breaks down once more than half the blocks hold an outlier, "
-    "(1 − p)²⁰ < 0.5, i.e. above 3.4 % of spike outliers; at 6 % the D-shaped pier "
-    "(σ = 0.008, seed 82756) measured σ̂ = 0.129 and the rounded rectangle (σ = 0.004, "
-    "seed 82758) 0.147, and fit.primitives alone then scored d% −273 and −315 (97.0 and "
-    "94.4 given σ̂ with the KD-isolated points left out); the arch bench's 3 % is just "
-    "under the breakdown. Needs a robust block fit (trimmed refit) in estimate_noise"))
-def test_noise_estimate_of_an_ordered_section_with_6_percent_spikes() -> None:
-    rng = np.random.default_rng(82790)
+def _spiked_ellipse(sigma: float, spikes: float, rng: np.random.Generator) -> np.ndarray:
+    """800 ordered points round an ellipse (semi-axes 1, 0.6), Gaussian σ along the
+    normal, a fraction ``spikes`` of them replaced by points uniform over the box."""
+    t = np.sort(rng.uniform(0.0, 2 * np.pi, 800))
+    xy = np.column_stack([np.cos(t), 0.6 * np.sin(t)])
+    normal = np.column_stack([0.6 * np.cos(t), np.sin(t)])
+    xy += (sigma * rng.standard_normal(len(t)) / np.linalg.norm(normal, axis=1)
+           )[:, None] * normal
+    m = round(spikes * len(t))
+    xy[rng.choice(len(t), m, replace=False)] = rng.uniform([-1.1, -0.7], [1.1, 0.7], (m, 2))
+    return xy
+
+
+@pytest.mark.parametrize("spikes", [0.03, 0.06, 0.1])
+def test_noise_estimate_of_an_ordered_section_with_spikes(spikes: float) -> None:
+    # the median over 20-point blocks alone broke down above 3.4 % of spikes,
+    # (1 − p)²⁰ < 0.5: at 6 % it measured 2.7 and 26 × σ here
+    rng = np.random.default_rng(82850)
     for sigma in (0.004, 0.008):
-        t = np.sort(rng.uniform(0.0, 2 * np.pi, 800))
-        xy = np.column_stack([np.cos(t), 0.6 * np.sin(t)])
-        normal = np.column_stack([0.6 * np.cos(t), np.sin(t)])
-        xy += (sigma * rng.standard_normal(len(t)) / np.linalg.norm(normal, axis=1)
-               )[:, None] * normal
-        spikes = rng.choice(len(t), 48, replace=False)  # 6 %, uniform over the box
-        xy[spikes] = rng.uniform([-1.1, -0.7], [1.1, 0.7], (48, 2))
-        assert 0.7 * sigma < estimate_noise(xy) < 1.3 * sigma, sigma
+        assert 0.8 * sigma < estimate_noise(_spiked_ellipse(sigma, spikes, rng)) < 1.2 * sigma
+    pts, _ = synth_cloud("closed", dim=3, n=1500, noise=SIGMA, ordered=True, seed=82851)
+    xyz = pts.xyz.copy()
+    m = round(spikes * len(xyz))
+    lo, hi = xyz.min(axis=0), xyz.max(axis=0)
+    xyz[rng.choice(len(xyz), m, replace=False)] = rng.uniform(lo, hi, (m, 3))
+    assert 0.8 * SIGMA < estimate_noise(xyz) < 1.2 * SIGMA
+
+
+def test_block_scatter_leaves_the_spikes_out_and_clean_blocks_alone() -> None:
+    from curveflow.nodes.fit.bspline.noise import block_scatter
+    from curveflow.nodes.geometry import quadratic_scatter
+
+    rng = np.random.default_rng(82852)
+    s = np.linspace(0.0, 0.4, 20)
+    blocks = np.stack([np.column_stack([s, 0.5 * s * s + 0.01 * rng.standard_normal(20)])
+                       for _ in range(6)])
+    rss, t = quadratic_scatter(blocks)
+    got, t_got, kept = block_scatter(blocks)  # clean: the plain fit, bitwise
+    assert kept.all()
+    np.testing.assert_array_equal(got, rss)
+    np.testing.assert_array_equal(t_got, t)
+    spiked = blocks.copy()
+    spiked[1, 7, 1] += 0.3  # a spike across the curve, 30σ
+    spiked[2, 12] = [3.0, -2.0]  # one far off, which would turn the PCA frame
+    got, _, kept = block_scatter(spiked)
+    assert kept.sum() == 6 * 20 - 2 and not kept[1, 7] and not kept[2, 12]
+    np.testing.assert_array_equal(got[[0, 3, 4, 5]], rss[[0, 3, 4, 5]])
+    # the spiky blocks: the RSS of the other 19 points, scaled to 20 (same χ² law)
+    for b in (1, 2):
+        clean = np.delete(blocks[b], 7 if b == 1 else 12, axis=0)[None]
+        scale = median_chi2(17) / median_chi2(16)
+        assert got[b] == pytest.approx(quadratic_scatter(clean)[0][0] * scale, rel=1e-9)
 
 
 def test_tolerance_bounds_the_deviation_with_few_control_points() -> None:

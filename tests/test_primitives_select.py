@@ -153,16 +153,17 @@ def test_a_first_chain_that_folds_back_unmended_is_given_up(monkeypatch) -> None
 
 
 def test_pieces_left_without_points_are_dropped_together() -> None:
-    # an ogee with 3 % outliers (fresh seed 82537, where it was found): the first
-    # chain's three pieces at a shoulder kept 0, 0 and 1 points within 4σ̂ and looped
-    # 0.45 of the span out over none; no single drop mended it, so the search stopped
-    # there (d% −897); dropped together, their neighbours meet and the search runs
+    # an ogee with 3 % outliers (fresh seed 82537, where it was found) at the σ̂ that
+    # estimate_noise then measured, 0.006066 (1.2σ: the outliers inflated it): the
+    # first chain's three pieces at a shoulder kept 0, 0 and 1 points within 4σ̂ and
+    # looped 0.45 of the span out over none; no single drop mended it, so the search
+    # stopped there (d% −897); dropped together, their neighbours meet and the search
+    # runs
     from curveflow.nodes.geometry import crosses_itself, polyline_distance
-    from curveflow.nodes.primitives.nodes import fit_branch
     from curveflow.nodes.primitives.select import MIN_POINTS, _assignment, _chain_polyline
 
     s = arch_sample("ogee", n=600, sigma=0.005, outliers=0.03, seed=82537)
-    fit, _ = fit_branch(s.xyz, None, ("line", "arc", "ellipse"))
+    fit = fit_primitives(s.xyz, 0.006066)
     assert any("dropped, fewer than" in line for line in fit.log)
     assert not crosses_itself(_chain_polyline(fit.pieces))
     own = np.bincount(_assignment(fit.fit, s.xyz[fit.inliers]), minlength=len(fit.pieces))

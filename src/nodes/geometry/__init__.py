@@ -30,6 +30,7 @@ from curveflow.nodes.geometry.neighbourhood import ball_count, resolution, space
 from curveflow.nodes.geometry.noise import (
     CHI_MEDIAN,
     median_chi2,
+    quadratic_residuals,
     quadratic_scatter,
     scatter_sigma,
 )
@@ -82,6 +83,7 @@ __all__ = [
     "points_at",
     "polyline_distance",
     "project_to_polyline",
+    "quadratic_residuals",
     "quadratic_scatter",
     "remove_consecutive_duplicates",
     "resample_polyline",

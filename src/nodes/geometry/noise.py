@@ -12,7 +12,8 @@ import numpy as np
 
 from curveflow.nodes.geometry.scale import group_means, sorted_median
 
-__all__ = ["CHI_MEDIAN", "median_chi2", "quadratic_scatter", "scatter_sigma"]
+__all__ = ["CHI_MEDIAN", "median_chi2", "quadratic_residuals", "quadratic_scatter",
+           "scatter_sigma"]
 
 # Median of the χ distribution with k degrees of freedom (the norm of a k-dimensional
 # standard normal vector), to 4 digits: a half-normal (k = 1), Rayleigh (2), Maxwell (3).
@@ -26,13 +27,42 @@ def median_chi2(k: float) -> float:
     return k * (1.0 - 2.0 / (9.0 * k)) ** 3
 
 
-def quadratic_scatter(groups: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def quadratic_residuals(groups: np.ndarray, weights: np.ndarray | None = None
+                        ) -> tuple[np.ndarray, np.ndarray]:
     """Residuals of a local quadratic curve through each group.
 
     Each group (b, w, d) gets its PCA frame (t along the principal axis, the d − 1
     normal coordinates y); every normal coordinate is fitted by least squares as
     y ≈ β₀ + β₁t + β₂t² (the curve's local osculating parabola, so curvature does not
-    count as noise).
+    count as noise). ``weights`` (b, w) ≥ 0, at least 3 positive per group: the frame
+    (weighted mean and covariance) and the least squares weigh each point by it (0
+    leaves a point out of the fit; its residual is still given).
+
+    Returns
+    -------
+    res : (b, w, d − 1) float64 residuals of the normal coordinates, cloud units.
+    t : (b, w) float64 principal coordinates of the points (centred on the (weighted)
+        mean), cloud units.
+    """
+    if weights is None:
+        blk = groups - group_means(groups)[:, None, :]
+        cov = blk.swapaxes(1, 2) @ blk / groups.shape[1]
+    else:
+        cnt = weights.sum(axis=1)
+        mean = np.einsum("bw,bwd->bd", weights, groups) / cnt[:, None]
+        blk = groups - mean[:, None, :]
+        cov = (blk * weights[:, :, None]).swapaxes(1, 2) @ blk / cnt[:, None, None]
+    _, evecs = np.linalg.eigh(cov)
+    loc = blk @ evecs  # last column = principal axis
+    x, y = loc[:, :, -1], loc[:, :, :-1]
+    v = np.stack([np.ones_like(x), x, x * x], axis=2)
+    vt = v.swapaxes(1, 2) if weights is None else (v * weights[:, :, None]).swapaxes(1, 2)
+    beta = np.linalg.solve(vt @ v + 1e-300 * np.eye(3), vt @ y)  # 1e-300: never singular
+    return y - v @ beta, x
+
+
+def quadratic_scatter(groups: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The residual sum of squares of :func:`quadratic_residuals` (unweighted).
 
     Returns
     -------
@@ -41,16 +71,8 @@ def quadratic_scatter(groups: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         σ²·χ²_{(w−3)(d−1)}.
     t : (b, w) float64 principal coordinates of the points (centred), cloud units.
     """
-    w = groups.shape[1]
-    blk = groups - group_means(groups)[:, None, :]
-    _, evecs = np.linalg.eigh(blk.swapaxes(1, 2) @ blk / w)
-    loc = blk @ evecs  # last column = principal axis
-    x, y = loc[:, :, -1], loc[:, :, :-1]
-    v = np.stack([np.ones_like(x), x, x * x], axis=2)
-    vtv = v.swapaxes(1, 2) @ v + 1e-300 * np.eye(3)  # 1e-300: never singular
-    beta = np.linalg.solve(vtv, v.swapaxes(1, 2) @ y)
-    rss = ((y - v @ beta) ** 2).sum(axis=(1, 2))
-    return rss, x
+    res, x = quadratic_residuals(groups)
+    return (res ** 2).sum(axis=(1, 2)), x
 
 
 def scatter_sigma(rss: np.ndarray, w: int, d: int) -> float:

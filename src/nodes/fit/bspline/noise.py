@@ -1,6 +1,12 @@
 """The noise σ of an ordered point sequence: the scatter across the curve, from local
 quadratic fits to blocks of consecutive points (robust medians), for the whole sequence
 (:func:`estimate_noise`) or point by point along it (:func:`local_noise`).
+
+A block of consecutive points holds an outlier of the sequence (a spike: a point the
+scan put far off the curve) whatever its distance, and one spike swamps the block's
+RSS; with a fraction p of spikes, (1 − p)ʷ of the blocks of w points are clean, so the
+median over blocks stands only while p < 1 − 0.5^(1/w) (3.4 % at w = 20).
+:func:`block_scatter` therefore leaves each block's spikes out of its fit first.
 """
 
 from __future__ import annotations
@@ -8,9 +14,83 @@ from __future__ import annotations
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
-from curveflow.nodes.geometry import as_coords, median_chi2, quadratic_scatter, scatter_sigma
+from curveflow.nodes.geometry import (
+    CHI_MEDIAN,
+    as_coords,
+    median_chi2,
+    quadratic_residuals,
+    quadratic_scatter,
+    scatter_sigma,
+)
 
-__all__ = ["estimate_noise", "local_noise", "noise_and_stride"]
+__all__ = ["block_scatter", "estimate_noise", "local_noise", "noise_and_stride"]
+
+SPIKE_RESIDUAL = 6.0  # a spike: farther than this × its block's robust σ from its quadratic
+SPIKE_DISTANCE = 5.0  # or than this × the median distance from the block's median point
+
+
+def _robust_sigma(r: np.ndarray, kept: np.ndarray, d: int) -> np.ndarray:
+    """(b,) σ per block from the residual norms r (b, w) of its kept points: their
+    median / the median of the χ distribution with d − 1 degrees of freedom."""
+    return np.nanmedian(np.where(kept, r, np.nan), axis=1) / CHI_MEDIAN[d - 1]
+
+
+def block_scatter(groups: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The quadratic scatter of blocks of consecutive points, their spikes left out.
+
+    Parameters
+    ----------
+    groups : (b, w, d) float64 blocks of ordered points.
+
+    Returns
+    -------
+    rss : (b,) float64 :func:`~curveflow.nodes.geometry.quadratic_scatter`'s RSS where
+        a block has no spike; else the RSS of its m kept points scaled to w points,
+        RSS_m · median(χ²_{(w−3)(d−1)}) / median(χ²_{(m−3)(d−1)}) (so the blocks share
+        one χ² law), or +inf when fewer than w/2 are kept.
+    t : (b, w) float64 principal coordinates (of the refit, for blocks with spikes).
+    kept : (b, w) bool, the points not taken for spikes.
+
+    Notes
+    -----
+    A spike is a point farther than SPIKE_DISTANCE × the block's median distance from
+    its coordinate-wise median point (a far spike would turn the block's PCA frame), or
+    whose residual from the block's quadratic exceeds SPIKE_RESIDUAL × the block's
+    robust σ (median residual norm / the χ_{d−1} median). Blocks with spikes are
+    refitted without them, the residual test repeated on the refit (a point wrongly
+    left out comes back), and refitted once more. Gaussian scatter passes a 6σ test
+    but for 2 × 10⁻⁹ of its points, so clean blocks keep the plain fit, bitwise; a
+    corner inside a block, which the quadratic does not follow, rarely reaches 6σ.
+    """
+    _, w, d = groups.shape
+    res, t = quadratic_residuals(groups)
+    rss = (res ** 2).sum(axis=(1, 2))
+    dist = np.linalg.norm(groups - np.median(groups, axis=1, keepdims=True), axis=2)
+    near = dist <= SPIKE_DISTANCE * np.median(dist, axis=1, keepdims=True)
+    r = np.linalg.norm(res, axis=2)
+    kept = near & (r <= SPIKE_RESIDUAL * _robust_sigma(r, near, d)[:, None])
+    spiky = np.flatnonzero(~kept.all(axis=1))
+    if not len(spiky):
+        return rss, t, kept
+    g, near_s, floor = groups[spiky], near[spiky], max(w // 2, 4)
+
+    def refit(k: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        use = k | (k.sum(axis=1) < floor)[:, None]  # too few kept: all (dropped below)
+        return *quadratic_residuals(g, use.astype(np.float64)), use
+
+    k = kept[spiky]
+    for _ in range(2):  # the test again on the refit: a point wrongly left out comes back
+        res_k, _t, use = refit(k)
+        r_k = np.linalg.norm(res_k, axis=2)
+        k = near_s & (r_k <= SPIKE_RESIDUAL * _robust_sigma(r_k, use, d)[:, None])
+    res_k, t_k, _use = refit(k)
+    m = k.sum(axis=1)
+    rss_k = (res_k ** 2 * k[:, :, None]).sum(axis=(1, 2))
+    full = median_chi2((w - 3) * (d - 1))
+    rss[spiky] = np.where(m >= floor, rss_k * full / median_chi2(np.maximum(m - 3, 1) * (d - 1)),
+                          np.inf)
+    t[spiky], kept[spiky] = t_k, k & (m >= floor)[:, None]
+    return rss, t, kept
 
 def estimate_noise(xyz: np.ndarray, window: int = 20) -> float:
     """σ of the scatter perpendicular to an ordered curve, per normal direction.
@@ -47,10 +127,10 @@ def noise_and_stride(xyz: np.ndarray, window: int = 20) -> tuple[float, int]:
     while n // (w * stride) >= 1:
         nb = min(n // (w * stride), 512)  # at most 512 evenly spread blocks per stride
         start = np.linspace(0, n - w * stride, nb).astype(np.int64)
-        rss, x = quadratic_scatter(pts[start[:, None] + stride * np.arange(w)])
+        rss, x, kept = block_scatter(pts[start[:, None] + stride * np.arange(w)])
         best = scatter_sigma(rss, w, d)
         # the block's principal axis must follow the sequence, not cross the band
-        if np.median(_coherence(x)) >= 0.9 or nb < 4:
+        if np.median(_coherence(x, kept)) >= 0.9 or nb < 4:
             break
         stride *= 2
     return float(best if best is not None else 0.0), stride
@@ -118,12 +198,22 @@ def local_noise(xyz: np.ndarray, stride: int | None = None, window: int = 20,
     return np.interp(np.arange(n), centre, s2)
 
 
-def _coherence(t: np.ndarray) -> np.ndarray:
+def _coherence(t: np.ndarray, kept: np.ndarray | None = None) -> np.ndarray:
     """(b,) |corr(index, principal coordinate)| of each block's (b, w) principal
     coordinates: ≈ 1 where the block runs along the sequence, low where its points make
-    a blob across the noise band."""
+    a blob across the noise band. ``kept`` (b, w): over those points only, in the
+    blocks where some are not (:func:`block_scatter`'s spikes)."""
     idx = np.arange(t.shape[1]) - 0.5 * (t.shape[1] - 1)
-    return np.abs(t @ idx) / (np.linalg.norm(t, axis=1) * np.linalg.norm(idx) + 1e-300)
+    out = np.abs(t @ idx) / (np.linalg.norm(t, axis=1) * np.linalg.norm(idx) + 1e-300)
+    part = np.flatnonzero(~kept.all(axis=1)) if kept is not None else []
+    if len(part):
+        wt = kept[part].astype(np.float64)
+        cnt = np.maximum(wt.sum(axis=1, keepdims=True), 1.0)
+        i0 = idx - (wt * idx).sum(axis=1, keepdims=True) / cnt
+        t0 = t[part] - (wt * t[part]).sum(axis=1, keepdims=True) / cnt
+        out[part] = np.abs((wt * t0 * i0).sum(axis=1)) / (np.sqrt(
+            (wt * t0 * t0).sum(axis=1) * (wt * i0 * i0).sum(axis=1)) + 1e-300)
+    return out
 
 
 def _running_median(v: np.ndarray, h: int) -> np.ndarray:
