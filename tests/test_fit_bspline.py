@@ -128,17 +128,19 @@ def _spiked_ellipse(sigma: float, spikes: float, rng: np.random.Generator) -> np
 
 @pytest.mark.parametrize("spikes", [0.03, 0.06, 0.1])
 def test_noise_estimate_of_an_ordered_section_with_spikes(spikes: float) -> None:
-    # the median over 20-point blocks alone broke down above 3.4 % of spikes,
-    # (1 − p)²⁰ < 0.5: at 6 % it measured 2.7 and 26 × σ here
+    # the median over 20-point blocks alone breaks down above 3.4 % of spikes,
+    # (1 − p)²⁰ < 0.5: at 6 % it measured 2.7 and 26 × σ here (fit.bspline keeps that
+    # plain estimate: see estimate_noise)
     rng = np.random.default_rng(82850)
     for sigma in (0.004, 0.008):
-        assert 0.8 * sigma < estimate_noise(_spiked_ellipse(sigma, spikes, rng)) < 1.2 * sigma
+        xy = _spiked_ellipse(sigma, spikes, rng)
+        assert 0.8 * sigma < estimate_noise(xy, drop_spikes=True) < 1.2 * sigma
     pts, _ = synth_cloud("closed", dim=3, n=1500, noise=SIGMA, ordered=True, seed=82851)
     xyz = pts.xyz.copy()
     m = round(spikes * len(xyz))
     lo, hi = xyz.min(axis=0), xyz.max(axis=0)
     xyz[rng.choice(len(xyz), m, replace=False)] = rng.uniform(lo, hi, (m, 3))
-    assert 0.8 * SIGMA < estimate_noise(xyz) < 1.2 * SIGMA
+    assert 0.8 * SIGMA < estimate_noise(xyz, drop_spikes=True) < 1.2 * SIGMA
 
 
 def test_block_scatter_leaves_the_spikes_out_and_clean_blocks_alone() -> None:

@@ -80,7 +80,7 @@ def section_of_points(xy: np.ndarray, ordered: bool, seed: int = 0) -> Section:
             x = x[np.argsort(project_to_polyline(x, sk.paths[0])[0], kind="stable")]
         else:
             x = x[order_points(x, closed=False)[0]]
-    return Section(x, float(estimate_noise(x)))
+    return Section(x, float(estimate_noise(x, drop_spikes=True)))
 
 
 def section_of_curve(curve: Curve, samples: int = 2000) -> Chain | Section:

@@ -122,7 +122,8 @@ def fit_branch(xy: np.ndarray, sigma: float | None, kinds: tuple[str, ...], seed
     """The primitive chain of one ordered 2D branch and the σ̂ it was chosen with (a
     measured σ̂ is floored at 10⁻⁷ × the branch's extent: noise-free input, whose
     scatter is round-off, would make every residual infinitely significant)."""
-    sig, stride = (float(sigma), None) if sigma is not None else noise_and_stride(xy)
+    sig, stride = (float(sigma), None) if sigma is not None else noise_and_stride(
+        xy, drop_spikes=True)
     if sigma is None:  # the stride goes on to noise_spread, which would measure it again
         sig = max(sig, 1e-7 * float(np.ptp(np.asarray(xy), axis=0).max()))
     if not sig > 0:
@@ -207,7 +208,8 @@ def fit_primitives_node(params: FitPrimitivesParams, points: Points | Skeleton,
             continue
         xy, depth = xyz, None
         if world:
-            sig0 = params.noise if params.noise is not None else estimate_noise(xyz)
+            sig0 = params.noise if params.noise is not None else estimate_noise(
+                xyz, drop_spikes=True)
             try:
                 frame, _ = planar_frame(xyz, sig0)
             except InputError as err:

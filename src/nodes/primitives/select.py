@@ -167,7 +167,7 @@ def noise_spread(xy: np.ndarray, stride: int | None = None) -> tuple[float, floa
     from curveflow.nodes.fit.bspline.noise import local_noise, noise_and_stride
 
     x = np.asarray(xy, dtype=np.float64)
-    v = local_noise(x, noise_and_stride(x)[1] if stride is None else stride)
+    v = local_noise(x, noise_and_stride(x, drop_spikes=True)[1] if stride is None else stride)
     quiet, noisy = np.percentile(v, [10.0, 90.0])
     return (float(np.sqrt(noisy / max(quiet, 1e-300))),
             NOISE_SPREAD * max(1.0, SPREAD_POINTS / len(x)))

@@ -6,7 +6,8 @@ A block of consecutive points holds an outlier of the sequence (a spike: a point
 scan put far off the curve) whatever its distance, and one spike swamps the block's
 RSS; with a fraction p of spikes, (1 − p)ʷ of the blocks of w points are clean, so the
 median over blocks stands only while p < 1 − 0.5^(1/w) (3.4 % at w = 20).
-:func:`block_scatter` therefore leaves each block's spikes out of its fit first.
+:func:`block_scatter` leaves each block's spikes out of its fit first, for the callers
+that then leave the outliers out themselves (``drop_spikes``).
 """
 
 from __future__ import annotations
@@ -92,17 +93,19 @@ def block_scatter(groups: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
     t[spiky], kept[spiky] = t_k, k & (m >= floor)[:, None]
     return rss, t, kept
 
-def estimate_noise(xyz: np.ndarray, window: int = 20) -> float:
+def estimate_noise(xyz: np.ndarray, window: int = 20, drop_spikes: bool = False) -> float:
     """σ of the scatter perpendicular to an ordered curve, per normal direction.
 
     Parameters
     ----------
     xyz : (n, d) float64 ordered points, n ≥ 8.
     window : points per local fit.
-
-    Returns
-    -------
-    float σ (units of ``xyz``), comparable to the ``noise`` of ``synth_cloud``.
+    drop_spikes : leave each block's spikes out of its fit (:func:`block_scatter`):
+        the σ̂ of the band itself, for a caller that then leaves the outliers out
+        (fit.primitives, analyze.arch). fit.bspline, which fits every point it is
+        given, keeps the plain blocks (False): there the σ̂ that spikes inflate is
+        what keeps its spline off them (measured on 60 fresh ordered clouds with
+        0–6 % spikes, 82860–82879: with the spike-free σ̂ 16 worse by d%, 10 better).
 
     Notes
     -----
@@ -114,10 +117,11 @@ def estimate_noise(xyz: np.ndarray, window: int = 20) -> float:
     consecutive points is a blob across the noise band, so blocks are taken from every
     s-th point with the smallest stride s = 1, 2, 4, … that passes.
     """
-    return noise_and_stride(xyz, window)[0]
+    return noise_and_stride(xyz, window, drop_spikes)[0]
 
 
-def noise_and_stride(xyz: np.ndarray, window: int = 20) -> tuple[float, int]:
+def noise_and_stride(xyz: np.ndarray, window: int = 20, drop_spikes: bool = False
+                     ) -> tuple[float, int]:
     """σ (see :func:`estimate_noise`) and the stride at which ordered blocks cohere."""
     pts = as_coords(xyz, "points for noise estimation", 8)
     n, d = pts.shape
@@ -127,7 +131,9 @@ def noise_and_stride(xyz: np.ndarray, window: int = 20) -> tuple[float, int]:
     while n // (w * stride) >= 1:
         nb = min(n // (w * stride), 512)  # at most 512 evenly spread blocks per stride
         start = np.linspace(0, n - w * stride, nb).astype(np.int64)
-        rss, x, kept = block_scatter(pts[start[:, None] + stride * np.arange(w)])
+        blocks = pts[start[:, None] + stride * np.arange(w)]
+        rss, x, kept = block_scatter(blocks) if drop_spikes else (*quadratic_scatter(blocks),
+                                                                  None)
         best = scatter_sigma(rss, w, d)
         # the block's principal axis must follow the sequence, not cross the band
         if np.median(_coherence(x, kept)) >= 0.9 or nb < 4:
