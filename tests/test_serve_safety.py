@@ -221,6 +221,12 @@ def test_malformed_requests_get_clear_json_4xx(tmp_path) -> None:
             "bad_encoding": c.get("/api/value/load/points?encoding=png"),
             "utf": c.put("/api/graph", content=b"\xff\xfe{"),
         }
+        # the same malformed value queries once the node has solved: the answer may not
+        # depend on the solve state (before, item=x on a solved non-list value was a 200)
+        assert c.post("/api/run").json()["nodes"]["load"]["status"] in ("executed", "cached")
+        for q in ("item=x", "item=1.5", "encoding=png", "max_points=0", "samples=a"):
+            answers[f"solved {q}"] = c.get(f"/api/value/load/points?{q}")
+        assert c.get("/api/value/load/points?item=0").status_code == 200
     for name, r in answers.items():
         assert 400 <= r.status_code < 500, (name, r.status_code, r.text)
         body = r.json()

@@ -272,6 +272,11 @@ async def value(request: Request) -> Response:
     if encoding not in ("json", "base64"):
         raise ApiError(400, "bad_request", f'encoding must be "json" or "base64" '
                                            f"(got {encoding!r})")
+    # The query's form is checked before the solve state: a malformed request is a 400
+    # whether or not the node has solved yet, and whether its value is a list or not.
+    item = q.get("item", "0")
+    if item != "all":
+        _int_param(q, "item", 0, -(2**63), 2**63)
     result = ctx.runner.result_for(node_id)
     if result is None:
         st = ctx.runner.node_state(node_id)
@@ -293,7 +298,6 @@ async def value(request: Request) -> Response:
         out["value"] = await anyio.to_thread.run_sync(enc, got)
         return JSON(out)
     out["items"] = len(got)
-    item = q.get("item", "0")
     if item == "all":
         share = max(1, (max_points or MAX_POINTS) // max(len(got), 1))
         out["item"] = "all"
