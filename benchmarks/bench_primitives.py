@@ -1,6 +1,7 @@
 """Primitives and the automatic fit against SciPy's automatic smoothing spline.
 
-Run: ``python benchmarks/bench_primitives.py [--seeds 3] [--n 600] [--part arch|free|both|timing]``
+Run: ``python benchmarks/bench_primitives.py [--seeds 3] [--n 600]
+[--part arch|free|both|timing] [--repeats 3]``
 
 (a) **Arch sections** (truth made of primitives; :func:`curveflow.nodes.arch.synth.
     arch_sample`): every arch type, jambs included, σ = 0.5 % and 1 % of the span, 0 and
@@ -21,7 +22,9 @@ Run: ``python benchmarks/bench_primitives.py [--seeds 3] [--n 600] [--part arch|
     and largest seconds per size and outlier fraction, and the slowest case.
 
 Scores: d% and coverage% of :func:`curveflow.nodes.evaluate.deviation.deviation`
-(curves sampled at 4000 points), seconds per cloud (wall clock, same process); part (b)
+(curves sampled at 4000 points), seconds per cloud (wall clock, same process; in part
+(b) each method's fastest of up to ``--repeats`` calls, default 3, repeated while its calls
+took under 1 s in all, the cloud analysis forgotten before each ``auto.fit`` call); part (b)
 also prints every section's seconds and speed-up, and the load average before and after
 (timings on a busy machine are noisy). Before parts (a) and (b) are timed, ``auto.fit``,
 ``fit.primitives`` and ``make_smoothing_spline`` run once on a cloud of neither part
@@ -41,6 +44,7 @@ from scipy.interpolate import make_smoothing_spline
 
 import curveflow.nodes  # noqa: F401
 from curveflow.graph.registry import REGISTRY
+from curveflow.nodes.analyze.cloud import forget_analyses
 from curveflow.nodes.arch.shapes import ARCH_TYPES
 from curveflow.nodes.arch.synth import arch_sample
 from curveflow.nodes.evaluate.deviation import deviation
@@ -75,10 +79,23 @@ def _curve_lines(curves: list) -> list[np.ndarray]:
     return out
 
 
-def _timed(f: Any) -> tuple[Any, float]:
-    t = time.perf_counter()
-    out = f()
-    return out, time.perf_counter() - t
+def _timed(f: Any, repeats: int = 1, budget: float = 1.0,
+           before: Any = None) -> tuple[Any, float]:
+    """``f()`` and its fastest wall-clock seconds over up to ``repeats`` calls (timeit's
+    rule: the minimum is the run least disturbed by the rest of the machine), repeated
+    only while the calls so far took less than ``budget`` seconds in all; ``before()``
+    runs untimed before each call (to forget what the previous call memoised)."""
+    best, spent, out = np.inf, 0.0, None
+    for _ in range(max(repeats, 1)):
+        if before is not None:
+            before()
+        t = time.perf_counter()
+        out = f()
+        dt = time.perf_counter() - t
+        best, spent = min(best, dt), spent + dt
+        if spent >= budget:
+            break
+    return out, best
 
 
 def warm_up() -> None:
@@ -115,15 +132,18 @@ def free_cases(seeds: int | None = None) -> Iterator[dict[str, Any]]:
                "reference": list(c.reference.branches)}
 
 
-def run_case(case: dict[str, Any], primitives: bool) -> dict[str, Any]:
+def run_case(case: dict[str, Any], primitives: bool, repeats: int = 1) -> dict[str, Any]:
+    """Scores and seconds of one section; each method timed as in :func:`_timed`, with
+    the cloud analysis forgotten before every ``auto.fit`` call, so each pays it."""
     xyz, ref = case["xyz"], case["reference"]
     pts = Points(xyz, ordered=True)
     row: dict[str, Any] = {"label": case["label"], "kind": case["kind"]}
     auto = REGISTRY.get("auto.fit")
-    out, row["t_auto"] = _timed(lambda: auto.run(auto.params(), points=pts))
+    out, row["t_auto"] = _timed(lambda: auto.run(auto.params(), points=pts), repeats,
+                                before=forget_analyses)
     row["d_auto"], row["c_auto"] = score(_curve_lines(out["curves"]), ref, xyz)
     row["form"] = out["report"].data.get("form", "spline")
-    mss, row["t_mss"] = _timed(lambda: smoothing_spline(xyz))
+    mss, row["t_mss"] = _timed(lambda: smoothing_spline(xyz), repeats)
     row["d_mss"], row["c_mss"] = score([mss], ref, xyz)
     if primitives:
         prim = REGISTRY.get("fit.primitives")
@@ -198,6 +218,9 @@ def main() -> None:
     ap.add_argument("--part", choices=["arch", "free", "both", "timing"], default="both")
     ap.add_argument("--sizes", default="500,1000,2500,5000")
     ap.add_argument("--outliers", default="0,0.03")
+    ap.add_argument("--repeats", type=int, default=3,
+                    help="part (b): time each method up to this many times (while under "
+                         "1 s in all) and keep its fastest")
     args = ap.parse_args()
     if args.part == "timing":
         import os
@@ -223,7 +246,7 @@ def main() -> None:
         import os
 
         print(f"load average before: {os.getloadavg()}")
-        rows = [run_case(c, False) for c in free_cases()]
+        rows = [run_case(c, False, args.repeats) for c in free_cases()]
         print("### (b) free-form ordered sections\n")
         print(_table(rows, [("auto.fit accurate", "auto"), ("make_smoothing_spline", "mss")]))
         dd = np.array([r["d_auto"] - r["d_mss"] for r in rows])

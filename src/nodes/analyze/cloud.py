@@ -546,6 +546,12 @@ _RECENT: OrderedDict[bytes, CloudAnalysis] = OrderedDict()
 _RECENT_LOCK = threading.Lock()
 
 
+def forget_analyses() -> None:
+    """Forget the analyses :func:`analyze_cloud` keeps (a benchmark timing it anew)."""
+    with _RECENT_LOCK:
+        _RECENT.clear()
+
+
 def _read_only(value: Any) -> Any:
     """``value`` with every array in it (in dataclass fields, tuples, lists, dicts)
     made read-only, so a kept analysis cannot be changed by one of its users."""
