@@ -178,3 +178,60 @@ def test_segment_candidates_from_segment_vectors_are_the_per_pair_ones(d: int) -
         foot = a + t[:, None] * (verts[j + 1] - a)
         np.testing.assert_allclose(np.linalg.norm(pts - foot, axis=1), dist, rtol=1e-9,
                                    atol=1e-12 * np.ptp(verts))
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_quadratic_scatter_from_the_search_frames_is_the_plain_one(d: int) -> None:
+    """The curve-scale search's last trial keeps its groups' PCA frames; the quadratic
+    scatter from them is bitwise the one computed from the groups (in the centres'
+    order, and gathered in another order, as the noise estimate asks for them)."""
+    from curveflow.nodes.analyze.scale import GROUPS
+    from curveflow.nodes.geometry import curve_scale, quadratic_scatter
+    from curveflow.nodes.synth.clouds import synth_cloud
+
+    for seed, kind in enumerate(("open", "closed", "variable_density", "angular")):
+        pts, _ = synth_cloud(kind, dim=d, n=300 + 60 * seed,
+                             noise=(0.003, 0.01, 0.02, 0.03)[seed],
+                             outliers=0.02 * (seed % 2), seed=seed)
+        found = curve_scale(pts.xyz, np.random.default_rng(seed), samples=400,
+                            candidates=tuple(g - 1 for g in GROUPS), robust=True)
+        assert found.reached and found.frames is not None
+        q = found.neighbours.centres
+        groups = pts.xyz[found.pool][found.neighbours.idx[:, : found.k + 1]]
+        fast, plain = quadratic_scatter(found.frames), quadratic_scatter(groups)
+        for a, b in zip(fast, plain):
+            assert np.array_equal(a, b)
+        perm = np.random.default_rng(seed).permutation(len(q))
+        _, nn = found.neighbours.of(q[perm], found.k + 1)
+        again = quadratic_scatter(pts.xyz[found.pool][nn])[0]
+        assert np.array_equal(np.sort(again), np.sort(fast[0]))
+
+
+def test_closed_by_order_from_the_organisation_feet_is_the_plain_one() -> None:
+    """The organisation's feet of the inliers on the open main path stand in for
+    _closed_by_order's own projection (a loop whose order crosses the path's gap, an
+    open arch that does not)."""
+    from curveflow.nodes.analyze.cloud import _closed_by_order, analyze_cloud
+    from curveflow.nodes.analyze.profile import order_feet
+    from curveflow.nodes.synth.clouds import synth_cloud
+
+    asked = 0
+    for seed in range(8):
+        kind = ("closed", "open")[seed % 2]
+        pts, _ = synth_cloud(kind, dim=2 + seed % 3 // 2, n=300, noise=0.01,
+                             ordered=True, seed=seed)
+        a = analyze_cloud(pts.xyz, stored_ordered=True)
+        sk = replace_open(a.skeleton)
+        seq = pts.xyz[a.inliers]
+        far = float(a.outlier_distance)
+        feet = order_feet(seq, sk.paths[0], False)
+        assert _closed_by_order(seq, sk, far, feet) == _closed_by_order(seq, sk, far)
+        asked += 1
+    assert asked == 8
+
+
+def replace_open(sk):
+    """The skeleton with its loop flag cleared (the test asks the open case)."""
+    from dataclasses import replace
+
+    return replace(sk, closed=False)

@@ -263,3 +263,34 @@ def test_take_and_compress_are_fancy_and_boolean_indexing(d):
         m = rng.random(len(x)) < 0.5
         assert np.array_equal(np.compress(m, x, axis=0), x[m])
         assert np.compress(m, x, axis=0).shape == x[m].shape
+
+
+@pytest.mark.parametrize("cyclic", [False, True])
+def test_foot_lines_are_the_averages_with_and_across_corners(cyclic):
+    """_foot_lines gives in one call the piece averaged corner to corner (the feet's
+    line) and across its corners (the turn rates' line), each the plain average of the
+    whole piece when it has no corner: the same array then."""
+    from curveflow.nodes.geometry import corner_pieces, moving_average
+    from curveflow.nodes.methods.trend.refinement import _foot_lines
+
+    rng = np.random.default_rng(int(cyclic))
+    t = np.linspace(0, 2 * np.pi, 80, endpoint=not cyclic)
+    for corner in (False, True):
+        line = np.column_stack([np.cos(t), np.sin(t)]) + rng.normal(0, 0.002, (80, 2))
+        if corner:
+            line[40:] = line[40] + (line[40:] - line[40]) * [1.0, -1.0]  # a fold at 40
+        P = np.vstack([line, line[:1]]) if cyclic else line
+        feet, plain = _foot_lines(P, 3, cyclic)
+        whole = moving_average(line, 3, closed=cyclic, ends="shrink")
+        if cyclic:
+            whole = np.vstack([whole, whole[:1]])
+        assert np.array_equal(plain, whole)
+        pieces = corner_pieces(line, cyclic)
+        assert (pieces is not None) == corner
+        if pieces is None:
+            assert feet is plain
+        else:
+            sharp = line.copy()
+            for idx in pieces:
+                sharp[idx] = moving_average(line[idx], 3, ends="shrink")
+            assert np.array_equal(feet, np.vstack([sharp, sharp[:1]]) if cyclic else sharp)

@@ -111,6 +111,7 @@ from curveflow.nodes.analyze.profile import (
     ORDERED_STEP,
     Organisation,
     Profile,
+    order_feet,
     organisation,
     path_profile,
 )
@@ -425,7 +426,8 @@ def _continues_sequence(x: np.ndarray, keep: np.ndarray, cand: np.ndarray, far: 
     return band & (step >= cell) & (dist <= far) & (near <= _SEQ_STEP * step)
 
 
-def _closed_by_order(seq: np.ndarray, sk: CloudSkeleton, far: float) -> bool:
+def _closed_by_order(seq: np.ndarray, sk: CloudSkeleton, far: float,
+                     feet: np.ndarray | None = None) -> bool:
     """Does the ordered sequence ``seq`` ((n, d), the inliers in their stored order)
     close the open main path of ``sk`` into a loop?
 
@@ -435,11 +437,12 @@ def _closed_by_order(seq: np.ndarray, sk: CloudSkeleton, far: float) -> bool:
     feet lie within ``far`` of opposite ends of the path (s ≤ T and s ≥ L − T), no
     farther apart than the path's ends are (+ 2T). An open curve's order runs from one
     end to the other and never steps across. Only for a path without junctions whose
-    ends are within a quarter of its length (the organisation test's loop)."""
+    ends are within a quarter of its length (the organisation test's loop). ``feet``:
+    the arc lengths of the feet of ``seq`` on the main path when the caller has them."""
     if sk.closed or sk.n_junctions or len(seq) < 3:
         return False
     main = sk.paths[0]
-    s, _ = project_to_polyline(seq, main)
+    s = project_to_polyline(seq, main)[0] if feet is None else feet
     total = float(np.linalg.norm(np.diff(main, axis=0), axis=1).sum())
     gap = float(np.linalg.norm(main[-1] - main[0]))
     if gap > 0.25 * total:
@@ -622,7 +625,9 @@ def _analyze(x: np.ndarray, stored_ordered: bool | None, seed: int,
     # just beyond the noise band: the band's edge beside a stretch it covers is no gap
     inliers[lost] = _on_lost_stretch(x[lost], xi, sk.edges,
                                      np.maximum(far[lost], spur), sigma)
-    org = organisation(x[inliers], sk.paths[0], sk.closed, f["resolution"], sigma, sk.length)
+    seq = x[inliers]
+    feet = order_feet(seq, sk.paths[0], sk.closed)
+    org = organisation(seq, sk.paths[0], sk.closed, f["resolution"], sigma, sk.length, feet)
     if org.organised:
         # the order says where the curve runs: rescue, from the kept points outward,
         # the flagged points that continue their sequence neighbours
@@ -634,7 +639,9 @@ def _analyze(x: np.ndarray, stored_ordered: bool | None, seed: int,
                 break
             inliers[lost[back]] = True
             changed = True
-        if _closed_by_order(x[inliers], sk, base):
+        # the same points on the open path: the organisation's feet (all of them)
+        same = not changed and not sk.closed and len(feet) == len(seq)
+        if _closed_by_order(x[inliers], sk, base, feet if same else None):
             sk = f["skeleton"] = replace(sk, closed=True, n_loops=sk.n_loops + 1)
             changed = True
         if changed:  # else the same points on the same path: the same organisation

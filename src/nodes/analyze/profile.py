@@ -20,8 +20,8 @@ from curveflow.nodes.geometry import (
 )
 from curveflow.nodes.geometry.scale import sorted_median
 
-__all__ = ["Corner", "Density", "Organisation", "Profile", "corner_profile", "organisation",
-           "path_profile"]
+__all__ = ["Corner", "Density", "Organisation", "Profile", "corner_profile", "order_feet",
+           "organisation", "path_profile"]
 
 CORNER_DEG = 65.0
 CORNER_PSI = 0.12
@@ -309,11 +309,19 @@ def _probe_crossings(s: np.ndarray, probes: np.ndarray, band: float, period: flo
     return out
 
 
+def order_feet(x: np.ndarray, main: np.ndarray, closed: bool) -> np.ndarray:
+    """(min(n, 200 000),) arc lengths of the feet on the path ``main`` (m, d) of the
+    first 200 000 points of ``x`` (n, d): what :func:`organisation` reads."""
+    return project_to_polyline(x[:_MAX_ORDER_POINTS], main, closed=closed)[0]
+
+
 def organisation(x: np.ndarray, main: np.ndarray, closed: bool, resolution: float,
-                 sigma: float, length: float) -> Organisation:
+                 sigma: float, length: float, feet: np.ndarray | None = None
+                 ) -> Organisation:
     """How the stored order of the inliers ``x`` ((n, d) float64, as stored) runs along
     the main path ``main`` of a skeleton of length ``length`` (see
-    :class:`Organisation`; the first 200 000 points are looked at).
+    :class:`Organisation`; the first 200 000 points are looked at: ``feet``, the arc
+    lengths of their feet on ``main`` (:func:`order_feet`) when the caller has them).
 
     A scan section whose points come in scan-line order has small consecutive steps but
     sweeps the curve once per scan line (or zig-zags across it), so the step test alone
@@ -324,8 +332,7 @@ def organisation(x: np.ndarray, main: np.ndarray, closed: bool, resolution: floa
     n = len(x)
     local = max(resolution, sigma, length / max(n, 1))
     consec = float(sorted_median(np.linalg.norm(np.diff(x, axis=0), axis=1))) if n > 1 else 0.0
-    seq = x[:_MAX_ORDER_POINTS]
-    s, _ = project_to_polyline(seq, main, closed=closed)
+    s = order_feet(x, main, closed) if feet is None else feet
     total = float(arc_length(main, closed)[-1])
     gap = 0.0 if closed else float(np.linalg.norm(main[-1] - main[0]))
     period = total + gap if closed or gap <= 0.25 * total else None

@@ -102,7 +102,11 @@ def cloud_scale(x: np.ndarray, rng: np.random.Generator) -> CloudScale:
     # the search's last query holds these groups when q are among its centres (all of
     # them when the pool is no larger than the sample)
     dist, nn = found.neighbours.of(q, kfit)  # type: ignore[union-attr]
-    rss, _ = quadratic_scatter(px[nn])
+    # ... and its last trial their PCA frames, when q are all its centres (only the
+    # median of rss is read: the order of the groups does not matter)
+    every = len(q) == len(px) == len(found.neighbours.centres)  # type: ignore[union-attr]
+    frames = found.frames if every and kfit == kstar else None
+    rss, _ = quadratic_scatter(px[nn] if frames is None else frames)
     return CloudScale(**base, k_curve=kstar, k_fit=kfit, noise=scatter_sigma(rss, kfit, d),
                       radius=float(found.radius),  # type: ignore[arg-type]
                       radius_fit=float(sorted_median(dist[:, -1])))

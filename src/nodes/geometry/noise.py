@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from curveflow.nodes.geometry.scale import group_means, sorted_median
+from curveflow.nodes.geometry.scale import GroupFrames, group_means, sorted_median
 
 __all__ = ["CHI_MEDIAN", "median_chi2", "quadratic_residuals", "quadratic_scatter",
            "scatter_sigma"]
@@ -53,7 +53,13 @@ def quadratic_residuals(groups: np.ndarray, weights: np.ndarray | None = None
         blk = groups - mean[:, None, :]
         cov = (blk * weights[:, :, None]).swapaxes(1, 2) @ blk / cnt[:, None, None]
     _, evecs = np.linalg.eigh(cov)
-    loc = blk @ evecs  # last column = principal axis
+    return _fit_quadratics(GroupFrames(blk, evecs), weights)
+
+
+def _fit_quadratics(frames: GroupFrames, weights: np.ndarray | None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`quadratic_residuals` of groups in their (weighted) PCA frames."""
+    loc = frames.centred @ frames.axes  # last column = principal axis
     x, y = loc[:, :, -1], loc[:, :, :-1]
     v = np.stack([np.ones_like(x), x, x * x], axis=2)
     vt = v.swapaxes(1, 2) if weights is None else (v * weights[:, :, None]).swapaxes(1, 2)
@@ -61,8 +67,11 @@ def quadratic_residuals(groups: np.ndarray, weights: np.ndarray | None = None
     return y - v @ beta, x
 
 
-def quadratic_scatter(groups: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The residual sum of squares of :func:`quadratic_residuals` (unweighted).
+def quadratic_scatter(groups: np.ndarray | GroupFrames) -> tuple[np.ndarray, np.ndarray]:
+    """The residual sum of squares of :func:`quadratic_residuals` (unweighted) of the
+    groups (b, w, d), or of the groups whose PCA frames the caller has
+    (:class:`~curveflow.nodes.geometry.scale.GroupFrames`: the same numbers, without
+    computing the frames again).
 
     Returns
     -------
@@ -71,7 +80,8 @@ def quadratic_scatter(groups: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         σ²·χ²_{(w−3)(d−1)}.
     t : (b, w) float64 principal coordinates of the points (centred), cloud units.
     """
-    res, x = quadratic_residuals(groups)
+    res, x = _fit_quadratics(groups, None) if isinstance(groups, GroupFrames) else \
+        quadratic_residuals(groups)
     return (res ** 2).sum(axis=(1, 2)), x
 
 

@@ -19,7 +19,7 @@ from scipy.spatial import cKDTree
 
 from curveflow.nodes.geometry.neighbourhood import KnnQuery, query_workers
 
-__all__ = ["CANDIDATES", "CurveScale", "ScaleTrial", "curve_scale", "elongation",
+__all__ = ["CANDIDATES", "CurveScale", "GroupFrames", "ScaleTrial", "curve_scale", "elongation",
            "group_means", "pca", "robust_spread", "running_sums", "sorted_median"]
 
 CANDIDATES = (6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)  # neighbour counts tried
@@ -86,7 +86,14 @@ def robust_spread(nb: np.ndarray, mean: np.ndarray | None = None) -> np.ndarray:
     would otherwise swamp λ₂ and hide an elongated band; a Gaussian band keeps all but
     ~10⁻³ of its points (a tighter cut made small clean neighbourhoods look elongated).
     """
+    return _robust_spread(nb, mean)[0]
+
+
+def _robust_spread(nb: np.ndarray, mean: np.ndarray | None
+                   ) -> tuple[np.ndarray, GroupFrames]:
+    """:func:`robust_spread` and the first PCA's :class:`GroupFrames`."""
     _, c, w, v = _centred_pca(nb, mean)
+    frames = GroupFrames(c, v[:, :, ::-1])
     # ρ = |c − (c·v₁)v₁| = ‖(c·v₂, c·v₃)‖: the coordinates across the line in the
     # (orthonormal) eigenbasis, one batched product instead of building c − (c·v₁)v₁
     # (ρ only decides which points are kept: a last-bit difference from the other form
@@ -97,7 +104,7 @@ def robust_spread(nb: np.ndarray, mean: np.ndarray | None = None) -> np.ndarray:
     keep = rho <= _TRIM * sorted_median(rho)[:, None]
     cut = np.flatnonzero(~keep.all(axis=1))  # the groups with stragglers
     if not len(cut):  # nothing trimmed: the second covariance is the first
-        return w
+        return w, frames
     kept = keep[cut].astype(float)
     cnt = kept.sum(axis=1)
     g = nb[cut]
@@ -105,7 +112,18 @@ def robust_spread(nb: np.ndarray, mean: np.ndarray | None = None) -> np.ndarray:
     c2 = (g - mu2[:, None, :]) * np.sqrt(kept)[:, :, None]
     w = w.copy()
     w[cut] = np.linalg.eigvalsh(c2.swapaxes(1, 2) @ c2 / cnt[:, None, None])[:, ::-1]
-    return w
+    return w, frames
+
+
+@dataclass(frozen=True)
+class GroupFrames:
+    """The PCA frames of neighbourhoods (q, k, d): ``centred`` the points minus their
+    group's mean (q, k, d), ``axes`` the eigenvectors of each group's covariance (q, d,
+    d), ascending (column j ↔ the j-th smallest eigenvalue: the last one is the
+    principal axis), as ``numpy.linalg.eigh`` gives them."""
+
+    centred: np.ndarray
+    axes: np.ndarray
 
 
 def elongation(groups: np.ndarray, robust: bool = False, mean: np.ndarray | None = None
@@ -114,11 +132,21 @@ def elongation(groups: np.ndarray, robust: bool = False, mean: np.ndarray | None
     covariance eigenvalues λ₁ ≥ λ₂ ≥ λ₃; ``robust`` uses :func:`robust_spread`;
     ``mean``: the groups' means when the caller has them (as :func:`pca`)."""
     if robust:
-        lam = np.maximum(robust_spread(groups, mean), 1e-300)[:, ::-1]  # ascending
-    else:
-        mu = group_means(groups) if mean is None else mean
-        d = groups - mu[:, None, :]
-        lam = np.linalg.eigvalsh(d.swapaxes(1, 2) @ d)
+        return _robust_elongation(groups, mean)[:2]
+    mu = group_means(groups) if mean is None else mean
+    d = groups - mu[:, None, :]
+    return _spread_ratios(np.linalg.eigvalsh(d.swapaxes(1, 2) @ d))
+
+
+def _robust_elongation(groups: np.ndarray, mean: np.ndarray | None
+                       ) -> tuple[np.ndarray, np.ndarray, GroupFrames]:
+    """:func:`elongation` with ``robust``, and the groups' first PCA frames."""
+    lam, frames = _robust_spread(groups, mean)
+    return (*_spread_ratios(np.maximum(lam, 1e-300)[:, ::-1]), frames)
+
+
+def _spread_ratios(lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`elongation` of the eigenvalues (m, d), ascending."""
     el = np.sqrt(lam[:, -1] / np.maximum(lam[:, -2], 1e-300))
     if lam.shape[1] < 3:
         return el, np.ones(len(lam))
@@ -149,6 +177,9 @@ class CurveScale:
     trials : every group size tried, in order.
     neighbours : when reached, the last KD-tree query: the centres (indices into
         ``pool``) and their nearest neighbours in the pool, k of them or more.
+    frames : when reached with ``robust``, the :class:`GroupFrames` of the last trial's
+        groups (each centre and its k nearest, rows in the order of
+        ``neighbours.centres``; a local quadratic fit at that scale starts from them).
     """
 
     reached: bool
@@ -157,6 +188,7 @@ class CurveScale:
     pool: np.ndarray
     trials: tuple[ScaleTrial, ...]
     neighbours: KnnQuery | None = None
+    frames: GroupFrames | None = None
 
 
 def curve_scale(x: np.ndarray, rng: np.random.Generator, *, threshold: float = 2.5,
@@ -202,13 +234,17 @@ def curve_scale(x: np.ndarray, rng: np.random.Generator, *, threshold: float = 2
                                        workers=query_workers(len(seeds), kq + 1))
                 groups = px[idx]  # every trial up to kq takes a prefix of these
                 sums = running_sums(groups)
-            el, flat = elongation(groups[:, : k + 1], robust, sums[:, k] / (k + 1))
+            if robust:
+                el, flat, frames = _robust_elongation(groups[:, : k + 1], sums[:, k] / (k + 1))
+            else:
+                el, flat = elongation(groups[:, : k + 1], False, sums[:, k] / (k + 1))
+                frames = None
             trial = ScaleTrial(len(px), k, float(sorted_median(el)),
                                float(sorted_median(flat)), float(sorted_median(dist[:, k])))
             trials.append(trial)
             if trial.elongation >= threshold:
                 return CurveScale(True, k, trial.radius, pool, tuple(trials),
-                                  KnnQuery(tree, centres, dist, idx))
+                                  KnnQuery(tree, centres, dist, idx), frames)
         if len(px) < min_pool:
             break
         pool = pool[rng.choice(len(pool), len(pool) // 2, replace=False)]

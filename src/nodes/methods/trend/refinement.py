@@ -87,12 +87,14 @@ def _take_runs(s: np.ndarray, begin: np.ndarray, count: np.ndarray, shift: np.nd
     return rows, arcs, starts
 
 
-def _foot_line(P: np.ndarray, half: int, cyclic: bool, corners: bool = True) -> np.ndarray:
+def _foot_lines(P: np.ndarray, half: int, cyclic: bool) -> tuple[np.ndarray, np.ndarray]:
     """The piece ``P`` (m, d) averaged over ``half`` vertices either side (a loop
     wrapped round, an open piece with its ends fixed, see
-    :func:`~curveflow.nodes.geometry.moving_average`; a piece with corners the tracer
-    did not cut it at, :func:`~curveflow.nodes.geometry.corner_pieces`, averaged
-    corner to corner, the corners kept): the line the points' feet are taken on.
+    :func:`~curveflow.nodes.geometry.moving_average`), twice: with the corners the
+    tracer did not cut it at (:func:`~curveflow.nodes.geometry.corner_pieces`) kept,
+    each side averaged corner to corner — the line the points' feet are taken on —
+    and averaged across them (the line the windows' turn rates are measured on); the
+    same array when the piece has no corner. Each (m, d), a loop's last row its first.
 
     A point farther from the piece than the radius of curvature of a wiggle of it has
     its nearest point on the wiggle's crest: the points on the outer side of a bump
@@ -109,14 +111,16 @@ def _foot_line(P: np.ndarray, half: int, cyclic: bool, corners: bool = True) -> 
     0–3: d% / coverage 84.8 / 84.5 before the averaging, 84.6 / 82.7 averaged across
     the corners, 87.6 / 87.2 corner to corner)."""
     line = P[:-1] if cyclic else P
-    pieces = corner_pieces(line, cyclic) if corners else None
+    plain = moving_average(line, half, closed=cyclic, ends="shrink")
+    if cyclic:
+        plain = np.vstack([plain, plain[:1]])
+    pieces = corner_pieces(line, cyclic)
     if pieces is None:
-        S = moving_average(line, half, closed=cyclic, ends="shrink")
-    else:  # a corner inside the piece stays sharp: each side averaged on its own
-        S = line.copy()
-        for idx in pieces:
-            S[idx] = moving_average(line[idx], half, ends="shrink")
-    return np.vstack([S, S[:1]]) if cyclic else S
+        return plain, plain
+    S = line.copy()  # a corner inside the piece stays sharp: each side averaged on its own
+    for idx in pieces:
+        S[idx] = moving_average(line[idx], half, ends="shrink")
+    return (np.vstack([S, S[:1]]) if cyclic else S), plain
 
 
 def _chord_turn(P: np.ndarray, arc: np.ndarray, h: float | np.ndarray, cyclic: bool,
@@ -142,13 +146,14 @@ def _chord_turn(P: np.ndarray, arc: np.ndarray, h: float | np.ndarray, cyclic: b
 
 def _turn_rate(P: np.ndarray, arc: np.ndarray, h: float, cyclic: bool) -> np.ndarray:
     """(m,) turn per unit length θ/h (rad per cloud unit, ≈ κ) of the polyline ``P``
-    (the piece's :func:`_foot_line`: wiggles and hooks shorter than r are no bend to
-    narrow the windows for) at each vertex, θ its :func:`_chord_turn` at scale h (≤ L/4
-    on an open piece) with the last h of an open piece left out: a traced free end
-    may hook back over it (the refinement moves that end onto its end line). Measured
-    on the raw piece, or with that last h in, a hook at a free end of branching/3D
-    σ = 0.005 (comparison suite) narrowed its end windows to 0.5·r and the end line
-    followed the hook (the fitted branch split there into three curves)."""
+    (the piece averaged across its corners, :func:`_foot_lines`: wiggles and hooks
+    shorter than r are no bend to narrow the windows for) at each vertex, θ its
+    :func:`_chord_turn` at scale h (≤ L/4 on an open piece) with the last h of an open
+    piece left out: a traced free end may hook back over it (the refinement moves that
+    end onto its end line). Measured on the raw piece, or with that last h in, a hook
+    at a free end of branching/3D σ = 0.005 (comparison suite) narrowed its end
+    windows to 0.5·r and the end line followed the hook (the fitted branch split there
+    into three curves)."""
     if not cyclic:
         h = min(h, arc[-1] / 4)
     return _chord_turn(P, arc, h, cyclic, inset=2) / max(h, 1e-300)
@@ -165,15 +170,17 @@ class _Refiner:
         self.tree = prepared("tree", cloud, lambda: cKDTree(cloud))
 
     # -- assignment of cloud points to pieces
-    def assign(self, net: Net) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Per piece: (arc of the foot, point ids), sorted by arc. The foot is the
-        nearest sample of the piece averaged over ±_FOOT_SMOOTH·r of its vertices
-        (:func:`_foot_line`); its arc is carried back to the piece vertex by vertex."""
-        samples, pid, sarc = [], [], []
+    def assign(self, net: Net) -> tuple[list[tuple[np.ndarray, np.ndarray]], list[np.ndarray]]:
+        """Per piece: (arc of the foot, point ids), sorted by arc; and the piece averaged
+        across its corners (for :meth:`windows`). The foot is the nearest sample of the
+        piece averaged over ±_FOOT_SMOOTH·r of its vertices, corner to corner
+        (:func:`_foot_lines`); its arc is carried back to the piece vertex by vertex."""
+        samples, pid, sarc, plain = [], [], [], []
         half = max(1, round(_FOOT_SMOOTH * self.r / self.h))
         for i, (P, (a, _)) in enumerate(zip(net.pieces, net.ends)):
             arc = arc_length(P)
-            S = _foot_line(P, half, a < 0)
+            S, smooth = _foot_lines(P, half, a < 0)
+            plain.append(smooth)
             sa = arc_length(S)
             if sa[-1] <= 0:
                 S, sa = P, arc
@@ -192,11 +199,12 @@ class _Refiner:
             s, idx = sarc[j[sel]], ids[sel]
             order = np.argsort(s, kind="stable")
             out.append((s[order], idx[order]))
-        return out
+        return out, plain
 
-    def windows(self, P: np.ndarray, arc: np.ndarray, s: np.ndarray, cyclic: bool
-                ) -> np.ndarray:
-        """(m,) half width w of the fit window at every vertex (arc ``arc``): r, widened
+    def windows(self, P: np.ndarray, arc: np.ndarray, s: np.ndarray, cyclic: bool,
+                S: np.ndarray) -> np.ndarray:
+        """(m,) half width w of the fit window at every vertex (arc ``arc``; ``S`` the
+        piece averaged across its corners, :func:`_foot_lines`): r, widened
         (≤ max_width) until it holds ``min_count`` points, then narrowed (≥ 0.5·r, ≤ 3
         rounds, w ← w·max_angle/θ) while the curve turns by θ > max_angle over a half
         window, θ the larger of
@@ -222,7 +230,6 @@ class _Refiner:
             n += np.searchsorted(s, arc + w - L) + len(s) - np.searchsorted(s, arc - w + L)
         few = n < self.k
         w[few] = np.minimum(self.wmax, w[few] * self.k / np.maximum(n[few], 1))
-        S = _foot_line(P, max(1, round(_FOOT_SMOOTH * self.r / self.h)), cyclic, False)
         rate = _turn_rate(S, arc_length(S), self.r, cyclic)
         at = arc
         if cyclic:  # the laps before and after, for the windows that wrap
@@ -253,12 +260,13 @@ class _Refiner:
 
     # -- one pass
     def fit_piece(self, P: np.ndarray, s: np.ndarray, idx: np.ndarray,
-                  cyclic: bool) -> tuple[np.ndarray, np.ndarray]:
-        """Moved vertices of one piece and their window half widths (a vertex without
+                  cyclic: bool, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Moved vertices of one piece (``S`` averaged across its corners, see
+        :meth:`windows`) and their window half widths (a vertex without
         enough points, a zero tangent chord, or whose fit would move it by more than r,
         stays). The windows are fitted in blocks of about ``_BLOCK_ROWS`` point rows."""
         arc = arc_length(P)
-        ws = self.windows(P, arc, s, cyclic)
+        ws = self.windows(P, arc, s, cyclic, S)
         a, b = np.split(points_at(P, np.concatenate([arc - 0.5 * ws, arc + 0.5 * ws]), arc,
                                   cyclic), 2)
         runs = _window_runs(s, arc - ws, arc + ws, arc[-1], cyclic)
@@ -373,10 +381,10 @@ class _Refiner:
         unit direction, piece, side)}."""
         pieces = [_resample(P, self.h) for P in net.pieces]
         net = Net(net.nodes.copy(), pieces, list(net.ends), set(net.corners))
-        asg = self.assign(net)
+        asg, plain = self.assign(net)
         new, widths = [], []
-        for P, (s, idx), (a, _) in zip(pieces, asg, net.ends):
-            Q, ws = self.fit_piece(P, s, idx, a < 0)
+        for P, (s, idx), (a, _), S in zip(pieces, asg, net.ends, plain):
+            Q, ws = self.fit_piece(P, s, idx, a < 0, S)
             new.append(Q)
             widths.append(ws)
         deg = net.degrees()
