@@ -62,7 +62,11 @@ Pipeline (choices the paper leaves open, all made here):
    :func:`~curveflow.nodes.preprocess.order.goes_round` of the main path): the test
    fit.primitives and preprocess.order close a section by, so the analysis, the
    spline chain and the primitives agree (an unordered sparse loop broke the skeleton
-   at a gap, and only the primitives closed it).
+   at a gap, and only the primitives closed it). That test is asked with the points
+   of step 1b within T of the segment across the path's gap, and once the path closes
+   (either way) they are inliers (:func:`_in_loop_gap`: the few points a sampling gap
+   holds lie past the skeleton's ends; left out, they widened the gap the test must
+   see bridged).
 6. **main path** — the tree diameter (or the loop), resampled at spacing R/4; at the
    corner scale a = clip(3R, 0.05 ℓ, 0.12 ℓ) (ℓ the path length) the corner angle θ
    between the side chords [s − a, s − R] and [s + R, s + a]. A *corner* is a peak
@@ -453,6 +457,26 @@ def _closed_by_order(seq: np.ndarray, sk: CloudSkeleton, far: float,
     return bool(np.any(jump & (step <= gap + 2.0 * far)))
 
 
+def _in_loop_gap(x: np.ndarray, lost: np.ndarray, main: np.ndarray, far: np.ndarray
+                 ) -> np.ndarray:
+    """Indices of the points ``lost`` ((n,) bool over ``x``: not isolated, but farther
+    than ``far`` (n,) from the skeleton) within ``far`` of the segment joining the ends
+    of the main path ``main`` (m, d), the loop's gap.
+
+    A sparse loop's skeleton breaks where a sampling gap leaves its voxels without
+    support, and the few points inside the gap lie farther than T from its two ends:
+    the distance test flags them. Once the path is closed that segment is part of the
+    skeleton, and they are as near it as the rest of the band is to the path (left out,
+    they widen the gap: closed/2D σ = 0.003, n = 400, seed 82306 lost the 2 points of a
+    0.10 gap, and order_points' loop test on the inliers then found a gap no probe
+    bridged)."""
+    idx = np.flatnonzero(lost)
+    if not len(idx):
+        return idx
+    d = polyline_distance(x[idx], [main[[-1, 0]]])
+    return idx[d <= far[idx]]
+
+
 def _no_curve_scale(scale: CloudScale, d: int) -> str:
     e = max(scale.elongation)
     if d == 3 and max(scale.flatness) >= ELONGATION:
@@ -643,14 +667,21 @@ def _analyze(x: np.ndarray, stored_ordered: bool | None, seed: int,
         same = not changed and not sk.closed and len(feet) == len(seq)
         if _closed_by_order(x[inliers], sk, base, feet if same else None):
             sk = f["skeleton"] = replace(sk, closed=True, n_loops=sk.n_loops + 1)
+            inliers[_in_loop_gap(x, f["inliers"] & ~inliers, sk.paths[0], far)] = True
             changed = True
         if changed:  # else the same points on the same path: the same organisation
             org = organisation(x[inliers], sk.paths[0], sk.closed, f["resolution"], sigma,
                                sk.length)
-    if not sk.closed and not sk.n_junctions and goes_round(sk.paths[0], x[inliers]):
-        sk = f["skeleton"] = replace(sk, closed=True, n_loops=sk.n_loops + 1)
-        org = organisation(x[inliers], sk.paths[0], sk.closed, f["resolution"], sigma,
-                           sk.length)
+    if not sk.closed and not sk.n_junctions:
+        # asked with the points in the gap between the path's ends: if it closes, the
+        # gap's segment is skeleton and they are on the loop (else they make it no loop)
+        trial = inliers.copy()
+        trial[_in_loop_gap(x, f["inliers"] & ~inliers, sk.paths[0], far)] = True
+        if goes_round(sk.paths[0], x[trial]):
+            sk = f["skeleton"] = replace(sk, closed=True, n_loops=sk.n_loops + 1)
+            inliers = trial
+            org = organisation(x[inliers], sk.paths[0], sk.closed, f["resolution"], sigma,
+                               sk.length)
     # one curve in its stored order (a tree's order cannot follow all of its arms)
     order = (x[inliers], sigma) if org.organised and not sk.n_junctions else None
     prof = f["profile"] = path_profile(xi, sk.paths[0], sk.closed, r, sk.n_junctions > 0,
