@@ -160,11 +160,7 @@ def local_fits(rel: np.ndarray, u: np.ndarray, starts: np.ndarray, quad: bool | 
     """
     n = np.diff(starts)
     seg = np.repeat(np.arange(len(n)), n)
-    wt = np.abs(u)
-    wt *= wt * wt
-    np.subtract(1.0, wt, out=wt)
-    np.maximum(wt, 0.0, out=wt)
-    wt *= wt * wt  # tricube (1 − |u|³)³ on |u| < 1
+    wt = _tricube(u)
     m = wt > 0
     cnt = np.bincount(seg, weights=m, minlength=len(n))
     ok = cnt >= _FIT_MIN
@@ -193,7 +189,14 @@ def local_fits(rel: np.ndarray, u: np.ndarray, starts: np.ndarray, quad: bool | 
 
 
 def _tricube(u: np.ndarray) -> np.ndarray:
-    return np.clip(1.0 - np.abs(u) ** 3, 0.0, None) ** 3
+    """Tricube weights (1 − |u|³)³ on |u| < 1, 0 beyond, in one buffer (the cubes as
+    products: ``** 3`` calls ``pow``, several times slower on these arrays)."""
+    wt = np.abs(u)
+    wt *= wt * wt
+    np.subtract(1.0, wt, out=wt)
+    np.maximum(wt, 0.0, out=wt)
+    wt *= wt * wt
+    return wt
 
 
 def _weighted_poly(rel: np.ndarray, u: np.ndarray, wt: np.ndarray, degree: int
