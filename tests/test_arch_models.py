@@ -67,13 +67,21 @@ def _case(kind: str):
 
 
 KINDS = [pytest.param(k, marks=[] if k in FAST else [pytest.mark.slow]) for k in ARCH_TYPES]
-NUMBERS_MEASURED = {  # kind: the measured failure of the 1 % targets (800 points)
+# kind: the measured failure of the 1 % targets (800 points), and that of the true model
+# fitted from the true parameters to the same points (bench_arch.oracle_fit, measured
+# 2026-12-17 on the section unrotated): where that misses too, a data limit
+NUMBERS_MEASURED = {
     "three_centred": "measured: haunch radius 27 % off (3.4 of its standard errors: a "
                      "haunch arc turning through ~40° at σ = 0.5 % fixes its radius poorly), "
-                     "centre 5.1 % of the span",
-    "four_centred": "measured: haunch radius 1.8 % off (0.5 of its standard errors)",
-    "elliptical": "measured: semi-axis 1.4 % off",
-    "ogee": "measured: radius 1.3 % off (2.3 of its standard errors)",
+                     "centre 5.1 % of the span; the true model from the true parameters: "
+                     "14.5 % and 2.8 %, at a BIC 0.3 above this fit's (a flat valley of "
+                     "springing height against haunch radius)",
+    "four_centred": "measured: haunch radius 1.8 % off (0.5 of its standard errors); the "
+                    "true model from the true parameters: the same",
+    "elliptical": "measured: semi-axis 1.4 % off; the true model from the true "
+                  "parameters: the same",
+    "ogee": "measured: radius 1.3 % off (2.3 of its standard errors); the true model "
+            "from the true parameters: the same",
 }
 
 

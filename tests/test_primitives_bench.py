@@ -18,10 +18,14 @@ _spec.loader.exec_module(bench)
 
 
 @pytest.mark.xfail(strict=True, reason=(
-    "target d% ≥ 95 and coverage% ≥ 95 not reached: measured on these fresh seeds "
-    "(2026-12-16, after the robust pre-pass) fit.primitives d%/coverage 91/91 "
-    "(semicircular, 1 %, 3 % outliers; 91/70 before), 88/88 (lancet), 79/79 "
-    "(three-centred); make_smoothing_spline d% −813/63/50, coverage 76/62/59"))
+    "target d% ≥ 95 and coverage% ≥ 95 not reached, a data limit on each case: the "
+    "true chain (its kinds, count and tangent joints, fitted by orthogonal-distance "
+    "least squares to the true inliers from the true parameters) scores d%/coverage "
+    "95.4/94.7 (semicircular, 1 %, 3 % outliers), 87.9/87.8 (lancet), 87.6/87.0 "
+    "(three-centred) (2026-12-17). fit.primitives 91.4/90.8 (a jamb drawn as an arc, "
+    "BIC 4.6 below the true chain's on the same points), 87.9/87.8 (the true chain), "
+    "79.4/79.0 (one arc between corners, BIC 0.8 below the true chain's); "
+    "make_smoothing_spline d% −813/63/50, coverage 76/62/59"))
 @pytest.mark.parametrize(("kind", "rel", "out", "seed"), [
     ("semicircular", 0.01, 0.03, 61001),
     ("pointed_lancet", 0.005, 0.0, 61002),
