@@ -40,7 +40,7 @@ from curveflow.nodes.primitives.lm import levenberg_marquardt
 from curveflow.nodes.primitives.pieces import Arc, EllipseArc, Line, Piece
 
 __all__ = ["ChainFit", "ChainSpec", "build_pieces", "chain_distances", "derived_params",
-           "fit_chain", "initial_beta", "piece_stderr", "seam_turn"]
+           "fit_chain", "initial_beta", "piece_stderr", "seam_turn", "turn_index"]
 
 SIZE = {"line": 1, "arc": 2, "ellipse": 4}  # intrinsic parameters per piece
 # The closure's residuals are weighted so: the gap LM leaves is ≈ 1e-4 σ̂ (then snapped,
@@ -136,6 +136,15 @@ def _draw(kind: str, p: np.ndarray, h: float, prm: np.ndarray) -> tuple[Piece, f
     centre = p - np.array([c * local[0] - s * local[1], s * local[0] + c * local[1]])
     return (EllipseArc(centre, a, b, theta, ts, dt),
             theta + _ellipse_tangent_angle(a, b, ts + dt, fwd))
+
+
+def turn_index(spec: ChainSpec, joint: int) -> int:
+    """Index in beta of the turn at corner ``joint`` (between pieces joint and
+    joint + 1; ``spec.corners[joint]`` must be set)."""
+    turn = _layout(spec)[joint + 1][0]
+    if turn is None:
+        raise ValueError(f"joint {joint} of the chain is smooth: it has no turn")
+    return turn
 
 
 def _layout(spec: ChainSpec) -> list[tuple[int | None, int]]:
@@ -238,8 +247,10 @@ class _Problem:
     start and corner turns are rigid motions too. Extras by forward differences.
     """
 
-    def __init__(self, pts: np.ndarray, spec: ChainSpec, scale: float, size: np.ndarray):
+    def __init__(self, pts: np.ndarray, spec: ChainSpec, scale: float, size: np.ndarray,
+                 pins: Sequence[int] = ()):
         self.pts, self.spec, self.scale, self.size = pts, spec, scale, size
+        self.pins = np.asarray(pins, dtype=np.int64)  # beta indices of turns held at 0
         self._key: bytes | None = None
         self._which: np.ndarray | None = None
         # the pen states and end headings of the pieces last drawn (for self._key)
@@ -282,6 +293,7 @@ class _Problem:
             out += list(_closure(self.spec, beta, pieces, h_end, self.scale))
         else:
             out.append((last - pieces[-1].end) @ np.array([np.cos(h_end), np.sin(h_end)]))
+        out += list(_CLOSURE_WEIGHT * self.scale * np.asarray(beta)[self.pins])
         return np.array(out)
 
     def _points(self, pieces: list[Piece], which: np.ndarray, frac: np.ndarray) -> np.ndarray:
@@ -302,7 +314,8 @@ class _Problem:
         states = self._states  # those of the pieces _feet drew from this beta
         q0 = self._points(pieces, which, frac)
         nrm = (self.pts - q0) / np.maximum(d, 1e-300)[:, None]
-        jac = np.zeros((n + self._pinned + (3 - spec.seam_corner if spec.closed else 1), m))
+        jac = np.zeros((n + self._pinned + (3 - spec.seam_corner if spec.closed else 1)
+                        + len(self.pins), m))
         # each parameter moves the pieces after some piece rigidly:
         # δq = shift + turn·R90(q − pivot); the chain's end E moves the same way
         motion: list[tuple[int, np.ndarray, float, np.ndarray]] = [
@@ -361,6 +374,10 @@ class _Problem:
         else:
             ue = np.array([np.cos(h_end), np.sin(h_end)])
             rows.append(-d_end @ ue + ((self.pts[-1] - end) @ _r90(ue)[0]) * t_end)
+        for i in self.pins:
+            row = np.zeros(m)
+            row[i] = _CLOSURE_WEIGHT * self.scale
+            rows.append(row)
         return np.array(rows)
 
 
@@ -371,16 +388,23 @@ def _r90(v: np.ndarray) -> np.ndarray:
 
 
 def fit_chain(pts: np.ndarray, spec: ChainSpec, beta0: np.ndarray, sigma: float,
-              max_nfev: int | None = None, ftol: float = 1e-8) -> ChainFit:
+              max_nfev: int | None = None, ftol: float = 1e-8,
+              flatten: Sequence[int] = ()) -> ChainFit:
     """Least-squares fit of the chain ``spec`` to ordered points (n, 2) from ``beta0``
     (see :class:`_Problem` for the residuals). RSS and n count the points only.
     ``ftol``: stop when a step lowers the RSS by less than this fraction (SciPy's
-    default 1e-8; a model search needs the RSS to a fraction of σ̂², ≈ 0.01/n)."""
+    default 1e-8; a model search needs the RSS to a fraction of σ̂², ≈ 0.01/n).
+    ``flatten``: corners (joint indices) whose turns are held near 0 by a residual
+    100 × extent × turn (as the closure's): the chain of those joints made smooth,
+    reached from the cornered chain by LM's damped steps, which bend the pieces on
+    both sides, where dropping a turn outright swings the rest of the chain round
+    the joint."""
     scale = float(np.linalg.norm(np.ptp(pts, axis=0))) or 1.0
     x0 = np.asarray(beta0, dtype=np.float64)
     if spec.closed:
         x0 = _closing(spec, x0, scale)
-    prob = _Problem(pts, spec, scale, _sizes(spec, scale))
+    pins = [turn_index(spec, j) for j in flatten]
+    prob = _Problem(pts, spec, scale, _sizes(spec, scale), pins)
     sol = levenberg_marquardt(prob.residuals, x0, prob.jacobian, max_nfev=max_nfev, ftol=ftol)
     beta = _canonical(spec, sol.x)
     pieces, _ = build_pieces(spec, beta)
@@ -389,6 +413,7 @@ def fit_chain(pts: np.ndarray, spec: ChainSpec, beta0: np.ndarray, sigma: float,
     d = sol.fun[: len(pts)]
     rss = float(d @ d)
     jac = prob.jacobian(beta)
+    jac = jac[: len(jac) - len(pins)]  # the covariance of the chain, not of the pins
     dof = max(len(pts) - spec.n_params, 1)
     cov = (rss / dof) * np.linalg.pinv(jac.T @ jac)
     return ChainFit(spec, beta, pieces, rss, len(pts), cov, float(sigma))

@@ -47,7 +47,7 @@ one-piece loops are tried again when no other move is left.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -62,6 +62,7 @@ from curveflow.nodes.primitives.chain import (
     initial_beta,
     piece_stderr,
     seam_turn,
+    turn_index,
 )
 from curveflow.nodes.primitives.choose import (
     ResidualTest,
@@ -253,9 +254,78 @@ def _spec(kinds: Sequence[str], joints: Sequence[bool], closed: bool) -> ChainSp
 def _refit(pts: np.ndarray, kinds: Sequence[str], corners: Sequence[bool],
            pieces: Sequence[Piece], sigma: float, max_nfev: int | None = None,
            closed: bool = False) -> ChainFit:
+    """The chain of ``kinds`` and ``corners`` fitted to ``pts`` from ``pieces`` (of those
+    kinds, fitted apart or to another chain). A smooth joint whose pieces meet at a turn
+    τ that would swing the rest of the chain round it by more than σ̂ (|τ| × the length
+    after it) is first fitted as a corner held at turn 0 (``fit_chain``'s
+    ``flatten``), the chain then started from that fit: drawn from the pieces as they
+    are, the rest of the chain would turn by τ (measured: a haunch line of a
+    three-centred arch bent into an arc tangent to its neighbours, BIC 3436 from that
+    start, 529 from the flattened corner)."""
     spec = _spec(kinds, corners, closed)
+    ftol = _search_ftol(len(pts))
+    tail = np.cumsum([p.length for p in pieces][::-1])[::-1]
+    swing = [j for j, c in enumerate(spec.corners) if not c
+             and _turn(pieces[j], pieces[j + 1]) * tail[j + 1] > sigma]
+    if swing:
+        loose = ChainSpec(spec.kinds, tuple(c or j in swing for j, c in enumerate(spec.corners)),
+                          spec.closed, spec.seam_corner)
+        pieces = fit_chain(pts, loose, initial_beta(loose, pieces), sigma, max_nfev=max_nfev,
+                           ftol=ftol, flatten=swing).pieces
     return fit_chain(pts, spec, initial_beta(spec, pieces), sigma, max_nfev=max_nfev,
-                     ftol=_search_ftol(len(pts)))
+                     ftol=ftol)
+
+
+def _flat_arc(line: Line) -> Arc:
+    """The arc of curvature 10⁻⁶ / length (turning left) drawn over ``line``: the
+    line as an arc whose curvature a chain fit may change."""
+    d = line.end - line.start
+    length = max(float(np.hypot(*d)), 1e-300)
+    radius = 1e6 * length
+    centre = line.start + radius * np.array([-d[1], d[0]]) / length
+    a0 = float(np.arctan2(line.start[1] - centre[1], line.start[0] - centre[0]))
+    return Arc(centre, radius, a0, length / radius)
+
+
+def _middle(piece: Piece) -> tuple[np.ndarray, float]:
+    """The piece's midpoint (by its parameter) and length."""
+    return piece.point(np.array([0.5]))[0], piece.length
+
+
+def _trimmed(piece: Piece, f0: float, f1: float) -> Piece:
+    """The part of ``piece`` between fractions f0 < f1 of its parameter (a line's or
+    arc's length, an elliptical arc's eccentric anomaly)."""
+    if isinstance(piece, Line):
+        a, b = piece.point(np.array([f0, f1]))
+        return Line(a, b)
+    angle = piece.start_angle if isinstance(piece, Arc) else piece.start_param
+    field = "start_angle" if isinstance(piece, Arc) else "start_param"
+    return replace(piece, **{field: angle + f0 * piece.sweep, "sweep": (f1 - f0) * piece.sweep})
+
+
+def _fillet(before: Piece, after: Piece, t: float) -> tuple[Piece, Arc, Piece] | None:
+    """``before`` and ``after``, meeting at a corner, cut back by t (at most half of
+    each) and joined by the arc tangent to both there (its tangent lengths t, its
+    sweep the corner's turn); None at a turn below 10⁻⁶ rad or of more than 179°."""
+    ta, tb = before.tangent(np.array([1.0]))[0], after.tangent(np.array([0.0]))[0]
+    turn = float(np.arctan2(ta[0] * tb[1] - ta[1] * tb[0], ta @ tb))
+    if not 1e-6 < abs(turn) < np.radians(179.0):
+        return None
+    t = min(t, 0.5 * before.length, 0.5 * after.length)
+    cut_a = _trimmed(before, 0.0, 1.0 - t / before.length)
+    cut_b = _trimmed(after, t / after.length, 1.0)
+    p0 = cut_a.end
+    radius = t / np.tan(abs(turn) / 2)
+    centre = p0 + radius * np.sign(turn) * np.array([-ta[1], ta[0]])
+    a0 = float(np.arctan2(p0[1] - centre[1], p0[0] - centre[0]))
+    return cut_a, Arc(centre, radius, a0, turn), cut_b
+
+
+def _turn(before: Piece, after: Piece) -> float:
+    """|Angle| (radians) between the end tangent of ``before`` and the start tangent of
+    ``after``."""
+    t0, t1 = before.tangent(np.array([1.0]))[0], after.tangent(np.array([0.0]))[0]
+    return abs(float(np.arctan2(t0[0] * t1[1] - t0[1] * t1[0], t0 @ t1)))
 
 
 def _rotated(items: Sequence, a: int) -> list:
@@ -276,16 +346,6 @@ def _cyclic(sel: np.ndarray) -> np.ndarray:
 
 def _assignment(fit: ChainFit, pts: np.ndarray) -> np.ndarray:
     return np.argmin(np.stack([p.foot(pts)[1] for p in fit.pieces]), axis=0)
-
-
-def _corner_index(spec: ChainSpec, joint: int) -> int:
-    """Index in beta of the turn at corner ``joint``."""
-    i = 3
-    for k in range(joint + 1):
-        if k > 0 and spec.corners[k - 1]:
-            i += 1
-        i += SIZE[spec.kinds[k]]
-    return i
 
 
 def _kappa_index(spec: ChainSpec, piece: int) -> int:
@@ -334,6 +394,8 @@ class _Search:
         self.log: list[str] = []
         self.trials: list[tuple[str, float, float]] = []
         self.ln = float(np.log(len(pts)))
+        # (midpoint, length) of each piece dropped by force (:meth:`reshapes`' fillets)
+        self.forced: list[tuple[np.ndarray, float]] = []
 
     def plausible(self, fit: ChainFit) -> bool:
         """A chain that folds back over the points (a piece sweeping a full turn, an
@@ -375,22 +437,56 @@ class _Search:
                                         ftol=_search_ftol(len(self.all)))
         return self._full[key]
 
-    def accept(self, cur: ChainFit, new: ChainFit, what: str) -> bool:
-        """Take ``new`` if it is plausible and lowers the BIC on the search points and
-        then on all the points (the search points screen, all the points decide)."""
+    def accept(self, cur: ChainFit, new: ChainFit, what: str) -> ChainFit | None:
+        """``new`` if it is plausible and lowers the BIC on the search points and then
+        on all the points (the search points screen, all the points decide). One
+        that lowers the BIC but holds inner arcs tighter than 3σ̂ — corners the noise
+        cannot resolve, which the move tightened — is tried with them dropped, their
+        neighbours meeting at corners (measured: a pointed arch at σ = 1 % of the span
+        whose apex was a short arc; every move that mended the jambs' joints tightened
+        it below 3σ̂, and dropping it alone raised the BIC by 0.6)."""
         self.trials.append((what, cur.bic, new.bic))
-        if not (new.bic < cur.bic - 1e-9 and self.plausible(new)):
-            return False
+        if not new.bic < cur.bic - 1e-9:
+            return None
+        if not self.plausible(new):
+            tight = self._tight(new)
+            return self._without(cur, new, tight, f"{what}, arc{'s' * (len(tight) > 1)} "
+                                 f"tighter than {_MIN_RADIUS_SIGMAS:g}σ̂ dropped"
+                                 ) if tight else None
         if self.all is not None:
             full_cur, full_new = self.on_all(cur), self.on_all(new)
             if not full_new.bic < full_cur.bic - 1e-9:
                 self.trials.append((f"{what}: rejected on all points", full_cur.bic,
                                     full_new.bic))
-                return False
+                return None
             self.log.append(f"{what}: BIC {full_cur.bic:.1f} → {full_new.bic:.1f}")
         else:
             self.log.append(f"{what}: BIC {cur.bic:.1f} → {new.bic:.1f}")
-        return True
+        return new
+
+    def _tight(self, fit: ChainFit) -> list[int]:
+        """The inner arcs (any, in a closed chain of three or more) of radius below
+        3σ̂."""
+        n = len(fit.pieces)
+        inner = range(n) if fit.spec.closed and n >= 3 else range(1, n - 1)
+        return [k for k in inner if isinstance(fit.pieces[k], Arc)
+                and fit.pieces[k].radius < _MIN_RADIUS_SIGMAS * self.sigma]
+
+    def _without(self, cur: ChainFit, fit: ChainFit, gone: Sequence[int], label: str,
+                 force: bool = False) -> ChainFit | None:
+        """:meth:`_try` of ``fit`` with the pieces ``gone`` dropped at once (inner
+        pieces; their neighbours meet at corners; a closed chain restarts after the
+        first piece dropped, its seam a corner there), against ``cur``."""
+        spec = fit.spec
+        n = len(spec.kinds)
+        if not gone or n - len(gone) < 2:
+            return None
+        order = [(gone[0] + 1 + i) % n for i in range(n)] if spec.closed else range(n)
+        keep = [k for k in order if k not in gone]
+        pairs = zip(keep, keep[1:] + keep[:1] if spec.closed else keep[1:])
+        corners = [spec.joints[a] if b == (a + 1) % n else True for a, b in pairs]
+        return self._try(cur, [spec.kinds[k] for k in keep], corners,
+                         [fit.pieces[k] for k in keep], label, force)
 
     def smooth_joints(self, cur: ChainFit) -> tuple[ChainFit, bool]:
         """Make a corner smooth, or an arc a line, when that lowers the BIC (the
@@ -401,7 +497,7 @@ class _Search:
         tests = []
         for j, c in enumerate(spec.corners):
             if c:
-                i = _corner_index(spec, j)
+                i = turn_index(spec, j)
                 tests.append(((cur.beta[i] / se[i]) ** 2, "joint", j))
         if spec.closed and spec.seam_corner:  # the seam: a joint like the others
             turn, se_turn = seam_turn(cur)
@@ -424,9 +520,9 @@ class _Search:
                 pieces[j] = Line(pieces[j].start, pieces[j].end)
                 kinds, corners = (*spec.kinds[:j], "line", *spec.kinds[j + 1:]), spec.joints
                 label = f"piece {j + 1} made straight (curvature z² = {wald:.1f})"
-            new = _refit(self.pts, kinds, corners, pieces, self.sigma, _TRIAL_NFEV,
-                         self.closed)
-            if self.accept(cur, new, label):
+            new = self.accept(cur, _refit(self.pts, kinds, corners, pieces, self.sigma,
+                                          _TRIAL_NFEV, self.closed), label)
+            if new is not None:
                 return new, True
         return cur, False
 
@@ -459,28 +555,33 @@ class _Search:
             self.log.append(f"{label} (the chain looped on itself): BIC {cur.bic:.1f} → "
                             f"{new.bic:.1f}")
             return new
-        return new if self.accept(cur, new, label) else None
+        return self.accept(cur, new, label)
 
-    def merges(self, cur: ChainFit) -> tuple[ChainFit, bool]:
+    def merges(self, cur: ChainFit, across: bool = False) -> tuple[ChainFit, bool]:
         """Replace neighbouring pieces by one line, arc or elliptical arc when BIC falls.
         The joints around the new piece keep their kind, or, failing that, become
         corners (the pieces replaced may have held a corner inside). A closed chain's
-        runs go round the seam too (:meth:`_merges_round`)."""
+        runs go round the seam too (:meth:`_merges_round`). ``across`` (open chains):
+        only the elliptical runs of two or more inner pieces that hold a line or a
+        corner, the ones left out otherwise (an end piece: a jamb, a free end; each
+        run screened costs an ellipse fit, ≈ 0.2 s on 600 points)."""
         if cur.spec.closed:
             return self._merges_round(cur)
         spec = cur.spec
         lab = _assignment(cur, self.pts)
         d = chain_distances(cur.pieces, self.pts)
         k_n = len(spec.kinds)
-        trials = [(a, a + 2, kind) for a in range(k_n - 1) for kind in ("line", "arc")
-                  if kind in self.kinds]
+        trials = [] if across else [(a, a + 2, kind) for a in range(k_n - 1)
+                                    for kind in ("line", "arc") if kind in self.kinds]
         if "ellipse" in self.kinds:
-            for a in range(k_n):
-                for b in range(a + 1, min(k_n, a + _MAX_ELLIPSE_RUN) + 1):
+            first, stop = (1, k_n - 1) if across else (0, k_n)  # the pieces a run may hold
+            for a in range(first, stop):
+                for b in range(a + 1, min(stop, a + _MAX_ELLIPSE_RUN) + 1):
                     run = spec.kinds[a:b]
-                    if "line" in run or any(spec.corners[a:b - 1]):
+                    smooth = "line" not in run and not any(spec.corners[a:b - 1])
+                    if not (smooth or across):
                         break
-                    if run != ("ellipse",):
+                    if run != ("ellipse",) and (smooth != across) and (b - a > 1 or not across):
                         trials.append((a, b, "ellipse"))
         for a, b, kind in trials:
             sel = (lab >= a) & (lab < b)
@@ -568,8 +669,9 @@ class _Search:
         # not robust: the search's points are inliers already (as in _piece_on)
         for new in _loop_fits(self.pts, self.sigma, self.kinds, self.seed, now,
                               _TRIAL_NFEV, robust=False):
-            if self.accept(cur, new, f"the loop drawn as one closed {new.spec.kinds[0]}"):
-                return new, True
+            got = self.accept(cur, new, f"the loop drawn as one closed {new.spec.kinds[0]}")
+            if got is not None:
+                return got, True
         return cur, False
 
     def bends_and_splits(self, cur: ChainFit) -> tuple[ChainFit, bool]:
@@ -631,6 +733,73 @@ class _Search:
                 return new, True
         return cur, False
 
+    def reshapes(self, cur: ChainFit) -> tuple[ChainFit, bool]:
+        """Two-step moves, tried when no single move lowers the BIC; each half of one
+        alone may raise the BIC where both together lower it (measured, fresh arch
+        sections at σ = 1 % of the span, 500 points: the true chain's BIC 7–15 below
+        the one the single moves stopped at).
+
+        - An inner line bent into an arc whose cornered ends are made smooth at once
+          (+1 parameter, −1 per corner): a shallow haunch arc the segmentation cut as
+          a line between corners. The arc starts as the line itself (curvature
+          10⁻⁶ / length), the corners flattened by :func:`_refit` (an arc fitted to
+          the line's points alone is often a tight hook: measured, radius 0.024 of
+          the span sweeping 169° on a haunch of radius 0.2). An end line's bend and
+          then its joint are single moves.
+        - An arc set into a corner where a piece was dropped by force, tangent to
+          both pieces (+1: the inverse of that drop, which a chain whose first pieces
+          looped had to make whatever its BIC). It starts as the shortest piece the
+          segmentation allows, 12σ̂ long, and the fit grows it.
+        - A run of two to four pieces that holds a line or a corner drawn as one
+          elliptical arc (:meth:`merges` tries runs of smooth arcs only): a half
+          ellipse cut into lines and arcs.
+        """
+        spec = cur.spec
+        joints, k_n = spec.joints, len(spec.kinds)
+        if "arc" in self.kinds:
+            for k, kind in enumerate(spec.kinds):
+                if kind != "line":
+                    continue
+                if not spec.closed and k in (0, k_n - 1):
+                    continue  # an end piece: the bend alone, then its joint, are single moves
+                ends = [j for j in ((k - 1) % k_n if spec.closed else k - 1, k)
+                        if 0 <= j < len(joints) and joints[j]]
+                if not ends:
+                    continue  # bends_and_splits tries the bend alone
+                kinds = (*spec.kinds[:k], "arc", *spec.kinds[k + 1:])
+                pieces = [*cur.pieces[:k], _flat_arc(cur.pieces[k]), *cur.pieces[k + 1:]]
+                for smooth in ([ends] if len(ends) == 1 else [ends, ends[:1], ends[1:]]):
+                    corners = [c and j not in smooth for j, c in enumerate(joints)]
+                    label = (f"piece {k + 1} bent into an arc, joint"
+                             f"{'s' if len(smooth) > 1 else ''} "
+                             f"{' and '.join(str(j + 1) for j in smooth)} made smooth")
+                    new = self._try(cur, kinds, corners, pieces, label)
+                    if new is not None:
+                        return new, True
+        if "arc" in self.kinds:
+            for j, corner in enumerate(spec.corners):
+                got = _fillet(cur.pieces[j], cur.pieces[j + 1],
+                              0.5 * MIN_PIECE_SIGMAS * self.sigma) if corner \
+                    and self._forced_near(cur.pieces[j].end) else None
+                if got is None:
+                    continue
+                kinds = (*spec.kinds[:j + 1], "arc", *spec.kinds[j + 1:])
+                corners = [*spec.joints[:j], False, False, *spec.joints[j + 1:]]
+                pieces = [*cur.pieces[:j], *got, *cur.pieces[j + 2:]]
+                new = self._try(cur, kinds, corners, pieces,
+                                f"an arc set into joint {j + 1}, tangent both sides")
+                if new is not None:
+                    return new, True
+        if "ellipse" in self.kinds and not spec.closed:
+            return self.merges(cur, across=True)
+        return cur, False
+
+    def _forced_near(self, corner: np.ndarray) -> bool:
+        """A piece dropped without the BIC's consent (:meth:`drops` forced on a chain
+        that looped) lay within its own length, or 12σ̂, of ``corner``."""
+        return any(float(np.hypot(*(corner - mid))) <= max(length, MIN_PIECE_SIGMAS * self.sigma)
+                   for mid, length in self.forced)
+
     def bridges_gap(self, cur: ChainFit, k: int) -> bool:
         """Piece k runs mostly where there are no points: more than half its length
         lies in gaps between the feet of its points (and its ends) longer than
@@ -670,6 +839,8 @@ class _Search:
             new = self._try(cur, kinds, corners, pieces,
                             f"piece {k + 1} ({spec.kinds[k]}) dropped", force)
             if new is not None:
+                if force:
+                    self.forced.append(_middle(cur.pieces[k]))
                 return new, True
         if force:
             return self._drop_pointless(cur)
@@ -686,22 +857,17 @@ class _Search:
         first chain's three pieces at a shoulder kept 0, 0 and 1 of the points within
         4σ̂ and looped 0.45 of the span out over no points; each single drop left the
         other two looping, so the search stopped there (d% −897)."""
-        spec = cur.spec
-        n = len(spec.kinds)
+        n = len(cur.spec.kinds)
         own = np.bincount(_assignment(cur, self.pts), minlength=n)
-        droppable = range(n) if spec.closed else range(1, n - 1)
+        droppable = range(n) if cur.spec.closed else range(1, n - 1)
         gone = [k for k in droppable if own[k] < MIN_POINTS]
-        if not gone or n - len(gone) < 2:
+        new = self._without(cur, cur, gone,
+                            f"pieces {', '.join(str(k + 1) for k in sorted(gone))} dropped, "
+                            f"fewer than {MIN_POINTS} points each", force=True)
+        if new is None:
             return cur, False
-        order = [(gone[0] + 1 + i) % n for i in range(n)] if spec.closed else range(n)
-        keep = [k for k in order if k not in gone]
-        pairs = zip(keep, keep[1:] + keep[:1] if spec.closed else keep[1:])
-        corners = [spec.joints[a] if b == (a + 1) % n else True for a, b in pairs]
-        new = self._try(cur, [spec.kinds[k] for k in keep], corners,
-                        [cur.pieces[k] for k in keep],
-                        f"pieces {', '.join(str(k + 1) for k in sorted(gone))} dropped, "
-                        f"fewer than {MIN_POINTS} points each", force=True)
-        return (new, True) if new is not None else (cur, False)
+        self.forced += [_middle(cur.pieces[k]) for k in gone]
+        return new, True
 
 
 def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
@@ -899,7 +1065,8 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
         cur, _ = search.drops(cur, force=True)
         if not search.plausible(cur):
             raise FoldsBack([p.length for p in cur.pieces])
-    steps = (search.smooth_joints, search.merges, search.drops, search.bends_and_splits)
+    steps = (search.smooth_joints, search.merges, search.drops, search.bends_and_splits,
+             search.reshapes)
     if closed:
         steps = (*steps, search.loops)  # when nothing else moves
     for _ in range(max_rounds):
@@ -958,6 +1125,4 @@ def _spread(n: int, m: int) -> np.ndarray:
 
 
 def _with_stderr(piece: Piece, se: dict) -> Piece:
-    from dataclasses import replace
-
     return replace(piece, stderr=se)
