@@ -144,7 +144,7 @@ def test_fit_measures_the_noise_where_it_varies_and_beats_gcv(monkeypatch) -> No
 
 @pytest.mark.parametrize("kind", ["open", "closed", "smooth_joints"])
 def test_constant_noise_keeps_gcv(kind: str) -> None:
-    from curveflow.nodes.fit.bspline.curve import _noise_variance
+    from curveflow.nodes.fit.bspline.curve import _local_variance, _noise_variance
     from curveflow.nodes.fit.bspline.noise import noise_and_stride
     from curveflow.nodes.synth.clouds import synth_cloud
 
@@ -152,6 +152,6 @@ def test_constant_noise_keeps_gcv(kind: str) -> None:
         pts, _ = synth_cloud(kind, dim=dim, n=n, noise=0.01, ordered=True, seed=seed)
         x = pts.xyz - pts.xyz.mean(axis=0)
         stride = noise_and_stride(x)[1]
-        assert _noise_variance(x, np.arange(n), n, stride, None, "auto") == (None, None)
-        given = _noise_variance(x, np.arange(n), n, stride, 0.01, "auto")
-        assert given == (pytest.approx(1e-4), pytest.approx(1e-4))
+        v = _local_variance(x, np.arange(n), stride, drop_spikes=False)
+        assert _noise_variance(v, np.arange(n), None, "auto") is None
+        assert _noise_variance(v, np.arange(n), 0.01, "auto") == pytest.approx(1e-4)

@@ -100,7 +100,8 @@ def _as_skeleton(curves: list[Curve]) -> Skeleton:  # frame: that of the curves
                                 "with ::<i> (a sublayer per branch) when there are "
                                 "several", many=True),
                "stats": Output(Metrics, "run statistics: seconds, n_in, n_out, "
-                               "measured_length and inferred_length (cloud units)")})
+                               "measured_length and inferred_length (cloud units), "
+                               "n_outliers (points left out of the fit as spikes)")})
 def fit_bspline_node(params: FitBSplineParams, points: Points | Skeleton,
                      label: str | None = None) -> dict[str, Any]:
     """Fit smoothing B-spline curves (paper §3.1: the continuous curve after the
@@ -113,13 +114,17 @@ def fit_bspline_node(params: FitBSplineParams, points: Points | Skeleton,
     highest degree it supports (a 2-vertex branch: a line), and a branch that is a single
     point is skipped. Each curve's ``meta["sigma"]`` is the σ̂ of the points it was
     fitted to (the ``noise`` param when given; for a skeleton, that of its branch's
-    vertices), so analyze.arch holds a free-form curve to its noise.
+    vertices), so analyze.arch holds a free-form curve to its noise. Spikes of ordered
+    Points (points the scan put off the curve) are left out of the fit
+    (``fit_bspline``'s step 5; a skeleton's vertices are all fitted);
+    ``stats["n_outliers"]`` counts them.
     """
     t0 = time.perf_counter()
     meta = provenance(points.meta, "fit.bspline", section=label)
+    fitted = _fit_curves(params, points)
     curves = [Curve(c.knots, c.control, c.degree, c.closed, c.frame, c.inferred,
                     {**meta, "sigma": c.meta["sigma"]} if "sigma" in c.meta else meta)
-              for c in _fit_curves(params, points)]
+              for c in fitted]
     n_in = len(points) if isinstance(points, Points) else len(points.points())
     name = label or "curve"
     layers = [name] if len(curves) == 1 else [f"{name}::{i}" for i in range(len(curves))]
@@ -127,7 +132,8 @@ def fit_bspline_node(params: FitBSplineParams, points: Points | Skeleton,
     total = sum(c.length() for c in curves)
     return {"curves": curves, "skeleton": _as_skeleton(curves), "layers": layers,
             "stats": run_stats(t0, n_in, sum(len(c.control) for c in curves),
-                               measured_length=total - inferred, inferred_length=inferred)}
+                               measured_length=total - inferred, inferred_length=inferred,
+                               n_outliers=sum(c.meta.get("outliers", 0) for c in fitted))}
 
 
 def _fit_curves(params: FitBSplineParams, points: Points | Skeleton) -> list[Curve]:

@@ -22,9 +22,15 @@ from curveflow.nodes.fit.bspline.knots import (
     spline,
     wrap,
 )
-from curveflow.nodes.fit.bspline.noise import local_noise, noise_and_stride
+from curveflow.nodes.fit.bspline.noise import SPIKE_RESIDUAL, local_noise, noise_and_stride
+from curveflow.nodes.fit.bspline.outliers import guide_distances
 from curveflow.nodes.fit.bspline.system import Normal, design, penalty
-from curveflow.nodes.geometry import arc_length, as_coords, remove_consecutive_duplicates
+from curveflow.nodes.geometry import (
+    CHI_MEDIAN,
+    arc_length,
+    as_coords,
+    remove_consecutive_duplicates,
+)
 from curveflow.nodes.types import Curve
 
 __all__ = ["MAX_CONTROL", "MAX_DEFAULT_CONTROL", "PILOT_POINTS", "fit_bspline", "sample_curve",
@@ -45,6 +51,12 @@ NOISE_SPREAD = 1.8
 # 24 varying clouds at each size 3, 4, 5, 19 above)
 SPREAD_POINTS = 200
 MIN_SPAN_POINTS = 2  # a knot span holds at least this many points (filled_knots)
+OUTLIER_SIGMAS = 4.0  # farther than this × σ̂ᵢ from the curve: an outlier (as fit.primitives)
+OUTLIER_ROUNDS = 2  # refits on the inliers after the first fit of the points kept
+# plain σ̂ / σ̂ without the blocks' spikes above which a sequence has spikes: on clean
+# clouds the two are equal but at a block where the quadratic misfits (measured 0.97 / 0.94
+# at a pointed arch's apex), with spikes 1.10–1.63 at 3 %, 1.4–29.6 at 10 %
+SPIKE_INFLATION = 1.2
 
 
 @dataclass
@@ -53,11 +65,12 @@ class _Fit:
     c: np.ndarray  # (m, d) distinct control points (centred)
     u: np.ndarray  # (n,) foot-point parameters of the points on the fitted curve
     dev: np.ndarray  # (n,) |x − C(u)| (≥ the point-to-curve distance)
+    lev: np.ndarray | None = None  # (n,) the points' leverages (Normal.leverage)
 
 
 def _fit_at(x: np.ndarray, u0: np.ndarray, length: float, m: int, p: int, closed: bool,
             smoothing: str, variance: float | np.ndarray | None,
-            project: bool = True) -> _Fit:
+            project: bool = True, leverage: bool = False) -> _Fit:
     """Fit m control points to the points x at parameters u0 (λ by C_p with the noise
     ``variance``, σ² or (n,) σᵢ², or by GCV when None); with ``project`` also the
     points' foot points on the fit and their deviations (else u0 and NaN)."""
@@ -68,13 +81,16 @@ def _fit_at(x: np.ndarray, u0: np.ndarray, length: float, m: int, p: int, closed
         t = filled_knots(u0, m, p, length, closed, MIN_SPAN_POINTS)
         m = len(t) - p - 1 - (p if closed else 0)
     pen = penalty(m, closed, abscissae=control_abscissae(t, p, closed), period=length)
-    system = Normal.build(design(u0, t, p, m, closed), x, pen, closed, variance)
-    c = system.solve(0.0 if smoothing == "lsq" else system.select(x.shape[1]))
+    b = design(u0, t, p, m, closed)
+    system = Normal.build(b, x, pen, closed, variance)
+    lam = 0.0 if smoothing == "lsq" else system.select(x.shape[1])
+    c = system.solve(lam)
+    lev = system.leverage(lam, b) if leverage else None
     if not project:
-        return _Fit(t, c, u0, np.full(len(x), np.nan))
+        return _Fit(t, c, u0, np.full(len(x), np.nan), lev)
     spl = spline(t, c, p, closed)
     u = foot_parameters(spl, x, u0, length, closed, span)
-    return _Fit(t, c, u, np.linalg.norm(spl(u) - x, axis=1))
+    return _Fit(t, c, u, np.linalg.norm(spl(u) - x, axis=1), lev)
 
 
 def _default_control(n: int, length: float, sigma: float, need: int) -> int:
@@ -86,7 +102,7 @@ def _default_control(n: int, length: float, sigma: float, need: int) -> int:
 def fit_bspline(
     xyz: np.ndarray, closed: bool = False, degree: int = 3, n_control: int | None = None,
     tolerance: float | None = None, noise: float | None = None, smoothing: str = "auto",
-    correct: bool = True,
+    correct: bool = True, outliers: bool = True,
 ) -> Curve:
     """Smoothing (or least-squares) B-spline curve through an ordered point sequence.
 
@@ -117,14 +133,22 @@ def fit_bspline(
     correct : one parameter correction: fit a pilot curve (half the default m, "auto"),
         take the points' foot points on it as their parameters, then fit. Without it the
         guide-polyline parameters (step 1 below) are used directly (less accurate).
+    outliers : leave spikes out of the fit (step 5). False: fit every point, as for the
+        vertices of a method's output polyline (:func:`~curveflow.nodes.fit.bspline.
+        skeleton.fit_skeleton`), which are not scan points: they are smoothed and
+        thinned, so their scatter about a median guide is not the Gaussian one the
+        spike test reads (measured: on the Gravity skeleton of the study's open/3D
+        cell, step 5 left out end vertices and cost 2.1 points of coverage).
 
     Returns
     -------
     Curve of degree p on the domain [0, L] (parameter ≈ arc length); closed curves are
     periodic (first p control points repeated at the end, uniform periodic knots), so
     position and the first p − 1 derivatives match at the seam. ``meta["sigma"]``: the
-    σ̂ of the points (``noise`` when given, else :func:`estimate_noise`'s; 0 where the
-    points show no scatter), what the curve is to be held to downstream (analyze.arch).
+    σ̂ of the points (``noise`` when given, else :func:`estimate_noise`'s, without the
+    spikes where the sequence has some, step 5; 0 where the points show no scatter),
+    what the curve is to be held to downstream (analyze.arch); ``meta["outliers"]``:
+    the number of points left out as spikes.
 
     Notes
     -----
@@ -174,6 +198,26 @@ def fit_bspline(
        auto.fit: −0.1 to −0.2 points of d% on average, −2.4 at worst), so GCV stays.
        Cost of the σ̂ᵢ²: +15–30 ms a fit on 400–5000 points (machine under load).
 
+    5. Outliers (spikes: points the scan put off the curve, anywhere along the
+       sequence). A point farther than 6σ̂ᵢ (``SPIKE_RESIDUAL``, as
+       :func:`~curveflow.nodes.fit.bspline.noise.block_scatter`) from the median guide
+       where it sits in the sequence (:func:`~curveflow.nodes.fit.bspline.outliers.
+       guide_distances`), or a plain σ̂ above 1.2 × the σ̂ without the blocks' spikes
+       (``SPIKE_INFLATION``: many spikes inflate σ̂ᵢ until none is 6σ̂ᵢ out), says the
+       sequence has spikes; Gaussian scatter reaches 6σ for ~10⁻⁹ of its points, so a
+       clean sequence is fitted as in steps 1–4, bitwise.
+       With spikes, σ̂, the stride and σ̂ᵢ are measured again, without the blocks'
+       spikes (``drop_spikes``) and of the points within 4σ̂ᵢ of the guide
+       (``OUTLIER_SIGMAS``, fit.primitives' rule), and the guide test repeated with
+       them; steps 1–4 run on the points within 4σ̂ᵢ, then every point is tested
+       against that curve by its deleted residual and the inliers refitted
+       (:func:`_without_outliers`, at most 2 refits). Each fit of the inliers sets its
+       own ends (steps 1–2), so the curve covers the inliers' ends; ``meta["outliers"]``
+       counts the points left out. Measured on 300 fresh ordered clouds (82940–82999:
+       open, closed, ogee, variable density; 2D/3D; 400–5000 points; σ 0.005–0.03)
+       with 1–10 % uniform spikes: mean d% −131 → 88 (236 of 240 better by > 1 point,
+       none worse), coverage 69 → 89; the same clouds without spikes bitwise as before.
+       Cost on a clean sequence: the guide test and the second σ̂, ≈ 1 ms on 400 points.
     The paper (§3.1) does not fix the curve model; the choices above are ours.
     Measured (σ = 0.02, n = 2000, ordered synthetic open / closed / ogee curves, 2D and
     3D): d% 90–94, fitted ends within 1.1σ of the true ends. Cost: O(n p) to assemble,
@@ -202,14 +246,111 @@ def fit_bspline(
                          f"(got {n_control})")
     center = pts.mean(axis=0)
     x = pts - center
-    # parameters (noise estimate, guide, pilot) from at most PILOT_POINTS of the points
-    sub = np.unique(np.append(np.arange(0, n, -(-n // PILOT_POINTS)), n - 1))
-    est_sigma, stride = noise_and_stride(x[sub]) if len(sub) >= 8 else (0.0, 1)
-    sigma = est_sigma if noise is None else float(noise)
-    var_sub, var = _noise_variance(x[sub], sub, n, stride, noise, smoothing)
-    u, length = initial_parameters(x[sub], closed, 5 * stride)
-    m_default = _default_control(n, length, sigma, need)
-    if correct:
+    sigma, stride, v = _measure_noise(x, noise, smoothing, drop_spikes=False)
+    z = _spike_scores(x, closed, sigma, stride, v) if outliers else np.zeros(n)
+    if (z > SPIKE_RESIDUAL).any() or (outliers and noise is None and _inflated(x, sigma)):
+        # the noise again without the blocks' spikes, of the points off no guide
+        inliers = np.flatnonzero(z <= OUTLIER_SIGMAS)
+        sigma, stride, v = _measure_noise(x[inliers], noise, smoothing, drop_spikes=True)
+        v = None if v is None else np.interp(np.arange(n), inliers, v)
+        z = _spike_scores(x, closed, sigma, stride, v)
+    setup = _Setup(closed, p, smoothing, correct, n_control, tolerance, sigma, stride,
+                   _noise_variance(v, _spread(n), noise, smoothing))
+    if (z > SPIKE_RESIDUAL).any():
+        keep, fit = _without_outliers(x, z <= OUTLIER_SIGMAS, setup,
+                                      np.sqrt(v) if v is not None else sigma)
+    else:
+        keep, fit = np.ones(n, dtype=bool), _fit_sequence(x, setup)
+    return Curve(fit.t, wrap(fit.c, p, closed) + center, p, closed,
+                 meta={"sigma": sigma, "outliers": int(n - keep.sum())})
+
+
+def _measure_noise(x: np.ndarray, noise: float | None, smoothing: str, drop_spikes: bool
+                   ) -> tuple[float, int, np.ndarray | None]:
+    """σ (the given ``noise``, else :func:`noise_and_stride`'s σ̂), the stride at which
+    blocks follow the sequence (in points of the subsample of at most PILOT_POINTS that
+    both are measured on) and, for "auto" without ``noise``, the (n,) σ̂ᵢ² of every
+    point (:func:`_local_variance`), of the ordered points x (n, d); with
+    ``drop_spikes``, the blocks' spikes left out of both (:func:`~curveflow.nodes.fit.
+    bspline.noise.block_scatter`)."""
+    sub = _spread(len(x))
+    if len(sub) < 8:
+        return (0.0 if noise is None else float(noise)), 1, None
+    est, stride = noise_and_stride(x[sub], drop_spikes=drop_spikes)
+    if noise is not None:
+        return float(noise), stride, None
+    if smoothing != "auto":
+        return est, stride, None
+    return est, stride, _local_variance(x, sub, stride, drop_spikes)
+
+
+def _inflated(x: np.ndarray, sigma: float) -> bool:
+    """Do spikes inflate the plain σ̂ of x: is it more than SPIKE_INFLATION × the σ̂ of
+    the blocks without their spikes (:func:`noise_and_stride`, ``drop_spikes``)? With
+    many spikes (above ≈ 3 %, where most blocks hold one) the plain σ̂ᵢ grow with them
+    and the guide test, read in those units, misses them (measured: 10 % on an ogee
+    at σ = 0.005, σ̂ 0.035 and σ̂ᵢ 0.12, no point beyond 6σ̂ᵢ)."""
+    sub = _spread(len(x))
+    return sigma > 0 and len(sub) >= 8 and \
+        sigma > SPIKE_INFLATION * noise_and_stride(x[sub], drop_spikes=True)[0]
+
+
+def _spike_scores(x: np.ndarray, closed: bool, sigma: float, stride: int,
+                  v: np.ndarray | None) -> np.ndarray:
+    """(n,) each point's distance from the median guide where it sits in the sequence
+    (:func:`guide_distances`, runs of 5 × the stride, in points of x), in units of its
+    σ̂ᵢ (of σ where ``v`` is None). Zeros when σ = 0, or when the median score is above
+    twice that of Gaussian scatter (the χ_{d−1} median): the points then lie off the
+    guide by more than their noise (exact or nearly noise-free points, whose σ̂ is
+    round-off, against the guide's own chord error), which says nothing of spikes."""
+    n, d = x.shape
+    if not sigma > 0:
+        return np.zeros(n)
+    sub = _spread(n)
+    step = int(sub[1] - sub[0]) if len(sub) > 1 else 1
+    level = np.sqrt(v) if v is not None else sigma
+    z = guide_distances(x, closed, 5 * stride * step) / np.maximum(level, 1e-300)
+    return z if np.median(z) <= 2.0 * CHI_MEDIAN[d - 1] else np.zeros(n)
+
+
+def _spread(n: int) -> np.ndarray:
+    """Indices of at most PILOT_POINTS evenly spread points of n, the last included."""
+    return np.unique(np.append(np.arange(0, n, -(-n // PILOT_POINTS)), n - 1))
+
+
+@dataclass(frozen=True)
+class _Setup:
+    """What the fit of the sequence, or of its inliers, is asked and what was measured
+    on all its points: σ̂, the stride at which blocks follow the sequence, and C_p's
+    noise variance (σ², (n,) σ̂ᵢ² of every point, or None for GCV)."""
+
+    closed: bool
+    p: int
+    smoothing: str
+    correct: bool
+    n_control: int | None
+    tolerance: float | None
+    sigma: float
+    stride: int
+    variance: float | np.ndarray | None
+
+
+def _fit_sequence(x: np.ndarray, setup: _Setup, keep: np.ndarray | None = None,
+                  leverage: bool = False) -> _Fit:
+    """The fit of the (centred) points x, or of x[keep] (steps 1–4 of
+    :func:`fit_bspline`); its ``u`` the parameters of those points (and with
+    ``leverage`` their leverages)."""
+    var = setup.variance
+    if keep is not None:
+        x = x[keep]
+        var = var[keep] if isinstance(var, np.ndarray) else var
+    closed, p, smoothing = setup.closed, setup.p, setup.smoothing
+    n, need = len(x), setup.p + 1
+    sub = _spread(n)
+    var_sub = var[sub] if isinstance(var, np.ndarray) else var
+    u, length = initial_parameters(x[sub], closed, 5 * setup.stride)
+    m_default = _default_control(n, length, setup.sigma, need)
+    if setup.correct:
         pilot = _fit_at(x[sub], u, length, max(need, m_default // 2), p, closed, "auto",
                         var_sub)
         u = by_index(pilot.u, sub, n, length, closed)
@@ -224,33 +365,79 @@ def fit_bspline(
                                      length, u_end)
     else:
         u = by_index(u, sub, n, length, closed)
-    if tolerance is None:
-        m = int(n_control) if n_control is not None else m_default
-        fit = _fit_at(x, u, length, m, p, closed, smoothing, var, project=False)
-    else:
-        fit = _search_control(
-            lambda m: _fit_at(x, u, length, m, p, closed, smoothing, var), need,
-            int(n_control) if n_control else min(top, n), float(tolerance))
-    return Curve(fit.t, wrap(fit.c, p, closed) + center, p, closed, meta={"sigma": sigma})
+    m = int(setup.n_control) if setup.n_control is not None else m_default
+    if smoothing == "lsq":  # at most one control point a point (the inliers: fewer)
+        m = min(m, n)
+    if setup.tolerance is None:
+        return _fit_at(x, u, length, m, p, closed, smoothing, var, project=False,
+                       leverage=leverage)
+    return _search_control(
+        lambda m: _fit_at(x, u, length, m, p, closed, smoothing, var, leverage=leverage), need,
+        m if setup.n_control else n if smoothing == "lsq" else min(MAX_CONTROL, n),
+        float(setup.tolerance))
 
 
-def _noise_variance(x_sub: np.ndarray, sub: np.ndarray, n: int, stride: int,
-                    noise: float | None, smoothing: str
-                    ) -> tuple[np.ndarray | float | None, np.ndarray | float | None]:
-    """C_p's noise variance for the subsample's fit and for all n points' fit: σ² of
-    the given ``noise``; else σ̂ᵢ² measured along the sequence (:func:`local_noise` on
-    the subsample, by index to all points) where it varies along it (the noisiest
-    tenth of the points ≥ NOISE_SPREAD × the quietest tenth in σ̂, × SPREAD_POINTS / n
-    on fewer than SPREAD_POINTS points); else None (GCV)."""
+def _without_outliers(x: np.ndarray, keep: np.ndarray, setup: _Setup,
+                      level: np.ndarray | float) -> tuple[np.ndarray, _Fit]:
+    """The fit of the inliers of x (n, d) and their (n,) mask, from ``keep`` (the points
+    within OUTLIER_SIGMAS σ̂ᵢ of the median guide, :func:`guide_distances`) and the
+    points' noise σ̂ᵢ ``level`` ((n,) or one value).
+
+    Fit the points kept; then test every point against that curve C: its distance
+    e_i = |x_i − C(u_i)| (foot point by safeguarded Newton from its neighbours'
+    parameters), for a point in the fit its deleted residual d_i = e_i / (1 − h_i),
+    h_i its leverage (:meth:`~curveflow.nodes.fit.bspline.system.Normal.leverage`; at
+    fixed parameters, d_i is its distance from the fit of the others, so a point the
+    curve bends out to, at an end or in a sparse stretch, is not judged by a curve it
+    made), for a point left out d_i = e_i. A point with d_i > OUTLIER_SIGMAS · σ̂ᵢ is
+    an outlier, every other an inlier (a point wrongly left out comes back), except
+    that on an open curve a point left out whose foot point is an end of the curve
+    stays out (beyond the ends there is no curve to measure it by, and one such point
+    back in would extend the curve to itself). Refit while the inliers change, at
+    most OUTLIER_ROUNDS times; an inlier set of fewer than half the points (the curve
+    does not follow the points: no spikes) is not taken."""
+    p, closed = setup.p, setup.closed
+    fit = _fit_sequence(x, setup, keep, leverage=True)
+    for _ in range(OUTLIER_ROUNDS):
+        length = float(fit.t[len(fit.t) - p - 1] - fit.t[p])
+        spl = spline(fit.t, fit.c, p, closed)
+        u = by_index(fit.u, np.flatnonzero(keep), len(x), length, closed)
+        u = foot_parameters(spl, x, u, length, closed,
+                            length / (len(fit.c) - (0 if closed else p)))
+        d = np.linalg.norm(spl(u) - x, axis=1)
+        d[keep] /= np.maximum(1.0 - fit.lev, 1e-12)  # the fit without the point
+        new = d <= OUTLIER_SIGMAS * level
+        if not closed:  # no curve beyond its ends to hold a point left out there to
+            new &= keep | ((u > 0.0) & (u < length))
+        if np.array_equal(new, keep) or new.sum() < max(len(x) // 2, p + 1):
+            break
+        keep = new
+        fit = _fit_sequence(x, setup, keep, leverage=True)
+    return keep, fit
+
+
+def _local_variance(x: np.ndarray, sub: np.ndarray, stride: int, drop_spikes: bool
+                    ) -> np.ndarray:
+    """(n,) σ̂ᵢ² of every point of x (n, d): the :func:`local_noise` of the points
+    ``sub``, by index to the others."""
+    v = local_noise(x[sub], stride, drop_spikes=drop_spikes)
+    return v if len(sub) == len(x) else np.interp(np.arange(len(x)), sub, v)
+
+
+def _noise_variance(v: np.ndarray | None, sub: np.ndarray, noise: float | None,
+                    smoothing: str) -> np.ndarray | float | None:
+    """C_p's noise variance: σ² of the given ``noise``; else the points' σ̂ᵢ² ``v`` (n,)
+    where the noise varies along the sequence (the noisiest tenth of the points ``sub``
+    it was measured on ≥ NOISE_SPREAD × the quietest tenth in σ̂, × SPREAD_POINTS / n
+    on fewer than SPREAD_POINTS of them); else None (GCV)."""
     if noise is not None:
-        return float(noise) ** 2, float(noise) ** 2
-    if smoothing != "auto" or len(x_sub) < 8:
-        return None, None
-    v = local_noise(x_sub, stride)
-    quiet, noisy = np.percentile(v, [10.0, 90.0])
-    if noisy < (NOISE_SPREAD * max(1.0, SPREAD_POINTS / len(x_sub))) ** 2 * quiet:
-        return None, None
-    return v, v if len(sub) == n else np.interp(np.arange(n), sub, v)
+        return float(noise) ** 2
+    if smoothing != "auto" or v is None:
+        return None
+    quiet, noisy = np.percentile(v[sub], [10.0, 90.0])
+    if noisy < (NOISE_SPREAD * max(1.0, SPREAD_POINTS / len(sub))) ** 2 * quiet:
+        return None
+    return v
 
 
 def _search_control(run: Callable[[int], _Fit], lo: int, hi: int, tol: float) -> _Fit:

@@ -10,9 +10,9 @@ from scipy.interpolate import BSpline, CubicHermiteSpline
 from curveflow.graph.errors import InputError
 from curveflow.nodes.geometry import arc_length, project_to_polyline, remove_consecutive_duplicates
 
-__all__ = ["arc_length_parameters", "by_index", "control_abscissae", "extend_ends",
-           "filled_knots", "foot_parameters", "initial_parameters", "quantile_knots",
-           "spline", "uniform_knots", "wrap"]
+__all__ = ["arc_length_parameters", "block_reduce", "by_index", "control_abscissae",
+           "extend_ends", "filled_knots", "foot_parameters", "guide_polyline",
+           "initial_parameters", "quantile_knots", "spline", "uniform_knots", "wrap"]
 
 _GAUSS5 = np.polynomial.legendre.leggauss(5)  # nodes, weights of arc_length_parameters
 
@@ -31,17 +31,7 @@ def initial_parameters(x: np.ndarray, closed: bool, block: int) -> tuple[np.ndar
 
     Returns (u, length): open u ∈ [0, length], closed u ∈ [0, length) (the period).
     """
-    n = len(x)
-    block = int(min(max(block, 1), max(1, n // 8)))
-    if block > 1:
-        starts = np.linspace(0, n, n // block + 1).astype(np.int64)[:-1]
-        counts = np.diff(np.append(starts, n))
-        guide = np.add.reduceat(x, starts, axis=0) / counts[:, None]
-        guide = guide[remove_consecutive_duplicates(guide, closed)]
-        if not closed:
-            guide = _trim_folds(guide)
-    else:
-        guide = x
+    guide = guide_polyline(x, closed, block)
     if len(guide) < 2 or arc_length(guide, closed)[-1] <= 0:
         raise InputError("the points to fit span zero length (all points coincide)")
     s, _ = project_to_polyline(x, guide, closed=closed, extend=not closed, k=2)
@@ -51,6 +41,35 @@ def initial_parameters(x: np.ndarray, closed: bool, block: int) -> tuple[np.ndar
     if s.max() <= 0:
         raise InputError("the points to fit span zero length (all points coincide)")
     return s, float(s.max())
+
+
+def guide_polyline(x: np.ndarray, closed: bool, block: int) -> np.ndarray:
+    """The polyline of the means of ``block`` consecutive points of x (n, d)
+    (:func:`block_reduce`); consecutive duplicates dropped, open ends folding back
+    trimmed (:func:`_trim_folds`). block = 1: the points themselves."""
+    starts, guide = block_reduce(x, block)
+    if len(starts) == len(x):
+        return x
+    guide = guide[remove_consecutive_duplicates(guide, closed)]
+    return guide if closed else _trim_folds(guide)
+
+
+def block_reduce(x: np.ndarray, block: int, median: bool = False
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """(starts (b,), values (b, d)): x (n, d) cut into b = ⌊n/block⌋ runs of ⌊n/b⌋ or
+    ⌈n/b⌉ consecutive points (block clipped to [1, n/8]; run k starts at starts[k]) and
+    the mean of each (``median``: the coordinate-wise median of its first ⌊n/b⌋
+    points, which a minority of spikes among them does not move)."""
+    n = len(x)
+    block = int(min(max(block, 1), max(1, n // 8)))
+    if block == 1:
+        return np.arange(n), x
+    starts = np.linspace(0, n, n // block + 1).astype(np.int64)[:-1]
+    counts = np.diff(np.append(starts, n))
+    if not median:
+        return starts, np.add.reduceat(x, starts, axis=0) / counts[:, None]
+    # the median of the first counts.min() points of each run (a run holds one more at most)
+    return starts, np.median(x[starts[:, None] + np.arange(counts.min())], axis=1)
 
 
 def _trim_folds(guide: np.ndarray) -> np.ndarray:

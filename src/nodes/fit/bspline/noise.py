@@ -93,6 +93,7 @@ def block_scatter(groups: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
     t[spiky], kept[spiky] = t_k, k & (m >= floor)[:, None]
     return rss, t, kept
 
+
 def estimate_noise(xyz: np.ndarray, window: int = 20, drop_spikes: bool = False) -> float:
     """σ of the scatter perpendicular to an ordered curve, per normal direction.
 
@@ -102,10 +103,8 @@ def estimate_noise(xyz: np.ndarray, window: int = 20, drop_spikes: bool = False)
     window : points per local fit.
     drop_spikes : leave each block's spikes out of its fit (:func:`block_scatter`):
         the σ̂ of the band itself, for a caller that then leaves the outliers out
-        (fit.primitives, analyze.arch). fit.bspline, which fits every point it is
-        given, keeps the plain blocks (False): there the σ̂ that spikes inflate is
-        what keeps its spline off them (measured on 60 fresh ordered clouds with
-        0–6 % spikes, 82860–82879: with the spike-free σ̂ 16 worse by d%, 10 better).
+        (fit.primitives, analyze.arch; fit.bspline once it has found spikes in the
+        sequence, its step 5).
 
     Notes
     -----
@@ -143,7 +142,7 @@ def noise_and_stride(xyz: np.ndarray, window: int = 20, drop_spikes: bool = Fals
 
 
 def local_noise(xyz: np.ndarray, stride: int | None = None, window: int = 20,
-                blocks: int = 512) -> np.ndarray:
+                blocks: int = 512, drop_spikes: bool = False) -> np.ndarray:
     """σ̂ᵢ² of the scatter across an ordered curve at each of its points.
 
     Parameters
@@ -153,6 +152,9 @@ def local_noise(xyz: np.ndarray, stride: int | None = None, window: int = 20,
         which the median block follows the sequence).
     window : points per block.
     blocks : at most this many blocks, centred on evenly spread points.
+    drop_spikes : leave each block's spikes out of its fit (:func:`block_scatter`, as
+        :func:`estimate_noise`): the σ̂ᵢ of the band itself, for a caller that leaves
+        the outliers out (fit.bspline); clean blocks give the plain σ̂ᵢ, bitwise.
 
     Returns
     -------
@@ -192,15 +194,19 @@ def local_noise(xyz: np.ndarray, stride: int | None = None, window: int = 20,
         near = np.zeros(len(centre), dtype=bool)
         near[window] = True
         start = np.clip(centre[near] - reach // 2, 0, n - 1 - reach)
-        level, t = quadratic_scatter(pts[start[:, None] + stride * np.arange(w)])
+        group = pts[start[:, None] + stride * np.arange(w)]
+        level, t, kept = block_scatter(group) if drop_spikes else (*quadratic_scatter(group),
+                                                                   None)
         coherence, block_rss = np.zeros(len(centre)), np.zeros(len(centre))
-        coherence[near], block_rss[near] = _coherence(t), level
+        coherence[near], block_rss[near] = _coherence(t, kept), level
         take = unset[(np.median(coherence[window], axis=1) >= 0.9)
                      | ((w - 1) * 2 * stride >= n)]
         rss[take] = block_rss[take]
         stride *= 2
     s2 = _running_median(rss, h) / median_chi2((w - 3) * (d - 1))
-    s2 = np.maximum(s2, 1e-24 * max(float(s2.max()), 1e-300))
+    finite = np.isfinite(s2)  # not so where most blocks around had too few points kept
+    top = float(s2[finite].max()) if finite.any() else 0.0
+    s2 = np.maximum(np.where(finite, s2, top), 1e-24 * max(top, 1e-300))
     return np.interp(np.arange(n), centre, s2)
 
 

@@ -103,7 +103,8 @@ def fit_skeleton(branches: Sequence[np.ndarray], edges: np.ndarray, *, degree: i
         all measured): each curve gets the parameter intervals of its inferred
         stretches (:func:`inferred_intervals`), so the exporters cut them out.
     fit : keyword arguments of :func:`fit_bspline` (n_control, tolerance, noise,
-        smoothing).
+        smoothing); the branches' vertices are fitted without its outlier step
+        (``outliers=False``: a method's output, not scan points).
 
     Returns
     -------
@@ -120,7 +121,8 @@ def fit_skeleton(branches: Sequence[np.ndarray], edges: np.ndarray, *, degree: i
             if distinct < 2:
                 continue  # a single-vertex branch (a dot) carries no curve
             try:
-                c = fit_bspline(branch, closed=closed, degree=min(degree, distinct - 1), **fit)
+                c = fit_bspline(branch, closed=closed, degree=min(degree, distinct - 1),
+                                outliers=False, **fit)
             except InputError as err:
                 raise InputError(f"skeleton branch {i}: {err}") from err
             if len(pieces) > 1:

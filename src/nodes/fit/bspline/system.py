@@ -197,6 +197,18 @@ class Normal:
         out[self.order] = c
         return out
 
+    def leverage(self, lam: float, b: csr_matrix) -> np.ndarray:
+        """(n,) diagonal of the hat matrix B (A + λP)⁻¹ Bᵀ of the design ``b`` (n, m),
+        h_i = b_iᵀ (A + λP)⁻¹ b_i ∈ [0, 1): how much point i moves the fit at itself
+        (e_i = (1 − h_i)·d_i, d_i its residual from the fit without it, at fixed
+        parameters). Cost: one m-column banded solve, O(n p²)."""
+        inv = self._solve(self._factor(lam), np.eye(len(self.order)))
+        full = np.empty_like(inv)
+        full[np.ix_(self.order, self.order)] = inv
+        cols = b.indices.reshape(b.shape[0], -1)  # p + 1 per row
+        vals = b.data.reshape(cols.shape)
+        return np.einsum("na,nab,nb->n", vals, full[cols[:, :, None], cols[:, None, :]], vals)
+
     def _trace(self, cb: np.ndarray, mat: np.ndarray) -> float:
         """tr((A + λP)⁻¹ M) from the factor ``cb`` = U of A + λP (UᵀU): with M = LLᵀ
         (:attr:`root`) it is ‖U⁻ᵀL‖²_F, one triangular solve of m columns (``tbtrs``)
