@@ -25,10 +25,11 @@ p the chain's free parameters, n the points fitted — the inliers only):
 4. merges: two neighbouring pieces become one line or arc, and a run of up to four
    curved pieces joined smoothly becomes one elliptical arc, when the chain's BIC falls
    (a move is tried only when an unconstrained fit of the new piece to its points
-   could lower the BIC at all); a short inner piece (a fillet rounding a corner), or
-   one drawn mostly across a gap in the points (an occlusion), is dropped, a line
-   bent into an arc, or a piece whose points it misfits split in two, when that
-   lowers the BIC;
+   could lower the BIC at all, each point counted at the nearer of that piece and the
+   neighbours drawn on into the run, which the chain fit lets take points back); a
+   short inner piece (a fillet rounding a corner), or one drawn mostly across a gap in
+   the points (an occlusion), is dropped, a line bent into an arc, or a piece whose
+   points it misfits split in two, when that lowers the BIC;
    moves are screened on at most 1500 points spread along the branch and decided on
    all of them;
 5. steps 3–4 repeat until no move lowers the BIC; the final chain is refitted on the
@@ -294,7 +295,8 @@ def _middle(piece: Piece) -> tuple[np.ndarray, float]:
 
 def _trimmed(piece: Piece, f0: float, f1: float) -> Piece:
     """The part of ``piece`` between fractions f0 < f1 of its parameter (a line's or
-    arc's length, an elliptical arc's eccentric anomaly)."""
+    arc's length, an elliptical arc's eccentric anomaly; beyond [0, 1]: the piece
+    drawn on past its ends)."""
     if isinstance(piece, Line):
         a, b = piece.point(np.array([f0, f1]))
         return Line(a, b)
@@ -527,10 +529,10 @@ class _Search:
         return cur, False
 
     def _piece_on(self, kind: str, sel: np.ndarray, loop: bool = False
-                  ) -> tuple[Piece, float] | None:
+                  ) -> tuple[Piece, np.ndarray] | None:
         """The piece of ``kind`` fitted to the points ``sel`` (in order along the loop
-        when closed) and its RSS; ``loop``: they go round the whole loop (the arc's or
-        ellipse's sweep follows their order, no reorientation)."""
+        when closed) and their distances to it (m,); ``loop``: they go round the whole
+        loop (the arc's or ellipse's sweep follows their order, no reorientation)."""
         pts = self.pts[_cyclic(sel) if self.closed else sel]
         if len(pts) < 8:
             return None
@@ -541,7 +543,7 @@ class _Search:
         except (ValueError, np.linalg.LinAlgError):
             return None
         d = f.piece.foot(pts)[1]  # all the points, not only the piece fit's inliers
-        return (f.piece if loop else _oriented(f.piece, pts[-1] - pts[0])), float(d @ d)
+        return (f.piece if loop else _oriented(f.piece, pts[-1] - pts[0])), d
 
     def _try(self, cur: ChainFit, kinds: Sequence[str], corners: Sequence[bool],
              pieces: Sequence[Piece], label: str, force: bool = False) -> ChainFit | None:
@@ -588,7 +590,9 @@ class _Search:
             got = self._piece_on(kind, sel)
             if got is None:
                 continue
-            piece, rss_local = got
+            piece, d_new = got
+            reach = self._neighbours_reach(cur, a, b, sel)
+            rss_local = float(np.sum(np.minimum(d_new, reach) ** 2))
             removed = sum(SIZE[spec.kinds[k]] for k in range(a, b)) + sum(
                 spec.corners[k] for k in range(a, b - 1))
             gain = (float(d[sel] @ d[sel]) - rss_local) / self.sigma**2
@@ -607,6 +611,32 @@ class _Search:
                 if new is not None:
                     return new, True
         return cur, False
+
+    def _neighbours_reach(self, cur: ChainFit, a: int, b: int, sel: np.ndarray
+                          ) -> np.ndarray:
+        """(m,) distance of the points ``sel`` of pieces a … b − 1 of an open chain to
+        its pieces a − 1 and b drawn on into the run by its length (an arc or
+        elliptical arc by at most the rest of a full turn); ∞ where there are none.
+
+        A merge's screen counts each point at its distance to the new piece or to these,
+        the nearer: the chain fit moves the joints, so the neighbours take back points
+        the pieces replaced had taken from them (measured: an elliptical arch, seed
+        9034, whose haunch arc ran 0.14 of the span down the jamb to a corner; the one
+        ellipse fitted to the run's points bent to that stretch, RSS 403.5 σ̂² against
+        the chain's 377.1, and the move to the true chain, BIC 633.8 → 625.6, was
+        never tried)."""
+        span = sum(p.length for p in cur.pieces[a:b])
+        reach = np.full(int(sel.sum()), np.inf)
+        for k, at_end in ((a - 1, True), (b, False)):
+            if not 0 <= k < len(cur.pieces):
+                continue
+            p = cur.pieces[k]
+            more = span / max(p.length, 1e-300)
+            if not isinstance(p, Line):
+                more = max(0.0, min(more, 2 * np.pi / max(abs(p.sweep), 1e-300) - 1.0))
+            drawn = _trimmed(p, 0.0, 1.0 + more) if at_end else _trimmed(p, -more, 1.0)
+            reach = np.minimum(reach, drawn.foot(self.pts[sel])[1])
+        return reach
 
     def _merges_round(self, cur: ChainFit) -> tuple[ChainFit, bool]:
         """:meth:`merges` on a closed chain: a run of pieces a, a + 1, … (modulo their
@@ -638,7 +668,8 @@ class _Search:
             got = self._piece_on(kind, sel, loop=size == k_n)
             if got is None:
                 continue
-            piece, rss_local = got
+            piece, d_new = got
+            rss_local = float(d_new @ d_new)
             new_joints = [False] if size == k_n else rj[size - 1:]
             new_kinds = [kind, *rk[size:]]
             spent = spec.n_params - _spec(new_kinds, new_joints, True).n_params
@@ -688,7 +719,8 @@ class _Search:
                     continue
                 sel = lab == k
                 got = self._piece_on("arc", sel)
-                if got is None or (float(d[sel] @ d[sel]) - got[1]) / self.sigma**2 <= self.ln:
+                if got is None or (float(d[sel] @ d[sel]) - float(got[1] @ got[1])
+                                   ) / self.sigma**2 <= self.ln:
                     continue  # not even the unconstrained arc pays for its curvature
                 kinds = (*spec.kinds[:k], "arc", *spec.kinds[k + 1:])
                 pieces = [*cur.pieces[:k], got[0], *cur.pieces[k + 1:]]
@@ -713,13 +745,13 @@ class _Search:
                 for kind in ("line", "arc"):
                     if kind in self.kinds:
                         got = self._piece_on(kind, sel)
-                        if got is not None and (best is None or got[1] < best[1][1]):
-                            best = (kind, got)
+                        if got is not None and (best is None or got[1] @ got[1] < best[2]):
+                            best = (kind, got[0], float(got[1] @ got[1]))
                 if best is None:
                     break
                 kinds_k.append(best[0])
-                halves.append(best[1][0])
-                rss_halves += best[1][1]
+                halves.append(best[1])
+                rss_halves += best[2]
             added = sum(SIZE[kk] for kk in kinds_k) + 1 - SIZE[spec.kinds[k]]
             if len(halves) != 2 or (float(d[own] @ d[own]) - rss_halves) / self.sigma**2 \
                     <= added * self.ln:
