@@ -309,8 +309,8 @@ def _fillet(before: Piece, after: Piece, t: float) -> tuple[Piece, Arc, Piece] |
     """``before`` and ``after``, meeting at a corner, cut back by t (at most half of
     each) and joined by the arc tangent to both there (its tangent lengths t, its
     sweep the corner's turn); None at a turn below 10⁻⁶ rad or of more than 179°."""
-    ta, tb = before.tangent(np.array([1.0]))[0], after.tangent(np.array([0.0]))[0]
-    turn = float(np.arctan2(ta[0] * tb[1] - ta[1] * tb[0], ta @ tb))
+    ta = before.tangent(np.array([1.0]))[0]
+    turn = _signed_turn(before, after)
     if not 1e-6 < abs(turn) < np.radians(179.0):
         return None
     t = min(t, 0.5 * before.length, 0.5 * after.length)
@@ -323,11 +323,17 @@ def _fillet(before: Piece, after: Piece, t: float) -> tuple[Piece, Arc, Piece] |
     return cut_a, Arc(centre, radius, a0, turn), cut_b
 
 
+def _signed_turn(before: Piece, after: Piece) -> float:
+    """Angle (radians, counter-clockwise positive) from the end tangent of ``before``
+    to the start tangent of ``after``."""
+    t0, t1 = before.tangent(np.array([1.0]))[0], after.tangent(np.array([0.0]))[0]
+    return float(np.arctan2(t0[0] * t1[1] - t0[1] * t1[0], t0 @ t1))
+
+
 def _turn(before: Piece, after: Piece) -> float:
     """|Angle| (radians) between the end tangent of ``before`` and the start tangent of
     ``after``."""
-    t0, t1 = before.tangent(np.array([1.0]))[0], after.tangent(np.array([0.0]))[0]
-    return abs(float(np.arctan2(t0[0] * t1[1] - t0[1] * t1[0], t0 @ t1)))
+    return abs(_signed_turn(before, after))
 
 
 def _rotated(items: Sequence, a: int) -> list:
