@@ -146,11 +146,14 @@ def _robust_elongation(groups: np.ndarray, mean: np.ndarray | None
 
 
 def _spread_ratios(lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`elongation` of the eigenvalues (m, d), ascending."""
-    el = np.sqrt(lam[:, -1] / np.maximum(lam[:, -2], 1e-300))
-    if lam.shape[1] < 3:
-        return el, np.ones(len(lam))
-    return el, np.sqrt(np.maximum(lam[:, -2], 0.0) / np.maximum(lam[:, 0], 1e-300))
+    """:func:`elongation` of the eigenvalues (m, d), ascending. A group with no spread
+    across its axis (two points, or collinear ones) is infinitely elongated: the ratio
+    overflows to inf, which is meant, so the overflow is not warned of."""
+    with np.errstate(over="ignore"):
+        el = np.sqrt(lam[:, -1] / np.maximum(lam[:, -2], 1e-300))
+        if lam.shape[1] < 3:
+            return el, np.ones(len(lam))
+        return el, np.sqrt(np.maximum(lam[:, -2], 0.0) / np.maximum(lam[:, 0], 1e-300))
 
 
 @dataclass(frozen=True)
