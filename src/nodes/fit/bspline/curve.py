@@ -23,7 +23,7 @@ from curveflow.nodes.fit.bspline.knots import (
     wrap,
 )
 from curveflow.nodes.fit.bspline.noise import SPIKE_RESIDUAL, local_noise, noise_and_stride
-from curveflow.nodes.fit.bspline.outliers import guide_distances
+from curveflow.nodes.fit.bspline.outliers import detached_ends, guide_distances
 from curveflow.nodes.fit.bspline.system import Normal, design, penalty
 from curveflow.nodes.geometry import (
     CHI_MEDIAN,
@@ -211,13 +211,21 @@ def fit_bspline(
        (``OUTLIER_SIGMAS``, fit.primitives' rule), and the guide test repeated with
        them; steps 1–4 run on the points within 4σ̂ᵢ, then every point is tested
        against that curve by its deleted residual and the inliers refitted
-       (:func:`_without_outliers`, at most 2 refits). Each fit of the inliers sets its
-       own ends (steps 1–2), so the curve covers the inliers' ends; ``meta["outliers"]``
-       counts the points left out. Measured on 300 fresh ordered clouds (82940–82999:
-       open, closed, ogee, variable density; 2D/3D; 400–5000 points; σ 0.005–0.03)
+       (:func:`_without_outliers`, at most 2 refits); on an open curve the points
+       beyond a gap of 20 × the end's spacing at an end are left out too (a spike past
+       the end is near the guide's end ray, and the fit through it has leverage ≈ 1
+       there). Each fit of the inliers sets its own ends (steps 1–2), so the curve
+       covers the inliers' ends; ``meta["outliers"]`` counts the points left out.
+       Measured on 300 fresh ordered clouds (82940–82999: open, closed, ogee,
+       variable density; 2D/3D; 400–5000 points; σ 0.005–0.03)
        with 1–10 % uniform spikes: mean d% −131 → 88 (236 of 240 better by > 1 point,
        none worse), coverage 69 → 89; the same clouds without spikes bitwise as before.
        Cost on a clean sequence: the guide test and the second σ̂, ≈ 1 ms on 400 points.
+       The end-gap test and the place test of the blocks' spikes (:func:`~curveflow.
+       nodes.fit.bspline.noise.block_scatter`), on 400 fresh spiked clouds of the same
+       kinds (83540–83599, 83700–83739; 1–10 %): mean d% 88.6 → 89.6, 23 better by
+       > 1 point, 4 worse (variable density, σ̂ᵢ read differently: −1.0 to −3.2); open
+       ends farther than 3σ from the true ones 24 → 14; without spikes bitwise.
     The paper (§3.1) does not fix the curve model; the choices above are ours.
     Measured (σ = 0.02, n = 2000, ordered synthetic open / closed / ogee curves, 2D and
     3D): d% 90–94, fitted ends within 1.1σ of the true ends. Cost: O(n p) to assemble,
@@ -393,9 +401,14 @@ def _without_outliers(x: np.ndarray, keep: np.ndarray, setup: _Setup,
     an outlier, every other an inlier (a point wrongly left out comes back), except
     that on an open curve a point left out whose foot point is an end of the curve
     stays out (beyond the ends there is no curve to measure it by, and one such point
-    back in would extend the curve to itself). Refit while the inliers change, at
-    most OUTLIER_ROUNDS times; an inlier set of fewer than half the points (the curve
-    does not follow the points: no spikes) is not taken."""
+    back in would extend the curve to itself); and, on an open curve, the inliers cut
+    off from the rest at an end, their foot points beyond a gap of more than 20 × the
+    end's spacing (:func:`~curveflow.nodes.fit.bspline.outliers.detached_ends`), are
+    outliers: a spike just past an end, near the end's extension, is near the guide
+    (its end segments extended as rays) and is fitted with leverage ≈ 1, so the curve
+    is drawn out to it and its deleted residual is small. Refit while the inliers
+    change, at most OUTLIER_ROUNDS times; an inlier set of fewer than half the points
+    (the curve does not follow the points: no spikes) is not taken."""
     p, closed = setup.p, setup.closed
     fit = _fit_sequence(x, setup, keep, leverage=True)
     for _ in range(OUTLIER_ROUNDS):
@@ -409,6 +422,8 @@ def _without_outliers(x: np.ndarray, keep: np.ndarray, setup: _Setup,
         new = d <= OUTLIER_SIGMAS * level
         if not closed:  # no curve beyond its ends to hold a point left out there to
             new &= keep | ((u > 0.0) & (u < length))
+            inl = np.flatnonzero(new)
+            new[inl[detached_ends(u[inl])]] = False
         if np.array_equal(new, keep) or new.sum() < max(len(x) // 2, p + 1):
             break
         keep = new

@@ -62,6 +62,17 @@ def block_scatter(groups: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
     left out comes back), and refitted once more. Gaussian scatter passes a 6σ test
     but for 2 × 10⁻⁹ of its points, so clean blocks keep the plain fit, bitwise; a
     corner inside a block, which the quadratic does not follow, rarely reaches 6σ.
+
+    In the blocks with spikes the refits also test each point's place along the block
+    (:func:`_in_place`): a spike that lands in the band, but past the block's end or
+    away from where its index puts it, is on the quadratic (beyond the block's end its
+    leverage is ≈ 1) and passes the residual test, yet it turns the block's principal
+    coordinates against the sequence, so the block reads as a blob and the stride
+    doubles (measured: a closed 4021-point cloud with 10 % spikes, σ = 0.03, stride 64
+    and σ̂ = 1.38 σ; now 16 and 0.97 σ). Only there: the place residuals of clean
+    blocks are not Gaussian (the random gaps of the sampling add up along a block),
+    and a 6σ test on them leaves out 1.6 × 10⁻⁴ of clean points (measured on 40 clean
+    clouds, 2.6 million block points), which would move a clean σ̂.
     """
     _, w, d = groups.shape
     res, t = quadratic_residuals(groups)
@@ -81,9 +92,10 @@ def block_scatter(groups: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
 
     k = kept[spiky]
     for _ in range(2):  # the test again on the refit: a point wrongly left out comes back
-        res_k, _t, use = refit(k)
+        res_k, t_k, use = refit(k)
         r_k = np.linalg.norm(res_k, axis=2)
-        k = near_s & (r_k <= SPIKE_RESIDUAL * _robust_sigma(r_k, use, d)[:, None])
+        k = near_s & (r_k <= SPIKE_RESIDUAL * _robust_sigma(r_k, use, d)[:, None]) \
+            & _in_place(t_k, use)
     res_k, t_k, _use = refit(k)
     m = k.sum(axis=1)
     rss_k = (res_k ** 2 * k[:, :, None]).sum(axis=(1, 2))
@@ -92,6 +104,24 @@ def block_scatter(groups: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarra
                           np.inf)
     t[spiky], kept[spiky] = t_k, k & (m >= floor)[:, None]
     return rss, t, kept
+
+
+def _in_place(t: np.ndarray, use: np.ndarray) -> np.ndarray:
+    """(b, w) bool: does each point sit along its block where its place in the sequence
+    puts it? In a block that follows the sequence the principal coordinate grows
+    steadily with the index j: the residual aⱼ of tⱼ from the least-squares line
+    t ≈ α + βj over the points ``use`` (b, w) is within SPIKE_RESIDUAL × the robust
+    σ of a (median |a| / the χ₁ median, over ``use``). t: (b, w) principal
+    coordinates (cloud units)."""
+    wt = use.astype(np.float64)
+    j = np.arange(t.shape[1], dtype=np.float64)
+    cnt = np.maximum(wt.sum(axis=1, keepdims=True), 1.0)
+    j0 = j - (wt * j).sum(axis=1, keepdims=True) / cnt
+    t0 = t - (wt * t).sum(axis=1, keepdims=True) / cnt
+    beta = (wt * j0 * t0).sum(axis=1, keepdims=True) / np.maximum(
+        (wt * j0 * j0).sum(axis=1, keepdims=True), 1e-300)
+    a = np.abs(t0 - beta * j0)
+    return a <= SPIKE_RESIDUAL * _robust_sigma(a, use, 2)[:, None]
 
 
 def estimate_noise(xyz: np.ndarray, window: int = 20, drop_spikes: bool = False) -> float:
