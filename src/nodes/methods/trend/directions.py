@@ -54,16 +54,21 @@ def sphere_clusters(
     # rows with label −1 (noise) go to bin 0 and are dropped; each bin adds its rows in
     # row order
     n_comp = int(labels.max()) + 1
-    sizes, sums = _label_counts_sums(labels + 1, u, n_comp + 1)
-    sizes, sums = sizes[1:], sums[1:]
-    keep = np.flatnonzero(sizes >= min_size)
-    s = sums[keep]
-    norms = np.sqrt(np.add.reduce(s * s, axis=1))  # np.linalg.norm(s, axis=1)
-    if not norms.all():
-        pos = norms > 0
-        keep, s, norms = keep[pos], s[pos], norms[pos]
-    order = np.argsort(-sizes[keep], kind="stable")
-    return s[order] / norms[order, None], sizes[keep[order]]
+    counts, sums = _label_counts_sums(labels + 1, u, n_comp + 1)
+    # the few clusters in plain Python (the arithmetic of the array forms: ‖s‖ =
+    # √(Σ s_j²) summed in order, then s/‖s‖), largest first, ties in label order
+    kept = []
+    for size, s in zip(counts.tolist()[1:], sums.tolist()[1:]):
+        if size >= min_size:
+            sq = 0.0
+            for v in s:
+                sq += v * v
+            if sq > 0:
+                norm = math.sqrt(sq)
+                kept.append((size, [v / norm for v in s]))
+    kept.sort(key=lambda c: -c[0])
+    return (np.array([c[1] for c in kept], dtype=np.float64).reshape(len(kept), d),
+            np.array([c[0] for c in kept], dtype=np.int64))
 
 
 def _components(A: np.ndarray, among: np.ndarray | None = None) -> np.ndarray:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.linalg import get_lapack_funcs
 from scipy.spatial import cKDTree
 
 from curveflow.nodes.methods.trend.directions import group_trends, trend_directions
@@ -32,6 +33,8 @@ from curveflow.nodes.methods.trend.tolerances import (
 __all__ = ["Tracer", "lateral_fit"]
 
 _CONE_COS = math.cos(math.radians(50.0))  # a step centres on the points within 50° of fwd/bwd
+# LAPACK's LU solve called directly: np.linalg.solve's wrapper costs ~4× the 3 × 3 solve
+_GESV = get_lapack_funcs("gesv", (np.empty((1, 1)),))
 
 
 def lateral_fit(x: np.ndarray, q: np.ndarray, h: np.ndarray, radius: float) -> np.ndarray:
@@ -57,10 +60,10 @@ def lateral_fit(x: np.ndarray, q: np.ndarray, h: np.ndarray, radius: float) -> n
     a = None
     g = G.tolist()
     if len(x) >= 8 and ts.min() < -0.4 and ts.max() > 0.4 and leading_full_rank(G, g, 3, len(x)):
-        a = np.linalg.solve(G, b)[0]
+        a = _GESV(G, b)[2][0]
     if a is None:
         if leading_full_rank(G, g, 2, len(x)):
-            a = np.linalg.solve(G[:2, :2], b[:2])[0]
+            a = _GESV(G[:2, :2], b[:2])[2][0]
         else:
             a = np.linalg.lstsq(V[:2].T, lat, rcond=None)[0][0]
     aa = float(a @ a)  # ‖a‖² (inf or nan when a is not finite)
