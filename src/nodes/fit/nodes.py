@@ -54,6 +54,28 @@ def _fit(xyz: Any, closed: bool, degree: int, params: FitBSplineParams) -> Curve
                        smoothing=params.smoothing)
 
 
+def _sample_counts(curves: list[Curve]) -> list[int]:
+    """Samples of each curve in :func:`_as_skeleton`: N = Σ_c max(400, 10·m_c) in all
+    (m_c control points), shared in proportion to the curves' lengths L_c,
+    count_c = max(8, round(N·L_c / Σ L)): one sampling density along all of them (one
+    curve: max(400, 10·m) as before).
+
+    A skeleton is read as its vertices (eval.deviation's G is their mean distance to
+    the truth), so a fixed count per curve gave a short piece as many samples as a
+    long one, and its error the weight of the whole: a Trend skeleton split by
+    fit.bspline's corner test at a hook 0.02 from a sparse end (variable_density/2D
+    σ = 0.01, n = 800, fresh seed 84743) put 400 of its 800 samples on that 4-control-
+    point piece, d% 10.7 for curves that score 60.5 sampled evenly."""
+    budget = [max(400, 10 * len(c.control)) for c in curves]
+    if len(curves) < 2:
+        return budget
+    lengths = np.array([c.length() for c in curves])
+    total = float(lengths.sum())
+    if not total > 0:
+        return budget
+    return [max(8, round(sum(budget) * float(L) / total)) for L in lengths]
+
+
 def _as_skeleton(curves: list[Curve]) -> Skeleton:  # frame: that of the curves
     """The fitted curves sampled densely, as one Skeleton item (curve ends that coincide
     share a node), so one case stays one item downstream. The ends of the curves'
@@ -68,8 +90,8 @@ def _as_skeleton(curves: list[Curve]) -> Skeleton:  # frame: that of the curves
         nodes.append(p)
         return len(nodes) - 1
 
-    for c in curves:
-        u = sample_parameters(c, count=max(400, 10 * len(c.control)))
+    for c, count in zip(curves, _sample_counts(curves)):
+        u = sample_parameters(c, count=count)
         u = np.unique(np.concatenate([u, np.clip(c.inferred.ravel(), *c.domain)]))
         pts = c.evaluate(u)
         if c.closed:
