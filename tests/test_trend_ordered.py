@@ -107,3 +107,21 @@ def test_the_node_passes_the_order_of_an_open_section_only():
     a, b = ordered["skeleton"].branches, free["skeleton"].branches
     assert len(a) == 1
     assert len(b) != 1 or not np.array_equal(a[0], b[0])
+
+
+def test_the_stored_points_between_two_pieces_join_them_round_a_bend():
+    # a unit-radius arc over 180°: pieces traced on 0°–60° and 120°–180°, the bend
+    # between them sampled only by the stored points (σ = 0.005); a straight join cuts
+    # the 60° bend short by its sagitta 1 − cos 30° = 0.13
+    rng = np.random.default_rng(85200)
+    th = np.linspace(0.0, np.pi, 361)
+    seq = np.column_stack([np.cos(th), np.sin(th)]) + 0.005 * rng.standard_normal((361, 2))
+    arc = lambda a, b: np.column_stack([np.cos(np.linspace(a, b, 25)),  # noqa: E731
+                                        np.sin(np.linspace(a, b, 25))])
+    pieces = [arc(0.0, np.pi / 3), arc(2 * np.pi / 3, np.pi)]
+    V = np.vstack(pieces)
+    W, out = ordered_branch(V, [list(range(25)), list(range(25, 50))], seq, r=0.05)
+    branch = W[out[0]]
+    mid = branch[(branch[:, 0] > -0.4) & (branch[:, 0] < 0.4)]
+    assert len(mid) > 10
+    assert np.abs(np.linalg.norm(mid, axis=1) - 1.0).max() < 0.02

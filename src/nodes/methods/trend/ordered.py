@@ -23,7 +23,7 @@ from curveflow.nodes.geometry import arc_length, line_coordinates, pca, points_a
 __all__ = ["ordered_branch"]
 
 
-def _chain(pieces: list[np.ndarray], seq: np.ndarray) -> np.ndarray:
+def _chain(pieces: list[np.ndarray], seq: np.ndarray, reach: float) -> np.ndarray:
     """The open pieces (each (m_i, d)) as one polyline in sequence order.
 
     Every vertex takes the stored position of its nearest sequence point; a piece is
@@ -31,8 +31,13 @@ def _chain(pieces: list[np.ndarray], seq: np.ndarray) -> np.ndarray:
     pieces are laid end to end by their first positions. A piece whose span of
     positions lies inside another's (a short duplicate of a stretch) is dropped, and
     where two pieces overlap the later one starts past the earlier one's last position.
-    Consecutive pieces are joined by a straight segment (the spline fitted to the
-    skeleton afterwards smooths it)."""
+    Consecutive pieces more than 2·``reach`` apart are joined through the stored
+    points between their positions (:func:`_bridge`): the tracer stops where the
+    density falls, and a straight join cut a sparse stretch's bend short
+    (variable_density/2D σ = 0.003, n = 400, fresh seed 84800: the hump 5σ inside the
+    curve, d% −63.6). Closer pieces keep the straight join: over a chord shorter than
+    the band is wide the stored points' line runs across the curve as often as along
+    it."""
     tree = cKDTree(seq)
     spans = []
     for P in pieces:
@@ -46,9 +51,30 @@ def _chain(pieces: list[np.ndarray], seq: np.ndarray) -> np.ndarray:
     for a, b, P, pos in spans:
         if b <= last:
             continue  # inside a piece already laid
-        out.append(P[pos > last] if a <= last else P)
+        P = P[pos > last] if a <= last else P
+        if out and len(P) and a > last + 1 and \
+                float(np.linalg.norm(P[0] - out[-1][-1])) > 2.0 * reach:
+            out.append(_bridge(out[-1][-1], seq[last + 1:a], P[0], reach))
+        out.append(P)
         last = b
     return np.vstack([P for P in out if len(P)])
+
+
+def _bridge(p: np.ndarray, gap: np.ndarray, q: np.ndarray, reach: float) -> np.ndarray:
+    """The stored points ``gap`` ((k, d), in order) between a piece ending at ``p`` and
+    the next one starting at ``q``, smoothed as a tail (:func:`_tail`, over ``reach``
+    of their spacing either side, led by p and closed by q), each kept when its foot on
+    the chord p → q lies inside it and beyond every point kept before it: (k', d). A
+    stray point stored out of turn cannot fold the join back."""
+    chord = q - p
+    length = float(np.linalg.norm(chord))
+    if not len(gap) or length == 0:
+        return gap[:0]
+    spacing = length / (len(gap) + 1)
+    pts = _tail(np.vstack([p, gap, q]), max(1, round(reach / spacing)))[1:-1]
+    t = (pts - p) @ (chord / length)
+    ahead = t > np.maximum.accumulate(np.concatenate([[0.0], t[:-1]]))
+    return pts[ahead & (t < length)]
 
 
 def _tail(seq: np.ndarray, half: int) -> np.ndarray:
@@ -122,5 +148,5 @@ def ordered_branch(V: np.ndarray, paths: list[list[int]], seq: np.ndarray, r: fl
                        minlength=len(V))
     if any(p[0] == p[-1] for p in paths) or ends.max() > 2:
         return V, paths
-    branch = _reach_ends(_chain([V[p] for p in paths if len(p) >= 2], seq), seq, r)
+    branch = _reach_ends(_chain([V[p] for p in paths if len(p) >= 2], seq, r), seq, r)
     return branch, [list(range(len(branch)))]
