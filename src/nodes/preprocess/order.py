@@ -6,6 +6,8 @@ need the points in the order they follow along the curve; scans deliver them uno
 
 from __future__ import annotations
 
+import statistics
+
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra, minimum_spanning_tree
@@ -29,13 +31,17 @@ _LONG_EDGE = 8.0
 LOOP_GAP = 0.2
 
 
-def _knn_mst(pts: np.ndarray, k: int) -> tuple[csr_matrix, float, cKDTree]:
+def _knn_mst(pts: np.ndarray, k: int
+             ) -> tuple[csr_matrix, np.ndarray, float, cKDTree]:
     """Minimum spanning forest of the symmetric kNN graph without its edges longer than
-    :data:`_LONG_EDGE` × the median edge, mean neighbour distance, tree."""
+    :data:`_LONG_EDGE` × the median edge, each point's mean distance to its k nearest
+    neighbours, their mean (the mean neighbour distance) and the tree."""
     n = len(pts)
     k = min(k + 1, n)
     tree = cKDTree(pts)
     d, nn = tree.query(pts, k=k, workers=query_workers(len(pts), k))
+    own = nn == np.arange(n)[:, None]
+    spacing = np.where(own, 0.0, d).sum(axis=1) / np.maximum(k - own.sum(axis=1), 1)
     rows = np.repeat(np.arange(n), k)
     d, nn = d.reshape(-1), nn.reshape(-1)
     keep = nn != rows
@@ -53,7 +59,7 @@ def _knn_mst(pts: np.ndarray, k: int) -> tuple[csr_matrix, float, cKDTree]:
     if mst.nnz:
         mst.data[mst.data > _LONG_EDGE * float(np.median(mst.data))] = 0.0
         mst.eliminate_zeros()
-    return mst, res, tree
+    return mst, spacing, res, tree
 
 
 def _gap_is_bridged(route: np.ndarray, tree: cKDTree, band: float, res: float) -> bool:
@@ -103,6 +109,54 @@ def _smoothed_route(pts: np.ndarray, route: np.ndarray, own: np.ndarray, res: fl
     half = max(2, int(np.ceil(2.0 * band / step)))
     half = min(half, max(1, len(route) // 8))
     return moving_average(route, min(half, cap), bool(closed)), band, half, cap
+
+
+def _run_on(pts: np.ndarray, line: np.ndarray, specks: tuple[np.ndarray, np.ndarray],
+            tree: cKDTree, k: int) -> list[int]:
+    """The speck points that continue the open polyline ``line`` past its last vertex,
+    in the order they follow it (their indices). ``specks`` = (free, spacing): the
+    mask of the speck points (those chained are unmarked) and every point's mean
+    distance ℓ to its k nearest neighbours.
+
+    The run is the line's last k + 1 vertices; its next point is the speck point q
+    nearest its end p within the reach R = :data:`_LONG_EDGE` × the median of its last
+    k steps (the tree's cut, measured along the run), ahead of it ((q − p)·u ≥
+    ½ ‖q − p‖, u the unit chord of its last k steps: within 60° of its heading) and
+    with ℓ_q ≤ R (a point of a stretch has neighbours along it; a stray's are all far);
+    then q is the run's end. A stretch sampled more thinly than the rest falls apart
+    into specks (its steps are long against the median edge of the whole tree), and
+    projected onto the end ray of a bending route they came out in a zig-zag."""
+    free, spacing = specks
+    run = list(line[-(k + 1):])
+    steps = [float(v) for v in np.linalg.norm(np.diff(line[-(k + 1):], axis=0), axis=1)]
+    out: list[int] = []
+    while True:  # one pass per point chained on: a few, next to the graph work
+        reach = _LONG_EDGE * statistics.median(steps[-k:])
+        p, u = run[-1], run[-1] - run[max(len(run) - k - 1, 0)]
+        u = u / (np.linalg.norm(u) or 1.0)
+        cand = np.asarray(tree.query_ball_point(p, reach), dtype=np.int64)
+        cand = cand[free[cand]]
+        step = pts[cand] - p
+        dist = np.linalg.norm(step, axis=1)
+        ahead = (step @ u >= 0.5 * dist) & (spacing[cand] <= reach)
+        if not ahead.any():
+            return out
+        j = int(np.argmin(np.where(ahead, dist, np.inf)))
+        free[cand[j]] = False
+        out.append(int(cand[j]))
+        run.append(pts[cand[j]])
+        steps.append(float(dist[j]))
+
+
+def _grown(pts: np.ndarray, line: np.ndarray, specks: tuple[np.ndarray, np.ndarray],
+           tree: cKDTree, k: int) -> np.ndarray:
+    """The open polyline ``line`` run on at both ends through the specks that continue
+    it (:func:`_run_on`)."""
+    if not specks[0].any():
+        return line
+    tail = _run_on(pts, line, specks, tree, k)
+    head = _run_on(pts, line[::-1], specks, tree, k)
+    return np.vstack([pts[head[::-1]], line, pts[tail]])
 
 
 def _chained(routes: list[np.ndarray]) -> np.ndarray:
@@ -172,34 +226,53 @@ def order_points(
        two ends pass the test of step 4). Projecting the other components onto the
        largest one's end rays instead interleaves them wherever the curve turns back
        beside that ray (an arch's far jamb beside its near one).
+    7. Sparse ends: a stretch sampled more thinly than the rest (its steps long against
+       the median edge) falls apart into specks. Before steps 4–5, the route (or the
+       chain of step 6) is run on at each end through the specks that continue it, in
+       their own order (:func:`_run_on`: the nearest speck point ahead, within 8 × the
+       median of the run's last k steps, whose own neighbours are that near), and
+       everything is projected onto the route so grown; the specks' polyline replaces
+       the end ray, which a bending stretch leaves (its points came out in a zig-zag),
+       and a loop's specks in the gap between its route's ends close it. Unless
+       specks continue the route, steps 4–5 are as above.
     """
     pts = as_coords(xyz, "points to order", 3)
-    mst, res, tree = _knn_mst(pts, k)
+    mst, spacing, res, tree = _knn_mst(pts, k)
     parts = _major_components(mst, k)
     paths = [_tree_diameter(mst, members) for members in parts]
     if len(paths[0]) < 4:  # degenerate: order along the first principal axis
         axis = fit_line(pts)[1]
         return np.argsort(pts @ axis, kind="stable"), bool(closed)
+    free = np.ones(len(pts), dtype=bool)
+    for members in parts:
+        free[members] = False
     if len(parts) > 1:
-        return _order_across_gaps(pts, parts, paths, res, tree, closed)
+        return _order_across_gaps(pts, parts, paths, res, tree, (free, spacing, k), closed)
     route = pts[paths[0]]
     _, band, half, cap = _smoothed_route(pts, route, pts, res, closed)
+    trial = moving_average(route, min(half, cap), False)
+    grown = _grown(pts, trial, (free, spacing), tree, k) if closed is not True else trial
     if closed is None:
-        trial = moving_average(route, min(half, cap), False)
-        gap = float(np.linalg.norm(trial[0] - trial[-1]))
-        length = float(arc_length(trial)[-1])
-        closed = gap < LOOP_GAP * length and _gap_is_bridged(trial, tree, band, res)
+        gap = float(np.linalg.norm(grown[0] - grown[-1]))
+        length = float(arc_length(grown)[-1])
+        closed = gap < LOOP_GAP * length and _gap_is_bridged(grown, tree, band, res)
+    if len(grown) > len(trial):  # specks ran the route on: project onto the grown route
+        s, _ = project_to_polyline(pts, grown, closed=closed, extend=not closed)
+        return np.argsort(s, kind="stable").astype(np.int64), bool(closed)
     smooth = moving_average(route, min(half, cap), closed)
     s, _ = project_to_polyline(pts, smooth, closed=closed, extend=not closed)
     return np.argsort(s, kind="stable").astype(np.int64), bool(closed)
 
 
 def _order_across_gaps(pts: np.ndarray, parts: list[np.ndarray], paths: list[np.ndarray],
-                       res: float, tree: cKDTree, closed: bool | None
-                       ) -> tuple[np.ndarray, bool]:
+                       res: float, tree: cKDTree,
+                       specks: tuple[np.ndarray, np.ndarray, int],
+                       closed: bool | None) -> tuple[np.ndarray, bool]:
     """:func:`order_points` for a band broken by gaps (occlusions) into several large
     components: each component's route smoothed on its own, the routes chained end to
-    end across the gaps (:func:`_chained`), every point projected onto the chain."""
+    end across the gaps (:func:`_chained`) and run on through the specks past the
+    chain's ends (:func:`_grown`), every point projected onto the chain."""
+    free, spacing, k = specks
     routes, bands = [], []
     for members, path in zip(parts, paths):
         if len(path) < 4:
@@ -208,6 +281,8 @@ def _order_across_gaps(pts: np.ndarray, parts: list[np.ndarray], paths: list[np.
         routes.append(smooth)
         bands.append(band)
     chain = _chained(routes)
+    if closed is not True:
+        chain = _grown(pts, chain, (free, spacing), tree, k)
     if closed is None:
         gap = float(np.linalg.norm(chain[0] - chain[-1]))
         closed = gap < LOOP_GAP * float(arc_length(chain)[-1]) and _gap_is_bridged(
