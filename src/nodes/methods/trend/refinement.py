@@ -23,7 +23,15 @@ from curveflow.nodes.geometry import (
 from curveflow.nodes.geometry.neighbourhood import query_workers
 from curveflow.nodes.methods.trend.network import Net
 from curveflow.nodes.methods.trend.prepared import prepared
-from curveflow.nodes.methods.trend.regression import bend_corrected, local_fits
+from curveflow.nodes.methods.trend.regression import (
+    _HANKEL,
+    _masked_median,
+    _tricube,
+    bend_corrected,
+    full_rank,
+    local_fits,
+    moments,
+)
 from curveflow.nodes.methods.trend.tolerances import (
     _END_SPAN,
     _FIT_ANGLE,
@@ -159,6 +167,65 @@ def _turn_rate(P: np.ndarray, arc: np.ndarray, h: float, cyclic: bool) -> np.nda
     return _chord_turn(P, arc, h, cyclic, inset=2) / max(h, 1e-300)
 
 
+def _shrunk_fit(rel: np.ndarray, u: np.ndarray, starts: np.ndarray, ok: np.ndarray,
+                count: int) -> np.ndarray:
+    """(k, d) fitted offsets Â of k windows (rows as in :func:`local_fits`; ``ok`` (k,)
+    bool filled in: the fit used succeeded, the quadratic's in a window of ``count``
+    points, the line's in one of fewer): the robust local line's A_l moved
+    towards the local quadratic's A_q by the share of the quadratic term C that its
+    noise beyond the windows' design does not explain,
+
+        Â = A_l + g·(A_q − A_l),  g = max(0, 1 − V/‖C‖²),  V = Var(C)·max(0, 1 − n/count),
+
+    Var(C) = Σᵢ hᵢ²‖eᵢ‖² the sandwich variance of C (hᵢ = wᵢ·(G⁻¹aᵢ)₂ its hat row,
+    G = Σ wᵢaᵢaᵢᵀ, aᵢ = (1, uᵢ, uᵢ²), wᵢ the tricube weights without the robust fit's
+    outliers, eᵢ > 3 × the window's median residual; eᵢ the quadratic's residuals), n
+    the window's points. A_q − A_l is C times a constant of the design, so g weighs the
+    quadratic's correction of the line's bias (κw²·μ₂/2 at a bend, μ₂ = ∫u²K/∫K ≈ 0.144
+    for the tricube) against its variance — the positive-part shrinkage
+    :func:`~curveflow.nodes.methods.trend.regression.end_fit` applies to an end's bend —
+    but only the variance beyond that of the ``count`` points the windows widen to hold:
+    that much the design accepts (Var(C) ∝ 1/n), and a window holding them fits its
+    quadratic as before (g = 1, Â = A_q). Where a window of a sparse stretch holds few
+    points at its widest (the 3·r cap), C is mostly noise, and the quadratic made the
+    stretch wavy: variable_density/2D σ = 0.01, n = 800, seed 84743, x ∈ [−0.45, −0.30],
+    windows at the cap with 26–38 points, the quadratic's value's standard error 3.1 mm
+    against the line's 2.1 mm (its bias there ≈ 1.5 mm); the lateral RMS went 3.2 → 3.9
+    → 4.1 → 4.5 mm over the three passes, the line alone 2.6–3.4 mm but 1.8 → 2.7 mm on
+    the dense half (its chord bias, which the downstream spline does not smooth away:
+    shrunk by all of Var(C), open and smooth_joints at σ = 0.02, n = 2000 lost 0.4–1 d%
+    on the study's clouds)."""
+    coef, fine = local_fits(rel, u, starts, True)
+    ok[:] = fine
+    out = coef[:, 0].copy()
+    n = np.diff(starts)
+    seg = np.repeat(np.arange(len(n)), n)
+    held = np.bincount(seg, weights=np.abs(u) < 1, minlength=len(n))
+    few = held < count  # the others: g = 1, the quadratic's A_q
+    if not few.any():
+        return out
+    rows = few[seg]
+    rel, u, n, quad = rel[rows], u[rows], n[few], coef[few]
+    starts = np.concatenate([[0], np.cumsum(n)])
+    k, seg = len(n), np.repeat(np.arange(len(n)), n)
+    lin, ok[few] = local_fits(rel, u, starts, False)
+    a = np.vander(u, 3, increasing=True)  # (M, 3)
+    e = np.sqrt(np.add.reduce((rel - np.einsum("mp,mpd->md", a, quad[seg])) ** 2, axis=1))
+    wt = _tricube(u)
+    med = _masked_median(e, wt > 0, starts)[seg]
+    wt[e > 3.0 * med] = 0.0
+    G = moments(rel[:, :0], u, wt, starts)[:, _HANKEL]  # Σ w·a·aᵀ
+    G[~full_rank(G, n)] = np.eye(3)
+    row = np.linalg.solve(G, np.broadcast_to([0.0, 0.0, 1.0], (k, 3))[..., None])[..., 0]
+    h = wt * np.einsum("mp,mp->m", a, row[seg])
+    var = np.bincount(seg, weights=h * h * e * e, minlength=k) * (1.0 - held[few] / count)
+    c2 = np.add.reduce(quad[:, 2] ** 2, axis=1)
+    gain = np.maximum(0.0, 1.0 - var / np.where(c2 > 0, c2, 1.0))
+    gain = np.where(fine[few] & (c2 > 0), gain, 0.0)[:, None]
+    out[few] = lin[:, 0] + gain * (quad[:, 0] - lin[:, 0])
+    return out
+
+
 class _Refiner:
     """Moving least squares of the skeleton pieces on the (full) cloud, see
     :func:`trend_skeleton` Notes."""
@@ -280,10 +347,8 @@ class _Refiner:
             n = np.diff(starts)
             xa -= np.repeat(arc[j0:j1], n)
             xa /= np.repeat(ws[j0:j1], n)
-            coef, ok[j0:j1] = local_fits(np.take(xs, rows, axis=0)
-                                         - np.repeat(P[j0:j1], n, axis=0), xa,
-                                         starts, True)
-            moved[j0:j1] += coef[:, 0]
+            rel = np.take(xs, rows, axis=0) - np.repeat(P[j0:j1], n, axis=0)
+            moved[j0:j1] += _shrunk_fit(rel, xa, starts, ok[j0:j1], self.k)
         chord, jump = b - a, moved - P
         ok &= (np.add.reduce(chord * chord, axis=1) != 0) & \
             (np.sqrt(np.add.reduce(jump * jump, axis=1)) <= self.r)  # > r: a fit on strays

@@ -1,0 +1,42 @@
+"""The refinement's local fit on a sparse stretch: a window at its widest that still holds
+few points must not pay the quadratic term's variance where the curve has no bend for it
+to correct (refinement._shrunk_fit)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from curveflow.nodes.methods.trend.refinement import _Refiner
+from curveflow.nodes.methods.trend.regression import _tricube
+
+
+def _line_se(u: np.ndarray, sigma: float) -> float:
+    """Standard error of a tricube-weighted straight line's value at u = 0."""
+    X = np.vander(u, 2, increasing=True)
+    wt = _tricube(u)
+    H = np.linalg.solve((X * wt[:, None]).T @ X, (X * wt[:, None]).T)
+    return sigma * float(np.sqrt(np.sum(H[0] ** 2)))
+
+
+def test_sparse_straight_stretch_fits_with_about_a_lines_error() -> None:
+    # A straight stretch y = 0, 35 points per window at the 3·r cap (the sparse end of
+    # variable_density/2D σ = 0.01, n = 800 in numbers: r = 0.034, 26–38 points).
+    # The always-quadratic fit's value has ≈ 1.5 × the line's standard error there
+    # (measured: the old always-quadratic fit 1.53, shrunk by its excess noise 1.35).
+    r, sigma, step = 0.034, 0.01, 6 * 0.034 / 35
+    errs, se = [], []
+    for seed in range(8):
+        rng = np.random.default_rng(seed)
+        x = np.arange(0.0, 1.0, step) + rng.uniform(-0.3, 0.3, int(np.ceil(1.0 / step))) * step
+        x = np.sort(x[(x >= 0) & (x <= 1)])
+        cloud = np.column_stack([x, rng.normal(0.0, sigma, len(x))])
+        ref = _Refiner(cloud, r, 0.25 * r, 300, 3 * r, 0.7)
+        P = np.column_stack([np.arange(0.0, 1.0 + 1e-9, 0.25 * r), np.zeros(
+            len(np.arange(0.0, 1.0 + 1e-9, 0.25 * r)))])
+        Q, ws = ref.fit_piece(P, x, np.arange(len(x)), False, P)
+        inner = (P[:, 0] > 4 * r) & (P[:, 0] < 1 - 4 * r)
+        assert np.allclose(ws[inner], 3 * r)
+        errs.append(Q[inner, 1])
+        se += [_line_se((x - c) / (3 * r), sigma) for c in P[inner, 0]]
+    rms = float(np.sqrt(np.mean(np.concatenate(errs) ** 2)))
+    assert rms <= 1.4 * float(np.sqrt(np.mean(np.square(se)))), (rms, np.mean(se))
