@@ -81,7 +81,9 @@ def test_accurate_beats_the_automatic_smoothing_spline_on_free_form_sections() -
 # auto − make_smoothing_spline d% / coverage%.
 # variable_density/2D σ = 0.003 n = 400 passes since Trend's last pass fits the free ends'
 # bend (d% −4.1 → −0.56, coverage +4.4 → +7.8; auto.fit 47.56 / 43.80 against SciPy's
-# 48.12 / 36.01): no longer an xfail.
+# 48.12 / 36.01): no longer an xfail. Since order_points chains a sparse end in its own
+# order (67d463e) the bench's input there differs within the noise: auto.fit the same,
+# SciPy 44.1 / 31.5 (d% +3.4, coverage +12.3; main fb12e87, 2026-12-17).
 BELOW_SCIPY = {
     "variable_density/2D/σ=0.03/n=400/out=0.0": "d% +59.5, coverage −17.1 (−18.2 before "
     "Trend's bent free ends): a data limit. The sparse crest's 16 points on x ∈ [−0.31, "
