@@ -85,8 +85,9 @@ def test_accurate_beats_the_automatic_smoothing_spline_on_free_form_sections() -
 # order (67d463e) the bench's input there differs within the noise: auto.fit the same,
 # SciPy 44.1 / 31.5 (d% +3.4, coverage +12.3; main fb12e87, 2026-12-17).
 BELOW_SCIPY = {
-    "variable_density/2D/σ=0.03/n=400/out=0.0": "d% +59.5, coverage −17.1 (−18.2 before "
-    "Trend's bent free ends): a data limit. The sparse crest's 16 points on x ∈ [−0.31, "
+    "variable_density/2D/σ=0.03/n=400/out=0.0": "d% +57.3, coverage −19.4 (main a59fd84; "
+    "−17.1 before a9e17ba's shrunk sparse fits, −18.2 before Trend's bent free ends): a "
+    "data limit. The sparse crest's 16 points on x ∈ [−0.31, "
     "−0.15) lie −0.029 ± 0.009 off the truth (3.4 se; the synth is unbiased: 40,000 "
     "points of seed 81899 lie within 0.0015 of it all along), our curve "
     "−0.026, within the data's error everywhere; SciPy's GCV spline scribbles through "
