@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from curveflow.nodes.methods.trend.refinement import _Refiner
+from curveflow.nodes.methods.trend.refinement import _Refiner, _shrunk_fit
 from curveflow.nodes.methods.trend.regression import _tricube
 
 
@@ -40,3 +40,20 @@ def test_sparse_straight_stretch_fits_with_about_a_lines_error() -> None:
         se += [_line_se((x - c) / (3 * r), sigma) for c in P[inner, 0]]
     rms = float(np.sqrt(np.mean(np.concatenate(errs) ** 2)))
     assert rms <= 1.4 * float(np.sqrt(np.mean(np.square(se)))), (rms, np.mean(se))
+
+
+def test_fully_shrunk_fit_is_the_line_with_the_quadratics_weights() -> None:
+    # g = 0 (pure noise about a straight line, few points against the count): the
+    # shrunk value A_q + γ₀·C is the weighted line's intercept, γ₀ from the quadratic's
+    # moments, without a second fit. Uniform noise: no residual beyond 3 × the median,
+    # so neither fit has outliers and the weights are the tricube's.
+    rng = np.random.default_rng(7)
+    u = np.sort(rng.uniform(-1, 1, 40))
+    rel = np.column_stack([0.3 * u, rng.uniform(-0.01, 0.01, len(u))])
+    ok = np.zeros(1, dtype=bool)
+    got = _shrunk_fit(rel, u, np.array([0, len(u)]), ok, 10_000)
+    X = np.vander(u, 2, increasing=True)
+    wt = _tricube(u)
+    line = np.linalg.solve((X * wt[:, None]).T @ X, (X * wt[:, None]).T @ rel)[0]
+    assert ok[0]
+    np.testing.assert_allclose(got[0], line, rtol=0, atol=1e-12)
