@@ -2,7 +2,8 @@
 sphere clusters from sorted polar angles (the dense angle-matrix labelling), the label
 counts and sums in one ``np.bincount`` (``np.add.at``), the trend merge without a close
 pair (the general merge), the norms without ``np.linalg.norm``'s call overhead, and the
-lateral fit's determinant rank test (never full rank where ``full_rank`` says not), and
+lateral fit's determinant rank test (never full rank where ``full_rank`` says not) and
+full_rank's own shortcut (the eigenvalues of every matrix), and
 the auto radius' balls as flat arrays (``query_ball_point``'s sorted lists, joined) and
 their moments from the lower triangle of x·xᵀ (the full outer products), and the
 refinement's points of one open window (the general runs of many windows), and the
@@ -142,6 +143,34 @@ def test_clearly_full_rank_implies_full_rank(p):
             decided += k % 2 == 0 and n >= 8
             assert full_rank(G[None, :p, :p], n)[0]
     assert decided > 0.9 * ordinary
+
+
+def _eigen_full_rank(G: np.ndarray, rows: np.ndarray | int) -> np.ndarray:
+    """The rank test by the eigenvalues of every matrix (full_rank before its shortcut)."""
+    ev = np.linalg.eigvalsh(G)
+    return ev[:, 0] > np.maximum(rows, G.shape[-1]) * np.finfo(float).eps * ev[:, -1]
+
+
+@pytest.mark.parametrize("p", [2, 3])
+def test_full_rank_decides_as_the_eigenvalues_do(p):
+    """full_rank's determinant shortcut gives the eigenvalue test's answer on batches of
+    ordinary, degenerate (few distinct u, rounding-level spread) and empty (G = 0, a
+    window whose weights are all 0) designs, with per-window row counts."""
+    rng = np.random.default_rng(50 + p)
+    for _ in range(40):
+        k = int(rng.integers(1, 200))
+        n = rng.integers(0, 300, k)
+        G = np.zeros((k, p, p))
+        for j in range(k):
+            if n[j] == 0 or rng.random() < 0.1:
+                continue  # G = 0
+            t = rng.uniform(-1, 1, n[j]) if rng.random() < 0.5 else \
+                rng.choice(rng.uniform(-1, 1, int(rng.integers(1, 4))), n[j]) \
+                + rng.normal(0, 10.0 ** rng.uniform(-16, -2), n[j])
+            a = np.vstack([t ** i for i in range(p)]) * 10.0 ** rng.uniform(-3, 3)
+            G[j] = a @ a.T
+        assert np.array_equal(full_rank(G, n), _eigen_full_rank(G, n))
+        assert np.array_equal(full_rank(G, 7), _eigen_full_rank(G, 7))
 
 
 def _joined_lists(tree: cKDTree, probe: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:

@@ -10,6 +10,7 @@ A batch of k windows is a stack of M rows (point, window) with (k + 1,) row offs
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -65,17 +66,18 @@ def moments(rel: np.ndarray, u: np.ndarray, wt: np.ndarray, starts: np.ndarray) 
     return _by_window(np.add, f.T, starts, 0.0)
 
 
-def full_rank(G: np.ndarray, rows: np.ndarray | int) -> np.ndarray:
-    """(k,) bool: are the (k, p, p) normal matrices G of designs with ``rows`` rows of
-    full rank? Rank deficient is λ_min(G) ≤ m·ε·λ_max(G), m = max(rows, p): a design
-    whose singular values differ by more than √(m·ε), the resolution of the normal
-    equations (``np.linalg.lstsq`` resolves m·ε, but only designs degenerate to rounding
-    — points on ≤ p distinct parameters — come near either bound)."""
-    ev = np.linalg.eigvalsh(G)
-    return ev[:, 0] > np.maximum(rows, G.shape[-1]) * np.finfo(float).eps * ev[:, -1]
-
-
 _SURE = 1e-8  # det G ≥ _SURE·(tr G)^p proves full rank (see clearly_full_rank)
+
+
+def _det_trace(g: Any, p: int) -> tuple[Any, Any]:
+    """(det, trace) of the leading p × p block (p = 2, 3) of ``g``, indexed g[i][j]:
+    nested lists of floats, or a (p', p', k) array (k matrices at once)."""
+    if p == 2:
+        return g[0][0] * g[1][1] - g[0][1] * g[1][0], g[0][0] + g[1][1]
+    det = (g[0][0] * (g[1][1] * g[2][2] - g[1][2] * g[2][1])
+           - g[0][1] * (g[1][0] * g[2][2] - g[1][2] * g[2][0])
+           + g[0][2] * (g[1][0] * g[2][1] - g[1][1] * g[2][0]))
+    return det, g[0][0] + g[1][1] + g[2][2]
 
 
 def clearly_full_rank(g: list[list[float]], p: int, rows: int) -> bool:
@@ -87,18 +89,34 @@ def clearly_full_rank(g: list[list[float]], p: int, rows: int) -> bool:
     λ_min ≥ c·λ_max. With c = 1e-8 that is ≥ 10³ × above full_rank's bound
     max(rows, p)·ε·λ_max while rows ≤ 4·10⁴ (checked), and far beyond the rounding of
     the determinant (≈ 20·ε·(tr G)^p) and of the eigenvalues (≈ p·ε·λ_max): where this
-    holds, full_rank holds."""
+    holds (with tr G > 0: G = 0 passes the inequality), full_rank holds."""
     if rows * np.finfo(float).eps * 1e3 > _SURE:
         return False
-    if p == 2:
-        tr = g[0][0] + g[1][1]
-        det = g[0][0] * g[1][1] - g[0][1] * g[1][0]
-    else:
-        tr = g[0][0] + g[1][1] + g[2][2]
-        det = (g[0][0] * (g[1][1] * g[2][2] - g[1][2] * g[2][1])
-               - g[0][1] * (g[1][0] * g[2][2] - g[1][2] * g[2][0])
-               + g[0][2] * (g[1][0] * g[2][1] - g[1][1] * g[2][0]))
-    return math.isfinite(tr) and math.isfinite(det) and det >= _SURE * tr ** p
+    det, tr = _det_trace(g, p)
+    return math.isfinite(tr) and math.isfinite(det) and tr > 0 and det >= _SURE * tr ** p
+
+
+def full_rank(G: np.ndarray, rows: np.ndarray | int) -> np.ndarray:
+    """(k,) bool: are the (k, p, p) normal matrices G of designs with ``rows`` rows of
+    full rank? Rank deficient is λ_min(G) ≤ m·ε·λ_max(G), m = max(rows, p): a design
+    whose singular values differ by more than √(m·ε), the resolution of the normal
+    equations (``np.linalg.lstsq`` resolves m·ε, but only designs degenerate to rounding
+    — points on ≤ p distinct parameters — come near either bound). The eigenvalues are
+    computed only where :func:`clearly_full_rank`'s determinant test (p = 2, 3) leaves
+    it undecided: the same answer, in a few array operations for well-posed designs."""
+    p = G.shape[-1]
+    m = np.broadcast_to(np.maximum(rows, p), G.shape[:1])
+    out = np.zeros(len(G), dtype=bool)
+    if p in (2, 3):
+        det, tr = _det_trace(G.transpose(1, 2, 0), p)
+        with np.errstate(invalid="ignore", over="ignore"):
+            out = ((m * np.finfo(float).eps * 1e3 <= _SURE) & np.isfinite(tr)
+                   & np.isfinite(det) & (tr > 0) & (det >= _SURE * tr ** p))
+    if not out.all():
+        rest = np.flatnonzero(~out)
+        ev = np.linalg.eigvalsh(G[rest])
+        out[rest] = ev[:, 0] > m[rest] * np.finfo(float).eps * ev[:, -1]
+    return out
 
 
 def leading_full_rank(G: np.ndarray, g: list[list[float]], p: int, rows: int) -> bool:
