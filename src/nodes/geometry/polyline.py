@@ -31,8 +31,18 @@ def arc_length(xyz: np.ndarray, closed: bool = False) -> np.ndarray:
         one (the last entry is the full loop length, back at vertex 0). Cloud units.
     """
     pts = np.vstack([xyz, xyz[:1]]) if closed else xyz
-    seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-    return np.concatenate([[0.0], np.cumsum(seg)])
+    seg = _segment_lengths(pts)
+    s = np.empty(len(seg) + 1)
+    s[0] = 0.0
+    np.cumsum(seg, out=s[1:])
+    return s
+
+
+def _segment_lengths(pts: np.ndarray) -> np.ndarray:
+    """(n − 1,) ‖x_{i+1} − x_i‖: ``np.linalg.norm(np.diff(pts, axis=0), axis=1)``'s
+    values, without the two calls' overhead (this runs thousands of times a fit)."""
+    step = pts[1:] - pts[:-1]
+    return np.sqrt(np.add.reduce(step * step, axis=1))
 
 
 def length(xyz: np.ndarray, closed: bool = False) -> float:
@@ -40,7 +50,7 @@ def length(xyz: np.ndarray, closed: bool = False) -> float:
     a float in cloud units (pairwise summation: the same value as ``arc_length[-1]`` up
     to rounding)."""
     pts = np.vstack([xyz, xyz[:1]]) if closed else xyz
-    return float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+    return float(_segment_lengths(pts).sum())
 
 
 def points_at(xyz: np.ndarray, u: np.ndarray | float, s: np.ndarray | None = None,

@@ -48,17 +48,18 @@ def _segment_candidates(
     nn = nn.reshape(len(pts), k)
     cand = np.concatenate([nn - 1, nn], axis=1)  # segments ending / starting at vertex
     ok = (cand >= 0) & (cand < m - 1)
-    cand = np.clip(cand, 0, max(m - 2, 0))
-    ok &= valid[cand]
+    np.minimum(np.maximum(cand, 0, out=cand), max(m - 2, 0), out=cand)
+    ok &= np.take(valid, cand)
     if m == 1:
         d = np.linalg.norm(pts - verts[0], axis=1)
         return np.zeros(len(pts), np.int64), np.zeros(len(pts)), d
-    a = verts[cand]  # (n, 2k, d)
+    # np.take: the same rows as fancy indexing, without its overhead on these small arrays
+    a = np.take(verts, cand, axis=0)  # (n, 2k, d)
     seg = verts[1:] - verts[:-1]  # each segment's vector and squared length once
-    ab = seg[cand]
+    ab = np.take(seg, cand, axis=0)
     ap = pts[:, None, :] - a
     den = np.einsum("sd,sd->s", seg, seg)
-    t = np.einsum("nkd,nkd->nk", ap, ab) / np.where(den > 0, den, 1.0)[cand]
+    t = np.einsum("nkd,nkd->nk", ap, ab) / np.take(np.where(den > 0, den, 1.0), cand)
     if extend:
         t = np.clip(t, np.where(cand == 0, -np.inf, 0.0), np.where(cand == m - 2, np.inf, 1.0))
     else:
