@@ -18,12 +18,14 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
+from curveflow.nodes.methods.trend import directions
 from curveflow.nodes.methods.trend.directions import (
     _components,
     _core_labels,
     _core_labels_circle,
     _label_counts_sums,
     _merge_close,
+    _small_core_labels_circle,
 )
 from curveflow.nodes.methods.trend.refinement import _CAP, _Refiner, _take_runs, _window_runs
 from curveflow.nodes.methods.trend.regression import (
@@ -108,6 +110,22 @@ def test_merge_without_a_close_pair_is_the_general_merge(d):
         assert np.array_equal(got_dirs, sums[order])
         assert np.array_equal(got_sizes, sizes[order])
     assert seen > 100
+
+
+@pytest.mark.parametrize("seed", range(2))
+def test_small_circle_labels_are_the_array_labels(seed, monkeypatch):
+    """The plain-Python labelling of small groups gives the array path's labels, ties of
+    angles (repeated rows) and groups across ±π included."""
+    rng = np.random.default_rng(60 + seed)
+    monkeypatch.setattr(directions, "_SMALL_GROUP", 0)  # _core_labels_circle: arrays only
+    for _ in range(3000):
+        u = _projected_group(rng)[: int(rng.integers(1, 60))]
+        link = float(rng.uniform(0.05, 0.6))
+        frac = _CORE if rng.random() < 0.7 else float(rng.uniform(0.01, 1.0))
+        theta = np.arctan2(u[:, 1], u[:, 0])
+        order = np.argsort(theta, kind="stable")
+        got = _small_core_labels_circle(theta[order].tolist(), order.tolist(), link, frac)
+        assert np.array_equal(got, _core_labels_circle(u, link, frac))
 
 
 @pytest.mark.parametrize("d", [2, 3])

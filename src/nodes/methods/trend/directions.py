@@ -5,6 +5,8 @@ the unit sphere around the group mean and clustering of the projected points.
 from __future__ import annotations
 
 import math
+from bisect import bisect_left, bisect_right
+from itertools import pairwise
 
 import numpy as np
 
@@ -148,10 +150,15 @@ def _core_labels_circle(u: np.ndarray, link: float, frac: float) -> np.ndarray:
     border point's closest core neighbour is the nearer of the core angles just below
     and just above its own (the lower original index on a tie, as ``argmax`` of the
     cosines picks the first). Labels are numbered by each component's smallest index.
+    Groups of at most ``_SMALL_GROUP`` vectors (a sparse cloud's) are labelled in plain
+    Python (:func:`_small_core_labels_circle`, the same steps and arithmetic): on a few
+    dozen angles the array calls cost more than the work.
     """
     m = len(u)
     theta = np.arctan2(u[:, 1], u[:, 0])
     order = np.argsort(theta, kind="stable")
+    if m <= _SMALL_GROUP:
+        return _small_core_labels_circle(theta[order].tolist(), order.tolist(), link, frac)
     t = theta[order]
     two_pi = 2 * math.pi
     wrapped = np.concatenate([t - two_pi, t, t + two_pi])
@@ -190,6 +197,52 @@ def _core_labels_circle(u: np.ndarray, link: float, frac: float) -> np.ndarray:
         has = np.minimum(d_below, d_above) <= link
         labels[bi[has]] = labels[j[has]]
     return labels
+
+
+_SMALL_GROUP = 48  # at most this many vectors: the plain-Python circle labelling
+
+
+def _small_core_labels_circle(t: list[float], order: list[int], link: float, frac: float
+                              ) -> np.ndarray:
+    """:func:`_core_labels_circle` of m vectors from their sorted polar angles ``t`` and
+    the vectors' indices in that order, one float operation for each of its array
+    operations (the same labels, bitwise): degrees by bisection in the angles wrapped by
+    ±2π, the core runs, their ranks by smallest index (``sorted`` is stable, as the
+    stable argsort), and each border point's nearer core neighbour below or above."""
+    m, two_pi = len(t), 2 * math.pi
+    wrapped = [v - two_pi for v in t] + t + [v + two_pi for v in t]
+    deg = [bisect_right(wrapped, v + link) - bisect_left(wrapped, v - link) for v in t]
+    need = frac * max(deg)
+    core = [g >= need for g in deg]
+    ct = [v for v, c in zip(t, core) if c]
+    ci = [i for i, c in zip(order, core) if c]
+    bounds = [0, *(j for j in range(1, len(ct)) if ct[j] - ct[j - 1] > link), len(ct)]
+    runs = len(bounds) - 1
+    first = [min(ci[a:b]) for a, b in pairwise(bounds)]
+    run_of = list(range(runs))
+    if runs > 1 and ct[0] + two_pi - ct[-1] <= link:  # the last run continues across ±π
+        first[0] = min(first[0], first[-1])
+        first[-1] = m
+        run_of[-1] = 0
+    rank = [0] * runs
+    for r, j in enumerate(sorted(range(runs), key=first.__getitem__)):
+        rank[j] = r
+    labels = [-1] * m
+    for run in range(runs):
+        for j in range(bounds[run], bounds[run + 1]):
+            labels[ci[j]] = rank[run_of[run]]
+    if len(ct) < m:
+        et = [ct[-1] - two_pi, *ct, ct[0] + two_pi]
+        ei = [ci[-1], *ci, ci[0]]
+        for v, i, c in zip(t, order, core):
+            if c:
+                continue
+            a = bisect_left(ct, v)  # et[a] is the core angle below v, et[a + 1] above
+            below, above = v - et[a], et[a + 1] - v
+            j = ei[a] if below < above or (below == above and ei[a] < ei[a + 1]) else ei[a + 1]
+            if min(below, above) <= link:
+                labels[i] = labels[j]
+    return np.array(labels, dtype=np.int64)
 
 
 def trend_directions(
