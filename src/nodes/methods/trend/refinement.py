@@ -213,7 +213,8 @@ def _shrunk_fit(rel: np.ndarray, u: np.ndarray, starts: np.ndarray, ok: np.ndarr
     starts = np.concatenate([[0], np.cumsum(n)])
     k, seg = len(n), np.repeat(np.arange(len(n)), n)
     a = np.vander(u, 3, increasing=True)  # (M, 3)
-    e = np.sqrt(np.add.reduce((rel - np.einsum("mp,mpd->md", a, quad[seg])) ** 2, axis=1))
+    fit = np.einsum("mp,mpd->md", a, np.take(quad, seg, axis=0))
+    e = np.sqrt(np.add.reduce((rel - fit) ** 2, axis=1))
     wt = _tricube(u)
     med = _masked_median(e, wt > 0, starts)[seg]
     wt[e > 3.0 * med] = 0.0

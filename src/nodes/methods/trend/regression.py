@@ -67,6 +67,7 @@ def moments(rel: np.ndarray, u: np.ndarray, wt: np.ndarray, starts: np.ndarray) 
 
 
 _SURE = 1e-8  # det G ≥ _SURE·(tr G)^p proves full rank (see clearly_full_rank)
+_EPS = float(np.finfo(float).eps)
 
 
 def _det_trace(g: Any, p: int) -> tuple[Any, Any]:
@@ -90,7 +91,7 @@ def clearly_full_rank(g: list[list[float]], p: int, rows: int) -> bool:
     max(rows, p)·ε·λ_max while rows ≤ 4·10⁴ (checked), and far beyond the rounding of
     the determinant (≈ 20·ε·(tr G)^p) and of the eigenvalues (≈ p·ε·λ_max): where this
     holds (with tr G > 0: G = 0 passes the inequality), full_rank holds."""
-    if rows * np.finfo(float).eps * 1e3 > _SURE:
+    if rows * _EPS * 1e3 > _SURE:
         return False
     det, tr = _det_trace(g, p)
     return math.isfinite(tr) and math.isfinite(det) and tr > 0 and det >= _SURE * tr ** p
@@ -105,17 +106,17 @@ def full_rank(G: np.ndarray, rows: np.ndarray | int) -> np.ndarray:
     computed only where :func:`clearly_full_rank`'s determinant test (p = 2, 3) leaves
     it undecided: the same answer, in a few array operations for well-posed designs."""
     p = G.shape[-1]
-    m = np.broadcast_to(np.maximum(rows, p), G.shape[:1])
-    out = np.zeros(len(G), dtype=bool)
+    m = np.maximum(rows, p)
     if p in (2, 3):
         det, tr = _det_trace(G.transpose(1, 2, 0), p)
-        with np.errstate(invalid="ignore", over="ignore"):
-            out = ((m * np.finfo(float).eps * 1e3 <= _SURE) & np.isfinite(tr)
-                   & np.isfinite(det) & (tr > 0) & (det >= _SURE * tr ** p))
+        out = ((m * _EPS * 1e3 <= _SURE) & np.isfinite(tr) & np.isfinite(det) & (tr > 0)
+               & (det >= _SURE * tr ** p))
+    else:
+        out = np.zeros(len(G), dtype=bool)
     if not out.all():
         rest = np.flatnonzero(~out)
         ev = np.linalg.eigvalsh(G[rest])
-        out[rest] = ev[:, 0] > m[rest] * np.finfo(float).eps * ev[:, -1]
+        out[rest] = ev[:, 0] > (m[rest] if np.ndim(m) else m) * _EPS * ev[:, -1]
     return out
 
 
