@@ -213,7 +213,8 @@ def _run_mask(side: np.ndarray, min_run: int, closed: bool) -> np.ndarray:
     return np.roll(mask, shift) if shift else mask
 
 
-def auto_window(xyz: np.ndarray, closed: bool = False, factor: float = 10.0) -> int:
+def auto_window(xyz: np.ndarray, closed: bool = False, factor: float = 10.0,
+                sigma: float | None = None) -> int:
     """Half-width s of the neighbour means for ``window=0``.
 
     The roughness of the sequence, ρ = median |p_i − (p_{i−1} + p_{i+1})/2| ≈ 1.44·σ (2D)
@@ -221,14 +222,18 @@ def auto_window(xyz: np.ndarray, closed: bool = False, factor: float = 10.0) -> 
     between points ``g`` apart on a 15-point running mean give s = round(factor·σ̂ / h) clipped to
     [1, n/12]. For clean, sparse sequences this returns 1 (the paper's neighbours).
     ``factor=10`` suits the Normal Vector method with ``unshrink`` (measured on noisy
-    arcs and circles: 8–12 is the plateau); the gravity window uses 3.
+    arcs and circles: 8–12 is the plateau). ``sigma``: the noise σ the caller has
+    measured, used instead of the roughness estimate (whose constants assume scatter in
+    every direction: for scatter across the curve only it reads ≈ 0.57 σ in 2D and
+    0.77 σ in 3D; Gravity's ordered window passes the σ̂ per normal direction).
     """
     x = np.asarray(xyz, dtype=np.float64)
     n = len(x)
     mid = 0.5 * (x[:-2] + x[2:])
     # p_i - mid_i has per-axis std sqrt(1.5)·σ; median of its norm = sqrt(1.5)·σ·c_d
     c_d = 1.1774 if x.shape[1] == 2 else 1.5382
-    sigma = np.median(np.linalg.norm(x[1:-1] - mid, axis=1)) / (1.2247 * c_d)
+    if sigma is None:
+        sigma = np.median(np.linalg.norm(x[1:-1] - mid, axis=1)) / (1.2247 * c_d)
     k = min(15, max(n // 8, 1))
     cs = np.cumsum(np.vstack([np.zeros((1, x.shape[1])), x]), axis=0)
     sm = (cs[k:] - cs[:-k]) / k

@@ -1,0 +1,71 @@
+"""Gravity's ordered auto preset: its window follows the noise across the curve, its
+twicing pass keeps bends, and the chain Gravity → fit.bspline holds the floors of
+``test_quality_floors`` at fewer points per σ (σ = 0.01, n = 800) too.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_quality_floors import gravity_spline, score
+
+from curveflow.nodes.methods.gravity import gravity_ordered
+from curveflow.nodes.methods.gravity.ordered import AUTO_FACTOR
+from curveflow.nodes.synth.clouds import synth_cloud
+
+
+def _straight(dim: int, n: int, sigma: float, seed: int) -> np.ndarray:
+    """n points evenly along the unit segment of the x axis, Gaussian scatter σ in
+    each of its d − 1 normal directions only."""
+    rng = np.random.default_rng(seed)
+    x = np.zeros((n, dim))
+    x[:, 0] = np.linspace(0.0, 1.0, n)
+    x[:, 1:] = rng.normal(0.0, sigma, (n, dim - 1))
+    return x
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_auto_window_reaches_its_factor_of_the_normal_noise(dim) -> None:
+    """The automatic half-window is AUTO_FACTOR · σ / spacing in 2D and 3D alike (the
+    roughness estimate read 0.57 σ in 2D, 0.77 σ in 3D for scatter across the curve):
+    the automatic result is the one of the explicit window within ±10 % of it."""
+    n, sigma = 2000, 0.005
+    x = _straight(dim, n, sigma, seed=7)
+    auto = gravity_ordered(x, weights="distance", preset="auto")
+    target = AUTO_FACTOR * sigma * (n - 1)
+    same = [h for h in range(int(0.9 * target), int(1.1 * target) + 1)
+            if np.array_equal(auto, gravity_ordered(x, weights="distance", preset="auto",
+                                                    half_window=h))]
+    assert same, f"the automatic window is not within ±10 % of {target:.0f} points"
+
+
+def test_auto_keeps_the_radius_of_a_noisy_circle() -> None:
+    """The twicing pass: three Gaussian passes reaching ±4σ along a circle of radius R
+    cut it by 0.16 σ (measured, seed 3); twiced, the mean radius stays within 0.05 σ of R
+    (measured: 0.009 σ)."""
+    n, r, sigma = 2000, 0.3, 0.01
+    rng = np.random.default_rng(3)
+    th = np.sort(rng.uniform(0.0, 2 * np.pi, n))
+    rad = r + rng.normal(0.0, sigma, n)
+    x = np.column_stack([rad * np.cos(th), rad * np.sin(th)])
+    y = gravity_ordered(x, closed=True, weights="distance", preset="auto")
+    assert abs(np.linalg.norm(y, axis=1).mean() - r) < 0.05 * sigma
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("kind", [
+    "open",
+    pytest.param("angular", marks=pytest.mark.xfail(strict=True, reason=(
+        "measured at seeds 0-3: 2D d% / coverage 77.3 / 74.9 at seed 0 (mean 80.3 / "
+        "76.7), 3D d% 79.7 at seed 2 (mean 80.5 / 78.2); target 80 / 75 every seed: "
+        "Gravity still rounds the two corners and its free ends shrink"))),
+])
+def test_gravity_chain_reaches_floor_at_fewer_points_per_sigma(kind, dim) -> None:
+    """The floors of test_quality_floors (d% ≥ 80, coverage ≥ 75 on each seed) for the
+    chain recommended for ordered sets, at σ = 0.01 and n = 800 (≈ 4.5 points per σ of
+    curve, against ≈ 30 there)."""
+    for seed in range(4):
+        pts, ref = synth_cloud(kind, dim=dim, n=800, noise=0.01, ordered=True, seed=seed)
+        m = score(gravity_spline(pts), ref, pts)
+        assert m["d_percent"] >= 80, (seed, m)
+        assert m["coverage_percent"] >= 75, (seed, m)
