@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from curveflow.nodes.geometry import polyline_distance
 from curveflow.nodes.methods.trend import trend_skeleton
 from curveflow.nodes.methods.trend.ordered import ordered_branch
 from curveflow.nodes.methods.trend_nodes import trend_node
@@ -98,7 +99,7 @@ def test_an_ordered_variable_density_section_is_one_branch_to_its_ends(dim, n, s
     assert np.all(gap <= short + 1e-12) and (short - gap).max() >= 0.015, (gap, short)
 
 
-def test_the_node_passes_the_order_of_an_open_section_only():
+def test_the_node_passes_the_order_of_an_open_section():
     pts, _ = synth_cloud("variable_density", dim=2, n=400, noise=0.003, density_ratio=10.0,
                          seed=76703)
     x = pts.xyz[order_points(pts.xyz)[0]]
@@ -125,3 +126,40 @@ def test_the_stored_points_between_two_pieces_join_them_round_a_bend():
     mid = branch[(branch[:, 0] > -0.4) & (branch[:, 0] < 0.4)]
     assert len(mid) > 10
     assert np.abs(np.linalg.norm(mid, axis=1) - 1.0).max() < 0.02
+
+
+def _circle(a: float, b: float, m: int) -> np.ndarray:
+    th = np.radians(np.linspace(a, b, m))
+    return np.column_stack([np.cos(th), np.sin(th)])
+
+
+def test_the_pieces_of_a_closed_section_are_chained_round_one_loop():
+    # a unit circle stored from 0° round to 360° (σ = 0.005); traced in three pieces,
+    # the last across the storage's own start (320°–370°), gaps of 20° between them
+    rng = np.random.default_rng(86200)
+    seq = _circle(0.0, 359.0, 360) + 0.005 * rng.standard_normal((360, 2))
+    pieces = [_circle(20, 150, 27), _circle(300, 170, 27), _circle(320, 370, 11)]
+    V = np.vstack(pieces)
+    paths = [list(range(0, 27)), list(range(27, 54)), list(range(54, 65))]
+    W, out = ordered_branch(V, paths, seq, r=0.05, closed=True)
+    assert len(out) == 1 and out[0][0] == out[0][-1]
+    loop = W[out[0]]
+    assert np.abs(np.linalg.norm(loop, axis=1) - 1.0).max() < 0.02  # the gaps on the circle
+    turn = np.unwrap(np.arctan2(loop[:, 1], loop[:, 0]))
+    assert abs(abs(turn[-1] - turn[0]) - 2 * np.pi) < 1e-9  # once round, no fold back
+    assert np.all(np.diff(turn) * np.sign(turn[-1] - turn[0]) > 0)
+    gap = np.linalg.norm(loop[1:] - loop[:-1], axis=1).max()
+    assert gap < 0.1  # the pieces' 5° steps; the 20° gaps (0.35) through the stored points
+
+
+def test_an_ordered_closed_section_is_one_loop_across_its_sparse_stretches():
+    # closed/2D σ = 0.003, n = 400: the tracer stops at sparse stretches of the loop
+    # (6 pieces before the order closed them into one; coverage −135.8 % after the
+    # spline)
+    pts, ref = synth_cloud("closed", dim=2, n=400, noise=0.003, ordered=True, seed=86100)
+    assert pts.ordered and pts.closed
+    out = trend_node.run(trend_node.params(), points=pts)
+    (loop,) = out["skeleton"].branches
+    assert out["points"].closed
+    reach = polyline_distance(ref.branches[0], [loop])
+    assert reach.max() < 0.01, reach.max()  # measured 0.0071; 0.088 in 6 pieces before

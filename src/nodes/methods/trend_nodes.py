@@ -64,9 +64,10 @@ def trend_node(params: TrendParams, points: Points) -> dict[str, Any]:
     branching or closed cloud along local trend directions, found as clusters of the
     neighbourhood projected onto a sphere around its mean."""
     t0 = time.perf_counter()
-    # an ordered open section's first and last points are its ends (see trend_skeleton)
-    res = trend_skeleton(points.xyz, **params.model_dump(),
-                         ordered=bool(points.ordered and not points.closed))
+    # an ordered open section's first and last points are its ends, an ordered closed
+    # one is one loop (see trend_skeleton)
+    res = trend_skeleton(points.xyz, **params.model_dump(), ordered=bool(points.ordered),
+                         closed=bool(points.ordered and points.closed))
     meta = provenance(points.meta, "method.trend")
     skel = Skeleton(res.nodes, res.branches, res.edges, points.frame, res.inferred_segments,
                     meta)

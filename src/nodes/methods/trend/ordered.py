@@ -134,19 +134,78 @@ def _reach_ends(P: np.ndarray, seq: np.ndarray, reach: float) -> np.ndarray:
     return P
 
 
-def ordered_branch(V: np.ndarray, paths: list[list[int]], seq: np.ndarray, r: float
-                   ) -> tuple[np.ndarray, list[list[int]]]:
+def _seam(pieces: list[np.ndarray], tree: cKDTree, n: int) -> int | None:
+    """Where to cut a closed sequence of ``n`` stored points so that no traced piece
+    crosses the cut: the middle of the longest run of the order that no piece covers
+    (a piece covers the shorter way round between the nearest sequence positions of
+    each two consecutive vertices); None when the pieces cover all of it."""
+    covered = np.zeros(2 * n + 1, dtype=np.int64)  # a difference array over two laps
+    for P in pieces:
+        pos = tree.query(P)[1]
+        a, b = pos[:-1], pos[1:]
+        ahead = (b - a) % n
+        fwd = ahead <= n // 2
+        lo = np.where(fwd, a, b)
+        span = np.where(fwd, ahead, n - ahead)
+        np.add.at(covered, lo, 1)
+        np.add.at(covered, lo + span + 1, -1)
+    run = np.cumsum(covered)[:2 * n]
+    free = (run[:n] + run[n:]) == 0  # the second lap folds back onto the first
+    if free.all() or not free.any():
+        return None
+    # the longest cyclic run of free positions: start from a covered one
+    shift = int(np.argmin(free))
+    f = np.roll(free, -shift)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], f.astype(np.int8), [0]])))
+    starts, stops = edges[::2], edges[1::2]
+    j = int(np.argmax(stops - starts))
+    return (shift + (starts[j] + stops[j]) // 2) % n
+
+
+def _loop(pieces: list[np.ndarray], seq: np.ndarray, reach: float) -> np.ndarray | None:
+    """The open pieces of a trace of a closed section ``seq`` ((n, d), stored round the
+    loop) as one closed polyline ((m + 1, d), its last row its first): the sequence cut
+    where no piece covers it (:func:`_seam`), the pieces chained in that order
+    (:func:`_chain`) and the loop closed from the chain's last vertex to its first —
+    through the stored points between them where that gap is longer than 2·``reach``
+    (:func:`_bridge`), straight otherwise. None when the pieces cover the whole order
+    (no cut keeps them whole)."""
+    cut = _seam(pieces, cKDTree(seq), len(seq))
+    if cut is None:
+        return None
+    seq = np.roll(seq, -cut, axis=0)
+    chain = _chain(pieces, seq, reach)
+    tree = cKDTree(seq)
+    a, b = int(tree.query(chain[0])[1]), int(tree.query(chain[-1])[1])
+    join = chain[:0]
+    if b >= a and float(np.linalg.norm(chain[0] - chain[-1])) > 2.0 * reach:
+        join = _bridge(chain[-1], np.vstack([seq[b + 1:], seq[:a]]), chain[0], reach)
+    return np.vstack([chain, join, chain[:1]])
+
+
+def ordered_branch(V: np.ndarray, paths: list[list[int]], seq: np.ndarray, r: float,
+                   closed: bool = False) -> tuple[np.ndarray, list[list[int]]]:
     """The traced skeleton (vertices ``V`` (k, d), ``paths`` of vertex ids) of an
-    ordered open section ``seq`` ((n, d), the cloud in stored curve order) as one
-    branch: its open pieces chained in sequence order (:func:`_chain`) and its ends
-    carried on through the stored points beyond them (:func:`_reach_ends`). A trace with
-    a junction or a loop (some vertex on three path ends, or a path that closes) is
-    returned as it is: the order of one section cannot place it."""
+    ordered section ``seq`` ((n, d), the cloud in stored curve order) as one branch: its
+    open pieces chained in sequence order (:func:`_chain`) and, on an open section,
+    its ends carried on through the stored points beyond them (:func:`_reach_ends`);
+    on a ``closed`` one (stored round a loop) the chain closed into a loop
+    (:func:`_loop`): a sparse stretch where the tracer stopped is no end of a loop
+    (closed/2D σ = 0.003, n = 400, fresh seed 85976: three pieces, the fitted curve
+    open across two sparse stretches, coverage −71.8 %). A trace with a junction or a
+    loop (some vertex on three path ends, or a path that closes) is returned as it is:
+    the order of one section cannot place it."""
     if not paths or len(seq) < 2:
         return V, paths
     ends = np.bincount(np.array([[p[0], p[-1]] for p in paths]).reshape(-1),
                        minlength=len(V))
     if any(p[0] == p[-1] for p in paths) or ends.max() > 2:
         return V, paths
-    branch = _reach_ends(_chain([V[p] for p in paths if len(p) >= 2], seq, r), seq, r)
+    pieces = [V[p] for p in paths if len(p) >= 2]
+    if closed:
+        loop = _loop(pieces, seq, r) if len(seq) >= 3 else None
+        if loop is None:
+            return V, paths
+        return loop[:-1], [[*range(len(loop) - 1), 0]]
+    branch = _reach_ends(_chain(pieces, seq, r), seq, r)
     return branch, [list(range(len(branch)))]

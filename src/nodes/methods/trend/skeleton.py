@@ -173,6 +173,7 @@ def trend_skeleton(
     refine_points: int = 200_000,
     bridge: float = 0.0,
     ordered: bool = False,
+    closed: bool = False,
     seed: int = 0,
 ) -> TrendResult:
     """Trace the curve skeleton of an unordered 2D/3D cloud with the Trend method.
@@ -223,10 +224,12 @@ def trend_skeleton(
         that the modeller wants as one curve. The bridges are cubic Hermite curves that
         continue both ends' directions (:func:`bridge_gaps`); their lengths are listed
         in ``info["bridges"]`` because they are inferred, not measured.
-    ordered : ``xyz`` comes in curve order along one open section (the Points flag):
-        the traced pieces are chained in that order into one branch and its ends
+    ordered : ``xyz`` comes in curve order along one section (the Points flag): the
+        traced pieces are chained in that order into one branch and its ends
         prolonged to the first and last stored points
         (:func:`~curveflow.nodes.methods.trend.ordered.ordered_branch`).
+    closed : with ``ordered``, the section is stored round a loop (the Points flag):
+        the chained pieces are closed into one loop instead.
     seed : random seed of the subsamples.
 
     Returns
@@ -311,7 +314,7 @@ def trend_skeleton(
             full[np.sort(rng.choice(len(full), refine_points, replace=False))]
         V, paths = refine(cloud, V, paths, apex, r, refine_iterations)
     if ordered:
-        V, paths = ordered_branch(V, paths, full, r)
+        V, paths = ordered_branch(V, paths, full, r, closed)
     bridges: list[float] = []
     inferred = np.zeros(len(V), dtype=bool)
     if bridge > 0 and paths:
