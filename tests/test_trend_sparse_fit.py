@@ -5,9 +5,12 @@ to correct (refinement._shrunk_fit)."""
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
+from curveflow.nodes.methods.trend import trend_skeleton
 from curveflow.nodes.methods.trend.refinement import _Refiner, _shrunk_fit
 from curveflow.nodes.methods.trend.regression import _tricube
+from curveflow.nodes.synth.clouds import synth_cloud
 
 
 def _line_se(u: np.ndarray, sigma: float) -> float:
@@ -57,3 +60,13 @@ def test_fully_shrunk_fit_is_the_line_with_the_quadratics_weights() -> None:
     line = np.linalg.solve((X * wt[:, None]).T @ X, (X * wt[:, None]).T @ rel)[0]
     assert ok[0]
     np.testing.assert_allclose(got[0], line, rtol=0, atol=1e-12)
+
+
+def test_an_end_line_through_a_point_far_off_leaves_the_end_in_place() -> None:
+    # angular/3D σ = 0.03, n = 800: the last end window held 15 points, its line's
+    # point lay 0.43 beyond the cloud's end (r = 0.18), and the passes ran the free end
+    # out to x = 1.53 (the cloud ends at 0.55; trend → fit.bspline d% −1742)
+    pts, _ = synth_cloud("angular", dim=3, n=800, noise=0.03, ordered=True, seed=85622)
+    res = trend_skeleton(pts.xyz)
+    far, _ = cKDTree(pts.xyz).query(np.vstack(res.branches))
+    assert far.max() <= res.radius, (far.max(), res.radius)
