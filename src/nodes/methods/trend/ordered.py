@@ -170,13 +170,13 @@ def _loop(pieces: list[np.ndarray], seq: np.ndarray, reach: float) -> np.ndarray
     through the stored points between them where that gap is longer than 2·``reach``
     (:func:`_bridge`), straight otherwise. None when the pieces cover the whole order
     (no cut keeps them whole)."""
-    cut = _seam(pieces, cKDTree(seq), len(seq))
+    tree, n = cKDTree(seq), len(seq)
+    cut = _seam(pieces, tree, n)
     if cut is None:
         return None
     seq = np.roll(seq, -cut, axis=0)
     chain = _chain(pieces, seq, reach)
-    tree = cKDTree(seq)
-    a, b = int(tree.query(chain[0])[1]), int(tree.query(chain[-1])[1])
+    a, b = ((tree.query(chain[[0, -1]])[1] - cut) % n).tolist()  # positions in seq
     join = chain[:0]
     if b >= a and float(np.linalg.norm(chain[0] - chain[-1])) > 2.0 * reach:
         join = _bridge(chain[-1], np.vstack([seq[b + 1:], seq[:a]]), chain[0], reach)
