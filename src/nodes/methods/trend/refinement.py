@@ -471,12 +471,15 @@ class _Refiner:
                 bent.append(bend and skip == 0)
         lines: dict[int, list[tuple[np.ndarray, np.ndarray, int, int]]] = {}
         for (nd, i, side), win, ln in zip(keys, windows, self.end_lines(windows, bent)):
-            # an end line through a point more than r from the end vertex is a fit on
-            # strays or on a window whose few points leave it free (as fit_piece's
-            # vertices): the node keeps its place (angular/3D σ = 0.03, n = 800, seed
-            # 85622: 15 points, the line's point 0.43 beyond the cloud's end, and the
-            # end ran out 1.0 past it over the passes)
-            if ln is not None and math.dist(ln[0], win[2]) <= self.r:
+            # an end line through a point more than 2·r from the end vertex is a fit
+            # on strays or on a window whose few points leave it free: the node keeps
+            # its place (angular/3D σ = 0.03, n = 800, seed 85622: 15 points, the
+            # line's point 0.43 = 2.4·r beyond the cloud's end, and the end ran out
+            # 1.0 past it over the passes). Within 2·r it is a refit of this end: the
+            # vertex lies within r of the curve across it and moves ≤ r along it per
+            # pass (extend); a bound of r cut an end at an occlusion (1.06·r) short of
+            # its bridge (tests/test_export_inferred.py)
+            if ln is not None and math.dist(ln[0], win[2]) <= 2.0 * self.r:
                 lines.setdefault(nd, []).append((*ln, i, side))
         nodes = net.nodes.copy()
         free: dict[int, tuple[np.ndarray, np.ndarray, int, int]] = {}
