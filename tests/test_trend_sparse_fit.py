@@ -1,6 +1,6 @@
 """The refinement's local fit on a sparse stretch: a window at its widest that still holds
 few points must not pay the quadratic term's variance where the curve has no bend for it
-to correct (refinement._shrunk_fit)."""
+to correct (regression.shrunk_local_fits)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from curveflow.nodes.methods.trend import trend_skeleton
-from curveflow.nodes.methods.trend.refinement import _Refiner, _shrunk_fit
-from curveflow.nodes.methods.trend.regression import _tricube
+from curveflow.nodes.methods.trend.refinement import _Refiner
+from curveflow.nodes.methods.trend.regression import _tricube, shrunk_local_fits
 from curveflow.nodes.synth.clouds import synth_cloud
 
 
@@ -53,8 +53,7 @@ def test_fully_shrunk_fit_is_the_line_with_the_quadratics_weights() -> None:
     rng = np.random.default_rng(7)
     u = np.sort(rng.uniform(-1, 1, 40))
     rel = np.column_stack([0.3 * u, rng.uniform(-0.01, 0.01, len(u))])
-    ok = np.zeros(1, dtype=bool)
-    got = _shrunk_fit(rel, u, np.array([0, len(u)]), ok, 10_000)
+    got, ok = shrunk_local_fits(rel, u, np.array([0, len(u)]), 10_000)
     X = np.vander(u, 2, increasing=True)
     wt = _tricube(u)
     line = np.linalg.solve((X * wt[:, None]).T @ X, (X * wt[:, None]).T @ rel)[0]

@@ -24,13 +24,9 @@ from curveflow.nodes.geometry.neighbourhood import query_workers
 from curveflow.nodes.methods.trend.network import Net
 from curveflow.nodes.methods.trend.prepared import prepared
 from curveflow.nodes.methods.trend.regression import (
-    _HANKEL,
-    _masked_median,
-    _tricube,
     bend_corrected,
-    full_rank,
     local_fits,
-    moments,
+    shrunk_local_fits,
 )
 from curveflow.nodes.methods.trend.tolerances import (
     _END_SPAN,
@@ -167,71 +163,6 @@ def _turn_rate(P: np.ndarray, arc: np.ndarray, h: float, cyclic: bool) -> np.nda
     return _chord_turn(P, arc, h, cyclic, inset=2) / max(h, 1e-300)
 
 
-def _shrunk_fit(rel: np.ndarray, u: np.ndarray, starts: np.ndarray, ok: np.ndarray,
-                count: int) -> np.ndarray:
-    """(k, d) fitted offsets Â of k windows (rows as in :func:`local_fits`; ``ok`` (k,)
-    bool filled in: the robust local quadratic's fit succeeded): the quadratic's A_q
-    with its quadratic term C shrunk by the share of it that its noise beyond the
-    windows' design does not explain,
-
-        Â = A_q + (1 − g)·γ₀·C,  g = max(0, 1 − V/‖C‖²),  V = Var(C)·max(0, 1 − n/count),
-
-    with γ₀ = (S₂² − S₁S₃)/(S₀S₂ − S₁²) (Sₚ = Σ wᵢuᵢᵖ) the intercept of the weighted
-    line through uᵢ²: the line fitted with the quadratic's weights has A_l = A_q + γ₀·C
-    exactly (the quadratic's residuals are orthogonal to 1 and u), so Â = A_l +
-    g·(A_q − A_l), the line moved towards the quadratic by g, in one fit. The weights wᵢ
-    are the tricube weights without the quadratic's outliers (eᵢ > 3 × the window's
-    median residual, eᵢ the quadratic's residuals); Var(C) = Σᵢ hᵢ²‖eᵢ‖² is the sandwich
-    variance of C (hᵢ = wᵢ·(G⁻¹aᵢ)₂ its hat row, G = Σ wᵢaᵢaᵢᵀ, aᵢ = (1, uᵢ, uᵢ²)), n the
-    window's points. g weighs the quadratic's correction of the line's bias (κw²·μ₂/2 at
-    a bend, μ₂ = ∫u²K/∫K ≈ 0.144 for the tricube) against its variance — the
-    positive-part shrinkage :func:`~curveflow.nodes.methods.trend.regression.end_fit`
-    applies to an end's bend — but only the variance beyond that of the ``count`` points
-    the windows widen to hold: that much the design accepts (Var(C) ∝ 1/n), and a window
-    holding them fits its quadratic as before (g = 1, Â = A_q). Where a window of a
-    sparse stretch holds few points at its widest (the 3·r cap), C is mostly noise, and
-    the quadratic made the stretch wavy: variable_density/2D σ = 0.01, n = 800, seed
-    84743, x ∈ [−0.45, −0.30], windows at the cap with 26–38 points, the quadratic's
-    value's standard error 3.1 mm against the line's 2.1 mm (its bias there ≈ 1.5 mm);
-    the lateral RMS went 3.2 → 3.9 → 4.1 → 4.5 mm over the three passes, the line alone
-    2.6–3.4 mm but 1.8 → 2.7 mm on the dense half (its chord bias, which the downstream
-    spline does not smooth away: shrunk by all of Var(C), open and smooth_joints at σ =
-    0.02, n = 2000 lost 0.4–1 d% on the study's clouds). (A separate robust line fit,
-    with outliers of its own, gave about the same and cost a second fit of every window
-    of a sparse cloud: +15 % of auto.fit on a 400-point section.)"""
-    coef, fine = local_fits(rel, u, starts, True)
-    ok[:] = fine
-    out = coef[:, 0].copy()
-    n = np.diff(starts)
-    seg = np.repeat(np.arange(len(n)), n)
-    held = np.bincount(seg, weights=np.abs(u) < 1, minlength=len(n))
-    few = held < count  # the others: g = 1, the quadratic's A_q
-    if not few.any():
-        return out
-    rows = few[seg]
-    rel, u, n, quad = rel[rows], u[rows], n[few], coef[few]
-    starts = np.concatenate([[0], np.cumsum(n)])
-    k, seg = len(n), np.repeat(np.arange(len(n)), n)
-    a = np.vander(u, 3, increasing=True)  # (M, 3)
-    fit = np.einsum("mp,mpd->md", a, np.take(quad, seg, axis=0))
-    e = np.sqrt(np.add.reduce((rel - fit) ** 2, axis=1))
-    wt = _tricube(u)
-    med = _masked_median(e, wt > 0, starts)[seg]
-    wt[e > 3.0 * med] = 0.0
-    G = moments(rel[:, :0], u, wt, starts)[:, _HANKEL]  # Σ w·a·aᵀ
-    full = full_rank(G, n)
-    G[~full] = np.eye(3)
-    row = np.linalg.solve(G, np.broadcast_to([0.0, 0.0, 1.0], (k, 3))[..., None])[..., 0]
-    h = wt * np.einsum("mp,mp->m", a, row[seg])
-    var = np.bincount(seg, weights=h * h * e * e, minlength=k) * (1.0 - held[few] / count)
-    c2 = np.add.reduce(quad[:, 2] ** 2, axis=1)
-    gain = np.maximum(0.0, 1.0 - var / np.where(c2 > 0, c2, 1.0))
-    s0, s1, s2, s3 = G[:, 0, 0], G[:, 0, 1], G[:, 0, 2], G[:, 1, 2]
-    gamma = np.divide(s2 * s2 - s1 * s3, s0 * s2 - s1 * s1, out=np.zeros(k), where=full)
-    out[few] = quad[:, 0] + ((1.0 - gain) * gamma)[:, None] * quad[:, 2]
-    return out
-
-
 class _Refiner:
     """Moving least squares of the skeleton pieces on the (full) cloud, see
     :func:`trend_skeleton` Notes."""
@@ -354,7 +285,8 @@ class _Refiner:
             xa -= np.repeat(arc[j0:j1], n)
             xa /= np.repeat(ws[j0:j1], n)
             rel = np.take(xs, rows, axis=0) - np.repeat(P[j0:j1], n, axis=0)
-            moved[j0:j1] += _shrunk_fit(rel, xa, starts, ok[j0:j1], self.k)
+            fit, ok[j0:j1] = shrunk_local_fits(rel, xa, starts, self.k)
+            moved[j0:j1] += fit
         chord, jump = b - a, moved - P
         ok &= (np.add.reduce(chord * chord, axis=1) != 0) & \
             (np.sqrt(np.add.reduce(jump * jump, axis=1)) <= self.r)  # > r: a fit on strays
