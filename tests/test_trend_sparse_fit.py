@@ -36,7 +36,7 @@ def test_sparse_straight_stretch_fits_with_about_a_lines_error() -> None:
         ref = _Refiner(cloud, r, 0.25 * r, 300, 3 * r, 0.7)
         P = np.column_stack([np.arange(0.0, 1.0 + 1e-9, 0.25 * r), np.zeros(
             len(np.arange(0.0, 1.0 + 1e-9, 0.25 * r)))])
-        Q, ws = ref.fit_piece(P, x, np.arange(len(x)), False, P)
+        [(Q, ws)] = ref.fit_pieces([(P, x, np.arange(len(x)), False, P)])
         inner = (P[:, 0] > 4 * r) & (P[:, 0] < 1 - 4 * r)
         assert np.allclose(ws[inner], 3 * r)
         errs.append(Q[inner, 1])

@@ -263,34 +263,65 @@ class _Refiner:
         return np.take(self.x, idx[rows], axis=0), s[rows]
 
     # -- one pass
-    def fit_piece(self, P: np.ndarray, s: np.ndarray, idx: np.ndarray,
-                  cyclic: bool, S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Moved vertices of one piece (``S`` averaged across its corners, see
-        :meth:`windows`) and their window half widths (a vertex without
+    def fit_pieces(self, work: list[tuple[np.ndarray, np.ndarray, np.ndarray, bool, np.ndarray]]
+                   ) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Moved vertices and window half widths of every piece of ``work`` (P, s, idx,
+        cyclic, S: the piece, its points' sorted foot arcs and ids, whether it is a loop,
+        and the piece averaged across its corners, see :meth:`windows`). A vertex without
         enough points, a zero tangent chord, or whose fit would move it by more than r,
-        stays). The windows are fitted in blocks of about ``_BLOCK_ROWS`` point rows."""
-        arc = arc_length(P)
-        ws = self.windows(P, arc, s, cyclic, S)
-        a, b = np.split(points_at(P, np.concatenate([arc - 0.5 * ws, arc + 0.5 * ws]), arc,
-                                  cyclic), 2)
-        runs = _window_runs(s, arc - ws, arc + ws, arc[-1], cyclic)
-        size = np.minimum(runs[1].sum(axis=1), _CAP)
+        stays. The windows of all pieces are fitted together, in blocks of about
+        ``_BLOCK_ROWS`` point rows (each window's fit is its own: the blocks change no
+        result, and one batch for a pass's few pieces saves a batch's fixed cost each)."""
+        prep, sizes = [], []
+        for P, s, _, cyclic, S in work:
+            arc = arc_length(P)
+            ws = self.windows(P, arc, s, cyclic, S)
+            runs = _window_runs(s, arc - ws, arc + ws, arc[-1], cyclic)
+            prep.append((arc, ws, runs))
+            sizes.append(np.minimum(runs[1].sum(axis=1), _CAP))
+        # the blocks: consecutive windows (piece by piece) of ≤ _BLOCK_ROWS rows each,
+        # a window that alone holds more in a block of its own
+        owner = np.repeat(np.arange(len(work)), [len(z) for z in sizes])
+        local = np.concatenate([np.arange(len(z)) for z in sizes])
+        size = np.concatenate(sizes)
         cut = np.searchsorted(np.cumsum(size), np.arange(1, size.sum() // _BLOCK_ROWS + 1)
                               * _BLOCK_ROWS)
-        moved, ok = P.copy(), np.zeros(len(P), dtype=bool)
-        xs = np.take(self.x, idx, axis=0)
-        for j0, j1 in itertools.pairwise([0, *np.unique(cut[cut < len(P)] + 1), len(P)]):
-            rows, xa, starts = _take_runs(s, *(v[j0:j1] for v in runs))
-            n = np.diff(starts)
-            xa -= np.repeat(arc[j0:j1], n)
-            xa /= np.repeat(ws[j0:j1], n)
-            rel = np.take(xs, rows, axis=0) - np.repeat(P[j0:j1], n, axis=0)
-            fit, ok[j0:j1] = shrunk_local_fits(rel, xa, starts, self.k)
-            moved[j0:j1] += fit
-        chord, jump = b - a, moved - P
-        ok &= (np.add.reduce(chord * chord, axis=1) != 0) & \
-            (np.sqrt(np.add.reduce(jump * jump, axis=1)) <= self.r)  # > r: a fit on strays
-        return np.where(ok[:, None], moved, P), ws
+        fits = [np.zeros_like(P) for P, *_ in work]
+        oks = [np.zeros(len(P), dtype=bool) for P, *_ in work]
+        bounds = np.unique([0, *(cut[cut < len(size)] + 1), len(size)])
+        for j0, j1 in itertools.pairwise(bounds.tolist()):
+            rels, arcs, counts, spans = [], [], [], []
+            for i in np.unique(owner[j0:j1]).tolist():
+                sel = local[j0:j1][owner[j0:j1] == i]
+                v0, v1 = int(sel[0]), int(sel[-1]) + 1
+                P, s, idx, _, _ = work[i]
+                arc, ws, runs = prep[i]
+                rows, xa, starts = _take_runs(s, *(v[v0:v1] for v in runs))
+                n = np.diff(starts)
+                xa -= np.repeat(arc[v0:v1], n)
+                xa /= np.repeat(ws[v0:v1], n)
+                rels.append(np.take(self.x, np.take(idx, rows), axis=0)
+                            - np.repeat(P[v0:v1], n, axis=0))
+                arcs.append(xa)
+                counts.append(n)
+                spans.append((i, v0, v1))
+            n = np.concatenate(counts)
+            fit, ok = shrunk_local_fits(np.concatenate(rels), np.concatenate(arcs),
+                                        np.concatenate([[0], np.cumsum(n)]), self.k)
+            at = 0
+            for i, v0, v1 in spans:
+                fits[i][v0:v1], oks[i][v0:v1] = fit[at:at + v1 - v0], ok[at:at + v1 - v0]
+                at += v1 - v0
+        out = []
+        for (P, _, _, cyclic, _), (arc, ws, _), fit, ok in zip(work, prep, fits, oks):
+            a, b = np.split(points_at(P, np.concatenate([arc - 0.5 * ws, arc + 0.5 * ws]),
+                                      arc, cyclic), 2)
+            moved = P + fit
+            chord, jump = b - a, moved - P
+            ok &= (np.add.reduce(chord * chord, axis=1) != 0) & \
+                (np.sqrt(np.add.reduce(jump * jump, axis=1)) <= self.r)  # > r: a fit on strays
+            out.append((np.where(ok[:, None], moved, P), ws))
+        return out
 
     def end_window(self, P: np.ndarray, s: np.ndarray, idx: np.ndarray, side: int,
                    w: float, skip: float
@@ -385,11 +416,9 @@ class _Refiner:
         pieces = [_resample(P, self.h) for P in net.pieces]
         net = Net(net.nodes.copy(), pieces, list(net.ends), set(net.corners))
         asg, plain = self.assign(net)
-        new, widths = [], []
-        for P, (s, idx), (a, _), S in zip(pieces, asg, net.ends, plain):
-            Q, ws = self.fit_piece(P, s, idx, a < 0, S)
-            new.append(Q)
-            widths.append(ws)
+        fitted = self.fit_pieces([(P, s, idx, a < 0, S) for P, (s, idx), (a, _), S
+                                  in zip(pieces, asg, net.ends, plain)])
+        new, widths = [Q for Q, _ in fitted], [ws for _, ws in fitted]
         deg = net.degrees()
         keys, windows, bent = [], [], []
         for i, (a, b) in enumerate(net.ends):
