@@ -235,3 +235,21 @@ def replace_open(sk):
     from dataclasses import replace
 
     return replace(sk, closed=False)
+
+
+@pytest.mark.parametrize("closed", [False, True])
+def test_grown_feet_are_the_feet_of_all_the_points(closed: bool) -> None:
+    """grown_feet projects only the added points: the same feet, bitwise, as
+    order_feet of them all (on an open path and round a loop)."""
+    from curveflow.nodes.analyze.profile import grown_feet, order_feet
+
+    rng = np.random.default_rng(86300)
+    t = np.linspace(0.0, 2.0 * np.pi * (0.9 if not closed else 1.0), 500, endpoint=not closed)
+    x = np.column_stack([np.cos(t), np.sin(t)]) + rng.normal(0.0, 0.02, (500, 2))
+    main = np.column_stack([np.cos(t[::10]), np.sin(t[::10])])
+    before = rng.random(500) < 0.8
+    after = before | (rng.random(500) < 0.5)
+    feet = order_feet(x[before], main, closed)
+    grown = grown_feet(x, before, after, feet, main, closed)
+    assert after.sum() > before.sum()
+    assert np.array_equal(grown, order_feet(x[after], main, closed))

@@ -115,6 +115,7 @@ from curveflow.nodes.analyze.profile import (
     ORDERED_STEP,
     Organisation,
     Profile,
+    grown_feet,
     order_feet,
     organisation,
     path_profile,
@@ -655,7 +656,7 @@ def _analyze(x: np.ndarray, stored_ordered: bool | None, seed: int,
     if org.organised:
         # the order says where the curve runs: rescue, from the kept points outward,
         # the flagged points that continue their sequence neighbours
-        changed = False
+        changed, before = False, inliers.copy()
         for _ in range(_SEQ_PASSES):
             lost = np.flatnonzero(~inliers)
             back = _continues_sequence(x, inliers, lost, far[lost], sk.cell, sk.closed)
@@ -663,15 +664,18 @@ def _analyze(x: np.ndarray, stored_ordered: bool | None, seed: int,
                 break
             inliers[lost[back]] = True
             changed = True
-        # the same points on the open path: the organisation's feet (all of them)
-        same = not changed and not sk.closed and len(feet) == len(seq)
-        if _closed_by_order(x[inliers], sk, base, feet if same else None):
+        if changed:  # the rescued points' feet added to the organisation's
+            feet = grown_feet(x, before, inliers, feet, sk.paths[0], sk.closed)
+        # on the open path: the feet of all the points (the organisation's, and the
+        # rescued ones'), unless there were too many to look at
+        whole = not sk.closed and len(feet) == np.count_nonzero(inliers)
+        if _closed_by_order(x[inliers], sk, base, feet if whole else None):
             sk = f["skeleton"] = replace(sk, closed=True, n_loops=sk.n_loops + 1)
             inliers[_in_loop_gap(x, f["inliers"] & ~inliers, sk.paths[0], far)] = True
-            changed = True
+            changed, feet = True, None  # a loop now: its feet are measured round it
         if changed:  # else the same points on the same path: the same organisation
             org = organisation(x[inliers], sk.paths[0], sk.closed, f["resolution"], sigma,
-                               sk.length)
+                               sk.length, feet)
     if not sk.closed and not sk.n_junctions:
         # asked with the points in the gap between the path's ends: if it closes, the
         # gap's segment is skeleton and they are on the loop (else they make it no loop)

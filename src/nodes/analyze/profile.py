@@ -315,6 +315,21 @@ def order_feet(x: np.ndarray, main: np.ndarray, closed: bool) -> np.ndarray:
     return project_to_polyline(x[:_MAX_ORDER_POINTS], main, closed=closed)[0]
 
 
+def grown_feet(x: np.ndarray, before: np.ndarray, after: np.ndarray, feet: np.ndarray,
+               main: np.ndarray, closed: bool) -> np.ndarray:
+    """:func:`order_feet` of ``x[after]`` from ``feet``, those of ``x[before]`` (``before``
+    ⊆ ``after``, (n,) bool masks over x): only the added points are projected (a foot
+    is its own point's; the same values as projecting them all)."""
+    idx = np.flatnonzero(after)
+    if len(idx) > _MAX_ORDER_POINTS:
+        return order_feet(x[idx], main, closed)
+    was = before[idx]
+    out = np.empty(len(idx))
+    out[was] = feet
+    out[~was] = order_feet(x[idx[~was]], main, closed)
+    return out
+
+
 def organisation(x: np.ndarray, main: np.ndarray, closed: bool, resolution: float,
                  sigma: float, length: float, feet: np.ndarray | None = None
                  ) -> Organisation:
