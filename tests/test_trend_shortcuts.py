@@ -26,6 +26,7 @@ from curveflow.nodes.methods.trend.directions import (
     _label_counts_sums,
     _merge_close,
     _small_core_labels_circle,
+    _small_counts_sums,
 )
 from curveflow.nodes.methods.trend.refinement import _CAP, _Refiner, _take_runs, _window_runs
 from curveflow.nodes.methods.trend.regression import (
@@ -87,6 +88,22 @@ def test_label_counts_and_sums_add_in_row_order(d):
         assert np.array_equal(sums, ref)
         assert np.array_equal(counts, np.bincount(labels, minlength=k))
         assert counts.dtype == np.int64
+
+
+@pytest.mark.parametrize("d", [2, 3])
+def test_small_counts_and_sums_are_the_array_ones(d):
+    """The plain-Python counts and sums of a small group's labels (−1 left out) are
+    _label_counts_sums' of the labels shifted by one, bin 0 dropped: the same floats."""
+    rng = np.random.default_rng(86301 + d)
+    for _ in range(500):
+        n, k = int(rng.integers(1, 49)), int(rng.integers(1, 6))
+        labels = rng.integers(-1, k, n)
+        v = rng.normal(size=(n, d)) * rng.uniform(1e-3, 1e3)
+        counts, sums = _small_counts_sums(labels.tolist(), v.tolist())
+        kk = int(labels.max()) + 1
+        ref_counts, ref_sums = _label_counts_sums(labels + 1, v, kk + 1)
+        assert counts == ref_counts.tolist()[1:]
+        assert sums == ref_sums.tolist()[1:]
 
 
 @pytest.mark.parametrize("d", [2, 3])

@@ -48,7 +48,9 @@ def corner_indices(line: np.ndarray, closed: bool = False, angle: float = 30.0,
         return np.where(ok, np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))), 0.0)
 
     sharp = turn(1)
-    cand = np.flatnonzero((sharp > angle) & (turn(span) > angle))
+    cand = np.flatnonzero(sharp > angle)
+    if len(cand):  # the chord test only where a vertex turns sharply (most have none)
+        cand = cand[turn(span)[cand] > angle]
     if not closed:  # a turn within `span` vertices of a free end is an end hook
         cand = cand[(cand >= span) & (cand < m - span)]
     keep: list[int] = []

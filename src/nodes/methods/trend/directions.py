@@ -47,20 +47,28 @@ def sphere_clusters(
     d = u.shape[1] if u.ndim == 2 else 3
     if len(u) < max(min_size, 1):
         return np.empty((0, d)), np.empty(0, dtype=np.int64)
-    if d == 2 and core_fraction > 0 and link_angle < math.pi / 2:
-        labels = _core_labels_circle(u, link_angle, core_fraction)
+    circle = d == 2 and core_fraction > 0 and link_angle < math.pi / 2
+    if circle and len(u) <= _SMALL_GROUP:  # a sparse cloud's group: plain Python
+        theta, order = _sorted_angles(u)
+        counts, sums = _small_counts_sums(
+            _small_core_labels_circle(theta.tolist(), order.tolist(), link_angle,
+                                      core_fraction), u.tolist())
     else:
-        S = u @ u.T
-        A = math.cos(link_angle) <= S
-        labels = _core_labels(S, A, core_fraction) if core_fraction > 0 else _components(A)
-    # rows with label −1 (noise) go to bin 0 and are dropped; each bin adds its rows in
-    # row order
-    n_comp = int(labels.max()) + 1
-    counts, sums = _label_counts_sums(labels + 1, u, n_comp + 1)
+        if circle:
+            labels = _core_labels_circle(u, link_angle, core_fraction)
+        else:
+            S = u @ u.T
+            A = math.cos(link_angle) <= S
+            labels = _core_labels(S, A, core_fraction) if core_fraction > 0 else _components(A)
+        # rows with label −1 (noise) go to bin 0 and are dropped; each bin adds its rows
+        # in row order
+        n_comp = int(labels.max()) + 1
+        c, s = _label_counts_sums(labels + 1, u, n_comp + 1)
+        counts, sums = c.tolist()[1:], s.tolist()[1:]
     # the few clusters in plain Python (the arithmetic of the array forms: ‖s‖ =
     # √(Σ s_j²) summed in order, then s/‖s‖), largest first, ties in label order
     kept = []
-    for size, s in zip(counts.tolist()[1:], sums.tolist()[1:]):
+    for size, s in zip(counts, sums):
         if size >= min_size:
             sq = 0.0
             for v in s:
@@ -155,11 +163,10 @@ def _core_labels_circle(u: np.ndarray, link: float, frac: float) -> np.ndarray:
     dozen angles the array calls cost more than the work.
     """
     m = len(u)
-    theta = np.arctan2(u[:, 1], u[:, 0])
-    order = np.argsort(theta, kind="stable")
+    t, order = _sorted_angles(u)
     if m <= _SMALL_GROUP:
-        return _small_core_labels_circle(theta[order].tolist(), order.tolist(), link, frac)
-    t = theta[order]
+        return np.array(_small_core_labels_circle(t.tolist(), order.tolist(), link, frac),
+                        dtype=np.int64)
     two_pi = 2 * math.pi
     wrapped = np.concatenate([t - two_pi, t, t + two_pi])
     deg = (np.searchsorted(wrapped, t + link, side="right")
@@ -202,8 +209,32 @@ def _core_labels_circle(u: np.ndarray, link: float, frac: float) -> np.ndarray:
 _SMALL_GROUP = 48  # at most this many vectors: the plain-Python circle labelling
 
 
+def _sorted_angles(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The polar angles of 2D vectors (m, 2) in ascending order, and the vectors'
+    indices in that order (a stable sort): (m,) float64, (m,) int64."""
+    theta = np.arctan2(u[:, 1], u[:, 0])
+    order = np.argsort(theta, kind="stable")
+    return theta[order], order
+
+
+def _small_counts_sums(labels: list[int], rows: list[list[float]]
+                       ) -> tuple[list[int], list[list[float]]]:
+    """:func:`_label_counts_sums` of a small group in plain Python, label −1 (noise)
+    left out: per label 0 … max, the count and the sum of its rows added in row order
+    (the same floats)."""
+    k = max(labels, default=-1) + 1
+    counts, sums = [0] * k, [[0.0] * len(rows[0]) for _ in range(k)] if rows else []
+    for lab, row in zip(labels, rows):
+        if lab >= 0:
+            counts[lab] += 1
+            s = sums[lab]
+            for j, v in enumerate(row):
+                s[j] += v
+    return counts, sums
+
+
 def _small_core_labels_circle(t: list[float], order: list[int], link: float, frac: float
-                              ) -> np.ndarray:
+                              ) -> list[int]:
     """:func:`_core_labels_circle` of m vectors from their sorted polar angles ``t`` and
     the vectors' indices in that order, one float operation for each of its array
     operations (the same labels, bitwise): degrees by bisection in the angles wrapped by
@@ -242,7 +273,7 @@ def _small_core_labels_circle(t: list[float], order: list[int], link: float, fra
             j = ei[a] if below < above or (below == above and ei[a] < ei[a + 1]) else ei[a + 1]
             if min(below, above) <= link:
                 labels[i] = labels[j]
-    return np.array(labels, dtype=np.int64)
+    return labels
 
 
 def trend_directions(

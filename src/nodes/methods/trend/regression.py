@@ -247,10 +247,13 @@ def shrunk_local_fits(rel: np.ndarray, u: np.ndarray, starts: np.ndarray, count:
     few = held < count  # the others: g = 1, the quadratic's A_q
     if not few.any():
         return out, ok
-    rows = few[seg]
-    rel, u, n, quad = rel[rows], u[rows], n[few], coef[few]
-    starts = np.concatenate([[0], np.cumsum(n)])
-    k, seg = len(n), np.repeat(np.arange(len(n)), n)
+    quad = coef
+    if not few.all():  # (on a sparse section all of them: no copies)
+        rows = few[seg]
+        rel, u, n, quad = rel[rows], u[rows], n[few], coef[few]
+        starts = np.concatenate([[0], np.cumsum(n)])
+        seg = np.repeat(np.arange(len(n)), n)
+    k = len(n)
     a = np.vander(u, 3, increasing=True)  # (M, 3)
     fit = np.einsum("mp,mpd->md", a, np.take(quad, seg, axis=0))
     e = np.sqrt(np.add.reduce((rel - fit) ** 2, axis=1))
