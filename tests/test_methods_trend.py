@@ -296,6 +296,24 @@ def test_unordered_input_order_does_not_matter():
 # --- node ----------------------------------------------------------------------------------
 
 
+@pytest.mark.parametrize("dim", [2, 3])
+def test_georeferenced_coordinates_give_the_same_skeleton(dim):
+    # a scan in UTM-like coordinates (eastings ≈ 5·10⁵, northings ≈ 4·10⁶ m): the same
+    # radius and skeleton, moved (the auto radius measured the band's thickness from
+    # the balls' raw second moments, which cancel to nothing there: r fell from
+    # 0.097 to its floor 10 × resolution, 0.035, and the skeleton strayed 2.6σ)
+    pts, _ = synth_cloud("smooth_joints", dim=dim, n=1500, noise=0.02, ordered=True,
+                         seed=86340 + dim)
+    off = np.array([512345.678, 4123456.789, 312.5][:dim])
+    a = trend_skeleton(pts.xyz)
+    b = trend_skeleton(pts.xyz + off)
+    assert b.radius == pytest.approx(a.radius, rel=1e-6)
+    assert len(a.branches) == len(b.branches)
+    for pa, pb in zip(a.branches, b.branches):
+        assert pa.shape == pb.shape
+        assert np.abs(pb - off - pa).max() < 1e-3 * 0.02
+
+
 def test_node_outputs_skeleton_and_ordered_points():
     pts, _ = synth_cloud("closed", dim=2, seed=0)
     before = pts.xyz.copy()

@@ -136,15 +136,20 @@ def _auto_radius(pts: np.ndarray, tree: cKDTree, r0: float, thickness_factor: fl
     d = pts.shape[1]
     probe = pts[rng.choice(len(pts), min(n_probe, len(pts)), replace=False)]
     probe_tree = cKDTree(probe)
-    feats = moment_features(pts)
     r = r0
     for _ in range(iters):
         lens, idx = ball_rows(probe_tree, tree, r)
         ok = lens >= d + 2
         if ok.sum() < 3:
             return r
-        # np.take: the rows of feats, as feats[…] gathers them, in a fifth of the time
-        cov = ball_covariances(np.take(feats, idx[np.repeat(ok, lens)], axis=0), lens[ok], d)
+        # the moments of each ball's points relative to its probe point: those of the
+        # coordinates themselves lose the thickness to cancellation far from the origin
+        # (a band σ = 0.02 at UTM northings ≈ 4·10⁶ m: x² ≈ 1.6·10¹³, its rounding 2·10⁻³
+        # against σ² = 4·10⁻⁴, and r fell to r0; np.take gathers rows in a fifth of the
+        # time of fancy indexing)
+        rel = np.take(pts, idx[np.repeat(ok, lens)], axis=0)
+        rel -= np.repeat(probe[ok], lens[ok], axis=0)
+        cov = ball_covariances(moment_features(rel), lens[ok], d)
         ev = np.linalg.eigvalsh(cov)[:, : d - 1]
         sig = float(np.median(np.sqrt(np.maximum(ev.mean(axis=1), 0.0))))
         r_new = max(r0, thickness_factor * sig)
