@@ -42,6 +42,44 @@ def test_the_search_reaches_the_true_chain_where_its_bic_is_lower(kind, rel, see
             assert abs(got.radius - true.radius) < 4 * got.stderr["radius"]
 
 
+@pytest.mark.parametrize("seed", [86429, 86433])
+def test_a_straight_end_bent_into_its_arc_is_drawn_as_its_line(seed) -> None:
+    # the ogee cornice of synth_cloud (line 0.15, arc r 0.3 +90°, arc r 0.18 −90°, line
+    # 0.15, tangent joints) at σ = 0.02: the search ended with one end line bent into
+    # its neighbouring arc (measured before: d% 84.7 and 85.5 through auto.fit; the
+    # true chain's BIC lower), and no piece misfits enough for a split
+    from curveflow.nodes.synth.clouds import synth_cloud
+
+    pts, _ = synth_cloud("smooth_joints", dim=2, n=2000, noise=0.02, ordered=True,
+                           seed=seed)
+    fit, _ = fit_branch(pts.xyz, None, KINDS)
+    kinds, corners = _structure(fit.pieces)
+    assert kinds == ("line", "arc", "arc", "line"), fit.log
+    assert not any(corners), fit.log
+    for piece, radius in zip(fit.pieces[1:3], (0.3, 0.18)):
+        assert piece.radius == pytest.approx(radius, rel=0.05)
+    for piece in (fit.pieces[0], fit.pieces[-1]):
+        assert piece.length == pytest.approx(0.15, abs=0.03)
+
+
+def test_the_chain_the_points_decide_on_does_not_fold_back() -> None:
+    # auto.fit's primitives search runs on 1,500 of the section's 2,000 points; a
+    # move's chain refitted to all of them curled its end arc to radius 0.032 = 1.7σ̂,
+    # sweeping 314°, where the search points' fit had not, and its BIC was lower: it
+    # was kept (d% 68.1, the spline chain's 92.5)
+    from curveflow.graph import REGISTRY
+    from curveflow.nodes.synth.clouds import synth_cloud
+
+    pts, _ = synth_cloud("smooth_joints", dim=2, n=2000, noise=0.02, ordered=True,
+                         seed=86380)
+    spec = REGISTRY.get("auto.fit")
+    report = spec.run(spec.params(), points=pts)["report"].data
+    chain = report["primitives"][0]
+    arcs = [p for p in chain["pieces"] if p["kind"] == "arc"]
+    assert arcs and all(p["radius"] >= 3 * chain["sigma"] and abs(p["sweep"]) < 180
+                        for p in arcs), chain["log"]
+
+
 def test_a_flattened_corner_is_smooth_and_starts_the_smooth_chain_well() -> None:
     """fit_chain's ``flatten`` holds a corner's turn at 0: the chain is then the smooth
     one, and the smooth chain started from it lands on the same fit."""

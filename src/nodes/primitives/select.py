@@ -405,20 +405,22 @@ class _Search:
         # (midpoint, length) of each piece dropped by force (:meth:`reshapes`' fillets)
         self.forced: list[tuple[np.ndarray, float]] = []
 
-    def plausible(self, fit: ChainFit) -> bool:
+    def plausible(self, fit: ChainFit, pts: np.ndarray | None = None) -> bool:
         """A chain that folds back over the points (a piece sweeping a full turn, an
         arc of radius below 3σ̂ or an ellipse thinner than 2σ̂, a piece longer than the
         stretch of points it is nearest to, a chain that crosses itself) can lower the
         RSS by covering the noise band twice or looping round a cluster; such chains
         are not models of the curve (an arc that tight cannot be told from a corner; a
         section does not cross itself — measured: an arc of radius 3σ̂ sweeping 345°
-        in a sparse, noisy stretch of a free-form cornice, within the other bounds)."""
+        in a sparse, noisy stretch of a free-form cornice, within the other bounds).
+        ``pts``: the points the chain was fitted to (default the search points)."""
+        pts = self.pts if pts is None else pts
         line = _chain_polyline(fit.pieces)
         if self.closed:  # the loop's two ends one vertex: round-off there is no crossing
             line[-1] = line[0]
         if crosses_itself(line):
             return False
-        lab = _assignment(fit, self.pts)
+        lab = _assignment(fit, pts)
         # a one-piece loop sweeps a full turn (to the closure's 1e-4 σ̂)
         turn = 2 * np.pi * (1 + 1e-6) if len(fit.pieces) == 1 and self.closed else 2 * np.pi
         for k, p in enumerate(fit.pieces):
@@ -428,7 +430,7 @@ class _Search:
                 return False
             if isinstance(p, EllipseArc) and min(p.a, p.b) < 2 * self.sigma:
                 return False
-            own = self.pts[_cyclic(lab == k) if self.closed else lab == k]
+            own = pts[_cyclic(lab == k) if self.closed else lab == k]
             covered = sequence_length(own, self.sigma) if len(own) >= 2 else 0.0
             if p.length > _MAX_LENGTH_RATIO * covered + 4 * self.sigma:
                 return False
@@ -463,7 +465,11 @@ class _Search:
                                  ) if tight else None
         if self.all is not None:
             full_cur, full_new = self.on_all(cur), self.on_all(new)
-            if not full_new.bic < full_cur.bic - 1e-9:
+            # the chain the points decide on must be a model of the curve too: refitted
+            # to all of them it may fold back where the search points' fit did not
+            # (smooth_joints/2D σ = 0.02, n = 2000, seed 86380: an end arc of radius
+            # 1.7σ̂ curling 314° on all the points, accepted by its BIC, d% 68.1)
+            if not full_new.bic < full_cur.bic - 1e-9 or not self.plausible(full_new, self.all):
                 self.trials.append((f"{what}: rejected on all points", full_cur.bic,
                                     full_new.bic))
                 return None
@@ -767,6 +773,39 @@ class _Search:
             pieces = [*cur.pieces[:k], *halves, *cur.pieces[k + 1:]]
             new = self._try(cur, kinds, corners, pieces,
                             f"piece {k + 1} ({spec.kinds[k]}, χ²/m = {chi:.2f}) split in two")
+            if new is not None:
+                return new, True
+        return self._end_lines(cur)
+
+    def _end_lines(self, cur: ChainFit) -> tuple[ChainFit, bool]:
+        """An open chain's end arc whose free end runs out straight: its outer quarter
+        drawn as the tangent line it continues in (+1 parameter, the joint smooth), kept
+        when the BIC falls. Within the noise an arc bends a short straight end into its
+        own curve, so no piece misfits and nothing else splits it (measured: an ogee
+        cornice — line, arc, reverse arc, line — at σ = 0.02, 2,000 points; on 3 of 4
+        fresh clouds, 86372, 86379, 86381, the search ended one or both end lines short,
+        BIC 11–24 above the true chain's)."""
+        spec = cur.spec
+        if spec.closed or "line" not in self.kinds:
+            return cur, False
+        last = len(spec.kinds) - 1
+        for k in dict.fromkeys((0, last)):
+            arc = cur.pieces[k]
+            if spec.kinds[k] != "arc":
+                continue
+            if k == 0:
+                line, rest = _trimmed(arc, 0.0, 0.25), _trimmed(arc, 0.25, 1.0)
+                parts = [Line(line.start, line.end), rest]
+                kinds, corners = ("line", *spec.kinds), (False, *spec.joints)
+                pieces = [*parts, *cur.pieces[1:]]
+            else:
+                rest, line = _trimmed(arc, 0.0, 0.75), _trimmed(arc, 0.75, 1.0)
+                parts = [rest, Line(line.start, line.end)]
+                kinds, corners = (*spec.kinds, "line"), (*spec.joints, False)
+                pieces = [*cur.pieces[:-1], *parts]
+            new = self._try(cur, kinds, corners, pieces,
+                            f"the {'first' if k == 0 else 'last'} piece's free end drawn "
+                            "as its tangent line")
             if new is not None:
                 return new, True
         return cur, False
