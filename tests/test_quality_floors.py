@@ -108,3 +108,21 @@ def test_outliers_do_not_drag_the_curve(dim) -> None:
     b_clean = deviation(pts.xyz[clean], ref.branches, pts.xyz[clean])["B"]
     assert m["G"] < 0.25 * b_clean, m  # the curve stays in the band, far from outliers
     assert m["coverage_percent"] >= 75
+
+
+@pytest.mark.parametrize("kind", list(RECOMMENDED))
+def test_recommended_method_is_the_same_in_surveyors_coordinates(kind) -> None:
+    # the same 2D section at UTM-like coordinates (eastings ≈ 5·10⁵, northings ≈ 4·10⁶
+    # m) and in millimetres: the same scores (before 45bed03 Trend's auto radius read
+    # the thickness from raw moments there: smooth_joints 93.7 → 0.7 d%)
+    from dataclasses import replace
+
+    pts, ref = synth_cloud(kind, dim=2, n=1000, noise=SIGMA, ordered=True, seed=86492)
+    m = score(RECOMMENDED[kind](pts), ref, pts)
+    off = np.array([512345.678, 4123456.789])
+    for f in (lambda x: x + off, lambda x: 1000.0 * x):
+        p2 = replace(pts, xyz=f(pts.xyz))
+        r2 = replace(ref, branches=tuple(f(b) for b in ref.branches))
+        m2 = score(RECOMMENDED[kind](p2), r2, p2)
+        assert m2["d_percent"] == pytest.approx(m["d_percent"], abs=0.05), (m, m2)
+        assert m2["coverage_percent"] == pytest.approx(m["coverage_percent"], abs=0.05)
