@@ -181,3 +181,58 @@ def test_inferred_stretch_is_a_dashed_group_and_exact(tmp_path):
     in_file = [p for p, inf in split if not inf] + [p for p, inf in split if inf]
     for piece, segs in zip(in_file, pieces):  # measured group first, then inferred
         _check_path(piece, segs)
+
+
+_FAR_OFF = np.array([512345.678, 4123456.789])  # a section in UTM-like coordinates (m)
+
+
+def _far_curves(off: np.ndarray = _FAR_OFF) -> list[Curve]:
+    """A cubic and a closed quadratic 2 m wide at eastings ≈ 5·10⁵, northings ≈ 4·10⁶
+    (``off``)."""
+    out = []
+    for c in (_open(3), _periodic(2)):
+        out.append(Curve(c.knots, c.control * 0.25 + off, c.degree, closed=c.closed))
+    return out
+
+
+def test_a_drawing_far_from_zero_is_written_near_its_origin(tmp_path):
+    # single-precision renderers resolve 0.25 m at northings of 4·10⁶ m: the file's
+    # numbers are relative to a round origin near the drawing, which it states, and
+    # the read-back curves plus that origin are the data's own
+    import xml.etree.ElementTree as ET
+
+    curves = _far_curves()
+    path = _write(tmp_path, curves)
+    root = ET.parse(path).getroot()
+    ns = "{http://www.w3.org/2000/svg}"
+    group = root.find(f"{ns}g")
+    origin = np.array([float(v) for v in group.get("data-origin").split()])
+    lo = np.vstack([c.sample(200) for c in curves]).min(axis=0)
+    assert (origin == np.round(origin)).all() and (lo - origin >= 0).all() \
+        and (lo - origin < 20).all(), (origin, lo)
+    assert "add it for the data's own" in root.find(f"{ns}desc").text
+    numbers = [abs(float(v)) for el in root.iter(f"{ns}path")
+               for v in el.get("d").replace(",", " ").split() if v[0] in "-0123456789."]
+    assert max(numbers) < 20.0
+    for curve, segs in zip(curves, _read_paths(path)):
+        shifted = [(t, g, lambda q, b=back: b(q) + origin) for t, g, back in segs]
+        _check_path(curve, shifted)
+
+
+def test_a_drawing_far_from_zero_is_drawn_by_chromium(tmp_path):
+    # before, Chromium drew this file as a blank page
+    from browser import CHROMIUM, chromium
+
+    if not os.path.exists(CHROMIUM):
+        pytest.skip(f"no Chromium at {CHROMIUM}")
+    from io import BytesIO
+
+    from PIL import Image
+
+    ink = []
+    with chromium(400, 300) as page:
+        for name, off in (("near.svg", np.zeros(2)), ("far.svg", _FAR_OFF)):
+            page.goto(f"file://{_write(tmp_path, _far_curves(off), name, stroke=0.01)}")
+            png = np.asarray(Image.open(BytesIO(page.screenshot())).convert("L"))
+            ink.append(float((png < 128).mean()))
+    assert ink[0] > 0.002 and ink[1] == pytest.approx(ink[0], rel=0.2), ink

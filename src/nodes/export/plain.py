@@ -60,23 +60,27 @@ def bezier_segments(curve: Curve) -> list[np.ndarray]:
     return [np.array(c[i - p: i + 1]) for i in range(p, len(t) - p - 1) if t[i] < t[i + 1]]
 
 
-def _fmt(xy: np.ndarray) -> str:
-    """``x,y`` pairs with 17 significant digits (exact float64 round trip)."""
-    return " ".join(f"{x:.17g},{y:.17g}" for x, y in np.asarray(xy).reshape(-1, 2))
+def _fmt(xy: np.ndarray, origin: np.ndarray | None = None) -> str:
+    """``x,y`` pairs with 17 significant digits (exact float64 round trip), relative to
+    ``origin`` (2,) when given."""
+    xy = np.asarray(xy).reshape(-1, 2)
+    if origin is not None:
+        xy = xy - origin
+    return " ".join(f"{x:.17g},{y:.17g}" for x, y in xy)
 
 
-def svg_path_data(curve: Curve) -> str:
+def svg_path_data(curve: Curve, origin: np.ndarray | None = None) -> str:
     """SVG path data drawing ``curve`` (2D, degree ≤ 3) exactly: ``M`` to C(a), then one
     ``L``/``Q``/``C`` command per Bézier segment (:func:`bezier_segments`), a new ``M``
     where the curve breaks, ``Z`` at the end of a closed curve. Coordinates are the
-    curve's own (the caller's SVG transform flips y)."""
+    curve's own, less ``origin`` when given (the caller's SVG transform flips y)."""
     cmd = _SVG_COMMAND[curve.degree]
     parts: list[str] = []
     prev: np.ndarray | None = None
     for q in bezier_segments(curve):
         if prev is None or not np.array_equal(prev, q[0]):
-            parts.append(f"M {_fmt(q[0])}")
-        parts.append(f"{cmd} {_fmt(q[1:])}")
+            parts.append(f"M {_fmt(q[0], origin)}")
+        parts.append(f"{cmd} {_fmt(q[1:], origin)}")
         prev = q[-1]
     if curve.closed:
         parts.append("Z")
@@ -87,7 +91,7 @@ def svg_path_data(curve: Curve) -> str:
 _ARC_PART = 2 * np.pi / 3
 
 
-def primitive_path_data(pieces, dim: int = 2) -> str:
+def primitive_path_data(pieces, dim: int = 2, origin: np.ndarray | None = None) -> str:
     """SVG path data drawing 2D primitives exactly: ``M`` to the first start, then per
     piece ``L x,y`` (a line) or ``A rx ry rotation large-arc sweep x,y`` (an arc: rx =
     ry = radius; an elliptical arc: its semi-axes and the direction of its axis a in
@@ -107,16 +111,17 @@ def primitive_path_data(pieces, dim: int = 2) -> str:
         g = placed(piece, dim)
         if prev is None or np.linalg.norm(g.start - prev) > 1e-9 * max(
                 float(np.abs(g.start).max()), 1.0):
-            parts.append(f"M {_fmt(g.start)}")
+            parts.append(f"M {_fmt(g.start, origin)}")
         if isinstance(g, Segment):
-            parts.append(f"L {_fmt(g.end)}")
+            parts.append(f"L {_fmt(g.end, origin)}")
         else:
             rot = float(np.degrees(np.arctan2(g.U[1], g.U[0])))
             sweep = 1 if g.sweep >= 0 else 0
             m = max(1, int(np.ceil(abs(g.sweep) / _ARC_PART - 1e-9)))
             for k in range(1, m + 1):
                 end = g.end if k == m else g.point(g.t0 + k / m * g.sweep)[0]
-                parts.append(f"A {g.a:.17g} {g.b:.17g} {rot:.17g} 0 {sweep} {_fmt(end)}")
+                parts.append(f"A {g.a:.17g} {g.b:.17g} {rot:.17g} 0 {sweep} "
+                             f"{_fmt(end, origin)}")
         prev = g.end
     return " ".join(parts)
 
@@ -128,18 +133,35 @@ def _sample(it: Item, per_span: int) -> np.ndarray:
     return it.curve.sample(per_span * spans + (0 if it.curve.closed else 1))
 
 
-def _element(it: Item, sampled: np.ndarray) -> str:
+def _element(it: Item, sampled: np.ndarray, origin: np.ndarray | None) -> str:
     """``<path>`` of ``A``/``L`` commands for primitives, ``<path>`` of Bézier segments
     for a plain B-spline of degree ≤ 3 (exact), else ``<polyline>``/``<polygon>``
     (point sequences as given; rational free-form curves, which SVG's Béziers cannot
-    hold, and higher-degree curves sampled)."""
+    hold, and higher-degree curves sampled); coordinates less ``origin``."""
     if it.pieces:
         close = " Z" if it.closed else ""
-        return f'<path d="{primitive_path_data(it.pieces)}{close}"/>'
+        return f'<path d="{primitive_path_data(it.pieces, origin=origin)}{close}"/>'
     if it.curve is not None and it.curve.degree <= 3 and it.curve.weights is None:
-        return f'<path d="{svg_path_data(it.curve)}"/>'
+        return f'<path d="{svg_path_data(it.curve, origin)}"/>'
     tag = "polygon" if it.closed else "polyline"
-    return f'<{tag} points="{_fmt(sampled)}"/>'
+    return f'<{tag} points="{_fmt(sampled, origin)}"/>'
+
+
+#: a drawing farther from 0 than this many times its size is written relative to a
+#: round origin near it (see :func:`write_svg`)
+_FAR = 1000.0
+
+
+def _drawing_origin(lo: np.ndarray, hi: np.ndarray, size: float) -> np.ndarray | None:
+    """The origin an SVG drawing of bounding box [lo, hi] and size ``size`` is written
+    relative to: None where its coordinates are within _FAR × its size of 0, else lo
+    rounded down to a multiple of the power of ten at or above its size, at least 1 (an
+    integer, exact in the file: the drawing's coordinates then lie within
+    [0, size + that power))."""
+    if max(float(np.abs(lo).max()), float(np.abs(hi).max())) <= _FAR * size:
+        return None
+    step = max(1.0, 10.0 ** np.ceil(np.log10(size)))
+    return np.floor(lo / step) * step
 
 
 def write_svg(items: list[Item], path: str, per_span: int = 32, stroke: float = 0.0) -> str:
@@ -156,6 +178,11 @@ def write_svg(items: list[Item], path: str, per_span: int = 32, stroke: float = 
     ``<g transform="scale(1,-1)">`` (SVG's y axis points down, so user (x, y) is drawn
     at (x, −y)); the viewBox is the bounding box of the (sampled) drawing in those
     flipped coordinates, padded by 2 % of its size. ``stroke`` 0 → 0.2 % of the size.
+    A drawing farther from 0 than 1000 × its size (a section in UTM or state-plane
+    coordinates) is written relative to a round origin near it instead, given in the
+    group's ``data-origin="x y"`` and the file's ``<desc>``: browsers draw SVG in
+    single precision (24 bits), which at northings of 4·10⁶ m resolves 0.25 m, and
+    Chromium drew a 0.8 m section there as a blank page.
     Groups nest as the layer paths do (``id`` = the path); inferred pieces are in a
     ``…_inferred`` group drawn dashed and blue. 3D items are refused (InputError).
     """
@@ -170,14 +197,24 @@ def write_svg(items: list[Item], path: str, per_span: int = 32, stroke: float = 
     allp = np.vstack([p for _, p in polys])
     lo, hi = allp.min(axis=0), allp.max(axis=0)
     size = float(max(np.max(hi - lo), 1e-12))
+    origin = _drawing_origin(lo, hi, size)
+    if origin is not None:
+        lo, hi = lo - origin, hi - origin
     pad = 0.02 * size
     sw = stroke or 0.002 * size
     x0, y0, w, h = lo[0] - pad, -hi[1] - pad, hi[0] - lo[0] + 2 * pad, hi[1] - lo[1] + 2 * pad
     out = ['<?xml version="1.0" encoding="UTF-8"?>',
            f'<svg xmlns="http://www.w3.org/2000/svg" viewBox="{x0:.17g} {y0:.17g} '
-           f'{w:.17g} {h:.17g}">',
-           f'<g transform="scale(1,-1)" fill="none" stroke="black" stroke-width="{sw:.6g}">']
-    out += _groups(polys, sw)
+           f'{w:.17g} {h:.17g}">']
+    at = ""
+    if origin is not None:
+        ox, oy = (f"{v:.17g}" for v in origin)
+        out.append(f"<desc>coordinates relative to the origin ({ox}, {oy}) in the data's "
+                   "units: add it for the data's own</desc>")
+        at = f' data-origin="{ox} {oy}"'
+    out.append(f'<g transform="scale(1,-1)"{at} fill="none" stroke="black" '
+               f'stroke-width="{sw:.6g}">')
+    out += _groups(polys, sw, origin)
     out += ["</g>", "</svg>", ""]
     final = os.path.abspath(path)
     with atomic_output(final) as tmp, open(tmp, "w", encoding="utf-8") as f:
@@ -185,7 +222,8 @@ def write_svg(items: list[Item], path: str, per_span: int = 32, stroke: float = 
     return final
 
 
-def _groups(polys: list[tuple[Item, np.ndarray]], stroke: float) -> list[str]:
+def _groups(polys: list[tuple[Item, np.ndarray]], stroke: float,
+            origin: np.ndarray | None = None) -> list[str]:
     """Nested ``<g>`` per layer path level; inferred leaves are dashed, in
     :data:`INFERRED_COLOUR`."""
     tree: dict = {}
@@ -193,7 +231,7 @@ def _groups(polys: list[tuple[Item, np.ndarray]], stroke: float) -> list[str]:
         node = tree
         for level in it.levels:
             node = node.setdefault(level, {})
-        node.setdefault("", []).append(_element(it, p))
+        node.setdefault("", []).append(_element(it, p, origin))
     dash = f' stroke-dasharray="{6 * stroke:.6g} {4 * stroke:.6g}" stroke="{INFERRED_COLOUR}"'
 
     def emit(node: dict, path: list[str]) -> list[str]:
