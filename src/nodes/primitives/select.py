@@ -721,7 +721,8 @@ class _Search:
         """Make a line an arc, or split a piece that misfits its points (reduced χ²
         beyond 1 + 4√(2/m)) into two pieces of the kinds that fit each half best,
         meeting at a corner, when the BIC falls (the segmentation may have cut a short
-        arc as a line, or missed a joint)."""
+        arc as a line, or missed a joint); failing those, draw an end arc's straight
+        end as its line (:meth:`_end_lines`)."""
         spec = cur.spec
         lab = _assignment(cur, self.pts)
         d = chain_distances(cur.pieces, self.pts)
@@ -782,9 +783,10 @@ class _Search:
         drawn as the tangent line it continues in (+1 parameter, the joint smooth), kept
         when the BIC falls. Within the noise an arc bends a short straight end into its
         own curve, so no piece misfits and nothing else splits it (measured: an ogee
-        cornice — line, arc, reverse arc, line — at σ = 0.02, 2,000 points; on 3 of 4
-        fresh clouds, 86372, 86379, 86381, the search ended one or both end lines short,
-        BIC 11–24 above the true chain's)."""
+        cornice — line, arc, reverse arc, line — at σ = 0.02, 2,000 points: on 86372,
+        86379 and 86381 the search ended with one or both end lines bent into their
+        arcs, BIC 11–24 above the true chain's; through auto.fit on 16 other clouds,
+        86420–86435, d% 89.85 → 92.05, 4 better by 8–9 points, none worse)."""
         spec = cur.spec
         if spec.closed or "line" not in self.kinds:
             return cur, False
