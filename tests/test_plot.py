@@ -115,6 +115,23 @@ def test_overlay_legend_units_and_no_blank_bands(tmp_path):
     assert "x (ft)" in _texts(fig)
 
 
+def test_overlay_of_a_section_in_utm_coordinates_reads_in_full():
+    """A section at eastings ≈ 5·10⁵, northings ≈ 4·10⁶ m: the ticks are the
+    coordinates a surveyor reads (512345.3), with no offset or exponent text to add
+    (matplotlib's default drew "+5.1234e5" and ticks 5.3)."""
+    off = np.array([512345.0, 4123456.0])
+    cloud = Points(_arc(noise=0.02) * 0.4 + off)
+    curve = _arc_curve()
+    curve = Curve(curve.knots, curve.control * 0.4 + off, curve.degree)
+    fig = overlay_figure(cloud, curve, units="m")
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    for axis, lo in ((ax.xaxis, off[0] - 1), (ax.yaxis, off[1] - 1)):
+        assert axis.get_major_formatter().get_offset() == ""
+        ticks = [t.get_text() for t in axis.get_ticklabels() if t.get_text()]
+        assert ticks and all(float(t.replace("−", "-")) > lo for t in ticks), ticks
+
+
 def test_flat_3d_cloud_is_drawn_in_its_plane_only():
     """A vertical section 5 m along x, as 3D points: one panel in its plane (u along y,
     v = z), not three squashed projections."""

@@ -135,6 +135,9 @@ def overlay_figure(input: Points, result, reference=None, metrics: Metrics | Non
         ax.set_aspect("equal", adjustable="datalim")  # the limits grow to fill the axes
         ax.set_ylabel(with_units("across the plane" if side else v.labels[1], units))
         ax.grid(True, lw=0.3, alpha=0.4)
+        # the coordinates in full: in UTM-like ones matplotlib's offset notation showed
+        # "+5.1234e5" and ticks "5.3" where a surveyor reads 512345.3
+        ax.ticklabel_format(useOffset=False, style="plain")
     axs[-1].set_xlabel(with_units(view.labels[0], units))
     if mappable is not None:
         target = "the fitted curve" if res.lines else "the nearest result point"
