@@ -69,3 +69,29 @@ def test_gravity_chain_reaches_floor_at_fewer_points_per_sigma(kind, dim) -> Non
         m = score(gravity_spline(pts), ref, pts)
         assert m["d_percent"] >= 80, (seed, m)
         assert m["coverage_percent"] >= 75, (seed, m)
+
+
+def test_sparse_windows_leave_an_evenly_sampled_section_alone() -> None:
+    """Evenly (randomly) sampled sections keep the plain window everywhere: the local
+    mean step stays within 2 × the median (so their results are the plain filter's)."""
+    from curveflow.nodes.methods.gravity.ordered import sparse_windows
+
+    for kind, n in (("open", 400), ("angular", 2000), ("closed", 800)):
+        pts, _ = synth_cloud(kind, dim=2, n=n, noise=0.01, ordered=True, seed=86495)
+        assert sparse_windows(pts.xyz, 12, pts.closed) is None
+
+
+@pytest.mark.parametrize("seed", [86543, 86545])
+def test_sparse_half_of_a_variable_density_section_keeps_its_shape(seed) -> None:
+    """On the sparse half of a variable-density section an index window spans several
+    times the arc it spans on the dense half: the means cut its bend and the free end
+    shrank (Gravity → fit.bspline coverage 18.2 and 10.1 % on these clouds). Bounded
+    there in arc length: 41.4 and 37.9 %."""
+    from curveflow.nodes.methods.gravity.ordered import sparse_windows
+
+    pts, ref = synth_cloud("variable_density", dim=2, n=2000, noise=0.02, ordered=True,
+                           seed=seed)
+    hs = sparse_windows(pts.xyz, 40, False)
+    assert hs is not None and hs.min() <= 30 and hs.max() == 40
+    m = score(gravity_spline(pts), ref, pts)
+    assert m["coverage_percent"] >= 35, m

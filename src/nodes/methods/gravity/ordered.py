@@ -19,10 +19,70 @@ __all__ = ["gravity_ordered"]
 AUTO_FACTOR = 4.0  # auto preset: h = AUTO_FACTOR · σ̂ / spacing, see gravity_ordered
 
 
+_SPARSE = 2.0  # a stretch sampled sparser than 2 × the median spacing is sparse
+
+
+def sparse_windows(x: np.ndarray, h: int, closed: bool) -> np.ndarray | None:
+    """(n,) int64 half-windows of the Gaussian means: h, except on sparse stretches,
+    where the arc a window spans is bounded by what h points span at 1.5 × the median
+    spacing: h_i = max(1, ⌊h · 1.5 ℓ̃ / ℓ_i⌋) where ℓ_i > 1.5 ℓ̃, ℓ_i the mean step over
+    the h steps either side of i and ℓ̃ the median step. None when no stretch is sparse
+    (every window h: the plain Gaussian filter).
+
+    An index window reaches as far along the curve as its points are spaced: on the
+    sparse half of a variable-density section h points span several times the arc
+    they span on the dense half, the means cut its bends, and an open end's 'nearest'
+    padding pulls the end in by a share of that reach (variable_density/2D σ = 0.02,
+    n = 2000: Gravity → fit.bspline d% / coverage 56.9 / 31.8 on 86540–86545). A window
+    bounded in arc length everywhere lost coverage at angular corners; bounded only
+    where the sampling is clearly sparse, evenly sampled sections keep h (the local mean
+    of h jittered steps stays within 1.5 × the median)."""
+    step = np.sqrt(np.add.reduce(np.diff(np.vstack([x, x[:1]]) if closed else x,
+                                         axis=0) ** 2, axis=1))
+    med = float(np.median(step))
+    if not med > 0 or len(step) < 2 * h + 1:
+        return None
+    if closed:
+        ext = np.concatenate([step[-h:], step, step[:h]])
+        local = np.convolve(ext, np.ones(2 * h) / (2 * h), mode="valid")[: len(x)]
+    else:  # the steps either side of point i: step[i − h … i + h − 1], cut at the ends
+        cs = np.concatenate([[0.0], np.cumsum(step)])
+        i = np.arange(len(x))
+        lo, hi = np.maximum(i - h, 0), np.minimum(i + h, len(step))
+        local = (cs[hi] - cs[lo]) / (hi - lo)
+    ratio = _SPARSE * med / np.maximum(local, 1e-300)
+    if (ratio >= 1.0).all():
+        return None
+    return np.maximum(1, np.floor(h * np.minimum(1.0, ratio))).astype(np.int64)
+
+
+def _varying_gaussian(v: np.ndarray, hs: np.ndarray, closed: bool) -> np.ndarray:
+    """Gaussian means of the rows of v ((n,) or (n, d)) with half-window h_i (σ_i =
+    h_i/2, truncated at ±h_i: ``gaussian_filter1d(sigma=h/2, truncate=2)``'s kernel, but
+    one per point), 'nearest' padding at open ends, wrapped round a loop."""
+    n, hmax = len(v), int(hs.max())
+    idx = np.arange(-hmax, n + hmax)
+    idx = idx % n if closed else np.clip(idx, 0, n - 1)
+    padded = v[idx]
+    num = np.zeros_like(v, dtype=np.float64)
+    den = np.zeros(n)
+    sig2 = 2.0 * (hs / 2.0) ** 2
+    for k in range(-hmax, hmax + 1):
+        wk = np.where(np.abs(k) <= hs, np.exp(-(k * k) / sig2), 0.0)
+        den += wk
+        num += (wk[:, None] if v.ndim == 2 else wk) * padded[hmax + k: hmax + k + n]
+    return num / (den[:, None] if v.ndim == 2 else den)
+
+
 def _window_mean(x: np.ndarray, w: np.ndarray | None, h: int, closed: bool,
-                 gaussian: bool) -> np.ndarray:
+                 gaussian: bool, hs: np.ndarray | None = None) -> np.ndarray:
     """Weighted window means along the sequence; open ends use symmetric, truncated
-    windows (uniform) so no point is pulled along the curve."""
+    windows (uniform) so no point is pulled along the curve. ``hs``: the Gaussian means'
+    per-point half-windows (:func:`sparse_windows`), None for h everywhere."""
+    if gaussian and hs is not None:
+        wx = x if w is None else x * w[:, None]
+        num = _varying_gaussian(wx, hs, closed)
+        return num if w is None else num / _varying_gaussian(w, hs, closed)[:, None]
     if gaussian:
         wx = x if w is None else x * w[:, None]
         mode = "wrap" if closed else "nearest"
@@ -33,12 +93,15 @@ def _window_mean(x: np.ndarray, w: np.ndarray | None, h: int, closed: bool,
     return moving_average(x, h, closed, ends="shrink", weights=w)
 
 
-def _reinsert_ends(y: np.ndarray, m: int) -> np.ndarray:
-    """Replace y[0] and y[-1] by line extrapolations of y[1..m] / y[-m-1..-2]."""
+def _reinsert_ends(y: np.ndarray, m: int | tuple[int, int]) -> np.ndarray:
+    """Replace y[0] and y[-1] by line extrapolations of y[1..m] / y[-m-1..-2] (``m``:
+    one count, or one per end)."""
     y = y.copy()
-    m = int(np.clip(m, 2, len(y) - 2))
-    j = np.arange(1, m + 1, dtype=np.float64)
-    for end, seg in ((0, y[1:m + 1]), (-1, y[-2:-m - 2:-1])):
+    m0, m1 = (m, m) if np.ndim(m) == 0 else m
+    for end, m in ((0, m0), (-1, m1)):
+        m = int(np.clip(m, 2, len(y) - 2))
+        j = np.arange(1, m + 1, dtype=np.float64)
+        seg = y[1:m + 1] if end == 0 else y[-2:-m - 2:-1]
         g, t = fit_line(seg)
         tau = (seg - g) @ t
         _, alpha = np.polyfit(j, tau, 1)
@@ -92,22 +155,28 @@ def gravity_ordered(
         raise InputError(f"half_window must be ≥ 1, or 0 for automatic (got {half_window})")
     h = min(h, max(1, (n - 1) // (2 if closed else 4)))
     open_ends = reinsert_ends and not closed
-    y = _passes(x, pw, h, closed, iterations, is_gaussian(weights), open_ends)
+    gaussian = is_gaussian(weights)
+    hs = sparse_windows(x, h, closed) if preset == "auto" and half_window == 0 \
+        and gaussian else None
+    ends = h if hs is None else (int(hs[0]), int(hs[-1]))
+    y = _passes(x, pw, h, closed, iterations, gaussian, open_ends, hs, ends)
     if preset != "auto":
         return y
-    r = _passes(x - y, pw, h, closed, iterations, is_gaussian(weights), False)
+    r = _passes(x - y, pw, h, closed, iterations, gaussian, False, hs, ends)
     t = tangents(y, closed)
     y = y + r - np.einsum("ij,ij->i", r, t)[:, None] * t
-    return _reinsert_ends(y, h) if open_ends else y
+    return _reinsert_ends(y, ends) if open_ends else y
 
 
 def _passes(x: np.ndarray, pw: np.ndarray | None, h: int, closed: bool, iterations: int,
-            gaussian: bool, reinsert: bool) -> np.ndarray:
-    """``iterations`` window means of half-width h over x (n, d); with ``reinsert`` the
-    two end points re-extrapolated after each."""
+            gaussian: bool, reinsert: bool, hs: np.ndarray | None = None,
+            ends: int | tuple[int, int] | None = None) -> np.ndarray:
+    """``iterations`` window means of half-width h (``hs``: per point, see
+    :func:`sparse_windows`) over x (n, d); with ``reinsert`` the two end points
+    re-extrapolated after each from ``ends`` points (default h)."""
     y = x
     for _ in range(iterations):
-        y = _window_mean(y, pw, h, closed, gaussian)
+        y = _window_mean(y, pw, h, closed, gaussian, hs)
         if reinsert:
-            y = _reinsert_ends(y, h)
+            y = _reinsert_ends(y, h if ends is None else ends)
     return y
