@@ -14,7 +14,7 @@ from curveflow.nodes.geometry import as_coords, fit_line, moving_average, tangen
 from curveflow.nodes.methods.gravity.common import Weights, is_gaussian, point_weights
 from curveflow.nodes.methods.normal_vector import auto_window
 
-__all__ = ["gravity_ordered"]
+__all__ = ["gravity_ordered", "sparse_windows"]
 
 AUTO_FACTOR = 4.0  # auto preset: h = AUTO_FACTOR · σ̂ / spacing, see gravity_ordered
 
