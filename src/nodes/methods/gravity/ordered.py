@@ -24,8 +24,8 @@ _SPARSE = 2.0  # a stretch sampled sparser than 2 × the median spacing is spars
 
 def sparse_windows(x: np.ndarray, h: int, closed: bool) -> np.ndarray | None:
     """(n,) int64 half-windows of the Gaussian means: h, except on sparse stretches,
-    where the arc a window spans is bounded by what h points span at 1.5 × the median
-    spacing: h_i = max(1, ⌊h · 1.5 ℓ̃ / ℓ_i⌋) where ℓ_i > 1.5 ℓ̃, ℓ_i the mean step over
+    where the arc a window spans is bounded by what h points span at _SPARSE (2) × the
+    median spacing: h_i = max(1, ⌊h · 2ℓ̃ / ℓ_i⌋) where ℓ_i > 2ℓ̃, ℓ_i the mean step over
     the h steps either side of i and ℓ̃ the median step. None when no stretch is sparse
     (every window h: the plain Gaussian filter).
 
@@ -36,7 +36,8 @@ def sparse_windows(x: np.ndarray, h: int, closed: bool) -> np.ndarray | None:
     n = 2000: Gravity → fit.bspline d% / coverage 56.9 / 31.8 on 86540–86545). A window
     bounded in arc length everywhere lost coverage at angular corners; bounded only
     where the sampling is clearly sparse, evenly sampled sections keep h (the local mean
-    of h jittered steps stays within 1.5 × the median)."""
+    of h jittered steps stays within 2 × the median; at 1.5 × some windows of evenly
+    sampled fresh clouds shrank and their results moved, see docs/methods.md)."""
     step = np.sqrt(np.add.reduce(np.diff(np.vstack([x, x[:1]]) if closed else x,
                                          axis=0) ** 2, axis=1))
     med = float(np.median(step))
@@ -79,17 +80,17 @@ def _window_mean(x: np.ndarray, w: np.ndarray | None, h: int, closed: bool,
     """Weighted window means along the sequence; open ends use symmetric, truncated
     windows (uniform) so no point is pulled along the curve. ``hs``: the Gaussian means'
     per-point half-windows (:func:`sparse_windows`), None for h everywhere."""
-    if gaussian and hs is not None:
-        wx = x if w is None else x * w[:, None]
-        num = _varying_gaussian(wx, hs, closed)
-        return num if w is None else num / _varying_gaussian(w, hs, closed)[:, None]
     if gaussian:
         wx = x if w is None else x * w[:, None]
         mode = "wrap" if closed else "nearest"
-        num = gaussian_filter1d(wx, sigma=h / 2, axis=0, mode=mode, truncate=2.0)
-        if w is None:
-            return num
-        return num / gaussian_filter1d(w, sigma=h / 2, mode=mode, truncate=2.0)[:, None]
+
+        def mean(v: np.ndarray) -> np.ndarray:
+            if hs is not None:
+                return _varying_gaussian(v, hs, closed)
+            return gaussian_filter1d(v, sigma=h / 2, axis=0, mode=mode, truncate=2.0)
+
+        num = mean(wx)
+        return num if w is None else num / mean(w)[:, None]
     return moving_average(x, h, closed, ends="shrink", weights=w)
 
 
@@ -141,7 +142,9 @@ def gravity_ordered(
     the passes' means of the residual x − y, its part normal to y only (so the points
     do not move along the curve): the twiced smoother S + S(I − S) cuts bends by
     O(κ³ (h·spacing)⁴) for √1.44 × the scatter of S, which is what lets the window
-    reach that far (the measurements are in ``docs/methods.md``, Gravity).
+    reach that far (the measurements are in ``docs/methods.md``, Gravity). On sparse
+    stretches the auto preset's window is bounded in arc length (:func:`sparse_windows`),
+    each end re-extrapolated from its own window.
     """
     x = as_coords(xyz, "gravity (ordered)", 5, spread=True)
     n = len(x)
