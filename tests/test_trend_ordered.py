@@ -83,8 +83,10 @@ def test_a_junction_is_left_as_traced():
                                                 (2, 1500, 76704), (3, 1500, 76716)])
 def test_an_ordered_variable_density_section_is_one_branch_to_its_ends(dim, n, seed):
     # σ = 0.003, density ratio 10: the tracer stops in the sparse stretch or short of
-    # the sparse tip (by 0.41, 0.13, 0.025, 0.045); the order gives the section as one
-    # curve through its stored points to its first and last ones
+    # the sparse tip (by 0.36, 0.097, 0.019, 0.010; 0.41, 0.13, 0.025, 0.045 before the
+    # refinement's end extension kept runs of points beyond a gap); the order gives the
+    # section as one curve through its stored points to its first and last ones
+    # (measured ≤ 0.0104 from them), never farther than the free trace's ends
     pts, _ = synth_cloud("variable_density", dim=dim, n=n, noise=0.003, density_ratio=10.0,
                          seed=seed)
     x = pts.xyz[order_points(pts.xyz)[0]]
@@ -96,7 +98,9 @@ def test_an_ordered_variable_density_section_is_one_branch_to_its_ends(dim, n, s
     free_ends = np.vstack([b[[0, -1]] for b in free.branches])
     short = np.linalg.norm(free_ends[:, None] - x[[0, -1]][None], axis=2).min(axis=0)
     assert gap.max() <= 0.025, gap  # measured ≤ 0.024
-    assert np.all(gap <= short + 1e-12) and (short - gap).max() >= 0.015, (gap, short)
+    assert np.all(gap <= short + 1e-12), (gap, short)
+    if n == 400:  # where the free trace stops in the sparse stretch
+        assert (short - gap).max() >= 0.015, (gap, short)
 
 
 def test_the_node_passes_the_order_of_an_open_section():

@@ -69,3 +69,48 @@ def test_an_end_line_through_a_point_far_off_leaves_the_end_in_place() -> None:
     res = trend_skeleton(pts.xyz)
     far, _ = cKDTree(pts.xyz).query(np.vstack(res.branches))
     assert far.max() <= res.radius, (far.max(), res.radius)
+
+
+def _end_band(gap: float, beyond: int, seed: int) -> tuple[np.ndarray, float]:
+    """Points along the x axis from −0.2 to −0.1, 220 a unit length (jittered), then a
+    gap and ``beyond`` more points at that spacing; and the x of the last point before
+    the gap."""
+    rng = np.random.default_rng(seed)
+    x = np.arange(-0.2, -0.1, 1 / 220)
+    x = np.concatenate([x, x[-1] + gap + np.arange(beyond) / 220])
+    x = x + rng.uniform(-0.2, 0.2, len(x)) / 220
+    return np.column_stack([x, rng.normal(0.0, 0.005, len(x))]), float(x[-beyond - 1])
+
+
+def _extended(gap: float, beyond: int, seed: int) -> tuple[float, float]:
+    """(the end's x after one extension from the last point before the gap, that x)."""
+    cloud, before = _end_band(gap, beyond, seed)
+    ref = _Refiner(cloud, 0.074, 0.25 * 0.074, 300, 3 * 0.074, 0.7)
+    return float(ref.extend(np.array([before, 0.0]), np.array([1.0, 0.0]), cloud, 0.1)[0]
+                 ), before
+
+
+def test_a_run_of_points_beyond_a_gap_is_the_section_going_on() -> None:
+    # A sparse, wide end: a gap of 7 spacings among the points near the end line and
+    # 15 points beyond it (variable_density/3D σ = 0.02, n = 2000, seed 86819: the end
+    # moved back by r a pass, 0.07 short). The end moves on past the gap (by r, the
+    # most a pass moves it).
+    for seed in range(4):
+        end, before = _extended(7 / 220, 15, seed)
+        assert end > before + 7 / 220, (seed, end, before)
+
+
+def test_a_few_strays_beyond_a_gap_are_cut_off() -> None:
+    for seed in range(4):
+        end, before = _extended(0.03, 2, seed)
+        assert abs(end - before) < 3 / 220, (seed, end, before)
+
+
+def test_variable_density_sparse_end_reaches_the_cloud_end() -> None:
+    pts, ref = synth_cloud("variable_density", dim=3, n=2000, noise=0.02, ordered=True,
+                           seed=86819)
+    res = trend_skeleton(pts.xyz, ordered=True)
+    ends = np.vstack([res.branches[0][0], res.branches[0][-1]])
+    true = np.vstack([ref.branches[0][0], ref.branches[0][-1]])
+    gap = np.linalg.norm(ends[:, None] - true[None], axis=2).min(axis=1)
+    assert gap.max() < 0.5 * res.radius, (gap, res.radius)

@@ -386,10 +386,22 @@ class _Refiner:
         """Free end on the line (c, u): the robust last point of the cloud along u.
 
         With t = (x − c)·u of the piece's points near the end within 0.5·r of the line,
-        runs separated by a gap > clip(6/λ, 0.25·r, 0.5·r) (λ: points per unit length on
-        t ∈ (−w, 0]) are cut off (isolated outliers); the end is the second largest t
-        plus 1/λ (the expected spacing of the last points of a uniform sampling), moved
-        by at most r per pass (later passes continue along the refitted end line)."""
+        the points beyond a gap g > clip(6/λ, 0.25·r, 0.5·r) (λ: points per unit length
+        on t ∈ (−w, 0]) are cut off where they are fewer than ``_FIT_MIN`` (isolated
+        outliers) or g > 0.5·r (a gap in the section, where the tracer stops too); the
+        end is the second largest t plus 1/λ (the expected spacing of the last points
+        of a uniform sampling), moved by at most r per pass (later passes continue along
+        the refitted end line).
+
+        A run of a fit's worth of points beyond a gap of at most 0.5·r is the section
+        going on: on a sparse, wide end the band within 0.5·r of the line holds a fifth
+        of the points in 3D, and among the ≈ λ·w/2 gaps tested one of > 6/λ comes by
+        chance (P ≈ e⁻⁶ each). Cut there, the end moved back by r a pass
+        (variable_density/3D σ = 0.02, n = 2000, fresh seed 86819: 15 points beyond a
+        gap of 0.029 = 0.39·r, the end 0.07 short and the order's tail through the
+        sparse stored points spiking off it, d% 65.1 → 83.4); on 252 fresh
+        variable-density ends (86820–86825) 12 cuts had 8–20 points beyond, on 356
+        branching ends 8 had 11–38."""
         rel = x - c
         t = rel @ u
         lat = rel - t[:, None] * u
@@ -399,7 +411,10 @@ class _Refiner:
             return c
         lam = max(int(np.sum(t <= 0)), 1) / w  # density behind the end, not the tail
         tol = min(max(0.25 * self.r, 6.0 / lam), 0.5 * self.r)
-        gaps = np.flatnonzero((np.diff(t) > tol) & (t[1:] > -0.5 * w))
+        beyond = len(t) - 1 - np.arange(len(t) - 1)  # points past each gap
+        step = np.diff(t)
+        gaps = np.flatnonzero((step > tol) & (t[1:] > -0.5 * w)
+                              & ((beyond < _FIT_MIN) | (step > 0.5 * self.r)))
         if len(gaps):
             t = t[: gaps[0] + 1]
         if len(t) < 2:
