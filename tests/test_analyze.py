@@ -370,3 +370,17 @@ def test_the_same_points_are_analysed_once_and_the_analysis_cannot_be_changed(mo
     out = auto.run(auto.params(), points=Points(pts.xyz, ordered=True))
     assert out["curves"] and out["report"].data["outlier_fraction"] > 0, "a dirty cloud"
     assert calls == [len(pts)], "auto.fit and its analyze.inliers step: one analysis"
+
+
+def test_a_clump_of_outliers_off_a_loop_is_no_branch():
+    # closed/2D σ = 0.01, 1500 points, 5 % outliers (fresh seed 86831): a few outliers
+    # 0.13 off the ellipse hung on the analysis skeleton by one 0.12 jump; counted,
+    # the jump made them a branch, the cloud "branching", and auto.fit drew the strays
+    # as a curve of their own (d% −368.6)
+    pts, _ = synth_cloud("closed", dim=2, n=1500, noise=0.01, outliers=0.05, ordered=True,
+                           seed=86831)
+    a = analyze_cloud(pts.xyz, stored_ordered=True)
+    assert a.data["n_junctions"] == 0 and a.data["distribution"] == "closed", a.data
+    auto = REGISTRY.get("auto.fit")
+    curves = auto.run(auto.params(), points=pts)["curves"]
+    assert len(curves) == 1 and curves[0].closed

@@ -93,8 +93,17 @@ def _mst(c: np.ndarray, link: float) -> list[list[int]]:
     return adj
 
 
-def _prune(adj: list[list[int]], c: np.ndarray, min_len: float) -> list[set[int]]:
-    """Remove leaf twigs shorter than ``min_len`` (walk leaf → first junction)."""
+def _prune(adj: list[list[int]], c: np.ndarray, min_len: float, gap: float = math.inf
+           ) -> list[set[int]]:
+    """Remove leaf twigs shorter than ``min_len`` (walk leaf → first junction), their
+    length counted over the edges of at most ``gap`` only.
+
+    The spanning forest links nodes up to far apart, so a clump of a few outliers off
+    the curve hangs on it by one long edge across empty space; counted, that edge made
+    a twig of strays long enough to stay, a junction and a "branching" cloud
+    (closed/2D σ = 0.01, 1,500 points, 5 % outliers, fresh seed 86831: four nodes of
+    outliers 0.03 long, on a 0.12 jump; auto.fit then traced the strays as a branch of
+    their own, d% −368.6 against 94.0 for the recommended chain)."""
     nbr = [set(a) for a in adj]
     for _ in range(4):
         changed = False
@@ -107,7 +116,9 @@ def _prune(adj: list[list[int]], c: np.ndarray, min_len: float) -> list[set[int]
                 if not nxt:
                     break
                 step = c[nxt[0]] - c[cur]
-                length += math.sqrt(step.dot(step))  # np.linalg.norm's arithmetic
+                edge = math.sqrt(step.dot(step))  # np.linalg.norm's arithmetic
+                if edge <= gap:
+                    length += edge
                 if length >= min_len:  # a long twig stays whatever it ends at (the
                     break  # length only grows): no need to walk a chain to its end
                 prev, cur = cur, nxt[0]
@@ -199,7 +210,8 @@ def cloud_skeleton(x: np.ndarray, tree: cKDTree, radius: float, k_fit: int) -> C
     ends = np.array([(i, j) for i, a in enumerate(adj) for j in a if j > i], np.int64
                     ).reshape(-1, 2)
     seg = np.linalg.norm(c[ends[:, 0]] - c[ends[:, 1]], axis=1)
-    nbr = _prune(adj, c, max(1.5 * r, 0.03 * float(np.sum(seg))))
+    gap = max(3.0 * h, 2.0 * r)  # the longest step along a curve (see _loops)
+    nbr = _prune(adj, c, max(1.5 * r, 0.03 * float(np.sum(seg))), gap)
     alive = np.array([len(a) > 0 for a in nbr])
     g = _tree_matrix(nbr, c)
     ncomp, lab = connected_components(g, directed=False)
@@ -209,7 +221,6 @@ def cloud_skeleton(x: np.ndarray, tree: cKDTree, radius: float, k_fit: int) -> C
     junctions = _junctions(c, members[deg[members] >= 3], r)
     leaves = members[deg[members] == 1]
     tree_len = float(g[members][:, members].sum() / 2.0)
-    gap = max(3.0 * h, 2.0 * r)
     loops = _loops(c, g, leaves, gap, tree_len)
     main, closed = _main_path(g, members, leaves, bool(loops))
     paths = [c[main]]
