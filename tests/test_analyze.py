@@ -10,6 +10,8 @@ import pytest
 from curveflow.graph import REGISTRY
 from curveflow.nodes.analyze.cloud import analyze_cloud
 from curveflow.nodes.analyze.compare import compare_methods, summarise
+from curveflow.nodes.evaluate.deviation import deviation
+from curveflow.nodes.evaluate.nodes import as_polylines
 from curveflow.nodes.preprocess.order import order_points
 from curveflow.nodes.synth.clouds import synth_cloud
 from curveflow.nodes.synth.suites import classification_suite, comparison_suite
@@ -384,3 +386,19 @@ def test_a_clump_of_outliers_off_a_loop_is_no_branch():
     auto = REGISTRY.get("auto.fit")
     curves = auto.run(auto.params(), points=pts)["curves"]
     assert len(curves) == 1 and curves[0].closed
+
+
+def test_a_stray_off_its_scattered_neighbours_line_is_no_lost_stretch():
+    # open/2D σ = 0.02, 1500 points, 5 % outliers (fresh seed 86880): a stray 0.46
+    # inside the arch whose eight nearest points, all outliers, happened to line up
+    # (elongation 2.8, width 2.3 σ̂) was taken for a stretch the skeleton lost, 7 σ̂ off
+    # their line; the ordered spline then ran through it (auto.fit d% −153.9)
+    pts, ref = synth_cloud("open", dim=2, n=1500, noise=0.02, outliers=0.05, ordered=True,
+                           seed=86880)
+    a = analyze_cloud(pts.xyz, stored_ordered=True)
+    assert not a.inliers[1208]
+    auto = REGISTRY.get("auto.fit")
+    out = auto.run(auto.params(), points=pts)
+    [curve] = out["curves"]
+    res, lines = as_polylines(curve)
+    assert deviation(res, ref.branches, pts.xyz, lines)["d_percent"] >= 70

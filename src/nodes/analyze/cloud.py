@@ -365,7 +365,12 @@ def _on_lost_stretch(q: np.ndarray, pool: np.ndarray, edges: np.ndarray,
     a band: elongated (√(λ₁/λ₂) ≥ ELONGATION, the curve-scale test) and no wider than
     the noise (√λ₂ ≤ 3σ̂, ``sigma``: the sparse end of a variable-width band is up to
     1.5× as wide as its median), whose mean is farther than ``far`` from the skeleton too and
-    whose principal line passes within ``far`` of the point.
+    whose principal line passes within min(``far``, 4.5σ̂) of the point (three standard
+    deviations of that widest band: the point lies in the band, not beside it — eight
+    scattered outliers can line up by chance, and the loose ``far`` let a stray 7σ̂ off
+    their line and 0.46 off the curve in: open/2D σ = 0.02, 1,500 points, 5 % outliers,
+    fresh seed 86880, where the ordered spline then ran through it to the far side of
+    the arch, d% −10835).
 
     The skeleton keeps only voxels with support within R, so where the cloud is sparser
     than R (the sparse end of a variable-density curve) it has no vertex, and the
@@ -383,7 +388,7 @@ def _on_lost_stretch(q: np.ndarray, pool: np.ndarray, edges: np.ndarray,
     t = v[:, :, 0]
     off = np.linalg.norm(line_coordinates(q, mu, t)[1], axis=1)
     band = (lam[:, 0] >= ELONGATION**2 * lam[:, 1]) & (lam[:, 1] <= (_BAND_SIGMAS * sigma) ** 2)
-    line = band & (off <= far)
+    line = band & (off <= np.minimum(far, 1.5 * _BAND_SIGMAS * sigma))
     line[line] = polyline_distance(mu[line], edges) > far[line]
     return line
 
