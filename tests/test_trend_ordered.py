@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
+from curveflow.nodes.analyze.cloud import analyze_cloud
 from curveflow.nodes.geometry import polyline_distance
 from curveflow.nodes.methods.trend import trend_skeleton
-from curveflow.nodes.methods.trend.ordered import ordered_branch
+from curveflow.nodes.methods.trend.ordered import ordered_branch, stored_positions
 from curveflow.nodes.methods.trend_nodes import trend_node
 from curveflow.nodes.preprocess.order import order_points
 from curveflow.nodes.synth.clouds import synth_cloud
@@ -167,3 +169,32 @@ def test_an_ordered_closed_section_is_one_loop_across_its_sparse_stretches():
     assert out["points"].closed
     reach = polyline_distance(ref.branches[0], [loop])
     assert reach.max() < 0.01, reach.max()  # measured 0.0071; 0.088 in 6 pieces before
+
+
+def test_a_stray_stored_out_of_turn_keeps_its_neighbours_position():
+    # a straight sequence stored in order, with one point at position 3 that lies
+    # beside position 60: the vertex next to it belongs at 60, the stray's 3 is out
+    # of turn; open and round a loop (where positions wrap)
+    x = np.column_stack([np.arange(100) * 0.01, np.zeros(100)])
+    x[3] = [0.601, 0.001]
+    tree = cKDTree(x)
+    v = np.array([[0.6015, 0.0]])
+    assert abs(int(stored_positions(tree, v)[0]) - 60) <= 1
+    assert abs(int(stored_positions(tree, v, closed=True)[0]) - 60) <= 1
+    assert int(stored_positions(tree, np.array([[0.2, 0.0]]))[0]) == 20
+    # near the seam of a loop the positions either side of it are in turn
+    assert int(stored_positions(tree, np.array([[0.0, 0.0]]), closed=True)[0]) == 0
+
+
+def test_an_ordered_scan_with_strays_in_the_band_is_traced_along_all_of_it():
+    # variable_density/2D σ = 0.01, 5,000 points, 8 % outliers (fresh seed 86901): the
+    # outliers the analysis keeps lie in the noise band, stored anywhere in the order;
+    # one was the nearest stored point to a piece's end, and the chain dropped a third
+    # of the section (the skeleton ran straight across it: auto.fit d% −924)
+    pts, ref = synth_cloud("variable_density", dim=2, n=5000, noise=0.01, outliers=0.08,
+                           ordered=True, seed=86901)
+    a = analyze_cloud(pts.xyz, stored_ordered=True)
+    res = trend_skeleton(pts.xyz[a.inliers], ordered=True)
+    assert len(res.branches) == 1
+    gap = cKDTree(res.branches[0]).query(ref.branches[0])[0]
+    assert gap.max() < 0.05, gap.max()

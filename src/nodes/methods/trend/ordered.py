@@ -20,7 +20,32 @@ from scipy.spatial import cKDTree
 
 from curveflow.nodes.geometry import arc_length, line_coordinates, pca, points_at
 
-__all__ = ["ordered_branch"]
+__all__ = ["ordered_branch", "stored_positions"]
+
+
+_POS_K = 5  # a vertex's stored position is checked against its _POS_K nearest stored points
+
+
+def stored_positions(tree: cKDTree, P: np.ndarray, closed: bool = False) -> np.ndarray:
+    """(m,) int64 position in the stored sequence (``tree``: its KD-tree, n points) of
+    each vertex of ``P`` (m, d): its nearest stored point's, unless that point was
+    stored out of turn — more than _POS_K positions from the median position of the
+    vertex's _POS_K nearest stored points (measured round the loop when ``closed``) —
+    then that median's. In an ordered scan with outliers a stray can land in the noise
+    band, stored far from the points around it: the nearest to a piece's end, it turned
+    or dropped the piece and cut the chain short (variable_density/2D σ = 0.01, 5,000
+    points, 8 % outliers, fresh seed 86901: one branch over a third of the section,
+    then straight across to the far end, d% −14.3 for the skeleton, −924 for auto.fit)."""
+    n = tree.n
+    k = min(_POS_K, n)
+    nn = tree.query(P, k=k)[1].reshape(len(P), k)
+    near = nn[:, 0]
+    rel = nn - near[:, None]
+    if closed:
+        rel = (rel + n // 2) % n - n // 2
+    mid = np.sort(rel, axis=1)[:, k // 2]
+    pos = np.where(np.abs(mid) > k, near + mid, near)
+    return pos % n if closed else pos
 
 
 def _chain(pieces: list[np.ndarray], seq: np.ndarray, reach: float) -> np.ndarray:
@@ -41,7 +66,7 @@ def _chain(pieces: list[np.ndarray], seq: np.ndarray, reach: float) -> np.ndarra
     tree = cKDTree(seq)
     spans = []
     for P in pieces:
-        pos = tree.query(P)[1]
+        pos = stored_positions(tree, P)
         if pos[0] > pos[-1]:
             P, pos = P[::-1], pos[::-1]
         spans.append((int(pos[0]), int(pos[-1]), P, pos))
@@ -116,7 +141,7 @@ def _reach_ends(P: np.ndarray, seq: np.ndarray, reach: float) -> np.ndarray:
         if nu == 0:
             continue
         u /= nu
-        pos = int(tree.query(e)[1])
+        pos = int(stored_positions(tree, e[None])[0])
         rest = seq[:pos][::-1] if side == 0 else seq[pos + 1:]
         if not len(rest):
             continue
@@ -141,7 +166,7 @@ def _seam(pieces: list[np.ndarray], tree: cKDTree, n: int) -> int | None:
     each two consecutive vertices); None when the pieces cover all of it."""
     covered = np.zeros(2 * n + 1, dtype=np.int64)  # a difference array over two laps
     for P in pieces:
-        pos = tree.query(P)[1]
+        pos = stored_positions(tree, P, closed=True)
         a, b = pos[:-1], pos[1:]
         ahead = (b - a) % n
         fwd = ahead <= n // 2
@@ -176,7 +201,7 @@ def _loop(pieces: list[np.ndarray], seq: np.ndarray, reach: float) -> np.ndarray
         return None
     seq = np.roll(seq, -cut, axis=0)
     chain = _chain(pieces, seq, reach)
-    a, b = ((tree.query(chain[[0, -1]])[1] - cut) % n).tolist()  # positions in seq
+    a, b = ((stored_positions(tree, chain[[0, -1]], closed=True) - cut) % n).tolist()
     join = chain[:0]
     if b >= a and float(np.linalg.norm(chain[0] - chain[-1])) > 2.0 * reach:
         join = _bridge(chain[-1], np.vstack([seq[b + 1:], seq[:a]]), chain[0], reach)
