@@ -380,7 +380,7 @@ def test_a_clump_of_outliers_off_a_loop_is_no_branch():
     # the jump made them a branch, the cloud "branching", and auto.fit drew the strays
     # as a curve of their own (d% −368.6)
     pts, _ = synth_cloud("closed", dim=2, n=1500, noise=0.01, outliers=0.05, ordered=True,
-                           seed=86831)
+                         seed=86831)
     a = analyze_cloud(pts.xyz, stored_ordered=True)
     assert a.data["n_junctions"] == 0 and a.data["distribution"] == "closed", a.data
     auto = REGISTRY.get("auto.fit")
