@@ -93,7 +93,7 @@ def _mst(c: np.ndarray, link: float) -> list[list[int]]:
     return adj
 
 
-def _prune(adj: list[list[int]], c: np.ndarray, min_len: float, gap: float
+def _prune(adj: list[list[int]], c: np.ndarray, min_len: float, gap: float = math.inf
            ) -> list[set[int]]:
     """Remove leaf twigs shorter than ``min_len`` (walk leaf → first junction), their
     length counted over the edges of at most ``gap`` only.
