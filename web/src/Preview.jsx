@@ -85,6 +85,7 @@ export default function Preview({ id, doc, catalogue, spec, state }) {
     }
     let live = true;
     const asked = `${id}|${stateKey}`;
+    const key = `${id}.${current}`;
     const main = api.valueUrl(id, current, item, MAX_POINTS);
     const src = GEOMETRY.has(spec.outputs[current].type) ? cloudUpstream(doc, catalogue, id) : null;
     const under = src ? api.valueUrl(src.node, src.port, item, MAX_POINTS) : null;
@@ -93,31 +94,33 @@ export default function Preview({ id, doc, catalogue, spec, state }) {
       if (!live || res.superseded) return;
       setBusy(false);
       if (res.pending) {
-        setShown({ pending: true });
+        setShown({ key, pending: true });
         viewer.current.show([], 2);
         return;
       }
       if (res.error) {
-        setShown({ error: res.error });
+        setShown({ key, error: res.error });
         viewer.current.show([], 2);
         return;
       }
       // the node was edited (or re-solved) meanwhile: this value belongs to parameters
       // no longer on screen, and the effect asks again for the new ones
       if (liveKey.current !== asked) return;
-      const key = `${id}.${current}`;
       viewer.current.show(res.layers, res.dim, { keepCamera: shownKey.current === key });
       shownKey.current = key;
-      setShown({ info: res.info, table: res.table, stamp: `${res.info.revision}|${stateKey}|${item}` });
+      setShown({ key, info: res.info, table: res.table, stamp: `${key}|${res.info.revision}|${stateKey}|${item}` });
     });
     return () => { live = false; };
   }, [id, current, item, stateKey]); // eslint-disable-line react-hooks/exhaustive-deps
 
-  const info = shown?.info;
+  // what is shown until the asked value arrives belongs to another node or port: keep it
+  // off the panel (the viewer keeps its picture under "loading…" rather than flash empty)
+  const own = shown?.key === `${id}.${current}` ? shown : null;
+  const info = own?.info;
   const count = info?.list ? info.items : null;
   const geometric = spec && current && GEOMETRY.has(spec.outputs[current].type);
   return (
-    <div className="preview" data-preview={id || ""} data-stamp={shown?.stamp ?? ""}>
+    <div className="preview" data-preview={id || ""} data-stamp={own?.stamp ?? ""}>
       <div className="preview-bar">
         <strong>{id || "Preview"}</strong>
         {outputs.length > 1 ? (
@@ -138,10 +141,10 @@ export default function Preview({ id, doc, catalogue, spec, state }) {
         <button type="button" className="fit" onClick={() => viewer.current.fit()} title="Zoom to fit">⤢</button>
       </div>
       <div className="preview-info">
-        {!id ? "Select a node to preview its output." : !ready || shown?.pending ? (state?.status === "failed" ? "The node failed: see its error above." : `No result for the current parameters yet${shown?.pending ? " (solving)" : state?.status ? ` (${state.status})` : ""}.`) : shown?.error ? <span className="field-error">{shown.error}</span> : info ? describe(info) : null}
+        {!id ? "Select a node to preview its output." : !ready || own?.pending ? (state?.status === "failed" ? "The node failed: see its error above." : `No result for the current parameters yet${own?.pending ? " (solving)" : state?.status ? ` (${state.status})` : ""}.`) : own?.error ? <span className="field-error">{own.error}</span> : info ? describe(info) : null}
       </div>
       <div className={`viewport${geometric && ready ? "" : " hidden"}`} ref={box} />
-      {ready && shown?.table ? <Table table={shown.table} /> : null}
+      {ready && own?.table ? <Table table={own.table} /> : null}
     </div>
   );
 }
