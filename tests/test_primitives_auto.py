@@ -94,3 +94,36 @@ def test_a_section_planar_to_the_analysis_but_not_to_its_own_noise_keeps_the_spl
     rep = SPEC.run(SPEC.params(), points=Points(pts.xyz[idx], ordered=True))["report"]
     assert rep["form"] == "spline" and "lines, arcs and ellipses are planar" in \
         rep["reasons"][-1]
+
+
+@pytest.mark.parametrize(("outliers", "seed"), [(0.08, 86900), (0.0, 87212)])
+def test_no_ellipse_curls_along_the_band_of_a_noisy_section(outliers, seed) -> None:
+    # smooth_joints/2D σ 0.03, 400 points (fresh seeds). 86900, 8 % outliers: the length
+    # the points sample came out 6.05 where the ogee is 1.05 long, and the pieces'
+    # coverage check and choose_form's chain length test, measured against it, let an
+    # elliptical arc sweep 286° round the outliers (auto.fit d% 41.0). 87212: with that
+    # length right, an ellipse of semi-axes 8σ̂ and 2.6σ̂ swept 266° round the end of
+    # its long axis, bending there with radius 0.9σ̂, out along the band and back (d%
+    # 37.5)
+    from curveflow.nodes.geometry import length
+    from curveflow.nodes.primitives.choose import curve_lines
+    from curveflow.nodes.synth.clouds import synth_cloud
+
+    pts, ref = synth_cloud("smooth_joints", dim=2, n=400, noise=0.03, outliers=outliers,
+                           ordered=True, seed=seed)
+    auto = REGISTRY.get("auto.fit")
+    out = auto.run(auto.params(), points=pts)
+    drawn = sum(length(line) for line in curve_lines(out["curves"]))
+    assert drawn <= 1.1 * length(ref.branches[0]), drawn
+    for p in out["report"].data.get("primitives", [{}])[0].get("pieces", []):
+        assert abs(p.get("sweep", 0.0)) < 180, p
+
+
+def test_an_ellipses_tightest_bend_is_its_least_radius_of_curvature() -> None:
+    from curveflow.nodes.primitives.pieces import EllipseArc
+
+    f = np.linspace(0.0, 1.0, 200_001)
+    for a, b, t0, sweep in [(0.215, 0.071, -40, -265.5), (0.5, 0.3, 10, 60),
+                            (0.3, 0.5, -100, -120), (1.0, 0.2, 95, 170), (0.4, 0.4, 0, 30)]:
+        e = EllipseArc(np.zeros(2), a, b, 0.3, np.radians(t0), np.radians(sweep))
+        assert e.tightest_radius == pytest.approx(1 / np.abs(e.curvature(f)).max(), rel=1e-6)

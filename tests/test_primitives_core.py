@@ -231,3 +231,20 @@ def test_a_piece_owns_read_only_copies_of_its_points() -> None:
     for a in (line.start, line.end, arc.centre, ell.centre):
         with pytest.raises(ValueError):
             a[0] = 1.0
+
+
+@pytest.mark.parametrize("n", [200, 400, 800, 1500])
+def test_sequence_length_is_the_sampled_curves_where_the_noise_is_wide(n) -> None:
+    # a half ellipse (semi-axes 1 and 0.6, length 2.5527) sampled at random in order,
+    # σ 0.3–3 % of its length: before b and L were found together the estimate ran up
+    # to +72 % long at 400 points and σ 3 % (+118 % at 200), from a first pass of raw
+    # chords; measured now −1.0 … +5.8 % on these seeds (the most at 200 points)
+    from curveflow.nodes.primitives.segment import sequence_length
+
+    true = 2.5526998863
+    rng = np.random.default_rng(87310 + n)
+    for rel in (0.003, 0.01, 0.03):
+        for _ in range(3):
+            t = np.sort(rng.uniform(0, np.pi, n))
+            x = np.c_[np.cos(t), 0.6 * np.sin(t)] + rng.normal(0, rel * true, (n, 2))
+            assert sequence_length(x, rel * true) == pytest.approx(true, rel=0.08), (n, rel)

@@ -41,7 +41,7 @@ loop, or a piece doubling back along the band — when each pass stays within th
 (free-form sections of 1,500 points with 5 % outliers drew both). A chain that
 follows the section once is as long as the curve its points sample — the length of
 the polyline through block means of the compared points in their order
-(:func:`~curveflow.nodes.primitives.segment.sequence_length`, within 1 %) — so the
+(:func:`~curveflow.nodes.primitives.segment.sequence_length`, within a few %) — so the
 primitives are used only when
 
     length_prim ≤ length_points + 2T

@@ -213,6 +213,19 @@ class EllipseArc:
         return np.sign(self.sweep or 1.0) * cross / np.linalg.norm(d1, axis=1) ** 3
 
     @property
+    def tightest_radius(self) -> float:
+        """The smallest radius of curvature over the swept part, ρ(t) = (a² sin²t +
+        b² cos²t)^(3/2) / (ab) (b²/a at an end of the a axis, a²/b of the b axis): the
+        bracket is monotone between multiples of π/2, so its least value is at an end
+        of the sweep or at a multiple of π/2 inside it."""
+        lo, hi = sorted((self.start_param, self.start_param + self.sweep))
+        quarter = np.pi / 2
+        t = np.concatenate([[lo, hi], np.arange(np.ceil(lo / quarter), np.floor(hi / quarter)
+                                                + 1) * quarter])
+        bracket = (self.a * np.sin(t)) ** 2 + (self.b * np.cos(t)) ** 2
+        return float(bracket.min() ** 1.5 / (self.a * self.b))
+
+    @property
     def length(self) -> float:
         t = self.start_param + np.linspace(0.0, self.sweep, 513)
         d = np.linalg.norm(self._local(t, 1), axis=1)

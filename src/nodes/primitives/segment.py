@@ -115,22 +115,50 @@ def segment_costs(x: np.ndarray, bounds: np.ndarray
 
 
 def _block_length(x: np.ndarray, b: int) -> float:
-    starts = np.arange(0, len(x), b)
-    means = np.add.reduceat(x, starts, axis=0) / np.diff(np.append(starts, len(x)))[:, None]
-    return length(means)
+    """Length of the polyline through the means of consecutive blocks of ``b`` points
+    of x (n, d) (the last block the rest), scaled from the span of the blocks' centres
+    to the whole sequence: the means lie (b − 1)/2 points in from either end, a share
+    ≈ b/n of the length short (a fifth of a 60-point piece in blocks of 12)."""
+    n = len(x)
+    starts = np.arange(0, n, b)
+    sizes = np.diff(np.append(starts, n))
+    means = np.add.reduceat(x, starts, axis=0) / sizes[:, None]
+    span = starts[-1] + (sizes[-1] - 1) / 2 - (b - 1) / 2  # in points, first to last centre
+    return length(means) * ((n - 1) / span if span > 0 else 1.0)
 
 
 def sequence_length(x: np.ndarray, sigma: float) -> float:
     """Length of the curve an ordered noisy sequence samples: the polyline through the
-    means of blocks of b consecutive points (raw chords zig-zag across the noise).
+    means of blocks of b consecutive points (raw chords zig-zag across the noise),
+    scaled from its blocks' centres to the whole sequence (:func:`_block_length`).
 
     A chord between block means of spacing Δ = bL/n is lengthened by their noise
-    σ/√b by a factor ≈ 1 + σ²n²/(b³L²); b = (10σn/L)^(2/3) keeps that below 1 %
-    (L from a first pass with n/200 blocks)."""
+    σ/√b by a factor ≈ 1 + σ²n²/(b³L²); b = (10σn/L)^(2/3) keeps that below 1 %.
+    L and b are found together: L from blocks of max(1, n/200) points, b from L, L
+    from b, … until b repeats (at most 8 rounds). One round was not enough where the
+    noise is wide against the spacing: the first L, from blocks of one point under
+    400 points, is mostly zig-zag, and the b it gives too small (a half ellipse of
+    length 2.55, 400 points at random, σ 3 % of it: +72 % from one round; an ogee
+    section 1.05 long, 400 points, σ 3 %, 8 % outliers: 6.05 — there an elliptical arc
+    curled 286° round the outliers, which the pieces' coverage check of
+    :mod:`~curveflow.nodes.primitives.select` and the chain length test of
+    :func:`~curveflow.nodes.primitives.choose.compare_forms` both measure against this
+    length, and auto.fit drew it: smooth_joints/2D seed 86900, d% 41.0, now 81.4).
+    Measured on half ellipses, 200–5000 points at random, σ 0.1–5 % of the length:
+    +1 to +3 % on average (the chords' remaining noise and the random spacing), the
+    worst +10 % (200 points, σ 0.1 %: blocks of one or two points).
+    """
     n = len(x)
-    first = _block_length(x, max(1, n // 200))
-    b = (10.0 * sigma * n / max(first, 1e-300)) ** (2.0 / 3.0)
-    return _block_length(x, int(np.clip(round(b), 1, max(1, n // 8))))
+    total = _block_length(x, max(1, n // 200))
+    tried: set[int] = set()
+    for _ in range(8):
+        b = int(np.clip(round((10.0 * sigma * n / max(total, 1e-300)) ** (2.0 / 3.0)),
+                        1, max(1, n // 8)))
+        if b in tried:
+            break
+        tried.add(b)
+        total = _block_length(x, b)
+    return total
 
 
 _MAX_SWEEP = np.radians(300.0)

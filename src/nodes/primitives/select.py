@@ -407,12 +407,16 @@ class _Search:
 
     def plausible(self, fit: ChainFit, pts: np.ndarray | None = None) -> bool:
         """A chain that folds back over the points (a piece sweeping a full turn, an
-        arc of radius below 3σ̂ or an ellipse thinner than 2σ̂, a piece longer than the
-        stretch of points it is nearest to, a chain that crosses itself) can lower the
-        RSS by covering the noise band twice or looping round a cluster; such chains
-        are not models of the curve (an arc that tight cannot be told from a corner; a
-        section does not cross itself — measured: an arc of radius 3σ̂ sweeping 345°
-        in a sparse, noisy stretch of a free-form cornice, within the other bounds).
+        arc of radius below 3σ̂, an ellipse thinner than 2σ̂ or bending tighter than 3σ̂
+        anywhere on its sweep, a piece longer than the stretch of points it is nearest
+        to, a chain that crosses itself) can lower the RSS by covering the noise band
+        twice or looping round a cluster; such chains are not models of the curve (a
+        bend that tight cannot be told from a corner; a section does not cross itself
+        — measured: an arc of radius 3σ̂ sweeping 345° in a sparse, noisy stretch of a
+        free-form cornice, within the other bounds; an ellipse of semi-axes 8 σ̂ and
+        2.6 σ̂ sweeping 266° round the end of its long axis, where it bends with radius
+        0.9 σ̂, out along the band of an ogee at σ 3 % of its length and back:
+        smooth_joints/2D, 400 points, seed 87212, d% 37.5 where the spline gives 76).
         ``pts``: the points the chain was fitted to (default the search points)."""
         pts = self.pts if pts is None else pts
         line = _chain_polyline(fit.pieces)
@@ -428,7 +432,8 @@ class _Search:
                 return False
             if isinstance(p, Arc) and p.radius < _MIN_RADIUS_SIGMAS * self.sigma:
                 return False
-            if isinstance(p, EllipseArc) and min(p.a, p.b) < 2 * self.sigma:
+            if isinstance(p, EllipseArc) and (min(p.a, p.b) < 2 * self.sigma or p.tightest_radius
+                                              < _MIN_RADIUS_SIGMAS * self.sigma):
                 return False
             own = pts[_cyclic(lab == k) if self.closed else lab == k]
             covered = sequence_length(own, self.sigma) if len(own) >= 2 else 0.0
