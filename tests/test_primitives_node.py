@@ -358,3 +358,20 @@ def test_gaps_with_outliers_do_not_split_a_primitive(seed) -> None:
     (curve,) = _run(Points(xy))["curves"]
     assert [p["kind"] for p in curve.pieces] == ["line", "arc", "line"]
     assert abs(curve.pieces[1]["radius"] - 2.0) < 0.01 * 2.0
+
+
+def test_a_stray_stored_first_does_not_carry_the_chain_past_the_data() -> None:
+    # open/2D σ 0.02, 1,500 points, 5 % outliers (fresh seed 86880): the first point in
+    # the stored order is a stray within the band 0.4 along the arch; the chain's fit
+    # pins its start to its first point, and the stray (left out by the robust
+    # segmentation, let back in as within 4σ̂ of the chain) put it where its normal met
+    # the first arc on the far side: the arc swept 60° past the data (d% −165)
+    from curveflow.nodes.synth.clouds import synth_cloud
+
+    pts, ref = synth_cloud("open", dim=2, n=1500, noise=0.02, outliers=0.05, ordered=True,
+                           seed=86880)
+    assert pts.attributes["outlier"][0], "the stray is stored first"
+    (curve,) = _run(pts)["curves"]
+    ends = curve.evaluate(np.array(curve.domain))
+    for end in ends:
+        assert np.min(np.linalg.norm(ref.ends - end, axis=1)) <= 3 * 0.02, ends

@@ -198,3 +198,19 @@ def test_an_ordered_scan_with_strays_in_the_band_is_traced_along_all_of_it():
     assert len(res.branches) == 1
     gap = cKDTree(res.branches[0]).query(ref.branches[0])[0]
     assert gap.max() < 0.05, gap.max()
+    # … and a piece traced through strays near the sparse tip, its vertices' stored
+    # positions all over the sequence (rank correlation 0.08), is left out of the
+    # chain: it was laid before the main piece and the skeleton zig-zagged there
+    # (auto.fit d% 68.8, the fixed Trend chain 90.9)
+    far = polyline_distance(res.branches[0], [ref.branches[0]])
+    assert far.max() < 0.045, far.max()  # 0.062 with it, 0.029 without
+
+
+def test_a_piece_whose_positions_do_not_follow_the_order_fails_the_check():
+    from curveflow.nodes.methods.trend.ordered import _follows_order
+
+    rng = np.random.default_rng(87400)
+    rising = np.sort(rng.integers(0, 5000, 40))
+    assert _follows_order(rising) and _follows_order(rising[::-1])
+    assert not _follows_order(rng.permutation(rising))
+    assert _follows_order(rng.permutation(rising[:7])), "too short to tell"

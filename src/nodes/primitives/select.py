@@ -1127,7 +1127,8 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
         about_rival = block_variance_ratio(r[r <= _TRIM * sigma] ** 2)
         if ratio > bound and about_rival[0] > about_rival[1]:
             raise NoiseVaries(ratio, bound, blocks)
-    keep = chain_distances(first.pieces, x) <= _TRIM * sigma
+    keep = _between_ends(chain_distances(first.pieces, x) <= _TRIM * sigma, first.pieces, x,
+                         robust.inliers, closed)
     pts = x[keep]
     full = None
     if len(pts) > search_points:
@@ -1167,7 +1168,8 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
         if rival is not None:
             _check_rival(against_rival(cur), len(search.log) - 1)
     start = cur if full is None else search.on_all(cur)
-    keep = chain_distances(start.pieces, x) <= _TRIM * sigma
+    keep = _between_ends(chain_distances(start.pieces, x) <= _TRIM * sigma, start.pieces, x,
+                         robust.inliers, closed)
     final = fit_chain(x[keep], start.spec, start.beta, sigma,
                       max_nfev=_FINAL_NFEV,
                       ftol=_search_ftol(int(keep.sum()), _FINAL_PRECISION))
@@ -1183,6 +1185,32 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
     out = PrimitiveFit(pieces, final.spec.corners, final, keep, sigma, search.log)
     object.__setattr__(out, "_trials", search.trials)
     object.__setattr__(out, "_first_test", first_test)
+    return out
+
+
+def _between_ends(keep: np.ndarray, pieces: Sequence[Piece], x: np.ndarray,
+                  inliers: np.ndarray, closed: bool) -> np.ndarray:
+    """``keep`` ((n,) bool, the points of ``x`` within 4σ̂ of an open chain of
+    ``pieces``) without the points stored before the first robust inlier (``inliers``)
+    whose foot lies farther along the chain than its foot, nor those stored after the
+    last one whose foot lies before its: the fit pins the chain's ends to its first and
+    last points, and a point stored out of turn there, within the band but far along
+    it, carries the end to wherever its normal meets the chain (open/2D σ 0.02, 1,500
+    points, 5 % outliers, seed 86880: a stray first in the stored order, 0.4 along the
+    arch, pinned the start on the far side of the first arc, which swept 60° past the
+    data; d% −165). Points there in turn — an end the robust segmentation trimmed —
+    stay. A position along the chain is the piece index plus the foot's fraction."""
+    if closed:
+        return keep
+    idx = np.flatnonzero(inliers)
+    head, tail = np.arange(idx[0] + 1), np.arange(idx[-1], len(x))
+    feet = np.stack([p.foot(x[np.concatenate([head, tail])]) for p in pieces])
+    near = np.argmin(feet[:, 1], axis=0)
+    along = near + feet[near, 0, np.arange(feet.shape[2])]
+    lead, trail = along[: len(head)], along[len(head):]
+    out = keep.copy()
+    out[head[:-1]] &= lead[:-1] <= lead[-1]
+    out[tail[1:]] &= trail[1:] >= trail[0]
     return out
 
 

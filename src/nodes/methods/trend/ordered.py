@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 from scipy.spatial import cKDTree
+from scipy.stats import rankdata
 
 from curveflow.nodes.geometry import arc_length, line_coordinates, pca, points_at
 
@@ -55,7 +56,9 @@ def _chain(pieces: list[np.ndarray], seq: np.ndarray, reach: float) -> np.ndarra
     turned to run with the order (its first vertex' position below its last's) and the
     pieces are laid end to end by their first positions. A piece whose span of
     positions lies inside another's (a short duplicate of a stretch) is dropped, and
-    where two pieces overlap the later one starts past the earlier one's last position.
+    where two pieces overlap the later one starts past the earlier one's last position;
+    so is one that does not follow the order (:func:`_follows_order`), unless no piece
+    does.
     Consecutive pieces more than 2·``reach`` apart are joined through the stored
     points between their positions (:func:`_bridge`): the tracer stops where the
     density falls, and a straight join cut a sparse stretch's bend short
@@ -70,6 +73,8 @@ def _chain(pieces: list[np.ndarray], seq: np.ndarray, reach: float) -> np.ndarra
         if pos[0] > pos[-1]:
             P, pos = P[::-1], pos[::-1]
         spans.append((int(pos[0]), int(pos[-1]), P, pos))
+    along = [sp for sp in spans if _follows_order(sp[3])]
+    spans = along or spans
     spans.sort(key=lambda sp: (sp[0], -sp[1]))
     out: list[np.ndarray] = []
     last = -1
@@ -83,6 +88,25 @@ def _chain(pieces: list[np.ndarray], seq: np.ndarray, reach: float) -> np.ndarra
         out.append(P)
         last = b
     return np.vstack([P for P in out if len(P)])
+
+
+_ORDER_VERTICES = 8  # a piece this long or longer is checked to follow the order
+_ORDER_RANK = 0.5  # … with a rank correlation of its vertices' positions at least this
+
+
+def _follows_order(pos: np.ndarray) -> bool:
+    """Do a piece's vertices, in turn, take stored positions ``pos`` (m,) that rise
+    along it — |Spearman ρ| of vertex index and position ≥ _ORDER_RANK (pieces shorter
+    than _ORDER_VERTICES pass)? A piece traced along the section does (on 247 pieces of
+    fresh ordered clouds, five kinds, 400–5,000 points, σ 0.003–0.03, 0–8 % outliers:
+    ρ ≥ 0.87); one traced through strays the cleaning kept, each stored anywhere in
+    the sequence, does not (variable_density/2D σ = 0.01, 5,000 points, 8 % outliers,
+    fresh seed 86901: 25 vertices near the sparse tip, ρ = 0.08, which the chain laid
+    before the main piece: the skeleton zig-zagged there, auto.fit d% 68.8)."""
+    if len(pos) < _ORDER_VERTICES or np.ptp(pos) == 0:
+        return True
+    rank = rankdata(pos)
+    return abs(float(np.corrcoef(np.arange(len(pos)), rank)[0, 1])) >= _ORDER_RANK
 
 
 def _bridge(p: np.ndarray, gap: np.ndarray, q: np.ndarray, reach: float) -> np.ndarray:
