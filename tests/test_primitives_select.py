@@ -136,7 +136,7 @@ def test_a_first_chain_that_folds_back_unmended_is_given_up(monkeypatch) -> None
     d_true = polyline_distance(s.xyz, [s.reference])
     first = len(select.robust_segmentation(s.xyz, sigma, ("line", "arc")).segments)
     assert first >= 3  # an inner piece to drop
-    monkeypatch.setattr(select._Search, "plausible", lambda self, fit: False)
+    monkeypatch.setattr(select._Search, "plausible", lambda self, fit, pts=None: False)
     with pytest.raises(FoldsBack, match="folds back"):
         fit_primitives(s.xyz, sigma, rival=d_true)
     assert fit_primitives(s.xyz, sigma).pieces  # no rival: no giving up
@@ -144,7 +144,7 @@ def test_a_first_chain_that_folds_back_unmended_is_given_up(monkeypatch) -> None
     # chain whose residual, a piece short, is far beyond the rival's (the truth): the
     # search gives up once its chain fails the form test, after its moves
     monkeypatch.setattr(select._Search, "plausible",
-                        lambda self, fit: len(fit.spec.kinds) != first)
+                        lambda self, fit, pts=None: len(fit.spec.kinds) != first)
     with pytest.raises(RivalFitsBetter, match="simplifying move") as err:
         fit_primitives(s.xyz, sigma, rival=d_true)
     assert err.value.moves >= 1 and err.value.ratio > err.value.bound

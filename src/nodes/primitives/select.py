@@ -416,9 +416,13 @@ class _Search:
         free-form cornice, within the other bounds; an ellipse of semi-axes 8 σ̂ and
         2.6 σ̂ sweeping 266° round the end of its long axis, where it bends with radius
         0.9 σ̂, out along the band of an ogee at σ 3 % of its length and back:
-        smooth_joints/2D, 400 points, seed 87212, d% 37.5 where the spline gives 76).
-        ``pts``: the points the chain was fitted to (default the search points)."""
+        smooth_joints/2D, 400 points, seed 87212, d% 37.5 where the spline gives 76),
+        nor is an open chain whose free end lies farther than 4σ̂ from its first or
+        last point (:func:`_stray_ends`). ``pts``: the points the chain was fitted to
+        (default the search points)."""
         pts = self.pts if pts is None else pts
+        if not self.closed and _stray_ends(fit, pts, self.sigma):
+            return False
         line = _chain_polyline(fit.pieces)
         if self.closed:  # the loop's two ends one vertex: round-off there is no crossing
             line[-1] = line[0]
@@ -904,10 +908,22 @@ class _Search:
         """Remove an inner piece shorter than 3 × the shortest piece the segmentation
         allows, or one that mostly bridges a gap in the points (:meth:`bridges_gap`);
         its neighbours then meet at a corner (the BIC decides). With ``force`` (an
-        implausible chain), the first plausible result is kept whatever its BIC."""
+        implausible chain), the first plausible result is kept whatever its BIC; an
+        open chain's end piece whose free end strays from its end point
+        (:func:`_stray_ends`) is tried first, the next piece drawn on to the end."""
         spec = cur.spec
         short = 3 * MIN_PIECE_SIGMAS * self.sigma
         k_n = len(spec.kinds)
+        if force and not spec.closed and k_n >= 2:
+            for k in _stray_ends(cur, self.pts, self.sigma):
+                kinds, pieces = (list(v) for v in (spec.kinds, cur.pieces))
+                corners = list(spec.corners[1:] if k == 0 else spec.corners[:-1])
+                del kinds[k], pieces[k]
+                new = self._try(cur, kinds, corners, pieces,
+                                f"end piece {k + 1} ({spec.kinds[k]}) dropped", force)
+                if new is not None:
+                    self.forced.append(_middle(cur.pieces[k]))
+                    return new, True
         # a closed chain of three or more: any piece (its neighbours meet across it)
         for k in range(k_n) if spec.closed and k_n >= 3 else range(1, k_n - 1):
             if cur.pieces[k].length > short and not force and not self.bridges_gap(cur, k):
@@ -1173,7 +1189,7 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
     final = fit_chain(x[keep], start.spec, start.beta, sigma,
                       max_nfev=_FINAL_NFEV,
                       ftol=_search_ftol(int(keep.sum()), _FINAL_PRECISION))
-    if not search.plausible(final) and search.plausible(start):
+    if not search.plausible(final, x[keep]) and search.plausible(start):
         # the refit to every point within 4σ̂ may fold back where the search's chain,
         # accepted only plausible, did not (measured: a 2D cornice at σ = 0.03, 400
         # points, whose small arc swept on to 365° round a sparse stretch, d% −39)
@@ -1212,6 +1228,23 @@ def _between_ends(keep: np.ndarray, pieces: Sequence[Piece], x: np.ndarray,
     out[head[:-1]] &= lead[:-1] <= lead[-1]
     out[tail[1:]] &= trail[1:] >= trail[0]
     return out
+
+
+def _stray_ends(fit: ChainFit, pts: np.ndarray, sigma: float) -> list[int]:
+    """The end pieces (0, the last) of an open chain fitted to the ordered points
+    ``pts`` (m, 2) whose free end lies farther than 4σ̂ from the first (last) point.
+
+    The fit pins an open chain's ends to its first and last points along the end
+    tangent only — (x₀ − start)·t₀ = 0, the point's offset across the curve is its
+    noise — so the start may sit anywhere on the normal through the first point: near
+    it (|x₀ − start| ≤ 4σ̂, as for any point kept), or on the far side of an end arc
+    that has swung round (open/2D σ 0.03, 400 points, 8 % outliers, seed 87220: the
+    first arc curled 212° under the arch, its start 27σ̂ from the first point, d% −201).
+    Measured on 251 open chains of fresh sections (seeds 87500–87502, 87510–87512):
+    99 % within 2.9σ̂, the worst 16.8σ̂ (that curl)."""
+    ends = ((0, fit.pieces[0].start, pts[0]), (len(fit.pieces) - 1, fit.pieces[-1].end,
+                                                pts[-1]))
+    return [k for k, end, x in ends if float(np.hypot(*(end - x))) > _TRIM * sigma]
 
 
 def _chain_polyline(pieces: Sequence[Piece], m: int = 240) -> np.ndarray:
