@@ -227,6 +227,35 @@ def test_corners_and_pieces():
     assert corner_pieces(square[:6], closed=False, min_vertices=7) is None
 
 
+def test_doubles_back_sees_a_fold_and_no_bend_or_corner_the_bounds_allow() -> None:
+    from curveflow.nodes.geometry import doubles_back
+
+    within, apart = 0.02, 2 * np.pi * 0.03  # 2σ̂ and a full turn of radius 3σ̂, σ̂ = 0.01
+    a = np.linspace(0.0, np.radians(263), 200)
+    # two arcs of 263° round nearly one centre, one inside the other: a spiral that
+    # covers a band twice (radii 0.5057 and 0.5159 as fit on an arch, seed 87502)
+    spiral = np.vstack([0.5057 * np.c_[np.cos(a), np.sin(a)],
+                        0.5159 * np.c_[np.cos(a[-1] + a[1:]), np.sin(a[-1] + a[1:])]])
+    assert doubles_back(spiral, within, apart)
+    # out and back along a line, 1σ̂ apart
+    t = np.linspace(0.0, 1.0, 50)
+    assert doubles_back(np.vstack([np.c_[t, 0 * t], np.c_[t[::-1], 0 * t + 0.01]]),
+                        within, apart)
+    # a hairpin of the tightest radius allowed (3σ̂): its legs are 6σ̂ apart
+    u = np.linspace(0.0, np.pi, 40)
+    hairpin = np.vstack([np.c_[t - 1, 0 * t - 0.03], 0.03 * np.c_[np.sin(u), -np.cos(u)][1:],
+                         np.c_[-t, 0 * t + 0.03][1:]])
+    assert not doubles_back(hairpin, within, apart)
+    # a corner of 20° between two straight legs (2·asin(within/apart) ≈ 12°), and of 8°
+    for deg, folded in ((20, False), (8, True)):
+        leg = np.c_[np.cos(np.radians(deg)), np.sin(np.radians(deg))] * t[::-1, None]
+        assert doubles_back(np.vstack([leg, np.c_[t, 0 * t][1:]]), within, apart) is folded
+    circle = np.c_[np.cos(2 * np.pi * t), np.sin(2 * np.pi * t)]
+    assert doubles_back(circle, within, apart)  # open: its ends meet
+    assert not doubles_back(circle, within, apart, closed=True)  # a loop: the seam
+    assert not doubles_back(circle[:3], within, 10.0)  # shorter than apart
+
+
 def test_crosses_itself_sees_a_loop_and_only_a_loop() -> None:
     from curveflow.nodes.geometry import crosses_itself
 

@@ -360,24 +360,30 @@ def test_gaps_with_outliers_do_not_split_a_primitive(seed) -> None:
     assert abs(curve.pieces[1]["radius"] - 2.0) < 0.01 * 2.0
 
 
-def test_an_end_arc_that_swung_round_is_no_model() -> None:
-    # open/2D σ 0.03, 400 points, 8 % outliers (fresh seed 87220), as auto.fit's form
-    # 'primitives' gives it (its cleaned points, 21 outliers still in): the fit pins an
-    # open chain's start to its first point along the end tangent only, and the first
-    # arc curled 212° under the arch to a start on the far side, 27σ̂ from the first
-    # point (d% −201); such a chain is implausible, and its end piece is dropped
+@pytest.mark.parametrize("noise, n, seed", [(0.03, 400, 87220), (0.01, 1500, 87502)])
+def test_form_primitives_draws_no_chain_the_bounds_rule_out(noise, n, seed) -> None:
+    # open/2D, 8 % outliers (fresh seeds), as auto.fit's form 'primitives' gives it
+    # (its cleaned points, a few dozen outliers still in):
+    # - 87220, σ 0.03, 400 points: the fit pins an open chain's start to its first point
+    #   along the end tangent only, and the first arc curled 212° under the arch to a
+    #   start on the far side, 27σ̂ from the first point (d% −201);
+    # - 87502, σ 0.01, 1,500 points: two arcs of 263° each spiralled round the arch's
+    #   band, one inside the other, covering its two halves (d% −666); the outliers
+    #   kept near the outer arc made its points' stretch read 3.4, twice the arch
     from curveflow.nodes.synth.clouds import synth_cloud
 
-    pts, ref = synth_cloud("open", dim=2, n=400, noise=0.03, outliers=0.08, ordered=True,
-                           seed=87220)
+    pts, ref = synth_cloud("open", dim=2, n=n, noise=noise, outliers=0.08, ordered=True,
+                           seed=seed)
     auto = REGISTRY.get("auto.fit")
     (curve,) = auto.run(auto.params(form="primitives"), points=pts)["curves"]
     assert curve.pieces, "drawn as primitives"
     ends = curve.evaluate(np.array(curve.domain))
     for end in ends:
-        assert np.min(np.linalg.norm(ref.ends - end, axis=1)) <= 3 * 0.03, ends
+        assert np.min(np.linalg.norm(ref.ends - end, axis=1)) <= 3 * noise, ends
     line = curve.evaluate(np.linspace(*curve.domain, 400))
-    assert polyline_distance(line, [ref.branches[0]]).max() <= 4 * 0.03
+    assert polyline_distance(line, [ref.branches[0]]).max() <= 4 * noise
+    assert curve.length() <= 1.05 * float(np.sum(np.linalg.norm(
+        np.diff(ref.branches[0], axis=0), axis=1)))
 
 
 def test_a_stray_stored_first_does_not_carry_the_chain_past_the_data() -> None:

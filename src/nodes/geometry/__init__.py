@@ -5,7 +5,7 @@ units); no node declarations, nothing from the engine but its ``InputError``.
 
 - :mod:`.checks` — coordinate checks on entry (:func:`as_coords`, :func:`check_coords`).
 - :mod:`.polyline` — arc length, points at arc lengths, resampling, duplicate removal,
-  self-crossing.
+  self-crossing, doubling back.
 - :mod:`.projection` — point-to-polyline foot points and distances.
 - :mod:`.smoothing` — moving averages along a sequence.
 - :mod:`.lines` — line fits, end lines, least-squares intersection of lines.
@@ -37,6 +37,7 @@ from curveflow.nodes.geometry.noise import (
 from curveflow.nodes.geometry.polyline import (
     arc_length,
     crosses_itself,
+    doubles_back,
     length,
     points_at,
     remove_consecutive_duplicates,
@@ -68,6 +69,7 @@ __all__ = [
     "corner_pieces",
     "crosses_itself",
     "curve_scale",
+    "doubles_back",
     "elongation",
     "end_line",
     "end_stretch",

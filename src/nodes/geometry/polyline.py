@@ -1,5 +1,5 @@
 """Polylines: arc length, points at given arc lengths, resampling, duplicate removal,
-self-crossing.
+self-crossing and doubling back.
 
 A polyline is an ``(m, d)`` float64 array of vertices, d ∈ {2, 3}, in cloud units. A
 *closed* polyline (a loop) does not repeat its first vertex unless a function says so:
@@ -9,11 +9,12 @@ A polyline is an ``(m, d)`` float64 array of vertices, d ∈ {2, 3}, in cloud un
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from curveflow.graph.errors import InputError
 from curveflow.nodes.geometry.checks import as_coords
 
-__all__ = ["arc_length", "crosses_itself", "length", "points_at",
+__all__ = ["arc_length", "crosses_itself", "doubles_back", "length", "points_at",
            "remove_consecutive_duplicates", "resample_polyline", "tangents"]
 
 
@@ -178,3 +179,34 @@ def crosses_itself(xy: np.ndarray) -> bool:
     proper = (s_a * s_b < 0) & (s_a.T * s_b.T < 0)
     i, j = np.triu_indices(len(a), k=2)
     return bool(proper[i, j].any())
+
+
+def doubles_back(xyz: np.ndarray, within: float, apart: float, closed: bool = False,
+                 max_samples: int = 20000) -> bool:
+    """Whether a polyline comes back within ``within`` of itself: two of its points
+    more than ``apart`` from each other along it (round it, ``closed``: the shorter
+    way, the last vertex equal to the first) lie closer than ``within``.
+
+    The line is sampled every ``within``/2 of arc length (linear between vertices; at
+    most ``max_samples`` samples, spaced wider beyond that) and the sample pairs closer
+    than ``within`` are found with a KD-tree, so a return closer than ≈ 0.97·within
+    is always seen. Points δ apart along a bend of radius r lie 2r·sin(δ/2r) apart, at
+    a corner of angle θ between straight legs δ·sin(θ/2): with ``apart`` = 2π·r_min a
+    line bending nowhere tighter than r_min ≥ within doubles back only by a full turn
+    or by two legs closer than ``within`` (a line traced out and back, a spiral), and
+    a corner only when sharper than 2·asin(within/apart).
+
+    xyz : (m, d) float64 vertices; within, apart : > 0, cloud units.
+    """
+    p = np.asarray(xyz, dtype=np.float64)
+    s = arc_length(p)
+    total = float(s[-1])
+    if len(p) < 2 or total <= apart:
+        return False
+    m = min(max_samples, int(np.ceil(2.0 * total / within)) + 1)
+    u = np.linspace(0.0, total, m)
+    pairs = cKDTree(points_at(p, u, s)).query_pairs(within, output_type="ndarray")
+    sep = np.abs(u[pairs[:, 0]] - u[pairs[:, 1]])
+    if closed:
+        sep = np.minimum(sep, total - sep)
+    return bool((sep > apart).any())

@@ -53,7 +53,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from curveflow.graph.errors import InputError
-from curveflow.nodes.geometry import as_coords, crosses_itself
+from curveflow.nodes.geometry import as_coords, crosses_itself, doubles_back
 from curveflow.nodes.primitives.chain import (
     SIZE,
     ChainFit,
@@ -409,24 +409,30 @@ class _Search:
         """A chain that folds back over the points (a piece sweeping a full turn, an
         arc of radius below 3σ̂, an ellipse thinner than 2σ̂ or bending tighter than 3σ̂
         anywhere on its sweep, a piece longer than the stretch of points it is nearest
-        to, a chain that crosses itself) can lower the RSS by covering the noise band
-        twice or looping round a cluster; such chains are not models of the curve (a
-        bend that tight cannot be told from a corner; a section does not cross itself
-        — measured: an arc of radius 3σ̂ sweeping 345° in a sparse, noisy stretch of a
-        free-form cornice, within the other bounds; an ellipse of semi-axes 8 σ̂ and
-        2.6 σ̂ sweeping 266° round the end of its long axis, where it bends with radius
-        0.9 σ̂, out along the band of an ogee at σ 3 % of its length and back:
-        smooth_joints/2D, 400 points, seed 87212, d% 37.5 where the spline gives 76),
-        nor is an open chain whose free end lies farther than 4σ̂ from its first or
-        last point (:func:`_stray_ends`). ``pts``: the points the chain was fitted to
-        (default the search points)."""
+        to, a chain that crosses itself or comes back within 2σ̂ of itself more than a
+        full turn of a 3σ̂ arc along it, :func:`~curveflow.nodes.geometry.doubles_back`)
+        can lower the RSS by covering the noise band twice or looping round a cluster;
+        such chains are not models of the curve (a bend that tight cannot be told from
+        a corner; a section does not cross itself — measured: an arc of radius 3σ̂
+        sweeping 345° in a sparse, noisy stretch of a free-form cornice, within the
+        other bounds; an ellipse of semi-axes 8 σ̂ and 2.6 σ̂ sweeping 266° round the end
+        of its long axis, where it bends with radius 0.9 σ̂, out along the band of an
+        ogee at σ 3 % of its length and back: smooth_joints/2D, 400 points, seed 87212,
+        d% 37.5 where the spline gives 76; two arcs of 263° spiralling round an arch's
+        band, one inside the other, each nearest to one half of it: open/2D σ 0.01,
+        1,500 points, 8 % outliers, seed 87502, d% −666, where outliers kept near the
+        outer arc made its points' stretch read 3.4, twice the arch's). Nor is an open
+        chain whose free end lies farther than 4σ̂ from its first or last point
+        (:func:`_stray_ends`). ``pts``: the points the chain was fitted to (default the
+        search points)."""
         pts = self.pts if pts is None else pts
         if not self.closed and _stray_ends(fit, pts, self.sigma):
             return False
         line = _chain_polyline(fit.pieces)
         if self.closed:  # the loop's two ends one vertex: round-off there is no crossing
             line[-1] = line[0]
-        if crosses_itself(line):
+        if crosses_itself(line) or doubles_back(line, 2 * self.sigma, 2 * np.pi *
+                                                _MIN_RADIUS_SIGMAS * self.sigma, self.closed):
             return False
         lab = _assignment(fit, pts)
         # a one-piece loop sweeps a full turn (to the closure's 1e-4 σ̂)
