@@ -360,19 +360,23 @@ def test_gaps_with_outliers_do_not_split_a_primitive(seed) -> None:
     assert abs(curve.pieces[1]["radius"] - 2.0) < 0.01 * 2.0
 
 
-@pytest.mark.parametrize("noise, n, seed", [(0.03, 400, 87220), (0.01, 1500, 87502)])
-def test_form_primitives_draws_no_chain_the_bounds_rule_out(noise, n, seed) -> None:
-    # open/2D, 8 % outliers (fresh seeds), as auto.fit's form 'primitives' gives it
-    # (its cleaned points, a few dozen outliers still in):
+@pytest.mark.parametrize("dim, noise, n, seed", [(2, 0.03, 400, 87220), (2, 0.01, 1500, 87502),
+                                               (3, 0.03, 400, 87550)])
+def test_form_primitives_draws_no_chain_the_bounds_rule_out(dim, noise, n, seed) -> None:
+    # open sections, 8 % outliers (fresh seeds), as auto.fit's form 'primitives' gives
+    # them (its cleaned points, a few dozen outliers still in):
     # - 87220, σ 0.03, 400 points: the fit pins an open chain's start to its first point
     #   along the end tangent only, and the first arc curled 212° under the arch to a
     #   start on the far side, 27σ̂ from the first point (d% −201);
     # - 87502, σ 0.01, 1,500 points: two arcs of 263° each spiralled round the arch's
     #   band, one inside the other, covering its two halves (d% −666); the outliers
-    #   kept near the outer arc made its points' stretch read 3.4, twice the arch
+    #   kept near the outer arc made its points' stretch read 3.4, twice the arch;
+    # - 87550, 3D, σ 0.03, 400 points: a stray stored last, 0.2 behind the end in the
+    #   section's plane, pinned the chain's end there, and its last arc ran 0.9 out
+    #   over no points (d% −299)
     from curveflow.nodes.synth.clouds import synth_cloud
 
-    pts, ref = synth_cloud("open", dim=2, n=n, noise=noise, outliers=0.08, ordered=True,
+    pts, ref = synth_cloud("open", dim=dim, n=n, noise=noise, outliers=0.08, ordered=True,
                            seed=seed)
     auto = REGISTRY.get("auto.fit")
     (curve,) = auto.run(auto.params(form="primitives"), points=pts)["curves"]

@@ -1149,8 +1149,8 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
         about_rival = block_variance_ratio(r[r <= _TRIM * sigma] ** 2)
         if ratio > bound and about_rival[0] > about_rival[1]:
             raise NoiseVaries(ratio, bound, blocks)
-    keep = _between_ends(chain_distances(first.pieces, x) <= _TRIM * sigma, first.pieces, x,
-                         robust.inliers, closed)
+    keep = _in_turn(chain_distances(first.pieces, x) <= _TRIM * sigma, first.pieces, x,
+                    sigma, closed)
     pts = x[keep]
     full = None
     if len(pts) > search_points:
@@ -1190,8 +1190,8 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
         if rival is not None:
             _check_rival(against_rival(cur), len(search.log) - 1)
     start = cur if full is None else search.on_all(cur)
-    keep = _between_ends(chain_distances(start.pieces, x) <= _TRIM * sigma, start.pieces, x,
-                         robust.inliers, closed)
+    keep = _in_turn(chain_distances(start.pieces, x) <= _TRIM * sigma, start.pieces, x,
+                    sigma, closed)
     final = fit_chain(x[keep], start.spec, start.beta, sigma,
                       max_nfev=_FINAL_NFEV,
                       ftol=_search_ftol(int(keep.sum()), _FINAL_PRECISION))
@@ -1210,29 +1210,40 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
     return out
 
 
-def _between_ends(keep: np.ndarray, pieces: Sequence[Piece], x: np.ndarray,
-                  inliers: np.ndarray, closed: bool) -> np.ndarray:
+def _in_turn(keep: np.ndarray, pieces: Sequence[Piece], x: np.ndarray, sigma: float,
+             closed: bool, k: int = MIN_POINTS) -> np.ndarray:
     """``keep`` ((n,) bool, the points of ``x`` within 4σ̂ of an open chain of
-    ``pieces``) without the points stored before the first robust inlier (``inliers``)
-    whose foot lies farther along the chain than its foot, nor those stored after the
-    last one whose foot lies before its: the fit pins the chain's ends to its first and
-    last points, and a point stored out of turn there, within the band but far along
-    it, carries the end to wherever its normal meets the chain (open/2D σ 0.02, 1,500
-    points, 5 % outliers, seed 86880: a stray first in the stored order, 0.4 along the
-    arch, pinned the start on the far side of the first arc, which swept 60° past the
-    data; d% −165). Points there in turn — an end the robust segmentation trimmed —
-    stay. A position along the chain is the piece index plus the foot's fraction."""
-    if closed:
+    ``pieces``) without the points that would pin the chain's ends out of turn.
+
+    The fit pins an open chain's start to its first point and its end to its last
+    (:func:`~curveflow.nodes.primitives.chain.fit_chain`). While the first point kept
+    lies farther along the chain than the median of the ``k`` kept after it by more
+    than 4σ̂ (arc length along the chain, at each point's foot on its nearest piece),
+    it is stored out of turn and left out; likewise the last one, behind the ``k``
+    before it. Measured: a stray stored first, within the band but 0.4 along the arch,
+    pinned the start where its normal met the first arc on the far side, which swept
+    60° past the data (open/2D σ 0.02, 1,500 points, 5 % outliers, seed 86880, d%
+    −165); a stray stored last, 0.2 behind the end, pulled a 3D arch section's end
+    back and the chain's last arc out 0.9 over no points (open/3D σ 0.03, 400 points,
+    8 %, seed 87550, d% −299). Points stored in turn — an end the robust segmentation
+    trimmed — stay."""
+    idx = np.flatnonzero(keep)
+    if closed or len(idx) < 2 * k + 2:
         return keep
-    idx = np.flatnonzero(inliers)
-    head, tail = np.arange(idx[0] + 1), np.arange(idx[-1], len(x))
-    feet = np.stack([p.foot(x[np.concatenate([head, tail])]) for p in pieces])
+    ends = np.concatenate([idx[: 3 * k], idx[-3 * k:]])
+    feet = np.stack([p.foot(x[ends]) for p in pieces])  # (pieces, 2, m)
     near = np.argmin(feet[:, 1], axis=0)
-    along = near + feet[near, 0, np.arange(feet.shape[2])]
-    lead, trail = along[: len(head)], along[len(head):]
+    sizes = np.array([p.length for p in pieces])
+    start = np.concatenate([[0.0], np.cumsum(sizes)[:-1]])
+    along = start[near] + feet[near, 0, np.arange(len(ends))] * sizes[near]
+    head, tail = list(along[: 3 * k]), list(along[3 * k:])
     out = keep.copy()
-    out[head[:-1]] &= lead[:-1] <= lead[-1]
-    out[tail[1:]] &= trail[1:] >= trail[0]
+    for seq, order, sign in ((head, idx[: 3 * k], 1.0), (tail[::-1], idx[-3 * k:][::-1], -1.0)):
+        j = 0
+        while j < 2 * k and sign * (seq[j] - float(np.median(seq[j + 1: j + 1 + k]))) \
+                > _TRIM * sigma:
+            out[order[j]] = False
+            j += 1
     return out
 
 
