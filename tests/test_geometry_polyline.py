@@ -271,3 +271,10 @@ def test_crosses_itself_sees_a_loop_and_only_a_loop() -> None:
     assert crosses_itself(path)
     assert not crosses_itself(np.array([[0, 0], [1, 0], [2, 0], [3, 0]]))  # collinear
     assert not crosses_itself(np.array([[0, 0], [1, 0], [1, 1]]))  # too short to cross
+    # points sampled on one straight line: their orientations are rounding noise of
+    # either sign, no crossing (the old all-pairs test read one in ≈ 200 lines)
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        a, b = rng.uniform(-1.0, 1.0, (2, 2))
+        s = np.linspace(0.0, 1.0, int(rng.integers(4, 300)))[:, None]
+        assert not crosses_itself(a + s * (b - a))
