@@ -360,10 +360,11 @@ def test_gaps_with_outliers_do_not_split_a_primitive(seed) -> None:
     assert abs(curve.pieces[1]["radius"] - 2.0) < 0.01 * 2.0
 
 
-@pytest.mark.parametrize("dim, noise, n, seed", [(2, 0.03, 400, 87220), (2, 0.01, 1500, 87502),
-                                               (3, 0.03, 400, 87550)])
-def test_form_primitives_draws_no_chain_the_bounds_rule_out(dim, noise, n, seed) -> None:
-    # open sections, 8 % outliers (fresh seeds), as auto.fit's form 'primitives' gives
+@pytest.mark.parametrize("kind, dim, noise, n, seed", [
+    ("open", 2, 0.03, 400, 87220), ("open", 2, 0.01, 1500, 87502),
+    ("open", 3, 0.03, 400, 87550), ("angular", 2, 0.01, 1500, 87582)])
+def test_form_primitives_draws_no_chain_the_bounds_rule_out(kind, dim, noise, n, seed) -> None:
+    # sections with 8 % outliers (fresh seeds), as auto.fit's form 'primitives' gives
     # them (its cleaned points, a few dozen outliers still in):
     # - 87220, σ 0.03, 400 points: the fit pins an open chain's start to its first point
     #   along the end tangent only, and the first arc curled 212° under the arch to a
@@ -373,10 +374,13 @@ def test_form_primitives_draws_no_chain_the_bounds_rule_out(dim, noise, n, seed)
     #   kept near the outer arc made its points' stretch read 3.4, twice the arch;
     # - 87550, 3D, σ 0.03, 400 points: a stray stored last, 0.2 behind the end in the
     #   section's plane, pinned the chain's end there, and its last arc ran 0.9 out
-    #   over no points (d% −299)
+    #   over no points (d% −299);
+    # - 87582, a zigzag, σ 0.01, 1,500 points: a spike 0.21 out into the outliers at an
+    #   apex (two lines 3.5° apart, out and back); dropping its first leg drew the
+    #   return leg on from the apex, 0.2 too far, and the refit crossed itself (d% −16)
     from curveflow.nodes.synth.clouds import synth_cloud
 
-    pts, ref = synth_cloud("open", dim=dim, n=n, noise=noise, outliers=0.08, ordered=True,
+    pts, ref = synth_cloud(kind, dim=dim, n=n, noise=noise, outliers=0.08, ordered=True,
                            seed=seed)
     auto = REGISTRY.get("auto.fit")
     (curve,) = auto.run(auto.params(form="primitives"), points=pts)["curves"]

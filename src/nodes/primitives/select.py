@@ -305,6 +305,18 @@ def _trimmed(piece: Piece, f0: float, f1: float) -> Piece:
     return replace(piece, **{field: angle + f0 * piece.sweep, "sweep": (f1 - f0) * piece.sweep})
 
 
+def _from_foot(piece: Piece, p: np.ndarray) -> Piece:
+    """``piece`` from the foot of the point p (2,) on it on, when that foot is
+    interior (else ``piece``): where a dropped piece's next neighbour takes over from
+    the one before it. Measured: a spike 0.21 out into the outliers at an apex of a
+    zigzag (two lines 3.5° apart, out and back); dropped, its return leg drawn on from
+    the apex overshot by as much, and the refit ran off 0.8 past the section and
+    crossed itself (angular/2D σ 0.01, 1,500 points, 8 % outliers, seed 87582, form
+    primitives, d% −16)."""
+    f = float(piece.foot(np.asarray(p, dtype=np.float64)[None])[0][0])
+    return _trimmed(piece, f, 1.0) if 0.0 < f < 1.0 else piece
+
+
 def _fillet(before: Piece, after: Piece, t: float) -> tuple[Piece, Arc, Piece] | None:
     """``before`` and ``after``, meeting at a corner, cut back by t (at most half of
     each) and joined by the arc tangent to both there (its tangent lengths t, its
@@ -914,9 +926,11 @@ class _Search:
         """Remove an inner piece shorter than 3 × the shortest piece the segmentation
         allows, or one that mostly bridges a gap in the points (:meth:`bridges_gap`);
         its neighbours then meet at a corner (the BIC decides). With ``force`` (an
-        implausible chain), the first plausible result is kept whatever its BIC; an
-        open chain's end piece whose free end strays from its end point
-        (:func:`_stray_ends`) is tried first, the next piece drawn on to the end."""
+        implausible chain), the first plausible result is kept whatever its BIC, the
+        piece after the one dropped starting at the foot of the end before it
+        (:func:`_from_foot`); an open chain's end piece whose free end strays from its
+        end point (:func:`_stray_ends`) is tried first, the next piece drawn on to the
+        end."""
         spec = cur.spec
         short = 3 * MIN_PIECE_SIGMAS * self.sigma
         k_n = len(spec.kinds)
@@ -942,6 +956,8 @@ class _Search:
                 kinds = [*spec.kinds[:k], *spec.kinds[k + 1:]]
                 corners = [*spec.corners[:k - 1], True, *spec.corners[k + 1:]]
                 pieces = [*cur.pieces[:k], *cur.pieces[k + 1:]]
+                if force:  # a spike's return leg: the chain goes on where it passes by
+                    pieces[k] = _from_foot(pieces[k], pieces[k - 1].end)
             new = self._try(cur, kinds, corners, pieces,
                             f"piece {k + 1} ({spec.kinds[k]}) dropped", force)
             if new is not None:
