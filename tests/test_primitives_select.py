@@ -137,6 +137,9 @@ def test_a_first_chain_that_folds_back_unmended_is_given_up(monkeypatch) -> None
     first = len(select.robust_segmentation(s.xyz, sigma, ("line", "arc")).segments)
     assert first >= 3  # an inner piece to drop
     monkeypatch.setattr(select._Search, "plausible", lambda self, fit, pts=None: False)
+    # the chains here are implausible by the patched rule alone: none folds (the part of
+    # plausibility no chain fit_primitives returns may fail)
+    monkeypatch.setattr(select._Search, "folds_back", lambda self, fit, pts: False)
     with pytest.raises(FoldsBack, match="folds back"):
         fit_primitives(s.xyz, sigma, rival=d_true)
     assert fit_primitives(s.xyz, sigma).pieces  # no rival: no giving up

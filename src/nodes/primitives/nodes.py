@@ -243,7 +243,7 @@ def fit_primitives_node(params: FitPrimitivesParams, points: Points | Skeleton,
         curves.append(curve.to_3d() if world else curve)
         branches.append(_branch_report(i, fit, sigma, closed))
     if not curves and params.max_pieces is None and not rival:  # no giving up asked for
-        raise InputError("fit.primitives: points: no branch has enough points to fit ("
+        raise InputError("fit.primitives: points: no branch could be drawn with primitives ("
                          + "; ".join(skipped) + ")")
     name = label or "curve"
     layers = [name] if len(curves) == 1 else [f"{name}::{i}" for i in range(len(curves))]

@@ -176,15 +176,21 @@ def noise_spread(xy: np.ndarray, stride: int | None = None) -> tuple[float, floa
 
 
 class FoldsBack(GaveUp):
-    """The first chain folds back over the points and no dropped piece mends it."""
+    """The first chain folds back over the points and no dropped piece mends it; or
+    (``searched``) the chain the search ends with folds back: it crosses itself, comes
+    back over itself or leaves its end points (:meth:`_Search.folds_back`)."""
 
-    def __init__(self, lengths: Sequence[float]):
-        super().__init__(f"the first chain of primitives folds back over the points (pieces "
-                         f"{', '.join(f'{v:.3g}' for v in lengths)} long: one sweeps a "
-                         "full turn, is tighter than the noise or runs beyond the stretch "
-                         "of points it is nearest to) and dropping a piece does not mend "
-                         "it: not a model of the section")
-        self.lengths = tuple(lengths)
+    def __init__(self, lengths: Sequence[float], searched: bool = False):
+        pieces = f"pieces {', '.join(f'{v:.3g}' for v in lengths)} long"
+        super().__init__(
+            f"the chain of primitives folds back over the points ({pieces}: it crosses "
+            "itself, comes back over itself or its end strays from the end points) and "
+            "no move of the search mends it: not a model of the section" if searched else
+            f"the first chain of primitives folds back over the points ({pieces}: one "
+            "sweeps a full turn, is tighter than the noise or runs beyond the stretch of "
+            "points it is nearest to) and dropping a piece does not mend it: not a model "
+            "of the section")
+        self.lengths, self.searched = tuple(lengths), searched
 
 
 class RivalFitsBetter(GaveUp):
@@ -438,13 +444,7 @@ class _Search:
         (:func:`_stray_ends`). ``pts``: the points the chain was fitted to (default the
         search points)."""
         pts = self.pts if pts is None else pts
-        if not self.closed and _stray_ends(fit, pts, self.sigma):
-            return False
-        line = _chain_polyline(fit.pieces)
-        if self.closed:  # the loop's two ends one vertex: round-off there is no crossing
-            line[-1] = line[0]
-        if crosses_itself(line) or doubles_back(line, 2 * self.sigma, 2 * np.pi *
-                                                _MIN_RADIUS_SIGMAS * self.sigma, self.closed):
+        if self.folds_back(fit, pts):
             return False
         lab = _assignment(fit, pts)
         # a one-piece loop sweeps a full turn (to the closure's 1e-4 σ̂)
@@ -462,6 +462,20 @@ class _Search:
             if p.length > _MAX_LENGTH_RATIO * covered + 4 * self.sigma:
                 return False
         return True
+
+    def folds_back(self, fit: ChainFit, pts: np.ndarray) -> bool:
+        """The chain, fitted to the ordered points ``pts``, is no drawing of a section
+        at all: an open chain's free end lies farther than 4σ̂ from its first or last
+        point (:func:`_stray_ends`), or the chain crosses itself, or comes back within
+        2σ̂ of itself more than a full turn of a 3σ̂ arc along it
+        (:func:`~curveflow.nodes.geometry.doubles_back`)."""
+        if not self.closed and _stray_ends(fit, pts, self.sigma):
+            return True
+        line = _chain_polyline(fit.pieces)
+        if self.closed:  # the loop's two ends one vertex: round-off there is no crossing
+            line[-1] = line[0]
+        return crosses_itself(line) or doubles_back(
+            line, 2 * self.sigma, 2 * np.pi * _MIN_RADIUS_SIGMAS * self.sigma, self.closed)
 
     def on_all(self, fit: ChainFit) -> ChainFit:
         """The chain refitted to all the points (warm start, at most _TRIAL_NFEV
@@ -1218,6 +1232,11 @@ def fit_primitives(xy: np.ndarray, sigma: float, kinds: Sequence[str] = KINDS,
         search.log.append("the refit to all the points within "
                           f"{_TRIM:g}σ̂ folded back: the search's chain is kept")
         final = start
+    if search.folds_back(final, x[keep]):
+        # the search moves only to plausible chains: from a first chain that folds and
+        # that no forced drop mends, it makes none (measured on 246 fresh sections with
+        # form 'primitives': 5 such, drawn with d% −4589 … 47, arcs sweeping 52,423°)
+        raise FoldsBack([p.length for p in final.pieces], searched=True)
     errs = piece_stderr(final)
     pieces = [_with_stderr(p, e) for p, e in zip(final.pieces, errs)]
     out = PrimitiveFit(pieces, final.spec.corners, final, keep, sigma, search.log)
