@@ -312,9 +312,9 @@ def _trimmed(piece: Piece, f0: float, f1: float) -> Piece:
 
 
 def _from_foot(piece: Piece, p: np.ndarray) -> Piece:
-    """``piece`` from the foot of the point p (2,) on it on, when that foot is
-    interior (else ``piece``): where a dropped piece's next neighbour takes over from
-    the one before it. Measured: a spike 0.21 out into the outliers at an apex of a
+    """``piece`` starting at the foot of the point p (2,) on it when that foot is
+    interior, else ``piece`` as it is: where a dropped piece's next neighbour takes over
+    from the one before it. Measured: a spike 0.21 out into the outliers at an apex of a
     zigzag (two lines 3.5° apart, out and back); dropped, its return leg drawn on from
     the apex overshot by as much, and the refit ran off 0.8 past the section and
     crossed itself (angular/2D σ 0.01, 1,500 points, 8 % outliers, seed 87582, form
@@ -1253,8 +1253,9 @@ def _in_turn(keep: np.ndarray, pieces: Sequence[Piece], x: np.ndarray, sigma: fl
     The fit pins an open chain's start to its first point and its end to its last
     (:func:`~curveflow.nodes.primitives.chain.fit_chain`). While the first point kept
     lies farther along the chain than the median of the ``k`` kept after it by more
-    than 4σ̂ (arc length along the chain, at each point's foot on its nearest piece),
-    it is stored out of turn and left out; likewise the last one, behind the ``k``
+    than 4σ̂ (length along the chain to each point's foot on its nearest piece: the
+    foot's fraction of that piece's length, of its eccentric anomaly on an elliptical
+    arc), it is stored out of turn and left out; likewise the last one, behind the ``k``
     before it. Measured: a stray stored first, within the band but 0.4 along the arch,
     pinned the start where its normal met the first arc on the far side, which swept
     60° past the data (open/2D σ 0.02, 1,500 points, 5 % outliers, seed 86880, d%
