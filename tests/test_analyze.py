@@ -291,6 +291,49 @@ def test_ordered_synthetic_curves_of_every_kind_are_organised():
                                     d["order_crossings"])
 
 
+@pytest.mark.parametrize("kind", ["open", "closed", "smooth_joints", "angular",
+                                  "variable_density"])
+@pytest.mark.parametrize("dim, sigma, n", [(2, 0.01, 1500), (3, 0.03, 400)])
+def test_an_ordered_section_with_strays_in_its_order_is_organised(kind, dim, sigma, n):
+    # 2 % of the stored points replaced by uniform outliers, in place: the ones the
+    # outlier test keeps (near the band, their feet anywhere along it) are excursions
+    # of one point out of the order, not passes (fresh seeds 88200-88202: 46 of 90 such
+    # sections read as unorganised, median 3 crossings)
+    pts, _ = synth_cloud(kind, dim=dim, n=n, noise=sigma, outliers=0.02, ordered=True,
+                         seed=88233)
+    d = analyze_cloud(pts.xyz).data
+    assert d["organised"], (d["consecutive_ratio"], d["order_crossings"])
+    assert not analyze_cloud(pts.xyz[np.random.default_rng(0).permutation(n)]).data.get(
+        "organised")
+
+
+def test_points_out_of_an_organised_order_are_outliers_of_the_sequence():
+    # five stored points swapped for points of the band far along the curve: the
+    # distance test keeps them (they lie in the band), the order does not
+    xy = _noisy_arc(5, n=800, sigma=0.005)
+    xy = xy[np.argsort(np.arctan2(xy[:, 1], xy[:, 0]) % (2 * np.pi))]
+    strays = np.array([100, 250, 251, 500, 700])
+    xy[strays] = xy[[600, 20, 700, 60, 150]] + [[0.002, 0.0]]
+    a = analyze_cloud(xy, stored_ordered=True)
+    assert a.data["organised"] and not a.inliers[strays].any()
+    assert np.delete(a.inliers, strays).all()
+
+
+def test_probe_crossings_count_runs_not_single_strays():
+    from curveflow.nodes.analyze.profile import _probe_crossings
+
+    s = np.linspace(0.0, 1.0, 200)
+    probes = np.array([0.25, 0.5, 0.75])
+    strays = s.copy()
+    strays[[20, 100, 101, 180]] = [0.95, 0.02, 0.98, 0.05]  # one, two, one point out
+    assert _probe_crossings(strays, probes, 0.01, None).tolist() == [1, 1, 1]
+    back = s.copy()
+    back[120:123] = 0.02  # a run of three back to the start: a pass there and back
+    assert _probe_crossings(back, probes, 0.01, None).tolist() == [3, 3, 1]
+    sweeps = np.concatenate([s, s[::-1], s])  # three scan lines
+    assert _probe_crossings(sweeps, probes, 0.01, None).tolist() == [3, 3, 3]
+
+
 def _noisy_arc(seed: int, radius: float = 0.5, span: float = 1.5 * np.pi, n: int = 500,
                sigma: float = 0.01) -> np.ndarray:
     rng = np.random.default_rng(seed)

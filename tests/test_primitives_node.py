@@ -395,21 +395,25 @@ def test_form_primitives_draws_no_chain_the_bounds_rule_out(kind, dim, noise, n,
 
 
 def test_a_chain_that_folds_with_no_mend_is_refused_not_drawn() -> None:
-    # open/3D σ 0.01, 1,500 points, 8 % outliers (fresh seed 87612): the first chain of
-    # the cleaned points already spiralled round the band (arcs sweeping 52,423° and
-    # more), no forced drop mended it and the search, which moves only to plausible
-    # chains, made no move: form 'primitives' drew it (d% −571). Now a clear refusal,
-    # and form 'auto' draws the free-form curve
+    # the search moves only to plausible chains: from a first chain that folds and that
+    # no forced drop mends it made no move, and form 'primitives' drew the fold (open/3D
+    # σ 0.01, 1,500 points, 8 % outliers, fresh seed 87612: arcs sweeping 52,423°, d%
+    # −571; the strays that made it are now outliers of the stored order, and its chain
+    # no longer folds). Here (angular/2D σ 0.01, 1,500 points, 2 %, fresh seed 88206)
+    # the chain the search ends with folds back: a clear refusal, and form 'auto' draws
+    # the free-form curve
     from curveflow.nodes.synth.clouds import synth_cloud
 
-    pts, ref = synth_cloud("open", dim=3, n=1500, noise=0.01, outliers=0.08, ordered=True,
-                           seed=87612)
+    pts, ref = synth_cloud("angular", dim=2, n=1500, noise=0.01, outliers=0.02, ordered=True,
+                           seed=88206)
     auto = REGISTRY.get("auto.fit")
-    with pytest.raises(InputError, match=r"fit\.primitives: points: .*folds back"):
+    with pytest.raises(InputError, match=r"fit\.primitives: points: .*folds back.*no move "
+                                         r"of the search mends it"):
         auto.run(auto.params(form="primitives"), points=pts)
-    (curve,) = auto.run(auto.params(), points=pts)["curves"]
-    line = curve.evaluate(np.linspace(*curve.domain, 400))
-    assert polyline_distance(line, [ref.branches[0]]).max() <= 4 * 0.01
+    curves = auto.run(auto.params(), points=pts)["curves"]
+    for curve in curves:
+        line = curve.evaluate(np.linspace(*curve.domain, 400))
+        assert polyline_distance(line, [ref.branches[0]]).max() <= 4 * 0.01
 
 
 def test_a_stray_stored_first_does_not_carry_the_chain_past_the_data() -> None:

@@ -88,7 +88,8 @@ Pipeline (choices the paper leaves open, all made here):
    between consecutive stored inliers, over the local spacing max(resolution, σ̂, L/n),
    is ≤ 5 *and* the order runs along the main path in one pass: projected onto it, the
    sequence passes each of 9 probes (10 %–90 % of the path) once, with a dead band of
-   ± 2 max(σ̂, resolution) (:func:`~curveflow.nodes.analyze.profile.organisation`). A
+   ± 2 max(σ̂, resolution) (:func:`~curveflow.nodes.analyze.profile.organisation`), a
+   pass being a run of ≥ 3 points (a kept stray out of the order and back is none). A
    scan section in scan-line order has small steps but sweeps the curve once per scan
    line, or zig-zags: the step test alone called it organised.
 
@@ -658,6 +659,15 @@ def _analyze(x: np.ndarray, stored_ordered: bool | None, seed: int,
     seq = x[inliers]
     feet = order_feet(seq, sk.paths[0], sk.closed)
     org = organisation(seq, sk.paths[0], sk.closed, f["resolution"], sigma, sk.length, feet)
+    if org.organised and org.strays.any():
+        # the stored points out of the order (near the band, their feet far along it
+        # from their neighbours') are outliers of the sequence: an ordered method would
+        # step out to them and back, the density along the order count their detours
+        inliers[np.flatnonzero(inliers)[: len(org.strays)][org.strays]] = False
+        feet = feet[~org.strays] if len(feet) == len(seq) else None
+        org = organisation(x[inliers], sk.paths[0], sk.closed, f["resolution"], sigma,
+                           sk.length, feet)
+        feet = order_feet(x[inliers], sk.paths[0], sk.closed) if feet is None else feet
     if org.organised:
         # the order says where the curve runs: rescue, from the kept points outward,
         # the flagged points that continue their sequence neighbours

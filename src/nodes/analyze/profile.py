@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 
 from curveflow.nodes.fit.bspline.knots import initial_parameters
 from curveflow.nodes.geometry import (
@@ -30,6 +31,8 @@ ORDERED_STEP = 5.0  # organised: median consecutive step ≤ 5 × the local spac
 ORDERED_CROSSINGS = 1  # … and each probe of the main path crossed once (one pass)
 _PROBES = 9  # at 10 %, 20 %, … 90 % of the main path
 _BAND = 2.0  # probe dead band: ± 2 × max(σ̂, resolution)
+_PASS_RUN = 5  # a pass of the order: a run of ≥ 3 points (a 5-point running median)
+_STRAY = 2.0  # a stored point out of its run by more than 2 dead bands is out of the order
 _MAX_ORDER_POINTS = 200_000
 _ORDER_SPAN = (1.0, 99.0)  # percentiles of the positions along an open order
 
@@ -59,15 +62,21 @@ class Organisation:
         spacing max(resolution, σ̂, L/n).
     crossings : median over probes at 10 %, 20 %, … 90 % of the main path of how often
         the stored sequence, projected onto the path, passes the probe (with a dead band
-        of ± 2 max(σ̂, resolution), so noise does not count): 1 for one pass along the
-        curve, 2k − 1 for k scan lines each sweeping the whole section, many for a
-        zig-zag.
+        of ± 2 max(σ̂, resolution), so noise does not count, and a pass a run of ≥ 3
+        points, so a stray does not either: :func:`_probe_crossings`): 1 for one pass
+        along the curve, 2k − 1 for k scan lines each sweeping the whole section, many
+        for a zig-zag.
     organised : consecutive_ratio ≤ 5 and crossings ≤ 1.
+    strays : (min(n, 200 000),) bool over the stored points looked at: in an organised
+        order, those out of it — their foot farther along the path than _STRAY = 2 dead
+        bands (4 max(σ̂, resolution)) from their run's (:func:`_order_runs`); all False
+        when the order is not organised.
     """
 
     organised: bool
     consecutive_ratio: float
     crossings: float
+    strays: np.ndarray
 
     def to_json(self) -> dict[str, Any]:
         return {"organised": self.organised, "consecutive_ratio": self.consecutive_ratio,
@@ -292,11 +301,43 @@ def _probe_crossings(s: np.ndarray, probes: np.ndarray, band: float, period: flo
     """(p,) times the sequence of arc lengths ``s`` passes each probe, counted with a
     dead band ± ``band`` (a pass goes from below p − band to above p + band or back).
     With a ``period`` (a loop), ``s`` is unwrapped first and every level p + k·period
-    counts: k laps pass each probe k times."""
-    if period is not None:
-        ds = np.diff(s)
-        ds = (ds + period / 2) % period - period / 2
-        s = s[0] + np.concatenate([[0.0], np.cumsum(ds)])
+    counts: k laps pass each probe k times. A pass is a run of ≥ 3 points
+    (:func:`_order_runs`): a stray out of the order and back is none."""
+    return _crossings(_order_runs(_unwrapped(s, period))[1], probes, band, period)
+
+
+def _unwrapped(s: np.ndarray, period: float | None) -> np.ndarray:
+    """Arc lengths ``s`` along a loop of length ``period`` unwrapped (each step the
+    shorter way round), so laps add up; ``s`` itself on an open path (None)."""
+    if period is None:
+        return s
+    ds = np.diff(s)
+    ds = (ds + period / 2) % period - period / 2
+    return s[0] + np.concatenate([[0.0], np.cumsum(ds)])
+
+
+def _order_runs(s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The runs of a sequence of (unwrapped) arc lengths ``s`` (n,): (n,) each point's
+    distance |s − run| from its run, and (n,) the run, the running median of ``s`` over
+    _PASS_RUN = 5 consecutive points (the ends repeated), which leaves every run of 3
+    or more points and takes out excursions of 1 or 2.
+
+    A stray the outlier test kept (near the band, its foot anywhere along the path) is
+    such an excursion: out to its foot and back counted two passes of every probe
+    between, and a few of them made a section in curve order read as unorganised
+    (fresh ordered sections, five kinds × 2D/3D × σ 0.3/1/3 % of the length, seeds
+    88200–88202, with 2 % uniform outliers: 46 of 90, now none; with 8 %: 75 of 90,
+    now 8). A scan line sweeps the section in a run of many points and still counts."""
+    if len(s) < _PASS_RUN:
+        return np.zeros(len(s)), s
+    h = _PASS_RUN // 2
+    run = sorted_median(sliding_window_view(np.pad(s, h, mode="edge"), _PASS_RUN))
+    return np.abs(s - run), run
+
+
+def _crossings(s: np.ndarray, probes: np.ndarray, band: float, period: float | None
+               ) -> np.ndarray:
+    """:func:`_probe_crossings` of the runs ``s`` (unwrapped)."""
     out = np.zeros(len(probes))
     for i, p in enumerate(probes):
         q = s - p
@@ -352,7 +393,9 @@ def organisation(x: np.ndarray, main: np.ndarray, closed: bool, resolution: floa
     gap = 0.0 if closed else float(np.linalg.norm(main[-1] - main[0]))
     period = total + gap if closed or gap <= 0.25 * total else None
     probes = np.linspace(0.1, 0.9, _PROBES) * total
-    cross = float(np.median(_probe_crossings(s, probes, _BAND * max(sigma, resolution),
-                                             period)))
+    band = _BAND * max(sigma, resolution)
+    off, run = _order_runs(_unwrapped(s, period))
+    cross = float(np.median(_crossings(run, probes, band, period)))
     ordered = consec <= ORDERED_STEP * local and cross <= ORDERED_CROSSINGS
-    return Organisation(bool(ordered), consec / local, cross)
+    return Organisation(bool(ordered), consec / local, cross,
+                        off > _STRAY * band if ordered else np.zeros(len(s), dtype=bool))
