@@ -77,7 +77,7 @@ def test_accurate_beats_the_automatic_smoothing_spline_on_free_form_sections() -
 
 
 # The published benchmark's free-form sections still more than 1 point below SciPy
-# (`python benchmarks/bench_primitives.py --part free`, main 438ae76, 2026-12-17):
+# (`python benchmarks/bench_primitives.py --part free`, main 487e323, 2026-12-18):
 # auto − make_smoothing_spline d% / coverage%.
 # variable_density/2D σ = 0.003 n = 400 passes since Trend's last pass fits the free ends'
 # bend (d% −4.1 → −0.56, coverage +4.4 → +7.8; auto.fit 47.56 / 43.80 against SciPy's
@@ -85,8 +85,9 @@ def test_accurate_beats_the_automatic_smoothing_spline_on_free_form_sections() -
 # order (67d463e) the bench's input there differs within the noise: auto.fit the same,
 # SciPy 44.1 / 31.5 (d% +3.4, coverage +12.3; main fb12e87, 2026-12-17).
 BELOW_SCIPY = {
-    "variable_density/2D/σ=0.03/n=400/out=0.0": "d% +57.3, coverage −19.4 (main a59fd84; "
-    "−17.1 before a9e17ba's shrunk sparse fits, −18.2 before Trend's bent free ends): a "
+    "variable_density/2D/σ=0.03/n=400/out=0.0": "d% +61.6, coverage −14.5 (main 487e323; "
+    "−19.4 before one point of its sparse tip became a stray of the stored order, −17.1 "
+    "before a9e17ba's shrunk sparse fits, −18.2 before Trend's bent free ends): a "
     "data limit. The sparse crest's 16 points on x ∈ [−0.31, "
     "−0.15) lie −0.029 ± 0.009 off the truth (3.4 se; the synth is unbiased: 40,000 "
     "points of seed 81899 lie within 0.0015 of it all along), our curve "
@@ -94,8 +95,9 @@ BELOW_SCIPY = {
     "them: on x < −0.15 it is 1.54 long against the truth's 0.40, G 0.035 against our "
     "0.020, and its R 0.009 against our 0.020 comes from crossing the truth "
     "(docs/results.md)",
-    "variable_density/2D/σ=0.03/n=5000/out=0.01": "d% +130.9, coverage −1.6 (−3.6 before "
-    "Trend's bent free ends): SciPy's scribble crosses the truth (G 0.027 against our "
+    "variable_density/2D/σ=0.03/n=5000/out=0.01": "d% +130.6, coverage −1.9 (main 487e323; "
+    "−1.6 before its strays became outliers of the stored order, −3.6 before Trend's "
+    "bent free ends): SciPy's scribble crosses the truth (G 0.027 against our "
     "0.0022); ours loses at the sparse left end (the first 5 % of arc costs 1.1 points), "
     "placed by Trend's last pass on an end window 0.39 long from the inflection at the "
     "end to past the crest: line and quadratic both 0.022 off, the window's noise "
