@@ -664,10 +664,10 @@ def _analyze(x: np.ndarray, stored_ordered: bool | None, seed: int,
         # from their neighbours') are outliers of the sequence: an ordered method would
         # step out to them and back, the density along the order count their detours
         inliers[np.flatnonzero(inliers)[: len(org.strays)][org.strays]] = False
-        feet = feet[~org.strays] if len(feet) == len(seq) else None
+        feet = feet[~org.strays] if len(feet) == len(seq) else \
+            order_feet(x[inliers], sk.paths[0], sk.closed)
         org = organisation(x[inliers], sk.paths[0], sk.closed, f["resolution"], sigma,
                            sk.length, feet)
-        feet = order_feet(x[inliers], sk.paths[0], sk.closed) if feet is None else feet
     if org.organised:
         # the order says where the curve runs: rescue, from the kept points outward,
         # the flagged points that continue their sequence neighbours
