@@ -1,7 +1,7 @@
 """Primitives and the automatic fit against SciPy's automatic smoothing spline.
 
 Run: ``python benchmarks/bench_primitives.py [--seeds 3] [--n 600]
-[--part arch|free|both|timing] [--repeats 3]``
+[--part arch|free|both|timing] [--repeats 3] [--fresh-seed S]``
 
 (a) **Arch sections** (truth made of primitives; :func:`curveflow.nodes.arch.synth.
     arch_sample`): every arch type, jambs included, σ = 0.5 % and 1 % of the span, 0 and
@@ -14,6 +14,9 @@ Run: ``python benchmarks/bench_primitives.py [--seeds 3] [--n 600]
     and every 3D (non-planar) open, closed, smooth-joints and cornice curve — put in
     curve order by :func:`~curveflow.nodes.preprocess.order.order_points`; ``auto.fit``
     (accurate) against ``make_smoothing_spline`` on the same ordered points.
+    ``--fresh-seed S`` draws the same sections from seeds S … S + 23 (comparison) and
+    S + 100 … S + 207 (hard): the published seeds' figures checked on clouds no
+    threshold was set on.
 
 (c) **Timing** (``--part timing``): ``fit_primitives`` alone (σ̂ given, so only the fit
     is timed) on ordered sections of every arch type per size n ∈ ``--sizes``
@@ -122,8 +125,15 @@ def arch_cases(seeds: int, n: int, seed0: int = 9000) -> Iterator[dict[str, Any]
                            "kind": kind, "xyz": s.xyz, "reference": [s.reference]}
 
 
-def free_cases(seeds: int | None = None) -> Iterator[dict[str, Any]]:
-    for c in (*comparison_suite(), *hard_suite()):
+def free_cases(fresh_seed: int | None = None) -> Iterator[dict[str, Any]]:
+    """Part (b)'s free-form sections: the comparison and hard suites' ordered
+    non-branching sections that are no arch (every kind but branching and angular; in
+    2D only variable density), stored in :func:`order_points`' order. ``fresh_seed``:
+    the same sections drawn from seeds fresh_seed … + 23 and fresh_seed + 100 … + 207
+    instead of the suites' published ones."""
+    suites = (comparison_suite(), hard_suite()) if fresh_seed is None else \
+        (comparison_suite(seed0=fresh_seed), hard_suite(seed0=fresh_seed + 100))
+    for c in (*suites[0], *suites[1]):
         if c.kind == "branching" or (c.dim == 2 and c.kind != "variable_density") \
                 or c.kind == "angular":
             continue
@@ -218,6 +228,9 @@ def main() -> None:
     ap.add_argument("--part", choices=["arch", "free", "both", "timing"], default="both")
     ap.add_argument("--sizes", default="500,1000,2500,5000")
     ap.add_argument("--outliers", default="0,0.03")
+    ap.add_argument("--fresh-seed", type=int, default=None,
+                    help="part (b): draw the free-form sections from these seeds on "
+                         "(see free_cases) instead of the suites' published ones")
     ap.add_argument("--repeats", type=int, default=3,
                     help="part (b): time each method up to this many times (while under "
                          "1 s in all) and keep its fastest")
@@ -246,8 +259,10 @@ def main() -> None:
         import os
 
         print(f"load average before: {os.getloadavg()}")
-        rows = [run_case(c, False, args.repeats) for c in free_cases()]
-        print("### (b) free-form ordered sections\n")
+        rows = [run_case(c, False, args.repeats) for c in free_cases(args.fresh_seed)]
+        seeds = "the suites' seeds" if args.fresh_seed is None else \
+            f"fresh seeds from {args.fresh_seed}"
+        print(f"### (b) free-form ordered sections ({seeds})\n")
         print(_table(rows, [("auto.fit accurate", "auto"), ("make_smoothing_spline", "mss")]))
         dd = np.array([r["d_auto"] - r["d_mss"] for r in rows])
         dc = np.array([r["c_auto"] - r["c_mss"] for r in rows])

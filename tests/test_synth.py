@@ -49,3 +49,19 @@ def test_bad_params() -> None:
         synth_cloud("spiral")
     with pytest.raises(ValueError, match="at least 10"):
         synth_cloud("open", n=3)
+
+
+def test_a_suite_drawn_from_fresh_seeds_has_the_same_grid_and_new_clouds() -> None:
+    # the published figures' seeds by default; seed0 draws the same sections afresh
+    from itertools import islice
+
+    from curveflow.nodes.synth.suites import comparison_suite, hard_suite
+
+    for suite, first in ((hard_suite, 1000), (comparison_suite, 500)):
+        published = list(islice(suite(), 3))
+        fresh = list(islice(suite(seed0=88000), 3))
+        assert [c.seed for c in published] == [first, first + 1, first + 2]
+        assert [c.seed for c in fresh] == [88000, 88001, 88002]
+        assert [c.label for c in fresh] == [c.label for c in published]
+        assert all(not np.array_equal(a.points.xyz, b.points.xyz)
+                   for a, b in zip(published, fresh))

@@ -63,13 +63,15 @@ def classification_suite() -> Iterator[SuiteCloud]:
     return _clouds((0.005, 0.01, 0.02), ((800, 0.0), (2500, 0.02)), 0)
 
 
-def hard_suite() -> Iterator[SuiteCloud]:
+def hard_suite(seed0: int = 1000) -> Iterator[SuiteCloud]:
     """108 clouds: σ ∈ {0.003, 0.01, 0.03} × (400 clean, 1500 with 5 % outliers,
-    5000 with 1 %); seeds 1000–1107 (held out: not used to set any threshold)."""
-    return _clouds((0.003, 0.01, 0.03), ((400, 0.0), (1500, 0.05), (5000, 0.01)), 1000)
+    5000 with 1 %); seeds 1000–1107 (held out: not used to set any threshold).
+    ``seed0``: the same grid drawn from seeds seed0 … seed0 + 107 (fresh clouds, to
+    check that a figure measured on the published seeds holds on others)."""
+    return _clouds((0.003, 0.01, 0.03), ((400, 0.0), (1500, 0.05), (5000, 0.01)), seed0)
 
 
-def comparison_suite(n: int = 800) -> Iterator[SuiteCloud]:
+def comparison_suite(n: int = 800, seed0: int = 500) -> Iterator[SuiteCloud]:
     """24 clouds for the method comparison: 6 kinds × 2D/3D × σ ∈ {0.005, 0.02}, n points
-    each, no outliers; seeds 500–523."""
-    return _clouds((0.005, 0.02), ((n, 0.0),), 500)
+    each, no outliers; seeds 500–523 (``seed0``: as :func:`hard_suite`'s)."""
+    return _clouds((0.005, 0.02), ((n, 0.0),), seed0)
