@@ -24,13 +24,17 @@ def savgol_baseline(xyz: np.ndarray, window: int = 31, order: int = 3,
 
 
 def splprep_baseline(xyz: np.ndarray, noise: float, closed: bool = False) -> np.ndarray:
-    """FITPACK smoothing spline with s = n·σ² (``scipy.interpolate.splprep``), sampled
-    at the chord-length parameters of the input. Consecutive duplicates are removed
-    first (they break FITPACK)."""
+    """FITPACK smoothing spline with s = n·(d − 1)·σ² (``scipy.interpolate.splprep``),
+    the expected sum of squared residuals of n points scattered with σ = ``noise`` in
+    each of the d − 1 directions normal to the curve, sampled at the chord-length
+    parameters of the input. Consecutive duplicates are removed first (they break
+    FITPACK). (With s = n·σ² in 3D, half that sum, it followed the noise: d% ≈ 37
+    where the 2D sections score 84-89, benchmarks/bench_floors.py.)"""
     pts = as_coords(xyz, "ordered points", 5)
     pts = pts[remove_consecutive_duplicates(pts, closed)]
     if closed:
         pts = np.vstack([pts, pts[:1]])
-    tck, u = splprep(pts.T, s=len(pts) * noise**2, per=int(closed), quiet=2)
+    tck, u = splprep(pts.T, s=len(pts) * (pts.shape[1] - 1) * noise**2, per=int(closed),
+                     quiet=2)
     out = np.column_stack(splev(u, tck))
     return out[:-1] if closed else out
