@@ -10,7 +10,8 @@ same chains (read from that test, their one home) on ``--seeds`` seeds from
 the mean and worst d% and coverage% and how many clouds fall below each floor; beside
 them, on the same ordered points, SciPy's ``make_smoothing_spline`` (λ by GCV, on the
 chord length: benchmarks/bench_primitives.py's peer) and the floors' two baselines,
-Savitzky–Golay (window 31, order 3) and FITPACK's ``splprep`` (s = n·σ²), as mean d%.
+Savitzky–Golay (window 31, order 3) and FITPACK's ``splprep`` (s = n·(d − 1)·σ²), as
+mean d%.
 A branching cloud has no single order: its baselines are not run.
 """
 

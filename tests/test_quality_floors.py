@@ -2,7 +2,8 @@
 
 For each distribution type, the method (or chain) the paper recommends must reach
 d% ≥ 80 and coverage% ≥ 75 and beat two generic smoothers — Savitzky–Golay (window 31,
-order 3) and FITPACK's smoothing spline (s = n·σ²) — given the same ordered input.
+order 3) and FITPACK's smoothing spline (s = n·(d − 1)·σ²) — given the same ordered
+input.
 Recommendations (paper §3, §4, Conclusions): Gravity for ordered point sets ("a higher
 interactivity rate for organized sets"), Trend for closed, branching, variable-density
 and hybrid (smoothly joined) clouds, each finished by a spline. The comparison with the
