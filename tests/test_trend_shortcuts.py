@@ -358,3 +358,19 @@ def test_foot_lines_are_the_averages_with_and_across_corners(cyclic):
             for idx in pieces:
                 sharp[idx] = moving_average(line[idx], 3, ends="shrink")
             assert np.array_equal(feet, np.vstack([sharp, sharp[:1]]) if cyclic else sharp)
+
+
+def test_an_end_node_moved_inwards_by_about_r_leaves_no_fold() -> None:
+    # the refinement moved the end node 0.032 inwards (r = 0.0285): the polyline ran
+    # from it out to the old end and back (a fold of ≈ 2r of arc, seed 88632 of
+    # variable_density/2D σ = 0.003 with its sparse tip kept); the chord over 2r
+    # ended on the way back, pointed inwards, and nothing was trimmed
+    from curveflow.nodes.methods.trend.refinement import _trim_ends
+
+    r = 0.0285
+    out = np.linspace(-0.004, -0.032, 5)  # the old vertices beyond the moved end
+    back = np.linspace(-0.025, 0.3, 40)   # and the piece running inwards again
+    Q = np.c_[np.r_[0.0, out, back], 0.002 * np.sin(np.r_[0.0, out, back] * 20)]
+    trimmed = _trim_ends(Q, 2.0 * r)
+    assert trimmed[0, 0] == 0.0 and (trimmed[1:, 0] >= 0).all()  # none beyond the end
+    assert len(trimmed) == 1 + (back >= 0).sum()  # only the fold goes

@@ -526,14 +526,20 @@ def _meet(points: list[np.ndarray], dirs: list[np.ndarray], fallback: np.ndarray
 
 def _trim_ends(Q: np.ndarray, reach: float) -> np.ndarray:
     """Drop inner vertices within ``reach`` (arc) of an end that lie beyond the end
-    along the end direction (a moved end node would fold the polyline back)."""
+    along the end direction (a moved end node would fold the polyline back). The end
+    direction is the chord from the point 2·``reach`` along: an end node moved inwards
+    by about r leaves a fold of ≈ 2r of arc, and the chord over ``reach`` (2r) ended on
+    the fold's way back and pointed inwards (variable_density/2D σ = 0.003, 400
+    points, 8 % outliers, seed 88632 with its sparse tip kept: the end moved 0.032
+    inwards, nothing was trimmed, and the ordered branch read the end direction
+    backwards and did not carry it on to the tip)."""
     if len(Q) < 4:
         return Q
     keep = np.ones(len(Q), dtype=bool)
     for side in (0, 1):
         Qs = Q if side == 0 else Q[::-1]
         arc = arc_length(Qs)
-        u = Qs[0] - points_at(Qs, min(reach, arc[-1]), arc)[0]
+        u = Qs[0] - points_at(Qs, min(2.0 * reach, arc[-1]), arc)[0]
         if np.linalg.norm(u) == 0:
             continue
         bad = (arc <= reach) & ((Qs - Qs[0]) @ u > 0)
