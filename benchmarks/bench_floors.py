@@ -1,6 +1,7 @@
 """The quality floors' recommended chains on fresh seeds, beside SciPy's smoothers.
 
-Run: ``python benchmarks/bench_floors.py [--first-seed 88600] [--seeds 10] [--kinds ...]``
+Run: ``python benchmarks/bench_floors.py [--first-seed 88600] [--seeds 10] [--kinds ...]
+[--shapes]``
 
 ``tests/test_quality_floors.py`` holds the paper's recommendation per distribution type
 (Gravity on ordered sets, Trend otherwise, each finished by a spline) to d% ≥ 80 and
@@ -13,6 +14,11 @@ chord length: benchmarks/bench_primitives.py's peer) and the floors' two baselin
 Savitzky–Golay (window 31, order 3) and FITPACK's ``splprep`` (s = n·(d − 1)·σ²), as
 mean d%.
 A branching cloud has no single order: its baselines are not run.
+
+``--shapes``: each cloud is also drawn around a shape of its own — ``synth_cloud``'s
+``shape_seed`` = the cloud's seed: the type's proportions, radii, angles and corner count
+at random, in a random orientation — instead of the type's one published shape, on which
+the chains and their parameters were developed.
 """
 
 from __future__ import annotations
@@ -41,11 +47,14 @@ floors = _load("test_quality_floors", _ROOT / "tests" / "test_quality_floors.py"
 peer = _load("bench_primitives", _ROOT / "benchmarks" / "bench_primitives.py")
 
 
-def rows(kind: str, dim: int, seeds: range, n: int, sigma: float) -> list[dict[str, float]]:
-    """Per seed: the recommended chain's d% and coverage%, and each peer's d%."""
+def rows(kind: str, dim: int, seeds: range, n: int, sigma: float, shapes: bool = False
+         ) -> list[dict[str, float]]:
+    """Per seed: the recommended chain's d% and coverage%, and each peer's d%; ``shapes``:
+    each cloud around the shape drawn with its seed (``shape_seed``)."""
     out = []
     for seed in seeds:
-        pts, ref = synth_cloud(kind, dim=dim, n=n, noise=sigma, ordered=True, seed=seed)
+        pts, ref = synth_cloud(kind, dim=dim, n=n, noise=sigma, ordered=True, seed=seed,
+                               shape_seed=seed if shapes else None)
         m = floors.score(floors.RECOMMENDED[kind](pts), ref, pts)
         row = {"seed": seed, "d": m["d_percent"], "cov": m["coverage_percent"]}
         if kind != "branching":
@@ -65,16 +74,19 @@ def main() -> None:
     ap.add_argument("--kinds", default=",".join(floors.RECOMMENDED))
     ap.add_argument("--n", type=int, default=2000)
     ap.add_argument("--sigma", type=float, default=floors.SIGMA)
+    ap.add_argument("--shapes", action="store_true",
+                    help="a fresh shape of the type per cloud (shape_seed = its seed)")
     args = ap.parse_args()
     seeds = range(args.first_seed, args.first_seed + args.seeds)
-    print(f"seeds {seeds.start}–{seeds.stop - 1}, n = {args.n}, σ = {args.sigma}\n")
+    shapes = "fresh shapes (shape_seed = seed)" if args.shapes else "the published shapes"
+    print(f"seeds {seeds.start}–{seeds.stop - 1}, n = {args.n}, σ = {args.sigma}, {shapes}\n")
     print("| type | chain d% mean / worst | below 80 | chain cov% mean / worst | below 75 "
           "| make_smoothing_spline d% mean / worst | savgol d% | splprep d% |")
     print("|---|---|---|---|---|---|---|---|")
     low = []
     for kind in args.kinds.split(","):
         for dim in (2, 3):
-            r = rows(kind, dim, seeds, args.n, args.sigma)
+            r = rows(kind, dim, seeds, args.n, args.sigma, args.shapes)
             d, c = np.array([x["d"] for x in r]), np.array([x["cov"] for x in r])
             peers = "| – | – | – |" if kind == "branching" else (
                 f"| {np.mean([x['mss'] for x in r]):.1f} / {min(x['mss'] for x in r):.1f} "

@@ -18,3 +18,10 @@ def test_a_row_scores_the_chain_and_its_peers_on_the_same_cloud() -> None:
     assert all(-1000 < row[p] <= 100 for p in ("mss", "savgol", "splprep"))
     (tree,) = bench.rows("branching", 2, range(88600, 88601), 600, 0.02)
     assert "mss" not in tree  # no single order: no baselines
+
+
+def test_shapes_draws_each_cloud_around_a_shape_of_its_own() -> None:
+    (pub,) = bench.rows("angular", 2, range(88600, 88601), 600, 0.02)
+    (own,) = bench.rows("angular", 2, range(88600, 88601), 600, 0.02, shapes=True)
+    assert own["d"] != pub["d"] and own["mss"] != pub["mss"]
+    assert 60 <= own["d"] <= 100

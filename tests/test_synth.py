@@ -65,3 +65,59 @@ def test_a_suite_drawn_from_fresh_seeds_has_the_same_grid_and_new_clouds() -> No
         assert [c.label for c in fresh] == [c.label for c in published]
         assert all(not np.array_equal(a.points.xyz, b.points.xyz)
                    for a, b in zip(published, fresh))
+
+
+def _turns(line: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A polyline's turning angle at each inner vertex (rad) and the mean length of the
+    two segments beside it."""
+    seg = np.diff(line, axis=0)
+    ds = np.linalg.norm(seg, axis=1)
+    t = seg / ds[:, None]
+    ang = np.arccos(np.clip(np.einsum("ij,ij->i", t[:-1], t[1:]), -1.0, 1.0))
+    return ang, 0.5 * (ds[:-1] + ds[1:])
+
+
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("dim", [2, 3])
+def test_a_drawn_shape_keeps_its_type(kind, dim) -> None:
+    # shape_seed draws the curve from the type's family (proportions, radii, angles,
+    # corners at random, a random orientation): five of them, each with its structure,
+    # a size of about 1, every radius of curvature ≥ 0.1 away from the corners, and the
+    # noise the cloud claims
+    published = synth_cloud(kind, dim=dim, n=2000, noise=0.02, seed=3)[1].branches
+    seen = []
+    for shape in range(5):
+        pts, ref = synth_cloud(kind, dim=dim, n=2000, noise=0.02, seed=3, shape_seed=shape)
+        again, _ = synth_cloud(kind, dim=dim, n=2000, noise=0.02, seed=3, shape_seed=shape)
+        np.testing.assert_array_equal(pts.xyz, again.xyz)
+        assert len(ref.branches) == (3 if kind == "branching" else 1)
+        assert len(ref.junctions) == (1 if kind == "branching" else 0)
+        assert len(ref.ends) == {"branching": 3, "closed": 0}.get(kind, 2)
+        line = np.vstack(ref.branches)
+        assert 0.5 < np.linalg.norm(np.ptp(line, axis=0)) < 2.0
+        for b in ref.branches:
+            ang, ds = _turns(b)
+            sharp = ang > 0.5
+            if kind == "angular":  # the corners: 2 or 3, each turning 70°–120°
+                assert sharp.sum() in (2, 3)
+                assert np.all((np.rad2deg(ang[sharp]) > 65) & (np.rad2deg(ang[sharp]) < 125))
+            else:
+                assert not sharp.any()
+            assert np.min(ds[~sharp] / np.maximum(ang[~sharp], 1e-300)) >= 0.1
+        d = polyline_distance(pts.xyz, ref.branches).mean()
+        expected = 0.02 * (np.sqrt(2 / np.pi) if dim == 2 else np.sqrt(np.pi / 2))
+        if kind == "variable_density":
+            assert 0.4 * expected < d < expected
+        else:
+            assert d == pytest.approx(expected, rel=0.1)
+        seen.append(line)
+    for i, line in enumerate(seen):  # every shape its own, none the published one
+        others = [*seen[:i], *seen[i + 1:], np.vstack(published)]
+        assert all(a.shape != line.shape or not np.allclose(a, line, atol=0.01)
+                   for a in others)
+
+
+def test_a_shape_seed_must_be_a_non_negative_integer() -> None:
+    for bad in (-1, 1.5, "3", True):
+        with pytest.raises(ValueError, match="shape_seed"):
+            synth_cloud("open", shape_seed=bad)

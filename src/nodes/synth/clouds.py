@@ -9,7 +9,12 @@ every method can be scored against ground truth (paper §4, d%).
 Generation (choices the paper leaves open):
 
 1. The target curve is a set of branches, each a fine polyline (≥ 20 000 vertices per
-   unit length before resampling; chord error < 1e-9) in units of "about 1".
+   unit length before resampling; chord error < 1e-9) in units of "about 1". By default
+   each type has one published shape (the suites', tests' and tables' clouds); with a
+   ``shape_seed`` the curve is drawn from that type's family instead — its proportions,
+   radii, angles and corner count at random within ranges that keep the type (see each
+   shape's docstring) and every radius of curvature ≥ 0.1 — then turned to a random
+   orientation: clouds of shapes no threshold was set on.
 2. Sample positions along the branches are drawn at random (uniform in arc length,
    weighted by a density profile whose max/min ratio is ``density_ratio``).
 3. Each sample is displaced perpendicular to the curve: 2D by σ·N(0, 1) along the
@@ -55,29 +60,49 @@ def _lift(xy: np.ndarray, z: np.ndarray, dim: int) -> np.ndarray:
     return xy if dim == 2 else np.column_stack([xy, z])
 
 
-def _open(dim: int) -> list[_Branch]:
-    """Semi-elliptic arch (span 1, rise 0.45); 3D: helix-like rise z = 0.3·u."""
-    u = np.linspace(0.0, 1.0, _FINE)
-    xy = np.column_stack([-0.5 * np.cos(np.pi * u), 0.45 * np.sin(np.pi * u)])
-    return [_Branch(_lift(xy, 0.3 * u, dim), np.array([], np.int64))]
+def _open(dim: int, rng: np.random.Generator | None = None) -> list[_Branch]:
+    """Semi-elliptic arch (span 1, rise 0.45); 3D: helix-like rise z = 0.3·u.
+    Drawn: rise ∈ [0.25, 0.75], the arc from u₀ ∈ [0, 0.1] to u₁ ∈ [0.9, 1] of the half
+    ellipse, z = h·u with h ∈ [0.1, 0.4]."""
+    rise, u0, u1, h = (0.45, 0.0, 1.0, 0.3) if rng is None else (
+        rng.uniform(0.25, 0.75), rng.uniform(0.0, 0.1), rng.uniform(0.9, 1.0),
+        rng.uniform(0.1, 0.4))
+    u = np.linspace(u0, u1, _FINE)
+    xy = np.column_stack([-0.5 * np.cos(np.pi * u), rise * np.sin(np.pi * u)])
+    return [_Branch(_lift(xy, h * u, dim), np.array([], np.int64))]
 
 
-def _closed(dim: int) -> list[_Branch]:
-    """Ellipse 1 × 0.7 (a column section); 3D: saddle z = 0.15·sin 2θ (non-planar)."""
+def _closed(dim: int, rng: np.random.Generator | None = None) -> list[_Branch]:
+    """Ellipse 1 × 0.7 (a column section); 3D: saddle z = 0.15·sin 2θ (non-planar).
+    Drawn: semi-axes 0.5 and b ∈ [0.3, 0.5], its radius modulated by 1 + ε cos 3θ,
+    ε ∈ [0, 0.06] (a trefoil-like pier), saddle height ∈ [0.05, 0.2]."""
+    b, eps, h = (0.35, 0.0, 0.15) if rng is None else (
+        rng.uniform(0.3, 0.5), rng.uniform(0.0, 0.06), rng.uniform(0.05, 0.2))
     th = np.linspace(0.0, 2 * np.pi, _FINE)
-    xy = np.column_stack([0.5 * np.cos(th), 0.35 * np.sin(th)])
-    xyz = _lift(xy, 0.15 * np.sin(2 * th), dim)
+    xy = np.column_stack([0.5 * np.cos(th), b * np.sin(th)])
+    if eps:
+        xy *= (1.0 + eps * np.cos(3 * th))[:, None]
+    xyz = _lift(xy, h * np.sin(2 * th), dim)
     xyz[-1] = xyz[0]
     return [_Branch(xyz, np.array([], np.int64), closed=True)]
 
 
-def _smooth_joints(dim: int) -> list[_Branch]:
+def _smooth_joints(dim: int, rng: np.random.Generator | None = None) -> list[_Branch]:
     """Ogee (cyma) profile: line, arc r = 0.3 (+90°), reverse arc r = 0.18 (−90°), line.
 
     G1-continuous joints with curvature jumping 0 → 3.33 → −5.56 → 0; built by exact
     integration of the piecewise-constant curvature. 3D: z = 0.25·sin(π u).
+    Drawn: lines 0.08–0.25 long, arcs r₁ ∈ [0.2, 0.4] and r₂ ∈ [0.12, 0.3] turning
+    60°–120° each way, z height ∈ [0.1, 0.3].
     """
-    parts = [(0.15, 0.0), (0.3 * np.pi / 2, 1 / 0.3), (0.18 * np.pi / 2, -1 / 0.18), (0.15, 0.0)]
+    if rng is None:
+        l1, r1, t1, r2, t2, l2, h = 0.15, 0.3, np.pi / 2, 0.18, np.pi / 2, 0.15, 0.25
+    else:
+        l1, l2 = rng.uniform(0.08, 0.25, 2)
+        r1, r2 = rng.uniform(0.2, 0.4), rng.uniform(0.12, 0.3)
+        t1, t2 = np.deg2rad(rng.uniform(60.0, 120.0, 2))
+        h = rng.uniform(0.1, 0.3)
+    parts = [(l1, 0.0), (r1 * t1, 1 / r1), (r2 * t2, -1 / r2), (l2, 0.0)]
     lengths = np.array([p[0] for p in parts])
     s = np.linspace(0.0, lengths.sum(), _FINE)
     edges = np.concatenate([[0.0], np.cumsum(lengths)])
@@ -94,17 +119,24 @@ def _smooth_joints(dim: int) -> list[_Branch]:
     xy = np.vstack([[0.0, 0.0], np.cumsum(step, axis=0)])
     xy -= xy.mean(axis=0)
     u = s / s[-1]
-    return [_Branch(_lift(xy, 0.25 * np.sin(np.pi * u), dim), np.array([], np.int64))]
+    return [_Branch(_lift(xy, h * np.sin(np.pi * u), dim), np.array([], np.int64))]
 
 
-def _branching(dim: int) -> list[_Branch]:
+def _branching(dim: int, rng: np.random.Generator | None = None) -> list[_Branch]:
     """A Y crack: three gently bent branches from one junction at the origin.
 
     3D: each branch rises or falls quadratically (z = h·(s/L)², h = 0.3, −0.15, 0.24).
+    Drawn: the three directions ≥ 70° apart (the gaps 70° + 150°·Dirichlet(1, 1, 1)),
+    lengths ∈ [0.35, 0.6], bends ∈ ±[0.02, 0.06], heights ∈ [−0.3, 0.3].
     """
+    if rng is None:
+        arms = [(90.0, 0.5, 0.05, 0.3), (210.0, 0.45, -0.04, -0.15), (330.0, 0.55, 0.04, 0.24)]
+    else:
+        angles = rng.uniform(0.0, 360.0) + np.cumsum(70.0 + 150.0 * rng.dirichlet(np.ones(3)))
+        arms = [(a, rng.uniform(0.35, 0.6), rng.choice([-1, 1]) * rng.uniform(0.02, 0.06),
+                 rng.uniform(-0.3, 0.3)) for a in angles]
     out = []
-    for ang, length, bend, h in [(90.0, 0.5, 0.05, 0.3), (210.0, 0.45, -0.04, -0.15),
-                                 (330.0, 0.55, 0.04, 0.24)]:
+    for ang, length, bend, h in arms:
         a = np.deg2rad(ang)
         d = np.array([np.cos(a), np.sin(a)])
         nrm = np.array([-d[1], d[0]])
@@ -114,29 +146,59 @@ def _branching(dim: int) -> list[_Branch]:
     return out
 
 
-def _angular(dim: int) -> list[_Branch]:
+def _angular(dim: int, rng: np.random.Generator | None = None) -> list[_Branch]:
     """Zig-zag profile with two sharp corners (≈ 90° and ≈ 95°).
 
     3D: z grows linearly with arc length (0 → 0.3), so the three segments stay straight
     and the corners stay sharp, but the four vertices are not coplanar.
+    Drawn: two or three corners, each turning 70°–120° the other way from the last,
+    segments 0.3–0.55 long, z rising to h ∈ [0.15, 0.4].
     """
-    corners = np.array([[-0.5, -0.25], [-0.1, 0.25], [0.2, -0.25], [0.5, 0.2]])
+    if rng is None:
+        corners, h = np.array([[-0.5, -0.25], [-0.1, 0.25], [0.2, -0.25], [0.5, 0.2]]), 0.3
+    else:
+        m = int(rng.integers(2, 4))
+        turns = np.deg2rad(rng.uniform(70.0, 120.0, m)) * (-1.0) ** np.arange(m)
+        heading = np.concatenate([[0.0], np.cumsum(turns)]) - 0.5 * turns[0]
+        seg = rng.uniform(0.3, 0.55, m + 1)[:, None] * np.column_stack(
+            [np.cos(heading), np.sin(heading)])
+        corners = np.vstack([[0.0, 0.0], np.cumsum(seg, axis=0)])
+        corners -= corners.mean(axis=0)
+        h = rng.uniform(0.15, 0.4)
     cum = arc_length(corners)
     s = np.union1d(np.linspace(0.0, cum[-1], _FINE), cum)
     xy = points_at(corners, s, cum)
     keep = np.searchsorted(s, cum[1:-1])
-    return [_Branch(_lift(xy, 0.3 * s / s[-1], dim), keep)]
+    return [_Branch(_lift(xy, h * s / s[-1], dim), keep)]
 
 
-def _variable_density(dim: int) -> list[_Branch]:
+def _variable_density(dim: int, rng: np.random.Generator | None = None) -> list[_Branch]:
     """A worn cornice line: y = 0.12 sin(2π(x + 0.5)) + 0.1 x, x ∈ [−0.5, 0.5];
-    3D: z = 0.2 cos(π x)."""
+    3D: z = 0.2 cos(π x).
+    Drawn: y = A sin(2π f (x + 0.5) + φ) + b x with f ∈ [0.7, 1.3], A ∈ [0.06, 0.15]
+    but A (2π f)² ≤ 6 (every radius ≥ 1/6), φ ∈ ±0.3π, b ∈ [0, 0.2]; z height ∈
+    [0.1, 0.3]."""
+    a, f, phi, b, h = (0.12, 1.0, 0.0, 0.1, 0.2) if rng is None else (
+        rng.uniform(0.06, 0.15), rng.uniform(0.7, 1.3), rng.uniform(-0.3, 0.3) * np.pi,
+        rng.uniform(0.0, 0.2), rng.uniform(0.1, 0.3))
+    a = min(a, 6.0 / (2 * np.pi * f) ** 2)
     x = np.linspace(-0.5, 0.5, _FINE)
-    xy = np.column_stack([x, 0.12 * np.sin(2 * np.pi * (x + 0.5)) + 0.1 * x])
-    return [_Branch(_lift(xy, 0.2 * np.cos(np.pi * x), dim), np.array([], np.int64))]
+    xy = np.column_stack([x, a * np.sin(2 * np.pi * f * (x + 0.5) + phi) + b * x])
+    return [_Branch(_lift(xy, h * np.cos(np.pi * x), dim), np.array([], np.int64))]
 
 
-_CURVES: dict[str, Callable[[int], list[_Branch]]] = {
+def _turned(branches: list[_Branch], rng: np.random.Generator) -> list[_Branch]:
+    """The branches turned by one random rotation about the origin (2D: a uniform angle;
+    3D: a uniform random rotation, the QR of a Gaussian matrix with its signs fixed)."""
+    d = branches[0].xyz.shape[1]
+    q, r = np.linalg.qr(rng.standard_normal((d, d)))
+    q *= np.sign(np.diag(r))
+    if np.linalg.det(q) < 0:
+        q[:, 0] = -q[:, 0]
+    return [_Branch(b.xyz @ q.T, b.keep, b.closed) for b in branches]
+
+
+_CURVES: dict[str, Callable[[int, np.random.Generator | None], list[_Branch]]] = {
     "open": _open, "closed": _closed, "smooth_joints": _smooth_joints,
     "branching": _branching, "angular": _angular, "variable_density": _variable_density,
 }
@@ -208,6 +270,7 @@ def _sample_branch(
 def synth_cloud(
     kind: str, dim: int = 2, n: int = 2000, noise: float = 0.02, outliers: float = 0.0,
     density_ratio: float | None = None, ordered: bool = False, seed: int = 0,
+    shape_seed: int | None = None,
 ) -> tuple[Points, Skeleton]:
     """A noisy cloud sampled around a known curve of one of the Table 2 types.
 
@@ -229,6 +292,10 @@ def synth_cloud(
         closed loops start at a random position. Branching clouds are never flagged
         ``ordered`` (a tree is not one polyline), but are still sorted.
     seed : seed of ``numpy.random.default_rng``; equal arguments give equal clouds.
+    shape_seed : ``None``: the type's published shape (the one named above). An int
+        (≥ 0): a shape drawn from the type's family with that seed, in a random
+        orientation (the module docstring; the ranges are in each shape's docstring), so
+        the samples' seed and the shape's vary apart.
 
     Returns
     -------
@@ -251,8 +318,15 @@ def synth_cloud(
         else float(density_ratio)
     if not ratio >= 1:
         raise InputError(f"density_ratio must be ≥ 1 (got {density_ratio})")
+    if shape_seed is not None and (isinstance(shape_seed, bool) or not (
+            isinstance(shape_seed, (int, np.integer)) and shape_seed >= 0)):
+        raise InputError(f"shape_seed must be None or an integer ≥ 0 (got {shape_seed!r})")
     rng = np.random.default_rng(seed)
-    branches = _CURVES[kind](dim)
+    if shape_seed is None:
+        branches = _CURVES[kind](dim, None)
+    else:
+        shape_rng = np.random.default_rng([shape_seed, KINDS.index(kind), dim])
+        branches = _turned(_CURVES[kind](dim, shape_rng), shape_rng)
     ref = _reference(kind, branches)
     closed = branches[0].closed
     lengths = np.array([arc_length(b)[-1] for b in ref.branches])
