@@ -456,3 +456,45 @@ def test_the_trace_by_the_factor_of_its_matrix_is_the_trace_of_the_solve(
             cb = system._factor(lam)
             exact = float(np.trace(system._solve(cb, mat)))
             assert system._trace(cb, mat) == pytest.approx(exact, rel=1e-11)
+
+
+def test_total_turning_of_polylines() -> None:
+    from curveflow.nodes.geometry import total_turning
+
+    th = np.linspace(0.0, 2 * np.pi, 2001)
+    circle = np.column_stack([np.cos(th), np.sin(th)])
+    assert total_turning(circle) == pytest.approx(2 * np.pi, rel=1e-3)
+    assert total_turning(circle[:-1], closed=True) == pytest.approx(2 * np.pi, rel=1e-3)
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    assert total_turning(square) == pytest.approx(np.pi)
+    assert total_turning(square, closed=True) == pytest.approx(2 * np.pi)
+    line = np.column_stack([np.linspace(0, 1, 50), np.zeros(50), np.zeros(50)])
+    assert total_turning(line) == pytest.approx(0.0, abs=1e-7)
+    assert total_turning(line[:1]) == 0.0
+
+
+def test_a_coarse_skeleton_gets_a_knot_span_per_45_degrees_of_turning() -> None:
+    # a Trend skeleton at σ = 0.04 holds 25 vertices for an ogee turning 190°: the
+    # default m = n/4 = 6 left two knot spans of ~100° across its arcs and the spline
+    # cut them (d% 60.5 against the skeleton's 84.5, fresh shape 89345)
+    from curveflow.nodes.evaluate.deviation import deviation
+    from curveflow.nodes.fit.bspline.curve import turning_control
+    from curveflow.nodes.fit.bspline.skeleton import fit_skeleton
+    from curveflow.nodes.geometry import total_turning
+    from curveflow.nodes.methods.trend.skeleton import trend_skeleton
+
+    pts, ref = synth_cloud("smooth_joints", n=2000, noise=0.04, ordered=True, seed=89345,
+                           shape_seed=89345)
+    sk = trend_skeleton(pts.xyz, ordered=True)
+    (branch,) = sk.branches
+    default = fit_bspline(branch, outliers=False)
+    assert len(default.control) == 6 and turning_control(default, len(branch)) == 8
+    (curve,) = fit_skeleton(sk.branches, sk.edges)
+    turn = np.degrees(total_turning(curve.sample(2048)))
+    assert len(curve.control) - curve.degree >= np.ceil(turn / 45.0)
+    line = curve.sample(2000)
+    assert deviation(line, ref.branches, pts.xyz, [line])["d_percent"] >= 75
+    # a fine skeleton has its spans already: fitted once, as before
+    pts, _ = synth_cloud("smooth_joints", n=2000, noise=0.02, ordered=True, seed=0)
+    (branch,) = trend_skeleton(pts.xyz, ordered=True).branches
+    assert turning_control(fit_bspline(branch, outliers=False), len(branch)) is None

@@ -43,6 +43,7 @@ from curveflow.nodes.geometry.polyline import (
     remove_consecutive_duplicates,
     resample_polyline,
     tangents,
+    total_turning,
 )
 from curveflow.nodes.geometry.projection import polyline_distance, project_to_polyline
 from curveflow.nodes.geometry.scale import (
@@ -94,4 +95,5 @@ __all__ = [
     "scatter_sigma",
     "spaced_subset",
     "tangents",
+    "total_turning",
 ]

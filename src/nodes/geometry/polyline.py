@@ -15,7 +15,7 @@ from curveflow.graph.errors import InputError
 from curveflow.nodes.geometry.checks import as_coords
 
 __all__ = ["arc_length", "crosses_itself", "doubles_back", "length", "points_at",
-           "remove_consecutive_duplicates", "resample_polyline", "tangents"]
+           "remove_consecutive_duplicates", "resample_polyline", "tangents", "total_turning"]
 
 
 def arc_length(xyz: np.ndarray, closed: bool = False) -> np.ndarray:
@@ -156,6 +156,21 @@ def tangents(xyz: np.ndarray, closed: bool = False) -> np.ndarray:
         t = np.gradient(xyz, axis=0)
     nrm = np.linalg.norm(t, axis=1, keepdims=True)
     return t / np.where(nrm > 0, nrm, 1.0)
+
+
+def total_turning(xyz: np.ndarray, closed: bool = False) -> float:
+    """The total absolute turning of a polyline (m, d), radians: the sum of the angles
+    between consecutive segments (round the seam too, ``closed``; zero-length segments
+    skipped) — for a finely sampled smooth curve ∫|κ| ds."""
+    p = np.asarray(xyz, dtype=np.float64)
+    seg = np.diff(np.vstack([p, p[:1]]) if closed else p, axis=0)
+    n = np.sqrt(np.add.reduce(seg * seg, axis=1))
+    t = seg[n > 0] / n[n > 0, None]
+    if len(t) < 2:
+        return 0.0
+    nxt = np.roll(t, -1, axis=0) if closed else t[1:]
+    cos = np.add.reduce((t if closed else t[:-1]) * nxt, axis=1)
+    return float(np.arccos(np.clip(cos, -1.0, 1.0)).sum())
 
 
 def crosses_itself(xy: np.ndarray) -> bool:

@@ -30,11 +30,12 @@ from curveflow.nodes.geometry import (
     arc_length,
     as_coords,
     remove_consecutive_duplicates,
+    total_turning,
 )
 from curveflow.nodes.types import Curve
 
-__all__ = ["MAX_CONTROL", "MAX_DEFAULT_CONTROL", "PILOT_POINTS", "fit_bspline", "sample_curve",
-           "sample_parameters"]
+__all__ = ["MAX_CONTROL", "MAX_DEFAULT_CONTROL", "PILOT_POINTS", "SPAN_TURN", "fit_bspline",
+           "sample_curve", "sample_parameters", "turning_control"]
 
 MAX_DEFAULT_CONTROL = 300  # default cap on control points (the penalty sets smoothness)
 MAX_CONTROL = 2000  # cap for 'auto' (each GCV trial costs O(m² p))
@@ -51,6 +52,11 @@ NOISE_SPREAD = 1.8
 # 24 varying clouds at each size 3, 4, 5, 19 above)
 SPREAD_POINTS = 200
 MIN_SPAN_POINTS = 2  # a knot span holds at least this many points (filled_knots)
+#: a knot span of a method's output curve turns by at most this many degrees where its
+#: vertices allow (:func:`turning_control`): a least-squares cubic follows a circular
+#: arc to 6.5·10⁻⁴ R with spans of 45°, to 1.4·10⁻² R with spans of 90°
+SPAN_TURN = 45.0
+_TURN_SAMPLES = 2048  # samples of a curve its turning is measured on
 OUTLIER_SIGMAS = 4.0  # farther than this × σ̂ᵢ from the curve: an outlier (as fit.primitives)
 OUTLIER_ROUNDS = 2  # refits on the inliers after the first fit of the points kept
 # plain σ̂ / σ̂ without the blocks' spikes above which a sequence has spikes: on clean
@@ -91,6 +97,33 @@ def _fit_at(x: np.ndarray, u0: np.ndarray, length: float, m: int, p: int, closed
     spl = spline(t, c, p, closed)
     u = foot_parameters(spl, x, u0, length, closed, span)
     return _Fit(t, c, u, np.linalg.norm(spl(u) - x, axis=1), lev)
+
+
+def turning_control(curve: Curve, n_points: int) -> int | None:
+    """The control points (distinct ones, as ``n_control`` counts them) a refit of
+    ``curve`` needs so that each of its knot spans turns by at most :data:`SPAN_TURN`:
+    ⌈Θ / 45°⌉ spans, Θ the curve's total turning ∫|κ| ds (from 2048 samples), so
+    ⌈Θ / 45°⌉ + p control points open and ⌈Θ / 45°⌉ closed; at most
+    ``n_points`` / :data:`MIN_SPAN_POINTS` (two points a span). None when the curve has
+    that many already, or its points hold no more.
+
+    :func:`fit_bspline`'s default m = min(n/4, L/(4σ)) assumes points that are many per
+    turn of the curve. A method's output polyline (a Trend skeleton's vertices, one
+    every 0.4·r) has few: at σ = 0.04 an ogee's 25 vertices gave 6 control points, two
+    knot spans of ≈ 100° each across its arcs, and the spline cut them (d% 84.5 of the
+    skeleton → 60.5; ``docs/results.md``). Θ read off the fit at the default m turns
+    no less than the points do where it cut the arcs (their end directions stay), and
+    its smoothness keeps the vertices' jitter out of Θ.
+    """
+    p, closed = curve.degree, curve.closed
+    m = len(curve.control) - (p if closed else 0)
+    spans = int(np.ceil(np.degrees(total_turning(curve.sample(_TURN_SAMPLES), closed))
+                        / SPAN_TURN))
+    need = spans if closed else spans + p
+    top = n_points // MIN_SPAN_POINTS
+    if need <= m or top <= m:
+        return None
+    return min(need, top)
 
 
 def _default_control(n: int, length: float, sigma: float, need: int) -> int:

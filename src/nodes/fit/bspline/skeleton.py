@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from curveflow.graph.errors import InputError
-from curveflow.nodes.fit.bspline.curve import fit_bspline
+from curveflow.nodes.fit.bspline.curve import fit_bspline, turning_control
 from curveflow.nodes.geometry import (
     arc_length,
     corner_pieces,
@@ -104,13 +104,19 @@ def fit_skeleton(branches: Sequence[np.ndarray], edges: np.ndarray, *, degree: i
         stretches (:func:`inferred_intervals`), so the exporters cut them out.
     fit : keyword arguments of :func:`fit_bspline` (n_control, tolerance, noise,
         smoothing); the branches' vertices are fitted without its outlier step
-        (``outliers=False``: a method's output, not scan points).
+        (``outliers=False``: a method's output, not scan points). Without n_control,
+        tolerance or "lsq", a piece whose default fit has fewer control points than its
+        turning needs is fitted again with them (:func:`~curveflow.nodes.fit.bspline.
+        curve.turning_control`: a knot span per 45° of turning, two vertices a span at
+        most): a method's polyline holds few vertices per turn of the curve.
 
     Returns
     -------
     list of Curve, in branch order.
     """
     curves = []
+    by_turning = fit.get("n_control") is None and fit.get("tolerance") is None and \
+        fit.get("smoothing", "auto") == "auto"
     for i, (whole, (a, b)) in enumerate(zip(branches, edges)):
         whole = np.asarray(whole)
         flags = np.asarray(inferred[i], dtype=bool) if len(inferred) else \
@@ -121,8 +127,12 @@ def fit_skeleton(branches: Sequence[np.ndarray], edges: np.ndarray, *, degree: i
             if distinct < 2:
                 continue  # a single-vertex branch (a dot) carries no curve
             try:
-                c = fit_bspline(branch, closed=closed, degree=min(degree, distinct - 1),
-                                outliers=False, **fit)
+                p = min(degree, distinct - 1)
+                c = fit_bspline(branch, closed=closed, degree=p, outliers=False, **fit)
+                m = turning_control(c, distinct) if by_turning else None
+                if m is not None:
+                    c = fit_bspline(branch, closed=closed, degree=p, outliers=False,
+                                    **{**fit, "n_control": m})
             except InputError as err:
                 raise InputError(f"skeleton branch {i}: {err}") from err
             if len(pieces) > 1:
