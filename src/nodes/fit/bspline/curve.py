@@ -56,7 +56,7 @@ MIN_SPAN_POINTS = 2  # a knot span holds at least this many points (filled_knots
 #: vertices allow (:func:`turning_control`): a least-squares cubic follows a circular
 #: arc to 6.5·10⁻⁴ R with spans of 45°, to 1.4·10⁻² R with spans of 90°
 SPAN_TURN = 45.0
-_TURN_SAMPLES = 2048  # samples of a curve its turning is measured on
+_TURN_SAMPLES = 512  # samples of a curve its turning is measured on (≤ 0.5° a step here)
 OUTLIER_SIGMAS = 4.0  # farther than this × σ̂ᵢ from the curve: an outlier (as fit.primitives)
 OUTLIER_ROUNDS = 2  # refits on the inliers after the first fit of the points kept
 # plain σ̂ / σ̂ without the blocks' spikes above which a sequence has spikes: on clean
@@ -102,7 +102,7 @@ def _fit_at(x: np.ndarray, u0: np.ndarray, length: float, m: int, p: int, closed
 def turning_control(curve: Curve, n_points: int) -> int | None:
     """The control points (distinct ones, as ``n_control`` counts them) a refit of
     ``curve`` needs so that each of its knot spans turns by at most :data:`SPAN_TURN`:
-    ⌈Θ / 45°⌉ spans, Θ the curve's total turning ∫|κ| ds (from 2048 samples), so
+    ⌈Θ / 45°⌉ spans, Θ the curve's total turning ∫|κ| ds (from 512 samples), so
     ⌈Θ / 45°⌉ + p control points open and ⌈Θ / 45°⌉ closed; at most
     ``n_points`` / :data:`MIN_SPAN_POINTS` (two points a span). None when the curve has
     that many already, or its points hold no more.
