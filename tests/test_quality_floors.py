@@ -8,7 +8,9 @@ Recommendations (paper §3, §4, Conclusions): Gravity for ordered point sets ("
 interactivity rate for organized sets"), Trend for closed, branching, variable-density
 and hybrid (smoothly joined) clouds, each finished by a spline. The comparison with the
 baselines is over four seeds, because FITPACK's result swings by ±6 d% from seed to seed
-at this noise level while ours moves by ±2.
+at this noise level while ours moves by ±2. Each type is asked twice: on its published
+shape, and on four shapes drawn from its family (``shape_seed``), which no parameter was
+set on.
 """
 
 from __future__ import annotations
@@ -59,12 +61,17 @@ def score(result, ref, pts) -> dict[str, float]:
     return deviation(res_pts, ref.branches, pts.xyz, lines)
 
 
+@pytest.mark.parametrize("shaped", [False, True], ids=["published", "drawn"])
 @pytest.mark.parametrize("dim", [2, 3])
 @pytest.mark.parametrize("kind", list(RECOMMENDED))
-def test_recommended_method_reaches_floor_and_beats_baselines(kind, dim) -> None:
+def test_recommended_method_reaches_floor_and_beats_baselines(kind, dim, shaped) -> None:
+    # shaped: each seed's cloud also around a shape of its own (synth_cloud's
+    # shape_seed): the type's proportions, radii, angles and orientation at random,
+    # not the one shape the chains were developed on
     ours, savgol, splprep = [], [], []
     for seed in SEEDS:
-        pts, ref = synth_cloud(kind, dim=dim, n=2000, noise=SIGMA, ordered=True, seed=seed)
+        pts, ref = synth_cloud(kind, dim=dim, n=2000, noise=SIGMA, ordered=True, seed=seed,
+                               shape_seed=seed if shaped else None)
         m = score(RECOMMENDED[kind](pts), ref, pts)
         assert m["d_percent"] >= 80, (seed, m)
         assert m["coverage_percent"] >= 75, (seed, m)
