@@ -1,12 +1,17 @@
 """Confusion matrix of ``analyze.cloud``'s distribution type on the fixed-seed suites.
 
-Run: ``python benchmarks/bench_analyze.py`` — prints Markdown confusion matrices for the
-classification suite (72 clouds, the one the test asserts ≥ 90 % on) and the harder
-held-out suite (108 clouds, σ up to 0.03, up to 5 % outliers, n 400–5000).
+Run: ``python benchmarks/bench_analyze.py [--first-seed S] [--shapes]`` — prints Markdown
+confusion matrices for the classification suite (72 clouds, the one the test asserts
+≥ 90 % on) and the harder held-out suite (108 clouds, σ up to 0.03, up to 5 % outliers,
+n 400–5000). ``--first-seed S``: both suites drawn from seeds S … (the classification
+suite) and S + 1000 … (the hard one) instead of the published ones; ``--shapes``: every
+cloud around a shape of its own type's family (``synth_cloud``'s ``shape_seed``), not the
+type's one published shape the thresholds were set on.
 """
 
 from __future__ import annotations
 
+import argparse
 import time
 
 from curveflow.nodes.analyze.cloud import analyze_cloud
@@ -36,6 +41,18 @@ def show(name: str, clouds) -> None:
         print(f"| {k} | " + " | ".join(str(m.get((k, c), 0)) for c in cols) + " |")
 
 
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--first-seed", type=int, default=None)
+    ap.add_argument("--shapes", action="store_true")
+    args = ap.parse_args()
+    s0 = args.first_seed
+    how = ("the published seeds" if s0 is None else f"seeds from {s0}") + \
+        (", fresh shapes" if args.shapes else ", the published shapes")
+    print(f"analyze.cloud's distribution type on {how}")
+    show("classification suite", classification_suite(0 if s0 is None else s0, args.shapes))
+    show("hard suite", hard_suite(1000 if s0 is None else s0 + 1000, args.shapes))
+
+
 if __name__ == "__main__":
-    show("classification suite", classification_suite())
-    show("hard suite", hard_suite())
+    main()

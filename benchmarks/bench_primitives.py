@@ -16,7 +16,8 @@ Run: ``python benchmarks/bench_primitives.py [--seeds 3] [--n 600]
     (accurate) against ``make_smoothing_spline`` on the same ordered points.
     ``--fresh-seed S`` draws the same sections from seeds S … S + 23 (comparison) and
     S + 100 … S + 207 (hard): the published seeds' figures checked on clouds no
-    threshold was set on.
+    threshold was set on; ``--shapes`` draws each section around a shape of its own
+    (``synth_cloud``'s ``shape_seed`` = its seed) instead of its type's published one.
 
 (c) **Timing** (``--part timing``): ``fit_primitives`` alone (σ̂ given, so only the fit
     is timed) on ordered sections of every arch type per size n ∈ ``--sizes``
@@ -125,14 +126,17 @@ def arch_cases(seeds: int, n: int, seed0: int = 9000) -> Iterator[dict[str, Any]
                            "kind": kind, "xyz": s.xyz, "reference": [s.reference]}
 
 
-def free_cases(fresh_seed: int | None = None) -> Iterator[dict[str, Any]]:
+def free_cases(fresh_seed: int | None = None, shapes: bool = False
+               ) -> Iterator[dict[str, Any]]:
     """Part (b)'s free-form sections: the comparison and hard suites' ordered
     non-branching sections that are no arch (every kind but branching and angular; in
     2D only variable density), stored in :func:`order_points`' order. ``fresh_seed``:
     the same sections drawn from seeds fresh_seed … + 23 and fresh_seed + 100 … + 207
-    instead of the suites' published ones."""
-    suites = (comparison_suite(), hard_suite()) if fresh_seed is None else \
-        (comparison_suite(seed0=fresh_seed), hard_suite(seed0=fresh_seed + 100))
+    instead of the suites' published ones; ``shapes``: each around a shape of its own
+    (the suites' ``shapes``)."""
+    suites = (comparison_suite(shapes=shapes), hard_suite(shapes=shapes)) \
+        if fresh_seed is None else (comparison_suite(seed0=fresh_seed, shapes=shapes),
+                                    hard_suite(seed0=fresh_seed + 100, shapes=shapes))
     for c in (*suites[0], *suites[1]):
         if c.kind == "branching" or (c.dim == 2 and c.kind != "variable_density") \
                 or c.kind == "angular":
@@ -231,6 +235,8 @@ def main() -> None:
     ap.add_argument("--fresh-seed", type=int, default=None,
                     help="part (b): draw the free-form sections from these seeds on "
                          "(see free_cases) instead of the suites' published ones")
+    ap.add_argument("--shapes", action="store_true",
+                    help="part (b): each section around a shape of its own type's family")
     ap.add_argument("--repeats", type=int, default=3,
                     help="part (b): time each method up to this many times (while under "
                          "1 s in all) and keep its fastest")
@@ -259,9 +265,11 @@ def main() -> None:
         import os
 
         print(f"load average before: {os.getloadavg()}")
-        rows = [run_case(c, False, args.repeats) for c in free_cases(args.fresh_seed)]
-        seeds = "the suites' seeds" if args.fresh_seed is None else \
-            f"fresh seeds from {args.fresh_seed}"
+        rows = [run_case(c, False, args.repeats)
+                for c in free_cases(args.fresh_seed, args.shapes)]
+        seeds = ("the suites' seeds" if args.fresh_seed is None else
+                 f"fresh seeds from {args.fresh_seed}") + (", fresh shapes" if args.shapes
+                                                          else "")
         print(f"### (b) free-form ordered sections ({seeds})\n")
         print(_table(rows, [("auto.fit accurate", "auto"), ("make_smoothing_spline", "mss")]))
         dd = np.array([r["d_auto"] - r["d_mss"] for r in rows])

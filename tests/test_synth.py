@@ -121,3 +121,18 @@ def test_a_shape_seed_must_be_a_non_negative_integer() -> None:
     for bad in (-1, 1.5, "3", True):
         with pytest.raises(ValueError, match="shape_seed"):
             synth_cloud("open", shape_seed=bad)
+
+
+def test_a_suite_drawn_around_fresh_shapes_keeps_its_grid_and_seeds() -> None:
+    from itertools import islice
+
+    from curveflow.nodes.synth.suites import classification_suite, hard_suite
+
+    for suite in (hard_suite, classification_suite):
+        published = list(islice(suite(), 2))
+        shaped = list(islice(suite(shapes=True), 2))
+        assert [c.shape_seed for c in published] == [None, None]
+        assert [c.shape_seed for c in shaped] == [c.seed for c in published]
+        assert [c.label for c in shaped] == [c.label for c in published]
+        assert all(not np.allclose(a.reference.branches[0][:50], b.reference.branches[0][:50])
+                   for a, b in zip(published, shaped))
