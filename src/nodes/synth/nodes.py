@@ -26,11 +26,11 @@ class CloudParams(Params):
                                         "else 1.")
     ordered: bool = Field(False, description="Sort points along the curve.")
     seed: int = Field(0, ge=0, description="Random seed: equal params give equal clouds.")
-    shape_seed: int | None = Field(None, ge=0, description="Empty: the type's one published "
-                                   "shape. A number: a shape of the same type drawn with "
-                                   "that seed (proportions, radii, angles, corners and "
-                                   "orientation at random), to try a method on a curve "
-                                   "it was not tuned on.")
+    shape_seed: int | None = Field(None, ge=0, description="Unset (auto): the type's one "
+                                   "published shape. A number: a shape of the same type "
+                                   "drawn with that seed (proportions, radii, angles, "
+                                   "corners and orientation at random), to try a method "
+                                   "on a curve it was not tuned on.")
 
 
 @node("synth.cloud", version="1",
