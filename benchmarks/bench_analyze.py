@@ -50,8 +50,9 @@ def main() -> None:
     how = ("the published seeds" if s0 is None else f"seeds from {s0}") + \
         (", fresh shapes" if args.shapes else ", the published shapes")
     print(f"analyze.cloud's distribution type on {how}")
-    show("classification suite", classification_suite(0 if s0 is None else s0, args.shapes))
-    show("hard suite", hard_suite(1000 if s0 is None else s0 + 1000, args.shapes))
+    first = ({}, {}) if s0 is None else ({"seed0": s0}, {"seed0": s0 + 1000})
+    show("classification suite", classification_suite(**first[0], shapes=args.shapes))
+    show("hard suite", hard_suite(**first[1], shapes=args.shapes))
 
 
 if __name__ == "__main__":

@@ -134,9 +134,9 @@ def free_cases(fresh_seed: int | None = None, shapes: bool = False
     the same sections drawn from seeds fresh_seed … + 23 and fresh_seed + 100 … + 207
     instead of the suites' published ones; ``shapes``: each around a shape of its own
     (the suites' ``shapes``)."""
-    suites = (comparison_suite(shapes=shapes), hard_suite(shapes=shapes)) \
-        if fresh_seed is None else (comparison_suite(seed0=fresh_seed, shapes=shapes),
-                                    hard_suite(seed0=fresh_seed + 100, shapes=shapes))
+    first = ({}, {}) if fresh_seed is None else \
+        ({"seed0": fresh_seed}, {"seed0": fresh_seed + 100})
+    suites = (comparison_suite(**first[0], shapes=shapes), hard_suite(**first[1], shapes=shapes))
     for c in (*suites[0], *suites[1]):
         if c.kind == "branching" or (c.dim == 2 and c.kind != "variable_density") \
                 or c.kind == "angular":
