@@ -8,7 +8,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from curveflow.nodes.analyze.cloud import analyze_cloud
-from curveflow.nodes.geometry import polyline_distance
+from curveflow.nodes.geometry import length, polyline_distance
 from curveflow.nodes.methods.trend import trend_skeleton
 from curveflow.nodes.methods.trend.ordered import ordered_branch, stored_positions
 from curveflow.nodes.methods.trend_nodes import trend_node
@@ -214,3 +214,86 @@ def test_a_piece_whose_positions_do_not_follow_the_order_fails_the_check():
     assert _follows_order(rising) and _follows_order(rising[::-1])
     assert not _follows_order(rng.permutation(rising))
     assert _follows_order(rng.permutation(rising[:7])), "too short to tell"
+
+
+def test_a_hairpin_at_the_sections_end_is_cut_to_the_stretch_that_follows_the_order():
+    # the piece turns back at the section's first point and traces the band back up
+    # 3·r beside itself (a hairpin of a sparse, wide tip): its head runs against the
+    # order and is left out, so the branch passes along the section once
+    seq = _line(0.0, 1.0, 201)
+    fold = np.column_stack([np.linspace(0.15, 0.0, 7), np.full(7, 0.03)])
+    V = np.vstack([fold, _line(0.0, 1.0, 41)[1:]])
+    W, out = ordered_branch(V, [list(range(len(V)))], seq, r=0.05)
+    branch = W[out[0]]
+    # from the fold's turn at the section's first point (0, 0.03) on along the order
+    np.testing.assert_array_equal(branch[0], [0.0, 0.03])
+    assert np.abs(branch[1:, 1]).max() < 1e-12  # the fold back is gone
+    assert np.all(np.diff(branch[:, 0]) > 0)
+    np.testing.assert_allclose(branch[-1], seq[-1], atol=1e-12)
+
+
+def test_of_a_hairpins_two_sides_the_one_on_the_stored_points_is_kept():
+    # the fold runs back along the stored points, the stretch after it 0.03 beside
+    # them (the tracer's first pass wandered through the band): the fold is kept, up to
+    # its top, then the rest from its vertex nearest there
+    seq = _line(0.0, 1.0, 201)
+    fold = _line(0.15, 0.0, 7)
+    beside = np.column_stack([np.linspace(0.025, 0.15, 6), np.full(6, 0.03)])
+    V = np.vstack([fold, beside, _line(0.175, 1.0, 34)])
+    W, out = ordered_branch(V, [list(range(len(V)))], seq, r=0.05)
+    branch = W[out[0]]
+    assert np.abs(branch[:, 1]).max() < 1e-12  # the side beside the points is gone
+    assert np.all(np.diff(branch[:, 0]) > 0)
+    np.testing.assert_allclose(branch[[0, -1]], seq[[0, -1]], atol=1e-12)
+
+
+def test_a_short_hook_at_an_end_is_kept_for_the_stored_points_to_settle():
+    seq = _line(0.0, 1.0, 201)
+    V = np.vstack([[0.03, 0.004], _line(0.0, 1.0, 41)])  # 0.03 back: a hook within r
+    W, out = ordered_branch(V, [list(range(len(V)))], seq, r=0.05)
+    np.testing.assert_array_equal(W[out[0]], V)
+
+
+def test_a_piece_is_turned_by_most_of_its_steps_not_by_one_end_vertex():
+    # traced against the order but for its last vertex, whose nearest stored point is
+    # far on (a loop's end vertex across the seam: closed/2D σ = 0.01, 400 points,
+    # fresh shape 91410, positions 323, 321, …, 4, 397): by its end positions it ran
+    # with the order, and the loop went round twice
+    seq = _line(0.0, 1.0, 201)
+    V = np.vstack([_line(0.9, 0.1, 33), [[0.95, 0.0]]])
+    W, out = ordered_branch(V, [list(range(len(V)))], seq, r=0.05)
+    branch = W[out[0]]
+    assert np.all(np.diff(branch[:, 0]) > 0)  # one pass along the order
+    np.testing.assert_allclose(branch[[0, -1]], seq[[0, -1]], atol=1e-12)
+
+
+def test_a_short_tail_through_a_sparse_tip_is_smoothed_across_the_end_line():
+    # the trace stops 0.06 (1.2·r) short; the stored points beyond are a sparse tip
+    # whose noise (σ = 0.03) is as wide as it is long: smoothed along their own
+    # principal lines they zig-zagged across the band (a hook the spline looped on)
+    rng = np.random.default_rng(91600)
+    tip = np.column_stack([np.sort(rng.uniform(0.94, 1.0, 12)), 0.03 * rng.standard_normal(12)])
+    seq = np.vstack([_line(0.0, 0.94, 189)[:-1], tip])
+    V = _line(0.0, 0.94, 48)
+    W, out = ordered_branch(V, [list(range(len(V)))], seq, r=0.05)
+    tail = W[out[0]][len(V):]
+    assert len(tail) and tail[-1, 0] >= 0.98
+    assert np.abs(tail[:, 1]).max() <= 0.5 * np.abs(tip[:, 1]).max()
+
+
+@pytest.mark.parametrize(("kind", "sigma", "n", "seed", "far_max"), [
+    # fresh shapes; the skeleton's farthest vertex from the truth before: 0.100 (a
+    # hairpin at the sparse tip run off to a stray), 0.077 (round the loop twice),
+    # 0.038 (a hook through the tip's stored points); measured after 0.030, 0.008, 0.007
+    ("variable_density", 0.02, 1000, 91201, 0.04),
+    ("closed", 0.01, 400, 91410, 0.02),
+    ("variable_density", 0.01, 600, 91306, 0.015)])
+def test_ordered_sections_of_fresh_shapes_keep_their_skeleton_in_the_band(
+        kind, sigma, n, seed, far_max):
+    pts, ref = synth_cloud(kind, dim=2, n=n, noise=sigma, ordered=True, seed=seed,
+                           shape_seed=seed)
+    res = trend_skeleton(pts.xyz, ordered=True, closed=pts.closed)
+    assert len(res.branches) == 1
+    assert polyline_distance(res.branches[0], ref.branches).max() <= far_max
+    truth = float(np.linalg.norm(np.diff(ref.branches[0], axis=0), axis=1).sum())
+    assert abs(length(res.branches[0]) / truth - 1.0) < 0.06

@@ -8,8 +8,8 @@ end extension stops at the last gap wider than the spacing it measures behind. W
 the points come in curve order along one open section (the Points ``ordered`` flag),
 the order settles both: :func:`ordered_branch` chains the pieces in sequence order into
 one branch, and carries each end on through the stored points beyond it (each
-projected onto the line of its neighbours over about r each side, advancing along the
-end direction), so the curve reaches the section's first and last points. The spline
+smoothed over about r of its neighbours either side, advancing along the end
+direction), so the curve reaches the section's first and last points. The spline
 fitted to the skeleton afterwards smooths the joins.
 """
 
@@ -19,11 +19,18 @@ import numpy as np
 from scipy.spatial import cKDTree
 from scipy.stats import rankdata
 
-from curveflow.nodes.geometry import arc_length, line_coordinates, pca, points_at
+from curveflow.nodes.geometry import (
+    arc_length,
+    line_coordinates,
+    pca,
+    points_at,
+    polyline_distance,
+)
 
 __all__ = ["ordered_branch", "stored_positions"]
 
 
+_NEAR = 2.0  # a tail reaching at most _NEAR·r beyond the end is smoothed across the end line
 _POS_K = 5  # a vertex's stored position is checked against its _POS_K nearest stored points
 
 
@@ -53,8 +60,10 @@ def _chain(pieces: list[np.ndarray], seq: np.ndarray, reach: float) -> np.ndarra
     """The open pieces (each (m_i, d)) as one polyline in sequence order.
 
     Every vertex takes the stored position of its nearest sequence point; a piece is
-    turned to run with the order (its first vertex' position below its last's) and the
-    pieces are laid end to end by their first positions. A piece whose span of
+    turned to run with the order (most of its steps rising: one end vertex across a
+    loop's seam turned the piece the wrong way and the loop ran round twice), cut to
+    the stretch that does (:func:`_unfold`), and the pieces are laid end to end by their
+    first positions. A piece whose span of
     positions lies inside another's (a short duplicate of a stretch) is dropped, and
     where two pieces overlap the later one starts past the earlier one's last position;
     so is one that does not follow the order (:func:`_follows_order`), unless no piece
@@ -70,8 +79,10 @@ def _chain(pieces: list[np.ndarray], seq: np.ndarray, reach: float) -> np.ndarra
     spans = []
     for P in pieces:
         pos = stored_positions(tree, P)
-        if pos[0] > pos[-1]:
+        step = np.diff(pos)
+        if np.count_nonzero(step < 0) > np.count_nonzero(step > 0):
             P, pos = P[::-1], pos[::-1]
+        P, pos = _unfold(P, pos, reach, seq)
         spans.append((int(pos[0]), int(pos[-1]), P, pos))
     along = [sp for sp in spans if _follows_order(sp[3])]
     spans = along or spans
@@ -88,6 +99,56 @@ def _chain(pieces: list[np.ndarray], seq: np.ndarray, reach: float) -> np.ndarra
         out.append(P)
         last = b
     return np.vstack([P for P in out if len(P)])
+
+
+def _unfold(P: np.ndarray, pos: np.ndarray, reach: float, seq: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """A piece ``P`` (m, d) running with the order (stored positions ``pos`` (m,) in
+    ``seq``, rising along most of it) without the folds at its ends
+    (:func:`_unfold_head`, at its head and at its tail)."""
+    P, pos = _unfold_head(P, pos, reach, seq)
+    last = len(seq) - 1
+    Q, back = _unfold_head(P[::-1], last - pos[::-1], reach, seq[::-1])
+    return Q[::-1], last - back[::-1]
+
+
+def _unfold_head(P: np.ndarray, pos: np.ndarray, reach: float, seq: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_unfold` at the head: the vertices before the (last) lowest position go
+    when they reach past the piece's other end, or, when they run on for more than
+    ``reach`` of arc, the fold they make with the stretch after it that covers the same
+    positions is resolved: of the two sides, the one nearer (in mean distance) the
+    stored points of those positions is kept, the fold itself up to its highest
+    position (a spur beyond left out).
+
+    At a sparse, wide tip the tracer can turn back within the band and trace it down
+    again (a hairpin); refined, the fold widens and runs off to strays. The piece then
+    reaches the section's end in its middle and its head goes back over the positions
+    it passed (variable_density/2D σ = 0.02, 1000 points, fresh shape 91201: 38 → 1 →
+    997, one side on the truth, the other 0.05 off it through the band, the fold
+    3.5·r long ending at a stray 0.1 off, d% −6.6). On a loop cut open at its seam an
+    end vertex can take a stored point across the seam (closed/2D σ = 0.01, 400
+    points, fresh shape 91410: 397, 4, 6, …, 323). A shorter hook is the noise's,
+    which the stored points beyond the end settle (:func:`_reach_ends`)."""
+    i0 = len(pos) - 1 - int(np.argmin(pos[::-1]))
+    if i0 == 0 or i0 == len(P) - 1:
+        return P, pos
+    if pos[:i0].max() > pos[i0:].max():
+        return P[i0:], pos[i0:]
+    if arc_length(P[: i0 + 1])[-1] <= reach:
+        return P, pos
+    fold, fpos = P[i0::-1], pos[i0::-1]  # from the lowest position back up the fold
+    k = int(np.argmax(fpos))
+    fold, fpos = fold[: k + 1], fpos[: k + 1]
+    after = i0 + np.flatnonzero(pos[i0:] >= fpos[-1])  # the rest past the fold's top
+    if not len(after):
+        return P[i0:], pos[i0:]
+    j = int(after[np.argmin(np.linalg.norm(P[after] - fold[-1], axis=1))])  # nearest it
+    band = seq[int(pos[i0]): int(fpos[-1]) + 1]
+    if len(fold) >= 2 and j > i0 and len(band) and \
+            polyline_distance(band, [fold]).mean() < polyline_distance(band, [P[i0: j + 1]]).mean():
+        return np.vstack([fold, P[j:]]), np.concatenate([fpos, pos[j:]])
+    return P[i0:], pos[i0:]
 
 
 _ORDER_VERTICES = 8  # a piece this long or longer is checked to follow the order
@@ -142,19 +203,42 @@ def _tail(seq: np.ndarray, half: int) -> np.ndarray:
     return mu + line_coordinates(seq, mu, t)[0][:, None] * t
 
 
+def _across(seq: np.ndarray, e: np.ndarray, u: np.ndarray, half: int) -> np.ndarray:
+    """The stored points ``seq`` ((m, d), in order) each moved across the line through
+    ``e`` along the unit ``u`` to the mean offset from it of the w = min(2·``half`` + 1,
+    m) consecutive points around it (the window shifted inside the sequence at its
+    ends), its coordinate along u kept."""
+    t, off = line_coordinates(seq, e, u)
+    m = len(seq)
+    if m == 0:
+        return seq
+    w = min(2 * half + 1, m)
+    first = np.clip(np.arange(m) - half, 0, m - w)
+    run = np.vstack([np.zeros((1, seq.shape[1])), np.cumsum(off, axis=0)])
+    return e + t[:, None] * u + (run[first + w] - run[first]) / w
+
+
 def _reach_ends(P: np.ndarray, seq: np.ndarray, reach: float) -> np.ndarray:
     """``P`` (running with the order: P[0] near seq[0]) prolonged at each end e through
     the stored points the trace did not reach — those beyond e's nearest sequence
     point, when they run on more than ``reach`` ahead of e (else the trace's own end
     extension stands: a few stray points of the noise band past it are no stretch) —,
-    smoothed over ``reach`` of their spacing along u either side (:func:`_tail`), each
-    kept when it lies ahead of e within 45° of u, its offset across u at most its
+    smoothed over ``reach`` of their spacing either side — across u (:func:`_across`)
+    when they run on at most _NEAR·reach, else along their own principal lines
+    (:func:`_tail`, which follow a long tail's bends; the points outside the cone
+    below left out first, so that strays stored past the end do not pull the mean) —,
+    each kept when it lies ahead of e within 45° of u, its offset across u at most its
     advance along it plus reach/2 (u the unit chord over P's last ``reach`` of arc),
     and advances beyond every point kept before it ((x − e)·u above their running
     maximum): the tail never folds back over the branch, zig-zags across the band, or
     runs off to stray points stored past the section's end (variable_density/2D
     σ = 0.01, 1500 points, 5 % outliers: the tails hooked to the strays at both ends
-    and the spline fitted to the skeleton looped out there, d% −75.5)."""
+    and the spline fitted to the skeleton looped out there, d% −75.5). Near the end, u
+    is the curve's direction (it turns by ≤ 2·reach·κ there), and a sparse tip's
+    points, spread across the band as far as they run on, have no principal line of
+    their own: smoothed along theirs the tail zig-zagged across the band to the last
+    stored point (variable_density/2D σ = 0.01, 600 points, fresh shape 91306: a hook
+    0.038 off the truth, d% −51.9 for Trend and the spline; 0.007 and 83.0 across u)."""
     tree = cKDTree(seq)
     for side in (0, 1):
         Q = P[::-1] if side == 0 else P
@@ -173,7 +257,12 @@ def _reach_ends(P: np.ndarray, seq: np.ndarray, reach: float) -> np.ndarray:
         if t.max() <= reach:
             continue  # the trace reached the end: its own end extension stands
         spacing = (t.max() - min(t.min(), 0.0)) / len(rest)  # along the curve
-        tail = _tail(rest, max(1, round(reach / spacing)))
+        half = max(1, round(reach / spacing))
+        if t.max() <= _NEAR * reach:
+            along, off = line_coordinates(rest, e, u)
+            tail = _across(rest[np.linalg.norm(off, axis=1) <= along + 0.5 * reach], e, u, half)
+        else:
+            tail = _tail(rest, half)
         t, off = line_coordinates(tail, e, u)
         cone = np.linalg.norm(off, axis=1) <= t + 0.5 * reach
         tail, t = tail[cone], t[cone]
