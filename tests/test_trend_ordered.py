@@ -171,6 +171,21 @@ def test_an_ordered_closed_section_is_one_loop_across_its_sparse_stretches():
     assert reach.max() < 0.01, reach.max()  # measured 0.0071; 0.088 in 6 pieces before
 
 
+def test_a_spur_off_the_loop_of_a_closed_section_is_left_out():
+    # closed/2D σ = 0.02, 600 points, fresh shape 91308: the trace closed its loop and
+    # left a spur of 6 vertices 0.03 off it; the section is one loop
+    seq = _circle(0.0, 359.0, 360)
+    loop = _circle(0.0, 360.0, 73)
+    spur = np.array([[1.0, 0.0], [1.05, 0.02], [1.1, 0.03]])
+    V = np.vstack([loop[:-1], spur[1:]])
+    paths = [[*range(72), 0], [0, 72, 73]]
+    _, out = ordered_branch(V, paths, seq, r=0.05, closed=True)
+    assert out == [paths[0]]
+    pts, _ = synth_cloud("closed", dim=2, n=600, noise=0.02, ordered=True, seed=91308,
+                         shape_seed=91308)
+    assert len(trend_skeleton(pts.xyz, ordered=True, closed=True).branches) == 1
+
+
 def test_a_stray_stored_out_of_turn_keeps_its_neighbours_position():
     # a straight sequence stored in order, with one point at position 3 that lies
     # beside position 60: the vertex next to it belongs at 60, the stray's 3 is out

@@ -332,12 +332,17 @@ def ordered_branch(V: np.ndarray, paths: list[list[int]], seq: np.ndarray, r: fl
     (closed/2D σ = 0.003, n = 400, fresh seed 85976: three pieces, the fitted curve
     open across two sparse stretches, coverage −71.8 %). A trace with a junction or a
     loop (some vertex on three path ends, or a path that closes) is returned as it is:
-    the order of one section cannot place it."""
+    the order of one section cannot place it; but on a closed section a trace that
+    closed its one loop is that loop, without the spurs hanging off it (closed/2D
+    σ = 0.02, 600 points, fresh shape 91308: a spur of 6 vertices 0.03 off the loop)."""
     if not paths or len(seq) < 2:
         return V, paths
     ends = np.bincount(np.array([[p[0], p[-1]] for p in paths]).reshape(-1),
                        minlength=len(V))
-    if any(p[0] == p[-1] for p in paths) or ends.max() > 2:
+    loops = [p for p in paths if p[0] == p[-1]]
+    if closed and len(loops) == 1:
+        return V, loops
+    if loops or ends.max() > 2:
         return V, paths
     pieces = [V[p] for p in paths if len(p) >= 2]
     if closed:
