@@ -61,13 +61,12 @@ def _chain(pieces: list[np.ndarray], seq: np.ndarray, reach: float) -> np.ndarra
 
     Every vertex takes the stored position of its nearest sequence point; a piece is
     turned to run with the order (most of its steps rising: one end vertex across a
-    loop's seam turned the piece the wrong way and the loop ran round twice), cut to
-    the stretch that does (:func:`_unfold`), and the pieces are laid end to end by their
-    first positions. A piece whose span of
-    positions lies inside another's (a short duplicate of a stretch) is dropped, and
-    where two pieces overlap the later one starts past the earlier one's last position;
-    so is one that does not follow the order (:func:`_follows_order`), unless no piece
-    does.
+    loop's seam turned the piece the wrong way and the loop ran round twice), the folds
+    at its ends resolved (:func:`_unfold`), and the pieces are laid end to end by their
+    first positions. A piece whose span of positions lies inside another's (a short
+    duplicate of a stretch) is dropped, and where two pieces overlap the later one
+    starts past the earlier one's last position; so is one that does not follow the
+    order (:func:`_follows_order`), unless no piece does.
     Consecutive pieces more than 2·``reach`` apart are joined through the stored
     points between their positions (:func:`_bridge`): the tracer stops where the
     density falls, and a straight join cut a sparse stretch's bend short
@@ -223,12 +222,12 @@ def _reach_ends(P: np.ndarray, seq: np.ndarray, reach: float) -> np.ndarray:
     the stored points the trace did not reach — those beyond e's nearest sequence
     point, when they run on more than ``reach`` ahead of e (else the trace's own end
     extension stands: a few stray points of the noise band past it are no stretch) —,
-    smoothed over ``reach`` of their spacing either side — across u (:func:`_across`)
-    when they run on at most _NEAR·reach, else along their own principal lines
-    (:func:`_tail`, which follow a long tail's bends; the points outside the cone
-    below left out first, so that strays stored past the end do not pull the mean) —,
-    each kept when it lies ahead of e within 45° of u, its offset across u at most its
-    advance along it plus reach/2 (u the unit chord over P's last ``reach`` of arc),
+    smoothed over ``reach`` of their spacing either side — across u (:func:`_across`,
+    on the points inside the cone below only, so that strays stored past the end do
+    not pull the mean) when they run on at most _NEAR·reach, else along their own
+    principal lines (:func:`_tail`, which follow a long tail's bends) —, each kept when
+    it lies ahead of e within 45° of u, its offset across u at most its advance along
+    it plus reach/2 (u the unit chord over P's last ``reach`` of arc),
     and advances beyond every point kept before it ((x − e)·u above their running
     maximum): the tail never folds back over the branch, zig-zags across the band, or
     runs off to stray points stored past the section's end (variable_density/2D
