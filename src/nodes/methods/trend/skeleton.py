@@ -12,6 +12,7 @@ from scipy.spatial import cKDTree
 from curveflow.graph.errors import InputError
 from curveflow.nodes.geometry import as_coords, resolution
 from curveflow.nodes.geometry.neighbourhood import query_workers
+from curveflow.nodes.methods.trend.background import off_background
 from curveflow.nodes.methods.trend.bridges import bridge_gaps
 from curveflow.nodes.methods.trend.junctions import refine_corners, refine_junctions
 from curveflow.nodes.methods.trend.network import branch_paths, clean
@@ -311,7 +312,7 @@ def trend_skeleton(
             break
         tr.seed(int(cand[np.argmax(far[cand])]))
     V = tr.V[: tr.nv].copy()
-    edges = clean(V, tr.edges, r, prune_factor * r)
+    edges = off_background(V, clean(V, tr.edges, r, prune_factor * r), pts, tree, r)
     paths = refine_junctions(V, branch_paths(len(V), edges), r)
     V, paths, apex = refine_corners(V, paths, tr.corners, r)
     if refine_iterations > 0 and paths:
