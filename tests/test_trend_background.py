@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.spatial import cKDTree
 
 from curveflow.nodes.geometry import polyline_distance
 from curveflow.nodes.methods.trend import trend_skeleton
@@ -32,13 +31,13 @@ def _scene(rng: np.random.Generator, background: int) -> tuple[np.ndarray, np.nd
 
 def test_branches_through_the_background_are_dropped() -> None:
     pts, V, edges = _scene(np.random.default_rng(93000), background=200)
-    kept = off_background(V, edges, pts, cKDTree(pts), r=0.05)
+    kept = off_background(V, edges, pts, r=0.05)
     assert sorted(kept) == sorted(edges[:20])
 
 
 def test_a_cloud_without_background_keeps_every_branch() -> None:
     pts, V, edges = _scene(np.random.default_rng(93001), background=0)
-    assert off_background(V, edges, pts, cKDTree(pts), r=0.05) == edges
+    assert off_background(V, edges, pts, r=0.05) == edges
 
 
 def test_an_arm_the_points_hold_is_kept() -> None:
@@ -48,7 +47,7 @@ def test_an_arm_the_points_hold_is_kept() -> None:
     arm = np.column_stack([np.full(600, 0.5) + 0.005 * rng.standard_normal(600),
                            rng.uniform(0.0, 0.4, 600)])
     pts = np.vstack([pts, arm])
-    kept = off_background(V, edges, pts, cKDTree(pts), r=0.05)
+    kept = off_background(V, edges, pts, r=0.05)
     assert sorted(kept) == sorted(edges[:32])
 
 

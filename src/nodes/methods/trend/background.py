@@ -19,11 +19,11 @@ _SAMPLES = 4096  # uniform samples of the bounding box that measure the bands' v
 
 
 def off_background(V: np.ndarray, edges: list[tuple[int, int]], pts: np.ndarray,
-                   tree: cKDTree, r: float) -> list[tuple[int, int]]:
+                   r: float) -> list[tuple[int, int]]:
     """``edges`` (of the trace's vertices ``V`` (k, d)) without the branches that end
     free (a whole component, or an arm hanging on a junction) whose band — the working
-    points ``pts`` (n, d; KD-tree ``tree``) within r of the branch's vertices and not
-    within r of another branch's — holds fewer than _EXCESS × the points a uniform
+    points ``pts`` (n, d) within r of the branch's vertices and nearer them than any
+    other branch's — holds fewer than _EXCESS × the points a uniform
     background would put there. The branch holding the most points is always kept.
 
     The background density ρ is that of the points farther than _FAR·r from every
@@ -43,15 +43,15 @@ def off_background(V: np.ndarray, edges: list[tuple[int, int]], pts: np.ndarray,
     if len(paths) < 2 or not free:
         return edges
     used = np.unique(np.asarray(edges))
-    far = np.isinf(cKDTree(V[used]).query(pts, distance_upper_bound=_FAR * r,
-                                          workers=query_workers(len(pts), 1))[0])
+    vtree = cKDTree(V[used])
+    far = np.isinf(vtree.query(pts, distance_upper_bound=_FAR * r,
+                               workers=query_workers(len(pts), 1))[0])
     if not far.any():
         return edges
     lo, hi = pts.min(axis=0), pts.max(axis=0)
     box = float(np.prod(hi - lo))
     u = lo + (hi - lo) * np.random.default_rng(0).random((_SAMPLES, V.shape[1]))
-    far_volume = box * float(np.mean(np.isinf(
-        cKDTree(V[used]).query(u, distance_upper_bound=_FAR * r)[0])))
+    far_volume = box * float(np.mean(np.isinf(vtree.query(u, distance_upper_bound=_FAR * r)[0])))
     if far_volume <= 0:
         return edges
     rho = float(np.count_nonzero(far)) / far_volume
@@ -59,8 +59,8 @@ def off_background(V: np.ndarray, edges: list[tuple[int, int]], pts: np.ndarray,
     for i, p in enumerate(paths):
         inner = np.asarray(p)
         owner[inner[owner[inner] < 0]] = i
-    near_pts = _nearest(V, used, owner, pts, r)
-    near_u = _nearest(V, used, owner, u, r)
+    near_pts = _nearest(vtree, owner[used], pts, r)
+    near_u = _nearest(vtree, owner[used], u, r)
     held = np.bincount(near_pts[near_pts >= 0], minlength=len(paths))
     most = int(np.argmax(held))
     drop = {i for i in free if i != most
@@ -71,13 +71,11 @@ def off_background(V: np.ndarray, edges: list[tuple[int, int]], pts: np.ndarray,
     return [(a, b) for a, b in edges if (min(a, b), max(a, b)) not in gone]
 
 
-def _nearest(V: np.ndarray, used: np.ndarray, owner: np.ndarray, x: np.ndarray,
-             r: float) -> np.ndarray:
-    """(m,) the branch (``owner`` of its nearest vertex among ``used``) within r of each
+def _nearest(vtree: cKDTree, owner: np.ndarray, x: np.ndarray, r: float) -> np.ndarray:
+    """(m,) the branch (``owner`` of its nearest vertex in ``vtree``) within r of each
     point of ``x``, −1 beyond r: a point near two branches counts for the nearer."""
-    dist, j = cKDTree(V[used]).query(x, distance_upper_bound=r,
-                                     workers=query_workers(len(x), 1))
+    dist, j = vtree.query(x, distance_upper_bound=r, workers=query_workers(len(x), 1))
     out = np.full(len(x), -1)
     hit = np.isfinite(dist)
-    out[hit] = owner[used[j[hit]]]
+    out[hit] = owner[j[hit]]
     return out

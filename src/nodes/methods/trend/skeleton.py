@@ -312,7 +312,7 @@ def trend_skeleton(
             break
         tr.seed(int(cand[np.argmax(far[cand])]))
     V = tr.V[: tr.nv].copy()
-    edges = off_background(V, clean(V, tr.edges, r, prune_factor * r), pts, tree, r)
+    edges = off_background(V, clean(V, tr.edges, r, prune_factor * r), pts, r)
     paths = refine_junctions(V, branch_paths(len(V), edges), r)
     V, paths, apex = refine_corners(V, paths, tr.corners, r)
     if refine_iterations > 0 and paths:
