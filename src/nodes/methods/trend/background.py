@@ -14,7 +14,7 @@ from curveflow.nodes.methods.trend.network import branch_paths
 __all__ = ["off_background"]
 
 _FAR = 3.0  # background points lie farther than _FAR·r from every vertex
-_EXCESS = 4.0  # a component is kept with ≥ _EXCESS × the background's count in its band
+_EXCESS = 4.0  # a free-ended branch is kept with ≥ _EXCESS × the background's count in its band
 _SAMPLES = 4096  # uniform samples of the bounding box that measure the bands' volumes
 
 
