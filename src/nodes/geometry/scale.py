@@ -20,7 +20,8 @@ from scipy.spatial import cKDTree
 from curveflow.nodes.geometry.neighbourhood import KnnQuery, query_workers
 
 __all__ = ["CANDIDATES", "CurveScale", "GroupFrames", "ScaleTrial", "curve_scale", "elongation",
-           "group_means", "pca", "robust_spread", "running_sums", "sorted_median"]
+           "group_means", "pca", "pca_frames", "robust_spread", "running_sums",
+           "sorted_median"]
 
 CANDIDATES = (6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)  # neighbour counts tried
 _TRIM = 5.0  # robust spread: neighbours beyond 5 × the median distance from the axis out
@@ -85,26 +86,22 @@ def robust_spread(nb: np.ndarray, mean: np.ndarray | None = None) -> np.ndarray:
     A few scattered outliers in a neighbourhood (their ρ is large, and enters squared)
     would otherwise swamp λ₂ and hide an elongated band; a Gaussian band keeps all but
     ~10⁻³ of its points (a tighter cut made small clean neighbourhoods look elongated).
+    Planar groups take :func:`_robust_spread_2d`, the same numbers in closed form.
     """
-    return _robust_spread(nb, mean)[0]
-
-
-def _robust_spread(nb: np.ndarray, mean: np.ndarray | None
-                   ) -> tuple[np.ndarray, GroupFrames]:
-    """:func:`robust_spread` and the first PCA's :class:`GroupFrames`."""
-    _, c, w, v = _centred_pca(nb, mean)
-    frames = GroupFrames(c, v[:, :, ::-1])
+    mu = group_means(nb) if mean is None else mean
+    if nb.shape[2] == 2:
+        return _robust_spread_2d(nb, mu)
+    _, c, w, v = _centred_pca(nb, mu)
     # ρ = |c − (c·v₁)v₁| = ‖(c·v₂, c·v₃)‖: the coordinates across the line in the
     # (orthonormal) eigenbasis, one batched product instead of building c − (c·v₁)v₁
     # (ρ only decides which points are kept: a last-bit difference from the other form
     # matters only to a point exactly at the cut)
     across = c @ v[:, :, 1:]
-    rho = np.abs(across[:, :, 0]) if nb.shape[2] == 2 else \
-        np.sqrt(np.add.reduce(across * across, axis=2))
+    rho = np.sqrt(np.add.reduce(across * across, axis=2))
     keep = rho <= _TRIM * sorted_median(rho)[:, None]
     cut = np.flatnonzero(~keep.all(axis=1))  # the groups with stragglers
     if not len(cut):  # nothing trimmed: the second covariance is the first
-        return w, frames
+        return w
     kept = keep[cut].astype(float)
     cnt = kept.sum(axis=1)
     g = nb[cut]
@@ -112,7 +109,53 @@ def _robust_spread(nb: np.ndarray, mean: np.ndarray | None
     c2 = (g - mu2[:, None, :]) * np.sqrt(kept)[:, :, None]
     w = w.copy()
     w[cut] = np.linalg.eigvalsh(c2.swapaxes(1, 2) @ c2 / cnt[:, None, None])[:, ::-1]
-    return w, frames
+    return w
+
+
+def _eigen_2x2(sxx: np.ndarray, sxy: np.ndarray, syy: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues (λ₁ ≥ λ₂, each (q,)) of symmetric 2 × 2 matrices [[sxx, sxy], [sxy,
+    syy]]: (sxx + syy)/2 ± √(((sxx − syy)/2)² + sxy²)."""
+    mid, rad = 0.5 * (sxx + syy), np.hypot(0.5 * (sxx - syy), sxy)
+    return mid + rad, mid - rad
+
+
+def _robust_spread_2d(nb: np.ndarray, mean: np.ndarray) -> np.ndarray:
+    """:func:`robust_spread` of planar groups (q, k, 2) in closed form: the covariance's
+    three entries as sums over the group, its eigenvalues by :func:`_eigen_2x2`, the
+    principal axis at φ = ½·atan2(2·sxy, sxx − syy) and ρ = |c·n| along the normal n =
+    (−sin φ, cos φ); a trimmed group's covariance is Σ kept·c·cᵀ/m − c̄·c̄ᵀ over its m
+    kept centred points c (mean c̄). The same numbers as the batched ``eigh`` to
+    rounding (≤ 1e-15 relative on the cloud analysis' groups) in half its time: the
+    curve-scale search spends most of the analysis of a noisy 400-point section here
+    (variable_density/2D σ = 0.03: 6.4 → 3.9 ms of the search's 12.8 ms)."""
+    cx = nb[..., 0] - mean[:, :1]  # contiguous (q, k): the sums below run ~2× faster
+    cy = nb[..., 1] - mean[:, 1:]
+    k = nb.shape[1]
+    sxx, sxy, syy = (np.einsum("qk,qk->q", a, b) / k for a, b in ((cx, cx), (cx, cy), (cy, cy)))
+    l1, l2 = _eigen_2x2(sxx, sxy, syy)
+    phi = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+    rho = np.abs(cy * np.cos(phi)[:, None] - cx * np.sin(phi)[:, None])
+    w = np.column_stack([l1, l2])
+    keep = rho <= _TRIM * sorted_median(rho)[:, None]
+    cut = np.flatnonzero(~keep.all(axis=1))  # the groups with stragglers
+    if len(cut):
+        kept = keep[cut].astype(float)
+        cnt = kept.sum(axis=1)
+        kx, ky, gx, gy = cx[cut], cy[cut], cx[cut] * kept, cy[cut] * kept
+        mx, my = gx.sum(axis=1) / cnt, gy.sum(axis=1) / cnt
+        w[cut, 0], w[cut, 1] = _eigen_2x2(
+            np.einsum("qk,qk->q", gx, kx) / cnt - mx * mx,
+            np.einsum("qk,qk->q", gx, ky) / cnt - mx * my,
+            np.einsum("qk,qk->q", gy, ky) / cnt - my * my)
+    return w
+
+
+def pca_frames(nb: np.ndarray, mean: np.ndarray | None = None) -> GroupFrames:
+    """The :class:`GroupFrames` of neighbourhoods (q, k, d): their points centred and
+    their covariances' eigenvectors, as :func:`pca` computes them."""
+    _, c, _, v = _centred_pca(nb, mean)
+    return GroupFrames(c, v[:, :, ::-1])
 
 
 @dataclass(frozen=True)
@@ -132,17 +175,10 @@ def elongation(groups: np.ndarray, robust: bool = False, mean: np.ndarray | None
     covariance eigenvalues λ₁ ≥ λ₂ ≥ λ₃; ``robust`` uses :func:`robust_spread`;
     ``mean``: the groups' means when the caller has them (as :func:`pca`)."""
     if robust:
-        return _robust_elongation(groups, mean)[:2]
+        return _spread_ratios(np.maximum(robust_spread(groups, mean), 1e-300)[:, ::-1])
     mu = group_means(groups) if mean is None else mean
     d = groups - mu[:, None, :]
     return _spread_ratios(np.linalg.eigvalsh(d.swapaxes(1, 2) @ d))
-
-
-def _robust_elongation(groups: np.ndarray, mean: np.ndarray | None
-                       ) -> tuple[np.ndarray, np.ndarray, GroupFrames]:
-    """:func:`elongation` with ``robust``, and the groups' first PCA frames."""
-    lam, frames = _robust_spread(groups, mean)
-    return (*_spread_ratios(np.maximum(lam, 1e-300)[:, ::-1]), frames)
 
 
 def _spread_ratios(lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -237,15 +273,13 @@ def curve_scale(x: np.ndarray, rng: np.random.Generator, *, threshold: float = 2
                                        workers=query_workers(len(seeds), kq + 1))
                 groups = px[idx]  # every trial up to kq takes a prefix of these
                 sums = running_sums(groups)
-            if robust:
-                el, flat, frames = _robust_elongation(groups[:, : k + 1], sums[:, k] / (k + 1))
-            else:
-                el, flat = elongation(groups[:, : k + 1], False, sums[:, k] / (k + 1))
-                frames = None
+            mean = sums[:, k] / (k + 1)
+            el, flat = elongation(groups[:, : k + 1], robust, mean)
             trial = ScaleTrial(len(px), k, float(sorted_median(el)),
                                float(sorted_median(flat)), float(sorted_median(dist[:, k])))
             trials.append(trial)
             if trial.elongation >= threshold:
+                frames = pca_frames(groups[:, : k + 1], mean) if robust else None
                 return CurveScale(True, k, trial.radius, pool, tuple(trials),
                                   KnnQuery(tree, centres, dist, idx), frames)
         if len(px) < min_pool:
