@@ -473,12 +473,13 @@ def test_total_turning_of_polylines() -> None:
     assert total_turning(line[:1]) == 0.0
 
 
-def test_a_coarse_skeleton_gets_a_knot_span_per_45_degrees_of_turning() -> None:
+def test_a_coarse_skeleton_gets_a_knot_span_per_30_degrees_of_turning() -> None:
     # a Trend skeleton at σ = 0.04 holds 25 vertices for an ogee turning 190°: the
     # default m = n/4 = 6 left two knot spans of ~100° across its arcs and the spline
-    # cut them (d% 60.5 against the skeleton's 84.5, fresh shape 89345)
+    # cut them (d% 60.5 against the skeleton's 84.5, fresh shape 89345); ⌈190°/30°⌉ = 7
+    # spans, 10 control points: d% 83.7 (with 45° spans, 8: 78.0)
     from curveflow.nodes.evaluate.deviation import deviation
-    from curveflow.nodes.fit.bspline.curve import turning_control
+    from curveflow.nodes.fit.bspline.curve import SPAN_TURN, turning_control
     from curveflow.nodes.fit.bspline.skeleton import fit_skeleton
     from curveflow.nodes.geometry import total_turning
     from curveflow.nodes.methods.trend.skeleton import trend_skeleton
@@ -488,10 +489,11 @@ def test_a_coarse_skeleton_gets_a_knot_span_per_45_degrees_of_turning() -> None:
     sk = trend_skeleton(pts.xyz, ordered=True)
     (branch,) = sk.branches
     default = fit_bspline(branch, outliers=False)
-    assert len(default.control) == 6 and turning_control(default, len(branch)) == 8
+    assert SPAN_TURN == 30.0
+    assert len(default.control) == 6 and turning_control(default, len(branch)) == 10
     (curve,) = fit_skeleton(sk.branches, sk.edges)
     turn = np.degrees(total_turning(curve.sample(2048)))
-    assert len(curve.control) - curve.degree >= np.ceil(turn / 45.0)
+    assert len(curve.control) - curve.degree >= np.ceil(turn / SPAN_TURN)
     line = curve.sample(2000)
     assert deviation(line, ref.branches, pts.xyz, [line])["d_percent"] >= 75
     # a fine skeleton has its spans already: fitted once, as before

@@ -107,7 +107,7 @@ def fit_skeleton(branches: Sequence[np.ndarray], edges: np.ndarray, *, degree: i
         (``outliers=False``: a method's output, not scan points). Without n_control,
         tolerance or "lsq", a piece whose default fit has fewer control points than its
         turning needs is fitted again with them (:func:`~curveflow.nodes.fit.bspline.
-        curve.turning_control`: a knot span per 45° of turning, while each span keeps
+        curve.turning_control`: a knot span per 30° of turning, while each span keeps
         two vertices): a method's polyline holds few vertices per turn of the curve.
 
     Returns
