@@ -60,6 +60,21 @@ def test_sorted_median_is_numpys() -> None:
         assert np.array_equal(sorted_median(np.abs(a)), np.median(np.abs(a), axis=1))
 
 
+def test_planar_spreads_in_closed_form_are_the_eigen_ones() -> None:
+    """Planar groups' robust spreads come in closed form (the 2 × 2 eigenvalues, the
+    principal axis by atan2): the same, to rounding, as the batched eigen path they
+    take embedded in 3D (z = 0), stragglers trimmed or not."""
+    rng = np.random.default_rng(7)
+    for _ in range(40):
+        g = _groups(rng, 2)
+        g[::5, 0] += 50 * g[::5, 1] - 49 * g[::5, 0]  # stragglers: the trimmed branch
+        flat = robust_spread(g)
+        eigen = robust_spread(np.concatenate([g, np.zeros(g.shape[:2] + (1,))], axis=2))
+        assert np.all(np.abs(eigen[:, 2]) <= 1e-300)
+        np.testing.assert_allclose(flat, eigen[:, :2], rtol=1e-9,
+                                   atol=1e-12 * float(eigen[:, 0].max()))
+
+
 @pytest.mark.parametrize("d", [2, 3])
 def test_spreads_from_given_means_are_the_plain_ones(d: int) -> None:
     rng = np.random.default_rng(10 + d)

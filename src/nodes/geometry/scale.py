@@ -20,8 +20,7 @@ from scipy.spatial import cKDTree
 from curveflow.nodes.geometry.neighbourhood import KnnQuery, query_workers
 
 __all__ = ["CANDIDATES", "CurveScale", "GroupFrames", "ScaleTrial", "curve_scale", "elongation",
-           "group_means", "pca", "pca_frames", "robust_spread", "running_sums",
-           "sorted_median"]
+           "group_means", "pca", "robust_spread", "running_sums", "sorted_median"]
 
 CANDIDATES = (6, 8, 12, 16, 24, 32, 48, 64, 96, 128, 192, 256)  # neighbour counts tried
 _TRIM = 5.0  # robust spread: neighbours beyond 5 × the median distance from the axis out
@@ -151,7 +150,7 @@ def _robust_spread_2d(nb: np.ndarray, mean: np.ndarray) -> np.ndarray:
     return w
 
 
-def pca_frames(nb: np.ndarray, mean: np.ndarray | None = None) -> GroupFrames:
+def _pca_frames(nb: np.ndarray, mean: np.ndarray | None) -> GroupFrames:
     """The :class:`GroupFrames` of neighbourhoods (q, k, d): their points centred and
     their covariances' eigenvectors, as :func:`pca` computes them."""
     _, c, _, v = _centred_pca(nb, mean)
@@ -279,7 +278,7 @@ def curve_scale(x: np.ndarray, rng: np.random.Generator, *, threshold: float = 2
                                float(sorted_median(flat)), float(sorted_median(dist[:, k])))
             trials.append(trial)
             if trial.elongation >= threshold:
-                frames = pca_frames(groups[:, : k + 1], mean) if robust else None
+                frames = _pca_frames(groups[:, : k + 1], mean) if robust else None
                 return CurveScale(True, k, trial.radius, pool, tuple(trials),
                                   KnnQuery(tree, centres, dist, idx), frames)
         if len(px) < min_pool:
