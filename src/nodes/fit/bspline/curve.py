@@ -56,13 +56,9 @@ MIN_SPAN_POINTS = 2  # a knot span holds at least this many points (filled_knots
 #: vertices allow (:func:`turning_control`). A least-squares cubic follows a circular
 #: arc to 6.5·10⁻⁴ R with spans of 45° (1.4·10⁻² R with 90°), but not a jump of
 #: curvature inside a span, where an ogee's arcs meet each other or a line: with 45°
-#: spans a Trend ogee at σ = 0.03, n = 2000 (fresh shape 94584, 30 vertices, 8 control
-#: points) scored d% 76.8 against its skeleton's 86.5; with 30° spans 86.9. Measured
-#: on 360 fresh clouds (94700–94705, 94800–94805: closed, ogee, branching, variable
-#: density, open, angular; 2D/3D; n 600–3000, σ 0.01–0.04; Trend → fit.bspline):
-#: d% +0.38 on average, the ogee cells +0.0 to +5.3, 2 clouds worse by > 1 point (−1.7, an
-#: ogee at n 800; −2.1, angular 3D at σ 0.04); 25° +0.48 but closer to the losses at
-#: 20° (closed 2D σ 0.03 −2.1), docs/results.md
+#: spans a Trend ogee at σ = 0.03 (fresh shape 94584) kept waves 0.013 high between its
+#: knots, d% 76.8 against its skeleton's 86.5; 86.9 with 30° (on 360 fresh clouds d%
+#: +0.38, 2 worse by > 1 point: docs/results.md, "Knot spans of 30°")
 SPAN_TURN = 30.0
 _TURN_SAMPLES = 512  # samples of a curve its turning is measured on (≤ 0.5° a step here)
 OUTLIER_SIGMAS = 4.0  # farther than this × σ̂ᵢ from the curve: an outlier (as fit.primitives)
