@@ -473,6 +473,22 @@ def test_total_turning_of_polylines() -> None:
     assert total_turning(line[:1]) == 0.0
 
 
+def test_an_ogees_curvature_jumps_get_their_own_knot_spans() -> None:
+    # fresh ogee 94584 (σ = 0.03, n = 2000): Trend's skeleton scores 86.5; with a knot
+    # span per 45° its spline had 8 control points for 30 vertices and waves 0.013 high
+    # between the knots, where the arcs' curvature jumps (76.9); per 30°, 10: 84.5
+    from curveflow.nodes.evaluate.deviation import deviation
+    from curveflow.nodes.fit.bspline.skeleton import fit_skeleton
+    from curveflow.nodes.methods.trend.skeleton import trend_skeleton
+
+    pts, ref = synth_cloud("smooth_joints", n=2000, noise=0.03, ordered=True, seed=94584,
+                           shape_seed=94584)
+    sk = trend_skeleton(pts.xyz, ordered=True)
+    (curve,) = fit_skeleton(sk.branches, sk.edges)
+    line = curve.sample(4000)
+    assert deviation(line, ref.branches, pts.xyz, [line])["d_percent"] >= 83
+
+
 def test_a_coarse_skeleton_gets_a_knot_span_per_30_degrees_of_turning() -> None:
     # a Trend skeleton at σ = 0.04 holds 25 vertices for an ogee turning 190°: the
     # default m = n/4 = 6 left two knot spans of ~100° across its arcs and the spline

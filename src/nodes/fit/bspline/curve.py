@@ -57,8 +57,8 @@ MIN_SPAN_POINTS = 2  # a knot span holds at least this many points (filled_knots
 #: arc to 6.5·10⁻⁴ R with spans of 45° (1.4·10⁻² R with 90°), but not a jump of
 #: curvature inside a span, where an ogee's arcs meet each other or a line: with 45°
 #: spans a Trend ogee at σ = 0.03 (fresh shape 94584) kept waves 0.013 high between its
-#: knots, d% 76.8 against its skeleton's 86.5; 86.9 with 30° (on 360 fresh clouds d%
-#: +0.38, 2 worse by > 1 point: docs/results.md, "Knot spans of 30°")
+#: knots, d% 76.8 against its skeleton's 86.5; 84.7 with 30° (10 control points; on
+#: 360 fresh clouds d% +0.38, 2 worse by > 1 point: docs/results.md, "Knot spans of 30°")
 SPAN_TURN = 30.0
 _TURN_SAMPLES = 512  # samples of a curve its turning is measured on (≤ 0.5° a step here)
 OUTLIER_SIGMAS = 4.0  # farther than this × σ̂ᵢ from the curve: an outlier (as fit.primitives)
