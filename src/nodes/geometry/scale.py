@@ -85,7 +85,8 @@ def robust_spread(nb: np.ndarray, mean: np.ndarray | None = None) -> np.ndarray:
     A few scattered outliers in a neighbourhood (their ρ is large, and enters squared)
     would otherwise swamp λ₂ and hide an elongated band; a Gaussian band keeps all but
     ~10⁻³ of its points (a tighter cut made small clean neighbourhoods look elongated).
-    Planar groups take :func:`_robust_spread_2d`, the same numbers in closed form.
+    Planar groups take :func:`_robust_spread_2d`: the same numbers to rounding, in
+    closed form.
     """
     mu = group_means(nb) if mean is None else mean
     if nb.shape[2] == 2:
