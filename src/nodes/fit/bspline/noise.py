@@ -12,6 +12,8 @@ that then leave the outliers out themselves (``drop_spikes``).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
@@ -24,7 +26,8 @@ from curveflow.nodes.geometry import (
     scatter_sigma,
 )
 
-__all__ = ["block_scatter", "estimate_noise", "local_noise", "noise_and_stride"]
+__all__ = ["StrideSearch", "block_scatter", "estimate_noise", "local_noise", "noise_and_stride",
+           "stride_search"]
 
 SPIKE_RESIDUAL = 6.0  # a spike: farther than this × its block's robust σ from its quadratic
 SPIKE_DISTANCE = 5.0  # or than this × the median distance from the block's median point
@@ -152,10 +155,46 @@ def estimate_noise(xyz: np.ndarray, window: int = 20, drop_spikes: bool = False)
 def noise_and_stride(xyz: np.ndarray, window: int = 20, drop_spikes: bool = False
                      ) -> tuple[float, int]:
     """σ (see :func:`estimate_noise`) and the stride at which ordered blocks cohere."""
+    found = stride_search(xyz, window, drop_spikes)
+    return found.sigma, found.stride
+
+
+COHERENT = 0.9  # the median block's |corr(index, principal coordinate)|
+MIN_BLOCKS = 4  # fewer disjoint blocks: the search stops, the sequence read as one blob
+
+
+@dataclass(frozen=True)
+class StrideSearch:
+    """What :func:`stride_search` found: σ̂ (per normal direction, units of the
+    points), the stride s, the median block coherence at s and the number of disjoint
+    blocks of ``window`` points at stride s the sequence holds."""
+
+    sigma: float
+    stride: int
+    coherence: float
+    blocks: int
+
+    @property
+    def coheres(self) -> bool:
+        """The search ended at blocks that run along the sequence (median coherence
+        ≥ COHERENT), not at too few of them (< MIN_BLOCKS)."""
+        return self.coherence >= COHERENT and self.blocks >= MIN_BLOCKS
+
+
+def stride_search(xyz: np.ndarray, window: int = 20, drop_spikes: bool = False
+                  ) -> StrideSearch:
+    """The smallest stride s = 1, 2, 4, … at which blocks of ``window`` points, every
+    s-th of the sequence, run along it (:func:`estimate_noise`'s search), and σ̂ there.
+
+    At most 512 evenly spread blocks per stride; the search stops at the first stride
+    whose median block has |corr(index, principal coordinate)| ≥ COHERENT, or when
+    fewer than MIN_BLOCKS disjoint blocks fit (then the last σ̂ stands, and
+    ``coheres`` is False: no block long enough to leave the band's width behind fits
+    the sequence four times — a blob, or points in no curve order)."""
     pts = as_coords(xyz, "points for noise estimation", 8)
     n, d = pts.shape
     w = int(min(window, n // 2))
-    best = None
+    best, coherence, nb = None, 0.0, 0
     stride = 1
     while n // (w * stride) >= 1:
         nb = min(n // (w * stride), 512)  # at most 512 evenly spread blocks per stride
@@ -165,10 +204,12 @@ def noise_and_stride(xyz: np.ndarray, window: int = 20, drop_spikes: bool = Fals
                                                                   None)
         best = scatter_sigma(rss, w, d)
         # the block's principal axis must follow the sequence, not cross the band
-        if np.median(_coherence(x, kept)) >= 0.9 or nb < 4:
+        coherence = float(np.median(_coherence(x, kept)))
+        if coherence >= COHERENT or nb < MIN_BLOCKS:
             break
         stride *= 2
-    return float(best if best is not None else 0.0), stride
+    return StrideSearch(float(best if best is not None else 0.0), stride, coherence,
+                        int(n // (w * stride)))
 
 
 def local_noise(xyz: np.ndarray, stride: int | None = None, window: int = 20,
@@ -229,7 +270,7 @@ def local_noise(xyz: np.ndarray, stride: int | None = None, window: int = 20,
                                                                    None)
         coherence, block_rss = np.zeros(len(centre)), np.zeros(len(centre))
         coherence[near], block_rss[near] = _coherence(t, kept), level
-        take = unset[(np.median(coherence[window], axis=1) >= 0.9)
+        take = unset[(np.median(coherence[window], axis=1) >= COHERENT)
                      | ((w - 1) * 2 * stride >= n)]
         rss[take] = block_rss[take]
         stride *= 2
