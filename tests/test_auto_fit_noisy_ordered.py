@@ -1,9 +1,11 @@
-"""auto.fit on noisy ordered sections that are curves: a known failure, kept as the
-target. At σ = 0.04 the cloud analysis judges an angular section by its geometry alone
+"""auto.fit on noisy ordered sections that the geometry alone refuses.
+
+At σ = 0.04 the cloud analysis judges an angular section by its geometry and refuses it
 — no group size reaches elongation 2.5 (a group wide enough to cross the band spans a
-corner), or its skeleton is short for the band — and refuses it as "not a curve",
-while the points come in a stored order that the Gravity chain follows (fresh shapes,
-2026-12-18)."""
+corner), or its skeleton is short for the band — while the points come in a stored
+order the Gravity chain follows (fresh shapes, 2026-12-18). The analysis now tests that
+order (:mod:`curveflow.nodes.analyze.sequence`) and auto.fit runs Gravity along it; an
+area, a blob or a tree in any order is still refused."""
 
 from __future__ import annotations
 
@@ -12,26 +14,106 @@ import pytest
 
 from curveflow.graph.errors import InputError
 from curveflow.graph.registry import REGISTRY
+from curveflow.nodes.analyze.cloud import analyze_cloud
+from curveflow.nodes.analyze.sequence import order_evidence
 from curveflow.nodes.evaluate.deviation import deviation
+from curveflow.nodes.fit.bspline.noise import noise_and_stride, stride_search
 from curveflow.nodes.fit.nodes import _as_skeleton
 from curveflow.nodes.synth.clouds import synth_cloud
+from curveflow.nodes.types import Points
 
-GRAVITY_D = {94900: 85.9, 94902: 89.1, 94903: 89.2}  # Gravity → fit.bspline's d% there
+# Gravity → fit.bspline's d% on the stored order (the floors' chain), measured
+GRAVITY_D = {94900: 85.9, 94902: 89.1, 94903: 89.2}
 
 
-@pytest.mark.xfail(strict=True, raises=InputError, reason=(
-    "measured 2026-12-18: auto.fit raises 'this cloud is not a curve' on 6 of 8 angular "
-    "2D sections at σ 0.04 (n 1000/3000, fresh shapes 94900–94903; 'the skeleton is only "
-    "0.85 long for a band 0.58 wide', 'the points fill an area'), where Gravity → "
-    "fit.bspline on the stored order scores d% 83.3–90.5; the analysis needs an "
-    "ordered-input path"))
+def _fit(points: Points) -> dict:
+    auto = REGISTRY.get("auto.fit")
+    return auto.run(auto.params(), points=points)
+
+
 @pytest.mark.parametrize("seed", sorted(GRAVITY_D))
-def test_a_noisy_ordered_angular_section_is_fitted(seed: int) -> None:
+def test_a_noisy_ordered_angular_section_is_fitted_along_its_order(seed: int) -> None:
     pts, ref = synth_cloud("angular", dim=2, n=1000, noise=0.04, ordered=True, seed=seed,
                            shape_seed=seed)
-    auto = REGISTRY.get("auto.fit")
-    out = auto.run(auto.params(), points=pts)
-    sk = _as_skeleton(out["curves"])
-    lines = list(sk.branches)
+    a = analyze_cloud(pts.xyz, stored_ordered=True)
+    assert not a.is_curve and a.follows_order, a.text  # the geometry alone refuses it
+    out = _fit(pts)
+    assert out["report"]["chain"] == "gravity_ordered"
+    assert "geometry alone shows no curve" in out["report"].text
+    lines = list(_as_skeleton(out["curves"]).branches)
     d = deviation(np.vstack(lines), ref.branches, pts.xyz, lines)["d_percent"]
     assert d >= 80, (seed, d, GRAVITY_D[seed])
+
+
+def test_without_the_ordered_flag_the_order_is_not_asked() -> None:
+    pts, _ = synth_cloud("angular", dim=2, n=1000, noise=0.04, ordered=True, seed=94900,
+                         shape_seed=94900)
+    a = analyze_cloud(pts.xyz, stored_ordered=False)
+    assert a.along_order is None
+    with pytest.raises(InputError, match="not a curve"):
+        _fit(Points(pts.xyz))
+
+
+_rng = np.random.default_rng(95100)
+
+
+def _square_raster(n: int) -> np.ndarray:
+    sq = _rng.uniform(0, 1, (n, 2))
+    rows = np.floor(sq[:, 1] * int(np.sqrt(n))).astype(int)
+    return sq[np.argsort(rows * 10 + np.where(rows % 2 == 0, sq[:, 0], 1 - sq[:, 0]))]
+
+
+def _sorted_x(xyz: np.ndarray) -> np.ndarray:
+    return xyz[np.argsort(xyz[:, 0])]
+
+
+AREAS_IN_ORDER = {  # each fails one of the order's tests (module analyze.sequence)
+    "square, random order": (_rng.uniform(0, 1, (3000, 2)), "no blocks"),
+    "square, rows in serpentine order": (_square_raster(3000), "folds back"),
+    "square sorted by x": (_sorted_x(_rng.uniform(0, 1, (3000, 2))), "no blocks"),
+    "1 × 0.4 strip sorted by x": (
+        _sorted_x(np.c_[_rng.uniform(0, 1, 3000), _rng.uniform(0, 0.4, 3000)]), "no blocks"),
+    "plate sorted by x": (_sorted_x(np.c_[_rng.uniform(0, 1, (3000, 2)),
+                                          _rng.uniform(0, 0.02, 3000)]), "no blocks"),
+    "ball sorted by x": (_sorted_x(_rng.normal(size=(3000, 3))), "no blocks"),
+}
+
+
+@pytest.mark.parametrize("name", list(AREAS_IN_ORDER))
+def test_an_area_flagged_ordered_is_still_refused(name: str) -> None:
+    xyz, why = AREAS_IN_ORDER[name]
+    a = analyze_cloud(xyz, stored_ordered=True)
+    assert not a.is_curve and a.along_order is not None and not a.follows_order
+    assert why in a.along_order.reason
+    with pytest.raises(InputError, match=f"not a curve.*{why}"):
+        _fit(Points(xyz, ordered=True))
+
+
+def test_a_tree_in_branch_order_folds_back() -> None:
+    # three branches stored one after another all meet at the junction: points there
+    # have neighbours far along the order (measured 13-23 % on 95000-95001, σ 0.02-0.06)
+    pts, _ = synth_cloud("branching", dim=2, n=1000, noise=0.04, ordered=True, seed=95101,
+                         shape_seed=95101)
+    e = order_evidence(pts.xyz)
+    assert not e.follows and "folds back" in e.reason and e.fold_share > 0.05
+
+
+def test_serpentine_scan_lines_are_sampling_not_noise() -> None:
+    # 20 scan lines 0.05 apart, 50 points each, σ 0.002: consecutive points are 10 σ
+    # apart, so the steps are the sampling's and the geometry's verdict stands
+    xs = np.linspace(0, 1, 50)
+    lines = [np.c_[xs if i % 2 == 0 else xs[::-1], np.full(50, 0.05 * i)] for i in range(20)]
+    xyz = np.vstack(lines) + _rng.normal(0, 0.002, (1000, 2))
+    e = order_evidence(xyz)
+    assert not e.follows and "sampling, not the noise" in e.reason
+
+
+def test_the_stride_search_says_whether_it_cohered() -> None:
+    t = np.linspace(0, 1, 2000)
+    line = np.c_[t, 0.2 * np.sin(3 * t)] + _rng.normal(0, 0.02, (2000, 2))
+    found = stride_search(line)
+    assert found.coheres and found.blocks >= 4 and found.coherence >= 0.9
+    assert (found.sigma, found.stride) == noise_and_stride(line)
+    assert abs(found.sigma - 0.02) < 0.004
+    blob = stride_search(_rng.uniform(0, 1, (2000, 2)))
+    assert not blob.coheres and blob.blocks < 4

@@ -22,7 +22,7 @@ from curveflow.graph.expansion import Expansion, run_fragment
 from curveflow.graph.registry import REGISTRY
 from curveflow.nodes.types import Curve, Points
 
-__all__ = ["CHAINS", "INPUT", "OUTPUTS", "PRIMITIVES", "chain_expansion", "chain_nodes",
+__all__ = ["CHAINS", "INPUT", "ORDERED", "OUTPUTS", "PRIMITIVES", "chain_expansion", "chain_nodes",
            "form_expansion", "run_chain"]
 
 INPUT = "@points"
@@ -79,6 +79,12 @@ CHAINS: dict[str, dict[str, dict[str, Any]]] = {
         "smooth": _step("preprocess.order", {"points": INPUT}),
         "fit": _fit("smooth.points"),
     },
+    # an ordered section the geometry alone refuses, whose stored order follows one curve
+    # (analyze.sequence): Gravity along the order (§3.2.1, ordered sets)
+    "gravity_ordered": {
+        "smooth": _step("method.gravity", {"points": INPUT}, mode="ordered", preset="auto"),
+        "fit": _fit("smooth.points"),
+    },
     # a section drawn as lines, circular and elliptical arcs (exact NURBS with the pieces);
     # fit.primitives orders unordered points itself and keeps an ordered input's order
     "primitives": {
@@ -87,6 +93,7 @@ CHAINS: dict[str, dict[str, dict[str, Any]]] = {
 }
 CHAIN_OUTPUTS = {"primitives": {**OUTPUTS, "points": "fit.points"}}  # else OUTPUTS
 PRIMITIVES = "primitives"
+ORDERED = "gravity_ordered"  # chosen only where the geometry refuses an ordered section
 FORM_MAX_PIECES = 12  # an arch, rib or moulding drawn by hand has fewer pieces
 _PRIM = "prim_"  # prefix of the primitives chain's nodes in a comparison fragment
 

@@ -92,6 +92,10 @@ Pipeline (choices the paper leaves open, all made here):
    pass being a run of ≥ 3 points (a kept stray out of the order and back is none). A
    scan section in scan-line order has small steps but sweeps the curve once per scan
    line, or zig-zags: the step test alone called it organised.
+10. **along the order** — a cloud flagged ordered that steps 2 or 4 refuse gets its
+    stored order tested (:func:`~curveflow.nodes.analyze.sequence.order_evidence`:
+    coherent blocks, noise-sized steps, ≥ 20 σ̂ long, no folds); ``along_order`` holds
+    what it found, and auto.fit runs Gravity along an order that holds.
 
 Decision order for the single ``distribution`` label (a cloud may carry several
 ``features``): not a curve → branching → closed → angular → variable_density →
@@ -129,6 +133,7 @@ from curveflow.nodes.analyze.scale import (
     cloud_scale,
     isolated_outliers,
 )
+from curveflow.nodes.analyze.sequence import OrderEvidence, order_evidence
 from curveflow.nodes.analyze.skeleton import CloudSkeleton, cloud_skeleton
 from curveflow.nodes.geometry import (
     as_coords,
@@ -199,6 +204,9 @@ class CloudAnalysis:
         largest local T (where it is widest; :func:`outlier_distances`).
     spur_band : max(6 σ̂, 2 R), the band ``analyze.prune`` takes a spur inside for noise
         (a twig of the skeleton, whose error at ends and junctions is up to 2 R).
+    along_order : where the geometry refused a cloud that came flagged ordered, whether
+        its stored order follows one curve all the same
+        (:class:`~curveflow.nodes.analyze.sequence.OrderEvidence`); else None.
     """
 
     n_points: int
@@ -221,6 +229,7 @@ class CloudAnalysis:
     outlier_distance: float | None = None
     outlier_distance_max: float | None = None
     spur_band: float | None = None
+    along_order: OrderEvidence | None = None
 
     @property
     def distribution(self) -> str | None:
@@ -284,12 +293,25 @@ class CloudAnalysis:
         for name in ("outlier_distance", "outlier_distance_max", "spur_band"):
             if getattr(self, name) is not None:
                 d[name] = getattr(self, name)
+        if self.along_order is not None:
+            d["along_order"] = self.along_order.to_json()
         return d
 
     @cached_property
     def text(self) -> str:
         """The plain-language explanation."""
-        return _explain(self) if self.is_curve else f"Not a curve: {self.reason}."
+        if self.is_curve:
+            return _explain(self)
+        if self.along_order is not None and self.along_order.follows:
+            return (f"The geometry alone shows no curve: {self.reason}. "
+                    + self.along_order.text)
+        return f"Not a curve: {self.reason}." + (
+            " " + self.along_order.text if self.along_order is not None else "")
+
+    @property
+    def follows_order(self) -> bool:
+        """No curve to the geometry, but the stored order follows one (``along_order``)."""
+        return self.along_order is not None and self.along_order.follows
 
 
 def _plane(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -611,6 +633,23 @@ def _distinct_rows(x: np.ndarray, enough: int) -> int:
     return min(len(np.unique(x, axis=0)), enough)
 
 
+def _refused(f: dict[str, Any], reason: str, x: np.ndarray) -> CloudAnalysis:
+    """The analysis of a cloud ``x`` the geometry shows no curve in (``f`` the
+    attributes reached). A cloud flagged ordered gets the evidence of its order, asked
+    of all its non-isolated points in stored order
+    (:func:`~curveflow.nodes.analyze.sequence.order_evidence`); where the order follows
+    a curve, the points out of their place in it (``strays``) are outliers too."""
+    keep = np.flatnonzero(f["inliers"])
+    if not f["stored_ordered"] or len(keep) < MIN_POINTS:
+        return CloudAnalysis(**f, reason=reason)
+    along = order_evidence(x[keep])
+    if along.follows and along.strays is not None and along.strays.any():
+        inliers = f["inliers"].copy()
+        inliers[keep[along.strays]] = False
+        f.update(inliers=inliers, outlier_fraction=float(1.0 - inliers.mean()))
+    return CloudAnalysis(**f, reason=reason, along_order=along)
+
+
 def _analyze(x: np.ndarray, stored_ordered: bool | None, seed: int,
              max_points: int) -> CloudAnalysis:
     """:func:`analyze_cloud`'s pipeline on checked coordinates ``x``."""
@@ -637,15 +676,15 @@ def _analyze(x: np.ndarray, stored_ordered: bool | None, seed: int,
         resolution(xi)
     scale = f["scale"] = cloud_scale(xi, rng)
     if scale.k_curve is None:
-        return CloudAnalysis(**f, reason=_no_curve_scale(scale, d))
+        return _refused(f, _no_curve_scale(scale, d), x)
     sigma = float(scale.noise)  # type: ignore[arg-type]
     f.update(_dimension(xi, d, sigma))
     xp = xi[scale.pool]
     r = float(scale.radius)  # type: ignore[arg-type]
     sk = f["skeleton"] = cloud_skeleton(xp, cKDTree(xp), r, int(scale.k_fit))  # type: ignore
     if sk.length < 4.0 * max(r, sigma):
-        return CloudAnalysis(**f, reason=f"the skeleton is only {sk.length:.3g} long for a "
-                             f"band {r:.3g} wide: a compact blob, not a curve")
+        return _refused(f, f"the skeleton is only {sk.length:.3g} long for a band {r:.3g} "
+                        "wide: a compact blob, not a curve", x)
     base = max(_FAR_SIGMAS * sigma, _FAR_RADII * r)
     spur = max(_FAR_SIGMAS * sigma, _SPUR_RADII * r)
     dist = polyline_distance(x, sk.edges)  # xi = x[sub][~out]: its distances are among these

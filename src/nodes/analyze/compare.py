@@ -18,7 +18,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from curveflow.graph.errors import UserError
-from curveflow.nodes.analyze.chains import CHAINS, PRIMITIVES, run_chain
+from curveflow.nodes.analyze.chains import CHAINS, ORDERED, PRIMITIVES, run_chain
 from curveflow.nodes.analyze.cloud import analyze_cloud
 from curveflow.nodes.analyze.select import choose_chain
 from curveflow.nodes.evaluate.deviation import deviation
@@ -28,7 +28,9 @@ from curveflow.nodes.types import Curve
 __all__ = ["SPLINE_CHAINS", "compare_goals", "compare_methods", "score", "summarise",
            "topology"]
 
-SPLINE_CHAINS = tuple(c for c in CHAINS if c != PRIMITIVES)  # the paper's method chains
+# the paper's method chains; ORDERED only runs on sections flagged ordered (the comparison
+# runs it where auto.fit chooses it)
+SPLINE_CHAINS = tuple(c for c in CHAINS if c not in (PRIMITIVES, ORDERED))
 
 
 def score(curves: list[Any], cloud: Any) -> tuple[float, float]:

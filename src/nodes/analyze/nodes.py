@@ -94,9 +94,11 @@ class AutoFitParams(Params):
 
 
 def _primitives_apply(analysis: Any) -> bool:
-    """A primitive chain describes one planar branch: planar (2D, or 3D in a plane
-    within the noise) and not branching."""
-    return analysis.dimension == 2 and analysis.distribution != "branching"
+    """A primitive chain describes one planar branch: a curve to the geometry (not only
+    to the stored order: a section it cannot resolve gets the Gravity chain on its
+    order), planar (2D, or 3D in a plane within the noise) and not branching."""
+    return (analysis.is_curve and analysis.dimension == 2
+            and analysis.distribution != "branching")
 
 
 @node("auto.fit", version="6", expands=True,

@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from curveflow.graph.errors import InputError
+from curveflow.nodes.analyze.chains import ORDERED
 from curveflow.nodes.analyze.cloud import CloudAnalysis
 
 __all__ = ["GOALS", "choose_chain", "measured_params"]
@@ -55,9 +56,14 @@ def choose_chain(analysis: CloudAnalysis, goal: str = "accurate") -> tuple[str, 
     """
     if goal not in GOALS:
         raise InputError(f"goal must be one of {', '.join(GOALS)} (got {goal!r})")
+    if analysis.follows_order:
+        return _ordered_chain(analysis)
     if not analysis.is_curve:
-        raise InputError(f"points: this cloud is not a curve ({analysis.reason}); no curve "
-                         "fitting method applies — crop it to one feature or slice it first")
+        order = analysis.along_order
+        raise InputError(f"points: this cloud is not a curve ({analysis.reason}"
+                         + (f"; {order.reason}" if order is not None else "")
+                         + "); no curve fitting method applies — crop it to one feature or "
+                         "slice it first")
     dist = analysis.distribution
     sig, res, length = analysis.noise, analysis.resolution, analysis.length
     assert dist is not None and sig is not None and res is not None and length is not None
@@ -121,6 +127,23 @@ def choose_chain(analysis: CloudAnalysis, goal: str = "accurate") -> tuple[str, 
     why.append(noise_txt)
     why.append("a smoothing B-spline fit turns the points into curves (§3.1)")
     return chain, why
+
+
+def _ordered_chain(analysis: CloudAnalysis) -> tuple[str, list[str]]:
+    """The chain for an ordered section the geometry refuses but whose stored order
+    follows one curve (:mod:`~curveflow.nodes.analyze.sequence`), for every goal: the
+    Gravity chain on the order is the one measured on such sections (d% 83–95: angular
+    and smoothly joined sections at σ 0.04, 2026-12-18), and neither a skeleton nor
+    primitives can be fitted to what the geometry cannot resolve."""
+    order = analysis.along_order
+    assert order is not None and order.length is not None
+    return ORDERED, [
+        f"the geometry alone shows no curve ({analysis.reason}), but the points come in an "
+        "order that follows one: Gravity smooths them along that order (§3.2.1, ordered "
+        "sets; the chain for every goal: there is no skeleton to trace)",
+        f"noise σ ≈ {order.sigma:.3g} across the order "
+        f"({100 * order.sigma / order.length:.2f} % of its length)",
+        "a smoothing B-spline fit turns the points into curves (§3.1)"]
 
 
 def measured_params(analysis: CloudAnalysis, goal: str = "accurate"
