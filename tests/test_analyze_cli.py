@@ -134,3 +134,26 @@ def test_auto_fit_expands_under_the_process_executor(tmp_path):
     r = g.run(cache_dir=tmp_path / "c", executor="processes", workers=2)
     assert r.records["auto/fit"].status == "executed"
     assert len(r.value("auto", "curves")) == 1 and r.value("auto", "report")["chain"]
+
+
+def test_fit_ordered_file_uses_its_order(tmp_path, capsys):
+    # a noisy angular section the geometry alone refuses (fresh shape 94902, σ 0.04):
+    # with --ordered the rows' order is tested and followed, without it the cloud is
+    # refused as before
+    pts, _ = synth_cloud("angular", dim=2, n=1000, noise=0.04, ordered=True, seed=94902,
+                         shape_seed=94902)
+    f = tmp_path / "section.xyz"
+    np.savetxt(f, pts.xyz)
+    assert main(["fit", str(f), "--cache-dir", str(tmp_path / "cache")]) == 2
+    assert "not a curve" in capsys.readouterr().err
+    g = tmp_path / "used.json"
+    rc = main(["fit", str(f), "--ordered", "--out", str(tmp_path / "c.dxf"), "--graph",
+               str(g), "--cache-dir", str(tmp_path / "cache")])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "Chain: gravity_ordered" in out and "stored order follows one curve" in out
+    doc = json.loads(g.read_text())
+    assert doc["nodes"]["load"]["params"]["ordered"] is True
+    assert "ordered cloud" in doc["description"]
+    res = Graph.from_json(doc, base_dir=tmp_path).run(cache_dir=tmp_path / "cache")
+    assert not res.executed  # the explicit graph is what ran: all cached

@@ -38,6 +38,9 @@ def add_arguments(f: argparse.ArgumentParser) -> None:
     f.add_argument("--form", choices=["auto", "primitives", "free_form"], default="auto",
                    help="primitives: lines and arcs only (a CAD drawing); free_form: "
                         "splines only; auto: primitives when they explain the section")
+    f.add_argument("--ordered", action="store_true",
+                   help="the file's rows are a sequence along the section (a profile "
+                        "scan, a total-station traverse): the order is used, and tested")
     f.add_argument("--out", help="curves file (" + ", ".join(EXPORTERS) + ")")
     f.add_argument("--plot", help="PNG picture of the result")
     f.add_argument("--graph", dest="graph_out", help="write the explicit graph that ran here")
@@ -46,7 +49,8 @@ def add_arguments(f: argparse.ArgumentParser) -> None:
 
 
 def fit_graph(input_path: str | None, goal: str = "accurate", out_path: str | None = None,
-              plot_path: str | None = None, form: str = "auto") -> dict[str, Any]:
+              plot_path: str | None = None, form: str = "auto", ordered: bool = False
+              ) -> dict[str, Any]:
     """The graph document ``curveflow fit`` runs.
 
     input_path : the point file (node ``load``: io.read_points); None = the built-in
@@ -55,12 +59,14 @@ def fit_graph(input_path: str | None, goal: str = "accurate", out_path: str | No
     out_path : curves file; its extension picks the exporter (:data:`EXPORTERS`).
     plot_path : PNG of the fitted curves over the input (plot.overlay).
     form : auto.fit's ``form`` (``auto``, ``primitives``, ``free_form``).
+    ordered : the file's rows are an ordered sequence (io.read_points' ``ordered``).
     """
     nodes: dict[str, Any] = {}
     if input_path is None:
         nodes["load"] = {"type": "synth.cloud", "params": dict(SAMPLE)}
     else:
-        nodes["load"] = {"type": "io.read_points", "params": {"path": str(input_path)}}
+        nodes["load"] = {"type": "io.read_points", "params": {
+            "path": str(input_path), **({"ordered": True} if ordered else {})}}
     nodes["auto"] = {"type": "auto.fit",
                      "params": {"goal": goal, **({"form": form} if form != "auto" else {})},
                      "inputs": {"points": "load.points"}}
@@ -93,7 +99,8 @@ def run(args: argparse.Namespace) -> int:
     what = inp if inp else "the built-in sample"
     if inp is None:
         say(f"no input given: fitting the built-in sample (synth.cloud {SAMPLE})")
-    doc = fit_graph(_abs(inp), args.goal, _abs(args.out), _abs(args.plot), args.form)
+    doc = fit_graph(_abs(inp), args.goal, _abs(args.out), _abs(args.plot), args.form,
+                    args.ordered)
     result = Graph.from_json(doc).run(cache_dir=cache_dir(args), raise_on_error=False)
     failed = [r for r in result.records.values() if r.status == "failed"]
     if failed:
@@ -113,7 +120,8 @@ def run(args: argparse.Namespace) -> int:
         say(f"plot written to {args.plot}")
     if args.graph_out:
         explicit = result.explicit_graph()
-        explicit["description"] = (f"curveflow fit: {report['distribution']} cloud, goal "
+        kind = report["distribution"] or "ordered"  # None: a curve along the order only
+        explicit["description"] = (f"curveflow fit: {kind} cloud, goal "
                                    f"{args.goal}, chain {report['chain']}")
         text = json.dumps(explicit, indent=2) + "\n"
         atomic_write_bytes(Path(args.graph_out), text.encode("utf-8"))
