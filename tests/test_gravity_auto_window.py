@@ -28,15 +28,40 @@ def _straight(dim: int, n: int, sigma: float, seed: int) -> np.ndarray:
 def test_auto_window_reaches_its_factor_of_the_normal_noise(dim) -> None:
     """The automatic half-window is AUTO_FACTOR · σ / spacing in 2D and 3D alike (the
     roughness estimate read 0.57 σ in 2D, 0.77 σ in 3D for scatter across the curve):
-    the automatic result is the one of the explicit window within ±10 % of it."""
+    the automatic result is the one of the explicit window within ±10 % of it — on a
+    straight band at all but the few points where the window rule (ICI) takes a
+    smaller window by chance, and their neighbours it blends with (2.6 % in 2D, 3.1 %
+    in 3D, seed 7)."""
     n, sigma = 2000, 0.005
     x = _straight(dim, n, sigma, seed=7)
     auto = gravity_ordered(x, weights="distance", preset="auto")
     target = AUTO_FACTOR * sigma * (n - 1)
     same = [h for h in range(int(0.9 * target), int(1.1 * target) + 1)
-            if np.array_equal(auto, gravity_ordered(x, weights="distance", preset="auto",
-                                                    half_window=h))]
+            if (auto == gravity_ordered(x, weights="distance", preset="auto",
+                                        half_window=h)).all(axis=1).mean() >= 0.95]
     assert same, f"the automatic window is not within ±10 % of {target:.0f} points"
+
+
+def test_the_window_shrinks_at_corners_and_ends_where_it_cuts_them(monkeypatch) -> None:
+    """The auto preset's window per point (intersection of confidence intervals over
+    h … h/8): on angular sections the chain Gravity → fit.bspline gains coverage where
+    the largest window rounded the corners and pulled the free ends in (measured on
+    fresh shapes 95500–95505, n 1000, σ 0.03: 74.5 → 80.4 %, d% 81.6 → 82.5); with one
+    window only (ICI_SCALES = 1) the former result comes back."""
+    import curveflow.nodes.methods.gravity.ordered as ordered
+
+    def coverage() -> float:
+        out = []
+        for seed in (95500, 95501, 95502):
+            pts, ref = synth_cloud("angular", dim=2, n=1000, noise=0.03, ordered=True,
+                                   seed=seed, shape_seed=seed)
+            out.append(score(gravity_spline(pts), ref, pts)["coverage_percent"])
+        return float(np.mean(out))
+
+    adaptive = coverage()
+    monkeypatch.setattr(ordered, "ICI_SCALES", 1)
+    fixed = coverage()
+    assert adaptive >= fixed + 2.0, (adaptive, fixed)
 
 
 def test_auto_keeps_the_radius_of_a_noisy_circle() -> None:

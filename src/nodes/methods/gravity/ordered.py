@@ -17,6 +17,9 @@ from curveflow.nodes.methods.normal_vector import auto_window
 __all__ = ["gravity_ordered", "sparse_windows"]
 
 AUTO_FACTOR = 4.0  # auto preset: h = AUTO_FACTOR · σ̂ / spacing, see gravity_ordered
+ICI_SCALES = 4  # the auto preset's windows h, h/2, h/4, h/8 …
+ICI_MIN_WINDOW = 2  # … of at least 2 points either side
+ICI_GAMMA = 2.5  # the intersection-of-confidence-intervals rule's half-width, in SDs
 
 
 _SPARSE = 2.0  # a stretch sampled sparser than 2 × the median spacing is sparse
@@ -145,13 +148,25 @@ def gravity_ordered(
     reach that far (the measurements are in ``docs/methods.md``, Gravity). On sparse
     stretches the auto preset's window is bounded in arc length (:func:`sparse_windows`),
     each end re-extrapolated from its own window.
+
+    The window is then chosen point by point (auto preset, automatic window, distance
+    weights): the same smoother runs at h, h/2, h/4, h/8 (≥ ICI_MIN_WINDOW) and each
+    point keeps the largest window the intersection-of-confidence-intervals rule accepts
+    (:func:`_ici`). A corner, a tight bend or a free end is where the means of the
+    largest window leave the band: Gravity rounded each corner of an angular section by
+    ≈ 2σ̂, pulled its free ends in, and lost coverage there. Measured on fresh shapes
+    (95200–95205, 95300–95305, 95400–95405; → fit.bspline; n 1000 / 2000, σ 0.02 / 0.03):
+    coverage +1.2 to +4.6 per cell on angular 2D/3D, smoothly joined, open sections,
+    +28 to +38 on variable density 2D (d% +15 to +20), ±0.0 on closed ones; d% −0.0 to
+    +1.3 per cell, the worst single cloud −0.9 (docs/methods.md, Gravity).
     """
     x = as_coords(xyz, "gravity (ordered)", 5, spread=True)
     n = len(x)
     pw = point_weights(weights, n)
+    sigma = None
     if half_window == 0:
-        h = 2 if preset == "paper" else auto_window(
-            x, closed, factor=AUTO_FACTOR, sigma=estimate_noise(x) if n >= 8 else None)
+        sigma = estimate_noise(x) if n >= 8 and preset != "paper" else None
+        h = 2 if preset == "paper" else auto_window(x, closed, factor=AUTO_FACTOR, sigma=sigma)
     else:
         h = int(half_window)
     if h < 1:
@@ -159,16 +174,96 @@ def gravity_ordered(
     h = min(h, max(1, (n - 1) // (2 if closed else 4)))
     open_ends = reinsert_ends and not closed
     gaussian = is_gaussian(weights)
-    hs = sparse_windows(x, h, closed) if preset == "auto" and half_window == 0 \
-        and gaussian else None
+    if preset != "auto":
+        return _passes(x, pw, h, closed, iterations, gaussian, open_ends)
+    adaptive = half_window == 0 and gaussian
+    scales = [h >> j for j in range(ICI_SCALES) if h >> j >= ICI_MIN_WINDOW] if adaptive \
+        else [h]
+    ys, spread = [], []
+    for hj in scales:
+        hs = sparse_windows(x, hj, closed) if adaptive else None
+        ys.append(_twiced(x, pw, hj, closed, iterations, gaussian, open_ends, hs))
+        spread.append(_spread(hj if hs is None else hs))
+    if len(ys) == 1 or not sigma:
+        return ys[0]
+    return _ici(ys, spread, float(sigma), float(scales[-1]), closed)
+
+
+def _twiced(x: np.ndarray, pw: np.ndarray | None, h: int, closed: bool, iterations: int,
+            gaussian: bool, open_ends: bool, hs: np.ndarray | None) -> np.ndarray:
+    """The auto preset's smoother at half-window h (``hs``: per point): the passes, then
+    their means of the residual added back across the curve (twicing)."""
     ends = h if hs is None else (int(hs[0]), int(hs[-1]))
     y = _passes(x, pw, h, closed, iterations, gaussian, open_ends, hs, ends)
-    if preset != "auto":
-        return y
     r = _passes(x - y, pw, h, closed, iterations, gaussian, False, hs, ends)
     t = tangents(y, closed)
     y = y + r - np.einsum("ij,ij->i", r, t)[:, None] * t
     return _reinsert_ends(y, ends) if open_ends else y
+
+
+def _spread(h: int | np.ndarray) -> float | np.ndarray:
+    """‖T_h‖₂, the standard deviation of the twiced smoother's output for unit white
+    noise: T = 2K − K∗K, K three passes of the normalised Gaussian kernel
+    exp(−k²/(2(h/2)²)), |k| ≤ h (``gaussian_filter1d(sigma=h/2, truncate=2)``). Per
+    point for an array of half-windows. Within 10 % of the spread measured on a noisy
+    straight line with distance weights (h 5–44)."""
+    if np.ndim(h):
+        hs = np.asarray(h)
+        uniq, inv = np.unique(hs, return_inverse=True)
+        return np.array([_spread(int(u)) for u in uniq])[inv]
+    k = np.arange(-int(h), int(h) + 1)
+    g = np.exp(-(k * k) / (2.0 * (h / 2.0) ** 2))
+    g /= g.sum()
+    kk = np.convolve(np.convolve(g, g), g)
+    t = 2.0 * np.pad(kk, len(kk) // 2) - np.convolve(kk, kk)
+    return float(np.linalg.norm(t))
+
+
+def _ici(ys: list[np.ndarray], spread: list[float | np.ndarray], sigma: float,
+         blend: float, closed: bool) -> np.ndarray:
+    """Each point's estimate from the largest window the intersection-of-confidence-
+    intervals rule accepts (Goldenshluger & Nemirovski 1997; Katkovnik 1999).
+
+    ``ys``: the (n, d) estimates at decreasing half-windows h₀ > h₁ > …, ``spread`` their
+    standard deviations per unit noise (:func:`_spread`), ``sigma`` the noise σ̂. From
+    the smallest window up, the intervals yⱼ ± Γ σ̂ sⱼ (each coordinate, Γ = ICI_GAMMA)
+    are intersected; a point keeps the largest window whose interval still meets all the
+    smaller ones'. Where the curve is straight or gently bent the windows agree within
+    their noise and the largest is kept; where a window reaches round a corner or a
+    tight bend its mean leaves the smaller windows' intervals and a smaller one is
+    taken: the bias there is traded for noise, point by point, with no corner
+    threshold. The result blends the windows' estimates with the one-hot choice smoothed
+    along the sequence by a Gaussian of σ = ``blend`` (the smallest half-window;
+    wrapped round a ``closed`` loop), so it stays continuous: picked point by point, the
+    estimates of two windows meet with a step of up to ≈ 1 σ̂ (across, or along the
+    curve where their free ends differ), and fit.bspline took such a step at a free end
+    for a gap and cut the end off (angular 2D, 95607: coverage 71.9 → 66.7; blended
+    75.3). The intervals are the points' own coordinates, not only their offsets
+    across the curve: at a free end and along a sparse stretch the large window's bias
+    is along the curve too (its end pulled in), and read across the curve alone the
+    rule lost what it gains there (measured: variable density 2D n 2000 σ 0.02 d% 85.6
+    → 13.5, one open section 92 → 75).
+    """
+    lo = np.full(ys[0].shape, -np.inf)
+    hi = np.full(ys[0].shape, np.inf)
+    take = np.full(len(ys[0]), len(ys) - 1)
+    alive = np.ones(len(ys[0]), dtype=bool)
+    for j in range(len(ys) - 1, -1, -1):
+        half = ICI_GAMMA * sigma * np.asarray(spread[j])
+        half = half[:, None] if np.ndim(half) else half
+        lo = np.maximum(lo, ys[j] - half)
+        hi = np.minimum(hi, ys[j] + half)
+        alive &= (lo <= hi).all(axis=1)
+        take[alive] = j
+    if not take.any():
+        return ys[0]
+    w = np.zeros((len(take), len(ys)))
+    w[np.arange(len(take)), take] = 1.0
+    w = gaussian_filter1d(w, sigma=blend, axis=0, mode="wrap" if closed else "nearest")
+    out = np.einsum("ij,jik->ik", w, np.stack(ys))
+    whole = w[:, 0] >= 1.0 - 1e-12  # the largest window's estimate, bitwise
+    out[whole] = ys[0][whole]
+    return out
 
 
 def _passes(x: np.ndarray, pw: np.ndarray | None, h: int, closed: bool, iterations: int,
