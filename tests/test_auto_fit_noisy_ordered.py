@@ -22,8 +22,8 @@ from curveflow.nodes.fit.nodes import _as_skeleton
 from curveflow.nodes.synth.clouds import synth_cloud
 from curveflow.nodes.types import Points
 
-# Gravity → fit.bspline's d% on the stored order (the floors' chain), measured
-GRAVITY_D = {94900: 85.9, 94902: 89.1, 94903: 89.2}
+# Gravity → fit.bspline's d% on the stored order (the floors' chain), measured 2026-12-18
+GRAVITY_D = {94900: 87.8, 94902: 89.8, 94903: 89.8}
 
 
 def _fit(points: Points) -> dict:

@@ -24,7 +24,7 @@ that, from the sequence alone; each test has a case it rules out:
    resolve a curve unless it folds closer than its own sampling (a surface scanned line
    by line, taken in serpentine order), and there the order is no evidence of one curve.
 3. **long for its band**: the Gravity-smoothed sequence (``gravity_ordered``, the auto
-   preset: the chain's own first step) is ≥ MIN_LENGTH (20) σ̂ long. The geometry asks
+   preset's fixed window with uniform weights) is ≥ MIN_LENGTH (20) σ̂ long. The geometry asks
    for a skeleton 4 band radii long, and at its curve scale the radius is ≈ 4.3–7 σ̂: ≈
    20 σ̂.
 4. **no folds**: of up to 2,000 points spread along the sequence, at most FOLD_SHARE
