@@ -81,9 +81,10 @@ def test_auto_keeps_the_radius_of_a_noisy_circle() -> None:
 @pytest.mark.parametrize("kind", [
     "open",
     pytest.param("angular", marks=pytest.mark.xfail(strict=True, reason=(
-        "measured at seeds 0-3: 2D d% / coverage 77.3 / 74.9 at seed 0 (mean 80.3 / "
-        "76.7), 3D d% 79.7 at seed 2 (mean 80.5 / 78.2); target 80 / 75 every seed: "
-        "Gravity still rounds the two corners and its free ends shrink"))),
+        "measured at seeds 0-3 (2026-12-18, with the point-by-point window): 2D d% / "
+        "coverage 77.3 / 74.8 at seed 0 (mean 80.3 / 77.7), 3D d% 79.7 at seed 2 (mean "
+        "80.5 / 78.4); target 80 / 75 every seed: at ≈ 4.5 points per σ the noise left "
+        "on the straight stretches holds d% there"))),
 ])
 def test_gravity_chain_reaches_floor_at_fewer_points_per_sigma(kind, dim) -> None:
     """The floors of test_quality_floors (d% ≥ 80, coverage ≥ 75 on each seed) for the
