@@ -121,3 +121,13 @@ def test_sparse_half_of_a_variable_density_section_keeps_its_shape(seed) -> None
     assert hs is not None and hs.min() <= 30 and hs.max() == 40
     m = score(gravity_spline(pts), ref, pts)
     assert m["coverage_percent"] >= 35, m
+
+
+def test_a_short_sequence_keeps_its_one_window() -> None:
+    """A sequence too short for a smaller window than h (h = 1 on 9 points) is smoothed
+    with h alone (it raised IndexError: no window was left to choose from)."""
+    rng = np.random.default_rng(95900)
+    for n in (6, 9, 12):
+        x = np.c_[np.linspace(0, 1, n), rng.normal(0, 0.01, n)]
+        y = gravity_ordered(x, weights="distance", preset="auto")
+        assert y.shape == x.shape and np.isfinite(y).all()

@@ -177,8 +177,8 @@ def gravity_ordered(
     if preset != "auto":
         return _passes(x, pw, h, closed, iterations, gaussian, open_ends)
     adaptive = half_window == 0 and gaussian
-    scales = [h >> j for j in range(ICI_SCALES) if h >> j >= ICI_MIN_WINDOW] if adaptive \
-        else [h]
+    scales = [h] + ([h >> j for j in range(1, ICI_SCALES) if h >> j >= ICI_MIN_WINDOW]
+                    if adaptive else [])
     ys, spread = [], []
     for hj in scales:
         hs = sparse_windows(x, hj, closed) if adaptive else None
