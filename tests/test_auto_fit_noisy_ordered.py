@@ -117,3 +117,22 @@ def test_the_stride_search_says_whether_it_cohered() -> None:
     assert abs(found.sigma - 0.02) < 0.004
     blob = stride_search(_rng.uniform(0, 1, (2000, 2)))
     assert not blob.coheres and blob.blocks < 4
+
+
+def test_the_method_comparison_runs_the_ordered_chain_where_auto_fit_chooses_it() -> None:
+    # the comparison's fixed chains all run on such a section (Normal Vector, the next
+    # best, scored 77.0 on 94903), the ordered chain only as auto.fit's choice (89.8)
+    from types import SimpleNamespace
+
+    from curveflow.nodes.analyze.compare import compare_goals, compare_methods
+
+    pts, ref = synth_cloud("angular", dim=2, n=1000, noise=0.04, ordered=True, seed=94903,
+                           shape_seed=94903)
+    cloud = SimpleNamespace(kind="angular", label="94903", points=pts, reference=ref)
+    rows = {r["chain"]: r for r in compare_methods([cloud])}
+    assert "gravity_ordered" not in rows and rows["auto"]["chosen"] == "gravity_ordered"
+    assert rows["auto"]["d_percent"] >= max(r["d_percent"] for c, r in rows.items()
+                                            if c != "auto") + 5
+    goals = compare_goals([cloud])
+    assert {g["chain"] for g in goals} == {"gravity_ordered"}
+    assert all(g["topology"] == (0, 2, 0) for g in goals)  # one open curve, two free ends

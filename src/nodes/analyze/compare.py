@@ -112,6 +112,15 @@ def topology(curves: list[Curve], tol: float) -> tuple[int, int, int]:
     return int((size >= 3).sum()), int((size == 1).sum()), loops
 
 
+def _radius(a: Any) -> float:
+    """The neighbourhood radius R of the analysis ``a``; for a section only its stored
+    order shows as a curve (no curve scale), 5 σ̂ of the order (R is 4.3–7 σ̂ at the
+    curve scale)."""
+    if a.scale is not None and a.scale.radius is not None:
+        return float(a.scale.radius)
+    return 5.0 * float(a.along_order.sigma)
+
+
 def compare_goals(clouds: Iterable[Any], goals: Iterable[str] = ("sketch", "accurate")
                   ) -> list[dict[str, Any]]:
     """Run auto.fit's choice for every goal on each cloud, as ``curveflow fit`` would.
@@ -131,5 +140,5 @@ def compare_goals(clouds: Iterable[Any], goals: Iterable[str] = ("sketch", "accu
             d, cov = score(curves, c)
             rows.append({"kind": c.kind, "label": c.label, "goal": goal, "chain": chain,
                          "d_percent": d, "coverage_percent": cov, "seconds": seconds,
-                         "topology": topology(curves, 2.0 * float(a.scale.radius))})
+                         "topology": topology(curves, 2.0 * _radius(a))})
     return rows
