@@ -13,7 +13,7 @@ import time
 import numpy as np
 
 from curveflow.nodes.methods.crawling import crawling
-from curveflow.nodes.methods.gravity import gravity_stochastic
+from curveflow.nodes.methods.gravity import gravity_ordered, gravity_stochastic
 from curveflow.nodes.methods.normal_vector import normal_vector
 from curveflow.nodes.synth.clouds import synth_cloud
 
@@ -47,6 +47,10 @@ def main() -> None:
          lambda: normal_vector(ordered2.xyz, closed=True, window=0, adaptive="off",
                                unshrink=True)),
         ("crawling 3D unordered, 2 it", n, 4.0, lambda: crawling(cloud3.xyz)),
+        ("gravity ordered auto 2D closed, 3 it", n, None,
+         lambda: gravity_ordered(ordered2.xyz, closed=True, weights="distance", preset="auto")),
+        ("gravity ordered auto 3D open, 3 it", n, None,
+         lambda: gravity_ordered(ordered3.xyz, weights="distance", preset="auto")),
         ("gravity stochastic paper 3D, 3 it", n, 4.0, lambda: gravity_stochastic(cloud3.xyz)),
         ("gravity stochastic auto 3D, 3 it", n, 4.0,
          lambda: gravity_stochastic(cloud3.xyz, preset="auto", quadratic=True)),
