@@ -136,3 +136,19 @@ def test_the_method_comparison_runs_the_ordered_chain_where_auto_fit_chooses_it(
     goals = compare_goals([cloud])
     assert {g["chain"] for g in goals} == {"gravity_ordered"}
     assert all(g["topology"] == (0, 2, 0) for g in goals)  # one open curve, two free ends
+
+
+def test_outliers_stored_in_the_sequence_are_left_out() -> None:
+    # 3 % uniform outliers put in the stored order: those out of their place in it are
+    # outliers to the analysis (measured on 95020: 27 of the 30, no curve point), so the
+    # chain along the order does not average them in
+    pts, _ = synth_cloud("angular", dim=2, n=1000, noise=0.04, outliers=0.03, ordered=True,
+                         seed=95020, shape_seed=95020)
+    a = analyze_cloud(pts.xyz, stored_ordered=True)
+    assert a.follows_order
+    truth = np.asarray(pts.attributes["outlier"], dtype=bool)
+    flagged = ~np.asarray(a.inliers)
+    assert (flagged & truth).sum() >= 0.8 * truth.sum()
+    assert not (flagged & ~truth).any()
+    assert a.data["along_order"]["n_strays"] >= 15
+    assert "left out as outliers" in a.text

@@ -92,7 +92,7 @@ class OrderEvidence:
     def to_json(self) -> dict[str, Any]:
         d = {k: v for k, v in self.__dict__.items() if k != "strays"}
         if self.strays is not None:
-            d["n_strays"] = int(np.count_nonzero(self.strays))
+            d["n_strays"] = self._n_strays
         return d
 
     @property
@@ -100,11 +100,19 @@ class OrderEvidence:
         """One sentence for the report."""
         if not self.follows:
             return f"Nor does the stored order follow one curve: {self.reason}."
+        assert self.length is not None and self.fold_share is not None
+        strays = self._n_strays
+        left = (f"; {strays} point(s) farther than {STRAY:g} σ from their place in it are "
+                "left out as outliers") if strays else ""
         return (f"The stored order follows one curve: blocks of consecutive points "
                 f"(stride {self.stride}) run along it, noise σ ≈ {self.sigma:.3g} across "
                 f"it, steps {self.median_step / self.sigma:.2f} σ, length "
                 f"{self.length:.3g} ({self.length / self.sigma:.0f} σ) with "
-                f"{100 * self.fold_share:.1f} % of its points near another stretch.")
+                f"{100 * self.fold_share:.1f} % of its points near another stretch{left}.")
+
+    @property
+    def _n_strays(self) -> int:
+        return int(np.count_nonzero(self.strays)) if self.strays is not None else 0
 
 
 def order_evidence(x: np.ndarray, closed: bool = False) -> OrderEvidence:
