@@ -19,6 +19,9 @@ The paper's recommendations, as rules over the measured attributes of
   methods …, first … trend …, second … gravity") on branching, angular and smoothly
   joined clouds; measured (docs/results.md): it wins there from σ ≈ 0.02 (≈ 1 % of the
   length) up, Trend alone wins below;
+- Gravity along the stored order (§3.2.1, ordered sets) for every goal where the
+  geometry shows no curve but the order of a section flagged ordered does
+  (:mod:`~curveflow.nodes.analyze.sequence`);
 - a smoothing B-spline to finish (§3.1: "additional data processing algorithms are
   required to produce a continuous curve") — and, for a single open or closed curve
   without corners or density changes, the spline alone after ordering the points
