@@ -38,9 +38,12 @@ that, from the sequence alone; each test has a case it rules out:
    passes 1–3 — each row is a band — but each row's points have the next row's within ρ
    (62–68 % of them, measured on 1,000- to 20,000-point rasters).
 
-Measured (fresh shapes 94900–94903, σ 0.03–0.04, n 1000 / 3000, 2026-12-18): the
-refused ordered sections give L ≥ 24 σ̂, median steps ≤ 1.95 σ̂ and no folds; squares,
-balls, plates and 1 × 0.4 strips in random, sorted or raster order fail test 1, 3 or 4.
+Set on fresh shapes 94900–94903 and 95000–95001 (σ 0.02–0.06, n 500–3000,
+2026-12-18): the refused ordered sections give L ≥ 24 σ̂, median steps ≤ 1.95 σ̂ and
+no folds; trees stored branch by branch fold (7–23 %); squares, balls, plates and
+strips in random or sorted order fail test 1, rows of a square in raster order test 4,
+scan lines sampled coarser than their noise test 2. Checked on 95010–95013 and, with
+3 % outliers, 95020–95023 (``benchmarks/sweep_ordered.py``; docs/analysis.md).
 """
 
 from __future__ import annotations
