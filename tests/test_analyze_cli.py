@@ -145,7 +145,8 @@ def test_fit_ordered_file_uses_its_order(tmp_path, capsys):
     f = tmp_path / "section.xyz"
     np.savetxt(f, pts.xyz)
     assert main(["fit", str(f), "--cache-dir", str(tmp_path / "cache")]) == 2
-    assert "not a curve" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "not a curve" in err and "--ordered" in err  # the refusal says how
     g = tmp_path / "used.json"
     rc = main(["fit", str(f), "--ordered", "--out", str(tmp_path / "c.dxf"), "--graph",
                str(g), "--cache-dir", str(tmp_path / "cache")])

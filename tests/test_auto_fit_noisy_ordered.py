@@ -45,12 +45,16 @@ def test_a_noisy_ordered_angular_section_is_fitted_along_its_order(seed: int) ->
     assert d >= 80, (seed, d, GRAVITY_D[seed])
 
 
-def test_without_the_ordered_flag_the_order_is_not_asked() -> None:
+def test_without_the_ordered_flag_the_order_is_reported_not_followed() -> None:
+    # the same section with no ordered flag: still refused (the flag is the user's word
+    # that the rows are a sequence), but the refusal says how to fit it along its order
     pts, _ = synth_cloud("angular", dim=2, n=1000, noise=0.04, ordered=True, seed=94900,
                          shape_seed=94900)
     a = analyze_cloud(pts.xyz, stored_ordered=False)
-    assert a.along_order is None
-    with pytest.raises(InputError, match="not a curve"):
+    assert a.along_order is not None and a.along_order.follows and not a.follows_order
+    assert a.inliers.all()  # its strays are not taken out: the order is not used
+    assert "--ordered" in a.text
+    with pytest.raises(InputError, match=r"not a curve.*does follow one curve.*--ordered"):
         _fit(Points(pts.xyz))
 
 

@@ -162,6 +162,8 @@ _SEQ_PASSES = 4  # rescued points support the next ones, ≤ 4 passes
 _PLANAR_SIGMAS = 2.0
 _PLANAR_EXTENT = 0.005
 DENSITY_CV = 0.35
+UNFLAGGED_HINT = ("if the points are a sequence along the section, flag them ordered "
+                  "(curveflow fit --ordered; io.read_points' ordered) to fit along it")
 
 
 @dataclass(frozen=True)
@@ -204,9 +206,10 @@ class CloudAnalysis:
         largest local T (where it is widest; :func:`outlier_distances`).
     spur_band : max(6 σ̂, 2 R), the band ``analyze.prune`` takes a spur inside for noise
         (a twig of the skeleton, whose error at ends and junctions is up to 2 R).
-    along_order : where the geometry refused a cloud that came flagged ordered, whether
-        its stored order follows one curve all the same
-        (:class:`~curveflow.nodes.analyze.sequence.OrderEvidence`); else None.
+    along_order : where the geometry refused the cloud, whether its stored order follows
+        one curve all the same
+        (:class:`~curveflow.nodes.analyze.sequence.OrderEvidence`); else None. Used
+        (``follows_order``) only for a cloud flagged ordered.
     """
 
     n_points: int
@@ -302,16 +305,22 @@ class CloudAnalysis:
         """The plain-language explanation."""
         if self.is_curve:
             return _explain(self)
-        if self.along_order is not None and self.along_order.follows:
-            return (f"The geometry alone shows no curve: {self.reason}. "
-                    + self.along_order.text)
+        order = self.along_order
+        if self.follows_order:
+            assert order is not None
+            return f"The geometry alone shows no curve: {self.reason}. " + order.text
+        if order is not None and order.follows:  # not flagged ordered
+            return (f"Not a curve: {self.reason}. {order.text} "
+                    f"{UNFLAGGED_HINT[0].upper()}{UNFLAGGED_HINT[1:]}.")
         return f"Not a curve: {self.reason}." + (
-            " " + self.along_order.text if self.along_order is not None else "")
+            " " + order.text if order is not None and self.stored_ordered else "")
 
     @property
     def follows_order(self) -> bool:
-        """No curve to the geometry, but the stored order follows one (``along_order``)."""
-        return self.along_order is not None and self.along_order.follows
+        """No curve to the geometry, but the points came flagged ordered and their
+        stored order follows one (``along_order``)."""
+        return bool(self.stored_ordered and self.along_order is not None
+                    and self.along_order.follows)
 
 
 def _plane(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -635,15 +644,17 @@ def _distinct_rows(x: np.ndarray, enough: int) -> int:
 
 def _refused(f: dict[str, Any], reason: str, x: np.ndarray) -> CloudAnalysis:
     """The analysis of a cloud ``x`` the geometry shows no curve in (``f`` the
-    attributes reached). A cloud flagged ordered gets the evidence of its order, asked
-    of all its non-isolated points in stored order
-    (:func:`~curveflow.nodes.analyze.sequence.order_evidence`); where the order follows
-    a curve, the points out of their place in it (``strays``) are outliers too."""
+    attributes reached), with the evidence of its stored order, asked of all its
+    non-isolated points (:func:`~curveflow.nodes.analyze.sequence.order_evidence`).
+    Only a cloud flagged ordered is fitted along it (``follows_order``), and then the
+    points out of their place in it (``strays``) are outliers too; for one not flagged,
+    an order that follows a curve is reported, with how to use it."""
     keep = np.flatnonzero(f["inliers"])
-    if not f["stored_ordered"] or len(keep) < MIN_POINTS:
+    if len(keep) < MIN_POINTS:
         return CloudAnalysis(**f, reason=reason)
     along = order_evidence(x[keep])
-    if along.follows and along.strays is not None and along.strays.any():
+    if f["stored_ordered"] and along.follows and along.strays is not None \
+            and along.strays.any():
         inliers = f["inliers"].copy()
         inliers[keep[along.strays]] = False
         f.update(inliers=inliers, outlier_fraction=float(1.0 - inliers.mean()))

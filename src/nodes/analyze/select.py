@@ -39,7 +39,7 @@ import numpy as np
 
 from curveflow.graph.errors import InputError
 from curveflow.nodes.analyze.chains import ORDERED
-from curveflow.nodes.analyze.cloud import CloudAnalysis
+from curveflow.nodes.analyze.cloud import UNFLAGGED_HINT, CloudAnalysis
 
 __all__ = ["GOALS", "choose_chain", "measured_params"]
 
@@ -63,10 +63,13 @@ def choose_chain(analysis: CloudAnalysis, goal: str = "accurate") -> tuple[str, 
         return _ordered_chain(analysis)
     if not analysis.is_curve:
         order = analysis.along_order
-        raise InputError(f"points: this cloud is not a curve ({analysis.reason}"
-                         + (f"; {order.reason}" if order is not None else "")
-                         + "); no curve fitting method applies — crop it to one feature or "
-                         "slice it first")
+        if order is not None and order.follows:  # a sequence not flagged ordered
+            why = f"; the stored order does follow one curve: {UNFLAGGED_HINT}"
+        else:
+            why = f"; {order.reason}" if order is not None and analysis.stored_ordered else ""
+        raise InputError(f"points: this cloud is not a curve ({analysis.reason}{why}); no "
+                         "curve fitting method applies — crop it to one feature or slice "
+                         "it first")
     dist = analysis.distribution
     sig, res, length = analysis.noise, analysis.resolution, analysis.length
     assert dist is not None and sig is not None and res is not None and length is not None
