@@ -122,7 +122,8 @@ def order_evidence(x: np.ndarray, closed: bool = False) -> OrderEvidence:
     """Test whether the sequence ``x`` ((n, d) float64, n ≥ 8, in stored order) follows
     one curve (the module docstring's four tests, in order; the first failed one is
     the reason). ``closed``: the sequence is flagged a loop (its smoothing wraps).
-    Cost: one stride search, one Gravity pass and a KD-tree query of ≤ 2,000 points."""
+    Cost: one stride search, one Gravity pass, a KD-tree of the points in their place
+    and its query for ≤ 2,000 probes."""
     found = stride_search(x, drop_spikes=True)
     sig = found.sigma
     step = float(np.median(np.linalg.norm(np.diff(x, axis=0), axis=1)))
